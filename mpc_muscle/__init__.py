@@ -1,0 +1,44 @@
+"""mpc_muscle: modelling, identification and (adaptive) predictive control of tap-water driven
+McKibben muscles.
+
+Units everywhere: time [s], displacement l [mm] (contraction, positive = shorter), length [mm],
+valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], force [N], load [kg].
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from . import catalog, muscle
+from .dynamics import ARX, BoucWen, DiscreteModel, HysteresisARX
+from .exceptions import (
+    CatalogError,
+    HysteresisClassWarning,
+    IdentificationError,
+    ModelError,
+    MpcMuscleError,
+    SolverError,
+    UnstableModelWarning,
+)
+from .rig import Measurement, ModelPlant
+
+try:
+    __version__ = version("mpc-muscle")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0.0.0+unknown"
+
+__all__ = [
+    "ARX",
+    "BoucWen",
+    "CatalogError",
+    "DiscreteModel",
+    "HysteresisARX",
+    "HysteresisClassWarning",
+    "IdentificationError",
+    "Measurement",
+    "ModelError",
+    "ModelPlant",
+    "MpcMuscleError",
+    "SolverError",
+    "UnstableModelWarning",
+    "catalog",
+    "muscle",
+]

@@ -1,0 +1,86 @@
+"""Small input-validation helpers shared by the public entry points.
+
+Every message names the parameter, its unit and the allowed range, so that a control engineer
+sees at once which argument is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def finite_float(name: str, value: Any, unit: str = "-", *, lo: float = -math.inf,
+                 hi: float = math.inf, lo_open: bool = False, hi_open: bool = False) -> float:
+    """Return ``value`` as a float, raising ``ValueError`` unless it is finite and in range.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name used in the message.
+    value : Any
+        Value to check.
+    unit : str
+        Unit shown in the message, e.g. ``"s"`` or ``"mm"``.
+    lo, hi : float
+        Allowed range; ``lo_open`` / ``hi_open`` exclude the end points.
+    """
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number [{unit}], got {value!r}") from None
+    lo_ok = x > lo if lo_open else x >= lo
+    hi_ok = x < hi if hi_open else x <= hi
+    if not math.isfinite(x) or not (lo_ok and hi_ok):
+        lb = "(" if lo_open else "["
+        rb = ")" if hi_open else "]"
+        raise ValueError(f"{name} must be finite and in {lb}{lo:g}, {hi:g}{rb} [{unit}], "
+                         f"got {value!r}")
+    return x
+
+
+def positive_float(name: str, value: Any, unit: str = "-") -> float:
+    """Return ``value`` as a float, requiring ``0 < value < inf``."""
+    return finite_float(name, value, unit, lo=0.0, lo_open=True)
+
+
+def positive_int(name: str, value: Any, *, minimum: int = 1, maximum: int | None = None) -> int:
+    """Return ``value`` as an int, requiring ``minimum <= value (<= maximum)``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    v = int(value)
+    if v < minimum or (maximum is not None and v > maximum):
+        rng = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+        raise ValueError(f"{name} must be an integer {rng}, got {v}")
+    return v
+
+
+def finite_array(name: str, value: Any, unit: str = "-", *, ndim: int | None = 1,
+                 min_len: int = 0) -> NDArray[np.float64]:
+    """Return ``value`` as a float array; ``ValueError`` for non-finite entries or bad shape."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of real numbers [{unit}]") from None
+    if ndim is not None and a.ndim != ndim:
+        raise ValueError(f"{name} must be a {ndim}-D array [{unit}], got shape {a.shape}")
+    if a.size < min_len:
+        raise ValueError(f"{name} must have at least {min_len} entries [{unit}], got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must contain only finite values [{unit}]")
+    return a
+
+
+def same_Ts(name_a: str, Ts_a: float, name_b: str, Ts_b: float) -> None:
+    """Raise ``ValueError`` when two sampling periods differ (relative tolerance 1e-9)."""
+    if not math.isclose(Ts_a, Ts_b, rel_tol=1e-9, abs_tol=0.0):
+        raise ValueError(
+            f"sampling periods differ: {name_a}.Ts = {Ts_a:g} s but {name_b}.Ts = {Ts_b:g} s; "
+            "combine only objects with the same Ts"
+        )

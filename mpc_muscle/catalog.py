@@ -1,0 +1,237 @@
+"""The model catalogue: TOML files under ``models/`` (SPEC section 2).
+
+Each file holds one model or a family as ``[[model]]`` tables with: ``name``, ``source``
+(equation / table), ``Ts`` [s], ``input`` and ``output`` (name, unit), ``num`` / ``den`` (descending
+powers of z) or ``theta`` with ``na``, ``nb``, ``nk``; optional ``[model.hysteresis]`` (``A``,
+``alpha``, ``beta``, ``gamma``, ``n``, ``form``, ``class``), ``[model.operating_point]``
+(``y_op``, ``u_op``), ``load_kg``, ``stable``, ``dc_gain``, ``hypothesis`` and ``notes``.
+
+Loading validates every entry: the recorded ``stable`` flag must match the poles, a recorded
+``dc_gain`` must match to 1 %, a recorded Bouc-Wen ``class`` must match Table 4.1. Unstable
+models load with an :class:`~mpc_muscle.exceptions.UnstableModelWarning`.
+
+Search path: the catalogue shipped with the package, then the folders in
+``$MPC_MUSCLE_MODELS`` (``os.pathsep``-separated) and any folder passed to :func:`add_path`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .dynamics.arx import ARX
+from .dynamics.boucwen import BoucWen
+from .dynamics.hybrid import HysteresisARX
+from .exceptions import CatalogError, UnstableModelWarning
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["CatalogEntry", "names", "load", "entry", "entries", "add_path", "load_file",
+           "search_path"]
+
+_extra_paths: list[Path] = []
+
+
+@dataclass(frozen=True)
+class CatalogEntry:
+    """One catalogue record, as read from its TOML file."""
+
+    name: str
+    source: str
+    Ts: float
+    input: dict[str, str]
+    output: dict[str, str]
+    path: Path
+    data: dict[str, Any] = field(repr=False)
+
+    @property
+    def load_kg(self) -> float:
+        """Load the model was identified under [kg]."""
+        return float(self.data.get("load_kg", 0.0))
+
+    @property
+    def notes(self) -> str:
+        return str(self.data.get("notes", ""))
+
+    @property
+    def hysteresis(self) -> dict[str, Any] | None:
+        return self.data.get("hysteresis")
+
+    @property
+    def hypothesis(self) -> bool:
+        """True for entries that are a hypothesis (e.g. sign-corrected), not a thesis result."""
+        return bool(self.data.get("hypothesis", False))
+
+
+def _package_models_dir() -> Path | None:
+    here = Path(__file__).resolve().parent
+    for cand in (here / "models", here.parent / "models"):  # wheel, then source tree
+        if cand.is_dir():
+            return cand
+    return None
+
+
+def search_path() -> list[Path]:
+    """Folders searched for catalogue files, in order."""
+    out: list[Path] = []
+    pkg = _package_models_dir()
+    if pkg is not None:
+        out.append(pkg)
+    env = os.environ.get("MPC_MUSCLE_MODELS", "")
+    out += [Path(p) for p in env.split(os.pathsep) if p]
+    out += _extra_paths
+    return out
+
+
+def add_path(folder: str | os.PathLike[str]) -> None:
+    """Add a folder of user catalogue files (same schema) to the search path."""
+    p = Path(folder)
+    if not p.is_dir():
+        raise ValueError(f"folder must be an existing directory, got {str(p)!r}")
+    if p not in _extra_paths:
+        _extra_paths.append(p)
+
+
+def _read_file(path: Path) -> list[CatalogEntry]:
+    try:
+        with open(path, "rb") as fh:
+            doc = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise CatalogError(f"{path}: not valid TOML: {exc}") from None
+    out = []
+    for rec in doc.get("model", []):
+        for key in ("name", "source", "Ts", "input", "output"):
+            if key not in rec:
+                raise CatalogError(f"{path}: a [[model]] entry lacks the required key {key!r}")
+        out.append(CatalogEntry(name=str(rec["name"]), source=str(rec["source"]),
+                                Ts=float(rec["Ts"]), input=dict(rec["input"]),
+                                output=dict(rec["output"]), path=path, data=rec))
+    return out
+
+
+def entries() -> dict[str, CatalogEntry]:
+    """All catalogue entries by name (files without ``[[model]]`` tables are skipped)."""
+    found: dict[str, CatalogEntry] = {}
+    for folder in search_path():
+        for f in sorted(folder.glob("*.toml")):
+            for e in _read_file(f):
+                if e.name in found and found[e.name].path != e.path:
+                    raise CatalogError(f"model name {e.name!r} is defined twice: "
+                                       f"{found[e.name].path} and {e.path}")
+                found[e.name] = e
+    return found
+
+
+def names() -> list[str]:
+    """Sorted names of every catalogue model."""
+    return sorted(entries())
+
+
+def entry(name: str) -> CatalogEntry:
+    """The :class:`CatalogEntry` called ``name``; ``ValueError`` listing the names if unknown."""
+    all_ = entries()
+    if name not in all_:
+        raise CatalogError(f"name: unknown catalogue model {name!r}; known models: "
+                           f"{', '.join(sorted(all_))}")
+    return all_[name]
+
+
+def _build(e: CatalogEntry) -> ARX | HysteresisARX:
+    d = e.data
+    kw: dict[str, Any] = {"name": e.name.replace("-", "_"),
+                          "input_unit": e.input.get("unit", "V"),
+                          "output_unit": e.output.get("unit", "mm")}
+    op = d.get("operating_point", {})
+    kw["y_op"] = float(op.get("y_op", 0.0))
+    kw["u_op"] = float(op.get("u_op", 0.0))
+    try:
+        if "num" in d and "den" in d:
+            arx = ARX.from_tf(d["num"], d["den"], e.Ts, **kw)
+        elif "theta" in d:
+            arx = ARX.from_theta(d["theta"], d["na"], d["nb"], d["nk"], e.Ts, **kw)
+        else:
+            raise CatalogError(f"{e.path}: model {e.name!r} needs num/den or theta/na/nb/nk")
+        model: ARX | HysteresisARX = arx
+        hyst = d.get("hysteresis")
+        if hyst is not None:
+            bw = BoucWen(A=hyst["A"], beta=hyst["beta"], gamma=hyst["gamma"],
+                         n=hyst.get("n", 1.0), form=hyst.get("form", "wen"), Ts=e.Ts)
+            recorded = hyst.get("class")
+            if recorded is not None and recorded != bw.bibo_class:
+                raise CatalogError(f"{e.path}: model {e.name!r} records Bouc-Wen class "
+                                   f"{recorded} but its parameters are class {bw.bibo_class}")
+            model = HysteresisARX(arx, bw, alpha=hyst["alpha"], name=kw["name"])
+    except CatalogError:
+        raise
+    except (ValueError, KeyError, TypeError) as exc:
+        raise CatalogError(f"{e.path}: model {e.name!r} is invalid: {exc}") from exc
+    # validation against what the file records
+    stable = arx.is_stable
+    if "stable" in d and bool(d["stable"]) != stable:
+        raise CatalogError(f"{e.path}: model {e.name!r} records stable = {d['stable']} but its "
+                           f"poles are {np.round(arx.poles, 4)}")
+    if "dc_gain" in d and math.isfinite(arx.dc_gain):
+        if not math.isclose(arx.dc_gain, float(d["dc_gain"]), rel_tol=1e-2):
+            raise CatalogError(f"{e.path}: model {e.name!r} records dc_gain = {d['dc_gain']} "
+                               f"but num/den give {arx.dc_gain:.4g}")
+    if not stable:
+        warnings.warn(f"catalogue model {e.name!r} ({e.source}) is unstable: poles "
+                      f"{np.round(arx.poles, 4)}; it is refused as a simulation plant unless "
+                      "allow_unstable=True", UnstableModelWarning, stacklevel=3)
+    model.catalog_entry = e  # type: ignore[union-attr]
+    return model
+
+
+def load(name: str) -> ARX | HysteresisARX:
+    """Load and validate the catalogue model ``name``.
+
+    Returns an :class:`~mpc_muscle.dynamics.arx.ARX`, or a
+    :class:`~mpc_muscle.dynamics.hybrid.HysteresisARX` for entries with hysteresis; the entry is
+    attached as ``model.catalog_entry``.
+
+    Raises
+    ------
+    ValueError (CatalogError)
+        Unknown name (the message lists the known names) or an entry that fails validation.
+    """
+    if not isinstance(name, str):
+        raise CatalogError(f"name must be a catalogue model name (str), got {type(name).__name__}")
+    return _build(entry(name))
+
+
+def load_file(path: str | os.PathLike[str]) -> dict[str, ARX | HysteresisARX]:
+    """Load every model of one catalogue-format TOML file (e.g. written by ``identify``)."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"path must be an existing TOML file, got {str(p)!r}")
+    return {e.name: _build(e) for e in _read_file(p)}
+
+
+def summary_rows() -> list[dict[str, Any]]:
+    """One row per model: name, source, Ts, input -> output, poles, stable, DC gain, class."""
+    rows = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnstableModelWarning)
+        for n in names():
+            e = entry(n)
+            m = _build(e)
+            arx = m.arx if isinstance(m, HysteresisARX) else m
+            rows.append({
+                "name": n, "source": e.source, "Ts": e.Ts,
+                "io": f"{e.input.get('name', 'u')} [{e.input.get('unit', '')}] -> "
+                      f"{e.output.get('name', 'y')} [{e.output.get('unit', '')}]",
+                "poles": arx.poles, "stable": arx.is_stable, "dc_gain": arx.dc_gain,
+                "hysteresis": (m.boucwen.bibo_class if isinstance(m, HysteresisARX) else "-"),
+                "load_kg": e.load_kg, "hypothesis": e.hypothesis,
+            })
+    return rows

@@ -1,0 +1,103 @@
+"""The controller protocol shared by every controller, and its per-step diagnostics.
+
+Step semantics (SPEC section 11): ``u = ctrl.step(y, r)`` at time k, ``y`` the measured
+displacement l(k) [mm], ``r`` the reference preview ``r(k+1) .. r(k+H)`` [mm] (shorter previews
+are extended with their last value; a scalar is a constant reference). Before the first step a
+controller assumes the plant was at rest at the first measurement: past outputs equal y(0) and
+past inputs are 0. The returned ``u`` is the command applied from k to k+1 (a voltage [V], or a
+:class:`~mpc_muscle.controllers.onoff.ValveMode` for the On/Off controllers).
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+
+@dataclass
+class StepInfo:
+    """Diagnostics of one controller step, for logging.
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"``, ``"solved"``, ``"fast_path"``, ``"unconstrained"``, ``"fallback"`` (solver
+        failure, saturated unconstrained move applied), ``"bad_measurement"`` ...
+    iterations : int
+        Solver iterations (0 when no solver was called).
+    solve_time : float
+        Wall time spent in the solver [s].
+    fast_path : bool
+        True when the unconstrained optimum was feasible and returned without a solver call.
+    active : tuple of int
+        Indices of active inequality constraints (e.g. saturated moves).
+    fallback : bool
+        True when the returned command is a safe fallback (solver failure, bad measurement).
+    extra : dict
+        Controller-specific values (parameter estimates, valve mode, cost ...).
+    """
+
+    status: str = "ok"
+    iterations: int = 0
+    solve_time: float = 0.0
+    fast_path: bool = False
+    active: tuple[int, ...] = ()
+    fallback: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Controller(abc.ABC):
+    """Common interface: ``step(y, r) -> u`` and ``reset()``; diagnostics in :attr:`info`.
+
+    ``step`` is the only method that changes the controller state.
+    """
+
+    #: sampling period [s]
+    Ts: float
+    #: input bounds [V]
+    u_min: float = -10.0
+    u_max: float = 10.0
+
+    def __init__(self) -> None:
+        self.info = StepInfo()
+
+    @abc.abstractmethod
+    def step(self, y: float, r: ArrayLike | float) -> Any:
+        """Return the command applied from k to k+1, given l(k) [mm] and r(k+1 ..) [mm]."""
+
+    @abc.abstractmethod
+    def reset(self) -> None:
+        """Forget all history; the next ``step`` is treated as the first one."""
+
+
+def reference_preview(r: ArrayLike | float, H: int) -> NDArray[np.float64]:
+    """Return the preview ``r(k+1) .. r(k+H)`` as an array of length ``H`` [mm].
+
+    A scalar is a constant reference; a shorter preview is extended with its last value; a
+    longer one is truncated. Non-finite entries raise ``ValueError`` (a reference is the
+    user's input, not a measurement).
+    """
+    a = np.atleast_1d(np.asarray(r, dtype=float)).ravel()
+    if a.size == 0:
+        raise ValueError("r must contain at least one reference value [mm]")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("r must contain only finite reference values [mm]")
+    if a.size >= H:
+        return a[:H]
+    out = np.empty(H)
+    out[: a.size] = a
+    out[a.size:] = a[-1]
+    return out
+
+
+def is_finite_scalar(y: Any) -> bool:
+    """True when ``y`` is a finite real scalar (a usable measurement)."""
+    try:
+        return math.isfinite(float(y))
+    except (TypeError, ValueError):
+        return False

@@ -1,0 +1,8 @@
+"""Discrete dynamics: ARX, Bouc-Wen, the hysteresis-ARX hybrid, the Bouc-Wen oscillator."""
+
+from .arx import ARX
+from .boucwen import BoucWen, bibo_class
+from .discrete import DiscreteModel
+from .hybrid import HysteresisARX
+
+__all__ = ["ARX", "BoucWen", "DiscreteModel", "HysteresisARX", "bibo_class"]

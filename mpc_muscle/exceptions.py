@@ -1,0 +1,40 @@
+"""Exception hierarchy of mpc_muscle.
+
+Errors caused by bad input subclass :class:`ValueError` so that callers can catch the
+standard exception; the message always names the offending parameter, its unit and the
+allowed range.
+"""
+
+from __future__ import annotations
+
+
+class MpcMuscleError(Exception):
+    """Base class of every error raised by mpc_muscle."""
+
+
+class ModelError(MpcMuscleError, ValueError):
+    """A model definition is invalid (bad coefficients, unstable where stability is required)."""
+
+
+class CatalogError(ModelError):
+    """A catalogue entry is unknown or fails validation."""
+
+
+class IdentificationError(MpcMuscleError, ValueError):
+    """Identification data are unusable (too short, not exciting, non-finite)."""
+
+
+class SolverError(MpcMuscleError, RuntimeError):
+    """A numerical solver failed in a way that cannot be recovered from."""
+
+
+class MpcMuscleWarning(UserWarning):
+    """Base class of mpc_muscle warnings."""
+
+
+class UnstableModelWarning(MpcMuscleWarning):
+    """A model with poles outside the unit circle was loaded."""
+
+
+class HysteresisClassWarning(MpcMuscleWarning):
+    """Bouc-Wen parameters in classes II-IV (not thermodynamically admissible)."""

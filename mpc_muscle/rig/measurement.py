@@ -1,0 +1,35 @@
+"""What a plant returns each sample: the sensor readings (SPEC section 11)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Sensor readings at time t.
+
+    Attributes
+    ----------
+    t : float
+        Time [s].
+    displacement : float
+        Potentiometer displacement l (contraction from natural length) [mm].
+    pressure : float
+        Muscle gauge pressure [MPa] (NaN when the plant has no pressure sensor).
+    flow_in, flow_out : float
+        Inlet / outlet flowmeter readings [L/min] (NaN when absent).
+    flex : float
+        Flex-sensor signal [V] (NaN when absent).
+    force : float
+        Load-cell force in isometric mode [N] (NaN when absent).
+    """
+
+    t: float
+    displacement: float
+    pressure: float = math.nan
+    flow_in: float = math.nan
+    flow_out: float = math.nan
+    flex: float = math.nan
+    force: float = math.nan

@@ -1,0 +1,117 @@
+"""A catalogue model (ARX or hysteresis-ARX) used as a simulation plant."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validate import finite_float
+from ..dynamics.arx import ARX
+from ..dynamics.hybrid import HysteresisARX
+from ..exceptions import ModelError
+from .measurement import Measurement
+
+
+@dataclass(frozen=True)
+class ModelPlantState:
+    """True values of a model plant: ``displacement`` [mm], ``x`` the model state."""
+
+    t: float
+    displacement: float
+    x: np.ndarray
+
+
+def _command_voltage(command: Any) -> float:
+    v = getattr(command, "voltage", command)  # a ValveMode carries its voltage
+    return float(v)
+
+
+class ModelPlant:
+    """Discrete model behind the plant interface ``reset(seed)``, ``step(command) -> Measurement``.
+
+    Parameters
+    ----------
+    model : ARX or HysteresisARX
+        Plant model; its input is the command (voltage [V], a ``ValveMode`` or a pressure for the
+        chapter-4 models), its output the displacement [mm].
+    y0 : float
+        Initial displacement [mm] (at rest).
+    noise_std : float
+        Standard deviation of additive measurement noise [mm] (0: exact).
+    u_min, u_max : float
+        Saturation of the applied command [input unit].
+    seed : int
+        Seed of the noise generator.
+    allow_unstable : bool
+        A model with a pole on or outside the unit circle (e.g. the printed G2, G2r) is refused
+        unless this is True.
+    """
+
+    def __init__(self, model: ARX | HysteresisARX, *, y0: float = 0.0, noise_std: float = 0.0,
+                 u_min: float = -10.0, u_max: float = 10.0, seed: int = 0,
+                 allow_unstable: bool = False) -> None:
+        if not isinstance(model, (ARX, HysteresisARX)):
+            raise ValueError(f"model must be an ARX or HysteresisARX, got {type(model).__name__}")
+        if not model.is_stable and not allow_unstable:
+            arx = model.arx if isinstance(model, HysteresisARX) else model
+            raise ModelError(f"model: {getattr(model, 'name', 'model')} is unstable (poles "
+                             f"{np.round(arx.poles, 4)}) and refused as a plant; pass "
+                             "allow_unstable=True to simulate it anyway")
+        self.model = model
+        self.Ts = model.Ts
+        self.y0 = finite_float("y0", y0, "mm")
+        self.noise_std = finite_float("noise_std", noise_std, "mm", lo=0.0)
+        self.u_min = finite_float("u_min", u_min, "V")
+        self.u_max = finite_float("u_max", u_max, "V")
+        if not self.u_min < self.u_max:
+            raise ValueError(f"u_min must be < u_max [V], got {u_min} and {u_max}")
+        self.seed = seed
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> Measurement:
+        """Back to rest at ``y0``; returns the first measurement."""
+        if seed is not None:
+            self.seed = seed
+        self._rng = np.random.default_rng(self.seed)
+        m = self.model
+        arx = m.arx if isinstance(m, HysteresisARX) else m
+        x = np.concatenate([np.full(arx.na, self.y0 - arx.y_op), np.zeros(arx.n_past_u)])
+        if isinstance(m, HysteresisARX):
+            x = np.concatenate([x, [0.0]])
+        self._x = x
+        self._k = 0
+        return self._measure()
+
+    @property
+    def state(self) -> ModelPlantState:
+        """True values (no noise)."""
+        return ModelPlantState(self._k * self.Ts, self._true_y(), self._x.copy())
+
+    def _true_y(self) -> float:
+        return float(self._x[0]) + self.model.y_op
+
+    def _measure(self) -> Measurement:
+        y = self._true_y()
+        if self.noise_std > 0:
+            y += float(self._rng.normal(0.0, self.noise_std))
+        return Measurement(t=self._k * self.Ts, displacement=y)
+
+    def measure(self) -> Measurement:
+        """Current measurement without advancing time (a fresh noise sample)."""
+        return self._measure()
+
+    def step(self, command: Any) -> Measurement:
+        """Apply ``command`` from k to k+1 and return the measurement at k+1.
+
+        Non-finite commands raise ``ValueError``; finite ones are saturated to
+        ``[u_min, u_max]``.
+        """
+        u = _command_voltage(command)
+        if not np.isfinite(u):
+            raise ValueError(f"command must be finite [V], got {command!r}")
+        u = min(max(u, self.u_min), self.u_max)
+        self._x = self.model.step_numpy(self._x, u - self.model.u_op)
+        self._k += 1
+        return self._measure()

@@ -1,0 +1,122 @@
+"""Model catalogue (SPEC section 2): entries, validation, unstable models, user files."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import mpc_muscle as mm
+from mpc_muscle.exceptions import UnstableModelWarning
+
+EXPECTED = {"thesis-g1", "thesis-g1-bw", "thesis-g1-bw-load", "thesis-g2", "thesis-g2r",
+            "thesis-g3", "thesis-g4", "thesis-g4-bw", "thesis-g2-signfix", "thesis-g2r-signfix"}
+
+
+def test_every_spec_entry_present():
+    assert EXPECTED <= set(mm.catalog.names())
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED - {"thesis-g2", "thesis-g2r"}))
+def test_stable_entries_load_silently(name):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = mm.catalog.load(name)
+    assert m.is_stable
+    assert m.catalog_entry.name == name
+
+
+def test_spec_facts_through_catalogue():
+    g3, g4, g1 = (mm.catalog.load(n) for n in ("thesis-g3", "thesis-g4", "thesis-g1"))
+    np.testing.assert_allclose(g3.poles.real, [0.9589, 0.4817], atol=5e-5)
+    assert g3.dc_gain == pytest.approx(8.29, abs=5e-3)
+    assert g4.poles[0].real == pytest.approx(0.9276) and g4.dc_gain == pytest.approx(4.17, abs=5e-3)
+    assert g1.poles[0].real == pytest.approx(0.9356)
+    fix = mm.catalog.load("thesis-g2-signfix")
+    np.testing.assert_allclose(fix.poles.real, [0.810, 0.311], atol=5e-4)
+    assert fix.catalog_entry.hypothesis
+
+
+@pytest.mark.parametrize("name, poles", [("thesis-g2", [1.3126, -0.1917]),
+                                         ("thesis-g2r", [1.5943, -0.4310])])
+def test_printed_g2_warns_and_is_refused_as_plant(name, poles):
+    with pytest.warns(UnstableModelWarning, match="unstable"):
+        m = mm.catalog.load(name)
+    np.testing.assert_allclose(m.poles.real, poles, atol=5e-5)
+    assert not m.is_stable
+    with pytest.raises(ValueError, match="allow_unstable"):
+        mm.ModelPlant(m)
+    plant = mm.ModelPlant(m, allow_unstable=True)
+    assert np.isfinite(plant.step(1.0).displacement)
+
+
+@pytest.mark.parametrize("name, A, alpha", [("thesis-g1-bw", 1.0, 0.935),
+                                            ("thesis-g1-bw-load", 0.965, 0.98),
+                                            ("thesis-g4-bw", 10.0, 0.98)])
+def test_hysteresis_entries(name, A, alpha):
+    m = mm.catalog.load(name)
+    assert isinstance(m, mm.HysteresisARX)
+    assert m.boucwen.bibo_class == "I" and m.boucwen.A == A and m.alpha == alpha
+
+
+def test_unknown_name_lists_known_names():
+    with pytest.raises(ValueError, match="thesis-g3"):
+        mm.catalog.load("thesis-g9")
+
+
+def _write(tmp_path, body):
+    f = tmp_path / "user.toml"
+    f.write_text(body)
+    return f
+
+
+USER = """
+[[model]]
+name = "{name}"
+source = "my rig, 2026-12-01"
+Ts = 0.1
+input = {{ name = "u", unit = "V" }}
+output = {{ name = "l", unit = "mm" }}
+num = [0.2]
+den = [1.0, -0.9]
+stable = {stable}
+dc_gain = {dc}
+{extra}
+"""
+
+
+def test_user_catalogue_file_and_validation(tmp_path, monkeypatch):
+    f = _write(tmp_path, USER.format(name="my-g", stable="true", dc=2.0, extra=""))
+    monkeypatch.setenv("MPC_MUSCLE_MODELS", str(tmp_path))
+    assert "my-g" in mm.catalog.names()
+    assert mm.catalog.load("my-g").dc_gain == pytest.approx(2.0)
+    assert set(mm.catalog.load_file(f)) == {"my-g"}
+
+
+@pytest.mark.parametrize("stable, dc, extra, match", [
+    ("false", 2.0, "", "stable"),
+    ("true", 3.0, "", "dc_gain"),
+    ("true", 2.0, "[model.hysteresis]\nA = 1.0\nalpha = 0.9\nbeta = 0.1\ngamma = 0.05\nclass = 'II'",
+     "class"),
+    ("true", 2.0, "[model.hysteresis]\nA = 1.0\nalpha = 1.5\nbeta = 0.1\ngamma = 0.05", "alpha"),
+    ("true", 2.0, "[model.hysteresis]\nA = 1.0\nalpha = 0.5\nbeta = -0.1\ngamma = 0.05", "class V"),
+])
+def test_user_file_validation_errors(tmp_path, stable, dc, extra, match):
+    f = _write(tmp_path, USER.format(name="bad", stable=stable, dc=dc, extra=extra))
+    with pytest.raises(ValueError, match=match):
+        mm.catalog.load_file(f)
+
+
+def test_model_plant_follows_model():
+    g3 = mm.catalog.load("thesis-g3")
+    plant = mm.ModelPlant(g3)
+    u = np.random.default_rng(0).uniform(-10, 10, 100)
+    y = [plant.step(v).displacement for v in u]
+    np.testing.assert_allclose(y, g3.rollout(u)[1:, 0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(y[:-1], g3.simulate(u)[1:], rtol=1e-9, atol=1e-9)
+    plant2 = mm.ModelPlant(g3, noise_std=0.5, seed=7)
+    a = [plant2.step(1.0).displacement for _ in range(10)]
+    plant2.reset(seed=7)
+    b = [plant2.step(1.0).displacement for _ in range(10)]
+    assert a == b

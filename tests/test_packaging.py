@@ -1,0 +1,56 @@
+"""The wheel ships the catalogue: build it, install it in a fresh venv, load a model there."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+import pytest
+from conftest import REPO
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    pytest.importorskip("build")
+    pytest.importorskip("hatchling")
+    out = tmp_path_factory.mktemp("dist")
+    subprocess.run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir",
+                    str(out), str(REPO)], check=True, capture_output=True, text=True)
+    wheels = list(out.glob("mpc_muscle-*.whl"))
+    assert len(wheels) == 1
+    return wheels[0]
+
+
+def test_wheel_contains_catalogue(wheel):
+    import zipfile
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "mpc_muscle/models/thesis-g3.toml" in names
+    assert "mpc_muscle/py.typed" in names
+
+
+def test_wheel_in_fresh_venv_loads_catalogue(wheel, tmp_path):
+    env_dir = tmp_path / "venv"
+    # system site packages give the dependencies without a download; the wheel itself goes
+    # into the venv's own site-packages, which precede them on sys.path
+    venv.EnvBuilder(with_pip=True, system_site_packages=True).create(env_dir)
+    py = env_dir / ("Scripts" if sys.platform == "win32" else "bin") / "python"
+    subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-index", "--force-reinstall",
+                    "-q", str(wheel)], check=True, capture_output=True, text=True)
+    code = (
+        "import mpc_muscle as mm, pathlib, sys\n"
+        "f = pathlib.Path(mm.__file__).resolve()\n"
+        f"assert pathlib.Path({str(env_dir.resolve())!r}) in f.parents, f\n"
+        "m = mm.catalog.load('thesis-g3')\n"
+        "print(len(mm.catalog.names()), round(m.dc_gain, 2), mm.catalog.search_path()[0])\n"
+    )
+    res = subprocess.run([str(py), "-c", code], check=True, capture_output=True, text=True,
+                         cwd=tmp_path)  # outside the source tree
+    n, dc, folder = res.stdout.split()
+    assert int(n) >= 10 and dc == "8.29"
+    assert Path(folder).resolve().is_relative_to(env_dir.resolve())
+    cli = env_dir / "bin" / "mpc-muscle"
+    res = subprocess.run([str(cli), "models"], check=True, capture_output=True, text=True,
+                         cwd=tmp_path)
+    assert "thesis-g4-bw" in res.stdout
