@@ -1,0 +1,144 @@
+"""Model reference adaptive control, projection algorithm (Goodwin and Sin; thesis section 5.3).
+
+Parameter update (Eq. 5.8) at time k, with ``phi(k-1) = [l(k-1) .. l(k-na), u(k-1) .. u(k-nb)]``::
+
+    theta(k) = theta(k-1) + a(k) phi(k-1) / (1 + phi(k-1)^T phi(k-1)) (l(k) - phi(k-1)^T theta(k-1))
+
+``a(k) = 1`` unless that would make the input-gain estimate (the coefficient of u(k-1), the third
+component for the G2 structure of Eq. 5.3) zero, then ``a(k) = lambda`` with
+``lambda in (eps, 2 - eps)``, ``lambda != 1``. Control law (Eq. 5.9): choose u(k) so that
+``phi(k)^T theta(k) = l*(k+1)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .._validate import finite_float
+from ..dynamics.arx import ARX
+from ..exceptions import ModelError
+from .base import Controller, StepInfo, is_finite_scalar, reference_preview
+
+
+class MRAC(Controller):
+    """Projection-algorithm MRAC for an ARX structure with ``nk = 1`` (Eq. 5.6-5.9).
+
+    Parameters
+    ----------
+    model : ARX
+        Nominal model: structure (na, nb, nk = 1), ``Ts`` and the initial estimate theta(0)
+        (e.g. G2, Eq. 5.5, or G3). Its operating point, if any, is used (deviation variables).
+    lam : float
+        The alternative gain ``lambda`` of the a(k) rule, in ``(eps, 2 - eps)``, ``!= 1``.
+    eps : float
+        ``0 < eps < 1``; also the smallest input-gain magnitude treated as non-zero
+        (relative: ``|b_1| >= eps * 1e-3`` ... see ``min_gain``).
+    min_gain : float
+        Input-gain estimates with ``|b_1| < min_gain`` [mm/V] count as zero for the a(k) rule
+        and are never divided by (the command then saturates in the right direction).
+    ref_pole : float
+        Optional first-order reference model ``l*(k+1) = ref_pole l*(k) + (1 - ref_pole) r(k+1)``,
+        ``0 <= ref_pole < 1``; 0 (default) means the reference itself.
+    u_min, u_max : float
+        Command bounds [V].
+    adapt : bool
+        False freezes the parameters (a fixed-model one-step-ahead controller).
+    """
+
+    def __init__(self, model: ARX, *, lam: float = 0.5, eps: float = 0.1,
+                 min_gain: float = 1e-3, ref_pole: float = 0.0, u_min: float = -10.0,
+                 u_max: float = 10.0, adapt: bool = True) -> None:
+        super().__init__()
+        if not isinstance(model, ARX):
+            raise ValueError(f"model must be an ARX model, got {type(model).__name__}")
+        if model.nk != 1:
+            raise ModelError(f"model: MRAC needs input delay nk = 1, got nk = {model.nk}")
+        self.model = model
+        self.Ts = model.Ts
+        self.eps = finite_float("eps", eps, "-", lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+        self.lam = finite_float("lam", lam, "-", lo=self.eps, hi=2.0 - self.eps,
+                                lo_open=True, hi_open=True)
+        if self.lam == 1.0:
+            raise ValueError("lam must differ from 1 (Eq. 5.8 a(k) rule), got 1.0")
+        self.min_gain = finite_float("min_gain", min_gain, "mm/V", lo=0.0, lo_open=True)
+        self.ref_pole = finite_float("ref_pole", ref_pole, "-", lo=0.0, hi=1.0, hi_open=True)
+        self.u_min = finite_float("u_min", u_min, "V")
+        self.u_max = finite_float("u_max", u_max, "V")
+        if not self.u_min < self.u_max:
+            raise ValueError(f"u_min must be < u_max [V], got u_min={u_min}, u_max={u_max}")
+        if abs(model.theta[model.na]) < self.min_gain:
+            raise ModelError(f"model: initial input gain b_1 = {model.theta[model.na]:g} mm/V "
+                             f"is below min_gain = {self.min_gain:g}")
+        self.adapt = bool(adapt)
+        self._ib = model.na  # index of the input gain b_1 in theta
+        self.reset()
+
+    def reset(self) -> None:
+        self.theta = self.model.theta.copy()
+        self._y: list[float] | None = None  # l(k-1) .. l(k-na) (deviations), newest first
+        self._u = [0.0] * self.model.nb      # u(k-1) .. u(k-nb) (deviations), newest first
+        self._l_star: float | None = None
+        self._cmd = 0.0
+        self.info = StepInfo()
+
+    def _phi(self, y_hist: list[float], u_hist: list[float]) -> np.ndarray:
+        return np.array(y_hist + u_hist)
+
+    def step(self, y: float, r: ArrayLike | float) -> float:
+        """Command u(k) [V] for l(k) = ``y`` [mm] and preview ``r`` (uses r(k+1)) [mm]."""
+        ref = float(reference_preview(r, 1)[0])
+        m = self.model
+        if not is_finite_scalar(y):
+            self.info = StepInfo(status="bad_measurement", fallback=True,
+                                 extra={"theta": self.theta.copy()})
+            return self._cmd
+        yk = float(y) - m.y_op
+        if self._y is None:  # at rest at the first measurement
+            self._y = [yk] * m.na
+        a_k = 0.0
+        if self.adapt:
+            phi = self._phi(self._y, self._u)           # phi(k-1)
+            e = yk - float(phi @ self.theta)
+            gain = phi / (1.0 + float(phi @ phi))
+            a_k = 1.0
+            cand = self.theta + gain * e
+            if abs(cand[self._ib]) < self.min_gain:    # a(k) rule of Eq. 5.8
+                a_k = self.lam
+                cand = self.theta + self.lam * gain * e
+                if abs(cand[self._ib]) < self.min_gain:  # both zero: keep the estimate
+                    a_k = 0.0
+                    cand = self.theta
+            if np.all(np.isfinite(cand)):
+                self.theta = cand
+        # reference model
+        if self._l_star is None:
+            self._l_star = yk + m.y_op
+        l_star = self.ref_pole * self._l_star + (1.0 - self.ref_pole) * ref
+        self._l_star = l_star
+        # shift histories to time k, then solve phi(k)^T theta = l*(k+1) for u(k)   (Eq. 5.9)
+        self._y = [yk] + self._y[:-1]
+        th = self.theta
+        na = m.na
+        rest = sum(th[i] * self._y[i] for i in range(na))
+        rest += sum(th[na + j] * self._u[j - 1] for j in range(1, m.nb))
+        b1 = float(th[self._ib])
+        target = l_star - m.y_op
+        if abs(b1) >= self.min_gain:
+            u_dev = (target - rest) / b1
+        else:  # never divide by ~0: push in the direction that reduces the error
+            u_dev = math.copysign(math.inf, (target - rest) * (b1 if b1 != 0 else 1.0))
+        u = u_dev + m.u_op
+        if not math.isfinite(u):
+            u = self.u_max if u > 0 else self.u_min
+        u_sat = min(max(u, self.u_min), self.u_max)
+        self._u = [u_sat - m.u_op] + self._u[:-1]
+        self._cmd = float(u_sat)
+        self.info = StepInfo(status="ok", active=(0,) if u_sat != u else (),
+                             extra={"theta": th.copy(), "a": a_k, "l_star": l_star})
+        return self._cmd
+
+    def __repr__(self) -> str:
+        return f"MRAC(theta={np.array2string(self.theta, precision=4)}, lam={self.lam:g})"
