@@ -8,7 +8,10 @@ valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], for
 from importlib.metadata import PackageNotFoundError, version
 
 from . import catalog, muscle
+from .controllers.mrac import MRAC
+from .controllers.pi import PI
 from .dynamics import ARX, BoucWen, DiscreteModel, HysteresisARX
+from .estimation import RLS, RLSInfo
 from .exceptions import (
     CatalogError,
     HysteresisClassWarning,
@@ -36,6 +39,10 @@ __all__ = [
     "Measurement",
     "ModelError",
     "ModelPlant",
+    "MRAC",
+    "PI",
+    "RLS",
+    "RLSInfo",
     "MpcMuscleError",
     "SolverError",
     "UnstableModelWarning",

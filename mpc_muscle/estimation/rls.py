@@ -1,0 +1,619 @@
+"""Recursive least squares for online ARX parameter estimation (thesis section 5.5).
+
+Two estimators behind one class :class:`RLS`:
+
+* standard RLS with optional exponential forgetting ``lambda`` (Eq. 5.19-5.24), and
+* rectangular-window RLS over the last ``L`` samples (Eq. 5.26-5.35, with the printed typos of
+  Eq. 5.31, 5.33 and 5.35 corrected, SPEC section 5).
+
+Both are exact recursive forms of a regularised batch least-squares problem (``P0^-1`` is the
+prior information of ``theta0``), which the tests check sample by sample:
+
+* standard: ``theta(k) = (P0^-1 + sum_i phi(i) phi(i)^T)^-1 (P0^-1 theta0 + sum_i phi(i) y(i))``,
+* forgetting: the same with weights ``lambda^(k-i)`` on the data and ``lambda^k`` on ``P0^-1``,
+* window: the same with the sums over ``i = k-L+1 .. k`` only.
+
+The regression convention is the thesis's, ``y(k) = theta^T phi(k)`` (SPEC section 1), e.g.
+``phi(k) = [l(k-1), l(k-2), u(k-1), u(k-2)]`` with ``l`` in mm and ``u`` in V (Eq. 5.36-5.38).
+"""
+
+from __future__ import annotations
+
+import copy as _copy
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import finite_array, finite_float, positive_int
+
+__all__ = ["RLS", "RLSInfo"]
+
+#: Default covariance bound, as a multiple of ``trace(P0)`` (only reachable with forgetting).
+DEFAULT_TRACE_FACTOR = 10.0
+#: Default period of the exact re-factorisation of the window estimator [accepted samples].
+DEFAULT_REFACTOR_EVERY = 50
+# Samples with |phi|^2 above this are treated as corrupt (they would overflow phi^T P phi).
+_PHI_SQ_MAX = 1e150
+_PHI_PRESCALE = 1e-160
+
+
+@dataclass(frozen=True, slots=True)
+class RLSInfo:
+    """Diagnostics of the last :meth:`RLS.update` call.
+
+    Attributes
+    ----------
+    k : int
+        Number of accepted samples since construction or :meth:`RLS.reset`.
+    ok : bool
+        ``True`` when the last sample was accepted (``False`` before the first update too).
+    status : str
+        ``"initial"`` (no update yet), ``"ok"``, ``"rejected_nonfinite"`` (state unchanged),
+        ``"trace_rescaled"`` or ``"trace_reset"`` (the covariance bound acted).
+    error : float
+        A-priori prediction error ``eps(k) = y(k) - phi(k)^T theta(k-1)`` of the last accepted
+        sample, Eq. 5.23 [unit of ``y``, e.g. mm]; ``nan`` before the first one.
+    rejected : int
+        Number of rejected (non-finite) samples.
+    trace_events : int
+        Number of times the covariance bound rescaled or reset ``P``.
+    projected : bool
+        ``True`` when the returned ``theta`` differs from the least-squares estimate because of
+        the parameter projection.
+    refactorizations : int
+        Number of exact re-factorisations of the window estimator.
+    """
+
+    k: int
+    ok: bool
+    status: str
+    error: float
+    rejected: int
+    trace_events: int
+    projected: bool
+    refactorizations: int
+
+
+class RLS:
+    r"""Recursive least squares, standard / exponential forgetting / rectangular window.
+
+    Standard RLS with forgetting factor ``lambda`` (Eq. 5.19-5.24; ``lambda = 1`` is the thesis
+    algorithm)::
+
+        eps(k)   = y(k) - phi(k)^T theta(k-1)                                   (5.23)
+        K(k)     = P(k-1) phi(k) / (lambda + phi(k)^T P(k-1) phi(k))            (5.21)
+        theta(k) = theta(k-1) + K(k) eps(k)                                     (5.22)
+        P(k)     = (P(k-1) - K(k) phi(k)^T P(k-1)) / lambda                     (5.20)
+        P(0)     = zeta I                                                       (5.24)
+
+    Rectangular window of ``L`` samples (Eq. 5.26-5.35, corrected, SPEC section 5), with
+    ``F(k) = P(k)^-1 = P0^-1 + sum_{i=k-L+1}^{k} phi(i) phi(i)^T``::
+
+        H(k)     = F(k-1) - phi(k-L) phi(k-L)^T                          (5.31 corrected)
+        F(k)     = H(k) + phi(k) phi(k)^T                                       (5.32)
+        theta(k) = theta(k-1) + P(k) phi(k) [y(k) - phi(k)^T theta(k-1)]
+                              - P(k) phi(k-L) [y(k-L) - phi(k-L)^T theta(k-1)]  (5.33 corrected)
+
+    The window estimator keeps the information matrix ``F(k)`` (Eq. 5.29) and applies
+    ``P(k) = F(k)^-1`` by a linear solve instead of downdating ``P`` with the Sherman-Morrison
+    pair Eq. 5.34-5.35, which loses several digits for short windows; ``F`` and ``theta`` are
+    recomputed exactly from the stored window (Eq. 5.27-5.28) every ``refactor_every`` samples,
+    so that round-off cannot accumulate. Until ``L`` samples have been accepted there is nothing
+    to remove and the window estimator equals standard RLS.
+
+    Parameters
+    ----------
+    theta0 : array_like, shape (n,)
+        Initial (prior) parameter vector ``theta(0)``; finite.
+    P0 : float or array_like
+        Initial covariance ``P(0)``: a scalar ``zeta > 0`` for ``zeta I`` (thesis: 1e3), a
+        positive vector of shape ``(n,)`` for a diagonal, or a symmetric positive-definite matrix
+        of shape ``(n, n)``. ``P0^-1`` is the weight of the prior ``theta0``.
+    forgetting : float
+        Exponential forgetting factor ``lambda`` in ``(0, 1]``; 1 = no forgetting. Typical
+        tracking values are 0.95-0.995 (memory of about ``1 / (1 - lambda)`` samples).
+    window : int or None
+        Rectangular window length ``L`` [samples], ``L >= n``; ``None`` for standard RLS. A window
+        and ``forgetting < 1`` are alternatives and cannot be combined.
+    max_trace : float or None
+        Covariance bound: after an update with ``trace(P) > max_trace`` the ``on_trace`` action
+        is taken. Default ``10 * trace(P0)``; must be ``>= trace(P0)``; ``math.inf`` disables it.
+        Without forgetting (standard or window) ``P(k) <= P0`` in the Loewner order, so the bound
+        holds by construction and is not checked; with forgetting it prevents covariance wind-up
+        when the data are not exciting.
+    on_trace : {"rescale", "reset"}
+        ``"rescale"`` (default) scales ``P`` so that ``trace(P) = max_trace`` (keeps its shape;
+        while the bound is active the excited directions then adapt as with ``lambda = 1``);
+        ``"reset"`` sets ``P = P0`` (keeps ``theta``).
+    sign_index : int or None
+        Index of a parameter whose sign must be kept (e.g. the input gain ``b1``); its sign is
+        taken from ``theta0[sign_index]``, which must be non-zero.
+    min_abs : float
+        Minimum magnitude of ``theta[sign_index]`` (e.g. 1e-3), so that a controller dividing by
+        the input gain never divides by about zero [unit of that parameter].
+    projection : callable or None
+        Extra projection ``theta -> theta`` (shape ``(n,)`` in and out), applied after the sign
+        projection.
+    refactor_every : int or None
+        Window estimator only: period of the exact recomputation of ``F`` and ``theta`` from
+        the stored window [accepted samples]. Default 50 (cost ``O(L n^2)`` once per period).
+
+    Attributes
+    ----------
+    theta : ndarray, shape (n,)
+        Current estimate (a copy), after projection.
+    theta_unprojected : ndarray, shape (n,)
+        Current unconstrained least-squares estimate (a copy).
+    P : ndarray, shape (n, n)
+        Current covariance ``P(k)`` (a copy), symmetric.
+    n_params : int
+        Number of parameters ``n``.
+    forgetting : float
+        Forgetting factor ``lambda``.
+    window : int or None
+        Window length ``L`` [samples].
+    max_trace : float
+        Covariance bound (``inf`` when disabled).
+    k : int
+        Number of accepted samples.
+    last_update_ok : bool
+        Whether the last sample was accepted.
+    rejected : int
+        Number of rejected samples.
+    last_error : float
+        A-priori prediction error of the last accepted sample, Eq. 5.23.
+    info : RLSInfo
+        Diagnostics of the last update.
+
+    Notes
+    -----
+    *Robustness.* A sample with non-finite ``phi`` or ``y``, or with ``|phi|^2 > 1e150`` (it
+    would overflow the update), is rejected without any numpy warning: ``theta``, ``P`` and the
+    window are left untouched, ``last_update_ok`` becomes ``False`` and ``rejected`` is
+    incremented. ``P`` stays exactly symmetric because every correction is the outer product of
+    one vector with itself.
+
+    *Thesis typos corrected* (SPEC section 5): Eq. 5.31 prints ``phi(k-L) y(k-L)`` for
+    ``phi(k-L) phi(k-L)^T``; Eq. 5.33 lacks the ``+`` after ``theta(k-1)``; the downdate
+    Eq. 5.35 must divide by ``1 - phi(k-L)^T P(k-1) phi(k-L)`` (printed ``1 + ...``).
+
+    *Projection.* The recursion always runs on the unconstrained least-squares estimate (so the
+    batch identities above keep holding); :attr:`theta` and the value returned by
+    :meth:`update` are its projection. With ``sign_index=i, min_abs=m`` the projection is
+    ``theta_i <- s * max(s * theta_i, m)``, ``s = sign(theta0_i)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mpc_muscle.estimation import RLS          # also mm.RLS
+    >>> rls = RLS([1.1209, 0.2517, 0.2564, 0.1995], P0=1e3, sign_index=2, min_abs=1e-3)  # (5.37)
+    >>> theta = rls.update([1.0, 0.5, 2.0, 1.0], 1.9)    # phi = [l(k-1) l(k-2) u(k-1) u(k-2)]
+    >>> rls.k, rls.last_update_ok, theta.shape
+    (1, True, (4,))
+    >>> _ = rls.update([np.nan, 0.5, 2.0, 1.0], 1.9)     # rejected, state unchanged
+    >>> rls.k, rls.rejected, rls.info.status
+    (1, 1, 'rejected_nonfinite')
+    """
+
+    __slots__ = (
+        "_n", "_theta0", "_P0", "_P0inv", "_P0inv_theta0", "_lam", "_inv_lam", "_L",
+        "_max_trace", "_check_trace", "_on_reset", "_sign_index", "_sign", "_min_abs",
+        "_projection", "_has_projection", "_refactor_every",
+        "_theta", "_theta_out", "_P", "_P_valid", "_F", "_Phi", "_Y", "_head", "_count",
+        "_since_refactor",
+        "_k", "_ok", "_status", "_error", "_rejected", "_trace_events", "_projected",
+        "_refactorizations",
+    )
+
+    def __init__(
+        self,
+        theta0: ArrayLike,
+        P0: float | ArrayLike = 1e3,
+        forgetting: float = 1.0,
+        window: int | None = None,
+        *,
+        max_trace: float | None = None,
+        on_trace: Literal["rescale", "reset"] = "rescale",
+        sign_index: int | None = None,
+        min_abs: float = 0.0,
+        projection: Callable[[NDArray[np.float64]], ArrayLike] | None = None,
+        refactor_every: int | None = None,
+    ) -> None:
+        theta0_a = finite_array("theta0", theta0, ndim=1, min_len=1).copy()
+        n = theta0_a.size
+        self._n = n
+        self._theta0 = theta0_a
+        self._P0 = _covariance("P0", P0, n)
+        P0inv = np.linalg.inv(self._P0)
+        self._P0inv = 0.5 * (P0inv + P0inv.T)
+        self._P0inv_theta0 = self._P0inv @ theta0_a
+        self._lam = finite_float("forgetting", forgetting, lo=0.0, hi=1.0, lo_open=True)
+        self._inv_lam = 1.0 / self._lam
+
+        if window is None:
+            self._L = None
+        else:
+            self._L = positive_int("window", window, minimum=n)
+            if self._lam != 1.0:
+                raise ValueError(
+                    f"forgetting must be 1.0 when window is set (window = {self._L} samples); "
+                    f"a rectangular window and exponential forgetting are alternatives, "
+                    f"got forgetting = {forgetting!r}"
+                )
+
+        tr0 = float(np.trace(self._P0))
+        if max_trace is None:
+            self._max_trace = DEFAULT_TRACE_FACTOR * tr0
+        else:
+            try:
+                mt = float(max_trace)
+            except (TypeError, ValueError):
+                raise ValueError(f"max_trace must be a real number, got {max_trace!r}") from None
+            if math.isnan(mt) or mt < tr0:
+                raise ValueError(
+                    f"max_trace must be in [trace(P0), inf] = [{tr0:g}, inf], got {max_trace!r}"
+                )
+            self._max_trace = mt
+        # Without forgetting P(k) <= P0, so only the forgetting estimator can exceed the bound.
+        self._check_trace = self._lam < 1.0 and math.isfinite(self._max_trace)
+        if on_trace not in ("rescale", "reset"):
+            raise ValueError(f"on_trace must be 'rescale' or 'reset', got {on_trace!r}")
+        self._on_reset = on_trace == "reset"
+
+        if sign_index is None:
+            self._sign_index = None
+            self._sign = 1.0
+            if min_abs != 0.0:
+                raise ValueError("min_abs needs sign_index (the parameter it applies to)")
+        else:
+            self._sign_index = positive_int("sign_index", sign_index, minimum=0, maximum=n - 1)
+            s = float(theta0_a[self._sign_index])
+            if s == 0.0:
+                raise ValueError(
+                    f"theta0[sign_index] must be non-zero (its sign is kept), "
+                    f"got theta0[{self._sign_index}] = 0"
+                )
+            self._sign = math.copysign(1.0, s)
+        self._min_abs = finite_float("min_abs", min_abs, lo=0.0)
+        if projection is not None and not callable(projection):
+            raise ValueError(f"projection must be a callable theta -> theta, got {projection!r}")
+        self._projection = projection
+        self._has_projection = self._sign_index is not None or projection is not None
+
+        if self._L is None:
+            self._refactor_every = 0
+        elif refactor_every is None:
+            self._refactor_every = DEFAULT_REFACTOR_EVERY
+        else:
+            self._refactor_every = positive_int("refactor_every", refactor_every, minimum=1)
+        self.reset()
+
+    # -- state -------------------------------------------------------------------------------
+    def reset(self, theta0: ArrayLike | None = None) -> None:
+        """Restore ``theta(0)`` and ``P(0) = P0``, empty the window and clear the counters.
+
+        Parameters
+        ----------
+        theta0 : array_like, shape (n,), optional
+            New prior estimate; default the one given at construction.
+        """
+        if theta0 is not None:
+            t = finite_array("theta0", theta0, ndim=1)
+            if t.shape != (self._n,):
+                raise ValueError(f"theta0 must have shape ({self._n},), got {t.shape}")
+            if self._sign_index is not None and t[self._sign_index] * self._sign <= 0.0:
+                raise ValueError(
+                    f"theta0[{self._sign_index}] must keep the sign of the original theta0 "
+                    f"({'+' if self._sign > 0 else '-'}), got {t[self._sign_index]!r}"
+                )
+            self._theta0 = t.copy()
+            self._P0inv_theta0 = self._P0inv @ self._theta0
+        self._theta = self._theta0.copy()
+        self._P = self._P0.copy()
+        self._P_valid = True
+        self._F = self._P0inv.copy()
+        if self._L is not None:
+            self._Phi = np.zeros((self._L, self._n))
+            self._Y = np.zeros(self._L)
+        else:
+            self._Phi = None
+            self._Y = None
+        self._head = 0
+        self._count = 0
+        self._since_refactor = 0
+        self._k = 0
+        self._ok = False
+        self._status = "initial"
+        self._error = math.nan
+        self._rejected = 0
+        self._trace_events = 0
+        self._refactorizations = 0
+        self._project()
+
+    def copy(self) -> RLS:
+        """Independent deep copy (state, window and counters)."""
+        return _copy.deepcopy(self)
+
+    # -- the step ----------------------------------------------------------------------------
+    def update(self, phi: ArrayLike, y: float) -> NDArray[np.float64]:
+        """Take one sample ``(phi(k), y(k))`` and return the new estimate ``theta(k)``.
+
+        Parameters
+        ----------
+        phi : array_like, shape (n,)
+            Regression vector ``phi(k)``, e.g. ``[l(k-1), l(k-2), u(k-1), u(k-2)]`` (Eq. 5.38).
+        y : float
+            Measured output ``y(k)``, e.g. ``l(k)`` [mm].
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            ``theta(k)`` after projection (a copy). For a rejected (non-finite) sample this is
+            the unchanged previous estimate and :attr:`last_update_ok` is ``False``.
+
+        Raises
+        ------
+        ValueError
+            If ``phi`` does not have shape ``(n,)`` or ``y`` is not a scalar (programming
+            errors, as opposed to bad data, which are rejected softly).
+        """
+        if type(phi) is not np.ndarray or phi.dtype != np.float64:
+            phi = np.asarray(phi, dtype=float)
+        if phi.shape != (self._n,):
+            raise ValueError(f"phi must have shape ({self._n},), got {phi.shape}")
+        if type(y) is not float:
+            if np.ndim(y) != 0:
+                raise ValueError(f"y must be a scalar, got shape {np.shape(y)}")
+            y = float(y)
+        # Bad data are rejected before any arithmetic on the state. The pre-scaling keeps this
+        # test itself from overflowing (and warning) for finite |phi_i| up to 1e308, and the
+        # result is +inf or nan for any non-finite entry.
+        if not ((phi * _PHI_PRESCALE).dot(phi) <= _PHI_SQ_MAX * _PHI_PRESCALE
+                and math.isfinite(y)):
+            self._reject()
+        elif self._L is None:
+            self._update_standard(phi, y)
+        else:
+            self._update_window(phi, y)
+        return (self._theta_out if self._has_projection else self._theta).copy()
+
+    def _reject(self) -> None:
+        self._ok = False
+        self._status = "rejected_nonfinite"
+        self._rejected += 1
+
+    def _update_standard(self, phi: NDArray[np.float64], y: float) -> None:
+        P = self._P
+        Pphi = P.dot(phi)
+        den = self._lam + phi.dot(Pphi)                   # lambda + phi^T P(k-1) phi   (5.21)
+        eps = y - phi.dot(self._theta)                    # a-priori error             (5.23)
+        # Nothing has been written yet: an overflow (absurd P or theta) leaves the state intact.
+        if not (math.isfinite(den) and math.isfinite(eps)):
+            self._reject()
+            return
+        self._theta += Pphi * (eps / den)                                            # (5.22)
+        v = Pphi * (1.0 / math.sqrt(den))
+        P -= v[:, None] * v             # exactly symmetric: v_i v_j == v_j v_i       (5.20)
+        self._status = "ok"
+        if self._lam != 1.0:
+            P *= self._inv_lam
+            if self._check_trace:
+                tr = P.trace()
+                if tr > self._max_trace:
+                    if self._on_reset:
+                        P[...] = self._P0
+                        self._status = "trace_reset"
+                    else:
+                        P *= self._max_trace / tr
+                        self._status = "trace_rescaled"
+                    self._trace_events += 1
+        self._accept(eps)
+
+    def _update_window(self, phi: NDArray[np.float64], y: float) -> None:
+        th = self._theta
+        eps = y - phi.dot(th)                             # a-priori error             (5.23)
+        if not math.isfinite(eps):
+            self._reject()
+            return
+        full = self._count == self._L
+        # Eq. 5.31/5.33 corrected, SPEC section 5: H(k) = F(k-1) - phi(k-L) phi(k-L)^T,
+        # F(k) = H(k) + phi phi^T, theta(k) = theta(k-1) + P(k)[phi eps(k) - phi(k-L) eps(k-L)].
+        if full:
+            phi_old = self._Phi[self._head]
+            eps_old = self._Y[self._head] - phi_old.dot(th)
+            F = self._F + (phi[:, None] * phi - phi_old[:, None] * phi_old)
+            rhs = phi * eps - phi_old * eps_old
+        else:
+            F = self._F + phi[:, None] * phi
+            rhs = phi * eps
+        # P(k) = F(k)^-1 is applied by a solve rather than propagated by the two rank-one
+        # Sherman-Morrison steps of Eq. 5.34-5.35: downdating P is unstable for short windows.
+        step = np.linalg.solve(F, rhs)
+        if not math.isfinite(step.dot(step)):             # overflow: keep the old state
+            self._reject()
+            return
+        th += step
+        self._F = F
+        self._Phi[self._head] = phi
+        self._Y[self._head] = y
+        self._head += 1
+        if self._head == self._L:
+            self._head = 0
+        if not full:
+            self._count += 1
+        self._since_refactor += 1
+        if self._since_refactor >= self._refactor_every:
+            self._refactor()
+        self._P_valid = False
+        self._status = "ok"
+        self._accept(eps)
+
+    def _refactor(self) -> None:
+        """Recompute ``F`` and ``theta`` exactly from the stored window (Eq. 5.27-5.28)."""
+        Phi = self._Phi[: self._count]
+        F = self._P0inv + Phi.T @ Phi
+        g = self._P0inv_theta0 + Phi.T @ self._Y[: self._count]
+        self._F = 0.5 * (F + F.T)
+        self._theta[...] = np.linalg.solve(self._F, g)
+        self._since_refactor = 0
+        self._refactorizations += 1
+
+    def _accept(self, eps: float) -> None:
+        self._k += 1
+        self._ok = True
+        self._error = float(eps)
+        if self._has_projection:
+            self._project()
+
+    def _project(self) -> None:
+        if not self._has_projection:
+            self._theta_out = self._theta
+            self._projected = False
+            return
+        th = self._theta.copy()
+        projected = False
+        i = self._sign_index
+        if i is not None and th[i] * self._sign < self._min_abs:
+            # keep the sign of theta0[i] and |theta[i]| >= min_abs (a controller divides by it)
+            th[i] = self._sign * self._min_abs if self._min_abs > 0.0 else 0.0
+            projected = True
+        if self._projection is not None:
+            out = np.asarray(self._projection(th.copy()), dtype=float)
+            if out.shape != (self._n,):
+                raise ValueError(
+                    f"projection must return shape ({self._n},), got {out.shape}"
+                )
+            if not np.array_equal(out, th):
+                projected = True
+            th = out
+        self._theta_out = th
+        self._projected = projected
+
+    # -- read-only views ---------------------------------------------------------------------
+    def predict(self, phi: ArrayLike) -> float:
+        """One-step-ahead prediction ``y_hat = phi^T theta`` with the current (projected) theta.
+
+        Parameters
+        ----------
+        phi : array_like, shape (n,)
+            Regression vector.
+
+        Returns
+        -------
+        float
+            Predicted output [unit of ``y``].
+        """
+        phi = np.asarray(phi, dtype=float)
+        if phi.shape != (self._n,):
+            raise ValueError(f"phi must have shape ({self._n},), got {phi.shape}")
+        return float(phi @ (self._theta_out if self._has_projection else self._theta))
+
+    @property
+    def theta(self) -> NDArray[np.float64]:
+        """Current estimate after projection, shape ``(n,)`` (a copy)."""
+        return (self._theta_out if self._has_projection else self._theta).copy()
+
+    @property
+    def theta_unprojected(self) -> NDArray[np.float64]:
+        """Current unconstrained least-squares estimate, shape ``(n,)`` (a copy)."""
+        return self._theta.copy()
+
+    @property
+    def P(self) -> NDArray[np.float64]:
+        """Current covariance ``P(k)``, shape ``(n, n)`` (a copy), symmetric."""
+        if not self._P_valid:                             # window: P(k) = F(k)^-1, on demand
+            P = np.linalg.inv(self._F)
+            self._P = 0.5 * (P + P.T)
+            self._P_valid = True
+        return self._P.copy()
+
+    @property
+    def n_params(self) -> int:
+        """Number of parameters ``n``."""
+        return self._n
+
+    @property
+    def forgetting(self) -> float:
+        """Forgetting factor ``lambda`` in ``(0, 1]``."""
+        return self._lam
+
+    @property
+    def window(self) -> int | None:
+        """Window length ``L`` [samples], or ``None`` for standard RLS."""
+        return self._L
+
+    @property
+    def max_trace(self) -> float:
+        """Covariance bound on ``trace(P)`` (``inf`` when disabled)."""
+        return self._max_trace
+
+    @property
+    def k(self) -> int:
+        """Number of accepted samples since construction or :meth:`reset`."""
+        return self._k
+
+    @property
+    def last_update_ok(self) -> bool:
+        """Whether the last sample was accepted (``False`` before the first update)."""
+        return self._ok
+
+    @property
+    def rejected(self) -> int:
+        """Number of rejected (non-finite) samples."""
+        return self._rejected
+
+    @property
+    def last_error(self) -> float:
+        """A-priori prediction error of the last accepted sample, Eq. 5.23 [unit of ``y``]."""
+        return self._error
+
+    @property
+    def info(self) -> RLSInfo:
+        """Diagnostics of the last update, see :class:`RLSInfo`."""
+        return RLSInfo(
+            k=self._k, ok=self._ok, status=self._status, error=self._error,
+            rejected=self._rejected, trace_events=self._trace_events,
+            projected=self._projected, refactorizations=self._refactorizations,
+        )
+
+    def __repr__(self) -> str:
+        mode = f"window={self._L}" if self._L is not None else f"forgetting={self._lam:g}"
+        return f"RLS(n_params={self._n}, {mode}, k={self._k}, theta={self.theta!r})"
+
+
+def _covariance(name: str, value: Any, n: int) -> NDArray[np.float64]:
+    """Return ``P0`` as a symmetric positive-definite ``(n, n)`` matrix or raise ValueError."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} must be a positive scalar, ({n},) vector or ({n}, {n}) SPD matrix, "
+            f"got {value!r}"
+        ) from None
+    if a.ndim == 0:
+        zeta = finite_float(name, float(a), lo=0.0, lo_open=True)
+        return zeta * np.eye(n)
+    if a.ndim == 1:
+        if a.shape != (n,) or not np.all(np.isfinite(a)) or not np.all(a > 0.0):
+            raise ValueError(
+                f"{name} as a vector must have shape ({n},) with finite entries in (0, inf), "
+                f"got {a!r}"
+            )
+        return np.diag(a)
+    if a.shape != (n, n) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be a finite ({n}, {n}) matrix, got shape {a.shape}")
+    scale = float(np.max(np.abs(a))) if a.size else 0.0
+    if not np.allclose(a, a.T, rtol=0.0, atol=1e-12 * max(scale, 1e-300)):
+        raise ValueError(f"{name} must be symmetric positive definite, got a non-symmetric matrix")
+    a = 0.5 * (a + a.T)
+    try:
+        np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:
+        raise ValueError(
+            f"{name} must be symmetric positive definite (all eigenvalues in (0, inf))"
+        ) from None
+    return a
