@@ -10,7 +10,7 @@ from importlib.metadata import PackageNotFoundError, version
 from . import catalog, muscle
 from .controllers.mrac import MRAC
 from .controllers.pi import PI
-from .dynamics import ARX, BoucWen, DiscreteModel, HysteresisARX
+from .dynamics import ARX, BoucWen, BoucWenOscillator, DiscreteModel, HysteresisARX
 from .estimation import RLS, RLSInfo
 from .exceptions import (
     CatalogError,
@@ -31,6 +31,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 __all__ = [
     "ARX",
     "BoucWen",
+    "BoucWenOscillator",
     "CatalogError",
     "DiscreteModel",
     "HysteresisARX",

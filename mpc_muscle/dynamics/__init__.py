@@ -4,5 +4,7 @@ from .arx import ARX
 from .boucwen import BoucWen, bibo_class
 from .discrete import DiscreteModel
 from .hybrid import HysteresisARX
+from .oscillator import BoucWenOscillator, OscillatorParameters
 
-__all__ = ["ARX", "BoucWen", "DiscreteModel", "HysteresisARX", "bibo_class"]
+__all__ = ["ARX", "BoucWen", "BoucWenOscillator", "DiscreteModel", "HysteresisARX",
+           "OscillatorParameters", "bibo_class"]
