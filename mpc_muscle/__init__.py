@@ -8,8 +8,7 @@ valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], for
 from importlib.metadata import PackageNotFoundError, version
 
 from . import catalog, muscle
-from .controllers.mrac import MRAC
-from .controllers.pi import PI
+from .controllers import MPC, MRAC, PI, Controller, OneCoincidentMPC, StepInfo
 from .dynamics import ARX, BoucWen, BoucWenOscillator, DiscreteModel, HysteresisARX
 from .estimation import RLS, RLSInfo
 from .exceptions import (
@@ -40,7 +39,11 @@ __all__ = [
     "Measurement",
     "ModelError",
     "ModelPlant",
+    "MPC",
     "MRAC",
+    "OneCoincidentMPC",
+    "Controller",
+    "StepInfo",
     "PI",
     "RLS",
     "RLSInfo",

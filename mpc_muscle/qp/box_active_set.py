@@ -1,0 +1,247 @@
+"""Exact parametric QP with box constraints: active-set method over lazily cached affine laws.
+
+Solves ``min_v 0.5 v^T P v + (F p)^T v  s.t.  lo <= v <= hi`` for a parameter vector ``p``
+whose last entry is 1 (it carries the constant terms). For a given active set W (each
+variable free, at its lower or at its upper bound) the equality-constrained optimum and the
+multipliers of the active bounds are affine in ``p``; together with the inequalities that make
+W optimal (the critical region of explicit MPC) they are cached the first time W is met. A
+step then costs one matrix-vector product when the active set repeats, and otherwise a few
+iterations of a primal active-set method (Nocedal & Wright, Alg. 16.3) warm-started from the
+previous active set. The answer is the exact KKT point up to floating-point rounding.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class _Region:
+    """Affine law and critical region of one active set."""
+
+    key: tuple[int, ...]  # -1 lower, 0 free, +1 upper, per variable
+    free: list[int]
+    act: list[int]
+    MF: Array  # v_F = MF @ p, shape (nF, np)
+    SA: Array  # s_i * grad_i for active i (<= 0 at the optimum), shape (nA, np)
+    G: Array  # region rows [MF; -MF; SA]
+    h: Array  # region bounds [hi_F; -lo_F; 0] + tolerance
+    v0_row: int  # row of v_0 in G @ p, or -1 when v_0 is at a bound
+    v0_fixed: float
+    active: tuple[int, ...]  # indices of active bounds (for diagnostics)
+    MF0: Array  # row of v_0 (zeros when v_0 is at a bound)
+
+
+class BoxActiveSet:
+    """Exact solver of a parametric box-constrained strictly convex QP.
+
+    Parameters
+    ----------
+    P : array_like, shape ``(n, n)``
+        Symmetric positive definite Hessian.
+    F : array_like, shape ``(n, n_p)``
+        Linear-cost map: ``q = F @ p``; ``p[-1]`` must be 1.
+    lo, hi : array_like, shape ``(n,)``
+        Finite bounds with ``lo < hi``.
+    tol : float
+        Feasibility / multiplier tolerance of the region test (absolute).
+    precompute : bool
+        Build all ``3^n`` regions now (explicit MPC); otherwise lazily.
+    max_cache : int
+        Cache size limit for the lazy mode (the cache is cleared when full).
+    """
+
+    def __init__(self, P: ArrayLike, F: ArrayLike, lo: ArrayLike, hi: ArrayLike, *,
+                 tol: float = 1e-10, precompute: bool = False, max_cache: int = 20000) -> None:
+        self.P = np.array(P, dtype=float)
+        self.F = np.array(F, dtype=float)
+        self.lo = np.array(lo, dtype=float).ravel()
+        self.hi = np.array(hi, dtype=float).ravel()
+        n = self.P.shape[0]
+        if self.P.shape != (n, n) or self.F.ndim != 2 or self.F.shape[0] != n:
+            raise ValueError("P must be (n, n) and F (n, n_p)")
+        if self.lo.shape != (n,) or self.hi.shape != (n,) or np.any(self.lo >= self.hi):
+            raise ValueError("lo and hi must have n entries with lo < hi")
+        if not (np.all(np.isfinite(self.lo)) and np.all(np.isfinite(self.hi))):
+            raise ValueError("lo and hi must be finite")
+        try:
+            np.linalg.cholesky(self.P)
+        except np.linalg.LinAlgError:
+            raise ValueError("P must be positive definite") from None
+        self.n = n
+        self.n_p = self.F.shape[1]
+        self.tol = float(tol)
+        self.max_cache = int(max_cache)
+        self._cache: dict[tuple[int, ...], _Region] = {}
+        self.unconstrained = self.region((0,) * n)
+        self.last = self.unconstrained
+        self.max_iter = 10 * n + 20
+        if precompute:
+            for key in itertools.product((-1, 0, 1), repeat=n):
+                self.region(key)
+
+    # -- regions ------------------------------------------------------------------------------
+    def region(self, key: tuple[int, ...]) -> _Region:
+        """The cached affine law of active set ``key`` (built on first use)."""
+        reg = self._cache.get(key)
+        if reg is not None:
+            return reg
+        if len(self._cache) >= self.max_cache:
+            self._cache = {(0,) * self.n: self.unconstrained}
+        n, P, F = self.n, self.P, self.F
+        free = [i for i in range(n) if key[i] == 0]
+        act = [i for i in range(n) if key[i] != 0]
+        vA = np.array([self.lo[i] if key[i] < 0 else self.hi[i] for i in act])
+        # constant column: p[-1] == 1
+        FA_const = np.zeros((len(act), self.n_p))
+        if act:
+            FA_const[:, -1] = vA
+        if free:
+            PFF = P[np.ix_(free, free)]
+            rhs = F[free] + P[np.ix_(free, act)] @ FA_const
+            MF = -np.linalg.solve(PFF, rhs)
+        else:
+            MF = np.zeros((0, self.n_p))
+        if act:
+            gradA = P[np.ix_(act, free)] @ MF + P[np.ix_(act, act)] @ FA_const + F[act]
+            SA = np.array([float(key[i]) for i in act])[:, None] * gradA
+        else:
+            SA = np.zeros((0, self.n_p))
+        G = np.vstack([MF, -MF, SA])
+        t = self.tol
+        h = np.concatenate([self.hi[free] + t, -self.lo[free] + t, np.full(len(act), t)])
+        if key[0] == 0:
+            v0_row, v0_fixed = 0, 0.0
+        else:
+            v0_row, v0_fixed = -1, float(self.lo[0] if key[0] < 0 else self.hi[0])
+        reg = _Region(tuple(key), free, act, np.ascontiguousarray(MF), SA,
+                      np.ascontiguousarray(G), h, v0_row, v0_fixed, tuple(act),
+                      np.ascontiguousarray(MF[0]) if free and free[0] == 0
+                      else np.zeros(self.n_p))
+        self._cache[reg.key] = reg
+        return reg
+
+    @property
+    def cache_size(self) -> int:
+        """Number of active sets whose affine law has been built."""
+        return len(self._cache)
+
+    # -- solving ------------------------------------------------------------------------------
+    def solve_region(self, p: Array) -> tuple[_Region, int]:
+        """Optimal region for parameter ``p`` and the number of region evaluations.
+
+        Tries the previous active set first (one matrix-vector product when it repeats), then
+        primal-dual active-set steps (free variables beyond a bound become active, active ones
+        with a wrong-signed multiplier become free; Kunisch & Rendl 2003), each a cached
+        region evaluation, and, should those cycle, the primal active-set method, which
+        always terminates.
+        """
+        reg = self.last
+        z = reg.G @ p
+        if (z <= reg.h).all():
+            return reg, 1
+        lo, hi, tol = self.lo, self.hi, self.tol
+        seen = {reg.key}
+        for it in range(2, 2 * self.n + 3):
+            key = list(reg.key)
+            nF = len(reg.free)
+            for jj, i in enumerate(reg.free):
+                vi = z[jj]
+                if vi > hi[i] + tol:
+                    key[i] = 1
+                elif vi < lo[i] - tol:
+                    key[i] = -1
+            for jj, i in enumerate(reg.act):
+                if z[2 * nF + jj] > tol:
+                    key[i] = 0
+            kt = tuple(key)
+            if kt in seen:
+                break
+            seen.add(kt)
+            reg = self.region(kt)
+            z = reg.G @ p
+            if (z <= reg.h).all():
+                self.last = reg
+                return reg, it
+        if not np.all(np.isfinite(p)):
+            raise ValueError("p must be finite")
+        reg, it2 = self._primal_active_set(p, self.last)
+        self.last = reg
+        return reg, it + it2
+
+    def solve_first(self, p: Array) -> tuple[float, _Region, int]:
+        """``(v_0, region, iterations)``: only the first variable of the optimum."""
+        reg, it = self.solve_region(p)
+        if reg.v0_row >= 0:
+            return float(reg.MF0.dot(p)), reg, it
+        return reg.v0_fixed, reg, it
+
+    def solve(self, p: ArrayLike) -> tuple[Array, _Region, int]:
+        """``(v, region, iterations)`` with the full optimum ``v``, shape ``(n,)``."""
+        pv = np.asarray(p, dtype=float)
+        reg, it = self.solve_region(pv)
+        return self.point(reg, pv), reg, it
+
+    def point(self, reg: _Region, p: Array) -> Array:
+        """The optimum of region ``reg`` at parameter ``p``."""
+        v = np.empty(self.n)
+        if reg.free:
+            v[reg.free] = reg.MF @ p
+        for i in reg.act:
+            v[i] = self.lo[i] if reg.key[i] < 0 else self.hi[i]
+        return v
+
+    def _primal_active_set(self, p: Array, start: _Region) -> tuple[_Region, int]:
+        """Primal active-set iterations from a feasible point on the face of ``start``."""
+        lo, hi, tol = self.lo, self.hi, self.tol
+        key = list(start.key)
+        v = np.clip(self.point(start, p), lo, hi)
+        for i in range(self.n):  # clipped variables join the working set
+            if key[i] == 0:
+                if v[i] <= lo[i]:
+                    key[i] = -1
+                elif v[i] >= hi[i]:
+                    key[i] = 1
+        for it in range(1, self.max_iter + 1):
+            reg = self.region(tuple(key))
+            if reg.free:
+                vstar = reg.MF @ p
+                step = vstar - v[reg.free]
+                moved = float(np.max(np.abs(step))) > tol
+            else:
+                moved = False
+            if not moved:
+                if reg.free:
+                    v[reg.free] = vstar
+                if not reg.act:
+                    return reg, it
+                lam = reg.SA @ p  # s_i grad_i, must be <= 0
+                j = int(np.argmax(lam))
+                if lam[j] <= tol:
+                    return reg, it
+                key[reg.act[j]] = 0
+                continue
+            alpha, block, side = 1.0, -1, 0
+            vF = v[reg.free]
+            for jj, i in enumerate(reg.free):
+                s = step[jj]
+                if s > 0.0:
+                    t = (hi[i] - vF[jj]) / s
+                    if t < alpha:
+                        alpha, block, side = t, i, 1
+                elif s < 0.0:
+                    t = (lo[i] - vF[jj]) / s
+                    if t < alpha:
+                        alpha, block, side = t, i, -1
+            v[reg.free] = vF + max(alpha, 0.0) * step
+            if block >= 0:
+                v[block] = hi[block] if side > 0 else lo[block]
+                key[block] = side
+        # not reached for strictly convex problems; report the best region found
+        return self.region(tuple(key)), self.max_iter

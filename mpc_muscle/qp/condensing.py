@@ -1,0 +1,190 @@
+"""Condensed prediction matrices of the multiple-coincident-point MPC (Eq. 5.43-5.47).
+
+For ``x(k+1) = A x(k) + B u(k)``, ``y = C x`` and input moves ``du(k+j|k)``, ``j < Hu``, with
+the input held after the control horizon (``du(k+j|k) = 0`` for ``j >= Hu``), Eq. 5.43 gives
+
+    X(k) = Psi x(k) + Upsilon u(k-1) + Theta dU(k),
+
+``X = [x(k+1|k); ..; x(k+Hp|k)]``. Blocks (i = 1..Hp, j = 0..Hu-1):
+``Psi_i = A^i``, ``Upsilon_i = sum_{l=0}^{i-1} A^l B``,
+``Theta_ij = sum_{l=0}^{i-1-j} A^l B`` (zero when ``i - 1 < j``).
+
+Deviation from the print (Eq. 5.44): the printed Theta ends its last row with ``B``; Eq. 5.43
+(and the held input) give ``sum_{l=0}^{Hp-Hu} A^l B``, which is what is built here (they agree
+only for ``Hp = Hu``). The output predictions use ``C`` on every block (Eq. 5.45 writes the
+error against state predictions, which only makes sense through ``y = C x``), and the
+prediction starts at ``k+1`` (Eq. 5.39-5.41 include ``y(k|k)``, which no move can change).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._validate import positive_int
+
+Array = NDArray[np.float64]
+
+
+def _check_horizons(Hp: int, Hu: int) -> tuple[int, int]:
+    Hp = positive_int("Hp", Hp)
+    Hu = positive_int("Hu", Hu)
+    if Hu > Hp:
+        raise ValueError(f"Hu must be in [1, Hp] = [1, {Hp}], got {Hu}")
+    return Hp, Hu
+
+
+def _check_AB(A: ArrayLike, B: ArrayLike) -> tuple[Array, Array]:
+    Am = np.atleast_2d(np.asarray(A, dtype=float))
+    Bm = np.asarray(B, dtype=float)
+    if Bm.ndim == 1:
+        Bm = Bm.reshape(-1, 1)
+    nx = Am.shape[0]
+    if Am.shape != (nx, nx) or Bm.ndim != 2 or Bm.shape[0] != nx:
+        raise ValueError(f"A must be (nx, nx) and B (nx, nu); got {Am.shape} and {Bm.shape}")
+    if not (np.all(np.isfinite(Am)) and np.all(np.isfinite(Bm))):
+        raise ValueError("A and B must contain only finite values")
+    return Am, Bm
+
+
+def prediction_matrices(A: ArrayLike, B: ArrayLike, Hp: int,
+                        Hu: int) -> tuple[Array, Array, Array]:
+    """State prediction matrices ``Psi, Upsilon, Theta`` of Eq. 5.43-5.44.
+
+    Parameters
+    ----------
+    A : array_like, shape ``(nx, nx)``
+    B : array_like, shape ``(nx, nu)``
+    Hp, Hu : int
+        Prediction and control horizons [samples], ``1 <= Hu <= Hp``.
+
+    Returns
+    -------
+    Psi : ndarray, shape ``(Hp nx, nx)``
+    Upsilon : ndarray, shape ``(Hp nx, nu)``
+    Theta : ndarray, shape ``(Hp nx, Hu nu)``
+    """
+    Am, Bm = _check_AB(A, B)
+    Hp, Hu = _check_horizons(Hp, Hu)
+    nx, nu = Bm.shape
+    Psi = np.zeros((Hp * nx, nx))
+    # S[i] = sum_{l=0}^{i-1} A^l B, i = 0..Hp (S[0] = 0)
+    S = np.zeros((Hp + 1, nx, nu))
+    Ap = np.eye(nx)
+    for i in range(1, Hp + 1):
+        S[i] = S[i - 1] + Ap @ Bm  # adds A^(i-1) B
+        Ap = Am @ Ap
+        Psi[(i - 1) * nx: i * nx] = Ap
+    Upsilon = S[1:].reshape(Hp * nx, nu)
+    Theta = np.zeros((Hp * nx, Hu * nu))
+    for i in range(1, Hp + 1):
+        for j in range(min(i, Hu)):
+            Theta[(i - 1) * nx: i * nx, j * nu:(j + 1) * nu] = S[i - j]
+    return Psi, Upsilon, Theta
+
+
+def output_prediction_matrices(A: ArrayLike, B: ArrayLike, C: ArrayLike, Hp: int,
+                               Hu: int) -> tuple[Array, Array, Array]:
+    """Output prediction ``Y = Psi_y x(k) + Upsilon_y u(k-1) + Theta_y dU``: C on every block.
+
+    Returns matrices of shapes ``(Hp ny, nx)``, ``(Hp ny, nu)``, ``(Hp ny, Hu nu)``, with
+    ``Y = [y(k+1|k); ..; y(k+Hp|k)]``.
+    """
+    Psi, Ups, Th = prediction_matrices(A, B, Hp, Hu)
+    Cm = np.atleast_2d(np.asarray(C, dtype=float))
+    nx = Psi.shape[1]
+    if Cm.shape[1] != nx:
+        raise ValueError(f"C must have {nx} columns, got shape {Cm.shape}")
+    Cbar = np.kron(np.eye(int(Hp)), Cm)
+    return Cbar @ Psi, Cbar @ Ups, Cbar @ Th
+
+
+def weights(name: str, w: ArrayLike, n: int, *, need_positive: bool = False) -> Array:
+    """Per-step weights as a vector of length ``n`` (a scalar is repeated).
+
+    Raises ``ValueError`` naming ``name`` for a wrong length, a negative or non-finite weight,
+    or (``need_positive``) all weights zero.
+    """
+    a = np.atleast_1d(np.asarray(w, dtype=float)).ravel()
+    if a.size == 1:
+        a = np.full(n, float(a[0]))
+    if a.size != n:
+        raise ValueError(f"{name} must be a scalar or have {n} entries (one per step), "
+                         f"got {a.size}")
+    if not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise ValueError(f"{name} must contain finite weights >= 0")
+    if need_positive and not np.any(a > 0):
+        raise ValueError(f"{name} must have at least one weight > 0")
+    return a
+
+
+def qp_matrices(Theta: ArrayLike, Q: ArrayLike, R: ArrayLike,
+                eps: ArrayLike | None = None) -> tuple[Array, Array | None]:
+    """``H = Theta^T Q Theta + R`` and ``G = 2 Theta^T Q eps`` (Eq. 5.47).
+
+    Parameters
+    ----------
+    Theta : array_like, shape ``(Hp ny, Hu nu)``
+        Output move matrix (see :func:`output_prediction_matrices`).
+    Q : array_like, shape ``(Hp ny,)`` or ``(Hp ny, Hp ny)``
+        Diagonal weights (vector) or full weight matrix.
+    R : array_like, shape ``(Hu nu,)`` or ``(Hu nu, Hu nu)``
+    eps : array_like, shape ``(Hp ny,)``, optional
+        Error ``T - Psi x - Upsilon u(k-1)`` (Eq. 5.45); ``G`` is None when omitted.
+    """
+    Th = np.asarray(Theta, dtype=float)
+    Qm = np.asarray(Q, dtype=float)
+    Rm = np.asarray(R, dtype=float)
+    Qm = np.diag(Qm) if Qm.ndim == 1 else Qm
+    Rm = np.diag(Rm) if Rm.ndim == 1 else Rm
+    H = Th.T @ Qm @ Th + Rm
+    H = 0.5 * (H + H.T)
+    G = None if eps is None else 2.0 * Th.T @ Qm @ np.asarray(eps, dtype=float)
+    return H, G
+
+
+@dataclass(frozen=True)
+class Condensed:
+    """Output prediction and QP matrices of one MPC design (Eq. 5.43-5.47).
+
+    Attributes
+    ----------
+    Psi, Upsilon, Theta : ndarray
+        Output prediction matrices, shapes ``(Hp, nx)``, ``(Hp, 1)``, ``(Hp, Hu)``.
+    Q, R : ndarray
+        Diagonal weights, shapes ``(Hp,)`` and ``(Hu,)``.
+    H : ndarray, shape ``(Hu, Hu)``
+        ``Theta^T Q Theta + R``.
+    """
+
+    Psi: Array
+    Upsilon: Array
+    Theta: Array
+    Q: Array
+    R: Array
+    H: Array
+
+    @classmethod
+    def build(cls, A: ArrayLike, B: ArrayLike, C: ArrayLike, Hp: int, Hu: int,
+              Q: ArrayLike, R: ArrayLike) -> Condensed:
+        """Build for a SISO model with per-step weights ``Q(i)``, ``R(i)``."""
+        Psi, Ups, Th = output_prediction_matrices(A, B, C, Hp, Hu)
+        Qv = weights("Q", Q, Th.shape[0], need_positive=True)
+        Rv = weights("R", R, Th.shape[1])
+        H, _ = qp_matrices(Th, Qv, Rv)
+        return cls(Psi, Ups, Th, Qv, Rv, H)
+
+    def epsilon(self, T: ArrayLike, x: ArrayLike, u_prev: float) -> Array:
+        """``eps = T - Psi x - Upsilon u(k-1)`` (Eq. 5.45), shape ``(Hp,)``."""
+        return (np.asarray(T, dtype=float) - self.Psi @ np.asarray(x, dtype=float)
+                - self.Upsilon[:, 0] * float(u_prev))
+
+    def G(self, T: ArrayLike, x: ArrayLike, u_prev: float) -> Array:
+        """``G = 2 Theta^T Q eps`` (Eq. 5.47), shape ``(Hu,)``."""
+        return 2.0 * self.Theta.T @ (self.Q * self.epsilon(T, x, u_prev))
+
+    def unconstrained(self, T: ArrayLike, x: ArrayLike, u_prev: float) -> Array:
+        """``dU = H^-1 G / 2`` (Eq. 5.48), shape ``(Hu,)``."""
+        return np.linalg.solve(self.H, 0.5 * self.G(T, x, u_prev))

@@ -1,0 +1,180 @@
+"""Stateful OSQP backend: set up once, then per step ``update`` the vectors and warm start.
+
+osqp-python's lifecycle (``setup()`` once, ``update(q=, l=, u=)`` and ``Px=`` when the model
+changes, warm start from the previous solution), wrapped so that every OSQP status maps to a
+:class:`~mpc_muscle.qp.solution.QPStatus`. Polishing is off by default: it is the only part of
+OSQP 1.x that writes to stdout when ``verbose=False``, and the MPC's exact paths make it
+unnecessary.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from ..exceptions import SolverError
+from .problem import QPProblem
+from .solution import QPSolution, QPStatus
+
+_S = osqp.SolverStatus
+#: OSQP status value -> ours (every member of ``osqp.SolverStatus``).
+STATUS_MAP: dict[int, QPStatus] = {
+    int(_S.OSQP_SOLVED): QPStatus.SOLVED,
+    int(_S.OSQP_SOLVED_INACCURATE): QPStatus.SOLVED_INACCURATE,
+    int(_S.OSQP_PRIMAL_INFEASIBLE): QPStatus.PRIMAL_INFEASIBLE,
+    int(_S.OSQP_PRIMAL_INFEASIBLE_INACCURATE): QPStatus.PRIMAL_INFEASIBLE_INACCURATE,
+    int(_S.OSQP_DUAL_INFEASIBLE): QPStatus.DUAL_INFEASIBLE,
+    int(_S.OSQP_DUAL_INFEASIBLE_INACCURATE): QPStatus.DUAL_INFEASIBLE_INACCURATE,
+    int(_S.OSQP_MAX_ITER_REACHED): QPStatus.MAX_ITER_REACHED,
+    int(_S.OSQP_TIME_LIMIT_REACHED): QPStatus.TIME_LIMIT_REACHED,
+    int(_S.OSQP_NON_CVX): QPStatus.NON_CONVEX,
+    int(_S.OSQP_SIGINT): QPStatus.INTERRUPTED,
+    int(_S.OSQP_UNSOLVED): QPStatus.UNSOLVED,
+}
+
+#: Settings used by the MPC: tolerances tight enough that the move is within ~1e-6 V of the
+#: exact optimum at Hp = Hu = 5 and ~1e-4 V at Hp = 20, Hu = 10 (OSQP's 1e-3 defaults are
+#: off by about a volt there; see benchmarks/bench_mpc.py).
+DEFAULT_SETTINGS: dict[str, Any] = {
+    "verbose": False,
+    "eps_abs": 1e-8,
+    "eps_rel": 1e-8,
+    "polishing": False,
+    "warm_starting": True,
+    "max_iter": 4000,
+    "check_termination": 5,
+}
+
+
+def map_status(status_val: int) -> QPStatus:
+    """Map an OSQP ``info.status_val`` to :class:`QPStatus` (unknown values: FAILED)."""
+    return STATUS_MAP.get(int(status_val), QPStatus.FAILED)
+
+
+def _triu_pattern(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Row / column indices of a dense upper triangle in CSC order (column-major)."""
+    rows, cols = [], []
+    for j in range(n):
+        for i in range(j + 1):
+            rows.append(i)
+            cols.append(j)
+    return np.asarray(rows, dtype=np.intp), np.asarray(cols, dtype=np.intp)
+
+
+class OSQPBackend:
+    """OSQP set up once for a fixed sparsity pattern, updated in place every step.
+
+    ``P`` is stored as its full upper triangle and ``A`` as its full dense pattern, so that a
+    model change can be pushed with :meth:`update` (``P=`` / ``A=``) without a new setup.
+
+    Parameters
+    ----------
+    problem : QPProblem
+        The first problem; fixes ``n``, ``m`` and the matrix patterns.
+    **settings
+        OSQP settings overriding :data:`DEFAULT_SETTINGS` (OSQP 1.x names: ``eps_abs``,
+        ``eps_rel``, ``polishing``, ``warm_starting``, ``max_iter``, ``rho``, ...).
+    """
+
+    name = "osqp"
+
+    def __init__(self, problem: QPProblem, **settings: Any) -> None:
+        self.settings = {**DEFAULT_SETTINGS, **settings}
+        n, m = problem.n, problem.m
+        self.n, self.m = n, m
+        self._Pr, self._Pc = _triu_pattern(n)
+        Ar = np.repeat(np.arange(m), n)
+        Ac = np.tile(np.arange(n), m)
+        order = np.lexsort((Ar, Ac))  # CSC: column-major
+        self._Ar, self._Ac = Ar[order], Ac[order]
+        P = sp.csc_matrix((problem.P[self._Pr, self._Pc], (self._Pr, self._Pc)), shape=(n, n))
+        A = sp.csc_matrix((problem.A[self._Ar, self._Ac] if m else np.zeros(0),
+                           (self._Ar, self._Ac)), shape=(m, n))
+        # scipy drops nothing here (explicit entries from the coordinate form are kept)
+        self._solver = osqp.OSQP()
+        try:
+            self._solver.setup(P, np.array(problem.q), A, np.array(problem.l),
+                               np.array(problem.u), **self.settings)
+        except Exception as exc:  # osqp raises ValueError / OSQPException
+            raise SolverError(f"OSQP setup failed: {exc}") from exc
+        self._ext = getattr(self._solver, "_solver", None)  # osqp-python's C solver object
+        self._inf = float(self._solver.constant("OSQP_INFTY"))
+        self.problem = problem
+
+    # -- per-step interface -------------------------------------------------------------------
+    def update(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
+               u: ArrayLike | None = None, P: ArrayLike | None = None,
+               A: ArrayLike | None = None) -> None:
+        """Update vectors (``q``, ``l``, ``u``) and / or matrix values (``P``, ``A``, dense).
+
+        Bounds beyond ``+-OSQP_INFTY`` are clipped to it (OSQP's convention for no bound).
+        """
+        kw: dict[str, Any] = {}
+        if q is not None:
+            kw["q"] = np.asarray(q, dtype=float)
+        if l is not None:
+            kw["l"] = np.maximum(np.asarray(l, dtype=float), -self._inf)
+        if u is not None:
+            kw["u"] = np.minimum(np.asarray(u, dtype=float), self._inf)
+        if kw:
+            if self._ext is not None:
+                self._ext.update_data_vec(q=kw.get("q"), l=kw.get("l"), u=kw.get("u"))
+            else:  # pragma: no cover - other osqp-python builds
+                self._solver.update(**kw)
+        if P is not None or A is not None:
+            mk: dict[str, Any] = {}
+            if P is not None:
+                Pd = np.asarray(P, dtype=float)
+                mk["Px"] = np.ascontiguousarray(Pd[self._Pr, self._Pc])
+            if A is not None and self.m:
+                Ad = np.asarray(A, dtype=float)
+                mk["Ax"] = np.ascontiguousarray(Ad[self._Ar, self._Ac])
+            if mk:
+                self._solver.update(**mk)
+
+    def update_vectors(self, q: NDArray[np.float64], l: NDArray[np.float64],
+                       u: NDArray[np.float64]) -> None:
+        """Fast per-step update of already-finite float64 vectors (no copies, no checks)."""
+        if self._ext is not None:
+            self._ext.update_data_vec(q=q, l=l, u=u)
+        else:  # pragma: no cover
+            self._solver.update(q=q, l=l, u=u)
+
+    def warm_start(self, x: ArrayLike | None = None, y: ArrayLike | None = None) -> None:
+        """Set the primal / dual starting point of the next solve."""
+        self._solver.warm_start(x=None if x is None else np.asarray(x, dtype=float),
+                                y=None if y is None else np.asarray(y, dtype=float))
+
+    def solve(self) -> QPSolution:
+        """Solve the current problem; never raises for solver failures (see ``status``)."""
+        t0 = time.perf_counter()
+        try:
+            if self._ext is not None:
+                self._ext.solve()
+                info = self._ext.info
+                sol = self._ext.solution
+                x, y = sol.x.copy(), sol.y.copy()
+            else:  # pragma: no cover
+                res = self._solver.solve(raise_error=False)
+                info, x, y = res.info, np.array(res.x), np.array(res.y)
+            status, it = map_status(info.status_val), int(info.iter)
+        except Exception:  # a failing solve is reported, never propagated
+            return QPSolution(QPStatus.FAILED, 0, time.perf_counter() - t0,
+                              np.full(self.n, np.nan), None)
+        dt = time.perf_counter() - t0
+        if status is not QPStatus.SOLVED and not np.all(np.isfinite(x)):
+            x = np.full(self.n, np.nan)
+        return QPSolution(status, it, dt, x, y)
+
+    def solve_problem(self, problem: QPProblem) -> QPSolution:
+        """Update all data from ``problem`` (same shapes) and solve."""
+        if problem.n != self.n or problem.m != self.m:
+            raise ValueError(f"problem must have n = {self.n} and m = {self.m}, "
+                             f"got n = {problem.n}, m = {problem.m}")
+        self.update(q=problem.q, l=problem.l, u=problem.u, P=problem.P, A=problem.A)
+        return self.solve()

@@ -1,0 +1,151 @@
+"""QP layer: problem validation, the stateful OSQP backend, qpsolvers backends, the exact box
+active-set solver. References: quadprog (Goldfarb-Idnani dual active set, exact to rounding)."""
+
+from __future__ import annotations
+
+import numpy as np
+import osqp
+import pytest
+import qpsolvers
+
+from mpc_muscle.qp import (
+    BoxActiveSet,
+    OSQPBackend,
+    QPProblem,
+    QpsolversBackend,
+    QPStatus,
+    make_backend,
+)
+from mpc_muscle.qp.osqp_backend import STATUS_MAP, map_status
+
+TOL_OSQP = 1e-6   # OSQP backend at its default (tight) tolerances
+TOL_EXACT = 1e-9  # active-set / explicit path
+
+
+def random_qp(rng: np.random.Generator, n: int = 4, m: int = 4) -> QPProblem:
+    M = rng.normal(size=(n, n))
+    P = M @ M.T + 0.5 * np.eye(n)
+    A = rng.normal(size=(m, n))
+    return QPProblem(P=P, q=5 * rng.normal(size=n), A=A, l=-np.ones(m), u=np.ones(m))
+
+
+def quadprog_x(pr: QPProblem) -> np.ndarray:
+    G = np.vstack([pr.A, -pr.A])
+    h = np.concatenate([pr.u, -pr.l])
+    keep = np.isfinite(h)
+    return qpsolvers.solve_qp(np.array(pr.P), np.array(pr.q), G[keep], h[keep],
+                              solver="quadprog")
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(P=np.ones((2, 3)), q=[0, 0], A=np.eye(2), l=[0, 0], u=[1, 1]), "square"),
+    (dict(P=[[1.0, 2.0], [0.0, 1.0]], q=[0, 0], A=np.eye(2), l=[0, 0], u=[1, 1]), "symmetric"),
+    (dict(P=np.eye(2), q=[0, 0, 0], A=np.eye(2), l=[0, 0], u=[1, 1]), "q must have 2"),
+    (dict(P=np.eye(2), q=[0, 0], A=np.eye(3), l=[0, 0], u=[1, 1]), "A must have shape"),
+    (dict(P=np.eye(2), q=[0, 0], A=np.eye(2), l=[2, 0], u=[1, 1]), "l must be <= u"),
+    (dict(P=np.eye(2), q=[np.nan, 0], A=np.eye(2), l=[0, 0], u=[1, 1]), "q must not"),
+    (dict(P=np.eye(2), q=[0, 0], A=np.eye(2), l=[0], u=[1, 1]), "l must have 2"),
+])
+def test_problem_rejects_bad_data(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        QPProblem(**kwargs)
+
+
+def test_problem_is_frozen():
+    pr = random_qp(np.random.default_rng(0))
+    with pytest.raises(AttributeError):
+        pr.q = np.zeros(4)  # type: ignore[misc]
+    with pytest.raises(ValueError):
+        pr.q[0] = 1.0  # read-only buffer
+
+
+def test_every_osqp_status_is_mapped():
+    for member in osqp.SolverStatus:
+        assert int(member) in STATUS_MAP
+    assert map_status(int(osqp.SolverStatus.OSQP_SOLVED)) is QPStatus.SOLVED
+    assert map_status(-12345) is QPStatus.FAILED
+    assert len(set(STATUS_MAP.values())) == len(STATUS_MAP)
+
+
+def test_osqp_backend_matches_quadprog_and_updates_in_place():
+    rng = np.random.default_rng(1)
+    pr = random_qp(rng)
+    be = OSQPBackend(pr)
+    for _ in range(20):
+        pr = pr.with_vectors(q=5 * rng.normal(size=4), l=-rng.uniform(0.1, 2, 4),
+                             u=rng.uniform(0.1, 2, 4))
+        be.update(q=pr.q, l=pr.l, u=pr.u)
+        sol = be.solve()
+        assert sol.status is QPStatus.SOLVED and sol.ok
+        assert sol.iterations > 0 and sol.solve_time > 0
+        np.testing.assert_allclose(sol.x, quadprog_x(pr), atol=TOL_OSQP)
+    # a model change: new P and A values, same pattern, no new setup
+    pr2 = random_qp(rng)
+    sol = be.solve_problem(pr2)
+    np.testing.assert_allclose(sol.x, quadprog_x(pr2), atol=TOL_OSQP)
+
+
+def test_osqp_backend_reports_infeasible_and_max_iter():
+    P = np.eye(2)
+    A = np.array([[1.0, 0.0], [1.0, 0.0]])
+    infeasible = QPProblem(P=P, q=[0, 0], A=A, l=[1.0, -np.inf], u=[np.inf, 0.0])
+    sol = OSQPBackend(infeasible).solve()
+    assert sol.status in (QPStatus.PRIMAL_INFEASIBLE, QPStatus.PRIMAL_INFEASIBLE_INACCURATE)
+    assert not sol.ok
+    pr = random_qp(np.random.default_rng(2))
+    sol = OSQPBackend(pr, max_iter=1, check_termination=1).solve()
+    assert sol.status is QPStatus.MAX_ITER_REACHED
+    assert not sol.ok
+
+
+def test_osqp_warm_start_cuts_iterations():
+    pr = random_qp(np.random.default_rng(3))
+    be = OSQPBackend(pr)
+    first = be.solve()
+    again = be.solve()  # warm-started from the solution just found
+    assert again.iterations <= first.iterations
+
+
+@pytest.mark.parametrize("name", ["quadprog", "daqp"])
+def test_qpsolvers_backends_match_quadprog(name):
+    if name not in qpsolvers.available_solvers:
+        pytest.skip(f"{name} not installed")
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        pr = random_qp(rng)
+        sol = make_backend(pr, f"qpsolvers:{name}").solve()
+        assert sol.ok
+        np.testing.assert_allclose(sol.x, quadprog_x(pr), atol=1e-9)
+
+
+def test_qpsolvers_backend_rejects_unknown_solver():
+    with pytest.raises(ValueError, match="solver must be one of"):
+        QpsolversBackend(random_qp(np.random.default_rng(0)), "no-such-solver")
+
+
+@pytest.mark.parametrize("precompute", [False, True])
+def test_box_active_set_is_exact(precompute):
+    rng = np.random.default_rng(5)
+    n, n_p = 5, 7
+    M = rng.normal(size=(n, n))
+    P = M @ M.T + 0.1 * np.eye(n)
+    F = rng.normal(size=(n, n_p))
+    lo, hi = -np.ones(n), 2 * np.ones(n)
+    box = BoxActiveSet(P, F, lo, hi, precompute=precompute)
+    n_active = 0
+    for _ in range(300):
+        p = np.append(rng.normal(scale=3, size=n_p - 1), 1.0)
+        v, reg, it = box.solve(p)
+        ref = qpsolvers.solve_qp(P, F @ p, lb=lo, ub=hi, solver="quadprog")
+        np.testing.assert_allclose(v, ref, atol=TOL_EXACT)
+        v0, _, _ = box.solve_first(p)
+        assert abs(v0 - ref[0]) <= TOL_EXACT
+        n_active += bool(reg.active)
+    assert n_active > 50  # the bounds were really active
+
+
+def test_box_active_set_rejects_bad_data():
+    with pytest.raises(ValueError, match="positive definite"):
+        BoxActiveSet(np.zeros((2, 2)), np.zeros((2, 3)), [-1, -1], [1, 1])
+    with pytest.raises(ValueError, match="lo < hi"):
+        BoxActiveSet(np.eye(2), np.zeros((2, 3)), [1, -1], [1, 1])
