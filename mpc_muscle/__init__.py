@@ -8,7 +8,7 @@ valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], for
 from importlib.metadata import PackageNotFoundError, version
 
 from . import catalog, muscle
-from .controllers import MPC, MRAC, PI, Controller, OneCoincidentMPC, StepInfo
+from .controllers import MPC, MRAC, PI, AdaptiveMPC, Controller, OneCoincidentMPC, StepInfo
 from .dynamics import ARX, BoucWen, BoucWenOscillator, DiscreteModel, HysteresisARX
 from .estimation import RLS, RLSInfo
 from .exceptions import (
@@ -29,6 +29,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 
 __all__ = [
     "ARX",
+    "AdaptiveMPC",
     "BoucWen",
     "BoucWenOscillator",
     "CatalogError",

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dposv as _dposv
 
 from .._validate import finite_float, positive_float, positive_int
 from ..qp.box_active_set import BoxActiveSet
@@ -194,6 +195,7 @@ class MPC(Controller):
         self._selT[: self.Hp] = 1.0
         self._backend: Any = None
         self._box: BoxActiveSet | None = None
+        self._solver_stale = False
         self._build(A, B, C)
         self.reset()
 
@@ -201,6 +203,7 @@ class MPC(Controller):
     def _build(self, A: Array, B: Array, C: Array) -> None:
         """(Re)build every matrix that depends on the model (also used by update_model)."""
         Hp, Hu, nx, n_p = self.Hp, self.Hu, self.nx, self.n_p
+        self._solver_stale = False
         cd = Condensed.build(A, B, C, Hp, Hu, self.Q, self.R)
         H = cd.H
         if np.linalg.eigvalsh(H).min() <= 1e-12 * max(1.0, float(np.abs(H).max())):
@@ -322,8 +325,102 @@ class MPC(Controller):
         if A.shape[0] != self.nx or na != self.na:
             raise ValueError(f"model must have nx = {self.nx} and na = {self.na} like the "
                              f"current one")
+        if not self._fast_rebuild(A, B, C):
+            self._build(A, B, C)
         self.model = model
-        self._build(A, B, C)
+
+    def _fast_rebuild(self, A: Array, B: Array, C: Array) -> bool:
+        """Lean rebuild of the model-dependent matrices for input-bound-only designs.
+
+        The same quantities as :meth:`_build` (checked equal in the tests), computed from the
+        output step response by recursion instead of the general block condensing, so that
+        adaptive MPC can rebuild every step. Returns False where it does not apply (rate or
+        output bounds, disturbance model, non-SISO C, not positive definite H).
+        """
+        if self._has_rate or self._has_soft or self.disturbance or C.shape[0] != 1:
+            return False
+        Hp, Hu, nx = self.Hp, self.Hu, self.nx
+        if getattr(self, "_toep", None) is None:
+            i = np.arange(1, Hp + 1)[:, None]
+            j = np.arange(Hu)[None, :]
+            self._toep = np.maximum(i - j, 0)          # Theta_ij = S(i - j), S(0) = 0
+            self._Lfull = np.tril(np.ones((Hu, Hu)))
+            self._ThQE = np.zeros((Hu, self.n_p))
+            self._diag = np.diag_indices(Hu)
+        b = B[:, 0]
+        # rows C A^k and step response S(k) = sum_{l<k} C A^l B by recursion in Python floats
+        # (nx is 1-4 here: cheaper than numpy calls on tiny arrays)
+        Al = A.tolist()
+        bl = b.tolist()
+        cA = [float(v) for v in C[0]]
+        rows = []
+        Sl = [0.0]
+        acc_s = 0.0
+        rng = range(nx)
+        for _ in range(Hp):
+            for i in rng:
+                acc_s += cA[i] * bl[i]
+            Sl.append(acc_s)
+            new = [0.0] * nx
+            for i in rng:
+                ci = cA[i]
+                if ci != 0.0:
+                    Ai = Al[i]
+                    for j in rng:
+                        new[j] += ci * Ai[j]
+            cA = new
+            rows.append(new)
+        Psi = np.array(rows)
+        S = np.array(Sl)
+        Theta = S[self._toep]
+        ThQ = Theta.T * self.Q
+        H = ThQ @ Theta
+        H[self._diag] += self.R
+        ThQE = self._ThQE
+        ThQE[:, :Hp] = ThQ
+        ThQE[:, self._ix:self._iu] = -ThQ @ Psi
+        ThQE[:, self._iu] = -ThQ @ S[1:]
+        # Cholesky solve (LAPACK dposv): K = H^-1 Theta^T Q E; info > 0 means H is not
+        # positive definite (possible only with zero move weights)
+        _, K, info = _dposv(H, ThQE, lower=0, overwrite_a=0, overwrite_b=0)
+        if info != 0:
+            return False
+        self.condensed = Condensed(Psi, S[1:, None], Theta, self.Q, self.R, H)
+        self._A0 = np.array(Al[0])
+        self._B0 = bl[0]
+        self._A, self._B = A, b.copy()
+        self._one_m_sa = 1.0 - sum(Al[0][: self.na])
+        self._Fq = -2.0 * ThQE
+        self._K = K
+        self._K0 = np.ascontiguousarray(K[0])
+        self._P = 2.0 * H
+        Cchk = self._Lfull @ K
+        Cchk[:, self._iu] += 1.0
+        self._Cchk = Cchk
+        self._Pqp[:Hu, :Hu] = self._P
+        if not self.constrained:
+            return True
+        # The solver data are refreshed lazily, when a step leaves the fast path: an adaptive
+        # controller rebuilds every step but mostly needs no QP.
+        self._solver_stale = True
+        return True
+
+    def _refresh_solver(self) -> None:
+        """Bring the QP solver up to date with the matrices of the last lean rebuild."""
+        self._solver_stale = False
+        Hu = self.Hu
+        if self.solver in _EXACT:
+            D = np.linalg.inv(self._Lfull)
+            eu = np.zeros(self.n_p)
+            eu[self._iu] = 1.0
+            Pv = D.T @ self._P @ D
+            Fv = D.T @ (self._Fq - np.outer(self._P[:, 0], eu))
+            lo = np.full(Hu, self.u_min - self.u_op)
+            hi = np.full(Hu, self.u_max - self.u_op)
+            self._box = BoxActiveSet(0.5 * (Pv + Pv.T), Fv, lo, hi,
+                                     precompute=self.solver == "explicit")
+        elif self._backend is not None:
+            self._backend.update(P=self._Pqp)
 
     def last_qp(self) -> QPProblem:
         """The QP of the last step, in ``z = [dU ; s]`` (``s`` only with output bounds)."""
@@ -433,6 +530,12 @@ class MPC(Controller):
             u = u_prev + float(self._K0.dot(p)) + uop
             self.info = StepInfo(status="unconstrained")
             return min(max(u, umin), umax)
+        if self._solver_stale:
+            c = self._Cchk @ p
+            if (c >= self._clo).all() and (c <= self._chi).all():
+                self.info = StepInfo(status="fast_path", fast_path=True)
+                return min(max(u_prev + float(self._K0.dot(p)) + uop, umin), umax)
+            self._refresh_solver()
         box = self._box
         if box is not None:
             t0 = time.perf_counter()

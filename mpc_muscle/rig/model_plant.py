@@ -11,7 +11,10 @@ from .._validate import finite_float
 from ..dynamics.arx import ARX
 from ..dynamics.hybrid import HysteresisARX
 from ..exceptions import ModelError
+from ..valve_mode import ValveMode
 from .measurement import Measurement
+
+KEEP_MODELS = ("hold", "zero-input")
 
 
 @dataclass(frozen=True)
@@ -47,11 +50,16 @@ class ModelPlant:
     allow_unstable : bool
         A model with a pole on or outside the unit circle (e.g. the printed G2, G2r) is refused
         unless this is True.
+    keep : {"hold", "zero-input"}
+        What the command ``ValveMode.KEEP`` (both valves closed) does: ``"hold"`` holds the
+        displacement, ``l(k+1) = l(k)`` (water is incompressible; the hysteretic variable is
+        unchanged since dl = 0; older outputs shift and the input history records 0 V);
+        ``"zero-input"`` applies the literal u = 0 V. Voltage commands are unaffected.
     """
 
     def __init__(self, model: ARX | HysteresisARX, *, y0: float = 0.0, noise_std: float = 0.0,
                  u_min: float = -10.0, u_max: float = 10.0, seed: int = 0,
-                 allow_unstable: bool = False) -> None:
+                 allow_unstable: bool = False, keep: str = "hold") -> None:
         if not isinstance(model, (ARX, HysteresisARX)):
             raise ValueError(f"model must be an ARX or HysteresisARX, got {type(model).__name__}")
         if not model.is_stable and not allow_unstable:
@@ -67,6 +75,9 @@ class ModelPlant:
         self.u_max = finite_float("u_max", u_max, "V")
         if not self.u_min < self.u_max:
             raise ValueError(f"u_min must be < u_max [V], got {u_min} and {u_max}")
+        if keep not in KEEP_MODELS:
+            raise ValueError(f"keep must be one of {KEEP_MODELS}, got {keep!r}")
+        self.keep = keep
         self.seed = seed
         self.reset(seed)
 
@@ -105,13 +116,19 @@ class ModelPlant:
     def step(self, command: Any) -> Measurement:
         """Apply ``command`` from k to k+1 and return the measurement at k+1.
 
-        Non-finite commands raise ``ValueError``; finite ones are saturated to
+        ``command`` is a voltage [V] or a ``ValveMode`` (its ``.voltage``; ``KEEP`` as set by
+        ``keep``). Non-finite commands raise ``ValueError``; finite ones are saturated to
         ``[u_min, u_max]``.
         """
         u = _command_voltage(command)
         if not np.isfinite(u):
             raise ValueError(f"command must be finite [V], got {command!r}")
         u = min(max(u, self.u_min), self.u_max)
-        self._x = self.model.step_numpy(self._x, u - self.model.u_op)
+        x_next = self.model.step_numpy(self._x, u - self.model.u_op)
+        if command is ValveMode.KEEP and self.keep == "hold":
+            x_next[0] = self._x[0]  # both valves closed: l(k+1) = l(k)
+            if isinstance(self.model, HysteresisARX):
+                x_next[-1] = self._x[-1]  # dl = 0: w unchanged
+        self._x = x_next
         self._k += 1
         return self._measure()

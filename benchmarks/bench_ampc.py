@@ -1,0 +1,56 @@
+"""Per-step latency of adaptive MPC (RLS update + matrix rebuild + QP) against fixed MPC.
+
+Scenario of issue 3: nominal G3, Ts = 0.1 s, Hp = Hu = 5, Q = 1, R = 0.1, |u| <= 10 V, the thesis
+sine 95 +/- 25 mm (saturated most of the time) and 30 +/- 15 mm, 600-step closed loops against
+G3, repeated. Time around ``step()`` only. Run: ``python benchmarks/bench_ampc.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import mpc_muscle as mm
+
+
+def run(make, ref, n=600):
+    g3 = mm.catalog.load("thesis-g3")
+    ctrl = make()
+    x = np.zeros(2)
+    times = np.empty(n)
+    for k in range(n):
+        t0 = time.perf_counter()
+        u = ctrl.step(x[0], ref[k + 1: k + 6])
+        times[k] = time.perf_counter() - t0
+        x = g3.step_numpy(x, u)
+    return times
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--repeats", type=int, default=10)
+    args = ap.parse_args(argv)
+    g3 = mm.catalog.load("thesis-g3")
+    t = np.arange(700) * 0.1
+    refs = {"sine 95+/-25": 95 + 25 * np.sin(2 * np.pi * 0.2 * t),
+            "sine 30+/-15": 30 + 15 * np.sin(2 * np.pi * 0.2 * t)}
+    makers = {
+        "MPC osqp (fixed model)": lambda: mm.MPC(g3, Hp=5, Hu=5),
+        "AMPC osqp": lambda: mm.AdaptiveMPC(g3, Hp=5, Hu=5),
+        "MPC active-set (fixed)": lambda: mm.MPC(g3, Hp=5, Hu=5, solver="active-set"),
+        "AMPC active-set": lambda: mm.AdaptiveMPC(g3, Hp=5, Hu=5, solver="active-set"),
+        "AMPC unconstrained+clip": lambda: mm.AdaptiveMPC(g3, Hp=5, Hu=5, constrained=False),
+    }
+    print(f"{'controller':<26} {'reference':<14} {'median [us]':>12} {'p99 [us]':>10}")
+    for name, make in makers.items():
+        for rname, ref in refs.items():
+            run(make, ref)  # warm-up
+            tt = np.concatenate([run(make, ref) for _ in range(args.repeats)])
+            print(f"{name:<26} {rname:<14} {np.median(tt) * 1e6:>12.1f} "
+                  f"{np.percentile(tt, 99) * 1e6:>10.1f}")
+
+
+if __name__ == "__main__":
+    main()

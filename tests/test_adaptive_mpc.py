@@ -1,0 +1,123 @@
+"""Adaptive MPC (sections 5.5, 5.6.4): RLS-estimated model, matrices rebuilt every step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mpc_muscle as mm
+from mpc_muscle.controllers.adaptive import AdaptiveMPC
+
+LOADED = [1.5, -0.56, 0.25]   # poles 0.8, 0.7; DC gain 4.17 mm/V (slower, weaker than G3)
+
+
+@pytest.fixture
+def g3():
+    return mm.catalog.load("thesis-g3")
+
+
+def run_switching(ctrl, g3, n=1200, switch=600, ref=None):
+    """G3 plant whose parameters jump to LOADED at ``switch``; returns |error| per step."""
+    loaded = g3.with_theta(LOADED)
+    t = np.arange(n + 10) * 0.1
+    r = 25 + 10 * np.sin(2 * np.pi * 0.2 * t) if ref is None else ref
+    x = np.zeros(2)
+    ys = []
+    for k in range(n):
+        u = ctrl.step(x[0], r[k + 1: k + 6])
+        assert np.isfinite(u) and -10.0 <= u <= 10.0
+        x = (g3 if k < switch else loaded).step_numpy(x, u)
+        ys.append(x[0])
+    return np.abs(np.array(ys) - r[1: n + 1])
+
+
+@pytest.mark.parametrize("solver", ["osqp", "active-set"])
+def test_ampc_recovers_after_parameter_jump(g3, solver):
+    e_mpc = run_switching(mm.MPC(g3, Hp=5, Hu=5, Q=1.0, R=0.1, solver=solver), g3)
+    e_ampc = run_switching(AdaptiveMPC(g3, Hp=5, Hu=5, Q=1.0, R=0.1, solver=solver), g3)
+    after = slice(900, 1200)  # re-converged
+    assert e_mpc[after].mean() > 0.5          # the fixed model is clearly off
+    assert e_ampc[after].mean() <= 0.5 * e_mpc[after].mean()
+    assert e_ampc[after].mean() < 0.05
+
+
+def test_estimates_converge_with_persistent_excitation(g3):
+    rng = np.random.default_rng(3)
+    ref = np.repeat(rng.uniform(5, 35, 200), 8)   # random steps: persistently exciting
+    ctrl = AdaptiveMPC(g3.with_theta([1.3, -0.4, 0.3]), Hp=5, Hu=5, Q=1.0, R=0.1,
+                       rls=mm.RLS([1.3, -0.4, 0.3], P0=1e3))
+    loaded = g3.with_theta(LOADED)
+    x = np.zeros(2)
+    for k in range(1500):
+        u = ctrl.step(x[0], ref[k + 1: k + 6])
+        x = loaded.step_numpy(x, u)
+    np.testing.assert_allclose(ctrl.rls.theta, LOADED, atol=1e-6)
+    np.testing.assert_allclose(ctrl.info.extra["theta"], LOADED, atol=1e-6)
+
+
+def test_rebuilt_matrices_equal_a_fresh_design(g3):
+    # the lean per-step rebuild gives the same QP as building the MPC from scratch
+    loaded = g3.with_theta(LOADED)
+    for kw in (dict(), dict(solver="active-set"), dict(constrained=False),
+               dict(Hp=20, Hu=10), dict(Hp=4, Hu=1, Q=[0, 0, 0, 1], R=0.0)):
+        args = {**dict(Hp=5, Hu=5, Q=1.0, R=0.1), **kw}
+        a = mm.MPC(g3, **args)
+        a.update_model(loaded)
+        b = mm.MPC(loaded, **args)
+        for att in ("_Fq", "_K", "_Cchk", "_P", "_Pqp"):
+            np.testing.assert_allclose(getattr(a, att), getattr(b, att), rtol=1e-12, atol=1e-12)
+        r = 30 + 10 * np.sin(np.arange(40) * 0.3)
+        tol = 1e-6 if a.solver == "osqp" and a.constrained else 1e-9  # OSQP eps 1e-8
+        for k in range(30):
+            assert a.step(20.0 + k, r[k:k + 5]) == pytest.approx(b.step(20.0 + k, r[k:k + 5]),
+                                                                 abs=tol)
+
+
+def test_g2_structure(g3):
+    # Eq. 5.36-5.38: phi = [l(k-1), l(k-2), u(k-1), u(k-2)]; the signfix G2 as the true plant
+    g2 = mm.catalog.load("thesis-g2-signfix")
+    nominal = g2.with_theta([1.0, -0.2, 0.3, 0.1])
+    ctrl = AdaptiveMPC(nominal, Hp=4, Hu=4, rls=mm.RLS(nominal.theta, P0=1e3))
+    rng = np.random.default_rng(0)
+    ref = np.repeat(rng.uniform(2, 30, 300), 10)
+    plant = mm.ModelPlant(g2)
+    y = plant.reset().displacement
+    for k in range(2500):
+        y = plant.step(ctrl.step(y, ref[k + 1: k + 5])).displacement
+    np.testing.assert_allclose(ctrl.rls.theta, g2.theta, atol=1e-5)
+
+
+def test_bad_measurements_keep_estimate_and_bounds(g3):
+    ctrl = AdaptiveMPC(g3, Hp=5, Hu=5)
+    rng = np.random.default_rng(1)
+    for k in range(3000):
+        y = rng.normal(30, 100)
+        if k % 7 == 0:
+            y = np.nan
+        elif k % 11 == 0:
+            y = np.inf
+        theta_before = ctrl.rls.theta
+        u = ctrl.step(y, rng.uniform(0, 100))
+        assert np.isfinite(u) and -10.0 <= u <= 10.0
+        if not np.isfinite(y):
+            np.testing.assert_array_equal(ctrl.rls.theta, theta_before)
+    assert np.all(np.isfinite(ctrl.rls.theta))
+
+
+def test_reset_restores_nominal(g3):
+    ctrl = AdaptiveMPC(g3, Hp=5, Hu=5)
+    run_switching(ctrl, g3, n=700, switch=10)
+    assert not np.allclose(ctrl.model.theta, g3.theta)
+    ctrl.reset()
+    np.testing.assert_array_equal(ctrl.model.theta, g3.theta)
+    np.testing.assert_array_equal(ctrl.rls.theta, g3.theta)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(rls="x"), "rls"),
+    (dict(rls=mm.RLS([1.0, 2.0], P0=1.0)), "rls"),
+    (dict(Hp=0), "Hp"),
+])
+def test_bad_arguments(g3, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        AdaptiveMPC(g3, **{**dict(Hp=5, Hu=5), **kwargs})
