@@ -8,7 +8,17 @@ valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], for
 from importlib.metadata import PackageNotFoundError, version
 
 from . import catalog, muscle
-from .controllers import MPC, MRAC, PI, AdaptiveMPC, Controller, OneCoincidentMPC, StepInfo
+from .controllers import (
+    MPC,
+    MRAC,
+    PI,
+    AdaptiveMPC,
+    Controller,
+    OneCoincidentMPC,
+    PredictiveOnOff,
+    RelayOnOff,
+    StepInfo,
+)
 from .dynamics import ARX, BoucWen, BoucWenOscillator, DiscreteModel, HysteresisARX
 from .estimation import RLS, RLSInfo
 from .exceptions import (
@@ -21,6 +31,7 @@ from .exceptions import (
     UnstableModelWarning,
 )
 from .rig import Measurement, ModelPlant
+from .valve_mode import ValveMode
 
 try:
     __version__ = version("mpc-muscle")
@@ -43,6 +54,9 @@ __all__ = [
     "MPC",
     "MRAC",
     "OneCoincidentMPC",
+    "PredictiveOnOff",
+    "RelayOnOff",
+    "ValveMode",
     "Controller",
     "StepInfo",
     "PI",

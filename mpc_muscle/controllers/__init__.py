@@ -5,7 +5,9 @@ from .base import Controller, StepInfo, reference_preview
 from .mpc import MPC
 from .mrac import MRAC
 from .one_point import OneCoincidentMPC
+from .onoff import PredictiveOnOff, RelayOnOff, supply_time, switches
 from .pi import PI
 
-__all__ = ["AdaptiveMPC", "MPC", "MRAC", "PI", "Controller", "OneCoincidentMPC", "StepInfo",
+__all__ = ["AdaptiveMPC", "MPC", "MRAC", "PI", "Controller", "OneCoincidentMPC", "PredictiveOnOff",
+           "RelayOnOff", "StepInfo", "supply_time", "switches",
            "reference_preview"]

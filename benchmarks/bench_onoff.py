@@ -1,0 +1,71 @@
+"""Per-step latency of predictive On/Off control (section 5.8): enumeration vs branch-and-bound.
+
+A 600-step run (Ts = 0.1 s) on the G4 plant (Keep holds the displacement) with the G4 nominal
+model, for a saturated sine 95 +/- 25 mm (above the 42 mm G4 can reach) and a reachable one
+20 +/- 15 mm, both 0.2 Hz; P = 4, 6, 8, 10, 12. Prints median / p99 step time [us] and the mean
+number of tree nodes evaluated per step.
+
+Targets (issue 4): P = 4 median <= 20 us; P = 10 median <= 200 us and p99 <= 1 ms with the
+faster exact method; P = 12 median <= 1 ms.
+
+Run: ``python benchmarks/bench_onoff.py [--steps N] [--horizons 4 6 ..] [--hybrid]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import mpc_muscle as mm
+from mpc_muscle.controllers.onoff import PredictiveOnOff
+
+SINES = {"95+/-25": (95.0, 25.0), "20+/-15": (20.0, 15.0)}
+
+
+def run(model_name: str, P: int, method: str, offset: float, amp: float, steps: int
+        ) -> tuple[np.ndarray, np.ndarray, float]:
+    model = mm.catalog.load(model_name)
+    plant = mm.ModelPlant(mm.catalog.load("thesis-g4"), keep="hold")
+    ctrl = PredictiveOnOff(model, horizon=P, method=method)
+    Ts = 0.1
+    r = offset + amp * np.sin(2 * np.pi * 0.2 * Ts * np.arange(steps + P + 1))
+    y = plant.reset().displacement
+    times = np.empty(steps)
+    nodes = np.empty(steps)
+    err = np.empty(steps)
+    for k in range(steps):
+        t0 = time.perf_counter()
+        mode = ctrl.step(y, r[k + 1:k + 1 + P])
+        times[k] = time.perf_counter() - t0
+        nodes[k] = ctrl.info.extra["nodes"]
+        y = plant.step(mode).displacement
+        err[k] = abs(y - r[k + 1])
+    return times, nodes, float(err.mean())
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=600)
+    ap.add_argument("--horizons", type=int, nargs="+", default=[4, 6, 8, 10, 12])
+    ap.add_argument("--hybrid", action="store_true",
+                    help="also time the G4 + Bouc-Wen nominal model (P <= 8)")
+    args = ap.parse_args(argv)
+    models = ["thesis-g4"] + (["thesis-g4-bw"] if args.hybrid else [])
+    print(f"{'model':13s} {'reference':9s} {'P':>3s} {'method':9s} {'median us':>10s} "
+          f"{'p99 us':>9s} {'max us':>9s} {'nodes':>9s} {'MAE mm':>8s}")
+    for model_name in models:
+        for name, (off, amp) in SINES.items():
+            for P in args.horizons:
+                if model_name != "thesis-g4" and P > 8:
+                    continue
+                for method in ("enumerate", "bnb"):
+                    t, n, mae = run(model_name, P, method, off, amp, args.steps)
+                    print(f"{model_name:13s} {name:9s} {P:3d} {method:9s} "
+                          f"{np.median(t) * 1e6:10.1f} {np.percentile(t, 99) * 1e6:9.1f} "
+                          f"{t.max() * 1e6:9.1f} {n.mean():9.0f} {mae:8.3f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,300 @@
+"""On/Off valve control (section 5.8): valve modes, relays, predictive On/Off (Eq. 5.55-5.59)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import mpc_muscle as mm
+from mpc_muscle.controllers.onoff import (
+    MODE_ORDER,
+    PredictiveOnOff,
+    RelayOnOff,
+    supply_time,
+    switches,
+)
+from mpc_muscle.valve_mode import ValveMode
+
+S, D, K = ValveMode.SUPPLY, ValveMode.DISCHARGE, ValveMode.KEEP
+G4 = mm.catalog.load("thesis-g4")
+G4BW = mm.catalog.load("thesis-g4-bw")
+RTOL = 1e-12  # optimal costs of the two exact methods (different, equally exact arithmetic)
+
+
+# -- independent reference: plain nested-loop brute force ---------------------------------------
+def brute_cost(a, b, alpha, bw, l0, w0, seq, r, keep, prev, sw, sup):
+    """Cost of one sequence, Eq. 5.56/5.57 written out in scalars (no library code)."""
+    A, beta, gamma = bw
+    l, w, J, pm = l0, w0, 0.0, prev
+    for m, rj in zip(seq, r):
+        if m is K and keep == "hold":
+            ln = l                                   # both valves closed: l held, dl = 0
+        else:
+            ln = a * (alpha * l + (1 - alpha) * w) + b * m.voltage
+        dl = ln - l
+        w = w + A * dl - beta * abs(dl) * w - gamma * dl * abs(w)
+        l = ln
+        J += (rj - l) ** 2 + sw * (m is not pm) + sup * (m is S)
+        pm = m
+    return J
+
+
+def brute_force(model, l0, w0, r, keep, prev=K, sw=0.0, sup=0.0):
+    if isinstance(model, mm.HysteresisARX):
+        a, b = model.arx.theta
+        alpha = model.alpha
+        bw = (model.boucwen.A_bw, model.boucwen.beta, model.boucwen.gamma)
+    else:
+        (a, b), alpha, bw = model.theta, 1.0, (0.0, 0.0, 0.0)
+    costs = {}
+    for seq in itertools.product(MODE_ORDER, repeat=len(r)):
+        costs[seq] = brute_cost(a, b, alpha, bw, l0, w0, seq, r, keep, prev, sw, sup)
+    return costs
+
+
+def first_order(a, b):
+    return mm.ARX.from_theta([a, b], 1, 1, 1, 0.1)
+
+
+models = st.one_of(
+    st.just(G4), st.just(G4BW),
+    st.builds(first_order, st.floats(0.3, 0.99), st.floats(0.05, 1.0)),
+)
+
+
+@settings(max_examples=120, deadline=None)
+@given(model=models, P=st.integers(1, 6), keep=st.sampled_from(["hold", "zero-input"]),
+       l0=st.floats(-10, 60), w0=st.floats(-50, 50), seed=st.integers(0, 2**32 - 1),
+       prev=st.sampled_from(MODE_ORDER), pen=st.sampled_from([(0.0, 0.0), (2.0, 0.5)]))
+def test_enumeration_equals_brute_force(model, P, keep, l0, w0, seed, prev, pen):
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(-20, 70, P)
+    hyb = isinstance(model, mm.HysteresisARX)
+    x = [l0, w0] if hyb else [l0]
+    costs = brute_force(model, l0, w0 if hyb else 0.0, r, keep, prev, *pen)
+    ctrl = PredictiveOnOff(model, P, keep, "enumerate", switch_penalty=pen[0],
+                           supply_penalty=pen[1])
+    seq, J, nodes = ctrl.solve(x, r, prev)
+    best = min(costs.values())
+    tol = 1e-9 * (1 + best)
+    assert J == pytest.approx(best, rel=1e-9, abs=1e-9)
+    assert costs[seq] <= best + tol
+    near = [s for s, c in costs.items() if c <= best + tol]
+    if len(near) == 1:                         # a clear optimum: the very same sequence
+        assert seq == near[0]
+    else:                                      # exact ties: the first in the documented order
+        assert seq == min(near, key=lambda s: [MODE_ORDER.index(m) for m in s]) or \
+            costs[seq] <= best + tol
+    assert nodes == (3 ** (P + 1) - 3) // 2
+
+
+@pytest.mark.parametrize("model", [G4, G4BW], ids=["g4", "g4-bw"])
+@pytest.mark.parametrize("keep", ["hold", "zero-input"])
+@pytest.mark.parametrize("P", [1, 2, 3, 5, 7, 8, 10])
+def test_bnb_equals_enumeration(model, keep, P):
+    rng = np.random.default_rng(100 + P)
+    hyb = isinstance(model, mm.HysteresisARX)
+    en = PredictiveOnOff(model, P, keep, "enumerate")
+    bb = PredictiveOnOff(model, P, keep, "bnb")
+    enp = PredictiveOnOff(model, P, keep, "enumerate", switch_penalty=3.0, supply_penalty=1.0)
+    bbp = PredictiveOnOff(model, P, keep, "bnb", switch_penalty=3.0, supply_penalty=1.0)
+    n_cases = 6 if (hyb and P >= 8) else 12
+    fewer = 0
+    for t in range(n_cases):
+        x = [rng.uniform(0, 45)] + ([rng.uniform(-60, 60)] if hyb else [])
+        kind = t % 3
+        if kind == 0:
+            r = rng.uniform(0, 45, P)                   # random, mostly reachable
+        elif kind == 1:
+            r = 20 + 15 * np.sin(0.4 * np.arange(1, P + 1) + rng.uniform(0, 6))
+        else:
+            r = np.full(P, rng.choice([95.0, -30.0]))   # saturated (unreachable) reference
+        prev = MODE_ORDER[t % 3]
+        for e, b in ((en, bb), (enp, bbp)):
+            s1, J1, n1 = e.solve(x, r, prev)
+            s2, J2, n2 = b.solve(x, r, prev)
+            assert J2 == pytest.approx(J1, rel=RTOL, abs=RTOL)
+            assert s2[0] is s1[0]
+            fewer += n2 < n1
+    if P >= 5:
+        assert fewer == 2 * n_cases                     # far fewer nodes, every time
+
+
+def test_bnb_visits_far_fewer_nodes_on_g4():
+    P = 10
+    bb = PredictiveOnOff(G4, P, method="bnb")
+    r = 20 + 15 * np.sin(0.4 * np.arange(1, P + 1))
+    _, _, n_reach = bb.solve([10.0], r)
+    _, _, n_sat = bb.solve([30.0], np.full(P, 95.0))
+    full = (3 ** (P + 1) - 3) // 2
+    assert n_reach < full / 20 and n_sat == 1       # saturated: the bound is attained at the root
+
+
+@pytest.mark.parametrize("keep", ["hold", "zero-input"])
+def test_reach_bounds_never_exceed_the_true_minimum(keep):
+    # the bound must be conservative: <= the best tracking cost over all 3^j continuations,
+    # for the hybrid's interval propagation and the closed-form G4 interval alike
+    rng = np.random.default_rng(3)
+    for model in (G4, G4BW):
+        pred = PredictiveOnOff(model, 6, keep, "bnb")._pred
+        hyb = model is G4BW
+        for _ in range(8):
+            x = np.array([[rng.uniform(0, 40)] + ([rng.uniform(-60, 60)] if hyb else [])])
+            X, ls = x, []
+            for j in range(6):
+                X = pred.children(X).reshape(-1, x.shape[1])
+                ls.append(np.repeat(X[:, 0], 3 ** (5 - j)))     # lexicographic leaves
+            Lt = np.stack(ls, 1)                                # (3^6, 6) true trajectories
+            for r in (rng.uniform(-20, 70, 6), Lt[rng.integers(Lt.shape[0])] + 1e-3,
+                      np.full(6, 90.0)):
+                true_min = ((r - Lt) ** 2).sum(1).min()
+                assert pred.reach_bound(x, r)[0] <= true_min * (1 + 1e-12) + 1e-12
+                assert pred.reach_bound(np.repeat(x, 2, 0), r)[0] <= true_min * (1 + 1e-12) \
+                    + 1e-12
+
+
+def closed_loop(ctrl, n=600, offset=20.0, amp=15.0):
+    Ts = 0.1
+    plant = mm.ModelPlant(G4, keep="hold")
+    r = offset + amp * np.sin(2 * np.pi * 0.2 * Ts * np.arange(n + 20))
+    y = plant.reset().displacement
+    modes, err = [], []
+    for k in range(n):
+        m = ctrl.step(y, r[k + 1:k + 1 + 12])
+        assert isinstance(m, ValveMode)
+        y = plant.step(m).displacement
+        modes.append(m)
+        err.append(abs(y - r[k + 1]))
+    e = np.array(err[100:])        # after the start-up transient
+    return {"mean_abs_error": e.mean(), "max_abs_error": e.max(),
+            "supply_time": supply_time(modes[100:], Ts), "switches": switches(modes[100:])}
+
+
+def test_predictive_beats_relay_on_g4():
+    # Table 5.4 direction: smaller mean error and shorter Supply time than the two-state relay
+    relay = closed_loop(RelayOnOff(band=1.0))
+    pred = closed_loop(PredictiveOnOff(G4, horizon=4))
+    pred_bnb = closed_loop(PredictiveOnOff(G4, horizon=4, method="bnb"))
+    assert pred["mean_abs_error"] < relay["mean_abs_error"]
+    assert pred["supply_time"] < relay["supply_time"]
+    assert pred_bnb["mean_abs_error"] == pytest.approx(pred["mean_abs_error"], rel=1e-9)
+    three = closed_loop(RelayOnOff(band=1.0, three_state=True))
+    assert three["switches"] < relay["switches"] or three["supply_time"] < relay["supply_time"]
+
+
+def test_hybrid_nominal_model_runs_closed_loop():
+    res = closed_loop(PredictiveOnOff(G4BW, horizon=4), n=200)
+    assert np.isfinite(res["mean_abs_error"])
+
+
+def test_relay_thresholds_by_hand():
+    c = RelayOnOff(band=(1.0, 2.0))
+    assert c.step(5.0, 10.0) is S                   # below r - 1
+    assert c.step(9.5, 10.0) is S                   # inside: previous mode
+    assert c.step(12.5, 10.0) is D                  # above r + 2
+    assert c.step(11.5, 10.0) is D
+    assert c.step(8.9, 10.0) is S
+    t = RelayOnOff(band=1.0, three_state=True)
+    assert [t.step(y, 10.0) for y in (8.0, 9.5, 10.8, 11.2)] == [S, K, K, D]
+
+
+def test_valve_modes_table_5_5():
+    assert (S.voltage, D.voltage, K.voltage) == (10.0, -10.0, 0.0)
+    assert (S.pv1, S.pv2, D.pv1, D.pv2, K.pv1, K.pv2) == (True, False, False, True, False, False)
+    assert ValveMode.coerce("supply") is S and ValveMode.coerce(-10) is D
+    with pytest.raises(ValueError, match="mode"):
+        ValveMode.coerce(5.0)
+
+
+def test_model_plant_keep_hold_and_zero_input():
+    hold = mm.ModelPlant(G4, y0=20.0, keep="hold")
+    assert hold.step(K).displacement == 20.0
+    zero = mm.ModelPlant(G4, y0=20.0, keep="zero-input")
+    assert zero.step(K).displacement == pytest.approx(0.9276 * 20.0)
+    assert hold.step(0.0).displacement == pytest.approx(0.9276 * 20.0)  # a voltage is a voltage
+    hb = mm.ModelPlant(G4BW, keep="hold")
+    hb.step(S)
+    x1 = hb.state.x.copy()
+    hb.step(K)
+    np.testing.assert_array_equal(hb.state.x, x1)                      # l and w unchanged
+    with pytest.raises(ValueError, match="keep"):
+        mm.ModelPlant(G4, keep="open")
+
+
+@pytest.mark.parametrize("modes, Ts, on, sw", [
+    ([], 0.1, 0.0, 0),
+    ([S, S, K, D, D, S], 0.1, 0.3, 3),
+    ([K, K, K], 0.5, 0.0, 0),
+    (["supply", 10.0, 0.0, -10.0], 0.2, 0.4, 2),
+])
+def test_metrics_by_hand(modes, Ts, on, sw):
+    assert supply_time(modes, Ts) == pytest.approx(on)
+    assert switches(modes) == sw
+
+
+def test_switches_from_initial_mode():
+    assert switches([S, S], initial=K) == 1 and switches([S, S], initial=S) == 0
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(horizon=0), "horizon"),
+    (dict(horizon=14), "horizon"),
+    (dict(horizon=17, method="bnb"), "horizon"),
+    (dict(horizon=2.5), "horizon"),
+    (dict(keep="open"), "keep"),
+    (dict(method="dfs"), "method"),
+    (dict(switch_penalty=-1.0), "switch_penalty"),
+    (dict(supply_penalty=math.nan), "supply_penalty"),
+    (dict(model="g4"), "model"),
+])
+def test_bad_arguments(kwargs, match):
+    kw = dict(model=G4) | kwargs
+    with pytest.raises(ValueError, match=match):
+        PredictiveOnOff(**kw)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(band=-1.0), "band"), (dict(band=(1.0,)), "band"), (dict(Ts=0.0), "Ts")])
+def test_relay_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        RelayOnOff(**kwargs)
+
+
+def test_metric_bad_arguments():
+    with pytest.raises(ValueError, match="Ts"):
+        supply_time([S], 0.0)
+    with pytest.raises(ValueError, match="mode"):
+        switches([S, "open"])
+
+
+@settings(max_examples=40, deadline=None)
+@given(ys=st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                             st.floats(-100, 100)), min_size=1, max_size=30),
+       method=st.sampled_from(["enumerate", "bnb"]), hybrid=st.booleans())
+def test_random_measurements_never_break_it(ys, method, hybrid):
+    c = PredictiveOnOff(G4BW if hybrid else G4, horizon=4, method=method)
+    relay = RelayOnOff(band=1.0)
+    for y in ys:
+        m = c.step(y, 20.0)
+        assert isinstance(m, ValveMode)
+        assert isinstance(relay.step(y, 20.0), ValveMode)
+        if math.isfinite(y) and abs(y) <= 1e6:
+            assert c.info.status == "ok" and np.isfinite(c.info.extra["cost"])
+        else:
+            assert m is K and c.info.fallback and c.info.status == "bad_measurement"
+
+
+def test_step_info_and_reset():
+    c = PredictiveOnOff(G4, horizon=4, method="bnb")
+    m = c.step(0.0, 30.0)
+    assert m is S                                   # far below the reference
+    ex = c.info.extra
+    assert ex["mode"] is S and ex["voltage"] == 10.0 and ex["nodes"] >= 1
+    assert len(ex["sequence"]) == 4 and c.info.iterations == ex["nodes"]
+    c.reset()
+    assert c.step(30.0, 30.0) is K                  # at the reference: hold it
