@@ -42,6 +42,15 @@ def finite_float(name: str, value: Any, unit: str = "-", *, lo: float = -math.in
     return x
 
 
+def input_bounds(u_min: Any, u_max: Any, unit: str = "V") -> tuple[float, float]:
+    """Return finite command bounds ``(u_min, u_max)`` with ``u_min < u_max`` [unit]."""
+    lo = finite_float("u_min", u_min, unit)
+    hi = finite_float("u_max", u_max, unit)
+    if not lo < hi:
+        raise ValueError(f"u_min must be < u_max [{unit}], got u_min = {lo:g}, u_max = {hi:g}")
+    return lo, hi
+
+
 def positive_float(name: str, value: Any, unit: str = "-") -> float:
     """Return ``value`` as a float, requiring ``0 < value < inf``."""
     return finite_float(name, value, unit, lo=0.0, lo_open=True)

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dposv as _dposv
 
-from .._validate import finite_float, positive_float, positive_int
+from .._validate import finite_float, input_bounds, positive_float, positive_int
 from ..qp.box_active_set import BoxActiveSet
 from ..qp.condensing import Condensed, weights
 from ..qp.osqp_backend import OSQPBackend
@@ -136,11 +136,7 @@ class MPC(Controller):
         self.Hu = self.Hp if Hu is None else positive_int("Hu", Hu, maximum=self.Hp)
         self.Q = weights("Q", Q, self.Hp, need_positive=True)
         self.R = weights("R", R, self.Hu)
-        self.u_min = finite_float("u_min", u_min, "V")
-        self.u_max = finite_float("u_max", u_max, "V")
-        if not self.u_min < self.u_max:
-            raise ValueError(f"u_min must be < u_max [V], got u_min = {self.u_min:g}, "
-                             f"u_max = {self.u_max:g}")
+        self.u_min, self.u_max = input_bounds(u_min, u_max)
         self.du_min = _opt_bound("du_min", du_min, "V")
         self.du_max = _opt_bound("du_max", du_max, "V")
         if self.du_min is not None and self.du_min > 0:

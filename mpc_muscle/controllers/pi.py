@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from numpy.typing import ArrayLike
 
-from .._validate import finite_float, positive_float
+from .._validate import finite_float, input_bounds, positive_float
 from .base import Controller, StepInfo, is_finite_scalar, reference_preview
 
 ANTI_WINDUP = ("clamp", "backcalc", "none")
@@ -38,10 +38,7 @@ class PI(Controller):
         self.kp = finite_float("kp", kp, "V/mm", lo=0.0)
         self.ki = finite_float("ki", ki, "V/(mm s)", lo=0.0)
         self.Ts = positive_float("Ts", Ts, "s")
-        self.u_min = finite_float("u_min", u_min, "V")
-        self.u_max = finite_float("u_max", u_max, "V")
-        if not self.u_min < self.u_max:
-            raise ValueError(f"u_min must be < u_max [V], got u_min={u_min}, u_max={u_max}")
+        self.u_min, self.u_max = input_bounds(u_min, u_max)
         if anti_windup not in ANTI_WINDUP:
             raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {anti_windup!r}")
         self.anti_windup = anti_windup

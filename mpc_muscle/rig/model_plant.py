@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import finite_float
+from .._validate import finite_float, input_bounds
 from ..dynamics.arx import ARX
 from ..dynamics.hybrid import HysteresisARX
 from ..exceptions import ModelError
@@ -71,10 +71,7 @@ class ModelPlant:
         self.Ts = model.Ts
         self.y0 = finite_float("y0", y0, "mm")
         self.noise_std = finite_float("noise_std", noise_std, "mm", lo=0.0)
-        self.u_min = finite_float("u_min", u_min, "V")
-        self.u_max = finite_float("u_max", u_max, "V")
-        if not self.u_min < self.u_max:
-            raise ValueError(f"u_min must be < u_max [V], got {u_min} and {u_max}")
+        self.u_min, self.u_max = input_bounds(u_min, u_max)
         if keep not in KEEP_MODELS:
             raise ValueError(f"keep must be one of {KEEP_MODELS}, got {keep!r}")
         self.keep = keep
