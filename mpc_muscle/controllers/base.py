@@ -95,6 +95,14 @@ def reference_preview(r: ArrayLike | float, H: int) -> NDArray[np.float64]:
     return out
 
 
+def measurement_value(y: Any) -> float:
+    """``y`` as a float, or NaN when it is not a usable real scalar (a bad measurement)."""
+    try:
+        return float(y)
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def is_finite_scalar(y: Any) -> bool:
     """True when ``y`` is a finite real scalar (a usable measurement)."""
     try:

@@ -30,7 +30,7 @@ from ..qp.osqp_backend import OSQPBackend
 from ..qp.problem import QPProblem
 from ..qp.qpsolvers_backend import QpsolversBackend, available_solvers
 from ..qp.solution import QPStatus
-from .base import Controller, StepInfo, reference_preview
+from .base import Controller, StepInfo, measurement_value, reference_preview
 
 Array = NDArray[np.float64]
 
@@ -465,10 +465,7 @@ class MPC(Controller):
                 reference_preview(r, Hp)
         else:
             p[:Hp] = reference_preview(r, Hp)
-        try:
-            yv = float(y)
-        except (TypeError, ValueError):
-            yv = math.nan
+        yv = measurement_value(y)
         bad = not math.isfinite(yv)
         if bad and not self._started:
             self.info = StepInfo(status="bad_measurement", fallback=True)

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike
 
 from .._validate import finite_float, input_bounds, positive_float, positive_int
 from ..qp.condensing import output_prediction_matrices
-from .base import Controller, StepInfo, reference_preview
+from .base import Controller, StepInfo, measurement_value, reference_preview
 from .mpc import _model_matrices
 
 
@@ -96,10 +96,7 @@ class OneCoincidentMPC(Controller):
         else:
             rp = reference_preview(r, Hp)
             s_first, s_end = float(rp[0]), float(rp[-1])
-        try:
-            yv = float(y)
-        except (TypeError, ValueError):
-            yv = math.nan
+        yv = measurement_value(y)
         bad = not math.isfinite(yv)
         if bad and not self._started:
             u = min(max(self._u_last, self.u_min), self.u_max)
