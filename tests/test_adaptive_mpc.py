@@ -64,6 +64,7 @@ def test_rebuilt_matrices_equal_a_fresh_design(g3):
         a = mm.MPC(g3, **args)
         a.update_model(loaded)
         b = mm.MPC(loaded, **args)
+        assert np.allclose(a.condensed.H, b.condensed.H)  # also derives the deferred QP data
         for att in ("_Fq", "_K", "_Cchk", "_P", "_Pqp"):
             np.testing.assert_allclose(getattr(a, att), getattr(b, att), rtol=1e-12, atol=1e-12)
         r = 30 + 10 * np.sin(np.arange(40) * 0.3)
@@ -121,3 +122,22 @@ def test_reset_restores_nominal(g3):
 def test_bad_arguments(g3, kwargs, match):
     with pytest.raises(ValueError, match=match):
         AdaptiveMPC(g3, **{**dict(Hp=5, Hu=5), **kwargs})
+
+
+def test_exact_path_equals_independent_solver_every_step(g3):
+    # the active-set AMPC (box QP rebuilt each step, K skipped after constrained steps) gives the
+    # same commands as AMPC solving its QP with quadprog, on a mostly saturated reference
+    t = np.arange(700) * 0.1
+    ref = 60 + 40 * np.sin(2 * np.pi * 0.2 * t)
+    a = AdaptiveMPC(g3, Hp=5, Hu=5, solver="active-set")
+    b = AdaptiveMPC(g3, Hp=5, Hu=5, solver="qpsolvers:quadprog")
+    loaded = g3.with_theta(LOADED)
+    x = np.zeros(2)
+    n_solved = 0
+    for k in range(600):
+        ua = a.step(x[0], ref[k + 1: k + 6])
+        ub = b.step(x[0], ref[k + 1: k + 6])
+        assert ua == pytest.approx(ub, abs=1e-8)
+        n_solved += a.info.status == "solved"
+        x = (g3 if k < 300 else loaded).step_numpy(x, ua)
+    assert n_solved > 100

@@ -101,7 +101,7 @@ class AdaptiveMPC(MPC):
         if not self._fast_rebuild(A, B, self._C_t):
             self.update_model(m.with_theta(theta))
             return
-        self._theta_hat = theta.copy()
+        self._theta_hat = theta  # a fresh array from RLS.update
 
     def reset(self) -> None:
         """Forget the history and restart the estimator from its initial estimate."""
@@ -123,9 +123,8 @@ class AdaptiveMPC(MPC):
         good = is_finite_scalar(y)
         yk = float(y) - m.y_op if good else math.nan
         if good and self._yh is not None:
-            theta_old = self.rls.theta
             theta = self.rls.update(self._regressor(), yk)
-            if not np.array_equal(theta, theta_old) and np.all(np.isfinite(theta)):
+            if self.rls.last_update_ok:  # a rejected sample leaves the estimate as it was
                 try:
                     self._set_theta(theta)
                 except ValueError:
@@ -141,5 +140,5 @@ class AdaptiveMPC(MPC):
         u = super().step(y, r)
         self._yh = [yk] + self._yh[:-1]
         self._uh = [u - m.u_op] + self._uh[:-1]
-        self.info.extra["theta"] = self._theta_hat.copy()
+        self.info.extra["theta"] = self._theta_hat  # replaced, never mutated, on each update
         return u

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dposv as _dposv
 
 from .._validate import finite_float, input_bounds, positive_float, positive_int
-from ..qp.box_active_set import BoxActiveSet
+from ..qp.box_active_set import BoxActiveSet, solve_box_qp
 from ..qp.condensing import Condensed, weights
 from ..qp.osqp_backend import OSQPBackend
 from ..qp.problem import QPProblem
@@ -192,6 +192,9 @@ class MPC(Controller):
         self._backend: Any = None
         self._box: BoxActiveSet | None = None
         self._solver_stale = False
+        self._light = False
+        self._pending: tuple[Array, ...] | None = None
+        self._pending_K = False
         self._build(A, B, C)
         self.reset()
 
@@ -200,6 +203,7 @@ class MPC(Controller):
         """(Re)build every matrix that depends on the model (also used by update_model)."""
         Hp, Hu, nx, n_p = self.Hp, self.Hu, self.nx, self.n_p
         self._solver_stale = False
+        self._light = False
         cd = Condensed.build(A, B, C, Hp, Hu, self.Q, self.R)
         H = cd.H
         if np.linalg.eigvalsh(H).min() <= 1e-12 * max(1.0, float(np.abs(H).max())):
@@ -217,8 +221,6 @@ class MPC(Controller):
         self._wd = 1.0 - cd.Psi @ ey
         self._A0 = np.array(A[0], dtype=float)
         self._B0 = float(B[0, 0])
-        self._A = A
-        self._B = B[:, 0].copy()
         # eps = E p, E = [I, -Psi, -Upsilon, 0] (Eq. 5.45)
         E = np.zeros((Hp, n_p))
         E[:, :Hp] = np.eye(Hp)
@@ -302,6 +304,7 @@ class MPC(Controller):
                 self._backend.update(q=prob.q, l=prob.l, u=prob.u, P=prob.P, A=prob.A)
 
     def _problem_now(self) -> QPProblem:
+        self._materialize()
         p = self._p
         q = self._qbuf.copy()
         q[: self.Hu] = self._Fq @ p
@@ -342,7 +345,6 @@ class MPC(Controller):
             self._toep = np.maximum(i - j, 0)          # Theta_ij = S(i - j), S(0) = 0
             self._Lfull = np.tril(np.ones((Hu, Hu)))
             self._ThQE = np.zeros((Hu, self.n_p))
-            self._diag = np.diag_indices(Hu)
         b = B[:, 0]
         # rows C A^k and step response S(k) = sum_{l<k} C A^l B by recursion in Python floats
         # (nx is 1-4 here: cheaper than numpy calls on tiny arrays)
@@ -371,29 +373,38 @@ class MPC(Controller):
         Theta = S[self._toep]
         ThQ = Theta.T * self.Q
         H = ThQ @ Theta
-        H[self._diag] += self.R
+        H.flat[:: Hu + 1] += self.R
         ThQE = self._ThQE
         ThQE[:, :Hp] = ThQ
         ThQE[:, self._ix:self._iu] = -ThQ @ Psi
         ThQE[:, self._iu] = -ThQ @ S[1:]
+        self._A0 = np.array(Al[0])
+        self._B0 = bl[0]
+        self._one_m_sa = 1.0 - sum(Al[0][: self.na])
+        vkey = getattr(self, "_vkey", None)
+        if (self.constrained and self.solver in _EXACT and vkey is not None and any(vkey)
+                and bool(np.all(self.R > 0))):
+            # H >= R > 0, and the last step had active bounds: with a new model every step,
+            # the box QP warm-started from that active set costs no more than the fast-path
+            # test, so the unconstrained gain K is not needed (derived on demand, see
+            # _materialize). After an unconstrained step the fast-path test comes first.
+            self._pending = (Psi, S, Theta, H, ThQE)
+            self._pending_K = True
+            self._set_box_data(H, ThQE)
+            return True
         # Cholesky solve (LAPACK dposv): K = H^-1 Theta^T Q E; info > 0 means H is not
         # positive definite (possible only with zero move weights)
         _, K, info = _dposv(H, ThQE, lower=0, overwrite_a=0, overwrite_b=0)
         if info != 0:
             return False
-        self.condensed = Condensed(Psi, S[1:, None], Theta, self.Q, self.R, H)
-        self._A0 = np.array(Al[0])
-        self._B0 = bl[0]
-        self._A, self._B = A, b.copy()
-        self._one_m_sa = 1.0 - sum(Al[0][: self.na])
-        self._Fq = -2.0 * ThQE
+        # what only a QP solve (or a reader of .condensed / last_qp()) needs is derived later
+        self._pending = (Psi, S, Theta, H, ThQE)
+        self._pending_K = False
         self._K = K
-        self._K0 = np.ascontiguousarray(K[0])
-        self._P = 2.0 * H
-        Cchk = self._Lfull @ K
+        self._K0 = K[0].copy()
+        Cchk = np.cumsum(K, axis=0)                    # L K, L lower-triangular ones
         Cchk[:, self._iu] += 1.0
         self._Cchk = Cchk
-        self._Pqp[:Hu, :Hu] = self._P
         if not self.constrained:
             return True
         # The solver data are refreshed lazily, when a step leaves the fast path: an adaptive
@@ -401,21 +412,71 @@ class MPC(Controller):
         self._solver_stale = True
         return True
 
+    def _materialize(self) -> None:
+        """Derive the QP matrices deferred by the last lean rebuild (``_pending``)."""
+        if self._pending is None:
+            return
+        Psi, S, Theta, H, ThQE = self._pending
+        self._pending = None
+        if self._pending_K:
+            self._pending_K = False
+            K = np.linalg.solve(H, ThQE)
+            self._K = K
+            self._K0 = K[0].copy()
+            self._Cchk = np.cumsum(K, axis=0)
+            self._Cchk[:, self._iu] += 1.0
+        self._Fq = -2.0 * ThQE
+        self._P = 2.0 * H
+        self._Pqp[: self.Hu, : self.Hu] = self._P
+        self._condensed = Condensed(Psi, S[1:, None], Theta, self.Q, self.R, H)
+
+    @property
+    def condensed(self) -> Condensed:
+        """Prediction and QP matrices of the current model (Eq. 5.43-5.47)."""
+        self._materialize()
+        return self._condensed
+
+    @condensed.setter
+    def condensed(self, value: Condensed) -> None:
+        self._pending = None
+        self._condensed = value
+
+    def _set_box_data(self, H: Array, ThQE: Array) -> None:
+        """Box QP in the absolute future inputs for a model that changes every step.
+
+        No cache of affine laws (it would be invalidated each step): ``v = u(k-1) 1 + L dU``,
+        ``P_v = D^T P D``, ``F_v = D^T (F_q - P e_0 e_u^T)``, ``D = L^-1``, with ``P = 2 H`` and
+        ``F_q = -2 Theta^T Q E``; solved by :func:`solve_box_qp` warm-started from the last
+        active set.
+        """
+        if getattr(self, "_Dinv", None) is None:
+            Hu = self.Hu
+            self._Dinv = np.linalg.inv(self._Lfull)
+            self._vlo = np.full(Hu, self.u_min - self.u_op)
+            self._vhi = np.full(Hu, self.u_max - self.u_op)
+            self._vkey: tuple[int, ...] | None = None
+            self._free_key = (0,) * Hu
+        DT = self._Dinv.T
+        DTH = DT @ H
+        self._Pv = 2.0 * (DTH @ self._Dinv)
+        Fv = -2.0 * (DT @ ThQE)
+        Fv[:, self._iu] -= 2.0 * DTH[:, 0]
+        self._Fv = Fv
+        self._box = None
+        self._light = True
+        self._solver_stale = False
+
     def _refresh_solver(self) -> None:
         """Bring the QP solver up to date with the matrices of the last lean rebuild."""
         self._solver_stale = False
-        Hu = self.Hu
         if self.solver in _EXACT:
-            D = np.linalg.inv(self._Lfull)
-            eu = np.zeros(self.n_p)
-            eu[self._iu] = 1.0
-            Pv = D.T @ self._P @ D
-            Fv = D.T @ (self._Fq - np.outer(self._P[:, 0], eu))
-            lo = np.full(Hu, self.u_min - self.u_op)
-            hi = np.full(Hu, self.u_max - self.u_op)
-            self._box = BoxActiveSet(0.5 * (Pv + Pv.T), Fv, lo, hi,
-                                     precompute=self.solver == "explicit")
+            if self._pending is not None:
+                H, ThQE = self._pending[3], self._pending[4]
+            else:
+                H, ThQE = 0.5 * self._P, -0.5 * self._Fq
+            self._set_box_data(H, ThQE)
         elif self._backend is not None:
+            self._materialize()
             self._backend.update(P=self._Pqp)
 
     def last_qp(self) -> QPProblem:
@@ -526,9 +587,23 @@ class MPC(Controller):
         if self._solver_stale:
             c = self._Cchk @ p
             if (c >= self._clo).all() and (c <= self._chi).all():
+                if self._light:
+                    self._vkey = self._free_key  # warm start of the next box solve
                 self.info = StepInfo(status="fast_path", fast_path=True)
                 return min(max(u_prev + float(self._K0.dot(p)) + uop, umin), umax)
             self._refresh_solver()
+        if self._light:
+            t0 = time.perf_counter()
+            qv = self._Fv @ p
+            if not math.isfinite(qv.sum()):  # non-finite data
+                return math.nan
+            v, self._vkey, it = solve_box_qp(self._Pv, qv, self._vlo, self._vhi, self._vkey)
+            active = tuple(i for i in range(self.Hu) if self._vkey[i] != 0)
+            fast = not active  # the unconstrained optimum was feasible
+            self.info = StepInfo(status="fast_path" if fast else "solved", iterations=it,
+                                 solve_time=time.perf_counter() - t0, fast_path=fast,
+                                 active=active)
+            return min(max(float(v[0]) + uop, umin), umax)
         box = self._box
         if box is not None:
             t0 = time.perf_counter()

@@ -245,3 +245,71 @@ class BoxActiveSet:
                 key[block] = side
         # not reached for strictly convex problems; report the best region found
         return self.region(tuple(key)), self.max_iter
+
+
+def solve_box_qp(P: Array, q: Array, lo: Array, hi: Array,
+                 key: tuple[int, ...] | None = None, *, tol: float = 1e-10
+                 ) -> tuple[Array, tuple[int, ...], int]:
+    """Exact solution of ``min 0.5 v^T P v + q^T v, lo <= v <= hi`` warm-started from ``key``.
+
+    For a QP whose matrices change every step (adaptive MPC), where caching affine laws per
+    active set does not pay. Primal-dual active-set steps (Kunisch & Rendl 2003) from the guess
+    ``key`` (-1 lower, 0 free, +1 upper per variable; default all free); should they cycle, the
+    problem is handed to :class:`BoxActiveSet`, whose primal active-set method always
+    terminates.
+
+    Parameters
+    ----------
+    P : ndarray, shape ``(n, n)``
+        Symmetric positive definite.
+    q : ndarray, shape ``(n,)``
+    lo, hi : ndarray, shape ``(n,)``
+        Finite bounds, ``lo < hi``.
+    key : tuple of int, optional
+        Starting active set (e.g. the previous step's).
+
+    Returns
+    -------
+    v : ndarray, shape ``(n,)``
+        The optimum.
+    key : tuple of int
+        Its active set.
+    iterations : int
+        Active-set evaluations.
+    """
+    n = P.shape[0]
+    k = list(key) if key is not None else [0] * n
+    seen: set[tuple[int, ...]] = set()
+    for it in range(1, 2 * n + 3):
+        kt = tuple(k)
+        if kt in seen:
+            break
+        seen.add(kt)
+        v = np.where(np.asarray(k) > 0, hi, lo)
+        free = [i for i in range(n) if k[i] == 0]
+        if free:
+            if len(free) == n:
+                v = np.linalg.solve(P, -q)
+            else:
+                act = [i for i in range(n) if k[i] != 0]
+                rhs = -(q[free] + P[np.ix_(free, act)] @ v[act])
+                v[free] = np.linalg.solve(P[np.ix_(free, free)], rhs)
+        g = P @ v + q
+        ok = True
+        for i in range(n):
+            s = k[i]
+            if s == 0:
+                if v[i] > hi[i] + tol:
+                    k[i] = 1
+                    ok = False
+                elif v[i] < lo[i] - tol:
+                    k[i] = -1
+                    ok = False
+            elif s * g[i] > tol:  # wrong-signed multiplier: release the bound
+                k[i] = 0
+                ok = False
+        if ok:
+            return v, kt, it
+    box = BoxActiveSet(P, q.reshape(-1, 1), lo, hi, tol=tol)
+    vv, reg, it2 = box.solve(np.ones(1))
+    return vv, reg.key, 2 * n + 2 + it2

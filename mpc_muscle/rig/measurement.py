@@ -24,6 +24,9 @@ class Measurement:
         Flex-sensor signal [V] (NaN when absent).
     force : float
         Load-cell force in isometric mode [N] (NaN when absent).
+    volume_in, volume_out : float
+        Cumulative volume counted by the inlet / outlet flowmeter since reset [mL] (pulse count
+        times the pulse constant, or the integral of an analog reading; NaN when absent).
     """
 
     t: float
@@ -33,3 +36,5 @@ class Measurement:
     flow_out: float = math.nan
     flex: float = math.nan
     force: float = math.nan
+    volume_in: float = math.nan
+    volume_out: float = math.nan
