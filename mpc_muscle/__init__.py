@@ -7,7 +7,7 @@ valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], for
 
 from importlib.metadata import PackageNotFoundError, version
 
-from . import catalog, muscle
+from . import catalog, ident, muscle
 from .controllers import (
     MPC,
     MRAC,
@@ -30,6 +30,7 @@ from .exceptions import (
     SolverError,
     UnstableModelWarning,
 )
+from .ident import fit_arx, prbs
 from .rig import Measurement, ModelPlant
 from .valve_mode import ValveMode
 
@@ -66,5 +67,8 @@ __all__ = [
     "SolverError",
     "UnstableModelWarning",
     "catalog",
+    "fit_arx",
+    "ident",
+    "prbs",
     "muscle",
 ]
