@@ -31,7 +31,7 @@ from .exceptions import (
     UnstableModelWarning,
 )
 from .ident import fit_arx, prbs
-from .rig import Measurement, ModelPlant
+from .rig import Measurement, ModelPlant, RigParameters, VirtualRig
 from .valve_mode import ValveMode
 
 try:
@@ -66,6 +66,8 @@ __all__ = [
     "MpcMuscleError",
     "SolverError",
     "UnstableModelWarning",
+    "VirtualRig",
+    "RigParameters",
     "catalog",
     "fit_arx",
     "ident",

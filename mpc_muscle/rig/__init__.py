@@ -2,5 +2,6 @@
 
 from .measurement import Measurement
 from .model_plant import ModelPlant
+from .plant import RigParameters, RigState, VirtualRig
 
-__all__ = ["Measurement", "ModelPlant"]
+__all__ = ["Measurement", "ModelPlant", "RigParameters", "RigState", "VirtualRig"]

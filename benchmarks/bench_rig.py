@@ -1,0 +1,110 @@
+"""Real-time factor of the virtual rig (simulated s per wall s), and its hysteresis figure.
+
+Run: ``python benchmarks/bench_rig.py [--seconds S] [--repeats R] [--figure PATH]``. For
+Ts = 0.01 s and 0.1 s the rig is driven for S simulated seconds by a 0.2 Hz sine valve command
+(+-10 V) under the thesis loads 0 and 3.5 kg; the median over R repeats is printed (the thesis
+needs real time, factor 1, at Ts = 0.01 s). With ``--figure`` the displacement-pressure
+hysteresis loop of the 5 s pressure staircase 0 -> 0.26 -> 0 MPa (5 cycles, as thesis
+Fig. 4.8 / 4.9) is also saved as a PNG (default ``docs/figures/rig-hysteresis.png``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mpc_muscle.rig.plant import VirtualRig
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def real_time_factor(Ts: float, seconds: float, load_kg: float = 0.0,
+                     valves: str = "proportional") -> float:
+    """Simulated seconds per wall second for one run of ``seconds`` simulated seconds."""
+    rig = VirtualRig(load_kg=load_kg, Ts=Ts, valves=valves)
+    n = int(round(seconds / Ts))
+    u = (10.0 * np.sin(2 * math.pi * 0.2 * Ts * np.arange(n))).tolist()
+    if valves == "onoff":
+        u = [10.0 if x > 3 else -10.0 if x < -3 else 0.0 for x in u]
+    step = rig.step
+    t0 = time.perf_counter()
+    for x in u:
+        step(x)
+    return n * Ts / (time.perf_counter() - t0)
+
+
+def staircase_loop(cycles: int = 5, hold: float = 5.0) -> tuple[np.ndarray, np.ndarray,
+                                                                 np.ndarray]:
+    """(commanded pressure, measured pressure, displacement) of the 5 s pressure staircase."""
+    up = np.round(np.arange(0.0, 0.2601, 0.02), 3)
+    levels = np.r_[up, up[-2::-1]]
+    rig = VirtualRig(mode="pressure", Ts=0.1, seed=0)
+    n = int(round(hold / rig.Ts))
+    cmd, p, l = [], [], []
+    for _ in range(cycles):
+        for lev in levels:
+            for _ in range(n):
+                m = rig.step(lev)
+                cmd.append(lev)
+                p.append(m.pressure)
+                l.append(m.displacement)
+    return np.array(cmd), np.array(p), np.array(l)
+
+
+def save_figure(path: Path) -> None:
+    """Displacement-pressure loop (thesis Fig. 4.9 layout: pressure on x, displacement on y)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cmd, p, l = staircase_loop()
+    n_cycle = cmd.size // 5
+    fig, ax = plt.subplots(figsize=(6.0, 4.5), dpi=120)
+    for c in range(5):
+        sl = slice(c * n_cycle, (c + 1) * n_cycle)
+        ax.plot(p[sl], l[sl], lw=0.8, label=f"cycle {c + 1}")
+    ends = np.arange(49, cmd.size, 50)[n_cycle // 50: 2 * n_cycle // 50]
+    ax.plot(cmd[ends], l[ends], "ko", ms=3, label="end of each 5 s step (cycle 2)")
+    ax.set_xlabel("muscle pressure p [MPa]")
+    ax.set_ylabel("displacement l [mm]")
+    ax.set_title("Virtual rig: displacement-pressure hysteresis\n"
+                 "5 s staircase 0 -> 0.26 -> 0 MPa, no load, 5 cycles (cf. thesis Fig. 4.8/4.9)",
+                 fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seconds", type=float, default=20.0)
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--figure", nargs="?", const=str(ROOT / "docs" / "figures" /
+                                                     "rig-hysteresis.png"), default=None)
+    args = ap.parse_args(argv)
+    print(f"virtual rig real-time factor, {args.seconds:g} s simulated, median of "
+          f"{args.repeats} repeats (0.2 Hz sine command)")
+    print(f"{'Ts [s]':>7} {'substeps':>9} {'valves':>13} {'load [kg]':>10} {'RTF median':>11} "
+          f"{'RTF min':>9}")
+    for Ts in (0.01, 0.1):
+        for valves, load in (("proportional", 0.0), ("proportional", 3.5), ("onoff", 0.0)):
+            r = np.array([real_time_factor(Ts, args.seconds, load, valves)
+                          for _ in range(args.repeats)])
+            n_sub = VirtualRig(Ts=Ts).n_sub
+            print(f"{Ts:7.2f} {n_sub:9d} {valves:>13} {load:10.1f} {np.median(r):11.0f} "
+                  f"{r.min():9.0f}")
+    if args.figure:
+        save_figure(Path(args.figure))
+        print(f"figure: {args.figure}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,638 @@
+"""The virtual rig: a physically based simulated tap-water McKibben set-up (SPEC section 8).
+
+Fig. 3.3 / 6.12 of the thesis: tap supply -> PV1 -> muscle -> PV2 -> drain, a hanging load,
+potentiometer, pressure sensor, flowmeters FM1 (in) and FM2 (out), flex sensor, load cell.
+Coordinates: displacement ``l = L0 - L`` [mm] (positive = contraction), velocity ``v = dl/dt``
+[mm/s], forces [N] positive upwards (contracting). The model, per integration substep ``dt``:
+
+* water is incompressible; the hoses, fittings and trapped air give an effective compliance
+  ``C``, so the stored fluid volume is ``V_f = V(L) + C p`` and
+  ``dp/dt = (q_in - q_out - dV/dt) / C`` (the rig integrates ``dV_f/dt = q_in - q_out``, which
+  conserves volume to rounding, and takes ``p = (V_f - V(L)) / C``);
+* ``V(L)`` and ``-dV/dL`` from the McKibben geometry, Eq. 4.4 / 4.12 (``mpc_muscle.muscle``);
+* orifice flows ``q = Cd A x sqrt(2 dp / rho)`` with sign through PV1 (``dp = p_s - p``) and PV2
+  (``dp = p``), openings with a first-order lag (:mod:`mpc_muscle.rig.valves`);
+* force balance ``M dv/dt = p S(L) - F_rubber(l) - m g - F_wire - c v - F_fric - F_stop`` with
+  ``S = -dV/dL`` (Eq. 4.8/4.11), a linear rubber restoring force (stiffer when stretched beyond
+  L0), the potentiometer wire tension, Bouc-Wen friction ``F_fric = (f0 + f1 p) w / w_max``
+  (Wen form, n = 1, ``w`` driven by the displacement increment, :func:`~mpc_muscle.dynamics.
+  boucwen.increment`) and end stops;
+* the stiff terms (orifice slope over ``C``, hydraulic spring ``S^2 / C``, stops, damping) are
+  integrated linearly implicitly, the rest explicitly, with a fixed ``dt <= dt_max``.
+
+Sensor noise is the only randomness (``np.random.default_rng(seed)``); the physics is
+deterministic. Parameters: ``models/virtual-rig.toml`` (each with unit and how it was chosen).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, fields, replace
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from .._validate import finite_float, positive_float
+from ..catalog import _package_models_dir
+from ..dynamics.boucwen import bibo_class, increment
+from ..muscle import G, MuscleGeometry, volume_ml
+from .measurement import Measurement
+from .sensors import (
+    FlexSensor,
+    LagFlowmeter,
+    LoadCell,
+    NoiseStream,
+    Potentiometer,
+    PressureSensor,
+    PulseFlowmeter,
+)
+from .valves import OnOffValves, ProportionalValves, orifice_conductance
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["RigParameters", "RigState", "VirtualRig", "VALVES", "MODES", "FLOWMETERS"]
+
+VALVES = ("proportional", "onoff")
+MODES = ("valve", "pressure")
+FLOWMETERS = ("fig6.12", "fd-m10ay")
+RIG_FILE = "virtual-rig.toml"
+
+
+@dataclass(frozen=True)
+class RigParameters:
+    """Physical and sensor parameters of the virtual rig (``models/virtual-rig.toml``).
+
+    Units as in the file: lengths [mm], masses [kg], forces [N], stiffness [N/mm], damping
+    [N s/mm], pressure [MPa], compliance [mL/MPa], areas [mm^2], time constants [s], voltages [V],
+    flows [L/min], pulse constants [mL/pulse]. Each field's meaning and the reason for its value
+    are in the TOML file's notes; :meth:`load` reads it, ``dataclasses.replace`` changes fields.
+    """
+
+    L0: float
+    b: float
+    D0: float
+    n_turns: float
+    t_k: float
+    moving_mass: float
+    damping: float
+    k_contract: float
+    k_stretch: float
+    wire_tension: float
+    l_max: float
+    l_min: float
+    k_stop: float
+    c_stop: float
+    bw_A: float
+    bw_beta: float
+    bw_gamma: float
+    friction_f0: float
+    friction_f1: float
+    compliance: float
+    density: float
+    cd: float
+    supply_area: float
+    discharge_area: float
+    dp_laminar: float
+    tau_proportional: float
+    dead_band: float
+    tau_onoff: float
+    onoff_area: float
+    tau_regulator: float
+    pot_noise: float
+    pot_resolution: float
+    pressure_noise: float
+    pressure_resolution: float
+    fm1_pulse: float
+    fm2_pulse: float
+    fm_q_min: float
+    fm_gate: float
+    fd_tau: float
+    fd_q_min: float
+    fd_q_max: float
+    fd_noise: float
+    flex_gain: float
+    flex_offset: float
+    flex_noise: float
+    flex_drift: float
+    loadcell_noise: float
+    loadcell_resolution: float
+    dt_max: float
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            object.__setattr__(self, f.name, finite_float(f.name, getattr(self, f.name)))
+        for name, unit in (("moving_mass", "kg"), ("compliance", "mL/MPa"), ("density", "kg/m^3"),
+                           ("supply_area", "mm^2"), ("discharge_area", "mm^2"),
+                           ("onoff_area", "mm^2"), ("dp_laminar", "MPa"),
+                           ("tau_proportional", "s"), ("tau_onoff", "s"), ("tau_regulator", "s"),
+                           ("k_stretch", "N/mm"), ("k_stop", "N/mm"), ("dt_max", "s")):
+            positive_float(name, getattr(self, name), unit)
+        for name, unit in (("damping", "N s/mm"), ("k_contract", "N/mm"), ("c_stop", "N s/mm"),
+                           ("wire_tension", "N"), ("friction_f0", "N"),
+                           ("friction_f1", "N/MPa")):
+            finite_float(name, getattr(self, name), unit, lo=0.0)
+        finite_float("cd", self.cd, "-", lo=0.0, hi=1.0, lo_open=True)
+        finite_float("dead_band", self.dead_band, "V", lo=0.0, hi=10.0, hi_open=True)
+        finite_float("l_min", self.l_min, "mm", hi=0.0)
+        geo = self.geometry  # validates L0, b, n, t_k
+        finite_float("l_max", self.l_max, "mm", lo=0.0, lo_open=True,
+                     hi=geo.L0 - geo.b / math.sqrt(3.0), hi_open=True)
+        finite_float("l_min", self.l_min, "mm", lo=geo.L0 - geo.b, lo_open=True, hi=0.0)
+        if self.bw_A <= 0 or bibo_class(self.bw_A, self.bw_beta, self.bw_gamma) != "I":
+            raise ValueError(f"Bouc-Wen friction parameters must be class I (Table 4.1: A > 0, "
+                             f"beta + gamma > 0, beta - gamma >= 0) [1/mm], got "
+                             f"A={self.bw_A:g}, beta={self.bw_beta:g}, gamma={self.bw_gamma:g}")
+
+    @property
+    def geometry(self) -> MuscleGeometry:
+        """The muscle braid geometry (Table 6.2 by default)."""
+        return MuscleGeometry(L0=self.L0, b=self.b, D0=self.D0, n=self.n_turns, t_k=self.t_k)
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> RigParameters:
+        """Read ``{section: {name: {value, unit, note}}}`` from ``path`` (default: the shipped
+        ``models/virtual-rig.toml``, found like the model catalogue)."""
+        if path is None:
+            return _default_parameters()
+        return _read_parameters(Path(path))
+
+
+def _read_parameters(path: Path) -> RigParameters:
+    with open(path, "rb") as fh:
+        doc = tomllib.load(fh)
+    values: dict[str, float] = {}
+    for section, table in doc.items():
+        if not isinstance(table, dict):
+            raise ValueError(f"{path}: top-level key {section!r} must be a table")
+        for name, rec in table.items():
+            if not isinstance(rec, dict) or "value" not in rec or "unit" not in rec:
+                raise ValueError(f"{path}: [{section}] {name} must be {{ value, unit, note }}")
+            values[name] = rec["value"]
+    names = {f.name for f in fields(RigParameters)}
+    unknown = sorted(set(values) - names)
+    missing = sorted(names - set(values))
+    if unknown or missing:
+        raise ValueError(f"{path}: unknown rig parameters {unknown}, missing {missing}")
+    return RigParameters(**values)
+
+
+@lru_cache(maxsize=1)
+def _default_parameters() -> RigParameters:
+    folder = _package_models_dir()
+    if folder is None or not (folder / RIG_FILE).is_file():
+        raise FileNotFoundError(f"{RIG_FILE} not found in the model catalogue folder {folder}")
+    return _read_parameters(folder / RIG_FILE)
+
+
+@dataclass(frozen=True)
+class RigState:
+    """True values of the virtual rig (for scoring; no sensor effects).
+
+    Attributes
+    ----------
+    t : float
+        Time [s].
+    displacement : float
+        Contraction ``l = L0 - L`` [mm].
+    length : float
+        Muscle length L [mm].
+    volume : float
+        Muscle volume V(L) [mL] (Eq. 4.4 / 4.12).
+    pressure : float
+        Muscle gauge pressure [MPa].
+    velocity : float
+        ``dl/dt`` [mm/s] (positive = contracting).
+    w : float
+        Bouc-Wen friction state [mm] (``|w| <= A / (beta + gamma)``).
+    friction : float
+        Friction force opposing contraction, ``(f0 + f1 p) w / w_max`` [N].
+    pv1, pv2 : float
+        Valve openings [-] in [0, 1].
+    net_inflow : float
+        Cumulative ``integral (q_in - q_out) dt`` since reset [mL].
+    inflow, outflow : float
+        Cumulative volumes through PV1 (into the muscle) / PV2 (to the drain) since reset [mL],
+        signed (a back flow counts negative; the one-way flowmeters see only the forward part);
+        ``inflow - outflow = net_inflow``.
+    stored_volume : float
+        Fluid volume in muscle and compliance, ``V(L) + C p`` [mL]; its change equals
+        ``net_inflow``.
+    force : float
+        Tension at the muscle's lower end [N]: the load-cell force in isometric mode.
+    """
+
+    t: float
+    displacement: float
+    length: float
+    volume: float
+    pressure: float
+    velocity: float
+    w: float
+    friction: float
+    pv1: float
+    pv2: float
+    net_inflow: float
+    inflow: float
+    outflow: float
+    stored_volume: float
+    force: float
+
+
+class VirtualRig:
+    """Simulated thesis rig behind the plant interface ``reset``, ``step``, ``state``.
+
+    ``step(command)`` applies the command from t(k) to t(k+1) = t(k) + Ts and returns the
+    :class:`Measurement` at t(k+1); ``reset`` returns the measurement at t = 0 (rest at 0 MPa).
+
+    Parameters
+    ----------
+    load_kg : float
+        Hanging load m [kg], ``>= 0`` (the thesis used 0, 3.5, 5, 7, 10 kg).
+    Ts : float
+        Sample period [s], ``> 0`` (0.01 and 0.1 s in the thesis). The physics runs with
+        ``ceil(Ts / dt_max)`` equal substeps per sample.
+    valves : {"proportional", "onoff"}
+        ``"proportional"``: command = voltage u [V] saturated to [-10, 10] (+ opens PV1, - opens
+        PV2; a ``ValveMode`` counts as its voltage). ``"onoff"``: command = ``ValveMode`` (or its
+        name, or a voltage: >= 5 V Supply, <= -5 V Discharge, else Keep); Keep closes both valves
+        and so holds the water volume.
+    supply_pressure : float
+        Tap pressure p_s [MPa], in (0, 1] (0.25-0.3 MPa in the thesis, section 3.3.1).
+    seed : int
+        Seed of the sensor noise.
+    mode : {"valve", "pressure"}
+        ``"pressure"``: the command is a muscle pressure [MPa] (clipped to [0, p_s]) held by an
+        ideal regulator with lag ``tau_regulator`` (for the static and hysteresis tests of
+        sections 3.3.5 and 4.6, where the thesis set pressures with the valves).
+    isometric_length : float, optional
+        Clamp the muscle at this length [mm] (isometric tests, section 3.3.2); the load cell
+        then reads the tension in ``Measurement.force``. The hanging load and wire are absent.
+    flowmeters : {"fig6.12", "fd-m10ay"}
+        ``"fig6.12"``: FM1 (pulse, 1.12 mL/pulse) on the inlet, FM2 (pulse) on the outlet;
+        ``"fd-m10ay"``: two FD-M10AY (0.5 s response, 0.5 L/min minimum).
+    params : RigParameters, optional
+        Physical parameters (default: ``models/virtual-rig.toml``).
+
+    Raises
+    ------
+    ValueError
+        A parameter outside its range (the message names it, its unit and the range).
+    """
+
+    def __init__(self, load_kg: float = 0.0, Ts: float = 0.1, valves: str = "proportional",
+                 supply_pressure: float = 0.27, seed: int = 0, *, mode: str = "valve",
+                 isometric_length: float | None = None, flowmeters: str = "fig6.12",
+                 params: RigParameters | None = None) -> None:
+        self.load_kg = finite_float("load_kg", load_kg, "kg", lo=0.0)
+        self.Ts = positive_float("Ts", Ts, "s")
+        self.supply_pressure = finite_float("supply_pressure", supply_pressure, "MPa", lo=0.0,
+                                            hi=1.0, lo_open=True)
+        if valves not in VALVES:
+            raise ValueError(f"valves must be one of {VALVES}, got {valves!r}")
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if flowmeters not in FLOWMETERS:
+            raise ValueError(f"flowmeters must be one of {FLOWMETERS}, got {flowmeters!r}")
+        if params is None:
+            params = RigParameters.load()
+        if not isinstance(params, RigParameters):
+            raise ValueError(f"params must be a RigParameters, got {type(params).__name__}")
+        self.valves_kind = valves
+        self.mode = mode
+        self.flowmeters = flowmeters
+        self.params = P = params
+        self.geometry = P.geometry
+        if isometric_length is not None:
+            isometric_length = finite_float(
+                "isometric_length", isometric_length, "mm", lo=P.L0 - P.l_max, hi=P.L0 - P.l_min)
+        self.isometric_length = isometric_length
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise ValueError(f"seed must be an int, got {seed!r}")
+        self.seed = seed
+        self.n_sub = max(1, math.ceil(self.Ts / P.dt_max - 1e-9))
+        self.dt = self.Ts / self.n_sub
+        if valves == "proportional":
+            self.valves: ProportionalValves = ProportionalValves(P.tau_proportional, P.dead_band)
+            area1, area2 = P.supply_area, P.discharge_area
+        else:
+            self.valves = OnOffValves(P.tau_onoff)
+            area1 = area2 = P.onoff_area
+        self._K1 = orifice_conductance(P.cd, area1, P.density)
+        self._K2 = orifice_conductance(P.cd, area2, P.density)
+        self._av = self.valves.lag_factor(self.dt)
+        self._areg = -math.expm1(-self.dt / P.tau_regulator)
+        self._C = P.compliance * 1000.0  # mm^3/MPa
+        self._weight = 0.0 if isometric_length is not None else (
+            self.load_kg * G + P.wire_tension)
+        self._mass = P.moving_mass + self.load_kg
+        self._wmax = P.bw_A / (P.bw_beta + P.bw_gamma)
+        # sensors
+        self.potentiometer = Potentiometer(P.pot_noise, P.pot_resolution)
+        self.pressure_sensor = PressureSensor(P.pressure_noise, P.pressure_resolution)
+        self.load_cell = LoadCell(P.loadcell_noise, P.loadcell_resolution)
+        g = self.geometry
+        self._D_ref = math.sqrt(g.b**2 - g.L0**2) / (g.n * math.pi)
+        self.flex_sensor = FlexSensor(P.flex_gain, P.flex_offset, self._D_ref, P.flex_noise,
+                                      P.flex_drift, self.Ts)
+        self.flowmeter_in: PulseFlowmeter | LagFlowmeter
+        self.flowmeter_out: PulseFlowmeter | LagFlowmeter
+        if flowmeters == "fig6.12":
+            self.flowmeter_in = PulseFlowmeter(P.fm1_pulse, P.fm_q_min, P.fm_gate, self.Ts)
+            self.flowmeter_out = PulseFlowmeter(P.fm2_pulse, P.fm_q_min, P.fm_gate, self.Ts)
+        else:
+            self.flowmeter_in = LagFlowmeter(P.fd_tau, P.fd_q_min, P.fd_q_max, P.fd_noise,
+                                             self.Ts)
+            self.flowmeter_out = LagFlowmeter(P.fd_tau, P.fd_q_min, P.fd_q_max, P.fd_noise,
+                                              self.Ts)
+        self.reset(seed)
+
+    # ------------------------------------------------------------------------------------------
+    # geometry (Eq. 4.4 / 4.12), inlined for speed; tests check it against mpc_muscle.muscle
+
+    def _vol_S(self, L: float) -> tuple[float, float]:
+        """Volume V(L) [mm^3] and ``S = -dV/dL`` [mm^2]."""
+        g = self.geometry
+        s = math.sqrt(g.b * g.b - L * L)
+        npi = g.n * math.pi
+        di = s / npi - 2.0 * g.t_k
+        return (0.25 * math.pi * L * di * di,
+                -0.25 * math.pi * di * (di - 2.0 * L * L / (npi * s)))
+
+    def _rest_displacement(self) -> float:
+        """Static rest at 0 MPa with w = 0: the rubber carries the load and wire."""
+        P = self.params
+        if self.isometric_length is not None:
+            return self.geometry.L0 - self.isometric_length
+        l0 = -self._weight / P.k_stretch
+        if l0 < P.l_min:  # on the stretch stop
+            l0 = P.l_min - (self._weight + P.k_stretch * P.l_min) / P.k_stop
+        return l0
+
+    # ------------------------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None) -> Measurement:
+        """Back to rest (0 MPa, valves closed, static equilibrium); returns the t = 0 measurement.
+
+        Parameters
+        ----------
+        seed : int, optional
+            New sensor-noise seed (default: the stored one, so a reset repeats the run).
+        """
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, int):
+                raise ValueError(f"seed must be an int, got {seed!r}")
+            self.seed = seed
+        self._noise = NoiseStream(self.seed)
+        self._k = 0
+        self._l = self._rest_displacement()
+        self._v = 0.0
+        self._w = 0.0
+        self._x1 = self._x2 = 0.0
+        self._x1c = self._x2c = 0.0
+        V, _ = self._vol_S(self.geometry.L0 - self._l)
+        self._Vf = V  # p = 0
+        self._Vf0 = V
+        self._p = 0.0
+        self._p_cmd = 0.0
+        self._net = self._vol1 = self._vol2 = 0.0
+        for s in (self.flowmeter_in, self.flowmeter_out, self.flex_sensor):
+            s.reset()
+        self._last_flow = (0.0, 0.0, 0.0, 0.0)
+        self._last = self._measure(0.0, 0.0, advance=False)
+        return self._last
+
+    @property
+    def t(self) -> float:
+        """Time of the latest sample [s]."""
+        return self._k * self.Ts
+
+    @property
+    def state(self) -> RigState:
+        """True values at the latest sample (see :class:`RigState`)."""
+        L = self.geometry.L0 - self._l
+        p = self._p
+        return RigState(
+            t=self.t, displacement=self._l, length=L, volume=float(volume_ml(L, self.geometry)),
+            pressure=p, velocity=self._v, w=self._w, friction=self._friction(p, self._w),
+            pv1=self._x1, pv2=self._x2, net_inflow=self._net / 1000.0,
+            inflow=self._vol1 / 1000.0, outflow=self._vol2 / 1000.0,
+            stored_volume=self._Vf / 1000.0, force=self._tension())
+
+    def _friction(self, p: float, w: float) -> float:
+        P = self.params
+        return (P.friction_f0 + P.friction_f1 * max(p, 0.0)) * w / self._wmax
+
+    def _rubber(self, l: float) -> float:
+        P = self.params
+        return P.k_contract * l if l >= 0.0 else P.k_stretch * l
+
+    def _tension(self) -> float:
+        """Muscle pull minus rubber restoring force at the lower end [N]."""
+        _, S = self._vol_S(self.geometry.L0 - self._l)
+        return self._p * S - self._rubber(self._l)
+
+    def measure(self) -> Measurement:
+        """The latest measurement (sensors are sampled once per step; no time advance)."""
+        return self._last
+
+    def _measure(self, fwd1: float, fwd2: float, advance: bool = True) -> Measurement:
+        nz = self._noise
+        if advance:
+            q_in, v_in = self.flowmeter_in.update(fwd1, nz)
+            q_out, v_out = self.flowmeter_out.update(fwd2, nz)
+        else:
+            q_in = q_out = v_in = v_out = 0.0
+        L = self.geometry.L0 - self._l
+        g = self.geometry
+        D = math.sqrt(max(g.b * g.b - L * L, 0.0)) / (g.n * math.pi)  # Eq. 4.1
+        force = (self.load_cell.read(self._tension(), nz)
+                 if self.isometric_length is not None else math.nan)
+        return Measurement(
+            t=self.t, displacement=self.potentiometer.read(self._l, nz),
+            pressure=self.pressure_sensor.read(self._p, nz), flow_in=q_in, flow_out=q_out,
+            flex=self.flex_sensor.read(D, nz, advance), force=force,
+            volume_in=v_in, volume_out=v_out)
+
+    # ------------------------------------------------------------------------------------------
+
+    def step(self, command: Any) -> Measurement:
+        """Apply ``command`` for one sample period Ts and return the measurement at t + Ts.
+
+        Parameters
+        ----------
+        command : float or ValveMode
+            ``mode="valve"``: valve voltage [V] (proportional) or ``ValveMode`` (On/Off, see the
+            class docstring). ``mode="pressure"``: muscle pressure [MPa], clipped to [0, p_s].
+
+        Returns
+        -------
+        Measurement
+            Sensor readings at the new time.
+
+        Raises
+        ------
+        ValueError
+            Non-finite or unrecognised command.
+        """
+        if self.mode == "pressure":
+            try:
+                pc = float(command)
+            except (TypeError, ValueError):
+                raise ValueError(f"command must be a pressure [MPa], got {command!r}") from None
+            if not math.isfinite(pc):
+                raise ValueError(f"command must be a finite pressure [MPa], got {command!r}")
+            self._p_cmd = min(max(pc, 0.0), self.supply_pressure)
+        else:
+            self._x1c, self._x2c = self.valves.targets(command)
+        f1, f2 = self._advance()
+        self._k += 1
+        self._last = self._measure(f1, f2)
+        return self._last
+
+    def _advance(self) -> tuple[float, float]:
+        """Integrate one sample period; return the forward volumes through PV1, PV2 [mm^3]."""
+        P = self.params
+        g = self.geometry
+        b2 = g.b * g.b
+        npi = g.n * math.pi
+        tk2 = 2.0 * g.t_k
+        L0 = g.L0
+        dt = self.dt
+        C = self._C
+        ps = self.supply_pressure
+        K1, K2, dpl = self._K1, self._K2, P.dp_laminar
+        av, areg = self._av, self._areg
+        x1, x2, x1c, x2c = self._x1, self._x2, self._x1c, self._x2c
+        l, v, w, Vf, p = self._l, self._v, self._w, self._Vf, self._p
+        net = self._net
+        fwd1 = fwd2 = sum1 = sum2 = 0.0
+        pcmd = self._p_cmd
+        pressure_mode = self.mode == "pressure"
+        iso = self.isometric_length is not None
+        a = 1000.0 / self._mass  # N/kg -> mm/s^2
+        W = self._weight
+        kc, ks, c = P.k_contract, P.k_stretch, P.damping
+        lmax, lmin, kst, cst = P.l_max, P.l_min, P.k_stop, P.c_stop
+        f0, f1, inv_wmax = P.friction_f0, P.friction_f1, 1.0 / self._wmax
+        A, beta, gamma = P.bw_A, P.bw_beta, P.bw_gamma
+        sqrt = math.sqrt
+        for _ in range(self.n_sub):
+            # geometry at the start of the substep (Eq. 4.4 / 4.12)
+            L = L0 - l
+            s = sqrt(b2 - L * L)
+            di = s / npi - tk2
+            V = 0.785398163397448 * L * di * di
+            S = -0.785398163397448 * di * (di - 2.0 * L * L / (npi * s))
+            if pressure_mode:
+                p += (pcmd - p) * areg  # ideal regulator; it supplies whatever flow is needed
+                Vnew = V + C * p
+                dV = Vnew - Vf
+                Vf = Vnew
+                net += dV
+                if dV > 0.0:
+                    fwd1 += dV
+                else:
+                    fwd2 -= dV
+                kh = 0.0
+            else:
+                x1 += (x1c - x1) * av
+                x2 += (x2c - x2) * av
+                # a closing valve seats (closes fully) once the lag brings it to 1 % open
+                if x1 < 0.01 and x1c == 0.0:
+                    x1 = 0.0
+                if x2 < 0.01 and x2c == 0.0:
+                    x2 = 0.0
+                p = (Vf - V) / C
+                q = gs = 0.0
+                q1 = q2 = 0.0
+                if x1 > 0.0:
+                    d = ps - p
+                    ad = abs(d) + dpl
+                    r = sqrt(ad)
+                    k1 = K1 * x1
+                    q1 = k1 * d / r
+                    gs = k1 * (0.5 * abs(d) + dpl) / (ad * r)
+                if x2 > 0.0:
+                    ad = abs(p) + dpl
+                    r = sqrt(ad)
+                    k2 = K2 * x2
+                    q2 = k2 * p / r
+                    gs += k2 * (0.5 * abs(p) + dpl) / (ad * r)
+                if gs > 0.0:
+                    # linearly implicit in p: q(p + dp) ~ q(p) - gs dp, dp = dV / C
+                    fac = dt / (1.0 + dt * gs / C)
+                    d1 = q1 * fac
+                    d2 = q2 * fac
+                    q = d1 - d2
+                    Vf += q
+                    net += q
+                    sum1 += d1
+                    sum2 += d2
+                    if d1 > 0.0:
+                        fwd1 += d1
+                    if d2 > 0.0:
+                        fwd2 += d2
+                    p = (Vf - V) / C
+                kh = S * S / C  # hydraulic spring of the closed volume [N/mm]
+            if iso:
+                continue
+            # force balance (upwards = contracting), explicit part
+            F = p * S - W - (f0 + f1 * (p if p > 0.0 else 0.0)) * w * inv_wmax
+            if l >= 0.0:
+                F -= kc * l
+                k = kh + kc
+            else:
+                F -= ks * l
+                k = kh + ks
+            cc = c
+            if l > lmax:
+                F -= kst * (l - lmax)
+                k += kst
+                cc += cst
+            elif l < lmin:
+                F += kst * (lmin - l)
+                k += kst
+                cc += cst
+            # linearly implicit in damping and stiffness: M dv = dt (F - cc v' - k dt v')
+            v = (v + dt * a * F) / (1.0 + dt * a * (cc + dt * k))
+            dl = dt * v
+            l += dl
+            w += increment(w, dl, A, beta, gamma, 1)
+            if pressure_mode:
+                continue
+            # keep p consistent with the new length (V_f unchanged by the motion)
+            L = L0 - l
+            s = sqrt(b2 - L * L)
+            di = s / npi - tk2
+            p = (Vf - 0.785398163397448 * L * di * di) / C
+        if pressure_mode and not iso:
+            L = L0 - l
+            s = sqrt(b2 - L * L)
+            di = s / npi - tk2
+            Vnew = 0.785398163397448 * L * di * di + C * p
+            dV = Vnew - Vf
+            Vf = Vnew
+            net += dV
+            if dV > 0.0:
+                fwd1 += dV
+            else:
+                fwd2 -= dV
+        self._x1, self._x2 = x1, x2
+        self._l, self._v, self._w, self._Vf, self._p = l, v, w, Vf, p
+        self._net = net
+        if pressure_mode:  # the regulator's flow: in when positive, out when negative
+            sum1, sum2 = fwd1, fwd2
+        self._vol1 += sum1
+        self._vol2 += sum2
+        return fwd1, fwd2
+
+    def with_params(self, **changes: float) -> VirtualRig:
+        """A new rig with the same settings and some parameters changed (``dataclasses.replace``).
+        """
+        return VirtualRig(self.load_kg, self.Ts, self.valves_kind, self.supply_pressure,
+                          self.seed, mode=self.mode, isometric_length=self.isometric_length,
+                          flowmeters=self.flowmeters, params=replace(self.params, **changes))
