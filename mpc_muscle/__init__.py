@@ -7,7 +7,7 @@ valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], for
 
 from importlib.metadata import PackageNotFoundError, version
 
-from . import catalog, ident, muscle
+from . import catalog, estimation, ident, muscle
 from .controllers import (
     MPC,
     MRAC,
@@ -20,7 +20,13 @@ from .controllers import (
     StepInfo,
 )
 from .dynamics import ARX, BoucWen, BoucWenOscillator, DiscreteModel, HysteresisARX
-from .estimation import RLS, RLSInfo
+from .estimation import (
+    RLS,
+    FlexDisplacementEstimator,
+    FlowDisplacementEstimator,
+    ModifiedFlowEstimator,
+    RLSInfo,
+)
 from .exceptions import (
     CatalogError,
     HysteresisClassWarning,
@@ -47,6 +53,9 @@ __all__ = [
     "CatalogError",
     "DiscreteModel",
     "HysteresisARX",
+    "FlexDisplacementEstimator",
+    "FlowDisplacementEstimator",
+    "ModifiedFlowEstimator",
     "HysteresisClassWarning",
     "IdentificationError",
     "Measurement",
@@ -69,6 +78,7 @@ __all__ = [
     "VirtualRig",
     "RigParameters",
     "catalog",
+    "estimation",
     "fit_arx",
     "ident",
     "prbs",

@@ -1,0 +1,279 @@
+"""Displacement estimation without a displacement sensor (thesis chapter 6, SPEC section 7).
+
+Rig experiments: sine 0.25 Hz, amplitude 50 mm, offset 50 mm, phase 3/4 pi (Fig. 6.16-6.18),
+followed by a PI on the potentiometer at Ts = 0.01 s with Kp = Ki = 4 (the thesis gains
+0.65 / 12.12 track no better on the flow-limited rig and chatter more at the turning points);
+estimators calibrated on a separate 20 s run (noise seed 7) and scored on the true displacement.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mpc_muscle as mm
+from mpc_muscle.estimation.flex import FlexCalibration, FlexDisplacementEstimator
+from mpc_muscle.estimation.flow import (
+    THESIS_COEFFICIENTS,
+    FlowDisplacementEstimator,
+    ModifiedFlowEstimator,
+    NetVolume,
+    estimate_series,
+    fit_volume_polynomial,
+    length_from_volume,
+    run_closed_loop,
+    volume_from_length,
+)
+from mpc_muscle.rig.measurement import Measurement
+
+G = mm.muscle.REFERENCE_GEOMETRY
+TS = 0.01
+PULSE = {"meter": "pulse", "pulse_ml": (1.12, 2.78)}  # Table 6.3 FM1; FM2 as in the rig file
+
+
+def sine(t: float) -> float:
+    return 50.0 + 50.0 * math.sin(2.0 * math.pi * 0.25 * t + 0.75 * math.pi)
+
+
+def tracking(load: float, duration: float, seed: int = 1, flowmeters: str = "fig6.12"):
+    rig = mm.VirtualRig(load_kg=load, Ts=TS, seed=seed, flowmeters=flowmeters)
+    return run_closed_loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS), sine, duration,
+                           feedback="potentiometer")
+
+
+@pytest.fixture(scope="module")
+def calibration_runs():
+    return {load: tracking(load, 20.0, seed=7) for load in (0.0, 3.5)}
+
+
+@pytest.fixture(scope="module")
+def sine_runs():
+    return {load: tracking(load, 60.0) for load in (0.0, 3.5)}
+
+
+def errors(est, run, t_from=5.0):
+    e = estimate_series(est, run.measurements) - run.displacement
+    w = run.t >= t_from
+    return float(np.mean(np.abs(e[w]))), float(np.max(np.abs(e[w]))), e
+
+
+# ---------------------------------------------------------------------------------------------
+# geometry (Eq. 4.4, 6.2, 6.3)
+
+def test_volume_at_natural_length_is_geometric():
+    # SPEC section 7: V(L0) = 90.2 mL from the geometry, not pi 17^2 540 / 4 = 122.6 mL
+    assert volume_from_length(G.L0) == pytest.approx(90.24, abs=0.01)
+    assert FlowDisplacementEstimator().V_init == pytest.approx(90.24, abs=0.01)
+
+
+def test_round_trip_over_the_branch():
+    L_lo = G.b / math.sqrt(3.0)
+    L = np.linspace(L_lo + 0.01, G.b, 100_001)
+    L2, flag = length_from_volume(volume_from_length(L))
+    assert np.max(np.abs(L2 - L)) < 1e-9
+    assert not flag.any()
+    # at the fold dV/dL = 0: sqrt(eps) conditioning, still on the branch
+    L = np.linspace(L_lo, L_lo + 0.01, 101)
+    L2, flag = length_from_volume(volume_from_length(L))
+    assert np.max(np.abs(L2 - L)) < 1e-5
+
+
+def test_round_trip_thick_wall():
+    g = mm.muscle.MuscleGeometry(t_k=0.5)
+    L_hi = math.sqrt(g.b**2 - (2 * g.t_k * g.n * math.pi) ** 2)  # inner diameter 0 there
+    L = np.linspace(mm.muscle.zero_force_length(g) + 0.5, L_hi - 1e-3, 51)
+    L2, flag = length_from_volume(volume_from_length(L, g), g)
+    assert np.max(np.abs(L2 - L)) < 1e-8 and not flag.any()
+
+
+@pytest.mark.parametrize("V, flag, L", [(-5.0, -1, 594.0), (0.0, 0, 594.0),
+                                        (1e4, 1, 594.0 / math.sqrt(3.0))])
+def test_out_of_branch_volumes_clip_with_flag(V, flag, L):
+    L2, f = length_from_volume(V)
+    assert f == flag and L2 == pytest.approx(L) and math.isfinite(L2)
+
+
+def test_estimator_clips_and_flags_never_nan():
+    est = FlowDisplacementEstimator(meter="pulse")
+    big = Measurement(t=0.01, displacement=math.nan, volume_in=1e4, volume_out=0.0)
+    neg = Measurement(t=0.02, displacement=math.nan, volume_in=0.0, volume_out=1e3)
+    assert est.update(big) == pytest.approx(G.L0 - G.b / math.sqrt(3.0))
+    assert est.info.status == "clipped_high" and est.info.clipped
+    assert est.update(neg) == pytest.approx(G.L0 - G.b)
+    assert est.info.status == "clipped_low"
+
+
+@pytest.mark.parametrize("make", [
+    lambda: FlowDisplacementEstimator(meter="pulse"),
+    lambda: FlowDisplacementEstimator(meter="lag"),
+    lambda: ModifiedFlowEstimator(),
+    lambda: FlexDisplacementEstimator(FlexCalibration(gain=0.2, offset=-1.92)),
+])
+def test_bad_input_holds_last_estimate(make):
+    est = make()
+    good = Measurement(t=0.01, displacement=0.0, flow_in=3.0, flow_out=0.0, flex=1.5,
+                       volume_in=10.0, volume_out=0.0)
+    y = est.update(good)
+    bad = Measurement(t=0.02, displacement=math.nan)
+    assert est.update(bad) == y and est.info.status == "bad_input"
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"meter": "ultrasonic"}, "meter must be one of"),
+    ({"tau": 0.0}, "tau must be finite"),
+    ({"compliance": -1.0}, "compliance must be finite"),
+    ({"l_init": 300.0}, "l_init must be finite"),
+])
+def test_flow_estimator_rejects_bad_settings(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        FlowDisplacementEstimator(**kwargs)
+
+
+# ---------------------------------------------------------------------------------------------
+# readings of the meters (Eq. 6.1)
+
+def test_lag_compensation_recovers_the_volume_of_a_flow_pulse():
+    # FD-M10AY model (Table 6.1): first-order lag 0.5 s, 0 below 0.5 L/min. 2 s at 3 L/min =
+    # 100 mL; without compensation the cut-off loses the tail tau q_min (4.2 mL) and more.
+    from mpc_muscle.rig.sensors import LagFlowmeter, NoiseStream
+    meter = LagFlowmeter(0.5, 0.5, 10.0, 0.0, TS)
+    noise = NoiseStream(0)
+    comp = NetVolume("lag", use_outlet=False)
+    raw = NetVolume("lag", use_outlet=False, lag_compensation=False)
+    for k in range(1, 801):
+        q = 3.0 if k <= 200 else 0.0
+        r, _ = meter.update(q * TS * 1e6 / 60.0, noise)
+        m = Measurement(t=k * TS, displacement=0.0, flow_in=r)
+        v_c, v_r = comp.update(m), raw.update(m)
+        if k == 200:
+            assert v_c == pytest.approx(100.0, abs=0.6)  # mid-flow: no lag error
+    assert v_c == pytest.approx(100.0, abs=0.6)
+    assert 100.0 - v_r > 4.0
+
+
+def test_polynomial_fit_recovers_known_coefficients():
+    q = np.linspace(0.0, 150.0, 200)  # mL
+    l = 1000.0 * np.polyval(THESIS_COEFFICIENTS, q / 1000.0)
+    assert fit_volume_polynomial(q, l) == pytest.approx(THESIS_COEFFICIENTS, rel=1e-9)
+    with pytest.raises(ValueError, match="must vary"):
+        fit_volume_polynomial(np.ones(5), np.arange(5.0))
+
+
+def test_flex_calibration_recovers_the_sensor_line(calibration_runs):
+    run = calibration_runs[0.0]
+    cal = FlexCalibration.from_displacement([m.flex for m in run.measurements],
+                                            run.potentiometer)
+    P = mm.RigParameters.load()
+    D_ref = G.D_geometric0
+    assert cal.gain == pytest.approx(P.flex_gain, rel=0.01)
+    assert cal.offset + cal.gain * D_ref == pytest.approx(P.flex_offset, abs=0.01)
+
+
+# ---------------------------------------------------------------------------------------------
+# rig: sine 0.25 Hz, 50 +- 50 mm, 60 s (Fig. 6.16-6.18)
+
+@pytest.mark.parametrize("load", [0.0, 3.5])
+def test_estimation_errors_on_the_sine(load, calibration_runs, sine_runs, capsys):
+    cal, run = calibration_runs[load], sine_runs[load]
+    ests = {
+        "II thesis": FlowDisplacementEstimator(**PULSE),
+        "II calibrated": FlowDisplacementEstimator.calibrate(cal.measurements,
+                                                             cal.potentiometer, **PULSE),
+        "modified II": ModifiedFlowEstimator.calibrate(cal.measurements, cal.potentiometer,
+                                                       **PULSE),
+        "I flex": FlexDisplacementEstimator(FlexCalibration.from_displacement(
+            [m.flex for m in cal.measurements], cal.potentiometer)),
+    }
+    res = {name: errors(est, run)[:2] for name, est in ests.items()}
+    with capsys.disabled():
+        for name, (mean, mx) in res.items():
+            print(f"\n  load {load:g} kg  {name:14s} mean {mean:5.2f}  max {mx:5.2f} mm", end="")
+    assert res["II calibrated"][1] < 5.0  # issue 7: method II max error < 5 mm
+    assert res["II calibrated"][0] < 1.5
+    assert res["modified II"][1] < 5.0
+    assert res["I flex"][1] < 2.0
+    # the uncalibrated thesis form carries the rest stretch and the hose compliance
+    assert res["II thesis"][1] < 12.0
+
+
+# ---------------------------------------------------------------------------------------------
+# sensorless PI on the method II estimate, constant 100 mm (Fig. 6.11)
+
+@pytest.mark.parametrize("load", [0.0, 3.5])
+def test_sensorless_pi_on_method_ii(load, calibration_runs, capsys):
+    cal = calibration_runs[load]
+    est = FlowDisplacementEstimator.calibrate(cal.measurements, cal.potentiometer, **PULSE)
+    rig = mm.VirtualRig(load_kg=load, Ts=TS, seed=1)
+    # supply only (u >= 0), as the thesis's one-direction control of Fig. 6.11: a small
+    # steady opening would pass flow below the meters' 0.5 L/min, invisible to the estimate
+    run = run_closed_loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS, u_min=0.0), 100.0, 20.0,
+                          estimator=est)
+    ss = run.metrics()["track_final"]
+    with capsys.disabled():
+        print(f"\n  sensorless load {load:g} kg: steady-state error {ss:+.2f} mm", end="")
+    assert abs(ss) < 5.0
+    assert np.all(np.isfinite(run.estimate))
+    # the controller saw the estimate, not the potentiometer
+    assert run.metrics(t_from=10.0)["est_max_abs"] > 0.0
+
+
+# ---------------------------------------------------------------------------------------------
+# drift under repeated contraction / extension
+
+def drift_check(duration: float, load: float, calibration_runs):
+    cal = calibration_runs[load]
+    run = tracking(load, duration, seed=3)
+    out = {}
+    for name, est in (
+            ("II calibrated", FlowDisplacementEstimator.calibrate(
+                cal.measurements, cal.potentiometer, **PULSE)),
+            ("modified II", ModifiedFlowEstimator.calibrate(
+                cal.measurements, cal.potentiometer, **PULSE))):
+        _, _, e = errors(est, run)
+        first = (run.t >= 5.0) & (run.t < 25.0)
+        last = run.t >= run.t[-1] - 20.0
+        out[name] = (float(np.mean(e[last]) - np.mean(e[first])), float(np.max(np.abs(e))))
+    return out
+
+
+@pytest.mark.parametrize("load", [0.0, 3.5])
+def test_drift_two_minutes(load, calibration_runs, capsys):
+    res = drift_check(120.0, load, calibration_runs)
+    with capsys.disabled():
+        for name, (d, mx) in res.items():
+            print(f"\n  drift 120 s load {load:g} kg {name:14s} {d:+.2f} mm (max {mx:.2f})",
+                  end="")
+    for d, mx in res.values():
+        assert abs(d) < 4.0 and mx < 8.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("load", [0.0, 3.5])
+def test_drift_ten_minutes(load, calibration_runs, capsys):
+    # The calibration of modified II is a static map of the net volume: it cannot bound a drift
+    # of the integrated volume (flow lost below 0.5 L/min accumulates), so both flow methods
+    # drift alike.
+    res = drift_check(600.0, load, calibration_runs)
+    with capsys.disabled():
+        for name, (d, mx) in res.items():
+            print(f"\n  drift 600 s load {load:g} kg {name:14s} {d:+.2f} mm (max {mx:.2f})",
+                  end="")
+    # measured (seed 3 run): no load about +20 mm after 600 s (outflow below 0.5 L/min at low
+    # pressure is lost), 3.5 kg about -1.5 mm: the drift is not bounded
+    (d2, _), (dm, _) = res["II calibrated"], res["modified II"]
+    assert abs(dm - d2) < 3.0  # the polynomial does not remove the volume drift
+
+
+def test_study_smoke(tmp_path):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
+    try:
+        import estimation as study
+    finally:
+        sys.path.pop(0)
+    res = study.main(duration=6.0, out=tmp_path, drift=6.0)
+    assert (tmp_path / "estimation.png").is_file()
+    assert all(math.isfinite(r["max"]) for r in res["rows"])
