@@ -7,7 +7,7 @@ valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], for
 
 from importlib.metadata import PackageNotFoundError, version
 
-from . import catalog, estimation, ident, muscle
+from . import catalog, estimation, ident, muscle, references
 from .controllers import (
     MPC,
     MRAC,
@@ -38,6 +38,7 @@ from .exceptions import (
 )
 from .ident import fit_arx, prbs
 from .rig import Measurement, ModelPlant, RigParameters, VirtualRig
+from .sim import Run, simulate
 from .valve_mode import ValveMode
 
 try:
@@ -65,6 +66,7 @@ __all__ = [
     "MRAC",
     "OneCoincidentMPC",
     "PredictiveOnOff",
+    "Run",
     "RelayOnOff",
     "ValveMode",
     "Controller",
@@ -82,5 +84,7 @@ __all__ = [
     "fit_arx",
     "ident",
     "prbs",
+    "references",
+    "simulate",
     "muscle",
 ]

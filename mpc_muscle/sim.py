@@ -1,0 +1,317 @@
+"""Closed-loop simulation: run records, metrics, CSV + JSON persistence (SPEC section 9).
+
+``simulate(plant, controller, reference, duration)`` runs the sampled loop::
+
+    measurement(0) = plant.reset(seed)
+    for k: y(k) = measurement(k).displacement   (or estimator.update(measurement(k)))
+           u(k) = controller.step(y(k), [r(k+1) .. r(k+H)])
+           measurement(k+1) = plant.step(u(k))
+
+and returns a :class:`Run` with every signal, the controller diagnostics and the time spent in
+``step()``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import platform
+import time
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._io import atomic_write_text
+from ._validate import finite_float, same_Ts
+from .controllers.onoff import supply_time, switches
+from .references import Reference, as_reference
+from .valve_mode import ValveMode
+
+Array = NDArray[np.float64]
+
+#: voltage beyond which a proportional command counts as Supply / Discharge for the valve
+#: metrics (the rig's dead band is 0.3 V)
+MODE_THRESHOLD_V = 0.3
+
+COLUMNS = ("t", "reference", "measured", "true", "estimate", "command", "mode", "step_time",
+           "status", "fallback", "iterations")
+
+
+def _mode_of(u: Any) -> str:
+    if isinstance(u, ValveMode):
+        return u.name
+    v = float(u)
+    if v > MODE_THRESHOLD_V:
+        return "SUPPLY"
+    if v < -MODE_THRESHOLD_V:
+        return "DISCHARGE"
+    return "KEEP"
+
+
+@dataclass
+class Run:
+    """Record of one closed-loop run; arrays have one entry per sample k.
+
+    Attributes
+    ----------
+    t : ndarray
+        Time [s].
+    reference : ndarray
+        r(k) [mm].
+    measured : ndarray
+        Potentiometer displacement [mm].
+    true : ndarray
+        True displacement [mm] (``plant.state.displacement``; = measured if unknown).
+    estimate : ndarray
+        Displacement fed back when an estimator is used [mm] (NaN otherwise).
+    command : ndarray
+        Applied command u(k) [V] (the mode's voltage for On/Off).
+    mode : list of str
+        Valve mode per sample (from the command for proportional valves).
+    step_time : ndarray
+        Wall time of ``controller.step`` [s].
+    status, fallback, iterations : per-sample diagnostics from ``controller.info``.
+    theta : ndarray or None
+        Parameter estimates per sample (adaptive controllers), shape ``(N, n_theta)``.
+    config : dict
+        Configuration (plant, controller, reference, seed, duration) and versions.
+    """
+
+    t: Array
+    reference: Array
+    measured: Array
+    true: Array
+    estimate: Array
+    command: Array
+    mode: list[str]
+    step_time: Array
+    status: list[str]
+    fallback: NDArray[np.bool_]
+    iterations: NDArray[np.int64]
+    theta: Array | None = None
+    config: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def Ts(self) -> float:
+        return float(self.config.get("Ts", self.t[1] - self.t[0] if self.t.size > 1 else 0.0))
+
+    @property
+    def error(self) -> Array:
+        """``r(k) - l_true(k)`` [mm]."""
+        return self.reference - self.true
+
+    def metrics(self, skip: float = 0.0) -> dict[str, float]:
+        """Tables 5.2 / 5.4 metrics over ``t >= skip`` [s].
+
+        Keys: ``mean_abs_error``, ``max_abs_error``, ``rms_error`` [mm] (of the true
+        displacement), ``supply_time`` [s], ``switches``, ``step_time_median``,
+        ``step_time_p99`` [s], ``fallbacks``.
+        """
+        sel = self.t >= finite_float("skip", skip, "s", lo=0.0)
+        if not sel.any():
+            raise ValueError(f"skip = {skip} s leaves no samples (run lasts {self.t[-1]} s)")
+        e = np.abs(self.error[sel])
+        modes = [m for m, s in zip(self.mode, sel) if s]
+        st = self.step_time[sel]
+        return {
+            "mean_abs_error": float(e.mean()),
+            "max_abs_error": float(e.max()),
+            "rms_error": float(math.sqrt(float(np.mean(e ** 2)))),
+            "supply_time": float(supply_time(modes, self.Ts)),
+            "switches": int(switches(modes)),
+            "step_time_median": float(np.median(st)),
+            "step_time_p99": float(np.percentile(st, 99)),
+            "fallbacks": int(np.count_nonzero(self.fallback[sel])),
+        }
+
+    # -- persistence ------------------------------------------------------------------------
+    def to_csv_text(self) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        head = ["t [s]", "reference [mm]", "measured [mm]", "true [mm]", "estimate [mm]",
+                "command [V]", "mode", "step_time [s]", "status", "fallback", "iterations"]
+        nth = 0 if self.theta is None else self.theta.shape[1]
+        head += [f"theta{i + 1}" for i in range(nth)]
+        w.writerow(head)
+        for k in range(self.t.size):
+            row = [repr(float(self.t[k])), repr(float(self.reference[k])),
+                   repr(float(self.measured[k])), repr(float(self.true[k])),
+                   repr(float(self.estimate[k])), repr(float(self.command[k])), self.mode[k],
+                   repr(float(self.step_time[k])), self.status[k], int(self.fallback[k]),
+                   int(self.iterations[k])]
+            if nth:
+                row += [repr(float(v)) for v in self.theta[k]]  # type: ignore[index]
+            w.writerow(row)
+        return buf.getvalue()
+
+    def save(self, path: str | os.PathLike[str]) -> tuple[Path, Path]:
+        """Write ``<path>.csv`` and ``<path>.json`` (metadata + metrics), each atomically."""
+        p = Path(path)
+        stem = p.with_suffix("") if p.suffix in (".csv", ".json") else p
+        csv_p = atomic_write_text(stem.with_suffix(".csv"), self.to_csv_text())
+        meta = {"config": self.config, "metrics": self.metrics(), "columns": list(COLUMNS)}
+        json_p = atomic_write_text(stem.with_suffix(".json"),
+                                   json.dumps(meta, indent=1, default=_json_default))
+        return csv_p, json_p
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Run:
+        """Read a run written by :meth:`save` (give the stem, the .csv or the .json)."""
+        p = Path(path)
+        stem = p.with_suffix("") if p.suffix in (".csv", ".json") else p
+        meta = json.loads(stem.with_suffix(".json").read_text())
+        with open(stem.with_suffix(".csv"), newline="") as fh:
+            rows = list(csv.reader(fh))
+        head, body = rows[0], rows[1:]
+        cols = list(zip(*body)) if body else [[] for _ in head]
+
+        def f(i: int) -> Array:
+            return np.array([float(x) for x in cols[i]])
+
+        nth = sum(1 for h in head if h.startswith("theta"))
+        theta = np.column_stack([f(11 + i) for i in range(nth)]) if nth else None
+        return cls(t=f(0), reference=f(1), measured=f(2), true=f(3), estimate=f(4),
+                   command=f(5), mode=list(cols[6]), step_time=f(7), status=list(cols[8]),
+                   fallback=np.array([x == "1" for x in cols[9]]),
+                   iterations=np.array([int(x) for x in cols[10]], dtype=np.int64),
+                   theta=theta, config=meta["config"])
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return repr(o)
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and the packages a result depends on."""
+    out = {"python": platform.python_version()}
+    for pkg in ("mpc-muscle", "numpy", "scipy", "casadi", "osqp", "qpsolvers"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def _describe(obj: Any) -> dict[str, Any]:
+    d: dict[str, Any] = {"type": type(obj).__name__}
+    for k in ("Ts", "Hp", "Hu", "kp", "ki", "horizon", "method", "keep", "load_kg", "valves",
+              "supply_pressure", "seed", "solver", "constrained", "Tref", "u_min", "u_max"):
+        v = getattr(obj, k, None)
+        if isinstance(v, (int, float, str, bool)):
+            d[k] = v
+    for k in ("Q", "R"):
+        v = getattr(obj, k, None)
+        if isinstance(v, np.ndarray):
+            d[k] = v.tolist()
+    model = getattr(obj, "model", None)
+    if model is not None and hasattr(model, "theta"):
+        d["model_theta"] = np.asarray(model.theta).tolist()
+        entry = getattr(model, "catalog_entry", None)
+        if entry is not None:
+            d["model"] = entry.name
+    return d
+
+
+def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
+             seed: int | None = None, estimator: Any = None, preview: int | None = None,
+             config: dict[str, Any] | None = None) -> Run:
+    """Run ``controller`` against ``plant`` for ``duration`` seconds.
+
+    Parameters
+    ----------
+    plant : VirtualRig, ModelPlant or any object with ``Ts``, ``reset(seed)`` and
+        ``step(command) -> Measurement`` (``state.displacement`` gives the true value).
+    controller : Controller
+        ``step(y, r) -> u`` and ``reset()``; its ``Ts`` (if any) must equal the plant's.
+    reference : Reference, float or callable
+        r(t) [mm]; the controller receives the preview ``r(k+1) .. r(k+H)``.
+    duration : float
+        Simulated time [s]; ``round(duration / Ts)`` samples.
+    seed : int, optional
+        Passed to ``plant.reset`` (sensor noise).
+    estimator : object, optional
+        ``reset()``, ``update(measurement) -> l [mm]``: the controller then sees the estimate
+        (sensorless control).
+    preview : int, optional
+        Preview length H (default: the controller's ``Hp`` or ``horizon``, else 1).
+    config : dict, optional
+        Extra entries for the run metadata.
+    """
+    Ts = finite_float("plant.Ts", getattr(plant, "Ts", None), "s", lo=0.0, lo_open=True)
+    if getattr(controller, "Ts", None) is not None:
+        same_Ts("plant", Ts, "controller", float(controller.Ts))
+    dur = finite_float("duration", duration, "s", lo=0.0, lo_open=True)
+    n = int(round(dur / Ts))
+    if n < 1:
+        raise ValueError(f"duration must be at least one sampling period ({Ts:g} s)")
+    ref: Reference = as_reference(reference)
+    H = int(preview or getattr(controller, "Hp", None) or getattr(controller, "horizon", None)
+            or 1)
+    t = np.arange(n) * Ts
+    r_all = ref(np.arange(n + H + 1) * Ts)
+    if not np.all(np.isfinite(r_all)):
+        raise ValueError("reference must be finite [mm]")
+    controller.reset()
+    meas = plant.reset(seed) if seed is not None else plant.reset()
+    if estimator is not None:
+        estimator.reset()
+    measured = np.empty(n)
+    true = np.empty(n)
+    est = np.full(n, np.nan)
+    cmd = np.empty(n)
+    modes: list[str] = []
+    st = np.empty(n)
+    status: list[str] = []
+    fb = np.zeros(n, dtype=bool)
+    its = np.zeros(n, dtype=np.int64)
+    thetas: list[Any] = []
+    state_ok = hasattr(plant, "state")
+    perf = time.perf_counter
+    for k in range(n):
+        y = meas.displacement
+        measured[k] = y
+        true[k] = plant.state.displacement if state_ok else y
+        if estimator is not None:
+            y = estimator.update(meas)
+            est[k] = y
+        prev = r_all[k + 1: k + 1 + H]
+        t0 = perf()
+        u = controller.step(y, prev)
+        st[k] = perf() - t0
+        info = getattr(controller, "info", None)
+        if info is not None:
+            status.append(info.status)
+            fb[k] = info.fallback
+            its[k] = info.iterations
+            th = info.extra.get("theta") if info.extra else None
+            thetas.append(None if th is None else np.asarray(th, dtype=float))
+        else:
+            status.append("")
+            thetas.append(None)
+        cmd[k] = float(getattr(u, "voltage", u))
+        modes.append(_mode_of(u))
+        meas = plant.step(u)
+    theta = None
+    if any(th is not None for th in thetas):
+        m = max(th.size for th in thetas if th is not None)
+        theta = np.array([th if th is not None and th.size == m else np.full(m, np.nan)
+                          for th in thetas])
+    cfg = {"Ts": Ts, "duration": dur, "seed": seed, "preview": H,
+           "plant": _describe(plant), "controller": _describe(controller),
+           "reference": ref.config(), "estimator": None if estimator is None
+           else type(estimator).__name__, "versions": versions()}
+    cfg.update(config or {})
+    return Run(t=t, reference=r_all[:n], measured=measured, true=true, estimate=est,
+               command=cmd, mode=modes, step_time=st, status=status, fallback=fb,
+               iterations=its, theta=theta, config=cfg)
