@@ -1,0 +1,131 @@
+"""Closed-loop runs (SPEC section 9): metrics on hand-made records, persistence, atomic writes."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+import mpc_muscle as mm
+from mpc_muscle import _io
+from mpc_muscle.references import Constant, PRBSReference, Rectangle, Samples, Sine, Staircase, Step
+from mpc_muscle.sim import Run
+
+
+def hand_run():
+    # 5 samples at Ts = 0.1 s: errors r - l = [1, -2, 0, 3, -1] mm
+    t = np.arange(5) * 0.1
+    r = np.array([10.0, 10.0, 10.0, 10.0, 10.0])
+    true = r - np.array([1.0, -2.0, 0.0, 3.0, -1.0])
+    cmd = np.array([10.0, 10.0, 0.0, -10.0, 10.0])
+    return Run(t=t, reference=r, measured=true + 0.5, true=true, estimate=np.full(5, np.nan),
+               command=cmd, mode=["SUPPLY", "SUPPLY", "KEEP", "DISCHARGE", "SUPPLY"],
+               step_time=np.array([1e-5, 2e-5, 3e-5, 4e-5, 1e-3]),
+               status=["ok"] * 5, fallback=np.array([False, False, True, False, False]),
+               iterations=np.array([0, 1, 2, 3, 4]), config={"Ts": 0.1})
+
+
+def test_metrics_by_hand():
+    m = hand_run().metrics()
+    assert m["mean_abs_error"] == pytest.approx(7 / 5)
+    assert m["max_abs_error"] == 3.0
+    assert m["rms_error"] == pytest.approx(np.sqrt(15 / 5))
+    assert m["supply_time"] == pytest.approx(0.3)         # 3 Supply samples x 0.1 s
+    assert m["switches"] == 3                              # S S K D S
+    assert m["step_time_median"] == pytest.approx(3e-5)
+    assert m["step_time_p99"] == pytest.approx(np.percentile([1e-5, 2e-5, 3e-5, 4e-5, 1e-3], 99))
+    assert m["fallbacks"] == 1
+    assert set(m) >= {"mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
+                      "step_time_median", "step_time_p99"}
+    m2 = hand_run().metrics(skip=0.25)                     # samples 3, 4 only
+    assert m2["mean_abs_error"] == pytest.approx(2.0) and m2["switches"] == 1
+    with pytest.raises(ValueError, match="skip"):
+        hand_run().metrics(skip=10.0)
+
+
+def test_csv_json_round_trip(tmp_path):
+    g3 = mm.catalog.load("thesis-g3")
+    run = mm.simulate(mm.ModelPlant(g3), mm.AdaptiveMPC(g3, Hp=5, Hu=5), Sine(30, 10, 0.2), 5.0)
+    csv_p, json_p = run.save(tmp_path / "runs" / "ampc")
+    back = Run.load(csv_p)
+    for name in ("t", "reference", "measured", "true", "command", "step_time", "iterations"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(run, name))
+    assert back.mode == run.mode and back.status == run.status
+    np.testing.assert_array_equal(back.theta, run.theta)
+    meta = json.loads(json_p.read_text())
+    assert meta["config"]["seed"] is None and meta["config"]["Ts"] == 0.1
+    assert meta["config"]["versions"]["numpy"] == np.__version__
+    assert meta["config"]["controller"]["type"] == "AdaptiveMPC"
+    assert meta["metrics"] == pytest.approx(run.metrics())
+
+
+def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
+    target = tmp_path / "result.csv"
+    target.write_text("old complete content\n")
+
+    def crash(fd):  # the disk "fails" after part of the data was written
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "fsync", crash)
+    with pytest.raises(OSError, match="disk full"):
+        _io.atomic_write_text(target, "new content that never completes\n" * 1000)
+    assert target.read_text() == "old complete content\n"  # old file intact
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["result.csv"]  # no temp left over
+    monkeypatch.undo()
+    _io.atomic_write_text(target, "new\n")
+    assert target.read_text() == "new\n"
+
+
+def test_simulate_semantics_and_preview():
+    g3 = mm.catalog.load("thesis-g3")
+
+    class Spy:
+        Ts = 0.1
+        Hp = 3
+
+        def __init__(self):
+            self.calls = []
+
+        def reset(self):
+            self.calls.clear()
+
+        def step(self, y, r):
+            self.calls.append((y, np.array(r)))
+            return 1.0
+
+    spy = Spy()
+    run = mm.simulate(mm.ModelPlant(g3), spy, Step(final=5.0, t_step=0.2), 0.5)
+    assert len(spy.calls) == 5 and run.t.size == 5
+    # at k the controller sees r(k+1) .. r(k+3): step at t = 0.2 s = k 2
+    np.testing.assert_array_equal(spy.calls[0][1], [0.0, 5.0, 5.0])
+    np.testing.assert_array_equal(spy.calls[1][1], [5.0, 5.0, 5.0])
+    np.testing.assert_allclose(run.true, g3.rollout(np.ones(5))[:5, 0])
+    with pytest.raises(ValueError, match="Ts"):
+        mm.simulate(mm.ModelPlant(g3), mm.PI(kp=1, ki=1, Ts=0.01), 10.0, 1.0)
+    with pytest.raises(ValueError, match="duration"):
+        mm.simulate(mm.ModelPlant(g3), spy, 10.0, 0.0)
+
+
+def test_run_is_deterministic_for_a_seed():
+    a = mm.simulate(mm.VirtualRig(Ts=0.1), mm.PI(kp=0.3, ki=0.5, Ts=0.1), 60.0, 5.0, seed=3)
+    b = mm.simulate(mm.VirtualRig(Ts=0.1), mm.PI(kp=0.3, ki=0.5, Ts=0.1), 60.0, 5.0, seed=3)
+    np.testing.assert_array_equal(a.measured, b.measured)
+    c = mm.simulate(mm.VirtualRig(Ts=0.1), mm.PI(kp=0.3, ki=0.5, Ts=0.1), 60.0, 5.0, seed=4)
+    assert not np.array_equal(a.measured, c.measured)
+
+
+def test_references(tmp_path):
+    t = np.array([0.0, 1.25, 2.5, 5.0, 12.0])
+    np.testing.assert_allclose(Sine(95, 25, 0.2)(t), 95 + 25 * np.sin(2 * np.pi * 0.2 * t))
+    np.testing.assert_array_equal(Rectangle(0, 1, 10, 0.5)(t), [1, 1, 1, 0, 1])
+    np.testing.assert_array_equal(Staircase((1.0, 2.0, 3.0), hold=2.0)(t), [1, 1, 2, 3, 3])
+    np.testing.assert_array_equal(Constant(7.0)(t), 7.0)
+    p = PRBSReference(60, 110, 1.0, seed=2)(np.arange(50.0))
+    assert set(np.unique(p)) == {60.0, 110.0}
+    f = tmp_path / "r.csv"
+    f.write_text("t [s],r [mm]\n0,0\n1,10\n2,10\n")
+    np.testing.assert_allclose(Samples.from_csv(f)(np.array([0.5, 1.5, 3.0])), [5, 10, 10])
+    with pytest.raises(ValueError, match="amplitude"):
+        Sine(95, -1, 0.2)
