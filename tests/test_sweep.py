@@ -1,0 +1,195 @@
+"""Parameter sweeps: grid, failure recording, serial / process / Dask determinism, tidy CSV."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import pytest
+
+from mpc_muscle import sweep
+from mpc_muscle.sweep import TIMING_COLUMNS, grid, read_csv, run_one, run_sweep, write_csv
+
+# short runs: 3 s simulated at Ts = 0.1 s (30 samples) keep the whole file fast
+BASE = {**sweep.default_config(), "duration": 3.0}
+
+
+def _small_sweep() -> list[dict]:
+    """8 MPC configurations on the virtual rig with sensor noise and distinct seeds."""
+    cfgs = grid(BASE, Hp=[4, 5], R=[0.1, 1.0], load=[0.0, 3.5])
+    for i, c in enumerate(cfgs):
+        c["seed"] = 100 + i
+    return cfgs
+
+
+def _deterministic(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def small_sweep_configs() -> list[dict]:
+    return _small_sweep()
+
+
+@pytest.fixture(scope="module")
+def serial_rows(small_sweep_configs: list[dict]) -> list[dict]:
+    return run_sweep(small_sweep_configs, jobs=1, progress=False)
+
+
+def test_grid_is_the_cartesian_product_in_axis_order():
+    cfgs = grid(Hp=[4, 5, 6], R=[0.01, 0.1, 1.0], load=[0.0, 3.5], frequency=[0.1, 0.2])
+    assert len(cfgs) == 3 * 3 * 2 * 2
+    points = [(c["controller"]["Hp"], c["controller"]["R"], c["plant"]["load_kg"],
+               c["reference"]["frequency"]) for c in cfgs]
+    assert len(set(points)) == len(points)
+    assert points[0] == (4, 0.01, 0.0, 0.1)
+    assert points[1] == (4, 0.01, 0.0, 0.2)  # last axis fastest
+    assert points[-1] == (6, 1.0, 3.5, 0.2)
+    assert all(c["controller"]["kind"] == "mpc" and c["plant"]["kind"] == "rig" for c in cfgs)
+    # each configuration is its own copy
+    cfgs[0]["controller"]["Hp"] = 99
+    assert cfgs[1]["controller"]["Hp"] == 4
+
+
+def test_grid_kind_axis_starts_its_section_afresh_and_scalars_are_one_value_axes():
+    base = {**BASE, "controller": {"kind": "mpc", "Hp": 7}}
+    cfgs = grid(base, controller=["pi", "mpc"], seed=3, **{"controller.Hu": 2})
+    assert [c["controller"] for c in cfgs] == [{"kind": "pi", "Hu": 2},
+                                             {"kind": "mpc", "Hp": 7, "Hu": 2}]
+    assert all(c["seed"] == 3 for c in cfgs)
+
+
+@pytest.mark.parametrize("axes, match", [
+    ({"Hpp": [4]}, "unknown sweep axis 'Hpp'"),
+    ({"nosection.x": [1]}, "unknown sweep axis"),
+    ({"Hp": []}, "no values"),
+])
+def test_grid_rejects_bad_axes(axes, match):
+    with pytest.raises(ValueError, match=match):
+        grid(**axes)
+
+
+def test_normalize_fills_thesis_defaults():
+    cfg = sweep.normalize({"plant": {"kind": "rig", "load_kg": 3.5}})
+    assert cfg["controller"] == {"kind": "mpc", "model": "thesis-g3", "Hp": 5, "Hu": None,
+                                 "Q": 1.0, "R": 0.1, "solver": "osqp"}
+    assert cfg["reference"]["offset"] == 75.0  # SPEC 9: 75 mm under 3.5 kg
+    assert sweep.normalize({})["reference"]["offset"] == 95.0
+    assert sweep.normalize({"controller": {"kind": "relay"}})["plant"]["valves"] == "onoff"
+
+
+def test_a_failing_configuration_is_recorded_and_the_sweep_goes_on():
+    cfgs = grid(BASE, Hp=[4, 5])
+    cfgs.insert(1, {**BASE, "controller": {"kind": "mpc", "Hp": 3, "Hu": 5}})  # Hu > Hp
+    cfgs.append({**BASE, "controller": {"kind": "no-such-controller"}})
+    cfgs.append({**BASE, "controller": {"kind": "mpc", "model": "no-such-model"}})
+    rows = run_sweep(cfgs, jobs=2, progress=False)
+    assert [r["index"] for r in rows] == [0, 1, 2, 3, 4]
+    assert [r["status"] for r in rows] == ["ok", "error", "ok", "error", "error"]
+    assert rows[1]["error"].startswith("ValueError: Hu must be")
+    assert rows[1]["controller.Hu"] == 5 and "mean_abs_error" not in rows[1]
+    assert "controller kind must be one of" in rows[3]["error"]
+    assert "no-such-model" in rows[4]["error"]
+    for r in (rows[0], rows[2]):
+        assert r["error"] is None and math.isfinite(r["mean_abs_error"]) and r["wall_time"] > 0
+
+
+def test_run_one_never_raises_for_bad_input():
+    row = run_one({"duraton": 3.0})
+    assert row["status"] == "error" and "unknown configuration keys" in row["error"]
+    row = run_one({**BASE, "duration": -1.0})
+    assert row["status"] == "error" and "duration" in row["error"]
+
+
+def test_results_depend_on_the_seed_only(small_sweep_configs, serial_rows):
+    assert all(r["status"] == "ok" for r in serial_rows), [r["error"] for r in serial_rows]
+    again = run_one(small_sweep_configs[0])
+    assert _deterministic([{"index": 0, **again}]) == _deterministic(serial_rows[:1])
+    other = run_one({**small_sweep_configs[0], "seed": 7})
+    assert other["mean_abs_error"] != serial_rows[0]["mean_abs_error"]  # sensor noise differs
+
+
+def test_two_processes_give_the_serial_results(small_sweep_configs, serial_rows):
+    rows = run_sweep(small_sweep_configs, jobs=2, progress=False)
+    assert _deterministic(rows) == _deterministic(serial_rows)
+
+
+def test_dask_local_cluster_gives_the_local_process_results(small_sweep_configs, serial_rows):
+    distributed = pytest.importorskip("distributed")
+    local = run_sweep(small_sweep_configs, jobs=2, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        # by address, as `mpc-muscle sweep --dask ADDRESS` does
+        rows = run_sweep(small_sweep_configs, dask=cluster.scheduler_address, progress=False)
+        with distributed.Client(cluster) as client:
+            rows_client = run_sweep(small_sweep_configs, dask=client, progress=False)
+            workers = client.run(lambda: __import__("os").getpid())
+    assert len(workers) == 2
+    assert _deterministic(rows) == _deterministic(local) == _deterministic(serial_rows)
+    assert _deterministic(rows_client) == _deterministic(local)
+
+
+def test_tidy_csv_round_trip(tmp_path):
+    cfgs = grid(BASE, Hp=[4], Q=[[1.0, 1.0, 1.0, 2.0]])
+    cfgs.append({**BASE, "controller": {"kind": "mpc", "Hp": 3, "Hu": 5}})
+    out = tmp_path / "sub" / "sweep.csv"
+    rows = run_sweep(cfgs, jobs=1, progress=False, out=out)
+    back = read_csv(out)
+    cols = list(back[0])
+    assert cols[0] == "index" and cols[-1] == "error" and "status" in cols
+    assert len(back) == 2
+    # a column missing from a row comes back blank (None); everything else exactly
+    for r, b in zip(rows, back):
+        assert b == {c: r.get(c) for c in cols}
+    assert back[0]["controller.Q"] == [1.0, 1.0, 1.0, 2.0]
+    assert back[1]["mean_abs_error"] is None and back[1]["status"] == "error"
+    assert not [p for p in out.parent.iterdir() if p.name != "sweep.csv"]  # no temp file left
+    write_csv(out, rows[:1])
+    assert len(read_csv(out)) == 1
+
+
+def test_progress_bar_reports_on_stderr(capsys):
+    run_sweep(grid(BASE, Hp=[4, 5]), jobs=1, progress=True)
+    err = capsys.readouterr().err
+    assert "2/2" in err and "sweep [" in err
+    run_sweep(grid(BASE, Hp=[4]), jobs=1, progress=False)
+    assert capsys.readouterr().err == ""
+
+
+def test_cli_options_run_a_sweep(tmp_path, capsys):
+    parser = argparse.ArgumentParser()
+    sweep.add_arguments(parser)
+    args = parser.parse_args(["--grid", "Hp=4,5", "load=0,3.5", "controller.Hu=1",
+                              "--duration", "2", "--jobs", "1", "--no-progress",
+                              "--out", str(tmp_path)])
+    assert sweep.run_from_args(args) == 0
+    out = capsys.readouterr().out
+    assert "4 configurations, 0 failed" in out
+    back = read_csv(tmp_path / "sweep.csv")
+    assert [(r["controller.Hp"], r["plant.load_kg"]) for r in back] == [
+        (4, 0), (4, 3.5), (5, 0), (5, 3.5)]
+    assert all(r["controller.Hu"] == 1 and r["duration"] == 2.0 for r in back)
+
+
+@pytest.mark.parametrize("spec, match", [
+    (["Hp"], "bad --grid item"),
+    (["Hp="], "bad --grid item"),
+    (["bogus=1"], "unknown sweep axis"),
+    (["Hp=4", "Hp=5"], "given twice"),
+])
+def test_parse_grid_errors(spec, match):
+    with pytest.raises(ValueError, match=match):
+        sweep.parse_grid(spec)
+
+
+def test_parse_grid_values():
+    axes = sweep.parse_grid(["Hp=4,5", "R=0.01,1", "solver=osqp,active-set",
+                             "Q=[1,1,2],[1,1,1]", "constrained=true,false"])
+    assert axes == {"Hp": [4, 5], "R": [0.01, 1], "solver": ["osqp", "active-set"],
+                    "Q": [[1, 1, 2], [1, 1, 1]], "constrained": [True, False]}
+
+
+def test_main_gives_one_line_error_for_bad_grid(capsys):
+    assert sweep.main(["--grid", "nope=1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown sweep axis 'nope'" in err[0]
