@@ -7,7 +7,7 @@ valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], for
 
 from importlib.metadata import PackageNotFoundError, version
 
-from . import catalog, estimation, ident, muscle, references
+from . import catalog, estimation, experiments, ident, muscle, plotting, references, sweep
 from .controllers import (
     MPC,
     MRAC,
@@ -81,10 +81,13 @@ __all__ = [
     "RigParameters",
     "catalog",
     "estimation",
+    "experiments",
     "fit_arx",
     "ident",
     "prbs",
+    "plotting",
     "references",
     "simulate",
+    "sweep",
     "muscle",
 ]

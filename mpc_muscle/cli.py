@@ -9,10 +9,11 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
-from . import catalog
+from . import catalog, sweep
 
 
 def _fmt_poles(p: np.ndarray) -> str:
@@ -87,6 +88,162 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+    return v
+
+
+def _load(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a load in kg: {text!r}") from None
+    if not np.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"load must be >= 0 kg, got {text!r}")
+    return v
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """Thesis controllers on the virtual rig, no load and 3.5 kg (Tables 5.2 + 5.4)."""
+    from .experiments import compare
+
+    res = compare(args.duration, None if args.no_output else args.out, loads=args.loads,
+                  controllers=args.controllers, seed=args.seed,
+                  figures=not args.no_figures)
+    if args.json:
+        print(json.dumps(res.to_dict(), indent=1))
+        return 0
+    print(f"thesis sine 0.2 Hz, 25 mm (offset 95 mm, 75 mm under load), {args.duration:g} s "
+          f"per run, metrics from t = {min(5.0, args.duration / 2):g} s")
+    print(res.table())
+    if not args.no_output:
+        print(f"wrote {len(res.files)} files to {args.out} (compare.csv, compare.json, runs/, "
+              f"figures) in {res.wall_time:.1f} s")
+    return 0
+
+
+_SIM_KEYS = {"controller": str, "load": float, "duration": float, "reference": str,
+             "offset": float, "amplitude": float, "frequency": float, "seed": int,
+             "skip": float, "out": str, "name": str}
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """One configuration from flags or a TOML file (flags given explicitly win)."""
+    from pathlib import Path
+
+    from .experiments import configuration, file_key, run_configuration, thesis_offset
+    from .plotting import plot_tracking
+    from .references import Constant, Rectangle, Sine, Step
+
+    opts: dict[str, object] = {}
+    if args.config:
+        try:
+            import tomllib  # type: ignore[import-not-found]
+        except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+            import tomli as tomllib  # type: ignore[no-redef]
+        try:
+            with open(args.config, "rb") as fh:
+                data = tomllib.load(fh)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{args.config}: not valid TOML ({exc})") from None
+        data = data.get("simulate", data)
+        for k, v in data.items():
+            if k not in _SIM_KEYS:
+                raise ValueError(f"{args.config}: unknown key {k!r}; allowed: "
+                                 f"{', '.join(_SIM_KEYS)}")
+            try:
+                opts[k] = _SIM_KEYS[k](v)
+            except (TypeError, ValueError):
+                raise ValueError(f"{args.config}: {k} = {v!r} is not a "
+                                 f"{_SIM_KEYS[k].__name__}") from None
+    for k in _SIM_KEYS:
+        v = getattr(args, k, None)
+        if v is not None:
+            opts[k] = v
+    c = configuration(str(opts.get("controller", "PI")))
+    load = float(opts.get("load", 0.0))  # type: ignore[arg-type]
+    if load < 0:
+        raise ValueError(f"load must be >= 0 kg, got {load}")
+    duration = float(opts.get("duration", 30.0))  # type: ignore[arg-type]
+    off = float(opts.get("offset", thesis_offset(load)))  # type: ignore[arg-type]
+    amp = float(opts.get("amplitude", 25.0))  # type: ignore[arg-type]
+    freq = float(opts.get("frequency", 0.2))  # type: ignore[arg-type]
+    kind = str(opts.get("reference", "sine"))
+    if kind == "sine":
+        ref = Sine(offset=off, amplitude=amp, frequency=freq)
+    elif kind == "step":
+        ref = Step(final=off + amp, t_step=1.0, initial=off)
+    elif kind == "rectangle":
+        ref = Rectangle(low=off - amp, high=off + amp, period=1.0 / freq if freq > 0 else 10.0)
+    elif kind == "constant":
+        ref = Constant(off)
+    else:
+        raise ValueError(f"reference must be one of sine, step, rectangle, constant, got {kind!r}")
+    seed = int(opts.get("seed", 1))  # type: ignore[call-overload]
+    run = run_configuration(c, load, duration, reference=ref, seed=seed)
+    skip = float(opts.get("skip", min(5.0, duration / 2)))  # type: ignore[arg-type]
+    m = run.metrics(skip=skip)
+    out = opts.get("out")
+    files: list[Path] = []
+    if out:
+        stem = Path(str(out)) / str(opts.get("name", f"{c.name}_load{file_key(load)}"))
+        files.extend(run.save(stem))
+        files.extend(plot_tracking({c.name: run}, stem, title=f"{c.label}, load {load:g} kg"))
+    if args.json:
+        print(json.dumps({k: m[k] for k in m}, indent=1))
+        return 0
+    print(f"{c.label}; load {load:g} kg; reference {kind} offset {off:g} mm, amplitude {amp:g} "
+          f"mm, {freq:g} Hz; {duration:g} s, metrics from t = {skip:g} s")
+    for k, v in m.items():
+        print(f"  {k:<18} {v:.6g}")
+    if files:
+        print("wrote " + ", ".join(str(f) for f in files))
+    return 0
+
+
+def _studies_dir() -> Path:
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    # the wheel ships them as mpc_muscle/studies; a source tree has them beside the package
+    for cand in (Path.cwd() / "studies", here / "studies", here.parent / "studies"):
+        if cand.is_dir():
+            return cand
+    raise ValueError("no studies/ folder found (run from the mpc_muscle source tree)")
+
+
+def study_names() -> list[str]:
+    """Names of the scripts in ``studies/`` (each has ``main(duration=, out=)``)."""
+    return sorted(p.stem for p in _studies_dir().glob("*.py") if not p.name.startswith("_"))
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """Run ``studies/NAME.py``'s ``main(duration=, out=)``."""
+    import importlib.util
+
+    if args.list or not args.name:
+        print("\n".join(study_names()))
+        return 0
+    names = study_names()
+    if args.name not in names:
+        raise ValueError(f"unknown study {args.name!r}; choose from {', '.join(names)}")
+    path = _studies_dir() / f"{args.name}.py"
+    spec = importlib.util.spec_from_file_location(f"mpc_muscle_study_{args.name}", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    kw: dict[str, object] = {"out": args.out or f"out/{args.name}"}
+    if args.duration is not None:
+        kw["duration"] = args.duration
+    mod.main(**kw)
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
         sys.stderr.write(f"mpc-muscle: error: {message}\n")
@@ -114,6 +271,58 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--name", default="identified", help="model name (default 'identified')")
     i.add_argument("--out", default=".", help="output folder for the TOML and PNG")
     i.set_defaults(func=cmd_identify)
+
+    from .experiments import CONFIGURATIONS
+
+    names = list(CONFIGURATIONS)
+    c = sub.add_parser("compare", help="thesis controllers on the virtual rig, no load and "
+                       "3.5 kg: table like Tables 5.2 + 5.4, figures and CSV (the default job)")
+    c.add_argument("--duration", type=_positive, default=30.0,
+                   help="length of each run [s] (default 30)")
+    c.add_argument("--out", default="out/compare",
+                   help="output folder (default out/compare)")
+    c.add_argument("--json", action="store_true",
+                   help="print only the metrics as one JSON object: controller -> load [kg] "
+                   "-> metric")
+    c.add_argument("--loads", type=_load, nargs="+", default=[0.0, 3.5], metavar="KG",
+                   help="loads [kg] (default 0 3.5)")
+    c.add_argument("--controllers", nargs="+", choices=names, metavar="NAME",
+                   help=f"subset of {', '.join(names)}")
+    c.add_argument("--seed", type=int, default=1, help="rig noise seed (default 1)")
+    c.add_argument("--no-figures", action="store_true", help="skip the PNG/PDF figures")
+    c.add_argument("--no-output", action="store_true", help="write no files")
+    c.set_defaults(func=cmd_compare)
+
+    s = sub.add_parser("simulate", help="run one controller configuration on the virtual rig "
+                       "(flags or a TOML file)")
+    s.add_argument("--config", help="TOML file with keys " + ", ".join(_SIM_KEYS)
+                   + " (optionally under [simulate]); flags override it")
+    s.add_argument("--controller", choices=names, help="configuration (default PI)")
+    s.add_argument("--load", type=_load, help="load [kg] (default 0)")
+    s.add_argument("--duration", type=_positive, help="duration [s] (default 30)")
+    s.add_argument("--reference", choices=("sine", "step", "rectangle", "constant"),
+                   help="reference shape (default sine)")
+    s.add_argument("--offset", type=float,
+                   help="offset [mm] (default 95, 75 under load)")
+    s.add_argument("--amplitude", type=float, help="amplitude [mm] (default 25)")
+    s.add_argument("--frequency", type=float, help="frequency [Hz] (default 0.2)")
+    s.add_argument("--seed", type=int, help="rig noise seed (default 1)")
+    s.add_argument("--skip", type=float, help="start-up left out of the metrics [s]")
+    s.add_argument("--out", help="write the run (CSV + JSON) and its figure here")
+    s.add_argument("--name", help="file stem of the run")
+    s.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    s.set_defaults(func=cmd_simulate)
+
+    st = sub.add_parser("study", help="run a study script of studies/ (see --list)")
+    st.add_argument("name", nargs="?", help="study name, e.g. table_5_2_pi_vs_mpc")
+    st.add_argument("--duration", type=_positive, help="duration [s] (study default if omitted)")
+    st.add_argument("--out", help="output folder (default out/NAME)")
+    st.add_argument("--list", action="store_true", help="list the studies")
+    st.set_defaults(func=cmd_study)
+    sw = sub.add_parser("sweep", help="run a grid of configurations in parallel (local "
+                        "processes or a Dask cluster); one tidy CSV")
+    sweep.add_arguments(sw)
+    sw.set_defaults(func=sweep.run_from_args)
     return p
 
 

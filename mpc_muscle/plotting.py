@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -52,3 +52,107 @@ def plot_compare(t: ArrayLike, y: ArrayLike, predictions: Mapping[str, ArrayLike
         axes[1, 0].grid(True, alpha=0.3)
     axes[-1, 0].set_xlabel("time t [s]")
     return save_figure(fig, path)
+
+
+def save_figures(fig: plt.Figure, stem: str | os.PathLike[str],
+                 formats: tuple[str, ...] = ("png", "pdf")) -> list[Path]:
+    """Save ``fig`` as ``<stem>.png`` and ``<stem>.pdf`` (atomically) and close it."""
+    p = Path(stem)
+    base = p.with_suffix("") if p.suffix in (".png", ".pdf", ".svg") else p
+    paths = []
+    for fmt in formats:
+        buf = io.BytesIO()
+        fig.savefig(buf, format=fmt, dpi=150, bbox_inches="tight")
+        paths.append(atomic_write_bytes(base.with_name(f"{base.name}.{fmt}"), buf.getvalue()))
+    plt.close(fig)
+    return paths
+
+
+def plot_tracking(runs: Mapping[str, object], stem: str | os.PathLike[str], *,
+                  title: str = "", t_max: float | None = None) -> list[Path]:
+    """Reference vs displacement (top) and command / valve mode (bottom) of several runs.
+
+    ``runs`` maps a legend label to a :class:`~mpc_muscle.sim.Run`; the reference of the first
+    run is drawn in black. ``t_max`` [s] limits the time axis. Writes PNG + PDF.
+    """
+    fig, (ax, axu) = plt.subplots(2, 1, figsize=(9, 6.2), sharex=True,
+                                  gridspec_kw={"height_ratios": [2, 1]})
+    first = True
+    for label, run in runs.items():
+        t = np.asarray(run.t)  # type: ignore[attr-defined]
+        sel = t <= (t_max if t_max is not None else t[-1])
+        if first:
+            ax.plot(t[sel], np.asarray(run.reference)[sel], "k--", lw=1.2,  # type: ignore
+                    label="reference")
+            first = False
+        ax.plot(t[sel], np.asarray(run.true)[sel], lw=1.0, label=label)  # type: ignore
+        axu.step(t[sel], np.asarray(run.command)[sel], where="post", lw=0.7,  # type: ignore
+                 label=label)
+    ax.set_ylabel("displacement l [mm]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="best", ncol=2)
+    if title:
+        ax.set_title(title, fontsize=10)
+    axu.set_ylabel("command u [V]\n(+10 Supply, 0 Keep, -10 Discharge)", fontsize=8)
+    axu.set_xlabel("time t [s]")
+    axu.grid(True, alpha=0.3)
+    return save_figures(fig, stem)
+
+
+def plot_estimates(run: object, stem: str | os.PathLike[str], *,
+                   names: Sequence[str] | None = None, title: str = "") -> list[Path]:
+    """Parameter estimates theta_i(k) of an adaptive run (Fig. 5.21, 5.32) against time."""
+    theta = getattr(run, "theta", None)
+    if theta is None:
+        raise ValueError("the run has no parameter estimates (not an adaptive controller)")
+    t = np.asarray(run.t)  # type: ignore[attr-defined]
+    th = np.asarray(theta, dtype=float)
+    fig, axes = plt.subplots(th.shape[1], 1, figsize=(8, 1.8 * th.shape[1]), sharex=True,
+                             squeeze=False)
+    for i in range(th.shape[1]):
+        a = axes[i, 0]
+        a.plot(t, th[:, i], lw=1.0)
+        a.set_ylabel(names[i] if names else f"theta{i + 1} [-]", fontsize=8)
+        a.grid(True, alpha=0.3)
+    if title:
+        axes[0, 0].set_title(title, fontsize=10)
+    axes[-1, 0].set_xlabel("time t [s]")
+    return save_figures(fig, stem)
+
+
+def plot_hysteresis(loops: Mapping[str, tuple[ArrayLike, ArrayLike]],
+                    stem: str | os.PathLike[str], *, x_label: str = "pressure p [MPa]",
+                    y_label: str = "displacement l [mm]", title: str = "") -> list[Path]:
+    """Hysteresis loops (Fig. 4.9-4.12): ``loops`` maps a label to ``(x, y)`` series."""
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    for i, (label, (x, y)) in enumerate(loops.items()):
+        ax.plot(np.asarray(x, dtype=float), np.asarray(y, dtype=float),
+                "k-" if i == 0 else "-", lw=1.6 if i == 0 else 1.0, label=label)
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    if title:
+        ax.set_title(title, fontsize=10)
+    return save_figures(fig, stem)
+
+
+def plot_bars(values: Mapping[str, Mapping[str, float]], stem: str | os.PathLike[str], *,
+              y_label: str = "mean abs. error [mm]", title: str = "") -> list[Path]:
+    """Grouped bars: ``values[group][series]`` (e.g. controller -> load -> error)."""
+    groups = list(values)
+    series = sorted({s for g in groups for s in values[g]}, key=str)
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(groups)), 4))
+    w = 0.8 / max(1, len(series))
+    x = np.arange(len(groups))
+    for j, s in enumerate(series):
+        ax.bar(x + (j - (len(series) - 1) / 2) * w,
+               [values[g].get(s, np.nan) for g in groups], w, label=str(s))
+    ax.set_xticks(x)
+    ax.set_xticklabels(groups, rotation=20, ha="right", fontsize=8)
+    ax.set_ylabel(y_label)
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    return save_figures(fig, stem)

@@ -28,6 +28,7 @@ def test_wheel_contains_catalogue(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     assert "mpc_muscle/models/thesis-g3.toml" in names
     assert "mpc_muscle/py.typed" in names
+    assert "mpc_muscle/studies/table_5_2_pi_vs_mpc.py" in names  # `mpc-muscle study` needs them
 
 
 def test_wheel_in_fresh_venv_loads_catalogue(wheel, tmp_path):

@@ -1,0 +1,289 @@
+"""The thesis controller comparisons as data, and ``compare`` (Tables 5.2 + 5.4 on the rig).
+
+Each :class:`Configuration` names one controller with the thesis settings (chapter 5), the
+sampling period and the valves it needs; :func:`run_configuration` runs it on the virtual rig
+against the thesis sine (0.2 Hz, 25 mm amplitude, offset 95 mm; 75 mm under load, section
+5.6.4) and :func:`compare` runs all of them for each load, writes one tidy CSV, every run
+(``Run.save``) and the figures, and returns the table.
+
+Operating point of the nominal models. The catalogue entries are the printed transfer
+functions with ``y_op = 0``. Read literally, their finite DC gains cap the displacement they
+can predict (G3: 8.29 mm/V, i.e. 83 mm at 10 V; G4: 4.17 mm/V, 42 mm) below the 95 mm offset
+the thesis tracked with them, so they must have been identified in deviation variables. Here the
+nominal models are used in deviation variables about ``NOMINAL_Y_OP`` = 95 mm (the no-load
+operating point; the same value under load, the model stays the no-load one);
+``nominal(name, y_op=0.0)`` gives the literal model (see ``docs/findings.md``).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import catalog
+from ._io import atomic_write_text
+from .controllers import MPC, PI, AdaptiveMPC, OneCoincidentMPC, PredictiveOnOff, RelayOnOff
+from .dynamics import ARX, HysteresisARX
+from .references import Sine
+from .rig import VirtualRig
+from .sim import Run, simulate
+
+#: reference offset [mm] per load [kg] (sections 5.2 and 5.6.4)
+THESIS_OFFSET = {0.0: 95.0, 3.5: 75.0}
+#: thesis sine: amplitude [mm], frequency [Hz]
+THESIS_AMPLITUDE = 25.0
+THESIS_FREQUENCY = 0.2
+#: operating point [mm] of the nominal models (see the module docstring)
+NOMINAL_Y_OP = 95.0
+#: seconds left out of the metrics at the start (the start-up from rest at 0 mm)
+SKIP = 5.0
+#: relay thresholds r -/+ RELAY_BAND [mm]; the thesis gives no value (assumption, section 5.8)
+RELAY_BAND = 2.0
+METRIC_KEYS = ("mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
+               "step_time_median", "step_time_p99")
+
+
+def thesis_offset(load_kg: float) -> float:
+    """Sine offset [mm] for a load [kg]: 95 mm without load, 75 mm with any load."""
+    return THESIS_OFFSET.get(float(load_kg), 95.0 if load_kg == 0 else 75.0)
+
+
+def thesis_sine(load_kg: float = 0.0, frequency: float = THESIS_FREQUENCY,
+                amplitude: float = THESIS_AMPLITUDE) -> Sine:
+    """Thesis reference: ``offset(load) + 25 sin(2 pi 0.2 t)`` [mm]."""
+    return Sine(offset=thesis_offset(load_kg), amplitude=amplitude, frequency=frequency)
+
+
+def nominal(name: str, y_op: float = NOMINAL_Y_OP) -> ARX | HysteresisARX:
+    """Catalogue model ``name`` in deviation variables about ``y_op`` [mm] (0: as printed)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the printed G2 is unstable (deviation 3)
+        m = catalog.load(name)
+    arx = m.arx if isinstance(m, HysteresisARX) else m
+    shifted = ARX(arx.theta, arx.na, arx.nb, arx.nk, arx.Ts, y_op=y_op, u_op=arx.u_op,
+                  name=arx.name, input_unit=arx.input_unit, output_unit=arx.output_unit)
+    if isinstance(m, HysteresisARX):
+        return HysteresisARX(shifted, m.boucwen, alpha=m.alpha)
+    return shifted
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One controller of the thesis comparisons.
+
+    Attributes
+    ----------
+    name : str
+        Short key (CLI, JSON, CSV).
+    label : str
+        Human-readable description with the thesis settings.
+    Ts : float
+        Sampling period [s].
+    valves : {"proportional", "onoff"}
+        Valves of the rig.
+    build : callable
+        ``build(y_op) -> Controller`` (``y_op`` [mm]: operating point of the nominal model).
+    source : str
+        Thesis section / table.
+    """
+
+    name: str
+    label: str
+    Ts: float
+    valves: str
+    build: Callable[[float], Any] = field(repr=False)
+    source: str = ""
+
+
+def _pi(kp: float, ki: float) -> Callable[[float], Any]:
+    return lambda y_op: PI(kp=kp, ki=ki, Ts=0.01)
+
+
+CONFIGURATIONS: dict[str, Configuration] = {c.name: c for c in (
+    Configuration("PI", "PI, Kp 0.65, Ki 12.12, Ts 0.01 s", 0.01, "proportional",
+                  _pi(0.65, 12.12), "5.2, Table 5.2"),
+    Configuration("PI-retuned", "PI retuned for 3.5 kg, Kp 1.363, Ki 0.431, Ts 0.01 s", 0.01,
+                  "proportional", _pi(1.363, 0.431), "5.2, Fig. 5.5"),
+    Configuration("MPC-1pt", "MPC one coincident point, G2, Hp 4, Ts 0.01 s", 0.01,
+                  "proportional",
+                  lambda y_op: OneCoincidentMPC(nominal("thesis-g2", y_op), Hp=4),
+                  "5.4, Table 5.1, 5.2"),
+    Configuration("MPC", "MPC 5 coincident points, G3, Hp Hu 5, Q 1, R 0.1, Ts 0.1 s", 0.1,
+                  "proportional",
+                  lambda y_op: MPC(nominal("thesis-g3", y_op), Hp=5, Hu=5, Q=1.0, R=0.1),
+                  "5.6"),
+    Configuration("AMPC", "adaptive MPC (RLS), G3 initial, Hp Hu 5, Q 1, R 0.1, Ts 0.1 s", 0.1,
+                  "proportional",
+                  lambda y_op: AdaptiveMPC(nominal("thesis-g3", y_op), Hp=5, Hu=5, Q=1.0,
+                                           R=0.1),
+                  "5.5, 5.6.4"),
+    Configuration("OnOff-relay", f"On/Off relay, thresholds r -/+ {RELAY_BAND:g} mm, Ts 0.1 s",
+                  0.1, "onoff", lambda y_op: RelayOnOff(band=RELAY_BAND, Ts=0.1),
+                  "5.8, Table 5.4"),
+    Configuration("OnOff-pred", "predictive On/Off, G4, P 4, Keep holds, Ts 0.1 s", 0.1,
+                  "onoff",
+                  lambda y_op: PredictiveOnOff(nominal("thesis-g4", y_op), horizon=4,
+                                               method="bnb"),
+                  "5.8, Table 5.4"),
+    Configuration("OnOff-pred-BW", "predictive On/Off, G4 + Bouc-Wen, P 4, Ts 0.1 s", 0.1,
+                  "onoff",
+                  lambda y_op: PredictiveOnOff(nominal("thesis-g4-bw", y_op), horizon=4,
+                                               method="bnb"),
+                  "5.8, Eq. 5.58, Table 5.3"),
+)}
+
+
+def configuration(name: str) -> Configuration:
+    """The configuration called ``name``; ``ValueError`` listing the names if unknown."""
+    try:
+        return CONFIGURATIONS[name]
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r}; choose from "
+                         f"{', '.join(CONFIGURATIONS)}") from None
+
+
+def run_configuration(config: Configuration | str, load_kg: float = 0.0,
+                      duration: float = 30.0, *, reference: Any = None, seed: int = 1,
+                      y_op: float = NOMINAL_Y_OP, **rig_kwargs: Any) -> Run:
+    """Run one configuration on ``VirtualRig(load_kg, Ts, valves)`` for ``duration`` [s].
+
+    ``reference`` defaults to :func:`thesis_sine` for the load; ``seed`` seeds the rig noise.
+    """
+    c = configuration(config) if isinstance(config, str) else config
+    rig = VirtualRig(load_kg=load_kg, Ts=c.Ts, valves=c.valves, seed=seed, **rig_kwargs)
+    ref = thesis_sine(load_kg) if reference is None else reference
+    return simulate(rig, c.build(y_op), ref, duration, seed=seed,
+                    config={"configuration": c.name, "label": c.label, "source": c.source,
+                            "nominal_y_op": y_op})
+
+
+def _load_key(load: float) -> str:
+    return f"{float(load):g}"
+
+
+def file_key(load: float) -> str:
+    """Load [kg] as a file-name part without dots (``3.5`` -> ``3p5``)."""
+    return _load_key(load).replace(".", "p")
+
+
+@dataclass
+class Comparison:
+    """Result of :func:`compare`: ``rows`` (one dict per controller and load), the runs, files.
+
+    ``rows`` entries: ``controller``, ``label``, ``load_kg``, the :data:`METRIC_KEYS`.
+    """
+
+    rows: list[dict[str, Any]]
+    runs: dict[tuple[str, float], Run]
+    files: list[Path] = field(default_factory=list)
+    wall_time: float = 0.0
+
+    def to_dict(self) -> dict[str, dict[str, dict[str, float]]]:
+        """``{controller: {load [kg] as str: {metric: value}}}`` (the ``--json`` object)."""
+        out: dict[str, dict[str, dict[str, float]]] = {}
+        for r in self.rows:
+            out.setdefault(r["controller"], {})[_load_key(r["load_kg"])] = {
+                k: r[k] for k in METRIC_KEYS}
+        return out
+
+    def table(self) -> str:
+        """Text table like Tables 5.2 + 5.4 (errors [mm], Supply time [s], step times [ms])."""
+        return format_table(self.rows)
+
+
+def format_table(rows: Iterable[Mapping[str, Any]]) -> str:
+    """Rows of :class:`Comparison` as a fixed-width text table."""
+    head = (f"{'controller':<14} {'load':>5} {'mean':>7} {'max':>7} {'RMS':>7} {'Supply':>7} "
+            f"{'switch':>6} {'med':>7} {'p99':>7}")
+    units = (f"{'':<14} {'[kg]':>5} {'[mm]':>7} {'[mm]':>7} {'[mm]':>7} {'[s]':>7} "
+             f"{'':>6} {'[ms]':>7} {'[ms]':>7}")
+    lines = [head, units, "-" * len(head)]
+    for r in rows:
+        lines.append(f"{r['controller']:<14} {r['load_kg']:>5g} {r['mean_abs_error']:>7.2f} "
+                     f"{r['max_abs_error']:>7.2f} {r['rms_error']:>7.2f} "
+                     f"{r['supply_time']:>7.1f} {r['switches']:>6d} "
+                     f"{r['step_time_median'] * 1e3:>7.3f} {r['step_time_p99'] * 1e3:>7.3f}")
+    return "\n".join(lines)
+
+
+def tidy_csv(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Rows as CSV text with units in the header."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["controller", "label", "load [kg]", "Ts [s]", "mean_abs_error [mm]",
+                "max_abs_error [mm]", "rms_error [mm]", "supply_time [s]", "switches",
+                "step_time_median [s]", "step_time_p99 [s]"])
+    for r in rows:
+        w.writerow([r["controller"], r["label"], r["load_kg"], r["Ts"]]
+                   + [repr(float(r[k])) if k != "switches" else int(r[k]) for k in METRIC_KEYS])
+    return buf.getvalue()
+
+
+def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
+            loads: Sequence[float] = (0.0, 3.5), controllers: Sequence[str] | None = None, *,
+            seed: int = 1, skip: float = SKIP, y_op: float = NOMINAL_Y_OP,
+            figures: bool = True) -> Comparison:
+    """Run the thesis controllers on the rig for each load (Tables 5.2 + 5.4).
+
+    Parameters
+    ----------
+    duration : float
+        Length of each run [s] (default 30 s).
+    out : path or None
+        Folder for ``compare.csv`` (tidy), ``compare.json``, each run's CSV + JSON and the
+        figures (PNG + PDF); None writes nothing.
+    loads : sequence of float
+        Loads [kg].
+    controllers : sequence of str, optional
+        Names from :data:`CONFIGURATIONS` (default all).
+    seed : int
+        Rig noise seed.
+    skip : float
+        Start-up left out of the metrics [s] (``min(skip, duration / 2)``).
+    y_op : float
+        Operating point of the nominal models [mm].
+    figures : bool
+        Write the figures.
+    """
+    t0 = time.perf_counter()
+    names = list(CONFIGURATIONS) if controllers is None else list(controllers)
+    confs = [configuration(n) for n in names]
+    if not loads:
+        raise ValueError("loads must name at least one load [kg]")
+    sk = min(float(skip), float(duration) / 2.0)
+    rows: list[dict[str, Any]] = []
+    runs: dict[tuple[str, float], Run] = {}
+    for load in loads:
+        for c in confs:
+            run = run_configuration(c, float(load), duration, seed=seed, y_op=y_op)
+            runs[(c.name, float(load))] = run
+            m = run.metrics(skip=sk)
+            rows.append({"controller": c.name, "label": c.label, "load_kg": float(load),
+                         "Ts": c.Ts, **{k: m[k] for k in METRIC_KEYS}})
+    res = Comparison(rows, runs)
+    if out is not None:
+        outp = Path(out)
+        res.files.append(atomic_write_text(outp / "compare.csv", tidy_csv(rows)))
+        res.files.append(atomic_write_text(outp / "compare.json",
+                                           json.dumps(res.to_dict(), indent=1)))
+        for (name, load), run in runs.items():
+            res.files.extend(run.save(outp / "runs" / f"{name}_load{file_key(load)}"))
+        if figures:
+            from .plotting import plot_tracking
+            for load in loads:
+                for group, sel in (("proportional", "proportional"), ("onoff", "onoff")):
+                    chosen = {c.name: runs[(c.name, float(load))] for c in confs
+                              if c.valves == sel}
+                    if chosen:
+                        res.files.extend(plot_tracking(
+                            chosen, outp / f"compare_{group}_load{file_key(load)}",
+                            title=f"thesis controllers on the virtual rig, load {load:g} kg"))
+    res.wall_time = time.perf_counter() - t0
+    return res

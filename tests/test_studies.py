@@ -1,0 +1,34 @@
+"""Smoke test: every study script's ``main`` runs with a tiny duration and writes figures."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+NAMES = ["table_5_2_pi_vs_mpc", "mpc_vs_ampc_load", "coincident_points", "reference_frequency",
+         "onoff_table_5_4", "hysteresis_loops", "model_comparison", "design_hp_r_sweep",
+         "constrained_vs_unconstrained", "solver_comparison"]
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(f"study_{name}", STUDIES / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_study_main_runs(name, tmp_path, capsys):
+    mod = _load(name)
+    res = mod.main(duration=1.0, out=tmp_path)
+    assert res["rows"], "a study returns its table rows"
+    assert capsys.readouterr().out.strip(), "a study prints its table"
+    assert list(tmp_path.rglob("*.png")), "a study writes figures"
+
+
+def test_every_study_script_is_smoke_tested():
+    scripts = {p.stem for p in STUDIES.glob("*.py")} - {"estimation"}
+    assert scripts == set(NAMES)
