@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import venv
@@ -55,3 +56,11 @@ def test_wheel_in_fresh_venv_loads_catalogue(wheel, tmp_path):
     res = subprocess.run([str(cli), "models"], check=True, capture_output=True, text=True,
                          cwd=tmp_path)
     assert "thesis-g4-bw" in res.stdout
+    # the main job, end to end from the fresh install (short runs), JSON on stdout
+    res = subprocess.run([str(cli), "compare", "--duration", "2", "--json", "--out",
+                          str(tmp_path / "cmp")], check=True, capture_output=True, text=True,
+                         cwd=tmp_path)
+    table = json.loads(res.stdout)
+    assert {"0", "3.5"} <= set(next(iter(table.values())))  # load [kg] as keys
+    assert all("mean_abs_error" in m for loads in table.values() for m in loads.values())
+    assert list((tmp_path / "cmp").glob("*.png")) and list((tmp_path / "cmp").glob("*.pdf"))
