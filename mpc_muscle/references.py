@@ -148,7 +148,7 @@ class Samples(Reference):
         rr = finite_array("r", self.r, "mm", min_len=1)
         if tt.shape != rr.shape:
             raise ValueError("t and r must have the same length")
-        if np.any(np.diff(tt) <= 0):
+        if tt.size > 1 and np.any(np.diff(tt) <= 0):
             raise ValueError("t must be strictly increasing [s]")
 
     def __call__(self, t: ArrayLike) -> Array:
@@ -188,15 +188,20 @@ class Constant(Reference):
         return np.full(np.shape(np.asarray(t, dtype=float)), float(self.value))
 
 
-def as_reference(reference: Any) -> Reference:
-    """A :class:`Reference` from a Reference, a number (constant) or a callable ``r(t)``."""
+def as_reference(reference: Any, Ts: float | None = None) -> Reference:
+    """A :class:`Reference` from a Reference, a number (constant), a callable ``r(t)`` or
+    samples ``r(0), r(1), ..`` at ``Ts`` [s] (held at the last value after the end)."""
     if isinstance(reference, Reference):
         return reference
     if isinstance(reference, (int, float)) and not isinstance(reference, bool):
         return Constant(float(reference))
     if callable(reference):
         return _Callable(reference)
-    raise ValueError("reference must be a Reference, a number [mm] or a callable r(t) [mm]")
+    if isinstance(reference, (list, tuple, np.ndarray)) and Ts is not None:
+        r = finite_array("reference", reference, "mm", min_len=1)
+        return Samples(tuple(np.arange(r.size) * float(Ts)), tuple(r), source="array")
+    raise ValueError("reference must be a Reference, a number [mm], a callable r(t) [mm] or "
+                     "an array of samples r(k) [mm]")
 
 
 @dataclass(frozen=True)

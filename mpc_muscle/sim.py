@@ -234,8 +234,9 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
         ``step(command) -> Measurement`` (``state.displacement`` gives the true value).
     controller : Controller
         ``step(y, r) -> u`` and ``reset()``; its ``Ts`` (if any) must equal the plant's.
-    reference : Reference, float or callable
-        r(t) [mm]; the controller receives the preview ``r(k+1) .. r(k+H)``.
+    reference : Reference, float, callable or array
+        r(t) [mm], or samples r(k) [mm] (held after the end); the controller receives the
+        preview ``r(k+1) .. r(k+H)``.
     duration : float
         Simulated time [s]; ``round(duration / Ts)`` samples.
     seed : int, optional
@@ -255,7 +256,7 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     n = int(round(dur / Ts))
     if n < 1:
         raise ValueError(f"duration must be at least one sampling period ({Ts:g} s)")
-    ref: Reference = as_reference(reference)
+    ref: Reference = as_reference(reference, Ts)
     H = int(preview or getattr(controller, "Hp", None) or getattr(controller, "horizon", None)
             or 1)
     t = np.arange(n) * Ts

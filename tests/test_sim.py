@@ -129,3 +129,12 @@ def test_references(tmp_path):
     np.testing.assert_allclose(Samples.from_csv(f)(np.array([0.5, 1.5, 3.0])), [5, 10, 10])
     with pytest.raises(ValueError, match="amplitude"):
         Sine(95, -1, 0.2)
+
+
+def test_reference_as_samples():
+    g3 = mm.catalog.load("thesis-g3")
+    r = np.array([0.0, 1.0, 2.0])
+    run = mm.simulate(mm.ModelPlant(g3), mm.MPC(g3, Hp=2, Hu=2), r, 0.5)
+    np.testing.assert_array_equal(run.reference, [0.0, 1.0, 2.0, 2.0, 2.0])
+    with pytest.raises(ValueError, match="reference"):
+        mm.simulate(mm.ModelPlant(g3), mm.MPC(g3, Hp=2, Hu=2), [np.nan], 0.5)
