@@ -7,7 +7,18 @@ valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], for
 
 from importlib.metadata import PackageNotFoundError, version
 
-from . import catalog, estimation, experiments, ident, muscle, plotting, references, sweep
+from . import (
+    campaign,
+    catalog,
+    estimation,
+    experiments,
+    ident,
+    muscle,
+    plotting,
+    realtime,
+    references,
+    sweep,
+)
 from .controllers import (
     MPC,
     MRAC,
@@ -37,6 +48,7 @@ from .exceptions import (
     UnstableModelWarning,
 )
 from .ident import fit_arx, prbs
+from .realtime import IODevice, RealtimeLoop, RealtimeRun, RigIO, run_realtime
 from .rig import Measurement, ModelPlant, RigParameters, VirtualRig
 from .sim import Run, simulate
 from .valve_mode import ValveMode
@@ -66,6 +78,10 @@ __all__ = [
     "MRAC",
     "OneCoincidentMPC",
     "PredictiveOnOff",
+    "IODevice",
+    "RealtimeLoop",
+    "RealtimeRun",
+    "RigIO",
     "Run",
     "RelayOnOff",
     "ValveMode",
@@ -79,6 +95,7 @@ __all__ = [
     "UnstableModelWarning",
     "VirtualRig",
     "RigParameters",
+    "campaign",
     "catalog",
     "estimation",
     "experiments",
@@ -86,7 +103,9 @@ __all__ = [
     "ident",
     "prbs",
     "plotting",
+    "realtime",
     "references",
+    "run_realtime",
     "simulate",
     "sweep",
     "muscle",

@@ -244,6 +244,32 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return v
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """Fault-injection campaign on the virtual rig with every controller (SPEC section 10)."""
+    from .campaign import format_figures, run_campaign
+
+    if args.steps < 100:
+        raise ValueError(f"steps must be >= 100 (periods per scenario), got {args.steps}")
+    res = run_campaign(args.steps, rls_steps=args.rls_steps, wall_steps=args.wall_steps,
+                       seed=args.seed)
+    fig = res.figures()
+    if args.json:
+        print(json.dumps(fig, indent=1))
+    else:
+        print(format_figures(fig))
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
         sys.stderr.write(f"mpc-muscle: error: {message}\n")
@@ -319,6 +345,17 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--out", help="output folder (default out/NAME)")
     st.add_argument("--list", action="store_true", help="list the studies")
     st.set_defaults(func=cmd_study)
+    ca = sub.add_parser("campaign", help="fault-injection campaign on the virtual rig with "
+                        "every controller; prints the safety and deadline figures")
+    ca.add_argument("--steps", type=_count, default=1000,
+                    help="periods per simulated-time scenario (default 1000, >= 100)")
+    ca.add_argument("--rls-steps", type=_count, default=100_000,
+                    help="zero-excitation AMPC/RLS steps (default 100000; 0 skips)")
+    ca.add_argument("--wall-steps", type=_count, default=1000,
+                    help="wall-clock periods at Ts = 0.01 s (default 1000; 0 skips)")
+    ca.add_argument("--seed", type=int, default=1, help="rig noise seed (default 1)")
+    ca.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    ca.set_defaults(func=cmd_campaign)
     sw = sub.add_parser("sweep", help="run a grid of configurations in parallel (local "
                         "processes or a Dask cluster); one tidy CSV")
     sweep.add_arguments(sw)

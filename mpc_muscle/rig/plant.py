@@ -630,6 +630,24 @@ class VirtualRig:
         self._vol2 += sum2
         return fwd1, fwd2
 
+    def set_load(self, load_kg: float) -> None:
+        """Change the hanging load m [kg] from now on, without a reset (a load step).
+
+        The state (displacement, velocity, pressure, friction) is kept; the new weight and
+        moving mass act from the next :meth:`step`. In isometric mode the load is recorded but
+        has no effect (the hanging load is absent).
+
+        Raises
+        ------
+        ValueError
+            ``load_kg`` not finite or negative.
+        """
+        self.load_kg = finite_float("load_kg", load_kg, "kg", lo=0.0)
+        P = self.params
+        self._weight = 0.0 if self.isometric_length is not None else (
+            self.load_kg * G + P.wire_tension)
+        self._mass = P.moving_mass + self.load_kg
+
     def with_params(self, **changes: float) -> VirtualRig:
         """A new rig with the same settings and some parameters changed (``dataclasses.replace``).
         """

@@ -1,0 +1,123 @@
+"""Bad inputs across the public constructors and functions: each raises a ValueError (or a
+subclass, e.g. ModelError) whose message names the offending parameter."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import mpc_muscle as mm
+from mpc_muscle.experiments import nominal
+from mpc_muscle.realtime import RealtimeLoop, RigIO, SimulatedClock
+
+
+def _g3():
+    return nominal("thesis-g3")
+
+
+def _g4():
+    return nominal("thesis-g4")
+
+
+def _unstable_g2():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return mm.catalog.load("thesis-g2")
+
+
+def _loop(**kw):
+    clock = SimulatedClock()
+    io = RigIO(mm.VirtualRig(Ts=0.01), clock)
+    return RealtimeLoop(io, mm.PI(kp=0.65, ki=12.12, Ts=0.01), 90.0, clock=clock, **kw)
+
+
+CASES = [
+    # controllers: negative weights / gains, horizons, bounds
+    ("pi-negative-kp", lambda: mm.PI(kp=-1.0, ki=1.0, Ts=0.01), "kp"),
+    ("pi-negative-ki", lambda: mm.PI(kp=1.0, ki=-1.0, Ts=0.01), "ki"),
+    ("pi-zero-Ts", lambda: mm.PI(kp=1.0, ki=1.0, Ts=0.0), "Ts"),
+    ("pi-ms-Ts-nan", lambda: mm.PI(kp=1.0, ki=1.0, Ts=float("nan")), "Ts"),
+    ("pi-swapped-bounds", lambda: mm.PI(kp=1.0, ki=1.0, Ts=0.01, u_min=10, u_max=-10), "u_min"),
+    ("mpc-Hu-gt-Hp", lambda: mm.MPC(_g3(), Hp=3, Hu=5), "Hu"),
+    ("mpc-horizon-0", lambda: mm.MPC(_g3(), Hp=0), "Hp"),
+    ("mpc-negative-Q", lambda: mm.MPC(_g3(), Hp=3, Q=-1.0), "Q"),
+    ("mpc-negative-R", lambda: mm.MPC(_g3(), Hp=3, R=-0.1), "R"),
+    ("mpc-Q-shape", lambda: mm.MPC(_g3(), Hp=3, Q=[1.0, 1.0]), "Q"),
+    ("mpc-R-shape", lambda: mm.MPC(_g3(), Hp=3, Hu=2, R=[0.1, 0.1, 0.1]), "R"),
+    ("mpc-unknown-solver", lambda: mm.MPC(_g3(), Hp=3, solver="nope"), "solver"),
+    ("mpc-du_min-positive", lambda: mm.MPC(_g3(), Hp=3, du_min=1.0), "du_min"),
+    ("one-point-horizon-0", lambda: mm.OneCoincidentMPC(_g3(), Hp=0), "Hp"),
+    ("one-point-negative-Tref", lambda: mm.OneCoincidentMPC(_g3(), Hp=3, Tref=-1.0), "Tref"),
+    ("ampc-rls-size", lambda: mm.AdaptiveMPC(_g3(), Hp=3, rls=mm.RLS(np.zeros(2))), "rls"),
+    ("mrac-lam-one", lambda: mm.MRAC(_g3(), lam=1.0), "lam"),
+    ("predictive-horizon-0", lambda: mm.PredictiveOnOff(_g4(), horizon=0), "horizon"),
+    ("predictive-method", lambda: mm.PredictiveOnOff(_g4(), method="x"), "method"),
+    ("relay-negative-band", lambda: mm.RelayOnOff(band=-1.0), "band"),
+    ("step-nonfinite-reference", lambda: mm.PI(kp=1.0, ki=1.0, Ts=0.01).step(1.0, np.nan),
+     "r"),
+    ("step-empty-reference", lambda: mm.MPC(_g3(), Hp=3).step(90.0, []), "r"),
+    # estimation
+    ("rls-forgetting-gt-1", lambda: mm.RLS(np.zeros(3), forgetting=1.5), "forgetting"),
+    ("rls-negative-P0", lambda: mm.RLS(np.zeros(3), P0=-1.0), "P0"),
+    ("rls-window-short", lambda: mm.RLS(np.zeros(3), window=1), "window"),
+    ("rls-theta0-nan", lambda: mm.RLS([np.nan, 1.0]), "theta0"),
+    ("rls-phi-shape", lambda: mm.RLS(np.zeros(3)).update(np.zeros(2), 1.0), "phi"),
+    # models
+    ("arx-zero-Ts", lambda: mm.ARX.from_tf([1.0], [1.0, -0.5], Ts=0.0), "Ts"),
+    ("arx-den-leading-zero", lambda: mm.ARX.from_tf([1.0], [0.0, -0.5], Ts=0.1), "den"),
+    ("arx-simulate-u-2d", lambda: _g3().simulate(np.zeros((3, 3))), "u"),
+    ("boucwen-class-V", lambda: mm.BoucWen(A=1.0, beta=-1.0, gamma=-0.5, n=1), "beta"),
+    ("hysteresis-arx-mismatched-Ts",
+     lambda: mm.HysteresisARX(_g3(), mm.BoucWen(A=1.0, beta=0.5, gamma=0.5, Ts=0.01)), "Ts"),
+    ("catalog-unknown-name", lambda: mm.catalog.load("nope"), "name"),
+    # identification
+    ("prbs-zero-samples", lambda: mm.prbs(0, bit_period=1), "n_samples"),
+    ("prbs-zero-bit-period", lambda: mm.prbs(100, bit_period=0), "bit_period"),
+    ("fit-arx-length-mismatch",
+     lambda: mm.fit_arx(np.zeros(100), np.zeros(90), na=2, nb=1, nk=1, Ts=0.1), "u"),
+    ("fit-arx-na-0", lambda: mm.fit_arx(np.zeros(100), np.zeros(100), na=0, nb=1, nk=1, Ts=0.1),
+     "na"),
+    # plants
+    ("rig-negative-load", lambda: mm.VirtualRig(load_kg=-1.0), "load_kg"),
+    ("rig-zero-Ts", lambda: mm.VirtualRig(Ts=0.0), "Ts"),
+    ("rig-valves", lambda: mm.VirtualRig(valves="x"), "valves"),
+    ("rig-supply-in-kPa", lambda: mm.VirtualRig(supply_pressure=270.0), "supply_pressure"),
+    ("rig-set-load-negative", lambda: mm.VirtualRig().set_load(-7.0), "load_kg"),
+    ("rig-nonfinite-pressure-command", lambda: mm.VirtualRig(mode="pressure").step(np.nan),
+     "command"),
+    ("unstable-model-as-plant", lambda: mm.ModelPlant(_unstable_g2()), "model"),
+    ("valve-mode-voltage", lambda: mm.ValveMode.coerce(5.0), "mode"),
+    # simulation and real time
+    ("simulate-mismatched-Ts",
+     lambda: mm.simulate(mm.VirtualRig(Ts=0.1), mm.PI(kp=1.0, ki=1.0, Ts=0.01), 90.0, 1.0),
+     "Ts"),
+    ("simulate-negative-duration",
+     lambda: mm.simulate(mm.VirtualRig(Ts=0.1), mm.PI(kp=1.0, ki=1.0, Ts=0.1), 90.0, -1.0),
+     "duration"),
+    ("loop-on-fault", lambda: _loop(on_fault="ignore"), "on_fault"),
+    ("loop-recover-after-0", lambda: _loop(recover_after=0), "recover_after"),
+    ("loop-budget-gt-1", lambda: _loop(budget=1.5), "budget"),
+    ("loop-y-range-swapped", lambda: _loop(y_range=(100.0, 0.0)), "y_range"),
+    ("loop-negative-max-rate", lambda: _loop(max_rate=-1.0), "max_rate"),
+    ("loop-mismatched-Ts",
+     lambda: RealtimeLoop(RigIO(mm.VirtualRig(Ts=0.1), SimulatedClock()),
+                          mm.PI(kp=1.0, ki=1.0, Ts=0.01), 90.0), "Ts"),
+    ("loop-io-protocol", lambda: RealtimeLoop(object(), mm.PI(kp=1.0, ki=1.0, Ts=0.01), 90.0),
+     "io"),
+    ("loop-n-steps-0", lambda: _loop().run(0), "n_steps"),
+]
+
+
+@pytest.mark.parametrize("call, param", [(c, p) for _, c, p in CASES],
+                         ids=[i for i, _, _ in CASES])
+def test_bad_input_names_parameter(call, param):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(ValueError, match=param):
+            call()
+
+
+def test_table_is_large_enough():
+    assert len(CASES) >= 30

@@ -1,0 +1,47 @@
+"""A fast subset of the fault-injection campaign (``mpc-muscle campaign``)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from mpc_muscle import cli
+from mpc_muscle.campaign import CONTROLLERS, run_campaign, zero_excitation_rls
+
+
+@pytest.fixture(scope="module")
+def campaign_figures():
+    res = run_campaign(200, rls_steps=0, wall_steps=0)
+    return res.figures()
+
+
+def test_every_controller_every_fault(campaign_figures):
+    f = campaign_figures
+    assert set(f["controllers"]) == set(CONTROLLERS)
+    assert f["faults_injected_total"] > 100
+    assert f["commands_out_of_bounds"] == 0
+    assert f["commands_nonfinite"] == 0
+    assert f["steps_to_safe_max"] <= 1
+    assert f["plant_periods_unsafe_after_fault"] == 0
+    assert f["stop_policy_ok"]
+    assert f["faults_injected"].get("solver_failure", 0) > 0
+
+
+def test_zero_excitation_rls_bounded():
+    r = zero_excitation_rls(20_000)
+    assert r["bounded"] and r["nonfinite"] == 0 and r["out_of_bounds"] == 0
+
+
+def test_cli_campaign_json(capsys):
+    assert cli.main(["campaign", "--steps", "100", "--rls-steps", "200", "--wall-steps", "100",
+                     "--json"]) == 0
+    fig = json.loads(capsys.readouterr().out)
+    assert fig["commands_out_of_bounds"] == 0 and fig["commands_nonfinite"] == 0
+    assert fig["wall_clock"]["Ts"] == 0.01
+    assert "jitter_max_s" in fig["wall_clock"]
+
+
+def test_cli_campaign_bad_steps(capsys):
+    assert cli.main(["campaign", "--steps", "10"]) == 2
+    assert "steps" in capsys.readouterr().err
