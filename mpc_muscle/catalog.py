@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validate import finite_float
 from .dynamics.arx import ARX
 from .dynamics.boucwen import BoucWen
 from .dynamics.hybrid import HysteresisARX
@@ -146,14 +147,15 @@ def entry(name: str) -> CatalogEntry:
     return all_[name]
 
 
-def _build(e: CatalogEntry) -> ARX | HysteresisARX:
+def _build(e: CatalogEntry, y_op: float | None = None,
+           u_op: float | None = None) -> ARX | HysteresisARX:
     d = e.data
     kw: dict[str, Any] = {"name": e.name.replace("-", "_"),
                           "input_unit": e.input.get("unit", "V"),
                           "output_unit": e.output.get("unit", "mm")}
     op = d.get("operating_point", {})
-    kw["y_op"] = float(op.get("y_op", 0.0))
-    kw["u_op"] = float(op.get("u_op", 0.0))
+    kw["y_op"] = float(op.get("y_op", 0.0)) if y_op is None else y_op
+    kw["u_op"] = float(op.get("u_op", 0.0)) if u_op is None else u_op
     try:
         if "num" in d and "den" in d:
             arx = ARX.from_tf(d["num"], d["den"], e.Ts, **kw)
@@ -192,12 +194,23 @@ def _build(e: CatalogEntry) -> ARX | HysteresisARX:
     return model
 
 
-def load(name: str) -> ARX | HysteresisARX:
+def load(name: str, y_op: float | None = None, u_op: float | None = None
+         ) -> ARX | HysteresisARX:
     """Load and validate the catalogue model ``name``.
 
     Returns an :class:`~mpc_muscle.dynamics.arx.ARX`, or a
     :class:`~mpc_muscle.dynamics.hybrid.HysteresisARX` for entries with hysteresis; the entry is
     attached as ``model.catalog_entry``.
+
+    Parameters
+    ----------
+    name : str
+        Catalogue name (see :func:`names`).
+    y_op : float, optional
+        Operating point of the output [mm] (``y - y_op = G (u - u_op)``, SPEC section 2);
+        default: the one the entry records for its identification (0 when it records none).
+    u_op : float, optional
+        Operating point of the input [unit of the model's input]; default: the entry's.
 
     Raises
     ------
@@ -206,7 +219,9 @@ def load(name: str) -> ARX | HysteresisARX:
     """
     if not isinstance(name, str):
         raise CatalogError(f"name must be a catalogue model name (str), got {type(name).__name__}")
-    return _build(entry(name))
+    yo = None if y_op is None else finite_float("y_op", y_op, "mm")
+    uo = None if u_op is None else finite_float("u_op", u_op, "input unit")
+    return _build(entry(name), yo, uo)
 
 
 def load_file(path: str | os.PathLike[str]) -> dict[str, ARX | HysteresisARX]:

@@ -141,7 +141,11 @@ def _multisine(n: int, seed: int) -> np.ndarray:
     return u * 50.0 / u.std()
 
 
-@pytest.mark.parametrize("periodic", [True, False], ids=["periodic", "from-rest"])
+@pytest.mark.parametrize("periodic", [
+    True,
+    # 16 s here and 160 s in a fresh venv (issue "right answers", item 9): slow
+    pytest.param(False, marks=pytest.mark.slow),
+], ids=["periodic", "from-rest"])
 def test_oscillator_recovers_known_parameters(periodic):
     u = _multisine(1024, 1)  # with seed 3 IPOPT stalls from P0_FAR
     true = BoucWenOscillator()

@@ -87,10 +87,26 @@ def test_enumeration_equals_brute_force(model, P, keep, l0, w0, seed, prev, pen)
     near = [s for s, c in costs.items() if c <= best + tol]
     if len(near) == 1:                         # a clear optimum: the very same sequence
         assert seq == near[0]
-    else:                                      # exact ties: the first in the documented order
-        assert seq == min(near, key=lambda s: [MODE_ORDER.index(m) for m in s]) or \
-            costs[seq] <= best + tol
+    # costs within rounding of each other may be resolved either way (module docstring); the
+    # tie-break rule for exact ties is checked in test_exact_ties_pick_the_first_in_mode_order
     assert nodes == (3 ** (P + 1) - 3) // 2
+
+
+@pytest.mark.parametrize("method", ["enumerate", "bnb", "auto"])
+def test_exact_ties_pick_the_first_in_mode_order(method):
+    # l' = 0.5 l + u with dyadic numbers: the tied costs are equal in floating point
+    model = mm.ARX.from_theta([0.5, 1.0], 1, 1, 1, 0.1)
+    c = PredictiveOnOff(model, 1, "zero-input", method)
+    assert c.solve([0.0], [5.0])[0] == (K,)          # K -> 0, S -> 10: both cost 25
+    assert c.solve([0.0], [-5.0])[0] == (K,)         # K -> 0, D -> -10: both cost 25
+    c2 = PredictiveOnOff(model, 2, "zero-input", method)
+    # (K, K): 0, 0 and (S, K): 10, 5 both cost 25 + 6.25; K < S decides at the first step
+    seq, J, _ = c2.solve([0.0], [5.0, 2.5])
+    assert seq == (K, K) and J == 31.25
+    # Keep holds 40 (cost 400); S -> 25 and D -> 15 about r = 20 tie at 25: S < D decides
+    c3 = PredictiveOnOff(mm.ARX.from_theta([0.5, 0.5], 1, 1, 1, 0.1), 1, "hold", method)
+    seq, J, _ = c3.solve([40.0], [20.0])
+    assert seq == (S,) and J == 25.0
 
 
 @pytest.mark.parametrize("model", [G4, G4BW], ids=["g4", "g4-bw"])
@@ -187,9 +203,28 @@ def test_predictive_beats_relay_on_g4():
     assert three["switches"] < relay["switches"] or three["supply_time"] < relay["supply_time"]
 
 
-def test_hybrid_nominal_model_runs_closed_loop():
-    res = closed_loop(PredictiveOnOff(G4BW, horizon=4), n=200)
-    assert np.isfinite(res["mean_abs_error"])
+def test_hybrid_nominal_model_in_closed_loop_follows_eq_5_58():
+    # the hysteretic variable is estimated from the measured displacements (Eq. 5.58): each
+    # step's reported cost equals the brute force from that estimate, written out here
+    ctrl = PredictiveOnOff(G4BW, horizon=4)
+    bw = G4BW.boucwen
+    plant = mm.ModelPlant(G4, keep="hold")
+    y = plant.reset().displacement
+    w, l_prev = 0.0, y
+    r_all = 20 + 15 * np.sin(2 * np.pi * 0.2 * 0.1 * np.arange(220))
+    err = []
+    for k in range(200):
+        dl = y - l_prev
+        w = w + bw.A_bw * dl - bw.beta * abs(dl) * w - bw.gamma * dl * abs(w)
+        r = r_all[k + 1:k + 5]
+        m = ctrl.step(y, r)
+        costs = brute_force(G4BW, y, w, r, "hold")
+        assert ctrl.info.extra["cost"] == pytest.approx(min(costs.values()), rel=1e-9)
+        l_prev = y
+        y = plant.step(m).displacement
+        err.append(abs(y - r_all[k + 1]))
+    # and it tracks the reachable sine to a few mm (G4 plant, hybrid nominal model)
+    assert np.mean(err[50:]) < 2.5                    # 1.65 mm measured
 
 
 def test_relay_thresholds_by_hand():
@@ -243,8 +278,11 @@ def test_switches_from_initial_mode():
 
 @pytest.mark.parametrize("kwargs, match", [
     (dict(horizon=0), "horizon"),
-    (dict(horizon=14), "horizon"),
+    (dict(horizon=14, method="enumerate"), "horizon"),
     (dict(horizon=17, method="bnb"), "horizon"),
+    (dict(horizon=17), "horizon"),
+    (dict(model=G4BW, horizon=13), r"horizon.*\[1, 12\].*Bouc-Wen"),
+    (dict(model=mm.catalog.load("thesis-g3"), horizon=14, method="bnb"), r"\[1, 13\].*2-state"),
     (dict(horizon=2.5), "horizon"),
     (dict(keep="open"), "keep"),
     (dict(method="dfs"), "method"),

@@ -131,7 +131,6 @@ def test_displacement_pressure_loop_has_area_and_repeats(staircase_run):
 def test_displacement_volume_single_valued(staircase_run):
     levels, out = staircase_run
     l, V = out[1:, :, 0].ravel(), out[1:, :, 2].ravel()
-    n = out.shape[1] // 2
     rising = np.r_[np.diff(V) > 0, False]
     lu, Vu = l[rising], V[rising]
     ld, Vd = l[~rising], V[~rising]
@@ -143,7 +142,9 @@ def test_displacement_volume_single_valued(staircase_run):
     ss = out[1, 49::50, 0]
     assert np.max(ss[levels.size // 2:][::-1] - ss[:levels.size // 2 + 1]) > 5 * np.max(
         np.abs(gap))
-    assert n > 0
+    # both branches are represented over most of the volume range (else the gap says nothing)
+    assert lu.size > 0.2 * l.size and ld.size > 0.2 * l.size
+    assert grid[-1] - grid[0] > 0.5 * (V.max() - V.min())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -422,6 +423,22 @@ def test_inlined_geometry_matches_muscle_module():
     V, S = rig0._vol_S(450.0)
     assert V / 1000 == pytest.approx(float(muscle.volume_ml(450.0)), rel=1e-12)
     assert S == pytest.approx(-float(muscle.dvolume_dlength(450.0)), rel=1e-12)
+
+
+@pytest.mark.parametrize("mode", ["valve", "pressure"])
+@pytest.mark.parametrize("t_k", [0.0, 1.0])
+def test_hot_loop_volume_matches_muscle_module(mode, t_k):
+    # _advance inlines V(L) (Eq. 4.4 / 4.12) for speed; its pressure / stored-volume relation
+    # p = (V_f - V(L)) / C must hold with V(L) from muscle.py after every step
+    rig = VirtualRig(mode=mode, Ts=0.1, params=replace(RigParameters.load(), t_k=t_k))
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        cmd = rng.uniform(0.0, 0.27) if mode == "pressure" else rng.uniform(-10, 10)
+        rig.step(cmd)
+        s = rig.state
+        V = float(muscle.thick_wall_volume(s.length, rig.geometry)) / 1000.0   # mL
+        C = rig._C / 1000.0                                                     # mL / MPa
+        assert s.stored_volume == pytest.approx(V + C * s.pressure, rel=1e-12, abs=1e-12)
 
 
 # ---------------------------------------------------------------------------------------------

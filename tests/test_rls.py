@@ -295,6 +295,13 @@ def test_trace_bound_reset_restores_P0():
     assert "trace_reset" in statuses
     i = statuses.index("trace_reset")
     assert i > 0 and rls.info.trace_events >= 1
+    # the reset restores P0 itself (and keeps theta)
+    rls2 = RLS(np.zeros(2), P0=2.0, forgetting=0.5, max_trace=5.0, on_trace="reset")
+    for _ in range(i + 1):
+        theta = rls2.update([1.0, 0.0], 1.0)
+    assert rls2.info.status == "trace_reset"
+    np.testing.assert_array_equal(rls2.P, 2.0 * np.eye(2))
+    assert theta[0] > 0.5                                   # the estimate was not reset
 
 
 def test_trace_bound_can_be_disabled():

@@ -35,7 +35,8 @@ def test_metrics_by_hand():
     assert m["supply_time"] == pytest.approx(0.3)         # 3 Supply samples x 0.1 s
     assert m["switches"] == 3                              # S S K D S
     assert m["step_time_median"] == pytest.approx(3e-5)
-    assert m["step_time_p99"] == pytest.approx(np.percentile([1e-5, 2e-5, 3e-5, 4e-5, 1e-3], 99))
+    # linear interpolation at rank 0.99 (5 - 1) = 3.96: 4e-5 + 0.96 (1e-3 - 4e-5)
+    assert m["step_time_p99"] == pytest.approx(9.616e-4, rel=1e-12)
     assert m["fallbacks"] == 1
     assert set(m) >= {"mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
                       "step_time_median", "step_time_p99"}

@@ -43,9 +43,22 @@ MODE_ORDER: tuple[ValveMode, ValveMode, ValveMode] = (ValveMode.KEEP, ValveMode.
                                                       ValveMode.DISCHARGE)
 _K, _S, _D = 0, 1, 2
 KEEP_MODELS = ("hold", "zero-input")
-METHODS = ("enumerate", "bnb")
-#: Largest horizon per method (3^13 = 1.6 million sequences per step for the enumeration).
-MAX_HORIZON = {"enumerate": 13, "bnb": 16}
+METHODS = ("auto", "enumerate", "bnb")
+#: Largest horizon per method for a first-order linear model, whose reachable-interval bound is
+#: exact (3^13 = 1.6 million sequences per step for the enumeration, ~4 ms; the bound keeps
+#: branch-and-bound at a few thousand nodes up to P = 16).
+MAX_HORIZON = {"enumerate": 13, "bnb": 16, "auto": 16}
+#: Largest horizon of any method for models whose bound is weak or absent (ARX with more than
+#: one state: 13; the Bouc-Wen hybrid: 12): their worst case is the full tree of 3^P sequences,
+#: measured 74 ms (G3, P = 13) and 29 ms / +25 MB (G4 + Bouc-Wen, P = 12) per step, against
+#: 0.86 s and 512 MB at P = 16 for the hybrid.
+MAX_HORIZON_LINEAR = 13
+MAX_HORIZON_HYBRID = 12
+#: ``method="auto"``: horizons up to this use the enumeration (faster while tracking) ...
+AUTO_ENUMERATE_UP_TO = 7
+#: ... and from this on branch-and-bound always; in between (first-order models) branch-and-bound
+#: only when the reference is out of reach at the root (then it resolves in one node).
+AUTO_BNB_FROM = 11
 #: Measurements beyond this magnitude [mm] are treated as sensor faults (costs would overflow).
 MAX_MEASUREMENT = 1e6
 #: Levels per vectorised block in the branch-and-bound.
@@ -222,7 +235,9 @@ class _LinearPredictor:
             Y[:, j, :] = np.repeat(Ys[j], rep, axis=0)
             y0[:, j] = np.repeat(y0s[j], rep)
         Yf = np.ascontiguousarray(Y.reshape(N * L, nx).T)
-        Ef = np.ascontiguousarray(M.transpose(0, 2, 1).reshape(N * nx, nx).T)
+        # x_end(n) = M[n] @ x, i.e. (x @ Ef)[n nx + j] = sum_i x_i M[n, j, i]: Ef[i, n nx + j]
+        # = M[n, j, i], the rows of every M[n] stacked and transposed (not M transposed)
+        Ef = np.ascontiguousarray(M.reshape(N * nx, nx).T)
         t = (Yf, y0.ravel(), Ef, v.ravel())
         self._tables[L] = t
         return t
@@ -478,15 +493,23 @@ class PredictiveOnOff(Controller):
         (``"thesis-g4-bw"``, Eq. 5.56, 5.58, Table 5.3). For the hybrid the hysteretic variable
         w is estimated from the measured displacements (Eq. 5.58).
     horizon : int
-        Prediction horizon P [samples] (thesis: 4, i.e. 81 candidates); at most 13 for
-        ``"enumerate"``, 16 for ``"bnb"``.
+        Prediction horizon P [samples] (thesis: 4, i.e. 81 candidates). Limits, so that the
+        worst case of one step stays bounded (every method is exact, so its worst case is
+        the full tree of 3^P sequences unless a bound prunes it): first-order ARX 13 for
+        ``"enumerate"``, 16 for ``"bnb"`` / ``"auto"`` (exact reachable-interval bound);
+        ARX with more states 13; Bouc-Wen hybrid 12 (29 ms per step at P = 12).
     keep : {"hold", "zero-input"}
         Prediction of Keep: ``"hold"`` (default) ``l(k+1) = l(k)`` -- both valves closed,
         water incompressible, and w unchanged since dl = 0; ``"zero-input"``: the model with
         u = 0 V.
-    method : {"enumerate", "bnb"}
+    method : {"auto", "enumerate", "bnb"}
         ``"enumerate"``: all 3^P sequences, vectorised (affine tables for the linear model);
-        ``"bnb"``: exact branch-and-bound over blocks of levels (see :meth:`_solve_bnb`).
+        ``"bnb"``: exact branch-and-bound over blocks of levels (see :meth:`_solve_bnb`);
+        ``"auto"`` (default): the faster of the two for the model and the regime, as
+        measured (``benchmarks/bench_onoff.py``): the enumeration up to P = 7 and for the
+        hybrid; branch-and-bound from P = 11, and for P = 8-10 when the reference is out of
+        reach (first-order models: the bound is attained at the root) or the model has
+        more than one state. All three return the same optimum.
     switch_penalty : float
         Cost per valve switch [mm^2], ``>= 0``.
     supply_penalty : float
@@ -496,14 +519,14 @@ class PredictiveOnOff(Controller):
     -----
     ``step(y, r)`` returns a :class:`ValveMode`; diagnostics in :attr:`info`
     (``info.extra``: ``mode``, ``voltage``, ``cost`` [mm^2], ``nodes`` (tree nodes, i.e. partial
-    sequences, whose cost was evaluated), ``sequence``; ``info.iterations`` = nodes,
+    sequences, whose cost was evaluated), ``method`` (the one used), ``sequence``; ``info.iterations`` = nodes,
     ``info.solve_time`` [s]). A non-finite measurement (or one beyond 1e6 mm) returns ``KEEP``
     (safe state) with ``info.status = "bad_measurement"`` and ``info.fallback = True``. Ties:
     see the module docstring.
     """
 
     def __init__(self, model: ARX | HysteresisARX, horizon: int = 4, keep: str = "hold",
-                 method: str = "enumerate", *, switch_penalty: float = 0.0,
+                 method: str = "auto", *, switch_penalty: float = 0.0,
                  supply_penalty: float = 0.0) -> None:
         super().__init__()
         if not isinstance(model, (ARX, HysteresisARX)):
@@ -512,7 +535,15 @@ class PredictiveOnOff(Controller):
             raise ValueError(f"keep must be one of {KEEP_MODELS}, got {keep!r}")
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-        self.horizon = positive_int("horizon", horizon, minimum=1, maximum=MAX_HORIZON[method])
+        self._hybrid = isinstance(model, HysteresisARX)
+        self._pred: _LinearPredictor | _HybridPredictor = (
+            _HybridPredictor(model, keep) if self._hybrid else _LinearPredictor(model, keep))
+        self.horizon = positive_int("horizon", horizon, minimum=1)
+        limit, why = self._horizon_limit(method)
+        if self.horizon > limit:
+            raise ValueError(f"horizon must be an integer in [1, {limit}] for method="
+                             f"{method!r} with {why}: the exact search visits up to 3^P mode "
+                             f"sequences per step, got {self.horizon}")
         self.model = model
         self.keep = keep
         self.method = method
@@ -520,9 +551,6 @@ class PredictiveOnOff(Controller):
         self.supply_penalty = finite_float("supply_penalty", supply_penalty, "mm^2", lo=0.0)
         self.Ts = model.Ts
         self._arx = model.arx if isinstance(model, HysteresisARX) else model
-        self._hybrid = isinstance(model, HysteresisARX)
-        self._pred: Any = (_HybridPredictor(model, keep) if self._hybrid
-                           else _LinearPredictor(model, keep))
         self.nx = model.nx
         # pen[prev, m]: penalty of applying m after prev
         pen = self.switch_penalty * (1.0 - np.eye(3))
@@ -538,6 +566,36 @@ class PredictiveOnOff(Controller):
         else:
             self._enum_blocks = [1] * P
         self.reset()
+
+    def _horizon_limit(self, method: str) -> tuple[int, str]:
+        """Largest horizon of ``method`` for this model, and the reason (for the message)."""
+        if self._hybrid:
+            return MAX_HORIZON_HYBRID, "a Bouc-Wen hybrid model (interval bound only)"
+        if self._pred.nx > 1:
+            return MAX_HORIZON_LINEAR, f"a {self._pred.nx}-state ARX model (no pruning bound)"
+        if self._pred._reach is None:
+            return MAX_HORIZON_LINEAR, "this first-order model (no reachable-interval bound)"
+        return MAX_HORIZON[method], "a first-order ARX model"
+
+    def _method_for(self, x: NDArray[np.float64], r: NDArray[np.float64]) -> str:
+        """The exact method that is faster for this step (``method="auto"``, see above)."""
+        if self.method != "auto":
+            return self.method
+        P = self.horizon
+        if P <= AUTO_ENUMERATE_UP_TO or self._hybrid:
+            return "enumerate"
+        if P >= AUTO_BNB_FROM or self.nx > 1:
+            return "bnb"
+        # first-order: saturated (the bound is attained at the root) -> one node
+        _, comp = self._pred.reach(x.reshape(1, self.nx), r)
+        return "bnb" if comp is not None and comp[0] >= 0 else "enumerate"
+
+    def _search(self, x: NDArray[np.float64], r: NDArray[np.float64], prev: int,
+                warm: list[list[int]] | None = None) -> tuple[float, int, int]:
+        self._used = self._method_for(x, r)
+        if self._used == "enumerate":
+            return self._solve_enumerate(x, r, prev)
+        return self._solve_bnb(x, r, prev, warm)
 
     # -- state -----------------------------------------------------------------------------
     def reset(self) -> None:
@@ -590,20 +648,17 @@ class PredictiveOnOff(Controller):
         self._update_state(float(y))
         assert self._x is not None
         rd = ref - self._arx.y_op
-        if self.method == "enumerate":
-            J, code, nodes = self._solve_enumerate(self._x, rd, self._prev)
-        else:
-            warm = None
-            if self._seq is not None:
-                warm = [self._seq[1:] + [m] for m in range(3)]
-            J, code, nodes = self._solve_bnb(self._x, rd, self._prev, warm)
+        warm = None
+        if self._seq is not None:
+            warm = [self._seq[1:] + [m] for m in range(3)]
+        J, code, nodes = self._search(self._x, rd, self._prev, warm)
         seq = _decode(code, P)
         self._seq = seq
         mode = MODE_ORDER[seq[0]]
         self._record_input(seq[0])
         self.info = StepInfo(status="ok", iterations=nodes, solve_time=time.perf_counter() - t0,
                              extra={"mode": mode, "voltage": mode.voltage, "cost": J,
-                                    "nodes": nodes,
+                                    "nodes": nodes, "method": self._used,
                                     "sequence": tuple(MODE_ORDER[i] for i in seq)})
         return mode
 
@@ -628,10 +683,7 @@ class PredictiveOnOff(Controller):
         X = np.asarray(x, dtype=float).reshape(self.nx)
         rd = reference_preview(r, self.horizon) - self._arx.y_op
         p = MODE_ORDER.index(ValveMode.coerce(prev))
-        if self.method == "enumerate":
-            J, code, nodes = self._solve_enumerate(X, rd, p)
-        else:
-            J, code, nodes = self._solve_bnb(X, rd, p)
+        J, code, nodes = self._search(X, rd, p)
         return tuple(MODE_ORDER[i] for i in _decode(code, self.horizon)), J, nodes
 
     # -- search ----------------------------------------------------------------------------
