@@ -50,11 +50,17 @@ class History:
 
 
 def sparse_move(m: ARX, hist: History, r, Hp, Hu, Q, R, umin, umax, du_max=None,
-                solver="quadprog") -> float:
-    """u(k) from the sparse QP in z = [y(k+1..k+Hp), du(k..k+Hu-1)]."""
+                solver="quadprog", du_min=None, y_min=None, y_max=None,
+                soft_weight=1e4) -> float:
+    """u(k) from the sparse QP in z = [y(k+1..k+Hp), du(k..k+Hu-1)(, s)].
+
+    With soft output bounds a slack s >= 0 joins z: ``y_min - s <= y(k+i) <= y_max + s``,
+    penalised by ``soft_weight (s^2 + s)``. ``du_min`` defaults to ``-du_max``.
+    """
     na, nb, nk = m.na, m.nb, m.nk
     a, b = m.theta[:na], m.theta[na:]
-    nz = Hp + Hu
+    soft = y_min is not None or y_max is not None
+    nz = Hp + Hu + (1 if soft else 0)
     u_prev = hist.u[-1]
 
     def u_expr(j):  # u(k+j) = const + coef @ z
@@ -81,19 +87,43 @@ def sparse_move(m: ARX, hist: History, r, Hp, Hu, Q, R, umin, umax, du_max=None,
         beq.append(rhs)
     Qv = np.broadcast_to(np.asarray(Q, float), (Hp,))
     Rv = np.broadcast_to(np.asarray(R, float), (Hu,))
-    P = 2 * np.diag(np.concatenate([Qv, Rv]))
-    q = np.concatenate([-2 * Qv * r, np.zeros(Hu)])
+    diag = [Qv, Rv] + ([[soft_weight]] if soft else [])
+    P = 2 * np.diag(np.concatenate(diag))
+    q = np.concatenate([-2 * Qv * r, np.zeros(Hu)] + ([[soft_weight]] if soft else []))
     G, h = [], []
     for j in range(Hu):
         _, coef = u_expr(j)
         G += [coef, -coef]
         h += [umax - u_prev, u_prev - umin]
-    if du_max is not None:
+    if du_max is not None or du_min is not None:
+        dmax = math.inf if du_max is None else du_max
+        dmin = -dmax if du_min is None else du_min
         for j in range(Hu):
             e = np.zeros(nz)
             e[Hp + j] = 1.0
-            G += [e, -e]
-            h += [du_max, du_max]
+            if math.isfinite(dmax):
+                G.append(e)
+                h.append(dmax)
+            if math.isfinite(dmin):
+                G.append(-e)
+                h.append(-dmin)
+    if soft:
+        for i in range(Hp):
+            e = np.zeros(nz)
+            e[i] = 1.0
+            e[-1] = -1.0
+            if y_max is not None:             # y - s <= y_max
+                G.append(e.copy())
+                h.append(y_max)
+            if y_min is not None:             # -y - s <= -y_min
+                e2 = -e
+                e2[-1] = -1.0
+                G.append(e2)
+                h.append(-y_min)
+        e = np.zeros(nz)
+        e[-1] = -1.0                          # s >= 0
+        G.append(e)
+        h.append(0.0)
     z = qpsolvers.solve_qp(P, q, np.array(G), np.array(h), np.array(Aeq), np.array(beq),
                            solver=solver)
     return u_prev + z[Hp]
@@ -283,7 +313,33 @@ def test_bad_first_measurement_holds_zero_and_waits():
     assert u == ref
 
 
-def test_solver_failure_falls_back_to_saturated_unconstrained_move():
+def test_osqp_failure_is_completed_by_an_exact_solve_of_the_same_qp():
+    # right-answers issue, item 3: a failed OSQP solve used to apply the saturated
+    # unconstrained move (up to 12.45 V off the optimum); now DAQP solves the same QP
+    failing = MPC(G3, Hp=5, Hu=5, solver_settings={"max_iter": 1, "check_termination": 1})
+    exact = MPC(G3, Hp=5, Hu=5, solver="active-set")
+    hist, y = History(G3, 0.0), 0.0
+    n_solved = 0
+    for k in range(50):
+        u = failing.step(y, 95.0)
+        assert u == pytest.approx(exact.step(y, 95.0), abs=TOL_EXACT)
+        assert not failing.info.fallback
+        if failing.info.status == "solved":
+            n_solved += 1
+            assert failing.info.extra["solver_status"] == "max_iter_reached"
+            assert failing.info.extra["exact_solver"] == "daqp"
+        y = hist.plant_step(u)
+    assert n_solved > 5 and failing.exact_completions == n_solved
+
+
+def test_both_solvers_failing_fall_back_to_saturated_unconstrained_move(monkeypatch):
+    from mpc_muscle.qp import exact_backend
+    from mpc_muscle.qp.solution import QPSolution, QPStatus
+
+    def broken(self):
+        return QPSolution(QPStatus.FAILED, 0, 0.0, np.full(self.n, np.nan))
+
+    monkeypatch.setattr(exact_backend.ExactDenseBackend, "solve", broken)
     failing = MPC(G3, Hp=5, Hu=5, solver_settings={"max_iter": 1, "check_termination": 1})
     unc = MPC(G3, Hp=5, Hu=5, constrained=False)
     hist, y = History(G3, 0.0), 0.0
@@ -297,6 +353,15 @@ def test_solver_failure_falls_back_to_saturated_unconstrained_move():
             assert failing.info.extra["solver_status"] == "max_iter_reached"
         y = hist.plant_step(u)
     assert n_fb > 5
+
+
+def test_osqp_polishing_prints_nothing(capfd):
+    ctrl = MPC(G3, Hp=10, Hu=5, du_max=1.0, du_min=-1.0, y_max=50.0)
+    y, hist = 0.0, History(G3, 0.0)
+    for _ in range(30):
+        y = hist.plant_step(ctrl.step(y, 60.0))
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
 
 
 def test_step_info_reports_paths_and_active_bounds():

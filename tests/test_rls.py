@@ -135,6 +135,54 @@ def test_window_rls_equals_window_batch(g3_data, theta0_prior, L):
     assert rls.info.refactorizations > 0
 
 
+def exact_window_solution(phi, y, theta0, zeta, L, k):
+    """The window batch solution at sample k in exact rational arithmetic (``Fraction``).
+
+    The data are binary floating-point numbers, i.e. exact rationals, so
+    ``(P0^-1 + sum phi phi^T) theta = P0^-1 theta0 + sum phi y`` over the last L samples is
+    solved without any rounding (Gauss-Jordan on Fractions); only the final conversion to
+    float rounds. An independent, exact reference for ill-conditioned windows, where a
+    float64 batch solve is itself off by ``cond(F) eps``.
+    """
+    from fractions import Fraction
+
+    n = phi.shape[1]
+    inv = 1 / Fraction(zeta)
+    M = [[inv if i == j else Fraction(0) for j in range(n)] + [inv * Fraction(theta0[i])]
+         for i in range(n)]
+    for t in range(max(0, k - L + 1), k + 1):
+        p = [Fraction(v) for v in phi[t]] + [Fraction(y[t])]
+        for i in range(n):
+            for j in range(n + 1):
+                M[i][j] += p[i] * p[j]
+    for c in range(n):
+        piv = next(r for r in range(c, n) if M[r][c] != 0)
+        M[c], M[piv] = M[piv], M[c]
+        for r in range(n):
+            if r != c and M[r][c] != 0:
+                f = M[r][c] / M[c][c]
+                M[r] = [a - f * b for a, b in zip(M[r], M[c])]
+    return np.array([float(M[i][n] / M[i][i]) for i in range(n)])
+
+
+@pytest.mark.parametrize("bit_period, noise", [(30, 0.01), (50, 0.003)])
+def test_window_rls_equals_exact_reference_when_ill_conditioned(bit_period, noise):
+    # right-answers issue, item 4: the information-matrix solve was 4.2e-9 relative from a
+    # 40-digit batch reference at cond(F) = 7e6 (1.2e-8 here at 1.7e8); the QR form holds
+    # <= 1e-9 at cond(F) >= 1e7 (measured 5e-13 / 2e-12)
+    L = 100
+    phi, y = arx_data(THETA_G3, 2000, bit_period=bit_period, noise=noise, seed=1)
+    th0 = np.array([1.0, 0.0, 0.5])
+    est = run(RLS(th0, P0=ZETA, window=L), phi, y)
+    _, F = batch_window(phi, y, th0, ZETA * np.eye(3), L)
+    cond = np.linalg.cond(F)
+    checks = [k for k in range(L, 2000, 13) if cond[k] >= 1e7]
+    assert len(checks) >= 5                              # the ill-conditioned regime is hit
+    for k in checks[:25]:
+        ex = exact_window_solution(phi, y, th0, ZETA, L, k)
+        assert rel_err(est[k], ex) <= 1e-10, (k, cond[k])
+
+
 @pytest.mark.parametrize("L", [3, 4, 8])
 def test_short_window_is_as_accurate_as_batch(theta0_prior, L):
     # With L close to n the window problem is ill-conditioned (only P0^-1 = 1e-3 I regularises

@@ -25,7 +25,9 @@ from scipy.linalg.lapack import dposv as _dposv
 
 from .._validate import finite_float, input_bounds, positive_float, positive_int
 from ..qp.box_active_set import BoxActiveSet, solve_box_qp
+from ..qp.certificate import DualityCertificate
 from ..qp.condensing import Condensed, weights
+from ..qp.exact_backend import ExactDenseBackend
 from ..qp.osqp_backend import OSQPBackend
 from ..qp.problem import QPProblem
 from ..qp.qpsolvers_backend import QpsolversBackend, available_solvers
@@ -36,6 +38,9 @@ Array = NDArray[np.float64]
 
 _BIG = 1e30  # OSQP_INFTY: "no bound"
 _EXACT = ("active-set", "explicit")
+#: An iterative solver's move is accepted when its duality-gap bound is below this [V]
+#: (see :mod:`mpc_muscle.qp.certificate`); otherwise the same QP is solved exactly (DAQP).
+CERTIFY_TOL = 1e-6
 
 
 def _model_matrices(model: Any) -> tuple[Array, Array, Array, int]:
@@ -195,6 +200,13 @@ class MPC(Controller):
         self._light = False
         self._pending: tuple[Array, ...] | None = None
         self._pending_K = False
+        self._qp_version = 0          # bumped whenever the QP matrices change
+        self._exact_be: ExactDenseBackend | None = None
+        self._exact_version = -1
+        self._cert: DualityCertificate | None = None
+        self._cert_version = -1
+        #: steps whose QP the iterative solver did not certify and DAQP solved exactly
+        self.exact_completions = 0
         self._build(A, B, C)
         self.reset()
 
@@ -277,6 +289,7 @@ class MPC(Controller):
             u0 += [np.full(Hp, _BIG), np.full(Hp, ymax), np.full(1, _BIG)]
         self._Pqp = Pqp
         self._Aqp = np.vstack(Aq)
+        self._qp_version += 1
         self._Lb = np.ascontiguousarray(np.vstack(Lb))
         self._l0 = np.concatenate(l0)
         self._u0 = np.concatenate(u0)
@@ -296,7 +309,11 @@ class MPC(Controller):
             prob = self._problem_now()
             if self._backend is None:
                 if self.solver == "osqp":
-                    self._backend = OSQPBackend(prob, **self.solver_settings)
+                    # the slack's weight is ~1e4 times the moves': solve for s sqrt(w)
+                    scale = np.ones(nz)
+                    if self._has_soft:
+                        scale[Hu] = 1.0 / math.sqrt(self.soft_weight)
+                    self._backend = OSQPBackend(prob, var_scale=scale, **self.solver_settings)
                 else:
                     self._backend = QpsolversBackend(prob, self._qps_name,
                                                      **self.solver_settings)
@@ -428,6 +445,7 @@ class MPC(Controller):
         self._Fq = -2.0 * ThQE
         self._P = 2.0 * H
         self._Pqp[: self.Hu, : self.Hu] = self._P
+        self._qp_version += 1
         self._condensed = Condensed(Psi, S[1:, None], Theta, self.Q, self.R, H)
 
     @property
@@ -626,18 +644,52 @@ class MPC(Controller):
         q[: self.Hu] = self._Fq @ p
         off = self._Lb @ p
         be = self._backend
-        be.update_vectors(q, self._l0 - off, self._u0 - off)
+        lo, hi = self._l0 - off, self._u0 - off
+        be.update_vectors(q, lo, hi)
         sol = be.solve()
-        if sol.status is QPStatus.SOLVED:
-            yv = sol.y
-            act = () if yv is None else tuple(np.flatnonzero(np.abs(yv) > 1e-9).tolist())
-            self.info = StepInfo(status="solved", iterations=sol.iterations,
-                                 solve_time=sol.solve_time, active=act)
-            u = u_prev + float(sol.x[0]) + uop
-            if u == u:
-                return min(max(u, umin), umax)
-        # solver failure: the saturated unconstrained move, flagged
+        extra: dict[str, Any] = {}
+        if sol.status is QPStatus.SOLVED and sol.y is not None:
+            err = self._certificate().bound(q, self._Aqp, lo, hi, sol.x, sol.y)
+            if err <= CERTIFY_TOL:
+                yv = sol.y
+                act = tuple(np.flatnonzero(np.abs(yv) > 1e-9).tolist())
+                self.info = StepInfo(status="solved", iterations=sol.iterations,
+                                     solve_time=sol.solve_time, active=act,
+                                     extra={"error_bound": err})
+                return min(max(u_prev + float(sol.x[0]) + uop, umin), umax)
+            extra["error_bound"] = err
+        # not solved, or not accurate enough: the same QP with an exact dense solver
+        ex = self._exact_solve(q, lo, hi)
+        extra["solver_status"] = sol.status.value
+        if ex.status is QPStatus.SOLVED:
+            self.exact_completions += 1
+            extra["exact_solver"] = ExactDenseBackend.name
+            act = () if ex.y is None else tuple(np.flatnonzero(np.abs(ex.y) > 1e-9).tolist())
+            self.info = StepInfo(status="solved", iterations=sol.iterations + ex.iterations,
+                                 solve_time=sol.solve_time + ex.solve_time, active=act,
+                                 extra=extra)
+            if hasattr(be, "warm_start"):
+                be.warm_start(x=ex.x, y=ex.y)   # the next iterative solve starts here
+            return min(max(u_prev + float(ex.x[0]) + uop, umin), umax)
+        # both solvers failed: the saturated unconstrained move, flagged
         self.info = StepInfo(status="fallback", iterations=sol.iterations,
-                             solve_time=sol.solve_time, fallback=True,
-                             extra={"solver_status": sol.status.value})
+                             solve_time=sol.solve_time + ex.solve_time, fallback=True,
+                             extra=extra)
         return min(max(u_prev + float(self._K0.dot(p)) + uop, umin), umax)
+
+    def _certificate(self) -> DualityCertificate:
+        if self._cert is None or self._cert_version != self._qp_version:
+            self._cert = DualityCertificate(self._Pqp)
+            self._cert_version = self._qp_version
+        return self._cert
+
+    def _exact_solve(self, q: Array, lo: Array, hi: Array) -> Any:
+        """The current QP (matrices of the current model) solved by DAQP."""
+        if self._exact_be is None:
+            self._exact_be = ExactDenseBackend(self._problem_now())
+            self._exact_version = self._qp_version
+        elif self._exact_version != self._qp_version:
+            self._exact_be.update(P=self._Pqp, A=self._Aqp)
+            self._exact_version = self._qp_version
+        self._exact_be.update_vectors(q, lo, hi)
+        return self._exact_be.solve()

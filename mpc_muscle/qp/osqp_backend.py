@@ -2,9 +2,11 @@
 
 osqp-python's lifecycle (``setup()`` once, ``update(q=, l=, u=)`` and ``Px=`` when the model
 changes, warm start from the previous solution), wrapped so that every OSQP status maps to a
-:class:`~mpc_muscle.qp.solution.QPStatus`. Polishing is off by default: it is the only part of
-OSQP 1.x that writes to stdout when ``verbose=False``, and the MPC's exact paths make it
-unnecessary.
+:class:`~mpc_muscle.qp.solution.QPStatus`. Polishing is on: after ADMM reaches 1e-6 it solves
+the KKT system of the guessed active set, which makes the answer exact when the guess is right
+(osqp-python 1.x prints nothing for it with ``verbose=False``; a test checks). Whether the
+answer is exact is not OSQP's word: the MPC checks it with a duality-gap bound
+(:mod:`~mpc_muscle.qp.certificate`) and solves the QP exactly otherwise.
 """
 
 from __future__ import annotations
@@ -37,14 +39,15 @@ STATUS_MAP: dict[int, QPStatus] = {
     int(_S.OSQP_UNSOLVED): QPStatus.UNSOLVED,
 }
 
-#: Settings used by the MPC: tolerances tight enough that the move is within ~1e-6 V of the
-#: exact optimum at Hp = Hu = 5 and ~1e-4 V at Hp = 20, Hu = 10 (OSQP's 1e-3 defaults are
-#: off by about a volt there; see benchmarks/bench_mpc.py).
+#: Settings used by the MPC. Measured on 100 random closed loops with rate limits and soft
+#: output bounds (2,840 QP solves, orders 1-3, Hp 2-30): eps 1e-8 without polishing certified
+#: 532 solves to 1e-6 V (median 355 iterations, p99 of the step 17 ms); eps 1e-6 with polishing
+#: 2,505 (median 300 iterations); the rest are degenerate vertices OSQP's polish cannot resolve.
 DEFAULT_SETTINGS: dict[str, Any] = {
     "verbose": False,
-    "eps_abs": 1e-8,
-    "eps_rel": 1e-8,
-    "polishing": False,
+    "eps_abs": 1e-6,
+    "eps_rel": 1e-6,
+    "polishing": True,
     "warm_starting": True,
     "max_iter": 4000,
     "check_termination": 5,
@@ -76,6 +79,12 @@ class OSQPBackend:
     ----------
     problem : QPProblem
         The first problem; fixes ``n``, ``m`` and the matrix patterns.
+    var_scale : array_like, shape ``(n,)``, optional
+        Positive variable scaling ``x = d * x~``: OSQP solves the problem in ``x~`` (``D P D``,
+        ``d q``, ``A D``); every input and output of this class stays in ``x``. Used by the
+        MPC to bring the output-bound slack, whose weight is ~1e4 times the moves', to the
+        moves' scale (OSQP's own Ruiz equilibration leaves 127 of 1,684 such QPs unsolved at
+        4000 iterations from a cold start, 79 with the slack scaled).
     **settings
         OSQP settings overriding :data:`DEFAULT_SETTINGS` (OSQP 1.x names: ``eps_abs``,
         ``eps_rel``, ``polishing``, ``warm_starting``, ``max_iter``, ``rho``, ...).
@@ -83,28 +92,43 @@ class OSQPBackend:
 
     name = "osqp"
 
-    def __init__(self, problem: QPProblem, **settings: Any) -> None:
+    def __init__(self, problem: QPProblem, var_scale: ArrayLike | None = None,
+                 **settings: Any) -> None:
         self.settings = {**DEFAULT_SETTINGS, **settings}
         n, m = problem.n, problem.m
         self.n, self.m = n, m
+        d = np.ones(n) if var_scale is None else np.asarray(var_scale, dtype=float).ravel()
+        if d.shape != (n,) or not np.all(np.isfinite(d)) or not np.all(d > 0.0):
+            raise ValueError(f"var_scale must have {n} positive finite entries")
+        self._d = d
+        self._scaled = not np.all(d == 1.0)
         self._Pr, self._Pc = _triu_pattern(n)
         Ar = np.repeat(np.arange(m), n)
         Ac = np.tile(np.arange(n), m)
         order = np.lexsort((Ar, Ac))  # CSC: column-major
         self._Ar, self._Ac = Ar[order], Ac[order]
-        P = sp.csc_matrix((problem.P[self._Pr, self._Pc], (self._Pr, self._Pc)), shape=(n, n))
-        A = sp.csc_matrix((problem.A[self._Ar, self._Ac] if m else np.zeros(0),
+        Ps, As = self._scale_P(problem.P), self._scale_A(problem.A)
+        P = sp.csc_matrix((Ps[self._Pr, self._Pc], (self._Pr, self._Pc)), shape=(n, n))
+        A = sp.csc_matrix((As[self._Ar, self._Ac] if m else np.zeros(0),
                            (self._Ar, self._Ac)), shape=(m, n))
         # scipy drops nothing here (explicit entries from the coordinate form are kept)
         self._solver = osqp.OSQP()
         try:
-            self._solver.setup(P, np.array(problem.q), A, np.array(problem.l),
+            self._solver.setup(P, np.array(problem.q) * d, A, np.array(problem.l),
                                np.array(problem.u), **self.settings)
         except Exception as exc:  # osqp raises ValueError / OSQPException
             raise SolverError(f"OSQP setup failed: {exc}") from exc
         self._ext = getattr(self._solver, "_solver", None)  # osqp-python's C solver object
         self._inf = float(self._solver.constant("OSQP_INFTY"))
         self.problem = problem
+
+    def _scale_P(self, P: ArrayLike) -> NDArray[np.float64]:
+        Pd = np.asarray(P, dtype=float)
+        return Pd * np.outer(self._d, self._d) if self._scaled else Pd
+
+    def _scale_A(self, A: ArrayLike) -> NDArray[np.float64]:
+        Ad = np.asarray(A, dtype=float)
+        return Ad * self._d[None, :] if self._scaled and Ad.size else Ad
 
     # -- per-step interface -------------------------------------------------------------------
     def update(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
@@ -116,7 +140,7 @@ class OSQPBackend:
         """
         kw: dict[str, Any] = {}
         if q is not None:
-            kw["q"] = np.asarray(q, dtype=float)
+            kw["q"] = np.asarray(q, dtype=float) * self._d
         if l is not None:
             kw["l"] = np.maximum(np.asarray(l, dtype=float), -self._inf)
         if u is not None:
@@ -129,17 +153,19 @@ class OSQPBackend:
         if P is not None or A is not None:
             mk: dict[str, Any] = {}
             if P is not None:
-                Pd = np.asarray(P, dtype=float)
+                Pd = self._scale_P(P)
                 mk["Px"] = np.ascontiguousarray(Pd[self._Pr, self._Pc])
             if A is not None and self.m:
-                Ad = np.asarray(A, dtype=float)
+                Ad = self._scale_A(A)
                 mk["Ax"] = np.ascontiguousarray(Ad[self._Ar, self._Ac])
             if mk:
                 self._solver.update(**mk)
 
     def update_vectors(self, q: NDArray[np.float64], l: NDArray[np.float64],
                        u: NDArray[np.float64]) -> None:
-        """Fast per-step update of already-finite float64 vectors (no copies, no checks)."""
+        """Fast per-step update of already-finite float64 vectors (no checks)."""
+        if self._scaled:
+            q = q * self._d
         if self._ext is not None:
             self._ext.update_data_vec(q=q, l=l, u=u)
         else:  # pragma: no cover
@@ -147,7 +173,7 @@ class OSQPBackend:
 
     def warm_start(self, x: ArrayLike | None = None, y: ArrayLike | None = None) -> None:
         """Set the primal / dual starting point of the next solve."""
-        self._solver.warm_start(x=None if x is None else np.asarray(x, dtype=float),
+        self._solver.warm_start(x=None if x is None else np.asarray(x, dtype=float) / self._d,
                                 y=None if y is None else np.asarray(y, dtype=float))
 
     def solve(self) -> QPSolution:
@@ -169,6 +195,8 @@ class OSQPBackend:
         dt = time.perf_counter() - t0
         if status is not QPStatus.SOLVED and not np.all(np.isfinite(x)):
             x = np.full(self.n, np.nan)
+        elif self._scaled:
+            x = x * self._d
         return QPSolution(status, it, dt, x, y)
 
     def solve_problem(self, problem: QPProblem) -> QPSolution:
