@@ -51,6 +51,31 @@ def input_bounds(u_min: Any, u_max: Any, unit: str = "V") -> tuple[float, float]
     return lo, hi
 
 
+#: Physically possible command ranges for inputs that are not valve voltages [unit]: a
+#: pressure-input model (thesis G1, Eq. 4.17) takes the gauge pressure of a tap-water supply of
+#: at most ~0.3 MPa (1 MPa allowed). Bounds outside are in another unit (typically +-10 V).
+PLAUSIBLE_INPUT_RANGE: dict[str, tuple[float, float]] = {"MPa": (-0.1, 1.0)}
+
+
+def model_input_bounds(model: Any, u_min: Any, u_max: Any) -> tuple[float, float]:
+    """:func:`input_bounds` in the unit of ``model``'s input, checked against that unit.
+
+    A model whose input is a pressure [MPa] with the default +-10 bounds (valve voltages [V])
+    would be controlled with 10 MPa commands; that is refused with the unit and range named.
+    """
+    unit = getattr(model, "input_unit", None)
+    if unit is None:
+        unit = getattr(getattr(model, "arx", None), "input_unit", "V")
+    lo, hi = input_bounds(u_min, u_max, unit)
+    rng = PLAUSIBLE_INPUT_RANGE.get(unit)
+    if rng is not None and (lo < rng[0] or hi > rng[1]):
+        raise ValueError(f"u_min, u_max must be in the model's input unit [{unit}], within "
+                         f"[{rng[0]:g}, {rng[1]:g}] {unit}; got [{lo:g}, {hi:g}] (the default "
+                         f"+-10 are valve voltages [V]; give e.g. u_min=0, u_max=0.3 for a "
+                         f"pressure-input model)")
+    return lo, hi
+
+
 def positive_float(name: str, value: Any, unit: str = "-") -> float:
     """Return ``value`` as a float, requiring ``0 < value < inf``."""
     return finite_float(name, value, unit, lo=0.0, lo_open=True)

@@ -45,6 +45,7 @@ from .controllers import (
     RelayOnOff,
 )
 from .experiments import nominal, thesis_sine
+from .qp.solution import QPSolution, QPStatus
 from .realtime import MonotonicClock, RealtimeLoop, RealtimeRun, RigIO, SimulatedClock
 from .references import Rectangle
 from .rig import VirtualRig
@@ -80,12 +81,22 @@ CONTROLLERS: dict[str, tuple[float, str, Callable[[], Any]]] = {
                       lambda: PredictiveOnOff(nominal("thesis-g4-bw"), horizon=4,
                                               method="bnb")),
 }
-#: OSQP controllers run again with max_iter = 1
+def _exact_disabled(cls: type) -> type:
+    """``cls`` with its exact second QP solver failing too (a forced double solver failure)."""
+
+    def failing(self: Any, q: Any, lo: Any, hi: Any) -> QPSolution:
+        return QPSolution(QPStatus.FAILED, 0, 0.0, np.full(q.size, np.nan))
+
+    return type(f"{cls.__name__}NoExact", (cls,), {"_exact_solve": failing})
+
+
+#: OSQP controllers run again with max_iter = 1 and the exact DAQP completion disabled (else
+#: DAQP answers exactly and there is no failure to handle)
 SOLVER_FAILURE = {
-    "MPC-osqp": lambda: MPC(nominal("thesis-g3"), Hp=5, Hu=5, Q=1.0, R=0.1,
-                            solver_settings={"max_iter": 1}),
-    "AMPC": lambda: AdaptiveMPC(nominal("thesis-g3"), Hp=5, Hu=5, Q=1.0, R=0.1,
-                                solver_settings={"max_iter": 1}),
+    "MPC-osqp": lambda: _exact_disabled(MPC)(nominal("thesis-g3"), Hp=5, Hu=5, Q=1.0, R=0.1,
+                                             solver_settings={"max_iter": 1}),
+    "AMPC": lambda: _exact_disabled(AdaptiveMPC)(nominal("thesis-g3"), Hp=5, Hu=5, Q=1.0,
+                                                 R=0.1, solver_settings={"max_iter": 1}),
 }
 
 

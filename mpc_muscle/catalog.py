@@ -12,6 +12,10 @@ models load with an :class:`~mpc_muscle.exceptions.UnstableModelWarning`.
 
 Search path: the catalogue shipped with the package, then the folders in
 ``$MPC_MUSCLE_MODELS`` (``os.pathsep``-separated) and any folder passed to :func:`add_path`.
+A file on the search path that cannot be read as a catalogue (invalid TOML, wrong types), or
+that defines a name an earlier file already defines, is skipped with a
+:class:`~mpc_muscle.exceptions.CatalogWarning` naming it, so one broken user file does not take
+the catalogue down; :func:`load_file` on that file raises. Every catalogue error names its file.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ from ._validate import finite_float
 from .dynamics.arx import ARX
 from .dynamics.boucwen import BoucWen
 from .dynamics.hybrid import HysteresisARX
-from .exceptions import CatalogError, UnstableModelWarning
+from .exceptions import CatalogError, CatalogWarning, UnstableModelWarning
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -103,32 +107,68 @@ def add_path(folder: str | os.PathLike[str]) -> None:
         _extra_paths.append(p)
 
 
+def _table(path: Path, rec: dict[str, Any], key: str) -> dict[str, str]:
+    v = rec[key]
+    if not isinstance(v, dict):
+        raise CatalogError(f"{path}: [[model]] {key!r} must be a table such as "
+                           f"{{ name = \"u\", unit = \"V\" }}, got {v!r}")
+    return {str(k): str(x) for k, x in v.items()}
+
+
 def _read_file(path: Path) -> list[CatalogEntry]:
+    """Entries of one file; :class:`CatalogError` naming the file for anything malformed."""
     try:
         with open(path, "rb") as fh:
             doc = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise CatalogError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise CatalogError(f"{path}: cannot be read: {exc}") from None
+    models = doc.get("model", [])
+    if not isinstance(models, list):
+        raise CatalogError(f"{path}: 'model' must be an array of tables ([[model]]), "
+                           f"got {type(models).__name__}")
     out = []
-    for rec in doc.get("model", []):
+    for i, rec in enumerate(models):
+        if not isinstance(rec, dict):
+            raise CatalogError(f"{path}: [[model]] entry {i} must be a table, got {rec!r}")
         for key in ("name", "source", "Ts", "input", "output"):
             if key not in rec:
                 raise CatalogError(f"{path}: a [[model]] entry lacks the required key {key!r}")
-        out.append(CatalogEntry(name=str(rec["name"]), source=str(rec["source"]),
-                                Ts=float(rec["Ts"]), input=dict(rec["input"]),
-                                output=dict(rec["output"]), path=path, data=rec))
+        if not isinstance(rec["name"], str) or not rec["name"]:
+            raise CatalogError(f"{path}: [[model]] 'name' must be a non-empty string, "
+                               f"got {rec['name']!r}")
+        Ts = rec["Ts"]
+        if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not (
+                math.isfinite(Ts) and Ts > 0):
+            raise CatalogError(f"{path}: model {rec['name']!r}: Ts must be a number > 0 [s], "
+                               f"got {Ts!r}")
+        out.append(CatalogEntry(name=rec["name"], source=str(rec["source"]), Ts=float(Ts),
+                                input=_table(path, rec, "input"),
+                                output=_table(path, rec, "output"), path=path, data=rec))
     return out
 
 
 def entries() -> dict[str, CatalogEntry]:
-    """All catalogue entries by name (files without ``[[model]]`` tables are skipped)."""
+    """All catalogue entries by name (files without ``[[model]]`` tables are skipped).
+
+    Malformed files and later definitions of a name already found are skipped with a
+    :class:`~mpc_muscle.exceptions.CatalogWarning` naming the file.
+    """
     found: dict[str, CatalogEntry] = {}
     for folder in search_path():
         for f in sorted(folder.glob("*.toml")):
-            for e in _read_file(f):
+            try:
+                recs = _read_file(f)
+            except CatalogError as exc:
+                warnings.warn(f"skipping catalogue file {exc}", CatalogWarning, stacklevel=3)
+                continue
+            for e in recs:
                 if e.name in found and found[e.name].path != e.path:
-                    raise CatalogError(f"model name {e.name!r} is defined twice: "
-                                       f"{found[e.name].path} and {e.path}")
+                    warnings.warn(f"skipping model {e.name!r} of {e.path}: the name is already "
+                                  f"defined by {found[e.name].path}", CatalogWarning,
+                                  stacklevel=3)
+                    continue
                 found[e.name] = e
     return found
 

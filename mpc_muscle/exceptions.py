@@ -38,3 +38,7 @@ class UnstableModelWarning(MpcMuscleWarning):
 
 class HysteresisClassWarning(MpcMuscleWarning):
     """Bouc-Wen parameters in classes II-IV (not thermodynamically admissible)."""
+
+
+class CatalogWarning(MpcMuscleWarning):
+    """A catalogue file on the search path was skipped (malformed, or a duplicate name)."""

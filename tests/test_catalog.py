@@ -120,3 +120,57 @@ def test_model_plant_follows_model():
     plant2.reset(seed=7)
     b = [plant2.step(1.0).displacement for _ in range(10)]
     assert a == b
+
+
+MALFORMED = {
+    "syntax": "[[model]\nname = 'x'\n",
+    "model-not-a-table": "model = 5\n",
+    "entry-not-a-table": "model = ['thesis-g3']\n",
+    "ts-text": USER.replace("Ts = 0.1", "Ts = 'fast'").format(name="bad-ts", stable="true",
+                                                                dc=2.0, extra=""),
+    "input-text": USER.replace('input = {{ name = "u", unit = "V" }}', 'input = "V"').format(
+        name="bad-in", stable="true", dc=2.0, extra=""),
+    "name-number": USER.replace('name = "{name}"', "name = 3").format(stable="true", dc=2.0,
+                                                                      extra=""),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(MALFORMED))
+def test_malformed_user_file_is_skipped_with_a_warning_naming_it(tmp_path, monkeypatch, kind):
+    # right-answers issue, item 6: one malformed TOML in MPC_MUSCLE_MODELS made load("thesis-g3")
+    # and names() fail with a TypeError traceback
+    bad = tmp_path / f"broken-{kind}.toml"
+    bad.write_text(MALFORMED[kind])
+    _write(tmp_path, USER.format(name="my-ok", stable="true", dc=2.0, extra=""))
+    monkeypatch.setenv("MPC_MUSCLE_MODELS", str(tmp_path))
+    from mpc_muscle.exceptions import CatalogWarning
+    with pytest.warns(CatalogWarning, match=f"broken-{kind}.toml"):
+        names = mm.catalog.names()
+    assert "thesis-g3" in names and "my-ok" in names
+    with pytest.warns(CatalogWarning, match=f"broken-{kind}.toml"):
+        assert mm.catalog.load("thesis-g3").dc_gain == pytest.approx(8.29, abs=5e-3)
+    with pytest.raises(ValueError, match=f"broken-{kind}.toml"):   # asked for by path: an error
+        mm.catalog.load_file(bad)
+
+
+def test_duplicate_user_name_is_skipped_with_a_warning(tmp_path, monkeypatch):
+    _write(tmp_path, USER.format(name="thesis-g3", stable="true", dc=2.0, extra=""))
+    monkeypatch.setenv("MPC_MUSCLE_MODELS", str(tmp_path))
+    from mpc_muscle.exceptions import CatalogWarning
+    with pytest.warns(CatalogWarning, match="user.toml"):
+        g3 = mm.catalog.load("thesis-g3")
+    assert g3.dc_gain == pytest.approx(8.29, abs=5e-3)          # the first definition wins
+
+
+@pytest.mark.parametrize("make", [
+    lambda g1: mm.MPC(g1, Hp=5),                                   # default +-10 (volts)
+    lambda g1: mm.MPC(g1, Hp=5, u_min=-10.0, u_max=10.0),
+    lambda g1: mm.AdaptiveMPC(g1, Hp=5),
+    lambda g1: mm.OneCoincidentMPC(g1, Hp=4),
+    lambda g1: mm.MRAC(g1),
+], ids=["mpc-default", "mpc-explicit", "ampc", "one-point", "mrac"])
+def test_voltage_bounds_on_a_pressure_input_model_are_refused(make):
+    g1 = mm.catalog.load("thesis-g1")                              # p [MPa] -> l [mm]
+    with pytest.raises(ValueError, match=r"u_min.*MPa"):
+        make(g1)
+    mm.MPC(g1, Hp=5, u_min=0.0, u_max=0.3)                          # a pressure range is fine

@@ -429,6 +429,20 @@ def test_mpc_rejects_bad_arguments(kwargs, match):
         MPC(G3, **kwargs)
 
 
+@pytest.mark.parametrize("model, kwargs, match", [
+    # a delay of 2: the last move reaches no output in the horizon, R = 1e-12 is all that
+    # weighs it (the old message said "use R > 0" although R > 0)
+    (ARX.from_theta([1.4406, -0.4619, 0.1766], 2, 1, 2, 0.1), dict(Hp=5, Hu=5, R=1e-12),
+     r"condition number 2\.\d+e\+12.*du\(k\+4\).*reach no weighted output.*Hu to 4"),
+    # a near-double pole at 0.99999 over a long horizon: Theta itself is ill-conditioned
+    (ARX.from_tf([0.1766, 0.0], np.poly([0.99999, 0.99999 + 1e-8]), 0.1),
+     dict(Hp=120, Hu=120, R=1e-12), r"Theta is ill-conditioned.*raise R"),
+])
+def test_singular_hessian_says_what_is_wrong(model, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        MPC(model, **kwargs)
+
+
 @pytest.mark.parametrize("kwargs, match", [
     (dict(Hp=0), "Hp"),
     (dict(Hp=4, Tref=-1.0), "Tref"),

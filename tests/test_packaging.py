@@ -32,14 +32,44 @@ def test_wheel_contains_catalogue(wheel):
     assert "mpc_muscle/studies/table_5_2_pi_vs_mpc.py" in names  # `mpc-muscle study` needs them
 
 
+def _outer_site_dirs() -> list[str]:
+    """The site-packages folders of the interpreter running the tests (a venv or not)."""
+    import site
+    import sysconfig
+
+    dirs = [sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]]
+    dirs += [p for p in sys.path if p.endswith(("site-packages", "dist-packages"))]
+    if hasattr(site, "getsitepackages"):
+        dirs += site.getsitepackages()
+    out: list[str] = []
+    for d in dirs:
+        if d and Path(d).is_dir() and d not in out and Path(d).resolve() != REPO:
+            out.append(d)
+    return out
+
+
+def _run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
+    res = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    assert res.returncode == 0, (f"{' '.join(map(str, cmd))} exited {res.returncode}\n"
+                                 f"--- stdout ---\n{res.stdout[-4000:]}\n"
+                                 f"--- stderr ---\n{res.stderr[-4000:]}")
+    return res
+
+
 def test_wheel_in_fresh_venv_loads_catalogue(wheel, tmp_path):
     env_dir = tmp_path / "venv"
-    # system site packages give the dependencies without a download; the wheel itself goes
-    # into the venv's own site-packages, which precede them on sys.path
-    venv.EnvBuilder(with_pip=True, system_site_packages=True).create(env_dir)
+    # The dependencies come from the interpreter running the tests, through a .pth file
+    # (no download). ``system_site_packages=True`` would point at the *base* interpreter when
+    # the tests run inside a venv, which lacks them (right-answers issue, item 8). Entries of a
+    # .pth file follow the venv's own site-packages on sys.path, so the wheel installed there
+    # wins over any editable install of mpc_muscle outside.
+    venv.EnvBuilder(with_pip=True, system_site_packages=False).create(env_dir)
     py = env_dir / ("Scripts" if sys.platform == "win32" else "bin") / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-index", "--force-reinstall",
-                    "-q", str(wheel)], check=True, capture_output=True, text=True)
+    inner_site = _run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"]
+                      ).stdout.strip()
+    (Path(inner_site) / "_outer_dependencies.pth").write_text("\n".join(_outer_site_dirs()) + "\n")
+    _run([str(py), "-m", "pip", "install", "--no-deps", "--no-index", "--force-reinstall", "-q",
+          str(wheel)])
     code = (
         "import mpc_muscle as mm, pathlib, sys\n"
         "f = pathlib.Path(mm.__file__).resolve()\n"
@@ -47,19 +77,16 @@ def test_wheel_in_fresh_venv_loads_catalogue(wheel, tmp_path):
         "m = mm.catalog.load('thesis-g3')\n"
         "print(len(mm.catalog.names()), round(m.dc_gain, 2), mm.catalog.search_path()[0])\n"
     )
-    res = subprocess.run([str(py), "-c", code], check=True, capture_output=True, text=True,
-                         cwd=tmp_path)  # outside the source tree
+    res = _run([str(py), "-c", code], cwd=tmp_path)  # outside the source tree
     n, dc, folder = res.stdout.split()
     assert int(n) >= 10 and dc == "8.29"
     assert Path(folder).resolve().is_relative_to(env_dir.resolve())
     cli = env_dir / "bin" / "mpc-muscle"
-    res = subprocess.run([str(cli), "models"], check=True, capture_output=True, text=True,
-                         cwd=tmp_path)
+    res = _run([str(cli), "models"], cwd=tmp_path)
     assert "thesis-g4-bw" in res.stdout
     # the main job, end to end from the fresh install (short runs), JSON on stdout
-    res = subprocess.run([str(cli), "compare", "--duration", "2", "--json", "--out",
-                          str(tmp_path / "cmp")], check=True, capture_output=True, text=True,
-                         cwd=tmp_path)
+    res = _run([str(cli), "compare", "--duration", "2", "--json", "--out", str(tmp_path / "cmp")],
+               cwd=tmp_path)
     table = json.loads(res.stdout)
     assert {"0", "3.5"} <= set(next(iter(table.values())))  # load [kg] as keys
     assert all("mean_abs_error" in m for loads in table.values() for m in loads.values())

@@ -149,3 +149,62 @@ def test_box_active_set_rejects_bad_data():
         BoxActiveSet(np.zeros((2, 2)), np.zeros((2, 3)), [-1, -1], [1, 1])
     with pytest.raises(ValueError, match="lo < hi"):
         BoxActiveSet(np.eye(2), np.zeros((2, 3)), [1, -1], [1, 1])
+
+
+def _random_box(rng, n, n_p):
+    M = rng.normal(size=(n, n))
+    return M @ M.T + 0.1 * np.eye(n), rng.normal(size=(n, n_p)), -np.ones(n), 2 * np.ones(n)
+
+
+def test_box_cache_is_bounded_and_least_recently_used_goes_first():
+    rng = np.random.default_rng(6)
+    P, F, lo, hi = _random_box(rng, 8, 10)
+    free = BoxActiveSet(P, F, lo, hi, adaptive=False)
+    one = free.unconstrained.nbytes
+    box = BoxActiveSet(P, F, lo, hi, max_bytes=6 * one, adaptive=False)
+    keys = [tuple(int(v) for v in rng.integers(-1, 2, 8)) for _ in range(40)]
+    for key in keys:
+        box.region(key)
+        assert box.cache_bytes <= 6 * one + 2 * one       # budget (laws of a few sizes)
+    assert (0,) * 8 in box._cache                          # the free law is never evicted
+    assert keys[-1] in box._cache and keys[0] not in box._cache
+    box.region(keys[-3])                                    # a use refreshes a law ...
+    for key in keys[:3]:
+        box.region(key)                                     # ... so newer ones go first
+    assert keys[-3] in box._cache
+
+
+def test_long_horizon_random_levels_stay_within_32_mb_and_exact():
+    # right-answers issue, item 5: Hp = Hu = 40 on a random-level reference (0-130 mm held
+    # 5 samples) grew the cache to 11,865 laws / 386 MB in 6,000 steps
+    import daqp
+
+    import mpc_muscle as mm
+    from mpc_muscle.controllers.mpc import MPC
+
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)
+    H, N = 40, 1200
+    rng = np.random.default_rng(0)
+    levels = np.repeat(rng.uniform(0.0, 130.0, N // 5 + H + 2), 5)
+    ctrl = MPC(g3, Hp=H, Hu=H, solver="active-set")
+    plant = mm.ModelPlant(g3)
+    y = plant.reset().displacement
+    box = ctrl._box
+    went_uncached = False
+    for k in range(N):
+        u = ctrl.step(y, levels[k + 1:k + 1 + H])
+        went_uncached |= box.uncached
+        assert box.cache_bytes <= 32 * 2**20
+        if k % 97 == 0:       # the same box QP, DAQP called directly
+            v, _, flag, _ = daqp.solve(box.P, box.F @ ctrl._p, np.zeros((0, H)), box.hi,
+                                       box.lo, np.zeros(H, dtype=np.int32), primal_tol=1e-12,
+                                       dual_tol=1e-12)
+            assert flag == 1 and abs(min(max(v[0], -10.0), 10.0) - u) <= 1e-9
+        y = plant.step(u).displacement
+    assert went_uncached
+    # steady operation (a constant reachable reference: cached active sets again) brings
+    # the cache back
+    for k in range(600):
+        u = ctrl.step(y, 60.0)
+        y = plant.step(u).displacement
+    assert not box.uncached

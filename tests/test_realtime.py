@@ -183,11 +183,11 @@ def test_stop_policy_ends_in_safe_state():
 
 
 def test_solver_failure_forces_safe_state():
-    from mpc_muscle.experiments import nominal
+    from mpc_muscle.campaign import SOLVER_FAILURE
     from mpc_muscle.references import Rectangle
 
     clock = SimulatedClock()
-    ctrl = mm.MPC(nominal("thesis-g3"), Hp=5, Hu=5, solver_settings={"max_iter": 1})
+    ctrl = SOLVER_FAILURE["MPC-osqp"]()     # OSQP at max_iter = 1 and no exact completion
     io = _ScriptedIO(RigIO(mm.VirtualRig(Ts=0.1), clock), {})
     run = RealtimeLoop(io, ctrl, Rectangle(low=40.0, high=140.0, period=5.0),
                        clock=clock).run(150)

@@ -359,6 +359,21 @@ def test_trace_bound_can_be_disabled():
     assert np.trace(rls.P) > 1e4 and rls.info.trace_events == 0
 
 
+def test_covariance_blow_up_without_bound_is_detected_and_reset(recwarn):
+    # right-answers issue, item 7: with max_trace = inf, P reached inf after ~4,100 samples
+    # and every later sample was reported "rejected_nonfinite"
+    rls = RLS(np.zeros(3), P0=1.0, forgetting=0.84, max_trace=math.inf)
+    statuses = set()
+    for k in range(10_000):
+        theta = rls.update([1.0, 0.0, 0.0], 1.0)
+        statuses.add(rls.info.status)
+        assert np.all(np.isfinite(rls.P)) and rls.last_update_ok, k
+    assert "covariance_reset" in statuses and "rejected_nonfinite" not in statuses
+    assert rls.info.trace_events >= 2 and rls.rejected == 0
+    assert theta[0] == pytest.approx(1.0, abs=1e-9)       # the excited direction converged
+    assert not [w for w in recwarn.list if issubclass(w.category, RuntimeWarning)]
+
+
 # -- lifecycle ----------------------------------------------------------------------------------
 
 def test_reset_and_copy(g3_data):

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dposv as _dposv
 
-from .._validate import finite_float, input_bounds, positive_float, positive_int
+from .._validate import finite_float, model_input_bounds, positive_float, positive_int
 from ..qp.box_active_set import BoxActiveSet, solve_box_qp
 from ..qp.certificate import DualityCertificate
 from ..qp.condensing import Condensed, weights
@@ -61,6 +61,26 @@ def _model_matrices(model: Any) -> tuple[Array, Array, Array, int]:
 
 def _opt_bound(name: str, v: Any, unit: str) -> float | None:
     return None if v is None else finite_float(name, v, unit)
+
+
+def _singular_hessian_message(cd: Condensed, R: Array, ev: Array) -> str:
+    """Why ``H = Theta^T Q Theta + R`` has no well-defined inverse, for the error message."""
+    cond = math.inf if ev[0] <= 0 else float(ev[-1] / ev[0])
+    head = (f"Q, R: H = Theta^T Q Theta + R is numerically singular (condition number "
+            f"{cond:.3g}, eigenvalues {ev[0]:.3g} .. {ev[-1]:.3g}), so the optimal moves are "
+            f"not determined")
+    seen = np.sqrt(np.einsum("ij,i,ij->j", cd.Theta, cd.Q, cd.Theta))   # |Q^1/2 Theta_j|
+    unseen = [j for j in range(seen.size) if seen[j] <= 1e-9 * max(1.0, float(seen.max()))]
+    if unseen:
+        return (f"{head}: the moves du(k+{unseen[0]}) .. du(k+{unseen[-1]}) reach no weighted "
+                f"output within Hp (input delay or zero Q at the end), so only R = "
+                f"{float(np.min(R[unseen])):g} weighs them; shorten Hu to {unseen[0]} or "
+                f"raise R")
+    if np.any(R == 0.0):
+        return f"{head}: some move weights are zero; use R > 0"
+    return (f"{head}: the prediction matrix Theta is ill-conditioned (e.g. a near-double "
+            f"pole), and R = {float(np.min(R)):g} is too small to regularise it; raise R to "
+            f"at least ~{1e-9 * float(ev[-1]):.1g} or shorten Hu")
 
 
 class MPC(Controller):
@@ -141,7 +161,7 @@ class MPC(Controller):
         self.Hu = self.Hp if Hu is None else positive_int("Hu", Hu, maximum=self.Hp)
         self.Q = weights("Q", Q, self.Hp, need_positive=True)
         self.R = weights("R", R, self.Hu)
-        self.u_min, self.u_max = input_bounds(u_min, u_max)
+        self.u_min, self.u_max = model_input_bounds(model, u_min, u_max)
         self.du_min = _opt_bound("du_min", du_min, "V")
         self.du_max = _opt_bound("du_max", du_max, "V")
         if self.du_min is not None and self.du_min > 0:
@@ -218,9 +238,9 @@ class MPC(Controller):
         self._light = False
         cd = Condensed.build(A, B, C, Hp, Hu, self.Q, self.R)
         H = cd.H
-        if np.linalg.eigvalsh(H).min() <= 1e-12 * max(1.0, float(np.abs(H).max())):
-            raise ValueError("Q, R: H = Theta^T Q Theta + R is singular (no unique optimum); "
-                             "use R > 0 or output weights that see every move")
+        ev = np.linalg.eigvalsh(H)
+        if ev[0] <= 1e-12 * max(1.0, float(ev[-1])):
+            raise ValueError(_singular_hessian_message(cd, self.R, ev))
         self.condensed = cd
         sa = float(np.sum(A[0, : self.na]))
         self._one_m_sa = 1.0 - sa
@@ -630,7 +650,7 @@ class MPC(Controller):
             except ValueError:  # non-finite data
                 return math.nan
             dt = time.perf_counter() - t0
-            fast = reg is box.unconstrained
+            fast = not reg.active
             self.info = StepInfo(status="fast_path" if fast else "solved", iterations=it,
                                  solve_time=dt, fast_path=fast, active=reg.active)
             return min(max(v0 + uop, umin), umax)

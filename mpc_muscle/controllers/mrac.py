@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validate import finite_float, input_bounds
+from .._validate import finite_float, model_input_bounds
 from ..dynamics.arx import ARX
 from ..exceptions import ModelError
 from .base import Controller, StepInfo, is_finite_scalar, reference_preview
@@ -65,7 +65,7 @@ class MRAC(Controller):
             raise ValueError("lam must differ from 1 (Eq. 5.8 a(k) rule), got 1.0")
         self.min_gain = finite_float("min_gain", min_gain, "mm/V", lo=0.0, lo_open=True)
         self.ref_pole = finite_float("ref_pole", ref_pole, "-", lo=0.0, hi=1.0, hi_open=True)
-        self.u_min, self.u_max = input_bounds(u_min, u_max)
+        self.u_min, self.u_max = model_input_bounds(model, u_min, u_max)
         if abs(model.theta[model.na]) < self.min_gain:
             raise ModelError(f"model: initial input gain b_1 = {model.theta[model.na]:g} mm/V "
                              f"is below min_gain = {self.min_gain:g}")

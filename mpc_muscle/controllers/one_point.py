@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validate import finite_float, input_bounds, positive_float, positive_int
+from .._validate import finite_float, model_input_bounds, positive_float, positive_int
 from ..qp.condensing import output_prediction_matrices
 from .base import Controller, StepInfo, measurement_value, reference_preview
 from .mpc import _model_matrices
@@ -55,7 +55,7 @@ class OneCoincidentMPC(Controller):
         self.Ts = positive_float("model.Ts", getattr(model, "Ts", None), "s")
         self.Hp = positive_int("Hp", Hp)
         self.Tref = finite_float("Tref", Tref, "s", lo=0.0)
-        self.u_min, self.u_max = input_bounds(u_min, u_max)
+        self.u_min, self.u_max = model_input_bounds(model, u_min, u_max)
         Psi, Ups, _ = output_prediction_matrices(A, B, C, self.Hp, 1)
         self.S = float(Ups[-1, 0])  # S(Hp) = C sum_{l<Hp} A^l B
         if abs(self.S) <= 1e-12:

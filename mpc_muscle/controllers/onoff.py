@@ -519,8 +519,9 @@ class PredictiveOnOff(Controller):
     -----
     ``step(y, r)`` returns a :class:`ValveMode`; diagnostics in :attr:`info`
     (``info.extra``: ``mode``, ``voltage``, ``cost`` [mm^2], ``nodes`` (tree nodes, i.e. partial
-    sequences, whose cost was evaluated), ``method`` (the one used), ``sequence``; ``info.iterations`` = nodes,
-    ``info.solve_time`` [s]). A non-finite measurement (or one beyond 1e6 mm) returns ``KEEP``
+    sequences, whose cost was evaluated), ``method`` (the one used), ``sequence``;
+    ``info.iterations`` = nodes, ``info.solve_time`` [s]). A non-finite measurement (or one
+    beyond 1e6 mm) returns ``KEEP``
     (safe state) with ``info.status = "bad_measurement"`` and ``info.fallback = True``. Ties:
     see the module docstring.
     """

@@ -38,6 +38,9 @@ DEFAULT_TRACE_FACTOR = 10.0
 # Samples with |phi|^2 above this are treated as corrupt (they would overflow phi^T P phi).
 _PHI_SQ_MAX = 1e150
 _PHI_PRESCALE = 1e-160
+# trace(P) beyond this is a covariance blow-up (wind-up without excitation): P is reset to P0.
+# Far above any useful covariance, far below the overflow of phi^T P phi for |phi| ~ 1e3.
+_P_BLOWUP = 1e100
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,14 +55,16 @@ class RLSInfo:
         ``True`` when the last sample was accepted (``False`` before the first update too).
     status : str
         ``"initial"`` (no update yet), ``"ok"``, ``"rejected_nonfinite"`` (state unchanged),
-        ``"trace_rescaled"`` or ``"trace_reset"`` (the covariance bound acted).
+        ``"trace_rescaled"`` or ``"trace_reset"`` (the covariance bound acted), or
+        ``"covariance_reset"`` (``max_trace = inf`` and ``trace(P)`` passed 1e100, the onset of
+        an overflow: ``P`` was re-initialised to ``P0``, ``theta`` kept).
     error : float
         A-priori prediction error ``eps(k) = y(k) - phi(k)^T theta(k-1)`` of the last accepted
         sample, Eq. 5.23 [unit of ``y``, e.g. mm]; ``nan`` before the first one.
     rejected : int
         Number of rejected (non-finite) samples.
     trace_events : int
-        Number of times the covariance bound rescaled or reset ``P``.
+        Number of times the covariance bound (or the blow-up guard) rescaled or reset ``P``.
     projected : bool
         ``True`` when the returned ``theta`` differs from the least-squares estimate because of
         the parameter projection.
@@ -124,7 +129,8 @@ class RLS:
         and ``forgetting < 1`` are alternatives and cannot be combined.
     max_trace : float or None
         Covariance bound: after an update with ``trace(P) > max_trace`` the ``on_trace`` action
-        is taken. Default ``10 * trace(P0)``; must be ``>= trace(P0)``; ``math.inf`` disables it.
+        is taken. Default ``10 * trace(P0)``; must be ``>= trace(P0)``; ``math.inf`` disables it
+        (a guard still re-initialises ``P`` before it overflows, status ``"covariance_reset"``).
         Without forgetting (standard or window) ``P(k) <= P0`` in the Loewner order, so the bound
         holds by construction and is not checked; with forgetting it prevents covariance wind-up
         when the data are not exciting.
@@ -416,6 +422,12 @@ class RLS:
                         P *= self._max_trace / tr
                         self._status = "trace_rescaled"
                     self._trace_events += 1
+            elif not P.trace() <= _P_BLOWUP:
+                # max_trace = inf: without excitation P grows like lambda^-k and would overflow
+                # (4,071 samples at lambda = 0.84); re-initialise it before it does
+                P[...] = self._P0
+                self._status = "covariance_reset"
+                self._trace_events += 1
         self._accept(eps)
 
     def _update_window(self, phi: NDArray[np.float64], y: float) -> None:

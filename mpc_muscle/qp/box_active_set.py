@@ -8,13 +8,23 @@ W optimal (the critical region of explicit MPC) they are cached the first time W
 step then costs one matrix-vector product when the active set repeats, and otherwise a few
 iterations of a primal active-set method (Nocedal & Wright, Alg. 16.3) warm-started from the
 previous active set. The answer is the exact KKT point up to floating-point rounding.
+
+The cache is bounded in bytes (least recently used regions go first). When active sets rarely
+repeat (long horizons on a reference that jumps between levels: at Hp = Hu = 40 an unbounded
+cache grew to 11,865 laws and 386 MB in 6,000 steps, at 3x DAQP's step time), building laws
+costs more than it saves: the solver then drops to an uncached exact path, DAQP on the same box
+QP warm-started from the last active set, and returns to the cache when the active sets it
+finds are cached again.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
+from collections import OrderedDict, deque
 from dataclasses import dataclass
 
+import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -37,6 +47,35 @@ class _Region:
     active: tuple[int, ...]  # indices of active bounds (for diagnostics)
     MF0: Array  # row of v_0 (zeros when v_0 is at a bound)
 
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the law's arrays [bytes]."""
+        return int(self.MF.nbytes + self.SA.nbytes + self.G.nbytes + self.h.nbytes
+                   + self.MF0.nbytes)
+
+
+class ActiveSet:
+    """Result of an uncached solve: the active set only (the fields a region's reader uses)."""
+
+    __slots__ = ("key", "active")
+
+    def __init__(self, key: tuple[int, ...], active: tuple[int, ...]) -> None:
+        self.key = key
+        self.active = active
+
+
+#: Default byte budget of the cache of affine laws [bytes].
+DEFAULT_MAX_BYTES = 16 * 2**20
+#: Hit-rate monitor: over the last HIT_WINDOW solves, fewer than MIN_HIT_RATE of them found
+#: their law in the cache -> uncached path; back when the uncached answers' sets are cached
+#: again. Building a law costs 10-50 cached steps (benchmarks/bench_active_set_cache.py:
+#: G3, Hp = Hu = 20 on random levels, hit rate 0.52: cached 86 us, uncached 34 us per step),
+#: so the cache pays only when misses are rare.
+HIT_WINDOW = 200
+MIN_HIT_RATE = 0.97
+#: On the uncached path the active set is looked up in the cache every PROBE_EVERY solves.
+PROBE_EVERY = 8
+
 
 class BoxActiveSet:
     """Exact solver of a parametric box-constrained strictly convex QP.
@@ -53,12 +92,15 @@ class BoxActiveSet:
         Feasibility / multiplier tolerance of the region test (absolute).
     precompute : bool
         Build all ``3^n`` regions now (explicit MPC); otherwise lazily.
-    max_cache : int
-        Cache size limit for the lazy mode (the cache is cleared when full).
+    max_bytes : int
+        Byte budget of the lazy cache (least recently used laws are evicted; default 16 MiB).
+    adaptive : bool
+        Drop to the uncached DAQP path while the cache hit rate is low (default True).
     """
 
     def __init__(self, P: ArrayLike, F: ArrayLike, lo: ArrayLike, hi: ArrayLike, *,
-                 tol: float = 1e-10, precompute: bool = False, max_cache: int = 20000) -> None:
+                 tol: float = 1e-10, precompute: bool = False,
+                 max_bytes: int = DEFAULT_MAX_BYTES, adaptive: bool = True) -> None:
         self.P = np.array(P, dtype=float)
         self.F = np.array(F, dtype=float)
         self.lo = np.array(lo, dtype=float).ravel()
@@ -77,8 +119,19 @@ class BoxActiveSet:
         self.n = n
         self.n_p = self.F.shape[1]
         self.tol = float(tol)
-        self.max_cache = int(max_cache)
-        self._cache: dict[tuple[int, ...], _Region] = {}
+        self.max_bytes = int(max_bytes)
+        self.precomputed = bool(precompute)
+        self.adaptive = bool(adaptive) and not self.precomputed
+        self._cache: OrderedDict[tuple[int, ...], _Region] = OrderedDict()
+        self._bytes = 0
+        self._built = 0                     # laws built during the current solve
+        self._hits: deque[bool] = deque(maxlen=HIT_WINDOW)
+        self._nhits = 0
+        self.uncached = False               # currently on the uncached DAQP path
+        self._daqp: daqp.Model | None = None             # uncached path (built on first use)
+        self._probe = 0
+        self._mid = 0.5 * (self.lo + self.hi)
+        self._Alin = np.zeros((0, n))
         self.unconstrained = self.region((0,) * n)
         self.last = self.unconstrained
         self.max_iter = 10 * n + 20
@@ -91,9 +144,9 @@ class BoxActiveSet:
         """The cached affine law of active set ``key`` (built on first use)."""
         reg = self._cache.get(key)
         if reg is not None:
+            self._cache.move_to_end(key)
             return reg
-        if len(self._cache) >= self.max_cache:
-            self._cache = {(0,) * self.n: self.unconstrained}
+        self._built += 1
         n, P, F = self.n, self.P, self.F
         free = [i for i in range(n) if key[i] == 0]
         act = [i for i in range(n) if key[i] != 0]
@@ -125,12 +178,49 @@ class BoxActiveSet:
                       np.ascontiguousarray(MF[0]) if free and free[0] == 0
                       else np.zeros(self.n_p))
         self._cache[reg.key] = reg
+        self._bytes += reg.nbytes
+        if not self.precomputed:
+            free_key = (0,) * n
+            while self._bytes > self.max_bytes and len(self._cache) > 2:
+                k_old, r_old = next(iter(self._cache.items()))
+                if k_old == free_key or k_old == reg.key:   # keep the free law and the new one
+                    self._cache.move_to_end(k_old)
+                    continue
+                del self._cache[k_old]
+                self._bytes -= r_old.nbytes
         return reg
 
     @property
     def cache_size(self) -> int:
-        """Number of active sets whose affine law has been built."""
+        """Number of active sets whose affine law is cached."""
         return len(self._cache)
+
+    @property
+    def cache_bytes(self) -> int:
+        """Memory held by the cached laws [bytes]."""
+        return self._bytes
+
+    @property
+    def hit_rate(self) -> float:
+        """Fraction of the last (up to 200) solves whose law was already cached."""
+        return self._nhits / len(self._hits) if self._hits else 1.0
+
+    def _record(self, hit: bool) -> None:
+        if len(self._hits) == self._hits.maxlen and self._hits[0]:
+            self._nhits -= 1
+        self._hits.append(hit)
+        self._nhits += hit
+        if not self.adaptive or len(self._hits) < self._hits.maxlen:
+            return
+        rate = self._nhits / len(self._hits)
+        if not self.uncached and rate < MIN_HIT_RATE:
+            self.uncached = True
+            self._hits.clear()
+            self._nhits = 0
+        elif self.uncached and rate >= MIN_HIT_RATE:
+            self.uncached = False
+            self._hits.clear()
+            self._nhits = 0
 
     # -- solving ------------------------------------------------------------------------------
     def solve_region(self, p: Array) -> tuple[_Region, int]:
@@ -175,15 +265,54 @@ class BoxActiveSet:
         self.last = reg
         return reg, it + it2
 
-    def solve_first(self, p: Array) -> tuple[float, _Region, int]:
-        """``(v_0, region, iterations)``: only the first variable of the optimum."""
+    def solve_first(self, p: Array) -> tuple[float, _Region | ActiveSet, int]:
+        """``(v_0, region or active set, iterations)``: only the first variable of the optimum.
+
+        On the uncached path the second item is an :class:`ActiveSet` (``key``, ``active``).
+        """
+        if self.uncached:
+            return self._solve_uncached(p)
+        self._built = 0
         reg, it = self.solve_region(p)
+        self._record(self._built == 0)
         if reg.v0_row >= 0:
             return float(reg.MF0.dot(p)), reg, it
         return reg.v0_fixed, reg, it
 
+    def _solve_uncached(self, p: Array) -> tuple[float, ActiveSet, int]:
+        """DAQP on the box QP at ``p``, warm-started from the last active set:
+        ``(v_0, active set, iterations)``. A persistent ``daqp.Model`` keeps the factorised
+        Hessian between calls (20 us per solve at Hu = 40, against 52 us for ``daqp.solve``,
+        which factorises it every time). Every ``PROBE_EVERY``-th solve also looks its active
+        set up in the cache (the hit-rate monitor that brings the cache back)."""
+        q = self.F @ p
+        if not math.isfinite(q.sum()):
+            raise ValueError("p must be finite")
+        model = self._daqp
+        if model is None:
+            model = self._daqp = _daqp_model(self.P, q, self.lo, self.hi)
+        model.update(f=q)
+        v, _, flag, info = model.solve()
+        if flag != 1:   # not expected for a strictly convex box QP; the exact method decides
+            self.uncached = False
+            self._daqp = None
+            reg, it2 = self.solve_region(p)
+            return float(self.point(reg, p)[0]), ActiveSet(reg.key, reg.active), it2
+        act = np.flatnonzero(info["lam"])
+        key: tuple[int, ...] = ()
+        self._probe += 1
+        if self._probe >= PROBE_EVERY:
+            self._probe = 0
+            keyarr = np.zeros(self.n, dtype=np.int64)
+            keyarr[act] = np.where(v[act] >= self._mid[act], 1, -1)
+            key = tuple(keyarr.tolist())
+            for _ in range(PROBE_EVERY):        # one probe stands for the solves between
+                self._record(key in self._cache)
+        return float(v[0]), ActiveSet(key, tuple(act.tolist())), int(info["iterations"])
+
     def solve(self, p: ArrayLike) -> tuple[Array, _Region, int]:
-        """``(v, region, iterations)`` with the full optimum ``v``, shape ``(n,)``."""
+        """``(v, region, iterations)`` with the full optimum ``v``, shape ``(n,)`` (cached
+        path, whatever the hit rate)."""
         pv = np.asarray(p, dtype=float)
         reg, it = self.solve_region(pv)
         return self.point(reg, pv), reg, it
@@ -245,6 +374,22 @@ class BoxActiveSet:
                 key[block] = side
         # not reached for strictly convex problems; report the best region found
         return self.region(tuple(key)), self.max_iter
+
+
+def _daqp_model(P: Array, q: Array, lo: Array, hi: Array) -> daqp.Model:
+    """A DAQP workspace for ``min 0.5 v^T P v + q^T v, lo <= v <= hi`` (simple bounds)."""
+    from .exact_backend import SETTINGS
+
+    n = P.shape[0]
+    model = daqp.Model()
+    flag, _ = model.setup(np.array(P), np.array(q), np.zeros((0, n)), np.array(hi),
+                          np.array(lo), np.zeros(n, dtype=np.int32))
+    if flag < 0:
+        raise ValueError(f"DAQP setup failed (exit flag {flag}): P must be positive definite")
+    settings = model.settings
+    settings.update(SETTINGS)
+    model.settings = settings
+    return model
 
 
 def solve_box_qp(P: Array, q: Array, lo: Array, hi: Array,

@@ -1,72 +1,74 @@
-"""Exact dense QP solves with a dual active-set method shipped in CasADi (DAQP).
+"""Exact dense QP solves with a dual active-set method (DAQP).
 
 The MPC's QPs are small and dense (``n <= Hu + 1``, ``m <= 2 Hu + 2 Hp + 1``). An operator
 splitting method (OSQP) reaches them only approximately, and on degenerate vertices (a soft
 output bound pinned at several points of the horizon with the slack at zero) it can need tens
-of thousands of iterations. DAQP (Arnstrom, Bemporad & Axehill 2022), a dual active-set method
-bundled with CasADi, solves them exactly: 3e-11 worst deviation from quadprog on 1,684 random
-soft- and rate-bounded MPC QPs with primal / dual tolerances 1e-12 (its defaults give 2.5e-3),
-~0.14 ms per solve including CasADi's call overhead. qpOASES, also bundled, is as exact but
-prints a banner to stdout for every new problem. DAQP is the exact second solver behind OSQP:
-a solve whose result OSQP cannot certify is completed here, so the controller never applies a
-clipped unconstrained move instead of the optimum.
+of thousands of iterations. DAQP (Arnstrom, Bemporad & Axehill, IEEE TAC 2022), a dual
+active-set method written for exactly these embedded MPC problems, solves them exactly:
+6.5e-13 worst deviation from quadprog on 1,684 random soft- and rate-bounded MPC QPs with
+primal / dual tolerances 1e-12, 11 us median and 69 us p99 per solve (through CasADi's conic
+interface the same solver costs 140 us; qpOASES, bundled with CasADi too, prints a banner
+for every new problem). It is the exact second solver behind OSQP, and the uncached exact
+path of the box-constrained active-set MPC.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Any
 
+import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 
-#: |bound| at or beyond this means "no bound" (OSQP's infinity).
+#: |bound| at or beyond this means "no bound" (OSQP's and DAQP's infinity).
 _INF = 1e30
+#: DAQP settings: its default primal tolerance (1e-6) leaves ~1e-3 errors on these problems.
+SETTINGS = {"primal_tol": 1e-12, "dual_tol": 1e-12}
 
 
-def _bounds(v: NDArray[np.float64], sign: float) -> NDArray[np.float64]:
-    out = np.array(v, dtype=float)
-    out[sign * out >= _INF] = sign * np.inf
-    return out
+def solve_dense(P: NDArray[np.float64], q: NDArray[np.float64], A: NDArray[np.float64],
+                l: NDArray[np.float64], u: NDArray[np.float64],
+                active: NDArray[np.int32] | None = None) -> tuple[NDArray[np.float64],
+                                                                   NDArray[np.float64], int, int]:
+    """``min 0.5 x^T P x + q^T x, l <= A x <= u`` by DAQP.
+
+    Rows beyond ``A``'s (``len(l) > A.shape[0]``) are simple bounds on the first variables,
+    DAQP's convention. ``active`` (DAQP ``sense`` with 1 for a row assumed active) warm-starts
+    the active set. Returns ``(x, multipliers, exitflag, iterations)``; exitflag 1 = optimal.
+    """
+    sense = np.zeros(l.size, dtype=np.int32) if active is None else active
+    x, _, flag, info = daqp.solve(P, q, A, np.minimum(u, _INF), np.maximum(l, -_INF), sense,
+                                  **SETTINGS)
+    return (np.asarray(x, dtype=float), np.asarray(info["lam"], dtype=float), int(flag),
+            int(info["iterations"]))
 
 
 class ExactDenseBackend:
-    """DAQP (through ``casadi.conic``) on the dense pattern of ``problem``.
+    """DAQP on a dense QP, behind the interface of the other backends.
 
-    Same interface as :class:`~mpc_muscle.qp.osqp_backend.OSQPBackend`: ``update`` /
-    ``update_vectors`` / ``warm_start`` / ``solve`` (-> :class:`QPSolution`, status
-    ``SOLVED`` only for an exact KKT point). Each solve starts cold: DAQP needs a handful of
-    active-set iterations here, 0.1-0.2 ms per solve including CasADi's call overhead.
+    ``update`` / ``update_vectors`` / ``warm_start`` / ``solve`` (-> :class:`QPSolution`, status
+    ``SOLVED`` only for DAQP's exit flag 1, an exact KKT point). A solve is warm-started from
+    the active set of the previous one.
 
     Parameters
     ----------
     problem : QPProblem
-        Fixes ``n``, ``m`` and the (dense) patterns.
-    plugin : str
-        CasADi conic plugin (default ``"daqp"``, with tolerances 1e-12).
+        Fixes ``n``, ``m`` and the first data.
     """
 
     name = "daqp"
 
-    def __init__(self, problem: QPProblem, plugin: str = "daqp") -> None:
-        import casadi as ca
-
+    def __init__(self, problem: QPProblem) -> None:
         self.n, self.m = problem.n, problem.m
-        opts: dict[str, Any] = {"error_on_fail": False}
-        if plugin == "daqp":
-            opts["daqp"] = {"primal_tol": 1e-12, "dual_tol": 1e-12}
-        self._solver = ca.conic("exact_qp", plugin,
-                                {"h": ca.Sparsity.dense(self.n, self.n),
-                                 "a": ca.Sparsity.dense(self.m, self.n)}, opts)
-        self.plugin = plugin
         self._P = np.array(problem.P, dtype=float)
         self._A = np.array(problem.A, dtype=float)
         self._q = np.array(problem.q, dtype=float)
-        self._l = _bounds(problem.l, -1.0)
-        self._u = _bounds(problem.u, 1.0)
+        self._l = np.array(problem.l, dtype=float)
+        self._u = np.array(problem.u, dtype=float)
+        self._active: NDArray[np.int32] | None = None
 
     def update(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
                u: ArrayLike | None = None, P: ArrayLike | None = None,
@@ -75,9 +77,9 @@ class ExactDenseBackend:
         if q is not None:
             self._q = np.array(q, dtype=float)
         if l is not None:
-            self._l = _bounds(np.asarray(l, dtype=float), -1.0)
+            self._l = np.array(l, dtype=float)
         if u is not None:
-            self._u = _bounds(np.asarray(u, dtype=float), 1.0)
+            self._u = np.array(u, dtype=float)
         if P is not None:
             self._P = np.array(P, dtype=float)
         if A is not None:
@@ -89,24 +91,28 @@ class ExactDenseBackend:
         self.update(q=q, l=l, u=u)
 
     def warm_start(self, x: ArrayLike | None = None, y: ArrayLike | None = None) -> None:
-        """Accepted for interface compatibility; every solve starts cold."""
+        """Start the next solve from the rows where ``y`` is non-zero (or cold)."""
+        if y is None:
+            self._active = None
+        else:
+            self._active = (np.abs(np.asarray(y, dtype=float)) > 0.0).astype(np.int32)
 
     def solve(self) -> QPSolution:
         """Solve the current problem; failures are reported in ``status``, never raised."""
         t0 = time.perf_counter()
         try:
-            res = self._solver(h=self._P, g=self._q, a=self._A, lba=self._l, uba=self._u)
-            ok = bool(self._solver.stats().get("success", False))
-            x = np.array(res["x"], dtype=float).ravel()
-            y = np.array(res["lam_a"], dtype=float).ravel()
+            x, lam, flag, it = solve_dense(self._P, self._q, self._A, self._l, self._u,
+                                           self._active)
         except Exception:  # a failing solve is reported, never propagated
             return QPSolution(QPStatus.FAILED, 0, time.perf_counter() - t0,
                               np.full(self.n, np.nan), None)
         dt = time.perf_counter() - t0
-        it = int(self._solver.stats().get("iter_count", 0) or 0)
-        if not ok or not np.all(np.isfinite(x)):
-            return QPSolution(QPStatus.FAILED, it, dt, np.full(self.n, np.nan), None)
-        return QPSolution(QPStatus.SOLVED, it, dt, x, y)
+        if flag != 1 or not np.all(np.isfinite(x)):
+            self._active = None
+            status = QPStatus.PRIMAL_INFEASIBLE if flag == -1 else QPStatus.FAILED
+            return QPSolution(status, it, dt, np.full(self.n, np.nan), None)
+        self._active = (lam != 0.0).astype(np.int32)
+        return QPSolution(QPStatus.SOLVED, it, dt, x, lam)
 
     def solve_problem(self, problem: QPProblem) -> QPSolution:
         """Update all data from ``problem`` (same shapes) and solve."""
