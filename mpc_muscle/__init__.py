@@ -35,6 +35,7 @@ from .estimation import (
     RLS,
     FlexDisplacementEstimator,
     FlowDisplacementEstimator,
+    InnovationGate,
     ModifiedFlowEstimator,
     RLSInfo,
 )
@@ -88,6 +89,7 @@ __all__ = [
     "Controller",
     "StepInfo",
     "PI",
+    "InnovationGate",
     "RLS",
     "RLSInfo",
     "MpcMuscleError",

@@ -14,12 +14,14 @@ and returns a :class:`Run` with every signal, the controller diagnostics and the
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
 import os
 import platform
 import time
+import uuid
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -152,23 +154,41 @@ class Run:
         return buf.getvalue()
 
     def save(self, path: str | os.PathLike[str]) -> tuple[Path, Path]:
-        """Write ``<path>.csv`` and ``<path>.json`` (metadata + metrics), each atomically."""
-        p = Path(path)
-        stem = p.with_suffix("") if p.suffix in (".csv", ".json") else p
-        csv_p = atomic_write_text(stem.with_suffix(".csv"), self.to_csv_text())
-        meta = {"config": self.config, "metrics": self.metrics(), "columns": list(COLUMNS)}
-        json_p = atomic_write_text(stem.with_suffix(".json"),
-                                   json.dumps(meta, indent=1, default=_json_default))
+        """Write ``<path>.csv`` and ``<path>.json`` (metadata + metrics) as one unit.
+
+        Each file is written atomically, the CSV first; the JSON, written last, records a run
+        id and the SHA-256 of the CSV it belongs to, which :meth:`load` checks: a crash
+        between the two writes leaves a pair that is refused, never one that mixes runs. Only
+        a ``.csv`` / ``.json`` suffix of ``path`` is dropped (``trial.1`` -> ``trial.1.csv``).
+        """
+        csv_p, json_p = _pair_paths(path)
+        text = self.to_csv_text()
+        csv_p = atomic_write_text(csv_p, text)
+        meta = {"run_id": uuid.uuid4().hex,
+                "csv_sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
+                "config": self.config, "metrics": self.metrics(), "columns": list(COLUMNS)}
+        json_p = atomic_write_text(json_p, json.dumps(meta, indent=1, default=_json_default))
         return csv_p, json_p
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Run:
-        """Read a run written by :meth:`save` (give the stem, the .csv or the .json)."""
-        p = Path(path)
-        stem = p.with_suffix("") if p.suffix in (".csv", ".json") else p
-        meta = json.loads(stem.with_suffix(".json").read_text())
-        with open(stem.with_suffix(".csv"), newline="") as fh:
-            rows = list(csv.reader(fh))
+        """Read a run written by :meth:`save` (give the stem, the .csv or the .json).
+
+        Raises
+        ------
+        RunMismatchError
+            The CSV is not the one the JSON was written with (a save interrupted between
+            the two files, or files of different runs put side by side).
+        """
+        csv_p, json_p = _pair_paths(path)
+        meta = json.loads(json_p.read_text())
+        raw = csv_p.read_bytes()
+        digest = meta.get("csv_sha256")
+        if digest is not None and hashlib.sha256(raw).hexdigest() != digest:
+            raise RunMismatchError(f"{csv_p} is not the CSV {json_p} was written with (run "
+                                   f"{meta.get('run_id', '?')}): the save was interrupted or "
+                                   "the files come from different runs")
+        rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
         head, body = rows[0], rows[1:]
         cols = list(zip(*body)) if body else [[] for _ in head]
 
@@ -182,6 +202,17 @@ class Run:
                    fallback=np.array([x == "1" for x in cols[9]]),
                    iterations=np.array([int(x) for x in cols[10]], dtype=np.int64),
                    theta=theta, config=meta["config"])
+
+
+class RunMismatchError(ValueError):
+    """The CSV and JSON of a saved run do not belong together."""
+
+
+def _pair_paths(path: str | os.PathLike[str]) -> tuple[Path, Path]:
+    """``(<stem>.csv, <stem>.json)``, only a ``.csv`` / ``.json`` suffix of ``path`` dropped."""
+    p = Path(path)
+    stem = p.with_suffix("") if p.suffix in (".csv", ".json") else p
+    return stem.with_name(stem.name + ".csv"), stem.with_name(stem.name + ".json")
 
 
 def _json_default(o: Any) -> Any:

@@ -15,8 +15,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..dynamics.arx import ARX
+from ..estimation.outliers import InnovationGate
 from ..estimation.rls import RLS
-from .base import is_finite_scalar
+from .base import measurement_value
 from .mpc import MPC
 
 
@@ -36,16 +37,21 @@ class AdaptiveMPC(MPC):
         R = 0.1.
     rls : RLS, optional
         The estimator (its ``theta0`` must have ``na + nb`` entries). Default:
-        ``RLS(model.theta, P0=1e3, forgetting=0.98, sign_index=na, min_abs=0.1 |b_1|)``: the
-        input-gain estimate keeps its sign and at least a tenth of its nominal magnitude, so
-        the prediction model never loses control authority.
+        ``RLS(model.theta, P0=1e3, forgetting=0.98, sign_index=na, min_abs=0.1 |b_1|,
+        innovation_gate=InnovationGate(k=6, floor=2 mm))``: the input-gain estimate keeps its
+        sign and at least a tenth of its nominal magnitude, so the prediction model never loses
+        control authority, and a sample far outside the recent one-step errors (on the rig
+        0.3 mm median, 1 mm p99) is not learnt from (the thesis used plain / window RLS; see
+        docs/thesis-deviations.md).
     **kwargs
         Further :class:`~mpc_muscle.controllers.mpc.MPC` keywords.
 
     Notes
     -----
     ``info.extra["theta"]`` holds the estimate used for the step; a rejected (non-finite)
-    sample leaves the estimate unchanged.
+    sample leaves the estimate unchanged. A sample the estimator's innovation test refuses
+    (``info.extra["outlier"] = True``) is replaced by the model's one-step prediction for the
+    MPC too, so one spike moves neither the estimate nor the command.
     """
 
     def __init__(self, model: ARX, Hp: int, Hu: int | None = None, Q: ArrayLike = 1.0,
@@ -57,7 +63,7 @@ class AdaptiveMPC(MPC):
         if rls is None:
             b1 = float(model.theta[model.na])
             rls = RLS(model.theta, P0=1e3, forgetting=0.98, sign_index=model.na,
-                      min_abs=0.1 * abs(b1))
+                      min_abs=0.1 * abs(b1), innovation_gate=InnovationGate(k=6.0, floor=2.0))
         if not isinstance(rls, RLS):
             raise ValueError(f"rls must be an RLS estimator, got {type(rls).__name__}")
         if rls.n_params != model.na + model.nb:
@@ -120,8 +126,10 @@ class AdaptiveMPC(MPC):
     def step(self, y: float, r: ArrayLike | float) -> float:
         """Update the estimate with l(k) = ``y`` [mm], then one MPC step; returns u(k) [V]."""
         m = self.nominal
-        good = is_finite_scalar(y)
-        yk = float(y) - m.y_op if good else math.nan
+        yv = measurement_value(y)
+        good = math.isfinite(yv)
+        yk = yv - m.y_op if good else math.nan
+        outlier = False
         if good and self._yh is not None:
             theta = self.rls.update(self._regressor(), yk)
             if self.rls.last_update_ok:  # a rejected sample leaves the estimate as it was
@@ -129,6 +137,10 @@ class AdaptiveMPC(MPC):
                     self._set_theta(theta)
                 except ValueError:
                     pass  # an estimate with no input gain: keep the previous model
+            elif self.rls.info.status == "rejected_outlier":
+                outlier = True
+                yk = float(self._regressor() @ self._theta_hat)
+                y = yk + m.y_op
         if self._yh is None:
             if not good:
                 u = super().step(y, r)
@@ -141,4 +153,6 @@ class AdaptiveMPC(MPC):
         self._yh = [yk] + self._yh[:-1]
         self._uh = [u - m.u_op] + self._uh[:-1]
         self.info.extra["theta"] = self._theta_hat  # replaced, never mutated, on each update
+        if outlier:
+            self.info.extra["outlier"] = True
         return u

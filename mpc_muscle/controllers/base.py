@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import abc
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -95,17 +96,33 @@ def reference_preview(r: ArrayLike | float, H: int) -> NDArray[np.float64]:
     return out
 
 
+#: Largest plausible measurement magnitude [mm]; beyond it a sample is a sensor fault.
+MAX_MEASUREMENT = 1e6
+
+
 def measurement_value(y: Any) -> float:
-    """``y`` as a float, or NaN when it is not a usable real scalar (a bad measurement)."""
-    try:
-        return float(y)
-    except (TypeError, ValueError):
+    """``y`` as a float, or NaN when it is not a usable real scalar (a bad measurement).
+
+    Only real numbers count (``int``, ``float``, numpy real scalars and 0-d arrays); strings,
+    complex numbers, ``None``, arrays of several values, integers beyond the float range
+    (``float(10**400)`` raises ``OverflowError``) and magnitudes beyond
+    :data:`MAX_MEASUREMENT` (1e6 mm, a kilometre: a sensor fault whatever the muscle, and
+    far from where the predictions would overflow) are bad measurements, never exceptions.
+    """
+    if type(y) is float:
+        return y if -MAX_MEASUREMENT <= y <= MAX_MEASUREMENT else math.nan
+    if isinstance(y, bool) or not isinstance(y, (numbers.Real, np.ndarray)):
         return math.nan
+    if isinstance(y, np.ndarray) and (y.ndim != 0 or y.dtype.kind not in "iuf"):
+        return math.nan
+    try:
+        v = float(y)
+    except (TypeError, ValueError, OverflowError):
+        return math.nan
+    return v if -MAX_MEASUREMENT <= v <= MAX_MEASUREMENT else math.nan
 
 
 def is_finite_scalar(y: Any) -> bool:
-    """True when ``y`` is a finite real scalar (a usable measurement)."""
-    try:
-        return math.isfinite(float(y))
-    except (TypeError, ValueError):
-        return False
+    """True when ``y`` is a finite real scalar (a usable measurement, see
+    :func:`measurement_value`)."""
+    return math.isfinite(measurement_value(y))

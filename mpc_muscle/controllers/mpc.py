@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dposv as _dposv
 
 from .._validate import finite_float, model_input_bounds, positive_float, positive_int
+from ..estimation.outliers import InnovationGate
 from ..qp.box_active_set import BoxActiveSet, solve_box_qp
 from ..qp.certificate import DualityCertificate
 from ..qp.condensing import Condensed, weights
@@ -130,7 +131,10 @@ class MPC(Controller):
         predictions, which makes tracking offset-free; default off, as in the thesis. The
         observer ``d += disturbance_gain / (1 - sum a_i) * (y(k) - y(k|k-1))`` removes the
         fraction ``disturbance_gain`` of the estimation error per step (1: deadbeat, but it
-        amplifies measurement noise by ``1 / (1 - sum a_i)``, 47 for G3).
+        amplifies measurement noise by ``1 / (1 - sum a_i)``, 47 for G3). An innovation far
+        outside the recent ones (:class:`~mpc_muscle.estimation.outliers.InnovationGate`, 6
+        sigma, at least 2 mm) is a spike, not a disturbance: it is replaced by the prediction
+        (``info.extra["outlier"]``).
     disturbance_gain : float
         Observer gain fraction in (0, 1] (default 0.2).
     solver_settings : dict, optional
@@ -221,6 +225,8 @@ class MPC(Controller):
         self._pending: tuple[Array, ...] | None = None
         self._pending_K = False
         self._qp_version = 0          # bumped whenever the QP matrices change
+        # innovation test of the disturbance observer (a spike would enter d x 1/(1 - sum a))
+        self._d_gate = InnovationGate(k=6.0, floor=2.0)
         self._exact_be: ExactDenseBackend | None = None
         self._exact_version = -1
         self._cert: DualityCertificate | None = None
@@ -234,19 +240,24 @@ class MPC(Controller):
     def _build(self, A: Array, B: Array, C: Array) -> None:
         """(Re)build every matrix that depends on the model (also used by update_model)."""
         Hp, Hu, nx, n_p = self.Hp, self.Hu, self.nx, self.n_p
-        self._solver_stale = False
-        self._light = False
+        # validate everything before any state changes: a refused model (an adaptive estimate
+        # gone wrong) must leave the controller exactly as it was
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C))):
+            raise ValueError("model: A, B, C must be finite")
         cd = Condensed.build(A, B, C, Hp, Hu, self.Q, self.R)
         H = cd.H
-        ev = np.linalg.eigvalsh(H)
-        if ev[0] <= 1e-12 * max(1.0, float(ev[-1])):
-            raise ValueError(_singular_hessian_message(cd, self.R, ev))
-        self.condensed = cd
+        ev = np.linalg.eigvalsh(H) if np.all(np.isfinite(H)) else np.array([np.nan])
+        if not np.all(np.isfinite(ev)) or ev[0] <= 1e-12 * max(1.0, float(ev[-1])):
+            raise ValueError(_singular_hessian_message(cd, self.R, ev) if np.all(
+                np.isfinite(ev)) else "model: the prediction matrices are not finite")
         sa = float(np.sum(A[0, : self.na]))
-        self._one_m_sa = 1.0 - sa
-        if self.disturbance and abs(self._one_m_sa) < 1e-6:
+        if self.disturbance and abs(1.0 - sa) < 1e-6:
             raise ValueError("disturbance: the model has an integrator (sum of AR "
                              "coefficients = 1); a constant output disturbance is not observable")
+        self._solver_stale = False
+        self._light = False
+        self.condensed = cd
+        self._one_m_sa = 1.0 - sa
         self._Ld = self.disturbance_gain / self._one_m_sa if self.disturbance else 0.0
         ey = np.zeros(nx)
         ey[: self.na] = 1.0
@@ -375,6 +386,8 @@ class MPC(Controller):
         """
         if self._has_rate or self._has_soft or self.disturbance or C.shape[0] != 1:
             return False
+        if not (np.isfinite(A).all() and np.isfinite(B).all()):
+            return False      # _build refuses it, before changing anything
         Hp, Hu, nx = self.Hp, self.Hu, self.nx
         if getattr(self, "_toep", None) is None:
             i = np.arange(1, Hp + 1)[:, None]
@@ -411,6 +424,8 @@ class MPC(Controller):
         ThQ = Theta.T * self.Q
         H = ThQ @ Theta
         H.flat[:: Hu + 1] += self.R
+        if not np.isfinite(H).all():
+            return False
         ThQE = self._ThQE
         ThQE[:, :Hp] = ThQ
         ThQE[:, self._ix:self._iu] = -ThQ @ Psi
@@ -533,6 +548,7 @@ class MPC(Controller):
         self._started = False
         self._u_last = 0.0  # absolute [V]; past inputs are 0 before the first step
         self._d = 0.0
+        self._d_gate.reset()
         self.info = StepInfo()
         if self._box is not None:
             self._box.last = self._box.unconstrained
@@ -566,6 +582,7 @@ class MPC(Controller):
             p[:Hp] = reference_preview(r, Hp)
         yv = measurement_value(y)
         bad = not math.isfinite(yv)
+        outlier = False
         if bad and not self._started:
             self.info = StepInfo(status="bad_measurement", fallback=True)
             return self._hold()
@@ -586,7 +603,11 @@ class MPC(Controller):
                     yd = y_pred
                 else:
                     yd = yv - self.y_op
-                    self._d += self._Ld * (yd - y_pred)
+                    if self._d_gate.accept(yd - y_pred):
+                        self._d += self._Ld * (yd - y_pred)
+                    else:   # one spike must not become a disturbance estimate (x 1/(1-sum a))
+                        yd = y_pred
+                        outlier = True
             else:
                 yd = yv - self.y_op
             if na == 2:
@@ -612,6 +633,8 @@ class MPC(Controller):
         if u != u:  # NaN from an absurd (huge but finite) measurement: hold
             self.info = StepInfo(status="fallback", fallback=True)
             return self._hold()
+        if outlier:
+            self.info.extra["outlier"] = True
         self._u_last = u
         return u
 

@@ -19,8 +19,9 @@ from numpy.typing import ArrayLike
 
 from .._validate import finite_float, model_input_bounds
 from ..dynamics.arx import ARX
+from ..estimation.outliers import InnovationGate
 from ..exceptions import ModelError
-from .base import Controller, StepInfo, is_finite_scalar, reference_preview
+from .base import Controller, StepInfo, measurement_value, reference_preview
 
 
 class MRAC(Controller):
@@ -46,11 +47,26 @@ class MRAC(Controller):
         Command bounds [V].
     adapt : bool
         False freezes the parameters (a fixed-model one-step-ahead controller).
+    b1_min : float, optional
+        Projection of the input-gain estimate: ``b_1`` keeps the sign of the nominal ``b_1``
+        and at least this magnitude [mm/V] (default a tenth of the nominal ``|b_1|``). Eq. 5.8
+        alone only avoids ``b_1 = 0``: one in-range spike could flip its sign, after which
+        Eq. 5.9 drives the valve the wrong way at full opening.
+    innovation_gate : InnovationGate or None
+        Outlier test on the prediction error ``l(k) - phi^T theta``: a sample it refuses is not
+        adapted on (default ``InnovationGate(k=6, floor=1 mm)``; None adapts on everything,
+        as Eq. 5.8).
+
+    Notes
+    -----
+    The projection and the innovation test are additions to the thesis algorithm
+    (docs/thesis-deviations.md).
     """
 
     def __init__(self, model: ARX, *, lam: float = 0.5, eps: float = 0.1,
                  min_gain: float = 1e-3, ref_pole: float = 0.0, u_min: float = -10.0,
-                 u_max: float = 10.0, adapt: bool = True) -> None:
+                 u_max: float = 10.0, adapt: bool = True, b1_min: float | None = None,
+                 innovation_gate: InnovationGate | None | str = "default") -> None:
         super().__init__()
         if not isinstance(model, ARX):
             raise ValueError(f"model must be an ARX model, got {type(model).__name__}")
@@ -71,6 +87,19 @@ class MRAC(Controller):
                              f"is below min_gain = {self.min_gain:g}")
         self.adapt = bool(adapt)
         self._ib = model.na  # index of the input gain b_1 in theta
+        b10 = float(model.theta[self._ib])
+        self._b1_sign = math.copysign(1.0, b10)
+        self.b1_min = (0.1 * abs(b10) if b1_min is None
+                       else finite_float("b1_min", b1_min, "mm/V", lo=0.0))
+        if self.b1_min > abs(b10):
+            raise ValueError(f"b1_min must be <= the nominal |b_1| = {abs(b10):g} mm/V, "
+                             f"got {self.b1_min:g}")
+        if isinstance(innovation_gate, str):
+            innovation_gate = InnovationGate(k=6.0, floor=1.0)
+        if innovation_gate is not None and not isinstance(innovation_gate, InnovationGate):
+            raise ValueError(f"innovation_gate must be an InnovationGate or None, got "
+                             f"{innovation_gate!r}")
+        self.innovation_gate = innovation_gate
         self.reset()
 
     def reset(self) -> None:
@@ -78,6 +107,8 @@ class MRAC(Controller):
         self._y: list[float] | None = None  # l(k-1) .. l(k-na) (deviations), newest first
         self._u = [0.0] * self.model.nb      # u(k-1) .. u(k-nb) (deviations), newest first
         self._l_star: float | None = None
+        if self.innovation_gate is not None:
+            self.innovation_gate.reset()
         self._cmd = 0.0
         self.info = StepInfo()
 
@@ -88,17 +119,20 @@ class MRAC(Controller):
         """Command u(k) [V] for l(k) = ``y`` [mm] and preview ``r`` (uses r(k+1)) [mm]."""
         ref = float(reference_preview(r, 1)[0])
         m = self.model
-        if not is_finite_scalar(y):
+        yv = measurement_value(y)
+        if not math.isfinite(yv):
             self.info = StepInfo(status="bad_measurement", fallback=True,
                                  extra={"theta": self.theta.copy()})
             return self._cmd
-        yk = float(y) - m.y_op
+        yk = yv - m.y_op
         if self._y is None:  # at rest at the first measurement
             self._y = [yk] * m.na
         a_k = 0.0
-        if self.adapt:
-            phi = self._phi(self._y, self._u)           # phi(k-1)
-            e = yk - float(phi @ self.theta)
+        phi = self._phi(self._y, self._u)               # phi(k-1)
+        e = yk - float(phi @ self.theta)
+        gate = self.innovation_gate
+        outlier = gate is not None and math.isfinite(e) and not gate.accept(e)
+        if self.adapt and not outlier:
             gain = phi / (1.0 + float(phi @ phi))
             a_k = 1.0
             cand = self.theta + gain * e
@@ -108,6 +142,10 @@ class MRAC(Controller):
                 if abs(cand[self._ib]) < self.min_gain:  # both zero: keep the estimate
                     a_k = 0.0
                     cand = self.theta
+            ib, s = self._ib, self._b1_sign
+            if s * cand[ib] < self.b1_min:              # projection: sign and size of b_1
+                cand = cand.copy()
+                cand[ib] = s * self.b1_min
             if np.all(np.isfinite(cand)):
                 self.theta = cand
         # reference model
@@ -134,7 +172,8 @@ class MRAC(Controller):
         self._u = [u_sat - m.u_op] + self._u[:-1]
         self._cmd = float(u_sat)
         self.info = StepInfo(status="ok", active=(0,) if u_sat != u else (),
-                             extra={"theta": th.copy(), "a": a_k, "l_star": l_star})
+                             extra={"theta": th.copy(), "a": a_k, "l_star": l_star,
+                                    "outlier": outlier})
         return self._cmd
 
     def __repr__(self) -> str:

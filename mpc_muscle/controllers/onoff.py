@@ -32,8 +32,9 @@ from .._validate import finite_float, positive_int
 from ..dynamics.arx import ARX
 from ..dynamics.boucwen import increment
 from ..dynamics.hybrid import HysteresisARX
+from ..estimation.outliers import InnovationGate
 from ..valve_mode import ValveMode
-from .base import Controller, StepInfo, is_finite_scalar, reference_preview
+from .base import Controller, StepInfo, measurement_value, reference_preview
 
 __all__ = ["MODE_ORDER", "PredictiveOnOff", "RelayOnOff", "ValveMode", "supply_time",
            "switches"]
@@ -59,8 +60,6 @@ AUTO_ENUMERATE_UP_TO = 7
 #: ... and from this on branch-and-bound always; in between (first-order models) branch-and-bound
 #: only when the reference is out of reach at the root (then it resolves in one node).
 AUTO_BNB_FROM = 11
-#: Measurements beyond this magnitude [mm] are treated as sensor faults (costs would overflow).
-MAX_MEASUREMENT = 1e6
 #: Levels per vectorised block in the branch-and-bound.
 _BLOCK = 4
 #: Relative slack of the pruning test, so that rounding in the bound never prunes the optimum.
@@ -148,12 +147,13 @@ class RelayOnOff(Controller):
     def step(self, y: float, r: ArrayLike | float) -> ValveMode:
         """Mode applied from k to k+1 given l(k) [mm] and the preview r(k+1 ..) [mm]."""
         ref = float(reference_preview(r, 1)[0])
-        if not is_finite_scalar(y):
+        yv = measurement_value(y)
+        if not math.isfinite(yv):
             self._prev = ValveMode.KEEP
             self.info = StepInfo(status="bad_measurement", fallback=True,
                                  extra={"mode": ValveMode.KEEP})
             return ValveMode.KEEP
-        l = float(y)
+        l = yv
         if l < ref - self.below:
             mode = ValveMode.SUPPLY
         elif l > ref + self.above:
@@ -558,6 +558,9 @@ class PredictiveOnOff(Controller):
         pen[:, _S] += self.supply_penalty
         self._pen = pen if (self.switch_penalty > 0 or self.supply_penalty > 0) else None
         self._pen_tables: dict[int, NDArray[np.float64]] = {}
+        #: jump test of the measured change that drives the hybrid's w (Eq. 5.58): 3 sigma of
+        #: recent |dl|, at least 12 mm (rig: mean |dl| 3.4 mm, max 9.3 mm at Ts = 0.1 s)
+        self._jump_gate = InnovationGate(k=3.0, floor=12.0, persist=2)
         P = self.horizon
         self._blocks = [_BLOCK] * (P // _BLOCK) + ([P % _BLOCK] if P % _BLOCK else [])
         self._fast1 = not self._hybrid and self.nx == 1
@@ -601,6 +604,8 @@ class PredictiveOnOff(Controller):
     # -- state -----------------------------------------------------------------------------
     def reset(self) -> None:
         self._x: NDArray[np.float64] | None = None
+        self._outlier = False
+        self._jump_gate.reset()
         self._prev = _K          # "past inputs are 0": the valves were closed
         self._seq: list[int] | None = None   # best sequence of the previous step
         self.info = StepInfo()
@@ -616,6 +621,14 @@ class PredictiveOnOff(Controller):
             return
         x = self._x
         dl = ly - x[0]
+        self._outlier = False
+        if self._hybrid and not self._jump_gate.accept(dl):
+            # a jump no muscle makes in one sample (the rig: at most ~9 mm per 0.1 s): one
+            # spike would drive w far off (+20 mm: w -158 -> -1573, then Keep forever), so
+            # the model's own prediction for the applied mode stands in for the measurement
+            self._x = self._pred.children(x.reshape(1, -1))[0, self._prev].copy()
+            self._outlier = True
+            return
         if arx.na > 1:
             x[1:arx.na] = x[: arx.na - 1].copy()
         x[0] = ly
@@ -638,7 +651,8 @@ class PredictiveOnOff(Controller):
         t0 = time.perf_counter()
         P = self.horizon
         ref = reference_preview(r, P)
-        if not is_finite_scalar(y) or abs(float(y)) > MAX_MEASUREMENT:
+        yv = measurement_value(y)
+        if not math.isfinite(yv):                   # non-finite or beyond 1e6 mm
             self._record_input(_K)
             self._seq = None
             self.info = StepInfo(status="bad_measurement", fallback=True,
@@ -646,7 +660,7 @@ class PredictiveOnOff(Controller):
                                  extra={"mode": ValveMode.KEEP, "voltage": 0.0,
                                         "cost": math.nan, "nodes": 0, "sequence": ()})
             return ValveMode.KEEP
-        self._update_state(float(y))
+        self._update_state(yv)
         assert self._x is not None
         rd = ref - self._arx.y_op
         warm = None
@@ -660,6 +674,7 @@ class PredictiveOnOff(Controller):
         self.info = StepInfo(status="ok", iterations=nodes, solve_time=time.perf_counter() - t0,
                              extra={"mode": mode, "voltage": mode.voltage, "cost": J,
                                     "nodes": nodes, "method": self._used,
+                                    "outlier": self._outlier,
                                     "sequence": tuple(MODE_ORDER[i] for i in seq)})
         return mode
 

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
+
 from numpy.typing import ArrayLike
 
 from .._validate import finite_float, input_bounds, positive_float
-from .base import Controller, StepInfo, is_finite_scalar, reference_preview
+from .base import Controller, StepInfo, measurement_value, reference_preview
 
 ANTI_WINDUP = ("clamp", "backcalc", "none")
 
@@ -52,11 +54,12 @@ class PI(Controller):
     def step(self, y: float, r: ArrayLike | float) -> float:
         """Command [V] for measurement ``y`` = l(k) [mm] and reference preview ``r`` [mm]."""
         ref = float(reference_preview(r, 1)[0])
-        if not is_finite_scalar(y):
+        yv = measurement_value(y)
+        if not math.isfinite(yv):
             # hold the last command, integrator frozen
             self.info = StepInfo(status="bad_measurement", fallback=True)
             return self._u
-        e = ref - float(y)
+        e = ref - yv
         integral = self._integral + self.Ts * e
         u = self.kp * e + self.ki * integral
         u_sat = min(max(u, self.u_min), self.u_max)

@@ -19,10 +19,11 @@ from .flow import (
     run_closed_loop,
     volume_from_length,
 )
+from .outliers import InnovationGate
 from .rls import RLS, RLSInfo
 
 __all__ = ["RLS", "THESIS_COEFFICIENTS", "ClosedLoopRun", "DisplacementEstimator",
-           "EstimateInfo", "FlexCalibration", "FlexDisplacementEstimator",
+           "EstimateInfo", "FlexCalibration", "FlexDisplacementEstimator", "InnovationGate",
            "FlowDisplacementEstimator", "ModifiedFlowEstimator", "NetVolume", "RLSInfo",
            "estimate_series", "fit_volume_polynomial", "length_from_volume", "run_closed_loop",
            "volume_from_length"]

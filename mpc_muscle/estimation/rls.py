@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solve_triangular
 
 from .._validate import finite_array, finite_float, positive_int
+from .outliers import InnovationGate
 
 __all__ = ["RLS", "RLSInfo"]
 
@@ -55,6 +56,7 @@ class RLSInfo:
         ``True`` when the last sample was accepted (``False`` before the first update too).
     status : str
         ``"initial"`` (no update yet), ``"ok"``, ``"rejected_nonfinite"`` (state unchanged),
+        ``"rejected_outlier"`` (the innovation test refused the sample; state unchanged),
         ``"trace_rescaled"`` or ``"trace_reset"`` (the covariance bound acted), or
         ``"covariance_reset"`` (``max_trace = inf`` and ``trace(P)`` passed 1e100, the onset of
         an overflow: ``P`` was re-initialised to ``P0``, ``theta`` kept).
@@ -62,7 +64,9 @@ class RLSInfo:
         A-priori prediction error ``eps(k) = y(k) - phi(k)^T theta(k-1)`` of the last accepted
         sample, Eq. 5.23 [unit of ``y``, e.g. mm]; ``nan`` before the first one.
     rejected : int
-        Number of rejected (non-finite) samples.
+        Number of rejected samples (non-finite or outliers).
+    outliers : int
+        Of those, samples refused by the innovation test.
     trace_events : int
         Number of times the covariance bound (or the blow-up guard) rescaled or reset ``P``.
     projected : bool
@@ -80,6 +84,7 @@ class RLSInfo:
     trace_events: int
     projected: bool
     refactorizations: int
+    outliers: int = 0
 
 
 class RLS:
@@ -150,6 +155,11 @@ class RLS:
     refactor_every : int or None
         Accepted for compatibility and validated; the window estimator now refactorises
         (QR) at every sample, so no period is needed.
+    innovation_gate : InnovationGate, optional
+        Outlier test on the a-priori error ``eps(k)``
+        (:class:`~mpc_muscle.estimation.outliers.InnovationGate`): a sample it refuses leaves
+        the state unchanged (status ``"rejected_outlier"``). Default None (every finite sample
+        is used, as in the thesis); the adaptive MPC's default estimator uses one.
 
     Attributes
     ----------
@@ -215,7 +225,7 @@ class RLS:
         "_theta", "_theta_out", "_P", "_P_valid", "_Phi", "_Y", "_head", "_count",
         "_R0aug", "_Rw",
         "_k", "_ok", "_status", "_error", "_rejected", "_trace_events", "_projected",
-        "_refactorizations",
+        "_refactorizations", "_gate", "_outliers",
     )
 
     def __init__(
@@ -231,6 +241,7 @@ class RLS:
         min_abs: float = 0.0,
         projection: Callable[[NDArray[np.float64]], ArrayLike] | None = None,
         refactor_every: int | None = None,
+        innovation_gate: InnovationGate | None = None,
     ) -> None:
         theta0_a = finite_array("theta0", theta0, ndim=1, min_len=1).copy()
         n = theta0_a.size
@@ -294,6 +305,9 @@ class RLS:
             raise ValueError(f"projection must be a callable theta -> theta, got {projection!r}")
         self._projection = projection
         self._has_projection = self._sign_index is not None or projection is not None
+        if innovation_gate is not None and not isinstance(innovation_gate, InnovationGate):
+            raise ValueError(f"innovation_gate must be an InnovationGate, got {innovation_gate!r}")
+        self._gate = innovation_gate
 
         if self._L is None:
             self._refactor_every = 0
@@ -341,6 +355,9 @@ class RLS:
         self._status = "initial"
         self._error = math.nan
         self._rejected = 0
+        self._outliers = 0
+        if self._gate is not None:
+            self._gate.reset()
         self._trace_events = 0
         self._refactorizations = 0
         self._project()
@@ -392,10 +409,19 @@ class RLS:
             self._update_window(phi, y)
         return (self._theta_out if self._has_projection else self._theta).copy()
 
-    def _reject(self) -> None:
+    def _reject(self, status: str = "rejected_nonfinite") -> None:
         self._ok = False
-        self._status = "rejected_nonfinite"
+        self._status = status
         self._rejected += 1
+        if status == "rejected_outlier":
+            self._outliers += 1
+
+    def _outlier(self, eps: float) -> bool:
+        """True (and the sample refused) when the innovation test rejects ``eps``."""
+        if self._gate is None or self._gate.accept(eps):
+            return False
+        self._reject("rejected_outlier")
+        return True
 
     def _update_standard(self, phi: NDArray[np.float64], y: float) -> None:
         P = self._P
@@ -405,6 +431,14 @@ class RLS:
         # Nothing has been written yet: an overflow (absurd P or theta) leaves the state intact.
         if not (math.isfinite(den) and math.isfinite(eps)):
             self._reject()
+            return
+        if not den > 0.0:      # P lost positive definiteness (rounding): start it afresh
+            P[...] = self._P0
+            self._status = "covariance_reset"
+            self._trace_events += 1
+            self._ok, self._rejected = False, self._rejected + 1
+            return
+        if self._outlier(eps):
             return
         self._theta += Pphi * (eps / den)                                            # (5.22)
         v = Pphi * (1.0 / math.sqrt(den))
@@ -435,6 +469,8 @@ class RLS:
         eps = y - phi.dot(th)                             # a-priori error             (5.23)
         if not math.isfinite(eps):
             self._reject()
+            return
+        if self._outlier(eps):
             return
         full = self._count == self._L
         n, h = self._n, self._head
@@ -583,6 +619,7 @@ class RLS:
             k=self._k, ok=self._ok, status=self._status, error=self._error,
             rejected=self._rejected, trace_events=self._trace_events,
             projected=self._projected, refactorizations=self._refactorizations,
+            outliers=self._outliers,
         )
 
     def __repr__(self) -> str:

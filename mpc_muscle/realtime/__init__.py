@@ -1,0 +1,20 @@
+"""Real-time use (SPEC section 10): clocks, the I/O protocol and devices, the fixed-rate loop.
+
+* :mod:`~.clocks` -- :class:`MonotonicClock` (wall clock, watchdog thread), :class:`SimulatedClock`.
+* :mod:`~.devices` -- the :class:`IODevice` protocol (threading and safety contracts),
+  :class:`RigIO` (the virtual rig as an in-process device with its own deadline).
+* :mod:`~.server` -- :class:`RigServer` / :class:`RemoteRigIO`: the virtual rig in its own
+  process, enforcing the device-side deadline however the loop's interpreter is stalled.
+* :mod:`~.monitors` -- measurement checks (frozen sensor included) and the saturation monitor.
+* :mod:`~.loop` -- :class:`RealtimeLoop`, :class:`RealtimeRun`, :class:`FaultEvent`,
+  :func:`run_realtime`.
+"""
+
+from .clocks import MonotonicClock, SimulatedClock
+from .devices import DEFAULT_Y_RANGE, IODevice, RigIO
+from .loop import FAULT_KINDS, ON_FAULT, FaultEvent, RealtimeLoop, RealtimeRun, run_realtime
+from .server import RemoteRigIO, RigServer
+
+__all__ = ["DEFAULT_Y_RANGE", "FAULT_KINDS", "ON_FAULT", "FaultEvent", "IODevice",
+           "MonotonicClock", "RealtimeLoop", "RealtimeRun", "RemoteRigIO", "RigIO", "RigServer",
+           "SimulatedClock", "run_realtime"]
