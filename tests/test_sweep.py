@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import time
 
 import pytest
 
@@ -151,7 +152,7 @@ def test_tidy_csv_round_trip(tmp_path):
 def test_progress_bar_reports_on_stderr(capsys):
     run_sweep(grid(BASE, Hp=[4, 5]), jobs=1, progress=True)
     err = capsys.readouterr().err
-    assert "2/2" in err and "sweep [" in err
+    assert "2/2" in err and "sweep:" in err            # tqdm: "sweep: 100%|...| 2/2"
     run_sweep(grid(BASE, Hp=[4]), jobs=1, progress=False)
     assert capsys.readouterr().err == ""
 
@@ -193,3 +194,74 @@ def test_main_gives_one_line_error_for_bad_grid(capsys):
     assert sweep.main(["--grid", "nope=1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown sweep axis 'nope'" in err[0]
+
+
+# -- safe sweeps (issue "safe loop", item 8) ----------------------------------------------------
+def _fifo_config(path):
+    """A configuration whose reference reads a FIFO nobody writes: it blocks forever."""
+    return {**BASE, "reference": {"kind": "csv", "path": str(path)}}
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_hanging_configuration_times_out_and_the_csv_is_written(tmp_path, jobs):
+    # item 8: one configuration reading a FIFO hung the sweep and no CSV was written
+    import os
+
+    fifo = tmp_path / "hang.fifo"
+    os.mkfifo(fifo)
+    cfgs = [dict(BASE), _fifo_config(fifo), dict(BASE)]
+    out = tmp_path / "sweep.csv"
+    t0 = time.perf_counter()
+    rows = run_sweep(cfgs, jobs=jobs, progress=False, timeout=3.0, out=out)
+    assert time.perf_counter() - t0 < 60
+    assert [r["status"] for r in rows] == ["ok", "error", "ok"]
+    assert rows[1]["error"].startswith("timeout")
+    assert [r["status"] for r in read_csv(out)] == ["ok", "error", "ok"]
+
+
+def test_a_killed_worker_takes_nothing_with_it(tmp_path):
+    # item 8: one killed worker failed every remaining configuration (0 of 12 ok,
+    # BrokenProcessPool); now its running configuration is retried on a fresh worker
+    import multiprocessing as mp
+    import os
+    import signal
+    import threading
+
+    cfgs = [dict(BASE, seed=i, duration=60.0) for i in range(12)]
+    out = tmp_path / "sweep.csv"
+    partial = tmp_path / "sweep.csv.partial.jsonl"
+    killed = []
+
+    def killer():
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < 120:
+            if partial.exists() and len(partial.read_text().splitlines()) >= 2:
+                kids = [p for p in mp.active_children() if p.name == "mpc-muscle-sweep-worker"]
+                if kids:
+                    os.kill(kids[0].pid, signal.SIGKILL)   # mid-batch, most likely mid-run
+                    killed.append(kids[0].pid)
+                    return
+            time.sleep(0.01)
+
+    th = threading.Thread(target=killer, daemon=True)
+    th.start()
+    rows = run_sweep(cfgs, jobs=2, progress=False, timeout=120.0, batch=4, out=out)
+    th.join(timeout=1.0)
+    assert killed
+    assert [r["status"] for r in rows] == ["ok"] * 12, [(r["index"], r.get("error"))
+                                                         for r in rows]
+    assert not partial.exists()                             # complete: only the CSV stays
+    ref = run_sweep(cfgs[:3], jobs=1, progress=False)       # and the same results
+    for a, b in zip(rows, ref):
+        assert a["mean_abs_error"] == b["mean_abs_error"]
+
+
+def test_cli_exit_status_is_1_when_a_configuration_fails(tmp_path, capsys):
+    from mpc_muscle import cli
+
+    code = cli.main(["sweep", "--grid", "controller=mpc,no-such-kind", "--duration", "1",
+                     "--jobs", "1", "--no-progress", "--out", str(tmp_path)])
+    assert code == 1
+    assert "1 failed" in capsys.readouterr().out
+    assert cli.main(["sweep", "--grid", "Hp=4", "--duration", "1", "--jobs", "1",
+                     "--no-progress"]) == 0

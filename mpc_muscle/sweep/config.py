@@ -1,0 +1,367 @@
+"""Sweep configurations as plain data: axes, thesis defaults, validation, object building.
+
+A configuration is plain data (so it pickles and is rebuilt in any worker)::
+
+    {"controller": {"kind": "mpc", "model": "thesis-g3", "Hp": 5, "Hu": 5, "Q": 1.0, "R": 0.1},
+     "plant": {"kind": "rig", "load_kg": 3.5, "Ts": 0.1},
+     "reference": {"kind": "sine", "frequency": 0.2},
+     "duration": 30.0, "seed": 0, "skip": 0.0}
+
+:func:`grid` builds the cartesian product of a few axes over a base configuration,
+:func:`normalize` fills in the thesis defaults and checks the keys, :func:`build` makes the
+plant, controller and reference of one configuration.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+import re
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+__all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "METRIC_COLUMNS", "SECTIONS", "TIMING_COLUMNS",
+           "TOP_LEVEL", "build", "default_config", "flatten", "grid", "normalize",
+           "parse_grid"]
+
+#: columns that measure time on the machine and so differ between otherwise identical runs
+TIMING_COLUMNS = ("wall_time", "step_time_median", "step_time_p99")
+
+#: metric columns, in the order of :meth:`~mpc_muscle.sim.Run.metrics`
+METRIC_COLUMNS = ("mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
+                  "step_time_median", "step_time_p99", "fallbacks")
+
+SECTIONS = ("controller", "plant", "reference")
+TOP_LEVEL = ("duration", "seed", "skip", "label")
+
+#: short axis names accepted by :func:`grid` and ``--grid`` -> (section, key); any other
+#: parameter is given with its dotted path, e.g. ``controller.du_max`` or ``plant.noise_std``
+ALIASES: dict[str, tuple[str | None, str]] = {
+    "controller": ("controller", "kind"),
+    "model": ("controller", "model"),
+    "Hp": ("controller", "Hp"),
+    "Hu": ("controller", "Hu"),
+    "Q": ("controller", "Q"),
+    "R": ("controller", "R"),
+    "solver": ("controller", "solver"),
+    "constrained": ("controller", "constrained"),
+    "kp": ("controller", "kp"),
+    "ki": ("controller", "ki"),
+    "Tref": ("controller", "Tref"),
+    "horizon": ("controller", "horizon"),
+    "method": ("controller", "method"),
+    "band": ("controller", "band"),
+    "plant": ("plant", "kind"),
+    "load": ("plant", "load_kg"),
+    "load_kg": ("plant", "load_kg"),
+    "Ts": ("plant", "Ts"),
+    "valves": ("plant", "valves"),
+    "supply_pressure": ("plant", "supply_pressure"),
+    "noise_std": ("plant", "noise_std"),
+    "reference": ("reference", "kind"),
+    "offset": ("reference", "offset"),
+    "amplitude": ("reference", "amplitude"),
+    "frequency": ("reference", "frequency"),
+    "phase": ("reference", "phase"),
+    "duration": (None, "duration"),
+    "seed": (None, "seed"),
+    "skip": (None, "skip"),
+    "label": (None, "label"),
+}
+
+#: thesis settings filled in for each controller kind (Ts 0.1 s, G3 for proportional MPC,
+#: G4 for predictive On/Off; PI gains of section 5.2)
+CONTROLLER_DEFAULTS: dict[str, dict[str, Any]] = {
+    "mpc": {"model": "thesis-g3", "Hp": 5, "Hu": None, "Q": 1.0, "R": 0.1, "solver": "osqp"},
+    "ampc": {"model": "thesis-g3", "Hp": 5, "Hu": None, "Q": 1.0, "R": 0.1, "solver": "osqp"},
+    "one-point": {"model": "thesis-g3", "Hp": 5, "Tref": 0.0},
+    "pi": {"kp": 0.65, "ki": 12.12},
+    "mrac": {"model": "thesis-g3"},
+    "predictive-onoff": {"model": "thesis-g4", "horizon": 4, "method": "enumerate"},
+    "relay": {"band": 1.0},
+}
+ONOFF_KINDS = ("predictive-onoff", "relay")
+PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
+    "rig": {"load_kg": 0.0, "Ts": 0.1},
+    "model": {"model": "thesis-g3"},
+}
+REFERENCE_DEFAULTS: dict[str, dict[str, Any]] = {
+    "sine": {"offset": None, "amplitude": 25.0, "frequency": 0.2, "phase": 0.0},
+    "rectangle": {}, "step": {}, "staircase": {}, "prbs": {}, "constant": {}, "csv": {},
+}
+#: thesis sine offsets [mm]: 95 mm without load, 75 mm under load (SPEC section 9)
+OFFSET_NO_LOAD, OFFSET_LOADED = 95.0, 75.0
+
+
+# -- configurations --------------------------------------------------------------------------
+def default_config() -> dict[str, Any]:
+    """The base configuration: thesis MPC on the virtual rig, thesis sine, 30 s, seed 0."""
+    return {"controller": {"kind": "mpc"}, "plant": {"kind": "rig"},
+            "reference": {"kind": "sine"}, "duration": 30.0, "seed": 0}
+
+
+def _axis_path(name: str) -> tuple[str | None, str]:
+    if name in ALIASES:
+        return ALIASES[name]
+    if "." in name:
+        section, key = name.split(".", 1)
+        if section in SECTIONS and key:
+            return section, key
+    raise ValueError(f"unknown sweep axis {name!r}: use one of {sorted(ALIASES)} or a dotted "
+                     f"path such as 'controller.du_max', 'plant.noise_std', "
+                     f"'reference.amplitude'")
+
+
+def grid(base: Mapping[str, Any] | None = None, **axes: Any) -> list[dict[str, Any]]:
+    """Cartesian product of ``axes`` over ``base``: one configuration per grid point.
+
+    Parameters
+    ----------
+    base : dict, optional
+        Configuration every point starts from (default :func:`default_config`).
+    **axes : sequence or scalar
+        Axis name -> values. Names are the short aliases of :data:`ALIASES` (``Hp``, ``R``,
+        ``load`` [kg], ``frequency`` [Hz], ``controller`` (kind), ``seed`` ...) or dotted
+        paths (``controller.du_max``). A scalar (or a string) is a one-value axis.
+
+    Returns
+    -------
+    list of dict
+        ``prod(len(values))`` configurations; the last axis varies fastest. A kind axis
+        (``controller``, ``plant``, ``reference``) starts its section afresh, so parameters of
+        the base's kind do not leak into another kind.
+
+    Examples
+    --------
+    >>> len(grid(Hp=[4, 5, 6], R=[0.01, 0.1, 1.0], load=[0.0, 3.5]))
+    18
+    """
+    base_cfg = default_config() if base is None else copy.deepcopy(dict(base))
+    names = list(axes)
+    paths = {name: _axis_path(name) for name in names}
+    # kinds are applied first at every point so that they start their section afresh
+    apply_order = sorted(range(len(names)), key=lambda i: paths[names[i]][1] != "kind")
+    values = []
+    for n in names:
+        v = axes[n]
+        if isinstance(v, (str, bytes)) or not isinstance(v, Iterable):
+            v = [v]
+        v = list(v)
+        if not v:
+            raise ValueError(f"sweep axis {n!r} has no values")
+        values.append(v)
+    out = []
+    for point in itertools.product(*values):
+        cfg = copy.deepcopy(base_cfg)
+        for i in apply_order:
+            section, key = paths[names[i]]
+            v = copy.deepcopy(point[i])
+            if section is None:
+                cfg[key] = v
+                continue
+            sec = dict(cfg.get(section) or {})
+            if key == "kind" and sec.get("kind") != v:
+                sec = {}
+            sec[key] = v
+            cfg[section] = sec
+        out.append(cfg)
+    return out
+
+
+def normalize(config: Mapping[str, Any]) -> dict[str, Any]:
+    """A complete copy of ``config``: kinds and thesis defaults filled in, keys checked.
+
+    The sine offset ``None`` becomes 95 mm without load and 75 mm under load; the rig's valves
+    default to ``"onoff"`` for the On/Off controllers, else ``"proportional"``.
+    """
+    if not isinstance(config, Mapping):
+        raise ValueError(f"a configuration must be a dict, got {type(config).__name__}")
+    unknown = set(config) - set(SECTIONS) - set(TOP_LEVEL)
+    if unknown:
+        raise ValueError(f"unknown configuration keys {sorted(unknown)}; allowed: "
+                         f"{list(SECTIONS) + list(TOP_LEVEL)}")
+    cfg: dict[str, Any] = {}
+    for section, table, default_kind in (("controller", CONTROLLER_DEFAULTS, "mpc"),
+                                         ("plant", PLANT_DEFAULTS, "rig"),
+                                         ("reference", REFERENCE_DEFAULTS, "sine")):
+        sec = config.get(section) or {}
+        if not isinstance(sec, Mapping):
+            raise ValueError(f"{section} must be a dict with a 'kind', got {sec!r}")
+        kind = sec.get("kind", default_kind)
+        if kind not in table:
+            raise ValueError(f"{section} kind must be one of {sorted(table)}, got {kind!r}")
+        cfg[section] = {"kind": kind, **table[kind],
+                        **{k: copy.deepcopy(v) for k, v in sec.items() if k != "kind"}}
+    plant, ctrl, ref = cfg["plant"], cfg["controller"], cfg["reference"]
+    if plant["kind"] == "rig":
+        plant.setdefault("valves", "onoff" if ctrl["kind"] in ONOFF_KINDS else "proportional")
+    if ref["kind"] == "sine" and ref.get("offset") is None:
+        loaded = float(plant.get("load_kg", 0.0) or 0.0) > 0.0
+        ref["offset"] = OFFSET_LOADED if loaded else OFFSET_NO_LOAD
+    cfg["duration"] = config.get("duration", 30.0)
+    cfg["seed"] = config.get("seed", 0)
+    cfg["skip"] = config.get("skip", 0.0)
+    if "label" in config:
+        cfg["label"] = config["label"]
+    seed = cfg["seed"]
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    return cfg
+
+
+def _model(name: Any) -> Any:
+    from .. import catalog
+
+    if not isinstance(name, str):
+        raise ValueError(f"model must be a catalogue name (see `mpc-muscle models`), got "
+                         f"{name!r}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # unstable catalogue models warn on load
+        return catalog.load(name)
+
+
+def _build_plant(p: dict[str, Any], seed: int) -> Any:
+    from ..rig import ModelPlant, VirtualRig
+
+    kw = {k: v for k, v in p.items() if k != "kind"}
+    if p["kind"] == "rig":
+        return VirtualRig(**kw, seed=seed)
+    return ModelPlant(_model(kw.pop("model")), **kw, seed=seed)
+
+
+def _build_controller(c: dict[str, Any], Ts: float) -> Any:
+    from ..controllers import (
+        MPC,
+        MRAC,
+        PI,
+        AdaptiveMPC,
+        OneCoincidentMPC,
+        PredictiveOnOff,
+        RelayOnOff,
+    )
+
+    kind = c["kind"]
+    kw = {k: v for k, v in c.items() if k != "kind"}
+    if kind == "pi":
+        return PI(**{"Ts": Ts, **kw})
+    if kind == "relay":
+        band = kw.pop("band", 1.0)
+        return RelayOnOff(tuple(band) if isinstance(band, list) else band, **{"Ts": Ts, **kw})
+    cls = {"mpc": MPC, "ampc": AdaptiveMPC, "one-point": OneCoincidentMPC, "mrac": MRAC,
+           "predictive-onoff": PredictiveOnOff}[kind]
+    model = _model(kw.pop("model"))
+    return cls(model, **kw)
+
+
+def _build_reference(r: dict[str, Any]) -> Any:
+    from .. import references as refs
+
+    kind = r["kind"]
+    kw = {k: v for k, v in r.items() if k != "kind"}
+    if kind == "csv":
+        if "path" not in kw:
+            raise ValueError("reference kind 'csv' needs a 'path'")
+        return refs.Samples.from_csv(kw.pop("path"), **kw)
+    if kind == "staircase" and "levels" in kw:
+        kw["levels"] = tuple(kw["levels"])
+    cls = {"sine": refs.Sine, "rectangle": refs.Rectangle, "step": refs.Step,
+           "staircase": refs.Staircase, "prbs": refs.PRBSReference,
+           "constant": refs.Constant}[kind]
+    return cls(**kw)
+
+
+def build(config: Mapping[str, Any]) -> tuple[Any, Any, Any, float, int]:
+    """Objects of one configuration: ``(plant, controller, reference, duration [s], seed)``.
+
+    Controller kinds: ``mpc`` (:class:`~mpc_muscle.MPC`), ``ampc``
+    (:class:`~mpc_muscle.AdaptiveMPC`), ``one-point`` (:class:`~mpc_muscle.OneCoincidentMPC`),
+    ``pi``, ``mrac``, ``predictive-onoff``, ``relay``; other keys are the constructor's
+    keywords, ``model`` a catalogue name, and PI / relay take the plant's ``Ts`` unless given.
+    Plant kinds: ``rig`` (:class:`~mpc_muscle.VirtualRig` keywords) and ``model``
+    (:class:`~mpc_muscle.ModelPlant` of a catalogue ``model``). Reference kinds: ``sine``,
+    ``rectangle``, ``step``, ``staircase``, ``prbs``, ``constant`` (the
+    :mod:`~mpc_muscle.references` classes' keywords) and ``csv`` (``path``, ``time``,
+    ``column``).
+    """
+    cfg = normalize(config)
+    plant = _build_plant(cfg["plant"], cfg["seed"])
+    controller = _build_controller(cfg["controller"], float(plant.Ts))
+    reference = _build_reference(cfg["reference"])
+    return plant, controller, reference, float(cfg["duration"]), int(cfg["seed"])
+
+
+def flatten(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """A configuration as one flat row: ``controller.Hp``, ``plant.load_kg``, ..."""
+    row: dict[str, Any] = {}
+    for section in SECTIONS:
+        sec = cfg.get(section)
+        if isinstance(sec, Mapping):
+            for k, v in sec.items():
+                row[f"{section}.{k}"] = v
+        elif sec is not None:
+            row[section] = sec
+    for k, v in cfg.items():
+        if k not in SECTIONS:
+            row[k] = v
+    return row
+
+
+_INT = re.compile(r"[+-]?\d+")
+
+
+def _split_top(s: str) -> list[str]:
+    parts, depth, cur = [], 0, ""
+    for ch in s:
+        if ch in "[(":
+            depth += 1
+        elif ch in "])":
+            depth -= 1
+        if ch == "," and depth == 0:
+            parts.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    parts.append(cur)
+    return [p.strip() for p in parts]
+
+
+def _value(s: str) -> Any:
+    low = s.lower()
+    if low in ("none", "null"):
+        return None
+    if low in ("true", "false"):
+        return low == "true"
+    if _INT.fullmatch(s):
+        return int(s)
+    try:
+        return float(s)
+    except ValueError:
+        pass
+    if s.startswith("["):
+        try:
+            return json.loads(s)
+        except ValueError:
+            raise ValueError(f"bad list value {s!r} (write it as JSON, e.g. [1,1,2])") from None
+    return s
+
+
+def parse_grid(specs: Sequence[str]) -> dict[str, list[Any]]:
+    """``["Hp=4,5,6", "R=0.01,0.1"]`` -> ``{"Hp": [4, 5, 6], "R": [0.01, 0.1]}``.
+
+    Values are ints, floats, ``true``/``false``, ``none``, JSON lists (``Q=[1,1,2],[1,1,1]``)
+    or strings; the names are checked against :data:`ALIASES` / dotted paths.
+    """
+    axes: dict[str, list[Any]] = {}
+    for spec in specs:
+        name, sep, vals = spec.partition("=")
+        name = name.strip()
+        if not sep or not name or not vals.strip():
+            raise ValueError(f"bad --grid item {spec!r}: write NAME=V1,V2,... "
+                             f"(e.g. Hp=4,5,6)")
+        _axis_path(name)
+        if name in axes:
+            raise ValueError(f"--grid axis {name!r} given twice")
+        axes[name] = [_value(v) for v in _split_top(vals)]
+    return axes

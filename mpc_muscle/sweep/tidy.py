@@ -1,0 +1,150 @@
+"""The sweep's results as one tidy CSV: one row per configuration, one column per variable.
+
+Floats are written with ``repr`` (exact round trip), lists as JSON, ``None`` as blank; the file
+is written atomically. While a sweep runs, each finished row is also appended to a JSON-lines
+file beside it (``<out>.partial.jsonl``, flushed per row), so an interrupted sweep keeps what
+it finished; :func:`read_partial` reads it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from .._io import atomic_write_text
+from .config import METRIC_COLUMNS, SECTIONS, TOP_LEVEL
+
+__all__ = ["PartialRows", "read_csv", "read_partial", "to_csv_text", "write_csv"]
+
+
+def _columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    head = ["index"]
+    cfg_cols: list[str] = []
+    other: list[str] = []
+    tail = ["status", *METRIC_COLUMNS, "wall_time", "error"]
+    for r in rows:
+        for k in r:
+            if k in head or k in tail or k in cfg_cols or k in other:
+                continue
+            (cfg_cols if ("." in k or k in TOP_LEVEL) else other).append(k)
+    rank = {s: i for i, s in enumerate(SECTIONS)}
+    cfg_cols.sort(key=lambda c: rank.get(c.split(".", 1)[0], len(SECTIONS)))  # stable
+    present = {k for r in rows for k in r}
+    return [c for c in head + cfg_cols + other + tail if c in present]
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, (list, tuple, dict)):
+        return json.dumps(v)
+    if hasattr(v, "item") and not isinstance(v, str):  # numpy scalars
+        return _cell(v.item())
+    return str(v)
+
+
+_INT = re.compile(r"[+-]?\d+")
+
+
+def _parse(s: str) -> Any:
+    if s == "":
+        return None
+    if s in ("True", "False"):
+        return s == "True"
+    if _INT.fullmatch(s):
+        return int(s)
+    try:
+        return float(s)
+    except ValueError:
+        pass
+    if s[:1] in "[{":
+        try:
+            return json.loads(s)
+        except ValueError:
+            pass
+    return s
+
+
+def to_csv_text(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Rows as tidy CSV text: one row per configuration, the union of columns (blank = none).
+
+    Floats are written with ``repr`` (exact round trip), lists as JSON, ``None`` as blank.
+    """
+    cols = _columns(rows)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([_cell(r.get(c)) for c in cols])
+    return buf.getvalue()
+
+
+def write_csv(path: str | os.PathLike[str], rows: Sequence[Mapping[str, Any]]) -> Path:
+    """Write :func:`to_csv_text` to ``path`` atomically; returns the path."""
+    return atomic_write_text(path, to_csv_text(rows))
+
+
+def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Rows of a CSV written by :func:`write_csv` (blank cells -> ``None``, numbers parsed)."""
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        head = next(reader)
+        return [{k: _parse(v) for k, v in zip(head, line)} for line in reader if line]
+
+
+class PartialRows:
+    """Append finished rows to ``<out>.partial.jsonl`` as they come (one flushed line each)."""
+
+    def __init__(self, out: str | os.PathLike[str] | None) -> None:
+        self.path = None if out is None else Path(str(out) + ".partial.jsonl")
+        self._fh: Any = None
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = open(self.path, "w", encoding="utf-8")  # noqa: SIM115
+
+    def add(self, row: Mapping[str, Any]) -> None:
+        """Record one finished row."""
+        if self._fh is not None:
+            self._fh.write(json.dumps(row, default=_jsonable) + "\n")
+            self._fh.flush()
+
+    def close(self, remove: bool) -> None:
+        """Close the file; ``remove`` it once the full CSV is written."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+            if remove and self.path is not None:
+                try:
+                    self.path.unlink()
+                except OSError:
+                    pass
+
+
+def _jsonable(v: Any) -> Any:
+    if hasattr(v, "item"):
+        return v.item()
+    return repr(v)
+
+
+def read_partial(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Rows of a ``.partial.jsonl`` file left by an interrupted sweep."""
+    rows = []
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            line = line.strip()
+            if line:
+                try:
+                    rows.append(json.loads(line))
+                except ValueError:   # the line being written when the sweep was killed
+                    break
+    return rows
