@@ -49,7 +49,7 @@ from .exceptions import (
     UnstableModelWarning,
 )
 from .ident import fit_arx, prbs
-from .realtime import IODevice, RealtimeLoop, RealtimeRun, RigIO, run_realtime
+from .realtime import IODevice, RealtimeLoop, RealtimeRun, RigIO, RigServer, run_realtime
 from .rig import Measurement, ModelPlant, RigParameters, VirtualRig
 from .sim import Run, simulate
 from .valve_mode import ValveMode
@@ -83,6 +83,7 @@ __all__ = [
     "RealtimeLoop",
     "RealtimeRun",
     "RigIO",
+    "RigServer",
     "Run",
     "RelayOnOff",
     "ValveMode",

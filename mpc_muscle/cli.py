@@ -261,7 +261,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.steps < 100:
         raise ValueError(f"steps must be >= 100 (periods per scenario), got {args.steps}")
     res = run_campaign(args.steps, rls_steps=args.rls_steps, wall_steps=args.wall_steps,
-                       seed=args.seed)
+                       seed=args.seed, progress=True)
     fig = res.figures()
     if args.json:
         print(json.dumps(fig, indent=1))
@@ -347,8 +347,9 @@ def build_parser() -> argparse.ArgumentParser:
     st.set_defaults(func=cmd_study)
     ca = sub.add_parser("campaign", help="fault-injection campaign on the virtual rig with "
                         "every controller; prints the safety and deadline figures")
-    ca.add_argument("--steps", type=_count, default=1000,
-                    help="periods per simulated-time scenario (default 1000, >= 100)")
+    ca.add_argument("--steps", type=_count, default=45_000,
+                    help="periods per simulated-time scenario (default 45000: with the RLS "
+                    "and wall-clock parts more than 10^6 steps in all; >= 100)")
     ca.add_argument("--rls-steps", type=_count, default=100_000,
                     help="zero-excitation AMPC/RLS steps (default 100000; 0 skips)")
     ca.add_argument("--wall-steps", type=_count, default=1000,

@@ -7,12 +7,13 @@ import json
 import pytest
 
 from mpc_muscle import cli
-from mpc_muscle.campaign import CONTROLLERS, run_campaign, zero_excitation_rls
+from mpc_muscle.campaign import CONTROLLERS, INJECTED_KINDS, run_campaign, zero_excitation_rls
+from mpc_muscle.campaign.inject import MUST_DETECT
 
 
 @pytest.fixture(scope="module")
 def campaign_figures():
-    res = run_campaign(200, rls_steps=0, wall_steps=0)
+    res = run_campaign(700, rls_steps=0, wall_steps=0)
     return res.figures()
 
 
@@ -26,6 +27,21 @@ def test_every_controller_every_fault(campaign_figures):
     assert f["plant_periods_unsafe_after_fault"] == 0
     assert f["stop_policy_ok"]
     assert f["faults_injected"].get("solver_failure", 0) > 0
+
+
+def test_every_kind_is_injected_and_counted_injected_and_detected(campaign_figures):
+    # safe-loop issue, item 9: the campaign injects what the fault scripts found, and counts
+    # each kind as injected and as detected separately (solver failures were "detected" by
+    # definition)
+    f = campaign_figures
+    inj, det = f["faults_injected"], f["faults_detected"]
+    assert set(INJECTED_KINDS) | {"solver_failure"} <= set(inj)
+    for kind in sorted(MUST_DETECT) + ["solver_failure", "frozen"]:
+        assert det[kind] == inj[kind] > 0, kind
+    assert 0 < det["spike_in_range"] <= inj["spike_in_range"]   # some are absorbed, harmless
+    assert f["unplanned_faults"] == 0
+    assert f["frozen_undetected_driven_periods"] == 0
+    assert f["frozen_detection_s_max"] <= 1.0
 
 
 def test_zero_excitation_rls_bounded():

@@ -355,11 +355,17 @@ def test_both_solvers_failing_fall_back_to_saturated_unconstrained_move(monkeypa
     assert n_fb > 5
 
 
-def test_osqp_polishing_prints_nothing(capfd):
-    ctrl = MPC(G3, Hp=10, Hu=5, du_max=1.0, du_min=-1.0, y_max=50.0)
-    y, hist = 0.0, History(G3, 0.0)
-    for _ in range(30):
-        y = hist.plant_step(ctrl.step(y, 60.0))
+def test_osqp_solves_print_nothing(capfd):
+    # OSQP 1.x polishing printed "Polishing not needed ..." to stdout in the fault campaign
+    # (MPC-osqp on the rig), corrupting `mpc-muscle campaign --json`
+    import mpc_muscle as mm
+    from mpc_muscle.experiments import nominal
+
+    for ctrl in (MPC(G3, Hp=10, Hu=5, du_max=1.0, du_min=-1.0, y_max=50.0),
+                 MPC(nominal("thesis-g3"), Hp=5, Hu=5)):
+        run = mm.simulate(mm.VirtualRig(Ts=0.1, seed=1), ctrl,
+                          mm.references.Sine(95.0, 25.0, 0.2), 30.0)
+        assert sum(s == "solved" for s in run.status) > 10
     out, err = capfd.readouterr()
     assert out == "" and err == ""
 

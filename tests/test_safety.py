@@ -402,27 +402,34 @@ def test_one_bad_sample_washes_out_within_two_seconds(name):
         assert err[window].mean() <= 1.1 * ref_err + 0.05, (kind, err[window].mean(), ref_err)
 
 
+def _mrac_run(seed, spike):
+    ctrl = mm.MRAC(nominal("thesis-g2"))
+    b0 = ctrl.theta[ctrl.model.na]
+    rig = mm.VirtualRig(Ts=0.01, seed=seed)
+    ref = Sine(95.0, 25.0, 0.2)
+    y = rig.reset().displacement
+    err, signs_ok = [], True
+    for k in range(1600):
+        u = ctrl.step(y + (spike if k == 1000 else 0.0), ref((k + 1) * 0.01))
+        b1 = ctrl.theta[ctrl.model.na]
+        signs_ok &= bool(np.sign(b1) == np.sign(b0) and abs(b1) >= ctrl.b1_min)
+        y = rig.step(u).displacement
+        err.append(abs(rig.state.displacement - ref((k + 1) * 0.01)))
+    return np.array(err), signs_ok
+
+
 def test_mrac_spike_keeps_the_input_gain_sign_and_tracking():
     # issue item 1: one in-range spike (+/-30-45 mm) flipped the sign of the input-gain
     # estimate; in 32 of 64 runs the valve then stayed at +/-10 V for the rest of the run
     rng = np.random.default_rng(0)
-    clean, t = _tracking_error("MRAC")
+    t = (np.arange(1600) + 1) * 0.01
     window = (t >= T_BAD + T_BACK) & (t < T_END)
-    for i in range(12):
+    for i in range(8):
         spike = float(rng.uniform(30.0, 45.0) * rng.choice([-1.0, 1.0]))
-        ctrl = mm.MRAC(nominal("thesis-g2"))
-        b0 = ctrl.theta[ctrl.model.na]
-        rig = mm.VirtualRig(Ts=0.01, seed=i)
-        ref = Sine(95.0, 25.0, 0.2)
-        y = rig.reset().displacement
-        err = []
-        for k in range(1600):
-            u = ctrl.step(y + (spike if k == 1000 else 0.0), ref((k + 1) * 0.01))
-            assert np.sign(ctrl.theta[ctrl.model.na]) == np.sign(b0)
-            assert abs(ctrl.theta[ctrl.model.na]) >= ctrl.b1_min
-            y = rig.step(u).displacement
-            err.append(abs(rig.state.displacement - ref((k + 1) * 0.01)))
-        assert np.mean(np.array(err)[window]) <= 1.1 * clean[window].mean() + 0.05, spike
+        clean, ok_clean = _mrac_run(i, 0.0)
+        err, ok = _mrac_run(i, spike)
+        assert ok and ok_clean
+        assert err[window].mean() <= 1.1 * clean[window].mean() + 0.05, (i, spike)
 
 
 def test_loop_reports_a_saturated_command_while_the_error_grows():

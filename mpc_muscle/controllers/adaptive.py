@@ -138,9 +138,10 @@ class AdaptiveMPC(MPC):
                 except ValueError:
                     pass  # an estimate with no input gain: keep the previous model
             elif self.rls.info.status == "rejected_outlier":
+                # the MPC predicts from the model's value; the regressor history keeps the
+                # measurement, so that a change that persists is learnt from true data
                 outlier = True
-                yk = float(self._regressor() @ self._theta_hat)
-                y = yk + m.y_op
+                y = float(self._regressor() @ self._theta_hat) + m.y_op
         if self._yh is None:
             if not good:
                 u = super().step(y, r)

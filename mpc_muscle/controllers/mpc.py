@@ -133,7 +133,7 @@ class MPC(Controller):
         fraction ``disturbance_gain`` of the estimation error per step (1: deadbeat, but it
         amplifies measurement noise by ``1 / (1 - sum a_i)``, 47 for G3). An innovation far
         outside the recent ones (:class:`~mpc_muscle.estimation.outliers.InnovationGate`, 6
-        sigma, at least 2 mm) is a spike, not a disturbance: it is replaced by the prediction
+        sigma, at least 2 mm) is a spike, not a disturbance: it does not move the estimate
         (``info.extra["outlier"]``).
     disturbance_gain : float
         Observer gain fraction in (0, 1] (default 0.2).
@@ -606,7 +606,6 @@ class MPC(Controller):
                     if self._d_gate.accept(yd - y_pred):
                         self._d += self._Ld * (yd - y_pred)
                     else:   # one spike must not become a disturbance estimate (x 1/(1-sum a))
-                        yd = y_pred
                         outlier = True
             else:
                 yd = yv - self.y_op

@@ -49,7 +49,8 @@ class MRAC(Controller):
         False freezes the parameters (a fixed-model one-step-ahead controller).
     b1_min : float, optional
         Projection of the input-gain estimate: ``b_1`` keeps the sign of the nominal ``b_1``
-        and at least this magnitude [mm/V] (default a tenth of the nominal ``|b_1|``). Eq. 5.8
+        and at least this magnitude [mm/V] (default a tenth of the nominal ``|b_1|``, at least
+        ``min_gain``). Eq. 5.8
         alone only avoids ``b_1 = 0``: one in-range spike could flip its sign, after which
         Eq. 5.9 drives the valve the wrong way at full opening.
     innovation_gate : InnovationGate or None
@@ -89,7 +90,7 @@ class MRAC(Controller):
         self._ib = model.na  # index of the input gain b_1 in theta
         b10 = float(model.theta[self._ib])
         self._b1_sign = math.copysign(1.0, b10)
-        self.b1_min = (0.1 * abs(b10) if b1_min is None
+        self.b1_min = (max(self.min_gain, 0.1 * abs(b10)) if b1_min is None
                        else finite_float("b1_min", b1_min, "mm/V", lo=0.0))
         if self.b1_min > abs(b10):
             raise ValueError(f"b1_min must be <= the nominal |b_1| = {abs(b10):g} mm/V, "

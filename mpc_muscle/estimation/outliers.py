@@ -12,7 +12,8 @@ is far outside what recent innovations were:
 (1.2533 = sqrt(pi / 2) turns a mean absolute deviation into a standard deviation for Gaussian
 innovations). A change that persists is not an outlier: after ``persist`` rejections in a row
 the next sample is accepted and the scale restarts from it (a load step, a new operating
-point). During the first ``warmup`` samples only the floor applies.
+point). During the first ``warmup`` samples every finite innovation is accepted (and learnt
+from): right after a (re)start the estimator's errors are large and real.
 """
 
 from __future__ import annotations
@@ -71,9 +72,9 @@ class InnovationGate:
 
     @property
     def threshold(self) -> float:
-        """Current threshold on ``|e|``."""
+        """Current threshold on ``|e|`` (infinite during the warm-up)."""
         if self._n < self.warmup:
-            return self.floor
+            return math.inf
         return max(self.floor, self.k * _MAD_TO_STD * self._scale)
 
     def accept(self, e: float) -> bool:
@@ -82,7 +83,7 @@ class InnovationGate:
         if not math.isfinite(a):
             self.rejected += 1
             return False
-        if a > self.threshold:
+        if self._n >= self.warmup and a > self.threshold:
             self._run += 1
             if self._run <= self.persist:
                 self.rejected += 1

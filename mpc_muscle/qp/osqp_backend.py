@@ -2,11 +2,11 @@
 
 osqp-python's lifecycle (``setup()`` once, ``update(q=, l=, u=)`` and ``Px=`` when the model
 changes, warm start from the previous solution), wrapped so that every OSQP status maps to a
-:class:`~mpc_muscle.qp.solution.QPStatus`. Polishing is on: after ADMM reaches 1e-6 it solves
-the KKT system of the guessed active set, which makes the answer exact when the guess is right
-(osqp-python 1.x prints nothing for it with ``verbose=False``; a test checks). Whether the
-answer is exact is not OSQP's word: the MPC checks it with a duality-gap bound
-(:mod:`~mpc_muscle.qp.certificate`) and solves the QP exactly otherwise.
+:class:`~mpc_muscle.qp.solution.QPStatus`. Polishing is off: OSQP 1.x writes "Polishing not
+needed - no active set detected at optimal point" to stdout even with ``verbose=False``
+(seen in the fault campaign, where it corrupted ``--json`` output). Whether an answer is exact
+is not OSQP's word anyway: the MPC checks it with a duality-gap bound
+(:mod:`~mpc_muscle.qp.certificate`) and solves the QP exactly (DAQP) otherwise.
 """
 
 from __future__ import annotations
@@ -39,15 +39,15 @@ STATUS_MAP: dict[int, QPStatus] = {
     int(_S.OSQP_UNSOLVED): QPStatus.UNSOLVED,
 }
 
-#: Settings used by the MPC. Measured on 100 random closed loops with rate limits and soft
-#: output bounds (2,840 QP solves, orders 1-3, Hp 2-30): eps 1e-8 without polishing certified
-#: 532 solves to 1e-6 V (median 355 iterations, p99 of the step 17 ms); eps 1e-6 with polishing
-#: 2,505 (median 300 iterations); the rest are degenerate vertices OSQP's polish cannot resolve.
+#: Settings used by the MPC: tolerances tight enough that the move is within ~1e-6 V of the
+#: exact optimum at Hp = Hu = 5 (OSQP's 1e-3 defaults are off by about a volt there). On 100
+#: random closed loops with rate limits and soft output bounds (2,840 QP solves) these
+#: certified 532 solves; polishing would certify 2,505 but prints to stdout (module docs).
 DEFAULT_SETTINGS: dict[str, Any] = {
     "verbose": False,
-    "eps_abs": 1e-6,
-    "eps_rel": 1e-6,
-    "polishing": True,
+    "eps_abs": 1e-8,
+    "eps_rel": 1e-8,
+    "polishing": False,
     "warm_starting": True,
     "max_iter": 4000,
     "check_termination": 5,

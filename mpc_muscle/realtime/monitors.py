@@ -3,9 +3,11 @@
 * :class:`MeasurementCheck` -- missing / non-finite / out-of-range / stale (repeated sample
   time) / jump (faster than ``max_rate``) / stuck (a frozen value with fresh time stamps).
   Stuck: the reading is bit-identical for ``stuck_samples`` periods while the valves were
-  driven (``|u| >= stuck_command``, beyond the 0.3 V dead band), away from the end stops, and
-  -- when a motion model is known -- the model predicts at least ``stuck_motion`` of motion
-  from the commands applied meanwhile. A live analog sensor is never bit-identical for long
+  driven (``|u| >= stuck_command``, beyond the 0.3 V dead band) in at least half of them (an
+  On/Off controller alternates Supply / Keep), away from the end stops, and
+  the controller's model predicts at least ``stuck_motion`` of motion from the commands
+  applied meanwhile (without a model: 9 mm per volt-second of net drive, the rig's rate).
+  A live analog sensor is never bit-identical for long
   (the rig's potentiometer: 0.1 mm noise, 0.05 mm steps); a frozen DAQ is.
 * :class:`SaturationMonitor` -- the command sits at one of its bounds for ``timeout`` seconds
   while the tracking error grows by more than ``margin``: the loop is not in control (a
@@ -24,6 +26,9 @@ __all__ = ["MeasurementCheck", "SaturationMonitor", "command_value", "default_st
 
 #: a command beyond this magnitude opens a valve (the proportional valves' dead band) [V]
 VALVE_DEAD_BAND = 0.3
+#: motion per volt-second when the controller has no model [mm / (V s)]: the rig contracts at
+#: about 90 mm/s at 10 V (10 V step, no load)
+INTEGRATOR_GAIN = 9.0
 
 
 def command_value(u: Any, u_min: float, u_max: float) -> tuple[float, str] | str:
@@ -137,20 +142,31 @@ class MeasurementCheck:
                 return y, "stuck", f"displacement still frozen at {y:g} mm"
             self._frozen = None
         if self.stuck_samples is not None:
-            driven = bool(self._applied) and abs(self._applied[-1]) >= self.stuck_command
-            self._same = self._same + 1 if (driven and y == self.last_y) else 0
-            if self._same >= self.stuck_samples - 1 and self._stuck_plausible(y):
-                self._frozen, self._same = y, 0
-                return y, "stuck", (f"displacement {y:g} mm bit-identical for {self._same + 1} "
-                                    f"samples while the valves were driven")
+            self._same = self._same + 1 if y == self.last_y else 0
+            n = self.stuck_samples
+            if (self._same >= n - 1 and self._driven_fraction(n - 1) >= 0.5
+                    and self._stuck_plausible(y)):
+                count, self._frozen, self._same = self._same + 1, y, 0
+                return y, "stuck", (f"displacement {y:g} mm bit-identical for {count} "
+                                    "samples while the valves were driven")
         return y, "", ""
 
+    def _driven_fraction(self, n: int) -> float:
+        """Share of the last ``n`` periods in which the valves were driven."""
+        last = list(self._applied)[-n:]
+        if not last:
+            return 0.0
+        return sum(abs(v) >= self.stuck_command for v in last) / len(last)
+
     def _stuck_plausible(self, y: float) -> bool:
-        """Away from the end stops, and the model (if any) predicts motion."""
+        """Away from the end stops, and the model predicts motion."""
         if self.end_stops is not None and min(abs(y - e) for e in self.end_stops) <= 2.0:
             return False
         if self.model is None:
-            return True
+            # near an integrator with the valves closed (SPEC section 2): motion ~ the net
+            # drive; a relay chattering Supply / Discharge keeps the muscle still
+            net = abs(sum(self._applied)) * self.Ts
+            return INTEGRATOR_GAIN * net >= self.stuck_motion
         A = np.asarray(self.model.A, dtype=float)
         B = np.asarray(self.model.B, dtype=float).ravel()
         x = np.zeros(A.shape[0])
