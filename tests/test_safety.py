@@ -173,7 +173,8 @@ def test_rig_server_closes_the_valves_at_its_own_deadline():
         rep = io.report()
     applied = rep["applied"]
     assert applied[0] == 10.0 and len(applied) >= 8
-    assert all(c == 0.0 for c in applied[1:]) and rep["expired_periods"] == 1
+    assert all(c == 0.0 for c in applied[1:])
+    assert rep["expired_periods"] == len(applied) - 1          # every silent period
 
 
 @pytest.mark.parametrize("where", ["reference", "write", "read"])
@@ -523,3 +524,72 @@ def test_run_save_keeps_dots_in_names_and_honours_the_umask(tmp_path):
         os.umask(old)
     for f in (c, j):
         assert stat.S_IMODE(f.stat().st_mode) == 0o644     # colleagues can read results
+
+
+def test_stop_policy_also_stops_on_a_stall():
+    clock = _StallingClock(at_time=0.2, dt=0.05)
+    io = RigIO(mm.VirtualRig(Ts=0.01), clock)
+    run = RealtimeLoop(io, _Full(Ts=0.01), 90.0, clock=clock, on_fault="stop",
+                       saturation_timeout=None).run(60)
+    assert run.stopped and run.stop_reason == "overrun" and run.state[-1] == "skipped"
+    assert io.command == 0.0
+
+
+def test_a_write_that_returns_after_the_deadline_is_an_overrun():
+    clock = SimulatedClock()
+
+    class SlowWrite(RigIO):
+        def write(self, u):
+            super().write(u)
+            if self.period == 5:
+                clock.advance(0.02)          # the driver call itself takes two periods
+
+    io = SlowWrite(mm.VirtualRig(Ts=0.01), clock)
+    run = RealtimeLoop(io, mm.PI(kp=0.65, ki=12.12, Ts=0.01), 90.0, clock=clock,
+                       saturation_timeout=None).run(20)
+    f5 = [f for f in run.faults if f.k == 5]
+    assert f5 and f5[0].kind == "overrun" and "write returned" in f5[0].detail
+    assert run.state[5] == "fault" and run.command[5] == 0.0
+
+
+def test_a_broken_log_is_a_log_error_and_stops_the_stop_policy():
+    class Full:
+        def __init__(self):
+            self.n = 0
+
+        def write(self, text):
+            self.n += 1
+            if self.n > 10:
+                raise OSError(28, "No space left on device")
+
+        def flush(self):
+            pass
+
+    for policy, stops in (("hold-last", False), ("stop", True)):
+        clock = SimulatedClock()
+        io = RigIO(mm.VirtualRig(Ts=0.01), clock)
+        run = RealtimeLoop(io, mm.PI(kp=0.65, ki=12.12, Ts=0.01), 90.0, clock=clock,
+                           log=Full(), on_fault=policy).run(30)
+        assert "log_error" in run.fault_counts() and "write_error" not in run.fault_counts()
+        assert run.stopped == stops
+
+
+def test_adaptive_mpc_spike_moves_neither_the_estimate_nor_the_valve_to_its_limits():
+    # review finding: a +40 mm spike made the next clean samples "outliers" judged against
+    # the spiked history; their replacements (152 mm) drove the valve -10 / +10 V
+    from mpc_muscle.references import Sine
+
+    def run(spike):
+        c = mm.AdaptiveMPC(nominal("thesis-g3"), Hp=5, Hu=5)
+        rig = mm.VirtualRig(Ts=0.1, seed=5)
+        y = rig.reset().displacement
+        ref = Sine(95.0, 25.0, 0.2)
+        us = []
+        for k in range(200):
+            us.append(c.step(y + (spike if k == 100 else 0.0), ref((k + 1 + np.arange(5)) * 0.1)))
+            y = rig.step(us[-1]).displacement
+        return np.array(us), c.rls.theta
+
+    (a, ta), (b, tb) = run(0.0), run(40.0)
+    assert np.abs(b[100:110]).max() < 9.0                       # no swing to the bounds
+    assert np.abs(a - b).max() < 3.0 and np.abs(ta - tb).max() < 0.05

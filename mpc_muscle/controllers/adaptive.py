@@ -116,6 +116,7 @@ class AdaptiveMPC(MPC):
         if getattr(self, "nominal", None) is not None and self.model is not self.nominal:
             self.update_model(self.nominal)
         self._yh: list[float] | None = None   # l(k-1) .. l(k-na), deviations, newest first
+        self._yh_meas: list[float] = []      # the same, as measured (outliers included)
         self._uh: list[float] = [0.0] * (self.nominal.nk + self.nominal.nb - 1)
 
     def _regressor(self) -> np.ndarray:
@@ -138,20 +139,26 @@ class AdaptiveMPC(MPC):
                 except ValueError:
                     pass  # an estimate with no input gain: keep the previous model
             elif self.rls.info.status == "rejected_outlier":
-                # the MPC predicts from the model's value; the regressor history keeps the
-                # measurement, so that a change that persists is learnt from true data
+                # the spike is replaced by the model's value, for the MPC and the regressor
+                # history alike (so the next, clean samples are not judged against it); the
+                # measurements are kept aside in case the change turns out to be real
                 outlier = True
-                y = float(self._regressor() @ self._theta_hat) + m.y_op
+                yk = float(self._regressor() @ self._theta_hat)
+                y = yk + m.y_op
+            elif self.rls.info.status == "outlier_restart":
+                self._yh = list(self._yh_meas)   # a real change: back to the measurements
         if self._yh is None:
             if not good:
                 u = super().step(y, r)
                 return u
             self._yh = [yk] * m.na  # at rest at the first measurement
+            self._yh_meas = list(self._yh)
         # history for the next regressor: a missing measurement is replaced by the prediction
         if not good:
             yk = float(self._regressor() @ self._theta_hat)
         u = super().step(y, r)
         self._yh = [yk] + self._yh[:-1]
+        self._yh_meas = [yv - m.y_op if good else yk] + self._yh_meas[:-1]
         self._uh = [u - m.u_op] + self._uh[:-1]
         self.info.extra["theta"] = self._theta_hat  # replaced, never mutated, on each update
         if outlier:

@@ -604,6 +604,7 @@ class PredictiveOnOff(Controller):
     # -- state -----------------------------------------------------------------------------
     def reset(self) -> None:
         self._x: NDArray[np.float64] | None = None
+        self._x_prev: NDArray[np.float64] | None = None
         self._outlier = False
         self._jump_gate.reset()
         self._prev = _K          # "past inputs are 0": the valves were closed
@@ -626,7 +627,8 @@ class PredictiveOnOff(Controller):
             # a jump no muscle makes in one sample (the rig: at most ~9 mm per 0.1 s): one
             # spike would drive w far off (+20 mm: w -158 -> -1573, then Keep forever), so
             # the model's own prediction for the applied mode stands in for the measurement
-            self._x = self._pred.children(x.reshape(1, -1))[0, self._prev].copy()
+            base = self._x_prev if self._x_prev is not None else x
+            self._x = self._pred.children(base.reshape(1, -1))[0, self._prev].copy()
             self._outlier = True
             return
         if arx.na > 1:
@@ -638,6 +640,8 @@ class PredictiveOnOff(Controller):
 
     def _record_input(self, mode_idx: int) -> None:
         arx = self._arx
+        # x(k) before its input slots move on: what the model predicts x(k+1) from
+        self._x_prev = None if self._x is None else self._x.copy()
         if arx.n_past_u > 0 and self._x is not None:
             s = arx.na
             x = self._x

@@ -48,10 +48,14 @@ class InnovationGate:
     ----------
     rejected : int
         Innovations rejected so far.
+    restarted : bool
+        The last accepted innovation ended a run of ``persist`` rejections (a real change):
+        an estimator that replaced the rejected samples by predictions should re-synchronise
+        with the measurements now.
     """
 
     __slots__ = ("k", "floor", "persist", "alpha", "warmup", "_scale", "_n", "_run",
-                 "rejected")
+                 "rejected", "restarted")
 
     def __init__(self, k: float = 6.0, floor: float = 1.0, persist: int = 3,
                  alpha: float = 0.05, warmup: int = 20) -> None:
@@ -69,6 +73,7 @@ class InnovationGate:
         self._n = 0
         self._run = 0
         self.rejected = 0
+        self.restarted = False
 
     @property
     def threshold(self) -> float:
@@ -80,6 +85,7 @@ class InnovationGate:
     def accept(self, e: float) -> bool:
         """True when the innovation ``e`` is plausible (and then learn from it)."""
         a = abs(e)
+        self.restarted = False
         if not math.isfinite(a):
             self.rejected += 1
             return False
@@ -89,6 +95,7 @@ class InnovationGate:
                 self.rejected += 1
                 return False
             self._scale, self._n = a, max(self._n, self.warmup)   # a real change: restart
+            self.restarted = True
         self._run = 0
         self._scale = a if self._n == 0 else (1.0 - self.alpha) * self._scale + self.alpha * a
         self._n += 1

@@ -57,6 +57,8 @@ class RLSInfo:
     status : str
         ``"initial"`` (no update yet), ``"ok"``, ``"rejected_nonfinite"`` (state unchanged),
         ``"rejected_outlier"`` (the innovation test refused the sample; state unchanged),
+        ``"outlier_restart"`` (the test accepted a persistent change after refusing it: the
+        sample is not learnt from; regressors should be re-synchronised with measurements),
         ``"trace_rescaled"`` or ``"trace_reset"`` (the covariance bound acted), or
         ``"covariance_reset"`` (``max_trace = inf`` and ``trace(P)`` passed 1e100, the onset of
         an overflow: ``P`` was re-initialised to ``P0``, ``theta`` kept).
@@ -417,10 +419,15 @@ class RLS:
             self._outliers += 1
 
     def _outlier(self, eps: float) -> bool:
-        """True (and the sample refused) when the innovation test rejects ``eps``."""
-        if self._gate is None or self._gate.accept(eps):
+        """True (and the sample not used) when the innovation test rejects ``eps``, or when it
+        accepts it as the end of a run of rejections (a real change: the caller's regressors
+        may hold predictions for the rejected samples, so this one is not learnt from)."""
+        if self._gate is None:
             return False
-        self._reject("rejected_outlier")
+        ok = self._gate.accept(eps)
+        if ok and not self._gate.restarted:
+            return False
+        self._reject("rejected_outlier" if not ok else "outlier_restart")
         return True
 
     def _update_standard(self, phi: NDArray[np.float64], y: float) -> None:

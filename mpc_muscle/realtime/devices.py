@@ -112,6 +112,7 @@ class RigIO:
         self._j = 0
         self._last: Measurement | None = None
         self._valid_until: int | None = None   # last period the held command may act on
+        self._lapsed = False                   # the command expired, no write since
         #: number of writes and safe-state commands (diagnostics)
         self.writes = 0
         self.safe_writes = 0
@@ -127,6 +128,7 @@ class RigIO:
             self._j = 0
             self._command = self.safe_command
             self._valid_until = None
+            self._lapsed = False
             self.applied = []
             self._last = (self.plant.reset(self.seed) if self.seed is not None
                           else self.plant.reset())
@@ -142,7 +144,8 @@ class RigIO:
             if self._valid_until is not None and self._j > self._valid_until:
                 cmd = self._command = self.safe_command       # the device's own deadline
                 self._valid_until = None
-                self.expired_periods += 1
+                self._lapsed = True
+            self.expired_periods += self._lapsed
             self.applied.append(cmd)
             self._last = self.plant.step(cmd)
             self._j += 1
@@ -160,6 +163,7 @@ class RigIO:
             self._command = command
             if self.deadline_periods is not None:
                 self._valid_until = self._j + self.deadline_periods - 1
+            self._lapsed = False
             self.writes += 1
 
     def safe_state(self) -> None:
@@ -168,6 +172,7 @@ class RigIO:
             self._catch_up()
             self._command = self.safe_command
             self._valid_until = None
+            self._lapsed = False
             self.safe_writes += 1
 
     @property

@@ -10,15 +10,19 @@ The loop runs on absolute deadlines ``t_k = t0 + k Ts`` of a monotonic clock (ne
 4. ``io.write(command)`` -- or ``io.safe_state()`` on any fault;
 5. appends one JSON line to the log and flushes it.
 
-Every exception raised by the device, the reference, the controller or the log is a fault of
-its period: the safe state is commanded and the run continues (or stops, ``on_fault="stop"``);
-the summary line is always written. All device calls are serialised with the watchdog thread.
+Every exception raised by the device, the reference or the controller is a fault of its
+period: the safe state is commanded and the run continues (or stops, ``on_fault="stop"``). A
+failing log is a ``log_error`` fault: it ends the run under ``"stop"``, and otherwise the rig
+stays under control (the log is a record, not a safety input). The summary line is always
+written (as far as the log can still be written). All device calls are serialised with the
+watchdog thread.
 
 Faults (``FAULT_KINDS``): ``read_error``, ``missing``, ``nonfinite``, ``out_of_range``,
 ``jump``, ``stale``, ``stuck`` (measurement); ``reference_error``, ``controller_exception``,
 ``solver_fallback`` (``controller.info.fallback``), ``bad_command``, ``saturated`` (at a bound
 for ``saturation_timeout`` s while the error grows); ``write_error``; ``overrun`` (the command
-was not written by ``t_k + budget Ts``, or the period was slept through). On a real clock a
+was not written by ``t_k + budget Ts`` -- a write that returns after it counts too -- or the
+period was slept through); ``log_error``. On a real clock a
 watchdog thread commands the safe state at the write deadline; a device with its own deadline
 (:mod:`~.devices`) covers what a stalled interpreter cannot.
 
@@ -58,7 +62,7 @@ __all__ = ["FAULT_KINDS", "ON_FAULT", "FaultEvent", "RealtimeLoop", "RealtimeRun
 ON_FAULT = ("hold-last", "retry", "stop")
 FAULT_KINDS = ("read_error", "missing", "nonfinite", "out_of_range", "jump", "stale", "stuck",
                "reference_error", "controller_exception", "solver_fallback", "bad_command",
-               "saturated", "write_error", "overrun")
+               "saturated", "write_error", "overrun", "log_error")
 #: default saturation monitor: timeout [s] and error growth [mm]
 SATURATION_TIMEOUT = 3.0
 SATURATION_MARGIN = 10.0
@@ -267,7 +271,7 @@ class RealtimeLoop:
         change is a ``"jump"`` fault. None disables it.
     stuck_samples : int, "auto" or None
         Bit-identical readings while the valves are driven that make a ``"stuck"`` sensor
-        (``"auto"``, default: 0.5 s worth, at least 5; None disables the test). See
+        (``"auto"``, default: 0.5 s worth, at least 8; None disables the test). See
         :class:`~.monitors.MeasurementCheck`.
     stuck_command : float
         Command magnitude that counts as driving the valves [V] (default 1).
@@ -396,8 +400,10 @@ class RealtimeLoop:
                 os.fsync(fh.fileno())
         except Exception as exc:
             if st is not None:
-                st.faults.append(FaultEvent(int(rec.get("k", st.k)), "write_error",
+                st.faults.append(FaultEvent(int(rec.get("k", st.k)), "log_error",
                                             f"log: {type(exc).__name__}: {exc}"))
+                if self.on_fault == "stop" and not st.stopped:
+                    st.stopped, st.stop_reason = True, "log_error"
 
     # -- the loop ------------------------------------------------------------------------------
     def run(self, n_steps: int | None = None, duration: float | None = None) -> RealtimeRun:
@@ -468,7 +474,7 @@ class RealtimeLoop:
         behind = math.floor((wake - st.t0) / Ts + 1e-9)
         if behind > st.k:
             self._slept_through(st, behind, wake, fh)
-            if st.k >= st.n:
+            if st.k >= st.n or st.stopped:
                 return
         p = _Period(st.k, st.t0 + st.k * Ts, wake, st.t0 + (st.k + self.budget) * Ts)
         if self.watchdog:
@@ -500,6 +506,8 @@ class RealtimeLoop:
                             "detail": "period slept through", "status": ""})
         st.skipped += last - st.k
         st.faulted, st.good_run = True, 0
+        if self.on_fault == "stop" and last > st.k:
+            st.stopped, st.stop_reason = True, "overrun"
         if self._sat is not None:
             self._sat.reset()
         st.k = last
@@ -624,6 +632,14 @@ class RealtimeLoop:
                     p.kind, p.detail = "write_error", f"{type(exc).__name__}: {exc}"
                     st.faulted, st.good_run = True, 0
                     err = self._safe()
+                else:
+                    done = self.clock.now()
+                    if done > p.write_by:     # the write itself returned too late
+                        p.kind = "overrun"
+                        p.detail = (f"write returned {done - p.deadline:.6f} s after the "
+                                    f"deadline, budget {self.budget * self.Ts:.6f} s")
+                        st.faulted, st.good_run = True, 0
+                        err = self._safe()
         if err:
             p.detail += f"; safe_state() failed: {err}"
         if p.kind:

@@ -52,8 +52,13 @@ def command_value(u: Any, u_min: float, u_max: float) -> tuple[float, str] | str
 
 
 def default_stuck_samples(Ts: float) -> int:
-    """Periods of identical readings that make a frozen sensor: 0.5 s, at least 5."""
-    return max(5, math.ceil(0.5 / Ts - 1e-9))
+    """Periods of identical readings that make a frozen sensor: 0.5 s, at least 8.
+
+    Eight: a muscle held still at its pressure limit (full valve, 7 kg) reads the same
+    quantised value five times in a row now and then (0.1 mm noise, 0.05 mm steps); 2-3 false
+    alarms per 45,000 periods in the fault campaign with five, none with eight.
+    """
+    return max(8, math.ceil(0.5 / Ts - 1e-9))
 
 
 def _motion_arx(controller: Any) -> Any:

@@ -46,6 +46,7 @@ def _serve(conn: Any, rig_kwargs: dict[str, Any], deadline_periods: int, seed: i
     last = rig.reset(seed) if seed is not None else rig.reset()
     applied: list[Any] = []
     expired = writes = 0
+    lapsed = False                               # the last command expired, none since
     while True:
         if t0 is not None:
             t_end = t0 + (j + 1) * Ts
@@ -55,7 +56,8 @@ def _serve(conn: Any, rig_kwargs: dict[str, Any], deadline_periods: int, seed: i
                 if valid_until is not None and j > valid_until:
                     c = cmd = safe               # the device's own deadline
                     valid_until = None
-                    expired += 1
+                    lapsed = True
+                expired += lapsed
                 applied.append(c)
                 last = rig.step(c)
                 j += 1
@@ -64,17 +66,19 @@ def _serve(conn: Any, rig_kwargs: dict[str, Any], deadline_periods: int, seed: i
             timeout = None
         if not conn.poll(timeout):
             continue
+        if t0 is not None and time.perf_counter() >= t0 + (j + 1) * Ts:
+            continue                             # run the period that just ended first
         msg = conn.recv()
         op = msg[0]
         if op == "read":
             conn.send(last)
         elif op == "write":
-            cmd, valid_until = msg[1], j + deadline_periods - 1
+            cmd, valid_until, lapsed = msg[1], j + deadline_periods - 1, False
             writes += 1
         elif op == "safe":
-            cmd, valid_until = safe, None
+            cmd, valid_until, lapsed = safe, None, False
         elif op == "start":
-            t0, j, cmd, valid_until = float(msg[1]), 0, safe, None
+            t0, j, cmd, valid_until, lapsed = float(msg[1]), 0, safe, None, False
             last = rig.reset(seed) if seed is not None else rig.reset()
             applied, expired, writes = [], 0, 0
             conn.send(last)
@@ -103,15 +107,21 @@ class RemoteRigIO:
         self.y_range = (self.end_stops[0] - 10.0, self.end_stops[1] + 10.0)
         self.clock = clock
 
+    def _reply(self, timeout: float) -> Any:
+        if not self._conn.poll(timeout):
+            raise OSError(f"the rig server did not answer within {timeout:g} s")
+        return self._conn.recv()
+
     def start(self, t0: float) -> None:
         """Reset the plant with its period 0 starting at clock time ``t0`` [s]."""
         self._conn.send(("start", float(t0)))
-        self._conn.recv()
+        self._reply(60.0)
 
     def read(self) -> Measurement | None:
-        """The plant's measurement at the start of the current period."""
+        """The plant's measurement at the start of the current period (``OSError`` when the
+        server does not answer within five periods: a read fault for the loop)."""
         self._conn.send(("read",))
-        m: Measurement | None = self._conn.recv()
+        m: Measurement | None = self._reply(5.0 * self.Ts)
         return m
 
     def write(self, command: Any) -> None:
@@ -125,7 +135,7 @@ class RemoteRigIO:
     def report(self) -> dict[str, Any]:
         """``applied`` (command per plant period), ``expired_periods``, ``writes``."""
         self._conn.send(("report",))
-        out: dict[str, Any] = self._conn.recv()
+        out: dict[str, Any] = self._reply(10.0)
         return out
 
 
