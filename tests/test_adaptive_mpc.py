@@ -61,17 +61,17 @@ def test_rebuilt_matrices_equal_a_fresh_design(g3):
     for kw in (dict(), dict(solver="active-set"), dict(constrained=False),
                dict(Hp=20, Hu=10), dict(Hp=4, Hu=1, Q=[0, 0, 0, 1], R=0.0)):
         args = {**dict(Hp=5, Hu=5, Q=1.0, R=0.1), **kw}
-        a = mm.MPC(g3, **args)
-        a.update_model(loaded)
-        b = mm.MPC(loaded, **args)
+        a = mm.AdaptiveMPC(g3, **args)
+        a.update_model(loaded)             # the lean rebuild, where it applies
+        b = mm.MPC(loaded, **args)         # the full block condensing
         assert np.allclose(a.condensed.H, b.condensed.H)  # also derives the deferred QP data
         for att in ("_Fq", "_K", "_Cchk", "_P", "_Pqp"):
             np.testing.assert_allclose(getattr(a, att), getattr(b, att), rtol=1e-12, atol=1e-12)
         r = 30 + 10 * np.sin(np.arange(40) * 0.3)
         tol = 1e-6 if a.solver == "osqp" and a.constrained else 1e-9  # OSQP eps 1e-8
         for k in range(30):
-            assert a.step(20.0 + k, r[k:k + 5]) == pytest.approx(b.step(20.0 + k, r[k:k + 5]),
-                                                                 abs=tol)
+            ua = mm.MPC.step(a, 20.0 + k, r[k:k + 5])   # the MPC step, no estimator update
+            assert ua == pytest.approx(b.step(20.0 + k, r[k:k + 5]), abs=tol)
 
 
 def test_g2_structure(g3):

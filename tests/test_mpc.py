@@ -12,14 +12,13 @@ import math
 import numpy as np
 import pytest
 import qpsolvers
+from conftest import TOL_EXACT, TOL_SPARSE
 
 from mpc_muscle.controllers.mpc import MPC
 from mpc_muscle.controllers.one_point import OneCoincidentMPC
 from mpc_muscle.dynamics.arx import ARX
 from mpc_muscle.qp.condensing import Condensed
 
-TOL_SPARSE = 1e-6   # condensed (any backend) vs sparse reference
-TOL_EXACT = 1e-9    # active-set / explicit vs high-accuracy reference
 G3 = ARX.from_tf([0.1766, 0.0], [1.0, -1.4406, 0.4619], 0.1)  # Eq. 5.49
 SOLVERS = ["osqp", "active-set", "explicit", "qpsolvers:quadprog", "qpsolvers:daqp"]
 

@@ -7,6 +7,7 @@ import numpy as np
 import osqp
 import pytest
 import qpsolvers
+from conftest import TOL_EXACT, TOL_OSQP
 
 from mpc_muscle.qp import (
     BoxActiveSet,
@@ -17,9 +18,6 @@ from mpc_muscle.qp import (
     make_backend,
 )
 from mpc_muscle.qp.osqp_backend import STATUS_MAP, map_status
-
-TOL_OSQP = 1e-6   # OSQP backend at its default (tight) tolerances
-TOL_EXACT = 1e-9  # active-set / explicit path
 
 
 def random_qp(rng: np.random.Generator, n: int = 4, m: int = 4) -> QPProblem:
@@ -208,3 +206,54 @@ def test_long_horizon_random_levels_stay_within_32_mb_and_exact():
         u = ctrl.step(y, 60.0)
         y = plant.step(u).displacement
     assert not box.uncached
+
+
+def test_certified_solver_completes_an_unfinished_osqp_solve_exactly():
+    from mpc_muscle.qp import CertifiedSolver
+
+    rng = np.random.default_rng(7)
+    n_exact = 0
+    for _ in range(20):
+        pr = random_qp(rng, n=5, m=6)
+        ref = quadprog_x(pr)
+        cs = CertifiedSolver(pr, "osqp", max_iter=2, check_termination=1)
+        res = cs.solve()
+        assert res.ok and res.exact and res.primary.status is QPStatus.MAX_ITER_REACHED
+        np.testing.assert_allclose(res.solution.x, ref, atol=1e-8)
+        n_exact += cs.exact_completions
+    assert n_exact == 20
+
+
+def test_certified_solver_accepts_osqp_only_within_its_bound():
+    from mpc_muscle.qp import CERTIFY_TOL, CertifiedSolver
+
+    rng = np.random.default_rng(8)
+    for loose in (False, True):
+        for _ in range(20):
+            pr = random_qp(rng, n=5, m=6)
+            ref = quadprog_x(pr)
+            kw = {"eps_abs": 1e-2, "eps_rel": 1e-2} if loose else {}
+            res = CertifiedSolver(pr, "osqp", **kw).solve()
+            assert res.ok
+            if not res.exact:  # accepted: the certificate holds, and so does the truth
+                assert res.error_bound <= CERTIFY_TOL
+                assert abs(res.solution.x[0] - ref[0]) <= res.error_bound + 1e-12
+            else:
+                np.testing.assert_allclose(res.solution.x, ref, atol=1e-8)
+
+
+def test_certified_solver_follows_matrix_updates():
+    from mpc_muscle.qp import CertifiedSolver
+
+    rng = np.random.default_rng(9)
+    pr = random_qp(rng, n=4, m=4)
+    cs = CertifiedSolver(pr, "osqp", max_iter=2, check_termination=1)
+    cs.solve()
+    M = rng.normal(size=(4, 4))
+    P2 = M @ M.T + np.eye(4)
+    cs.update(P=np.triu(P2) + np.triu(P2, 1).T)
+    res = cs.solve()
+    ref = quadprog_x(QPProblem(P=P2, q=pr.q, A=pr.A, l=pr.l, u=pr.u))
+    np.testing.assert_allclose(res.solution.x, ref, atol=1e-8)
+    with pytest.raises(ValueError, match="tol"):
+        CertifiedSolver(pr, tol=0.0)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..controllers import MPC, AdaptiveMPC
+from ..qp.certified import CertifiedSolver
 from ..qp.solution import QPSolution, QPStatus
 from ..realtime import RigIO, SimulatedClock
 from ..rig import VirtualRig
@@ -60,11 +61,16 @@ def exact_disabled(cls: type) -> type:
     failing) exact solve was tried, i.e. the solver failures the loop must then catch.
     """
 
-    def failing(self: Any, q: Any, lo: Any, hi: Any) -> QPSolution:
-        self.injected_failures = getattr(self, "injected_failures", 0) + 1
-        return QPSolution(QPStatus.FAILED, 0, 0.0, np.full(q.size, np.nan))
+    class FailingExact(CertifiedSolver):
+        def exact(self, q: Any, l: Any, u: Any) -> QPSolution:
+            self.injected_failures = getattr(self, "injected_failures", 0) + 1
+            return QPSolution(QPStatus.FAILED, 0, 0.0, np.full(q.size, np.nan))
 
-    return type(f"{cls.__name__}NoExact", (cls,), {"_exact_solve": failing})
+    def injected(self: Any) -> int:
+        return int(getattr(self._qp, "injected_failures", 0))
+
+    return type(f"{cls.__name__}NoExact", (cls,), {"certified_solver": FailingExact,
+                                                    "injected_failures": property(injected)})
 
 
 MPCNoExact = exact_disabled(MPC)

@@ -12,13 +12,17 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dposv as _dposv
 
-from ..dynamics.arx import ARX
+from ..dynamics.arx import ARX, ARXHistory
 from ..estimation.outliers import InnovationGate
 from ..estimation.rls import RLS
+from ..qp.backend import EXACT_BOX_SOLVERS
 from .base import measurement_value
 from .mpc import MPC
+
+Array = NDArray[np.float64]
 
 
 class AdaptiveMPC(MPC):
@@ -73,14 +77,10 @@ class AdaptiveMPC(MPC):
         self.nominal = model
         self._theta_model: ARX = model
         super().__init__(model, Hp, Hu, Q, R, u_min, u_max, constrained, solver, **kwargs)
-        # where theta enters the ARX-form matrices: A[0, :na] = a, A[0, na + m - 1] = b_j for
-        # the past input u(k-m), B[0] = b_1 when nk = 1 (see ARX.A, ARX.B)
+        # ARX-form matrices of the current estimate, written in place (ARX.fill_matrices)
         self._A_t = np.array(model.A, dtype=float)
         self._B_t = np.array(model.B, dtype=float)
         self._C_t = np.array(model.C, dtype=float)
-        na, nk = model.na, model.nk
-        self._b_cols = [(na + m - 1, na + (m + 2 - nk) - 1)
-                        for m in range(1, model.n_past_u + 1) if 1 <= m + 2 - nk <= model.nb]
         self._theta_hat = model.theta.copy()
 
     @property
@@ -95,15 +95,63 @@ class AdaptiveMPC(MPC):
         self._theta_model = value
         self._theta_hat = np.asarray(value.theta, dtype=float).copy()
 
+    def _rebuild(self, A: Array, B: Array, C: Array) -> None:
+        """Lean rebuild where it applies, else the full one."""
+        if not self._fast_rebuild(A, B, C):
+            self._build(A, B, C)
+
+    def _fast_rebuild(self, A: Array, B: Array, C: Array) -> bool:
+        """Lean rebuild of the model-dependent matrices for input-bound-only designs.
+
+        The same quantities as :meth:`MPC._build` (checked equal in the tests), computed from
+        the output step response by recursion instead of the general block condensing
+        (:class:`~mpc_muscle.qp.condensing.StepResponseCondenser`), so that the controller can
+        rebuild every step. Returns False where it does not apply (rate or
+        output bounds, disturbance model, non-SISO C, not positive definite H).
+        """
+        if self._has_rate or self._has_soft or self.disturbance or C.shape[0] != 1:
+            return False
+        if not (np.isfinite(A).all() and np.isfinite(B).all()):
+            return False      # _build refuses it, before changing anything
+        sr = self._condenser.condense(A, B, C)
+        if sr is None:
+            return False
+        H, ThQE = sr.H, sr.ThQE
+        A0 = A[0].tolist()
+        self._A0 = np.array(A0)
+        self._B0 = float(B[0, 0])
+        wb = self._wbox
+        if (self.constrained and self.solver in EXACT_BOX_SOLVERS and wb is not None
+                and wb.had_active and bool(np.all(self.R > 0))):
+            # H >= R > 0, and the last step had active bounds: with a new model every step,
+            # the box QP warm-started from that active set costs no more than the fast-path
+            # test, so the unconstrained gain K is not needed (derived on demand, see
+            # _materialize). After an unconstrained step the fast-path test comes first.
+            self._pending = sr
+            self._pending_K = True
+            self._set_box_data(H, ThQE)
+            return True
+        # Cholesky solve (LAPACK dposv): K = H^-1 Theta^T Q E; info > 0 means H is not
+        # positive definite (possible only with zero move weights)
+        _, K, info = _dposv(H, ThQE, lower=0, overwrite_a=0, overwrite_b=0)
+        if info != 0:
+            return False
+        # what only a QP solve (or a reader of .condensed / last_qp()) needs is derived later
+        self._pending = sr
+        self._pending_K = False
+        self._set_gain(K)
+        if not self.constrained:
+            return True
+        # The solver data are refreshed lazily, when a step leaves the fast path: an adaptive
+        # controller rebuilds every step but mostly needs no QP.
+        self._solver_stale = True
+        return True
+
     def _set_theta(self, theta: np.ndarray) -> None:
         """Rebuild the prediction matrices for ``theta`` and update the QP in place."""
         m = self.nominal
         A, B = self._A_t, self._B_t
-        A[0, : m.na] = theta[: m.na]
-        for col, idx in self._b_cols:
-            A[0, col] = theta[idx]
-        if m.nk == 1:
-            B[0, 0] = theta[m.na]
+        m.fill_matrices(theta, A, B)
         if not self._fast_rebuild(A, B, self._C_t):
             self.update_model(m.with_theta(theta))
             return
@@ -115,14 +163,14 @@ class AdaptiveMPC(MPC):
         self.rls.reset()
         if getattr(self, "nominal", None) is not None and self.model is not self.nominal:
             self.update_model(self.nominal)
-        self._yh: list[float] | None = None   # l(k-1) .. l(k-na), deviations, newest first
-        self._yh_meas: list[float] = []      # the same, as measured (outliers included)
-        self._uh: list[float] = [0.0] * (self.nominal.nk + self.nominal.nb - 1)
+        # x(k-1) of the regressor (outliers replaced by predictions) and as measured
+        self._hx = ARXHistory(self.nominal)
+        self._hx_meas = ARXHistory(self.nominal)
+        self._u1 = -self.nominal.u_op         # u(k-1), deviation: at rest, 0 V
 
     def _regressor(self) -> np.ndarray:
-        m = self.nominal
-        assert self._yh is not None
-        return np.array(self._yh + self._uh[m.nk - 1: m.nk - 1 + m.nb])
+        """``phi(k-1)`` of Eq. 5.38 / 5.54 from ``x(k-1)`` and ``u(k-1)``."""
+        return self.nominal.regressor(self._hx.x, self._u1)
 
     def step(self, y: float, r: ArrayLike | float) -> float:
         """Update the estimate with l(k) = ``y`` [mm], then one MPC step; returns u(k) [V]."""
@@ -131,7 +179,8 @@ class AdaptiveMPC(MPC):
         good = math.isfinite(yv)
         yk = yv - m.y_op if good else math.nan
         outlier = False
-        if good and self._yh is not None:
+        started = self._hx.started
+        if good and started:
             theta = self.rls.update(self._regressor(), yk)
             if self.rls.last_update_ok:  # a rejected sample leaves the estimate as it was
                 try:
@@ -146,20 +195,23 @@ class AdaptiveMPC(MPC):
                 yk = float(self._regressor() @ self._theta_hat)
                 y = yk + m.y_op
             elif self.rls.info.status == "outlier_restart":
-                self._yh = list(self._yh_meas)   # a real change: back to the measurements
-        if self._yh is None:
+                self._hx.x[:] = self._hx_meas.x  # a real change: back to the measurements
+        if not started:
             if not good:
                 u = super().step(y, r)
                 return u
-            self._yh = [yk] * m.na  # at rest at the first measurement
-            self._yh_meas = list(self._yh)
-        # history for the next regressor: a missing measurement is replaced by the prediction
-        if not good:
-            yk = float(self._regressor() @ self._theta_hat)
-        u = super().step(y, r)
-        self._yh = [yk] + self._yh[:-1]
-        self._yh_meas = [yv - m.y_op if good else yk] + self._yh_meas[:-1]
-        self._uh = [u - m.u_op] + self._uh[:-1]
+            self._hx.start(yk)        # at rest at the first measurement
+            self._hx_meas.start(yk)
+            u = super().step(y, r)
+        else:
+            # history for the next regressor: a missing measurement is replaced by the
+            # prediction
+            if not good:
+                yk = float(self._regressor() @ self._theta_hat)
+            u = super().step(y, r)
+            self._hx_meas.push(yv - m.y_op if good else yk, self._u1)
+            self._hx.push(yk, self._u1)
+        self._u1 = u - m.u_op
         self.info.extra["theta"] = self._theta_hat  # replaced, never mutated, on each update
         if outlier:
             self.info.extra["outlier"] = True

@@ -76,6 +76,25 @@ class Controller(abc.ABC):
         """Forget all history; the next ``step`` is treated as the first one."""
 
 
+def model_matrices(model: Any) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                         NDArray[np.float64], int]:
+    """``(A, B, C, na)`` of an ARX-form model, validated: ``A (nx, nx)``, ``B (nx, 1)``,
+    ``C (1, nx)``, all finite; ``ValueError`` naming ``model`` otherwise."""
+    try:
+        A = np.asarray(model.A, dtype=float)
+        B = np.asarray(model.B, dtype=float).reshape(-1, 1)
+        C = np.asarray(model.C, dtype=float).reshape(1, -1)
+        na = int(model.na)
+    except (AttributeError, TypeError, ValueError):
+        raise ValueError("model must be an ARX model (with A, B, C, na, Ts)") from None
+    nx = A.shape[0]
+    if A.shape != (nx, nx) or B.shape[0] != nx or C.shape[1] != nx or not 1 <= na <= nx:
+        raise ValueError("model: inconsistent A, B, C shapes")
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+        raise ValueError("model: A and B must be finite")
+    return A, B, C, na
+
+
 def reference_preview(r: ArrayLike | float, H: int) -> NDArray[np.float64]:
     """Return the preview ``r(k+1) .. r(k+H)`` as an array of length ``H`` [mm].
 
@@ -94,6 +113,26 @@ def reference_preview(r: ArrayLike | float, H: int) -> NDArray[np.float64]:
     out[: a.size] = a
     out[a.size:] = a[-1]
     return out
+
+
+def reference_into(out: NDArray[np.float64], r: ArrayLike | float) -> None:
+    """Write the preview of ``r`` (see :func:`reference_preview`) into ``out`` [mm].
+
+    The per-step form: a scalar or a long-enough 1-d float array is copied without building an
+    intermediate array.
+    """
+    H = out.shape[0]
+    tr = type(r)
+    if tr is float or tr is int:
+        if not math.isfinite(r):  # type: ignore[arg-type]
+            reference_preview(r, H)  # raises, naming r
+        out[:] = r
+    elif tr is np.ndarray and r.ndim == 1 and r.shape[0] >= H:  # type: ignore[union-attr]
+        out[:] = r[:H]  # type: ignore[index]
+        if not math.isfinite(out.sum()):
+            reference_preview(r, H)
+    else:
+        out[:] = reference_preview(r, H)
 
 
 #: Largest plausible measurement magnitude [mm]; beyond it a sample is a sensor fault.

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._validate import finite_float, model_input_bounds
-from ..dynamics.arx import ARX
+from ..dynamics.arx import ARX, ARXHistory
 from ..estimation.outliers import InnovationGate
 from ..exceptions import ModelError
 from .base import Controller, StepInfo, measurement_value, reference_preview
@@ -105,16 +105,13 @@ class MRAC(Controller):
 
     def reset(self) -> None:
         self.theta = self.model.theta.copy()
-        self._y: list[float] | None = None  # l(k-1) .. l(k-na) (deviations), newest first
-        self._u = [0.0] * self.model.nb      # u(k-1) .. u(k-nb) (deviations), newest first
+        self._hist = ARXHistory(self.model)   # x(k-1), then x(k) within a step
+        self._u1 = -self.model.u_op           # u(k-1) [deviation]: at rest, 0 V
         self._l_star: float | None = None
         if self.innovation_gate is not None:
             self.innovation_gate.reset()
         self._cmd = 0.0
         self.info = StepInfo()
-
-    def _phi(self, y_hist: list[float], u_hist: list[float]) -> np.ndarray:
-        return np.array(y_hist + u_hist)
 
     def step(self, y: float, r: ArrayLike | float) -> float:
         """Command u(k) [V] for l(k) = ``y`` [mm] and preview ``r`` (uses r(k+1)) [mm]."""
@@ -126,10 +123,11 @@ class MRAC(Controller):
                                  extra={"theta": self.theta.copy()})
             return self._cmd
         yk = yv - m.y_op
-        if self._y is None:  # at rest at the first measurement
-            self._y = [yk] * m.na
+        hist = self._hist
+        if not hist.started:  # at rest at the first measurement
+            hist.start(yk)
         a_k = 0.0
-        phi = self._phi(self._y, self._u)               # phi(k-1)
+        phi = m.regressor(hist.x, self._u1)             # phi(k-1)
         e = yk - float(phi @ self.theta)
         gate = self.innovation_gate
         outlier = gate is not None and math.isfinite(e) and not gate.accept(e)
@@ -154,12 +152,13 @@ class MRAC(Controller):
             self._l_star = yk + m.y_op
         l_star = self.ref_pole * self._l_star + (1.0 - self.ref_pole) * ref
         self._l_star = l_star
-        # shift histories to time k, then solve phi(k)^T theta = l*(k+1) for u(k)   (Eq. 5.9)
-        self._y = [yk] + self._y[:-1]
+        # shift the history to time k, then solve phi(k)^T theta = l*(k+1) for u(k) (Eq. 5.9)
+        hist.push(yk, self._u1)
+        x = hist.x
         th = self.theta
         na = m.na
-        rest = sum(th[i] * self._y[i] for i in range(na))
-        rest += sum(th[na + j] * self._u[j - 1] for j in range(1, m.nb))
+        rest = sum(th[i] * x[i] for i in range(na))
+        rest += sum(th[na + j] * x[na + j - 1] for j in range(1, m.nb))
         b1 = float(th[self._ib])
         target = l_star - m.y_op
         if abs(b1) >= self.min_gain:
@@ -170,7 +169,7 @@ class MRAC(Controller):
         if not math.isfinite(u):
             u = self.u_max if u > 0 else self.u_min
         u_sat = min(max(u, self.u_min), self.u_max)
-        self._u = [u_sat - m.u_op] + self._u[:-1]
+        self._u1 = u_sat - m.u_op
         self._cmd = float(u_sat)
         self.info = StepInfo(status="ok", active=(0,) if u_sat != u else (),
                              extra={"theta": th.copy(), "a": a_k, "l_star": l_star,

@@ -20,9 +20,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._validate import finite_float, model_input_bounds, positive_float, positive_int
+from ..dynamics.arx import ARXHistory
 from ..qp.condensing import output_prediction_matrices
-from .base import Controller, StepInfo, measurement_value, reference_preview
-from .mpc import _model_matrices
+from .base import Controller, StepInfo, measurement_value, model_matrices, reference_preview
 
 
 class OneCoincidentMPC(Controller):
@@ -50,7 +50,7 @@ class OneCoincidentMPC(Controller):
     def __init__(self, model: Any, Hp: int, Tref: float = 0.0, u_min: float = -10.0,
                  u_max: float = 10.0) -> None:
         super().__init__()
-        A, B, C, na = _model_matrices(model)
+        A, B, C, na = model_matrices(model)
         self.model = model
         self.Ts = positive_float("model.Ts", getattr(model, "Ts", None), "s")
         self.Hp = positive_int("Hp", Hp)
@@ -69,13 +69,14 @@ class OneCoincidentMPC(Controller):
         self._B0 = float(B[0, 0])
         self.y_op = float(getattr(model, "y_op", 0.0) or 0.0)
         self.u_op = float(getattr(model, "u_op", 0.0) or 0.0)
-        self._z = np.zeros(self.nx + 1)
+        self._z = np.zeros(self.nx + 1)          # [x(k) ; u(k-1)] (deviations)
+        self._hist = ARXHistory(model, out=self._z[: self.nx])
         self.reset()
 
     def reset(self) -> None:
         """Forget the history: the next step assumes the plant at rest at its measurement."""
         self._z[:] = 0.0
-        self._started = False
+        self._hist.reset()
         self._u_last = 0.0
         self._s_now = math.nan
         self._y_pred = 0.0
@@ -87,7 +88,7 @@ class OneCoincidentMPC(Controller):
 
     def step(self, y: float, r: ArrayLike | float) -> float:
         """Command u(k) [V] from y(k) [mm] and the preview r(k+1 .. k+Hp) [mm]."""
-        Hp, na, nx, z = self.Hp, self.na, self.nx, self._z
+        Hp, nx, z = self.Hp, self.nx, self._z
         tr = type(r)
         if tr is float or tr is int:
             s_first = s_end = float(r)  # type: ignore[arg-type]
@@ -98,26 +99,18 @@ class OneCoincidentMPC(Controller):
             s_first, s_end = float(rp[0]), float(rp[-1])
         yv = measurement_value(y)
         bad = not math.isfinite(yv)
-        if bad and not self._started:
+        if bad and not self._hist.started:
             u = min(max(self._u_last, self.u_min), self.u_max)
             self._u_last = u
             self.info = StepInfo(status="bad_measurement", fallback=True)
             return u
         u_prev = self._u_last - self.u_op
-        if not self._started:
+        if not self._hist.started:
             yd = yv - self.y_op
-            z[:na] = yd
-            z[na:nx] = -self.u_op
-            self._started = True
+            self._hist.start(yd)
         else:
             yd = self._y_pred if bad else yv - self.y_op
-            if na > 1:
-                z[1:na] = z[0:na - 1]
-            z[0] = yd
-            if nx > na:
-                if nx > na + 1:
-                    z[na + 1:nx] = z[na:nx - 1]
-                z[na] = u_prev
+            self._hist.push(yd, u_prev)
         z[nx] = u_prev
         s_k = s_first if self._s_now != self._s_now else self._s_now
         self._s_now = s_first

@@ -25,6 +25,62 @@ from ..exceptions import ModelError
 from .discrete import DiscreteModel
 
 
+class ARXHistory:
+    """The ARX-form state of SPEC section 3 kept from measured outputs and applied inputs.
+
+    ``x(k) = [y(k) .. y(k-na+1), u(k-1) .. u(k-nk-nb+2)]`` in deviations from the model's
+    operating point. Every controller that predicts with an ARX model keeps one: before the
+    first measurement it knows nothing; :meth:`start` puts the plant at rest at the first
+    measurement (past outputs ``y(0)``, past inputs 0 V: SPEC section 11); :meth:`push` moves
+    to the next sample.
+
+    Parameters
+    ----------
+    model : ARX
+        Orders and operating point.
+    out : ndarray, shape ``(nx,)``, optional
+        Storage to keep ``x`` in (e.g. a slice of a controller's parameter vector, so the
+        state is written where the QP reads it); default a new array.
+    """
+
+    __slots__ = ("na", "n_past_u", "y_op", "u_op", "x", "started")
+
+    def __init__(self, model: ARX, out: NDArray[np.float64] | None = None) -> None:
+        self.na, self.n_past_u = model.na, model.n_past_u
+        self.y_op, self.u_op = model.y_op, model.u_op
+        nx = self.na + self.n_past_u
+        if out is not None and out.shape != (nx,):
+            raise ValueError(f"out must have shape ({nx},), got {out.shape}")
+        self.x: NDArray[np.float64] = np.zeros(nx) if out is None else out
+        self.started = False
+
+    def reset(self) -> None:
+        """Forget the history; the next sample is the first one."""
+        self.started = False
+
+    def start(self, yd: float) -> None:
+        """At rest at the first measurement ``y(0) - y_op = yd`` [output unit, deviation]:
+        past outputs ``yd``, past inputs 0 (absolute), i.e. ``-u_op`` in deviations."""
+        na = self.na
+        self.x[:na] = yd
+        self.x[na:] = -self.u_op
+        self.started = True
+
+    def push(self, yd: float, ud_prev: float) -> None:
+        """Advance to the next sample: ``y(k) - y_op = yd`` and the input applied from k-1 to
+        k, ``u(k-1) - u_op = ud_prev`` [deviations]."""
+        x, na, npu = self.x, self.na, self.n_past_u
+        if na == 2:
+            x[1] = x[0]
+        elif na > 2:
+            x[1:na] = x[: na - 1].copy()
+        x[0] = yd
+        if npu > 0:
+            if npu > 1:
+                x[na + 1: na + npu] = x[na: na + npu - 1].copy()
+            x[na] = ud_prev
+
+
 class ARX(DiscreteModel):
     """ARX model ``y(k) = sum_i a_i y(k-i) + sum_j b_j u(k-nk-j+1)`` (Eq. 4.18, 5.2, 5.50).
 
@@ -212,28 +268,64 @@ class ARX(DiscreteModel):
     def A(self) -> NDArray[np.float64]:
         """ARX-form state matrix, shape ``(nx, nx)``."""
         A = np.zeros((self.nx, self.nx))
-        A[0, : self.na] = self.theta[: self.na]
-        for m in range(1, self.n_past_u + 1):  # state na+m-1 holds u(k-m)
-            j = m + 2 - self.nk  # y(k+1) uses b_j u(k+2-nk-j)
-            if 1 <= j <= self.nb:
-                A[0, self.na + m - 1] = self._b[j - 1]
-        for i in range(1, self.na):
-            A[i, i - 1] = 1.0
-        for m in range(2, self.n_past_u + 1):
-            A[self.na + m - 1, self.na + m - 2] = 1.0
+        B = np.zeros((self.nx, 1))
+        self.fill_matrices(self.theta, A, B)
         A.setflags(write=False)
         return A
 
     @cached_property
     def B(self) -> NDArray[np.float64]:
         """ARX-form input matrix, shape ``(nx, 1)``."""
+        A = np.zeros((self.nx, self.nx))
         B = np.zeros((self.nx, 1))
-        if self.nk == 1:
-            B[0, 0] = self._b[0]
-        if self.n_past_u > 0:
-            B[self.na, 0] = 1.0
+        self.fill_matrices(self.theta, A, B)
         B.setflags(write=False)
         return B
+
+    @cached_property
+    def _theta_layout(self) -> tuple[list[tuple[int, int]], bool]:
+        """Where theta enters ``A[0, :]`` beyond the AR part: ``[(column, theta index)]`` for
+        the past inputs, and whether ``b_1`` sits in ``B[0]`` (``nk == 1``)."""
+        cols = []
+        for m in range(1, self.n_past_u + 1):  # state na+m-1 holds u(k-m)
+            j = m + 2 - self.nk  # y(k+1) uses b_j u(k+2-nk-j)
+            if 1 <= j <= self.nb:
+                cols.append((self.na + m - 1, self.na + j - 1))
+        return cols, self.nk == 1
+
+    def fill_matrices(self, theta: ArrayLike, A: NDArray[np.float64],
+                      B: NDArray[np.float64]) -> None:
+        """Write the ARX-form ``A`` ``(nx, nx)`` and ``B`` ``(nx, 1)`` of parameters ``theta``
+        (same orders as this model) into the given arrays, in place.
+
+        The shift structure (ones below the first row) is written too, so the arrays need
+        not be prepared; the adaptive MPC calls this every step with a fresh estimate.
+        """
+        th = np.asarray(theta, dtype=float)
+        na, npu = self.na, self.n_past_u
+        A[...] = 0.0
+        B[...] = 0.0
+        A[0, :na] = th[:na]
+        cols, b1_in_B = self._theta_layout
+        for col, idx in cols:
+            A[0, col] = th[idx]
+        for i in range(1, na):
+            A[i, i - 1] = 1.0
+        for m in range(2, npu + 1):
+            A[na + m - 1, na + m - 2] = 1.0
+        if b1_in_B:
+            B[0, 0] = th[na]
+        if npu > 0:
+            B[na, 0] = 1.0
+
+    def regressor(self, x: ArrayLike, u: float) -> NDArray[np.float64]:
+        """``phi`` with ``y(k+1) = theta^T phi`` from the ARX-form state ``x(k)`` and the input
+        ``u(k)`` (deviations), shape ``(na + nb,)``: ``[y(k) .. y(k-na+1), u(k+1-nk) ..
+        u(k+2-nk-nb)]``."""
+        xv = np.asarray(x, dtype=float)
+        na, nb, nk = self.na, self.nb, self.nk
+        us = np.concatenate([[float(u)], xv[na:]])   # u(k), u(k-1), ..
+        return np.concatenate([xv[:na], us[nk - 1: nk - 1 + nb]])
 
     @cached_property
     def C(self) -> NDArray[np.float64]:
@@ -264,7 +356,7 @@ class ARX(DiscreteModel):
     def params(self) -> NDArray[np.float64]:
         return np.asarray(self.theta, dtype=float)
 
-    def _f_sym(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+    def step_expression(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
         na, nb, nk = self.na, self.nb, self.nk
         y_next = 0
         for i in range(na):

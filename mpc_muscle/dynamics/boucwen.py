@@ -174,7 +174,7 @@ class BoucWen(DiscreteModel):
     def params(self) -> NDArray[np.float64]:
         return np.array([self.A_bw, self.beta, self.gamma, self.n])
 
-    def _f_sym(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+    def step_expression(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
         dl = u[0] - x[1]
         n = self.n if self.n == 1.0 else p[3]
         dw = increment(x[0], dl, p[0], p[1], p[2], n, self.form, ca.fabs)

@@ -23,8 +23,9 @@ from .._validate import finite_array
 class DiscreteModel(abc.ABC):
     """Base class of discrete models ``x(k+1) = f(x(k), u(k); p)``, ``y(k) = h(x(k))``.
 
-    Subclasses define the symbolic step :meth:`_f_sym`, the numeric step :meth:`step_numpy`,
-    the parameter vector :attr:`params` and (if not the first state) the output map.
+    Subclasses define the symbolic step :meth:`step_expression`, the numeric step
+    :meth:`step_numpy`, the parameter vector :attr:`params` and (if not the first state) the
+    output map.
 
     Attributes
     ----------
@@ -48,7 +49,7 @@ class DiscreteModel(abc.ABC):
         """Parameter vector p used by the CasADi Function, shape ``(np,)``."""
 
     @abc.abstractmethod
-    def _f_sym(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+    def step_expression(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
         """Symbolic one-step map; ``x`` ``(nx, 1)``, ``u`` ``(nu, 1)``, ``p`` ``(np, 1)``."""
 
     @abc.abstractmethod
@@ -69,7 +70,7 @@ class DiscreteModel(abc.ABC):
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", self.nu)
         p = ca.SX.sym("p", len(self.params))
-        return ca.Function(self.name, [x, u, p], [self._f_sym(x, u, p)],
+        return ca.Function(self.name, [x, u, p], [self.step_expression(x, u, p)],
                            ["x", "u", "p"], ["x_next"])
 
     @cached_property

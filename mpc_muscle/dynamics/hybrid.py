@@ -102,13 +102,13 @@ class HysteresisARX(DiscreteModel):
         bw = self.boucwen
         return np.concatenate([self.arx.theta, [self.alpha, bw.A_bw, bw.beta, bw.gamma, bw.n]])
 
-    def _f_sym(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+    def step_expression(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
         nth = self.arx.na + self.arx.nb
         xa = x[: self.arx.nx]
         w = x[self.arx.nx]
         alpha, A, beta, gamma = p[nth], p[nth + 1], p[nth + 2], p[nth + 3]
         n = self.boucwen.n if self.boucwen.n == 1.0 else p[nth + 4]
-        xn = self.arx._f_sym(xa, u, p[:nth])
+        xn = self.arx.step_expression(xa, u, p[:nth])
         l_next = xn[0] + p[0] * (1 - alpha) * (w - xa[0])
         w_next = w + increment(w, l_next - xa[0], A, beta, gamma, n, self.boucwen.form, ca.fabs)
         rest = [xn[i] for i in range(1, self.arx.nx)]

@@ -188,3 +188,122 @@ class Condensed:
     def unconstrained(self, T: ArrayLike, x: ArrayLike, u_prev: float) -> Array:
         """``dU = H^-1 G / 2`` (Eq. 5.48), shape ``(Hu,)``."""
         return np.linalg.solve(self.H, 0.5 * self.G(T, x, u_prev))
+
+
+@dataclass(frozen=True)
+class StepResponse:
+    """The condensed matrices of a SISO ARX-form model from its step response (frozen).
+
+    Attributes
+    ----------
+    Psi : ndarray, shape ``(Hp, nx)``
+        ``C A^i``, i = 1..Hp.
+    S : ndarray, shape ``(Hp + 1,)``
+        Step response ``S(0) = 0, S(1) .. S(Hp)``; ``Upsilon = S[1:]``, ``Theta_ij = S(i - j)``.
+    Theta : ndarray, shape ``(Hp, Hu)``
+    H : ndarray, shape ``(Hu, Hu)``
+        ``Theta^T Q Theta + R``.
+    ThQE : ndarray, shape ``(Hu, n_p)``
+        ``Theta^T Q E`` with ``eps = E p`` (Eq. 5.45), ``p = [T; x; u(k-1); 1]``.
+    """
+
+    Psi: Array
+    S: Array
+    Theta: Array
+    H: Array
+    ThQE: Array
+
+
+class StepResponseCondenser:
+    """Lean condensing for models that change every step (the adaptive MPC).
+
+    The same matrices as :meth:`Condensed.build` (held equal in the tests), from the output
+    step response by recursion in Python floats -- ``nx`` is 1-4 here, cheaper than numpy calls
+    on tiny arrays -- instead of the general block condensing.
+
+    Parameters
+    ----------
+    Hp, Hu : int
+        Horizons [samples].
+    Q, R : ndarray
+        Per-step weights, shapes ``(Hp,)`` and ``(Hu,)``.
+    n_p, ix, iu : int
+        Parameter layout (see :mod:`~mpc_muscle.qp.mpc_qp`).
+    """
+
+    def __init__(self, Hp: int, Hu: int, Q: Array, R: Array, n_p: int, ix: int,
+                 iu: int) -> None:
+        self.Hp, self.Hu, self.Q, self.R = Hp, Hu, Q, R
+        self.n_p, self.ix, self.iu = n_p, ix, iu
+        i = np.arange(1, Hp + 1)[:, None]
+        j = np.arange(Hu)[None, :]
+        self._toep = np.maximum(i - j, 0)          # Theta_ij = S(i - j), S(0) = 0
+
+    def condense(self, A: Array, B: Array, C: Array) -> StepResponse | None:
+        """The matrices for ``(A, B, C)``; None when they are not finite."""
+        Hp, Hu, nx = self.Hp, self.Hu, A.shape[0]
+        Al = A.tolist()
+        bl = B[:, 0].tolist()
+        cA = [float(v) for v in C[0]]
+        rows = []
+        Sl = [0.0]
+        acc_s = 0.0
+        rng = range(nx)
+        for _ in range(Hp):
+            for i in rng:
+                acc_s += cA[i] * bl[i]
+            Sl.append(acc_s)
+            new = [0.0] * nx
+            for i in rng:
+                ci = cA[i]
+                if ci != 0.0:
+                    Ai = Al[i]
+                    for j in rng:
+                        new[j] += ci * Ai[j]
+            cA = new
+            rows.append(new)
+        Psi = np.array(rows)
+        S = np.array(Sl)
+        Theta = S[self._toep]
+        ThQ = Theta.T * self.Q
+        H = ThQ @ Theta
+        H.flat[:: Hu + 1] += self.R
+        if not np.isfinite(H).all():
+            return None
+        ThQE = np.zeros((Hu, self.n_p))
+        ThQE[:, :Hp] = ThQ
+        ThQE[:, self.ix:self.iu] = -ThQ @ Psi
+        ThQE[:, self.iu] = -ThQ @ S[1:]
+        return StepResponse(Psi, S, Theta, H, ThQE)
+
+
+def check_hessian(cd: Condensed, R: Array) -> None:
+    """``ValueError`` (naming the cause) unless ``cd.H`` is finite and positive definite."""
+    H = cd.H
+    ev = np.linalg.eigvalsh(H) if np.all(np.isfinite(H)) else np.array([np.nan])
+    if not np.all(np.isfinite(ev)):
+        raise ValueError("model: the prediction matrices are not finite")
+    if ev[0] <= 1e-12 * max(1.0, float(ev[-1])):
+        raise ValueError(singular_hessian_message(cd, R, ev))
+
+
+def singular_hessian_message(cd: Condensed, R: Array, ev: Array) -> str:
+    """Why ``H = Theta^T Q Theta + R`` has no well-defined inverse, for an error message."""
+    import math
+
+    cond = math.inf if ev[0] <= 0 else float(ev[-1] / ev[0])
+    head = (f"Q, R: H = Theta^T Q Theta + R is numerically singular (condition number "
+            f"{cond:.3g}, eigenvalues {ev[0]:.3g} .. {ev[-1]:.3g}), so the optimal moves are "
+            f"not determined")
+    seen = np.sqrt(np.einsum("ij,i,ij->j", cd.Theta, cd.Q, cd.Theta))   # |Q^1/2 Theta_j|
+    unseen = [j for j in range(seen.size) if seen[j] <= 1e-9 * max(1.0, float(seen.max()))]
+    if unseen:
+        return (f"{head}: the moves du(k+{unseen[0]}) .. du(k+{unseen[-1]}) reach no weighted "
+                f"output within Hp (input delay or zero Q at the end), so only R = "
+                f"{float(np.min(R[unseen])):g} weighs them; shorten Hu to {unseen[0]} or "
+                f"raise R")
+    if np.any(R == 0.0):
+        return f"{head}: some move weights are zero; use R > 0"
+    return (f"{head}: the prediction matrix Theta is ill-conditioned (e.g. a near-double "
+            f"pole), and R = {float(np.min(R)):g} is too small to regularise it; raise R to "
+            f"at least ~{1e-9 * float(ev[-1]):.1g} or shorten Hu")

@@ -1,0 +1,87 @@
+"""The MPC's input-bounded QP in absolute future inputs, rebuilt every step, warm-started.
+
+For a model that changes every step (adaptive MPC) a cache of affine laws per active set
+(:class:`~mpc_muscle.qp.box_active_set.BoxActiveSet`) would be invalidated each step. The
+condensed QP ``min dU^T H dU - 2 (Theta^T Q E p)^T dU`` with the input bounds on the
+cumulative sums ``u(k-1) + L dU`` is a box QP in ``v = u(k-1) 1 + L dU`` (``L`` lower
+triangular ones, ``D = L^-1``): ``P_v = D^T P D``, ``F_v = D^T (F_q - P e_0 e_u^T)`` with
+``P = 2 H`` and ``F_q = -2 Theta^T Q E``. It is solved exactly by
+:func:`~mpc_muscle.qp.box_active_set.solve_box_qp`, warm-started from the last active set.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .box_active_set import solve_box_qp
+
+__all__ = ["WarmBoxQP", "input_space_qp"]
+
+Array = NDArray[np.float64]
+
+
+def input_space_qp(P: Array, Fq: Array, iu: int,
+                   D: Array | None = None) -> tuple[Array, Array]:
+    """``(P_v, F_v)`` of the box QP in ``v = u(k-1) 1 + L dU`` from the move-space ``P, F_q``.
+
+    ``P_v = D^T P D`` (symmetrised), ``F_v = D^T (F_q - P e_0 e_u^T)``, ``D = L^-1``
+    (``L`` lower-triangular ones; pass ``D`` to reuse it).
+    """
+    if D is None:
+        D = np.linalg.inv(np.tril(np.ones(P.shape)))
+    DTP = D.T @ P
+    Pv = DTP @ D
+    Fv = D.T @ Fq
+    Fv[:, iu] -= DTP[:, 0]
+    return 0.5 * (Pv + Pv.T), Fv
+
+
+class WarmBoxQP:
+    """Box QP of an input-bounded MPC in the absolute future inputs (see the module docs).
+
+    Parameters
+    ----------
+    Hu : int
+        Control horizon [samples].
+    iu : int
+        Index of ``u(k-1)`` in the parameter vector ``p``.
+    lo, hi : float
+        Input bounds in deviations [V], ``lo < hi``.
+    """
+
+    def __init__(self, Hu: int, iu: int, lo: float, hi: float) -> None:
+        self.Hu, self.iu = Hu, iu
+        self._D = np.linalg.inv(np.tril(np.ones((Hu, Hu))))
+        self._lo = np.full(Hu, lo)
+        self._hi = np.full(Hu, hi)
+        self._free = (0,) * Hu
+        #: active set of the last solve (-1 lower, 0 free, +1 upper), None before any
+        self.key: tuple[int, ...] | None = None
+        self._Pv: Array | None = None
+        self._Fv: Array | None = None
+
+    def set_data(self, H: Array, ThQE: Array) -> None:
+        """New condensed data ``H`` (Hu x Hu) and ``Theta^T Q E`` (Hu x n_p)."""
+        self._Pv, self._Fv = input_space_qp(2.0 * H, -2.0 * ThQE, self.iu, self._D)
+
+    @property
+    def had_active(self) -> bool:
+        """True when the last solve had an active bound."""
+        return self.key is not None and any(self.key)
+
+    def forget_active(self) -> None:
+        """Warm-start the next solve from "all free" (the last step took the fast path)."""
+        self.key = self._free
+
+    def solve(self, p: Array) -> tuple[float, tuple[int, ...], int] | None:
+        """``(v_0, active indices, iterations)`` for parameter ``p``; None for non-finite data."""
+        if self._Pv is None or self._Fv is None:
+            raise RuntimeError("WarmBoxQP.solve before set_data")
+        qv = self._Fv @ p
+        if not math.isfinite(qv.sum()):
+            return None
+        v, self.key, it = solve_box_qp(self._Pv, qv, self._lo, self._hi, self.key)
+        return float(v[0]), tuple(i for i in range(self.Hu) if self.key[i] != 0), it

@@ -1,0 +1,177 @@
+"""An iterative QP solver whose answers are accepted only when certified, else solved exactly.
+
+An operator-splitting solver (OSQP) stops at a tolerance on its residuals, which says little
+about the error of the one number a receding-horizon controller applies, the first move.
+:class:`CertifiedSolver` accepts the primary backend's answer only when the duality-gap bound
+of :class:`~mpc_muscle.qp.certificate.DualityCertificate` on ``|x_0 - x*_0|`` is below
+``tol``; otherwise (not solved, or not accurate enough) the same QP is solved exactly by DAQP
+(:class:`~mpc_muscle.qp.exact_backend.ExactDenseBackend`), and the primary backend is
+warm-started from that exact answer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .backend import QPBackend, make_backend
+from .certificate import DualityCertificate
+from .exact_backend import ExactDenseBackend
+from .problem import QPProblem
+from .solution import QPSolution, QPStatus
+
+__all__ = ["CERTIFY_TOL", "CertifiedSolution", "CertifiedSolver"]
+
+Array = NDArray[np.float64]
+
+#: An iterative solver's first move is accepted when its duality-gap bound is below this [V].
+CERTIFY_TOL = 1e-6
+
+
+@dataclass
+class CertifiedSolution:
+    """What :meth:`CertifiedSolver.solve` returns.
+
+    Attributes
+    ----------
+    solution : QPSolution
+        The accepted answer: the primary's when certified, else the exact solver's (whose
+        status may be a failure: then neither delivered).
+    primary : QPSolution
+        The primary backend's answer.
+    error_bound : float or None
+        Certified bound on ``|x_0 - x*_0|`` of the primary's answer (None when it had no
+        multipliers or did not solve).
+    exact : bool
+        True when the exact solver was called.
+    """
+
+    solution: QPSolution
+    primary: QPSolution
+    error_bound: float | None
+    exact: bool
+
+    @property
+    def ok(self) -> bool:
+        """True when :attr:`solution` is a solution (status ``SOLVED``)."""
+        return self.solution.status is QPStatus.SOLVED
+
+    @property
+    def iterations(self) -> int:
+        """Iterations of both solvers."""
+        return self.primary.iterations + (self.solution.iterations if self.exact else 0)
+
+    @property
+    def solve_time(self) -> float:
+        """Wall time of both solvers [s]."""
+        return self.primary.solve_time + (self.solution.solve_time if self.exact else 0.0)
+
+
+class CertifiedSolver:
+    """A backend (default OSQP) with a duality-gap check and an exact (DAQP) completion.
+
+    Parameters
+    ----------
+    problem : QPProblem
+        Fixes the shapes, sparsity pattern and the first data (``P`` positive definite).
+    solver : str
+        Primary backend (see :func:`~mpc_muscle.qp.backend.make_backend`).
+    tol : float
+        Accepted bound on the first variable's error [its unit], default :data:`CERTIFY_TOL`.
+    **settings
+        Passed to the primary backend.
+
+    Attributes
+    ----------
+    exact_completions : int
+        Solves the primary did not certify and the exact solver completed.
+    """
+
+    def __init__(self, problem: QPProblem, solver: str = "osqp", tol: float = CERTIFY_TOL,
+                 **settings: Any) -> None:
+        if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+            raise ValueError(f"tol must be a positive finite number, got {tol!r}")
+        self.primary: QPBackend = make_backend(problem, solver, **settings)
+        self.name = f"{self.primary.name}+{ExactDenseBackend.name}"
+        self.n, self.m = problem.n, problem.m
+        self.tol = float(tol)
+        self._P = np.array(problem.P, dtype=float)
+        self._A = np.array(problem.A, dtype=float)
+        self._q = np.array(problem.q, dtype=float)
+        self._l = np.array(problem.l, dtype=float)
+        self._u = np.array(problem.u, dtype=float)
+        self._cert: DualityCertificate | None = None
+        self._exact: ExactDenseBackend | None = None
+        self._exact_stale = False
+        self.exact_completions = 0
+
+    def update(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
+               u: ArrayLike | None = None, P: ArrayLike | None = None,
+               A: ArrayLike | None = None) -> None:
+        """Replace vectors and / or matrix values (same shapes and patterns)."""
+        self.primary.update(q=q, l=l, u=u, P=P, A=A)
+        if q is not None:
+            self._q = np.array(q, dtype=float)
+        if l is not None:
+            self._l = np.array(l, dtype=float)
+        if u is not None:
+            self._u = np.array(u, dtype=float)
+        if P is not None:
+            self._P = np.array(P, dtype=float)
+            self._cert = None
+            self._exact_stale = True
+        if A is not None:
+            self._A = np.array(A, dtype=float)
+            self._exact_stale = True
+
+    def update_vectors(self, q: Array, l: Array, u: Array) -> None:
+        """Per-step update of ``q``, ``l``, ``u`` (finite float64 arrays, kept by reference)."""
+        self.primary.update_vectors(q, l, u)
+        self._q, self._l, self._u = q, l, u
+
+    def warm_start(self, x: ArrayLike | None = None, y: ArrayLike | None = None) -> None:
+        """Primal / dual starting point of the primary's next solve."""
+        self.primary.warm_start(x=x, y=y)
+
+    def certificate(self) -> DualityCertificate:
+        """The duality certificate of the current Hessian (built on first use)."""
+        if self._cert is None:
+            self._cert = DualityCertificate(self._P)
+        return self._cert
+
+    def exact(self, q: Array, l: Array, u: Array) -> QPSolution:
+        """The current QP (current matrices) with vectors ``q``, ``l``, ``u``, solved by DAQP."""
+        if self._exact is None:
+            self._exact = ExactDenseBackend(QPProblem(P=self._P, q=q, A=self._A, l=l, u=u))
+        elif self._exact_stale:
+            self._exact.update(P=self._P, A=self._A)
+        self._exact_stale = False
+        self._exact.update_vectors(q, l, u)
+        return self._exact.solve()
+
+    def solve(self) -> CertifiedSolution:
+        """Solve the current problem; failures are reported, never raised."""
+        q, lo, hi = self._q, self._l, self._u
+        sol = self.primary.solve()
+        err: float | None = None
+        if sol.status is QPStatus.SOLVED and sol.y is not None:
+            err = self.certificate().bound(q, self._A, lo, hi, sol.x, sol.y)
+            if err <= self.tol:
+                return CertifiedSolution(sol, sol, err, False)
+        ex = self.exact(q, lo, hi)
+        if ex.status is QPStatus.SOLVED:
+            self.exact_completions += 1
+            self.primary.warm_start(x=ex.x, y=ex.y)   # the next iterative solve starts here
+        return CertifiedSolution(ex, sol, err, True)
+
+    def solve_problem(self, problem: QPProblem) -> CertifiedSolution:
+        """Update all data from ``problem`` (same shapes) and solve."""
+        if problem.n != self.n or problem.m != self.m:
+            raise ValueError(f"problem must have n = {self.n} and m = {self.m}, "
+                             f"got n = {problem.n}, m = {problem.m}")
+        self.update(q=problem.q, l=problem.l, u=problem.u, P=problem.P, A=problem.A)
+        return self.solve()
