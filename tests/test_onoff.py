@@ -7,12 +7,15 @@ import math
 
 import numpy as np
 import pytest
+from conftest import RTOL_ONOFF_METHODS
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import mpc_muscle as mm
 from mpc_muscle.controllers.onoff import (
     MODE_ORDER,
+    HybridPredictor,
+    LinearPredictor,
     PredictiveOnOff,
     RelayOnOff,
     supply_time,
@@ -23,7 +26,7 @@ from mpc_muscle.valve_mode import ValveMode
 S, D, K = ValveMode.SUPPLY, ValveMode.DISCHARGE, ValveMode.KEEP
 G4 = mm.catalog.load("thesis-g4")
 G4BW = mm.catalog.load("thesis-g4-bw")
-RTOL = 1e-12  # optimal costs of the two exact methods (different, equally exact arithmetic)
+RTOL = RTOL_ONOFF_METHODS
 
 
 # -- independent reference: plain nested-loop brute force ---------------------------------------
@@ -157,7 +160,7 @@ def test_reach_bounds_never_exceed_the_true_minimum(keep):
     # for the hybrid's interval propagation and the closed-form G4 interval alike
     rng = np.random.default_rng(3)
     for model in (G4, G4BW):
-        pred = PredictiveOnOff(model, 6, keep, "bnb")._pred
+        pred = PredictiveOnOff(model, 6, keep, "bnb").predictor
         hyb = model is G4BW
         for _ in range(8):
             x = np.array([[rng.uniform(0, 40)] + ([rng.uniform(-60, 60)] if hyb else [])])
@@ -172,6 +175,24 @@ def test_reach_bounds_never_exceed_the_true_minimum(keep):
                 assert pred.reach_bound(x, r)[0] <= true_min * (1 + 1e-12) + 1e-12
                 assert pred.reach_bound(np.repeat(x, 2, 0), r)[0] <= true_min * (1 + 1e-12) \
                     + 1e-12
+
+
+def test_predictors_expose_what_the_search_reads():
+    # the ModePredictor members, read-only: the search and the controller use nothing else
+    lin = PredictiveOnOff(G4, 4).predictor
+    assert isinstance(lin, LinearPredictor) and lin.affine and lin.bounded and lin.nx == 1
+    p, q = lin.first_order_maps
+    np.testing.assert_array_equal(p, lin.F[:, 0, 0])
+    np.testing.assert_array_equal(q, lin.g[:, 0])
+    assert p[0] == 1.0 and q[0] == 0.0                  # Keep = hold: l' = l
+    for a in (p, q, lin.F, lin.g):
+        with pytest.raises(ValueError, match="read-only"):
+            a[0] = 0.0
+    g3 = PredictiveOnOff(mm.catalog.load("thesis-g3"), 4).predictor
+    assert g3.affine and g3.first_order_maps is None and not g3.bounded
+    hyb = PredictiveOnOff(G4BW, 4).predictor
+    assert isinstance(hyb, HybridPredictor) and not hyb.affine and hyb.bounded
+    assert hyb.first_order_maps is None and hyb.tables(2) is None and hyb.nx == 2
 
 
 def closed_loop(ctrl, n=600, offset=20.0, amp=15.0):

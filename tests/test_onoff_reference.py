@@ -16,14 +16,15 @@ import itertools
 
 import numpy as np
 import pytest
+from conftest import RTOL_ONOFF_COST
 
 import mpc_muscle as mm
-from mpc_muscle.controllers.onoff import MODE_ORDER, PredictiveOnOff
+from mpc_muscle.controllers.onoff import MODE_ORDER, PredictiveOnOff, sequence_cost
 from mpc_muscle.valve_mode import ValveMode
 
 K, S, D = ValveMode.KEEP, ValveMode.SUPPLY, ValveMode.DISCHARGE
 METHODS = ("enumerate", "bnb", "auto")
-COST_RTOL = 1e-9          # the issue's figure: reported cost = recomputed cost to 1e-9 relative
+COST_RTOL = RTOL_ONOFF_COST
 
 
 def reference_costs(theta, na, nb, nk, bw, l_hist, u_hist, w0, r, keep, prev, sw, sup):
@@ -132,6 +133,51 @@ def test_both_methods_equal_brute_force(structure, hybrid):
                 assert MODE_ORDER.index(seq[0]) == near[0], (method, P)
             checked += 1
     assert checked == 8 * len(METHODS)
+
+
+@pytest.mark.parametrize("keep", ["hold", "zero-input"])
+@pytest.mark.parametrize("hybrid", [False, True], ids=["arx", "hybrid"])
+@pytest.mark.parametrize("structure", [(1, 1, 1), (2, 2, 1), (3, 2, 1), (2, 1, 2)],
+                         ids=lambda s: "na%d_nb%d_nk%d" % s)
+def test_sequence_cost_equals_reference(structure, hybrid, keep):
+    # the public cost of one sequence is the brute force's for every sequence, with and
+    # without penalties, after each previous mode; an operating point y_op shifts the
+    # reference and the output alike; and the controller's optimum is that cost's minimum
+    na, nb, nk = structure
+    rng = np.random.default_rng(2000 + 100 * na + 10 * nb + nk + (7 if hybrid else 0))
+    P = 4
+    y_op = 25.0
+    for prev, pen in ((0, (0.0, 0.0)), (1, (2.0, 0.5)), (2, (0.0, 1.5))):
+        model, arx, l_hist, u_hist, w0, x, bw = _case(rng, na, nb, nk, hybrid)
+        arx_op = mm.ARX.from_theta(arx.theta, na, nb, nk, 0.1, y_op=y_op)
+        model_op = (mm.HysteresisARX(arx_op, model.boucwen, alpha=model.alpha) if hybrid
+                    else arx_op)
+        r = rng.uniform(0, 45, P)
+        seqs, costs = reference_costs(arx.theta, na, nb, nk, bw, l_hist, u_hist, w0, r, keep,
+                                      prev, *pen)
+        kw = dict(keep=keep, prev=MODE_ORDER[prev], switch_penalty=pen[0],
+                  supply_penalty=pen[1])
+        for seq, c in zip(seqs, costs):
+            modes = [MODE_ORDER[m] for m in seq]
+            assert sequence_cost(model, x, modes, r, **kw) == pytest.approx(
+                c, rel=COST_RTOL, abs=COST_RTOL), (seq, prev, pen)
+            assert sequence_cost(model_op, x, modes, r + y_op, **kw) == pytest.approx(
+                c, rel=COST_RTOL, abs=COST_RTOL), (seq, prev, pen)
+        ctrl = PredictiveOnOff(model, P, keep, switch_penalty=pen[0], supply_penalty=pen[1])
+        best, J, _ = ctrl.solve(x, r, MODE_ORDER[prev])
+        assert sequence_cost(model, x, best, r, **kw) == pytest.approx(J, rel=COST_RTOL)
+        assert J == pytest.approx(costs.min(), rel=COST_RTOL, abs=COST_RTOL)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(keep="open"), "keep"),
+    (dict(modes=[ValveMode.SUPPLY, "open"]), "mode"),
+])
+def test_sequence_cost_bad_arguments(kwargs, match):
+    kw = dict(model=mm.catalog.load("thesis-g4"), x=[0.0], modes=[ValveMode.SUPPLY],
+              r=[30.0]) | kwargs
+    with pytest.raises(ValueError, match=match):
+        sequence_cost(**kw)
 
 
 def test_issue_example_g3():

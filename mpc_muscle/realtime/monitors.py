@@ -22,10 +22,11 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MeasurementCheck", "SaturationMonitor", "command_value", "default_stuck_samples"]
+from ..metrics import valve_mode_of
 
-#: a command beyond this magnitude opens a valve (the proportional valves' dead band) [V]
-VALVE_DEAD_BAND = 0.3
+__all__ = ["MeasurementCheck", "SaturationMonitor", "command_value", "default_stuck_samples",
+           "motion_arx"]
+
 #: motion per volt-second when the controller has no model [mm / (V s)]: the rig contracts at
 #: about 90 mm/s at 10 V (10 V step, no load)
 INTEGRATOR_GAIN = 9.0
@@ -47,8 +48,7 @@ def command_value(u: Any, u_min: float, u_max: float) -> tuple[float, str] | str
         return f"non-finite command {v!r}"
     if not u_min <= v <= u_max:
         return f"command {v:g} V outside [{u_min:g}, {u_max:g}] V"
-    return v, ("SUPPLY" if v > VALVE_DEAD_BAND else "DISCHARGE" if v < -VALVE_DEAD_BAND
-               else "KEEP")
+    return v, valve_mode_of(v).name
 
 
 def default_stuck_samples(Ts: float) -> int:
@@ -61,7 +61,7 @@ def default_stuck_samples(Ts: float) -> int:
     return max(8, math.ceil(0.5 / Ts - 1e-9))
 
 
-def _motion_arx(controller: Any) -> Any:
+def motion_arx(controller: Any) -> Any:
     """The ARX model a controller predicts with, if any (for the stuck test)."""
     m = getattr(controller, "nominal", None) or getattr(controller, "model", None)
     m = getattr(m, "arx", m)

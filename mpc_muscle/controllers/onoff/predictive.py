@@ -1,0 +1,291 @@
+"""Predictive On/Off control (section 5.8, Eq. 5.55-5.59, Table 5.5): :class:`PredictiveOnOff`.
+
+At each step the displacement is predicted with a nominal model (G4, or G4 + Bouc-Wen) for
+every sequence of the three valve modes over the horizon P, and the first mode of the sequence
+minimising ``J = sum_{i=1..P} (r(k+i) - lhat(k+i))^2`` (+ optional penalties) is applied. The
+model state is the ARX form of SPEC section 3, kept from the measured displacements and the
+applied modes by :class:`~mpc_muscle.dynamics.arx.ARXHistory` (plus the hysteretic variable w
+of the hybrid, Eq. 5.58); the predictions are :mod:`.predictors`, the exact searches
+:mod:`.search`. Displacements in mm, voltages in V, times in s.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..._validate import finite_float, positive_int
+from ...dynamics.arx import ARX, ARXHistory
+from ...dynamics.hybrid import HysteresisARX
+from ...estimation.outliers import InnovationGate
+from ...valve_mode import ValveMode
+from ..base import Controller, StepInfo, measurement_value, reference_preview
+from .modes import I_KEEP, KEEP_MODELS, MODE_ORDER
+from .predictors import HybridPredictor, LinearPredictor, ModePredictor
+from .search import SequenceSearch, decode
+
+__all__ = ["AUTO_BNB_FROM", "AUTO_ENUMERATE_UP_TO", "MAX_HORIZON", "MAX_HORIZON_HYBRID",
+           "MAX_HORIZON_LINEAR", "METHODS", "PredictiveOnOff"]
+
+_K = I_KEEP
+METHODS = ("auto", "enumerate", "bnb")
+#: Largest horizon per method for a first-order linear model, whose reachable-interval bound is
+#: exact (3^13 = 1.6 million sequences per step for the enumeration, ~4 ms; the bound keeps
+#: branch-and-bound at a few thousand nodes up to P = 16).
+MAX_HORIZON = {"enumerate": 13, "bnb": 16, "auto": 16}
+#: Largest horizon of any method for models whose bound is weak or absent (ARX with more than
+#: one state: 13; the Bouc-Wen hybrid: 12): their worst case is the full tree of 3^P sequences,
+#: measured 74 ms (G3, P = 13) and 29 ms / +25 MB (G4 + Bouc-Wen, P = 12) per step, against
+#: 0.86 s and 512 MB at P = 16 for the hybrid.
+MAX_HORIZON_LINEAR = 13
+MAX_HORIZON_HYBRID = 12
+#: ``method="auto"``: horizons up to this use the enumeration (faster while tracking) ...
+AUTO_ENUMERATE_UP_TO = 7
+#: ... and from this on branch-and-bound always; in between (first-order models) branch-and-bound
+#: only when the reference is out of reach at the root (then it resolves in one node).
+AUTO_BNB_FROM = 11
+
+
+class PredictiveOnOff(Controller):
+    """Predictive On/Off control (section 5.8, Eq. 5.55-5.59, Table 5.5).
+
+    At each step every mode sequence ``m(k) .. m(k+P-1)`` in {Keep, Supply, Discharge}^P is
+    predicted with the nominal model and scored by
+
+        J = sum_{i=1..P} (r(k+i) - lhat(k+i))^2                                    (Eq. 5.59)
+            + switch_penalty * (number of mode changes, the first one from the mode applied
+              at k-1) + supply_penalty * (number of Supply steps);
+
+    the first mode of the best sequence is applied (receding horizon). The cost of one given
+    sequence is :func:`~.cost.sequence_cost`.
+
+    Parameters
+    ----------
+    model : ARX or HysteresisARX
+        Nominal model, input the valve voltage [V], output the displacement [mm]: G4
+        (``mm.catalog.load("thesis-g4")``, Eq. 5.55, 5.57) or G4 + Bouc-Wen
+        (``"thesis-g4-bw"``, Eq. 5.56, 5.58, Table 5.3). For the hybrid the hysteretic variable
+        w is estimated from the measured displacements (Eq. 5.58).
+    horizon : int
+        Prediction horizon P [samples] (thesis: 4, i.e. 81 candidates). Limits, so that the
+        worst case of one step stays bounded (every method is exact, so its worst case is
+        the full tree of 3^P sequences unless a bound prunes it): first-order ARX 13 for
+        ``"enumerate"``, 16 for ``"bnb"`` / ``"auto"`` (exact reachable-interval bound);
+        ARX with more states 13; Bouc-Wen hybrid 12 (29 ms per step at P = 12).
+    keep : {"hold", "zero-input"}
+        Prediction of Keep: ``"hold"`` (default) ``l(k+1) = l(k)`` -- both valves closed,
+        water incompressible, and w unchanged since dl = 0; ``"zero-input"``: the model with
+        u = 0 V.
+    method : {"auto", "enumerate", "bnb"}
+        ``"enumerate"``: all 3^P sequences, vectorised (affine tables for the linear model);
+        ``"bnb"``: exact branch-and-bound over blocks of levels (see
+        :meth:`~.search.SequenceSearch.solve_bnb`);
+        ``"auto"`` (default): the faster of the two for the model and the regime, as
+        measured (``benchmarks/bench_onoff.py``): the enumeration up to P = 7 and for the
+        hybrid; branch-and-bound from P = 11, and for P = 8-10 when the reference is out of
+        reach (first-order models: the bound is attained at the root) or the model has
+        more than one state. All three return the same optimum.
+    switch_penalty : float
+        Cost per valve switch [mm^2], ``>= 0``.
+    supply_penalty : float
+        Cost per Supply step [mm^2], ``>= 0``.
+
+    Notes
+    -----
+    ``step(y, r)`` returns a :class:`ValveMode`; diagnostics in :attr:`info`
+    (``info.extra``: ``mode``, ``voltage``, ``cost`` [mm^2], ``nodes`` (tree nodes, i.e. partial
+    sequences, whose cost was evaluated), ``method`` (the one used), ``sequence``;
+    ``info.iterations`` = nodes, ``info.solve_time`` [s]). A non-finite measurement (or one
+    beyond 1e6 mm) returns ``KEEP``
+    (safe state) with ``info.status = "bad_measurement"`` and ``info.fallback = True``. Ties:
+    see :mod:`mpc_muscle.controllers.onoff`.
+    """
+
+    def __init__(self, model: ARX | HysteresisARX, horizon: int = 4, keep: str = "hold",
+                 method: str = "auto", *, switch_penalty: float = 0.0,
+                 supply_penalty: float = 0.0) -> None:
+        super().__init__()
+        if not isinstance(model, (ARX, HysteresisARX)):
+            raise ValueError(f"model must be an ARX or HysteresisARX, got {type(model).__name__}")
+        if keep not in KEEP_MODELS:
+            raise ValueError(f"keep must be one of {KEEP_MODELS}, got {keep!r}")
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        self._hybrid = isinstance(model, HysteresisARX)
+        self._pred: ModePredictor = (HybridPredictor(model, keep)
+                                     if isinstance(model, HysteresisARX)
+                                     else LinearPredictor(model, keep))
+        self.horizon = positive_int("horizon", horizon, minimum=1)
+        limit, why = self._horizon_limit(method)
+        if self.horizon > limit:
+            raise ValueError(f"horizon must be an integer in [1, {limit}] for method="
+                             f"{method!r} with {why}: the exact search visits up to 3^P mode "
+                             f"sequences per step, got {self.horizon}")
+        self.model = model
+        self.keep = keep
+        self.method = method
+        self.switch_penalty = finite_float("switch_penalty", switch_penalty, "mm^2", lo=0.0)
+        self.supply_penalty = finite_float("supply_penalty", supply_penalty, "mm^2", lo=0.0)
+        self.Ts = model.Ts
+        self._arx = model.arx if isinstance(model, HysteresisARX) else model
+        self.nx = model.nx
+        self._searcher = SequenceSearch(self._pred, self.horizon, self.switch_penalty,
+                                        self.supply_penalty)
+        #: jump test of the measured change that drives the hybrid's w (Eq. 5.58): 3 sigma of
+        #: recent |dl|, at least 12 mm (rig: mean |dl| 3.4 mm, max 9.3 mm at Ts = 0.1 s)
+        self._jump_gate = InnovationGate(k=3.0, floor=12.0, persist=2)
+        # model state [ARX state, (w)]: the ARX history writes into the first arx.nx entries
+        self._x: NDArray[np.float64] = np.zeros(self.nx)
+        self._hist = ARXHistory(self._arx, out=self._x[: self._arx.nx])
+        self.reset()
+
+    @property
+    def predictor(self) -> ModePredictor:
+        """The prediction model of the three modes (:class:`~.predictors.LinearPredictor` or
+        :class:`~.predictors.HybridPredictor`)."""
+        return self._pred
+
+    def _horizon_limit(self, method: str) -> tuple[int, str]:
+        """Largest horizon of ``method`` for this model, and the reason (for the message)."""
+        if self._hybrid:
+            return MAX_HORIZON_HYBRID, "a Bouc-Wen hybrid model (interval bound only)"
+        if self._pred.nx > 1:
+            return MAX_HORIZON_LINEAR, f"a {self._pred.nx}-state ARX model (no pruning bound)"
+        if not self._pred.bounded:
+            return MAX_HORIZON_LINEAR, "this first-order model (no reachable-interval bound)"
+        return MAX_HORIZON[method], "a first-order ARX model"
+
+    def _method_for(self, x: NDArray[np.float64], r: NDArray[np.float64]) -> str:
+        """The exact method that is faster for this step (``method="auto"``, see above)."""
+        if self.method != "auto":
+            return self.method
+        P = self.horizon
+        if P <= AUTO_ENUMERATE_UP_TO or self._hybrid:
+            return "enumerate"
+        if P >= AUTO_BNB_FROM or self.nx > 1:
+            return "bnb"
+        # first-order: saturated (the bound is attained at the root) -> one node
+        _, comp = self._pred.reach(x.reshape(1, self.nx), r)
+        return "bnb" if comp is not None and comp[0] >= 0 else "enumerate"
+
+    def _search(self, x: NDArray[np.float64], r: NDArray[np.float64], prev: int,
+                warm: list[list[int]] | None = None) -> tuple[float, int, int]:
+        self._used = self._method_for(x, r)
+        if self._used == "enumerate":
+            return self._searcher.solve_enumerate(x, r, prev)
+        return self._searcher.solve_bnb(x, r, prev, warm)
+
+    # -- state -----------------------------------------------------------------------------
+    def reset(self) -> None:
+        self._hist.reset()
+        self._outlier = False
+        self._jump_gate.reset()
+        # mode applied from k-1 to k, entered into the input history at the next sample;
+        # "past inputs are 0": the valves were closed
+        self._prev = _K
+        self._seq: list[int] | None = None   # best sequence of the previous step
+        self.info = StepInfo()
+
+    def _update_state(self, y: float) -> None:
+        """The model state at k from the measurement l(k) [mm] and the mode applied at k-1."""
+        arx = self._arx
+        ly = y - arx.y_op
+        x = self._x
+        if not self._hist.started:
+            self._hist.start(ly)
+            if self._hybrid:
+                x[-1] = 0.0
+            return
+        dl = ly - x[0]
+        self._outlier = False
+        if self._hybrid and not self._jump_gate.accept(dl):
+            # a jump no muscle makes in one sample (the rig: at most ~9 mm per 0.1 s): one
+            # spike would drive w far off (+20 mm: w -158 -> -1573, then Keep forever), so
+            # the model's own prediction from x(k-1) for the applied mode stands in for the
+            # measurement
+            x[:] = self._pred.children(x.reshape(1, -1))[0, self._prev]
+            self._outlier = True
+            return
+        self._hist.push(ly, self._applied_voltage())
+        model = self.model
+        if isinstance(model, HysteresisARX):
+            # Eq. 5.58, from measurements
+            x[-1] = x[-1] + model.boucwen.increment(float(x[-1]), dl)
+
+    def _applied_voltage(self) -> float:
+        """The mode applied from k-1 to k as an input deviation ``u(k-1) - u_op`` [V]."""
+        return MODE_ORDER[self._prev].voltage - self._arx.u_op
+
+    def _skip_sample(self) -> None:
+        """A lost measurement: the applied mode enters the input history, the output history
+        (and w) stay as they were until the next measurement."""
+        if self._hist.started and self._arx.n_past_u > 0:
+            na = self._arx.na
+            outputs = self._x[:na].copy()
+            self._hist.push(float(outputs[0]), self._applied_voltage())
+            self._x[:na] = outputs
+        self._prev = _K
+
+    # -- step ------------------------------------------------------------------------------
+    def step(self, y: float, r: ArrayLike | float) -> ValveMode:
+        """Mode applied from k to k+1 given l(k) [mm] and the preview r(k+1) .. r(k+P) [mm]."""
+        t0 = time.perf_counter()
+        P = self.horizon
+        ref = reference_preview(r, P)
+        yv = measurement_value(y)
+        if not math.isfinite(yv):                   # non-finite or beyond 1e6 mm
+            self._skip_sample()
+            self._seq = None
+            self.info = StepInfo(status="bad_measurement", fallback=True,
+                                 solve_time=time.perf_counter() - t0,
+                                 extra={"mode": ValveMode.KEEP, "voltage": 0.0,
+                                        "cost": math.nan, "nodes": 0, "sequence": ()})
+            return ValveMode.KEEP
+        self._update_state(yv)
+        rd = ref - self._arx.y_op
+        warm = None
+        if self._seq is not None:
+            warm = [self._seq[1:] + [m] for m in range(3)]
+        J, code, nodes = self._search(self._x, rd, self._prev, warm)
+        seq = decode(code, P)
+        self._seq = seq
+        mode = MODE_ORDER[seq[0]]
+        self._prev = seq[0]
+        self.info = StepInfo(status="ok", iterations=nodes, solve_time=time.perf_counter() - t0,
+                             extra={"mode": mode, "voltage": mode.voltage, "cost": J,
+                                    "nodes": nodes, "method": self._used,
+                                    "outlier": self._outlier,
+                                    "sequence": tuple(MODE_ORDER[i] for i in seq)})
+        return mode
+
+    def solve(self, x: ArrayLike, r: ArrayLike, prev: ValveMode = ValveMode.KEEP
+              ) -> tuple[tuple[ValveMode, ...], float, int]:
+        """Optimal sequence for a given model state, without changing the controller.
+
+        Parameters
+        ----------
+        x : array_like, shape ``(nx,)``
+            Model state in deviation variables (``[l(k) - y_op, ..]``, plus ``w`` for the
+            hybrid) [mm, V].
+        r : array_like, shape ``(P,)``
+            Reference r(k+1) .. r(k+P) [mm].
+        prev : ValveMode
+            Mode applied from k-1 to k (for the switch penalty).
+
+        Returns
+        -------
+        sequence : tuple of ValveMode, shape ``(P,)``
+            The optimal mode sequence (ties: the first in ``KEEP < SUPPLY < DISCHARGE`` order).
+        cost : float
+            Its cost [mm^2].
+        nodes : int
+            Tree nodes evaluated.
+        """
+        X = np.asarray(x, dtype=float).reshape(self.nx)
+        rd = reference_preview(r, self.horizon) - self._arx.y_op
+        p = MODE_ORDER.index(ValveMode.coerce(prev))
+        J, code, nodes = self._search(X, rd, p)
+        return tuple(MODE_ORDER[i] for i in decode(code, self.horizon)), J, nodes
