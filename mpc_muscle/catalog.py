@@ -42,7 +42,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 __all__ = ["CatalogEntry", "names", "load", "entry", "entries", "add_path", "load_file",
-           "search_path"]
+           "package_models_dir", "search_path"]
 
 _extra_paths: list[Path] = []
 
@@ -78,7 +78,12 @@ class CatalogEntry:
         return bool(self.data.get("hypothesis", False))
 
 
-def _package_models_dir() -> Path | None:
+def package_models_dir() -> Path | None:
+    """The catalogue folder shipped with the package (``None`` if it is missing).
+
+    ``mpc_muscle/models`` in an installed wheel, the top-level ``models/`` in a source tree;
+    it also holds the virtual rig's parameters (``virtual-rig.toml``).
+    """
     here = Path(__file__).resolve().parent
     for cand in (here / "models", here.parent / "models"):  # wheel, then source tree
         if cand.is_dir():
@@ -89,7 +94,7 @@ def _package_models_dir() -> Path | None:
 def search_path() -> list[Path]:
     """Folders searched for catalogue files, in order."""
     out: list[Path] = []
-    pkg = _package_models_dir()
+    pkg = package_models_dir()
     if pkg is not None:
         out.append(pkg)
     env = os.environ.get("MPC_MUSCLE_MODELS", "")

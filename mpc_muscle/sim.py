@@ -32,29 +32,17 @@ from numpy.typing import NDArray
 
 from ._io import atomic_write_text
 from ._validate import finite_float, same_Ts
-from .controllers.onoff import supply_time, switches
+from .metrics import VALVE_DEAD_BAND, supply_time, switches, valve_mode_of
 from .references import Reference, as_reference
-from .valve_mode import ValveMode
 
 Array = NDArray[np.float64]
 
 #: voltage beyond which a proportional command counts as Supply / Discharge for the valve
-#: metrics (the rig's dead band is 0.3 V)
-MODE_THRESHOLD_V = 0.3
+#: metrics (the rig's dead band; the one definition is :data:`mpc_muscle.metrics.VALVE_DEAD_BAND`)
+MODE_THRESHOLD_V = VALVE_DEAD_BAND
 
 COLUMNS = ("t", "reference", "measured", "true", "estimate", "command", "mode", "step_time",
            "status", "fallback", "iterations")
-
-
-def _mode_of(u: Any) -> str:
-    if isinstance(u, ValveMode):
-        return u.name
-    v = float(u)
-    if v > MODE_THRESHOLD_V:
-        return "SUPPLY"
-    if v < -MODE_THRESHOLD_V:
-        return "DISCHARGE"
-    return "KEEP"
 
 
 @dataclass
@@ -84,6 +72,11 @@ class Run:
         Parameter estimates per sample (adaptive controllers), shape ``(N, n_theta)``.
     config : dict
         Configuration (plant, controller, reference, seed, duration) and versions.
+    estimate_status : list of str or None
+        ``estimator.info.status`` per sample when an estimator ran (``None`` otherwise).
+    measurements : list of Measurement or None
+        The plant's reading at each sample, with ``simulate(..., keep_measurements=True)``
+        (``None`` otherwise).
     """
 
     t: Array
@@ -99,6 +92,8 @@ class Run:
     iterations: NDArray[np.int64]
     theta: Array | None = None
     config: dict[str, Any] = field(default_factory=dict)
+    estimate_status: list[str] | None = None
+    measurements: list[Any] | None = None
 
     @property
     def Ts(self) -> float:
@@ -255,8 +250,9 @@ def _describe(obj: Any) -> dict[str, Any]:
 
 
 def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
-             seed: int | None = None, estimator: Any = None, preview: int | None = None,
-             config: dict[str, Any] | None = None) -> Run:
+             seed: int | None = None, estimator: Any = None, feedback: str | None = None,
+             preview: int | None = None, config: dict[str, Any] | None = None,
+             keep_measurements: bool = False) -> Run:
     """Run ``controller`` against ``plant`` for ``duration`` seconds.
 
     Parameters
@@ -273,12 +269,19 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     seed : int, optional
         Passed to ``plant.reset`` (sensor noise).
     estimator : object, optional
-        ``reset()``, ``update(measurement) -> l [mm]``: the controller then sees the estimate
-        (sensorless control).
+        ``reset()``, ``update(measurement) -> l [mm]`` (and ``info.status``): reset with the
+        plant and updated every sample; its output is ``run.estimate``.
+    feedback : {"estimate", "measured"}, optional
+        What the controller sees: the estimator's output (sensorless control; the default with
+        an estimator) or the measured displacement (the default without one; with an estimator,
+        e.g. a calibration run, the estimate is still recorded).
     preview : int, optional
         Preview length H (default: the controller's ``Hp`` or ``horizon``, else 1).
     config : dict, optional
         Extra entries for the run metadata.
+    keep_measurements : bool
+        Keep the plant's readings in ``run.measurements`` (e.g. to calibrate estimators or
+        replay them offline, :func:`mpc_muscle.estimation.estimate_series`).
     """
     Ts = finite_float("plant.Ts", getattr(plant, "Ts", None), "s", lo=0.0, lo_open=True)
     if getattr(controller, "Ts", None) is not None:
@@ -287,6 +290,13 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     n = int(round(dur / Ts))
     if n < 1:
         raise ValueError(f"duration must be at least one sampling period ({Ts:g} s)")
+    if feedback is None:
+        feedback = "measured" if estimator is None else "estimate"
+    if feedback not in ("estimate", "measured"):
+        raise ValueError(f"feedback must be 'estimate' or 'measured', got {feedback!r}")
+    if feedback == "estimate" and estimator is None:
+        raise ValueError("feedback='estimate' needs an estimator")
+    on_estimate = feedback == "estimate"
     ref: Reference = as_reference(reference, Ts)
     H = int(preview or getattr(controller, "Hp", None) or getattr(controller, "horizon", None)
             or 1)
@@ -308,15 +318,22 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     fb = np.zeros(n, dtype=bool)
     its = np.zeros(n, dtype=np.int64)
     thetas: list[Any] = []
+    est_status: list[str] = []
+    kept: list[Any] = []
     state_ok = hasattr(plant, "state")
     perf = time.perf_counter
     for k in range(n):
         y = meas.displacement
         measured[k] = y
+        if keep_measurements:
+            kept.append(meas)
         true[k] = plant.state.displacement if state_ok else y
         if estimator is not None:
-            y = estimator.update(meas)
-            est[k] = y
+            y_hat = estimator.update(meas)
+            est[k] = y_hat
+            est_status.append(str(getattr(getattr(estimator, "info", None), "status", "")))
+            if on_estimate:
+                y = y_hat
         prev = r_all[k + 1: k + 1 + H]
         t0 = perf()
         u = controller.step(y, prev)
@@ -332,7 +349,7 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
             status.append("")
             thetas.append(None)
         cmd[k] = float(getattr(u, "voltage", u))
-        modes.append(_mode_of(u))
+        modes.append(valve_mode_of(u).name)
         meas = plant.step(u)
     theta = None
     if any(th is not None for th in thetas):
@@ -342,8 +359,10 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     cfg = {"Ts": Ts, "duration": dur, "seed": seed, "preview": H,
            "plant": _describe(plant), "controller": _describe(controller),
            "reference": ref.config(), "estimator": None if estimator is None
-           else type(estimator).__name__, "versions": versions()}
+           else type(estimator).__name__, "feedback": feedback, "versions": versions()}
     cfg.update(config or {})
     return Run(t=t, reference=r_all[:n], measured=measured, true=true, estimate=est,
                command=cmd, mode=modes, step_time=st, status=status, fallback=fb,
-               iterations=its, theta=theta, config=cfg)
+               iterations=its, theta=theta, config=cfg,
+               estimate_status=None if estimator is None else est_status,
+               measurements=kept if keep_measurements else None)

@@ -13,8 +13,9 @@ readings and scored against the true displacement (mean / max absolute error), w
 pulse meters (Fig. 6.12) and with two FD-M10AY lag meters (Table 6.1). ``drift`` s of the same
 contraction / extension give the accumulated error (mean error of the last 20 s minus the first
 20 s after the start-up). The sensorless PI (Fig. 6.11): constant 100 mm, supply-only PI on the
-calibrated method II estimate, steady-state error of the true displacement. A PNG of estimate
-vs truth is written to OUT.
+calibrated method II estimate, steady-state error of the true displacement. Every loop is
+``mm.simulate`` (``estimator=`` for the sensorless one), recorded up to and including the sample
+at t = duration. A PNG of estimate vs truth is written to OUT.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.figure import Figure
 
 import mpc_muscle as mm
 from mpc_muscle.estimation import (
@@ -33,9 +35,8 @@ from mpc_muscle.estimation import (
     FlowDisplacementEstimator,
     ModifiedFlowEstimator,
     estimate_series,
-    run_closed_loop,
 )
-from mpc_muscle.plotting import plt, save_figure
+from mpc_muscle.plotting import save_figure
 
 TS = 0.01
 KP, KI = 4.0, 4.0
@@ -44,17 +45,22 @@ METERS = {"fig6.12": {"meter": "pulse", "pulse_ml": (1.12, 2.78)},
           "fd-m10ay": {"meter": "lag", "tau": 0.5}}
 
 
-def sine_reference(t: float) -> float:
-    """Fig. 6.17/6.18 reference [mm]: 50 + 50 sin(2 pi 0.25 t + 3/4 pi)."""
-    return 50.0 + 50.0 * math.sin(2.0 * math.pi * 0.25 * t + 0.75 * math.pi)
+#: Fig. 6.17/6.18 reference [mm]: 50 + 50 sin(2 pi 0.25 t + 3/4 pi)
+SINE = mm.references.Sine(offset=50.0, amplitude=50.0, frequency=0.25, phase=0.75 * math.pi)
+
+
+def closed_loop(rig: Any, controller: Any, reference: Any, duration: float,
+                **kwargs: Any) -> Any:
+    """``mm.simulate`` keeping the readings, samples t = 0 .. ``duration`` [s] inclusive."""
+    return mm.simulate(rig, controller, reference, duration + TS, keep_measurements=True,
+                       **kwargs)
 
 
 def tracking_run(load: float, duration: float, flowmeters: str = "fig6.12",
                  seed: int = 1) -> Any:
-    """PI on the potentiometer following the sine; returns the ClosedLoopRun."""
+    """PI on the potentiometer following the sine; returns the Run (readings kept)."""
     rig = mm.VirtualRig(load_kg=load, Ts=TS, seed=seed, flowmeters=flowmeters)
-    return run_closed_loop(rig, mm.PI(kp=KP, ki=KI, Ts=TS), sine_reference, duration,
-                           feedback="potentiometer")
+    return closed_loop(rig, mm.PI(kp=KP, ki=KI, Ts=TS), SINE, duration)
 
 
 def calibrated_estimators(load: float, flowmeters: str = "fig6.12") -> dict[str, Any]:
@@ -62,12 +68,12 @@ def calibrated_estimators(load: float, flowmeters: str = "fig6.12") -> dict[str,
     kw = METERS[flowmeters]
     cal = tracking_run(load, 20.0, flowmeters, seed=7)
     flex = FlexCalibration.from_displacement([m.flex for m in cal.measurements],
-                                             cal.potentiometer)
+                                             cal.measured)
     return {
         "II (thesis)": FlowDisplacementEstimator(**kw),
         "II (calibrated)": FlowDisplacementEstimator.calibrate(cal.measurements,
-                                                               cal.potentiometer, **kw),
-        "modified II": ModifiedFlowEstimator.calibrate(cal.measurements, cal.potentiometer, **kw),
+                                                               cal.measured, **kw),
+        "modified II": ModifiedFlowEstimator.calibrate(cal.measurements, cal.measured, **kw),
         "modified II (Eq. 6.6)": ModifiedFlowEstimator(**kw),
         "I (flex)": FlexDisplacementEstimator(flex),
     }
@@ -83,7 +89,7 @@ def error_table(duration: float, drift: float) -> tuple[list[dict[str, Any]], di
             run = tracking_run(load, max(duration, drift), fm)
             sel = (run.t >= 5.0) & (run.t <= duration + 1e-9)
             for name, est in ests.items():
-                e = estimate_series(est, run.measurements) - run.displacement
+                e = estimate_series(est, run.measurements) - run.true
                 first = (run.t >= 5.0) & (run.t < 25.0)
                 last = run.t >= run.t[-1] - 20.0
                 rows.append({"meters": fm, "method": name, "load": load,
@@ -91,7 +97,7 @@ def error_table(duration: float, drift: float) -> tuple[list[dict[str, Any]], di
                              "max": float(np.max(np.abs(e[sel]))),
                              "drift": float(np.mean(e[last]) - np.mean(e[first]))})
                 if fm == "fig6.12":
-                    keep[f"{name}|{load}"] = (run.t, run.displacement, e + run.displacement)
+                    keep[f"{name}|{load}"] = (run.t, run.true, e + run.true)
     return rows, keep
 
 
@@ -101,9 +107,10 @@ def sensorless(duration: float = 20.0) -> dict[float, float]:
     for load in LOADS:
         est = calibrated_estimators(load)["II (calibrated)"]
         rig = mm.VirtualRig(load_kg=load, Ts=TS, seed=1)
-        run = run_closed_loop(rig, mm.PI(kp=KP, ki=KI, Ts=TS, u_min=0.0), 100.0, duration,
-                              estimator=est)
-        out[load] = run.metrics()["track_final"]
+        run = closed_loop(rig, mm.PI(kp=KP, ki=KI, Ts=TS, u_min=0.0), 100.0, duration,
+                          estimator=est)
+        last = run.t >= run.t[-1] - 1.0
+        out[load] = float(np.mean(run.reference[last] - run.true[last]))
     return out
 
 
@@ -123,7 +130,8 @@ def main(duration: float = 60.0, out: str | Path = "out/estimation",
     for load, e in ss.items():
         print(f"sensorless PI (calibrated II, 100 mm), load {load:g} kg: steady-state error "
               f"{e:+.2f} mm")
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    fig = Figure(figsize=(9, 6.5))  # no pyplot: no backend chosen, no global state
+    axes = fig.subplots(2, 1, sharex=True)
     for ax, load in zip(axes, LOADS):
         t, true, _ = keep[f"II (calibrated)|{load}"]
         m = t <= min(t[-1], 20.0)

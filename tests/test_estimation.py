@@ -4,6 +4,8 @@ Rig experiments: sine 0.25 Hz, amplitude 50 mm, offset 50 mm, phase 3/4 pi (Fig.
 followed by a PI on the potentiometer at Ts = 0.01 s with Kp = Ki = 4 (the thesis gains
 0.65 / 12.12 track no better on the flow-limited rig and chatter more at the turning points);
 estimators calibrated on a separate 20 s run (noise seed 7) and scored on the true displacement.
+The closed loops are ``mm.simulate`` runs (``estimator=`` for the sensorless ones) recorded up to
+and including the sample at t = duration.
 """
 
 from __future__ import annotations
@@ -25,7 +27,6 @@ from mpc_muscle.estimation.flow import (
     estimate_series,
     fit_volume_polynomial,
     length_from_volume,
-    run_closed_loop,
     volume_from_length,
 )
 from mpc_muscle.rig.measurement import Measurement
@@ -35,14 +36,18 @@ TS = 0.01
 PULSE = {"meter": "pulse", "pulse_ml": (1.12, 2.78)}  # Table 6.3 FM1; FM2 as in the rig file
 
 
-def sine(t: float) -> float:
-    return 50.0 + 50.0 * math.sin(2.0 * math.pi * 0.25 * t + 0.75 * math.pi)
+SINE = mm.references.Sine(offset=50.0, amplitude=50.0, frequency=0.25, phase=0.75 * math.pi)
+
+
+def loop(rig, controller, reference, duration: float, **kwargs):
+    """``mm.simulate`` with the plant's readings kept; samples t = 0 .. duration inclusive."""
+    return mm.simulate(rig, controller, reference, duration + TS, keep_measurements=True,
+                       **kwargs)
 
 
 def tracking(load: float, duration: float, seed: int = 1, flowmeters: str = "fig6.12"):
     rig = mm.VirtualRig(load_kg=load, Ts=TS, seed=seed, flowmeters=flowmeters)
-    return run_closed_loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS), sine, duration,
-                           feedback="potentiometer")
+    return loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS), SINE, duration)
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +61,7 @@ def sine_runs():
 
 
 def errors(est, run, t_from=5.0):
-    e = estimate_series(est, run.measurements) - run.displacement
+    e = estimate_series(est, run.measurements) - run.true
     w = run.t >= t_from
     return float(np.mean(np.abs(e[w]))), float(np.max(np.abs(e[w]))), e
 
@@ -166,7 +171,7 @@ def test_polynomial_fit_recovers_known_coefficients():
 def test_flex_calibration_recovers_the_sensor_line(calibration_runs):
     run = calibration_runs[0.0]
     cal = FlexCalibration.from_displacement([m.flex for m in run.measurements],
-                                            run.potentiometer)
+                                            run.measured)
     P = mm.RigParameters.load()
     D_ref = G.D_geometric0
     assert cal.gain == pytest.approx(P.flex_gain, rel=0.01)
@@ -182,11 +187,11 @@ def test_estimation_errors_on_the_sine(load, calibration_runs, sine_runs, capsys
     ests = {
         "II thesis": FlowDisplacementEstimator(**PULSE),
         "II calibrated": FlowDisplacementEstimator.calibrate(cal.measurements,
-                                                             cal.potentiometer, **PULSE),
-        "modified II": ModifiedFlowEstimator.calibrate(cal.measurements, cal.potentiometer,
+                                                             cal.measured, **PULSE),
+        "modified II": ModifiedFlowEstimator.calibrate(cal.measurements, cal.measured,
                                                        **PULSE),
         "I flex": FlexDisplacementEstimator(FlexCalibration.from_displacement(
-            [m.flex for m in cal.measurements], cal.potentiometer)),
+            [m.flex for m in cal.measurements], cal.measured)),
     }
     res = {name: errors(est, run)[:2] for name, est in ests.items()}
     with capsys.disabled():
@@ -206,19 +211,59 @@ def test_estimation_errors_on_the_sine(load, calibration_runs, sine_runs, capsys
 @pytest.mark.parametrize("load", [0.0, 3.5])
 def test_sensorless_pi_on_method_ii(load, calibration_runs, capsys):
     cal = calibration_runs[load]
-    est = FlowDisplacementEstimator.calibrate(cal.measurements, cal.potentiometer, **PULSE)
+    est = FlowDisplacementEstimator.calibrate(cal.measurements, cal.measured, **PULSE)
     rig = mm.VirtualRig(load_kg=load, Ts=TS, seed=1)
     # supply only (u >= 0), as the thesis's one-direction control of Fig. 6.11: a small
     # steady opening would pass flow below the meters' 0.5 L/min, invisible to the estimate
-    run = run_closed_loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS, u_min=0.0), 100.0, 20.0,
-                          estimator=est)
-    ss = run.metrics()["track_final"]
+    run = loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS, u_min=0.0), 100.0, 20.0, estimator=est)
+    last = run.t >= run.t[-1] - 1.0
+    ss = float(np.mean(run.reference[last] - run.true[last]))
     with capsys.disabled():
         print(f"\n  sensorless load {load:g} kg: steady-state error {ss:+.2f} mm", end="")
     assert abs(ss) < 5.0
     assert np.all(np.isfinite(run.estimate))
     # the controller saw the estimate, not the potentiometer
-    assert run.metrics(t_from=10.0)["est_max_abs"] > 0.0
+    late = run.t >= 10.0
+    assert run.config["feedback"] == "estimate"
+    assert np.max(np.abs(run.estimate[late] - run.measured[late])) > 0.0
+
+
+# ---------------------------------------------------------------------------------------------
+# one closed loop: mm.simulate with an estimator (it replaced estimation.run_closed_loop)
+
+@pytest.mark.parametrize("feedback", ["estimate", "measured"])
+def test_simulate_closes_the_loop_on_the_signal_asked_for(feedback):
+    def pi():
+        return mm.PI(kp=4.0, ki=4.0, Ts=TS, u_min=0.0)
+
+    est = FlowDisplacementEstimator(**PULSE)
+    run = mm.simulate(mm.VirtualRig(load_kg=3.5, Ts=TS, seed=2), pi(), SINE, 3.0, estimator=est,
+                      feedback=feedback, keep_measurements=True)
+    n = run.t.size
+    assert len(run.measurements) == n == len(run.estimate_status)
+    assert [m.displacement for m in run.measurements] == run.measured.tolist()
+    assert set(run.estimate_status) <= {"ok", "clipped_low", "clipped_high"}
+    # the record keeps measured, true and estimate; the estimate is the causal replay
+    np.testing.assert_array_equal(run.estimate, estimate_series(est, run.measurements))
+    assert np.max(np.abs(run.estimate - run.measured)) > 0.0
+    assert np.max(np.abs(run.true - run.measured)) > 0.0
+    seen = run.estimate if feedback == "estimate" else run.measured
+    ctrl = pi()
+    np.testing.assert_array_equal([ctrl.step(y, r) for y, r in zip(seen, run.reference[1:])],
+                                  run.command[:-1])
+    if feedback == "measured":  # logging an estimate does not change the loop
+        plain = mm.simulate(mm.VirtualRig(load_kg=3.5, Ts=TS, seed=2), pi(), SINE, 3.0)
+        np.testing.assert_array_equal(plain.command, run.command)
+        assert plain.estimate_status is None and plain.measurements is None
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"feedback": "estimate"}, "needs an estimator"),
+    ({"feedback": "potentiometer", "estimator": FlowDisplacementEstimator()}, "feedback must"),
+])
+def test_simulate_feedback_errors(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        mm.simulate(mm.VirtualRig(Ts=TS), mm.PI(kp=1.0, ki=0.0, Ts=TS), 50.0, 0.1, **kwargs)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -230,9 +275,9 @@ def drift_check(duration: float, load: float, calibration_runs):
     out = {}
     for name, est in (
             ("II calibrated", FlowDisplacementEstimator.calibrate(
-                cal.measurements, cal.potentiometer, **PULSE)),
+                cal.measurements, cal.measured, **PULSE)),
             ("modified II", ModifiedFlowEstimator.calibrate(
-                cal.measurements, cal.potentiometer, **PULSE))):
+                cal.measurements, cal.measured, **PULSE))):
         _, _, e = errors(est, run)
         first = (run.t >= 5.0) & (run.t < 25.0)
         last = run.t >= run.t[-1] - 20.0

@@ -118,6 +118,42 @@ def test_dvolume_dlength_analytic_and_sign() -> None:
     assert mu.dvolume_dlength(300.0, REF) > 0
 
 
+@pytest.mark.parametrize("geom", [REF, THICK], ids=["ideal", "t_k=1mm"])
+def test_scalar_fast_form_is_the_array_definition(geom: MuscleGeometry) -> None:
+    # one V(L): volume_and_area (the rig's scalar form) equals Eq. 4.12 and its derivative
+    for L in (345.0, 360.0, 450.0, 540.0, 550.0, 590.0):
+        V, S = mu.volume_and_area(L, geom)
+        assert V == pytest.approx(float(mu.thick_wall_volume(L, geom)), rel=1e-12)
+        assert S == pytest.approx(-float(mu.thick_wall_dvolume_dlength(L, geom)), rel=1e-12)
+    if geom.t_k == 0.0:  # and Eq. 4.4 for the ideal cylinder
+        np.testing.assert_allclose(mu.thick_wall_volume(L_GRID, geom), mu.volume(L_GRID, geom),
+                                   rtol=1e-15)
+        np.testing.assert_allclose(mu.thick_wall_dvolume_dlength(L_GRID, geom),
+                                   mu.dvolume_dlength(L_GRID, geom), rtol=1e-15)
+
+
+@pytest.mark.parametrize("geom", [REF, THICK], ids=["ideal", "t_k=1mm"])
+def test_length_from_volume_inverts_the_volume(geom: MuscleGeometry) -> None:
+    L = np.linspace(mu.zero_force_length(geom) + 0.5, 580.0, 41)
+    L2, flag = mu.length_from_volume_ml(np.asarray(mu.thick_wall_volume(L, geom)) / 1000.0, geom)
+    np.testing.assert_allclose(L2, L, atol=1e-8)
+    assert not np.any(flag)
+
+
+def test_package_keeps_the_public_names() -> None:
+    # muscle.py became the package mpc_muscle.muscle; every former name is still importable
+    from mpc_muscle.muscle import equilibrium, forces, geometry, volumes  # noqa: F401
+    old = ["G", "PSI_MAX", "MuscleGeometry", "REFERENCE_GEOMETRY", "angle_from_diameter",
+           "angle_from_length", "contraction_rate", "diameter_from_angle", "diameter_from_length",
+           "dvolume_dlength", "equilibrium_contraction_rate", "equilibrium_length",
+           "holding_pressure", "ideal_force", "ideal_force_from_angle", "length_from_angle",
+           "length_from_contraction_rate", "thick_wall_dvolume_dlength", "thick_wall_force",
+           "thick_wall_force_function", "thick_wall_volume", "tondu_lopez_force", "volume",
+           "volume_ml", "zero_force_length"]
+    assert set(old) <= set(mu.__all__)
+    assert all(hasattr(mu, name) for name in mu.__all__)
+
+
 def test_round_trips() -> None:
     psi = np.asarray(mu.angle_from_length(L_GRID, REF))
     np.testing.assert_allclose(mu.length_from_angle(psi, REF), L_GRID, rtol=1e-13)

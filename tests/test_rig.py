@@ -412,24 +412,23 @@ def test_isometric_load_cell():
     assert math.isnan(VirtualRig().step(1.0).force)
 
 
-def test_inlined_geometry_matches_muscle_module():
-    rig = VirtualRig(params=replace(RigParameters.load(), t_k=1.0))
-    for L in (360.0, 450.0, 540.0, 550.0):
-        V, S = rig._vol_S(L)
-        assert V == pytest.approx(float(muscle.thick_wall_volume(L, rig.geometry)), rel=1e-12)
-        assert S == pytest.approx(-float(muscle.thick_wall_dvolume_dlength(L, rig.geometry)),
-                                  rel=1e-12)
-    rig0 = VirtualRig()
-    V, S = rig0._vol_S(450.0)
-    assert V / 1000 == pytest.approx(float(muscle.volume_ml(450.0)), rel=1e-12)
-    assert S == pytest.approx(-float(muscle.dvolume_dlength(450.0)), rel=1e-12)
+@pytest.mark.parametrize("t_k", [0.0, 1.0])
+def test_rig_geometry_is_the_muscle_modules(t_k):
+    # the rig's reset, state and tension take V(L), S = -dV/dL from muscle.volume_and_area
+    rig = VirtualRig(params=replace(RigParameters.load(), t_k=t_k), isometric_length=450.0)
+    rig.step(0.2)
+    V, S = muscle.volume_and_area(450.0, rig.geometry)
+    s = rig.state
+    assert s.stored_volume == pytest.approx((V + rig._C * s.pressure) / 1000.0, rel=1e-12)
+    assert s.force == pytest.approx(s.pressure * S - rig.params.k_contract * (L0 - 450.0),
+                                    rel=1e-12)
 
 
 @pytest.mark.parametrize("mode", ["valve", "pressure"])
 @pytest.mark.parametrize("t_k", [0.0, 1.0])
 def test_hot_loop_volume_matches_muscle_module(mode, t_k):
     # _advance inlines V(L) (Eq. 4.4 / 4.12) for speed; its pressure / stored-volume relation
-    # p = (V_f - V(L)) / C must hold with V(L) from muscle.py after every step
+    # p = (V_f - V(L)) / C must hold with V(L) from the muscle module after every step
     rig = VirtualRig(mode=mode, Ts=0.1, params=replace(RigParameters.load(), t_k=t_k))
     rng = np.random.default_rng(4)
     for _ in range(40):
@@ -439,6 +438,23 @@ def test_hot_loop_volume_matches_muscle_module(mode, t_k):
         V = float(muscle.thick_wall_volume(s.length, rig.geometry)) / 1000.0   # mL
         C = rig._C / 1000.0                                                     # mL / MPa
         assert s.stored_volume == pytest.approx(V + C * s.pressure, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("load", [0.0, 3.5])
+@pytest.mark.parametrize("t_k", [0.0, 1.0])
+def test_hot_loop_area_matches_muscle_module(load, t_k):
+    # the force p S(L) of _advance uses the inlined S = -dV/dL: at rest without friction it
+    # must balance load, wire and rubber with S from the muscle module (the rest residual is
+    # about 1e-12 N; a wrong S would leave newtons)
+    P = replace(RigParameters.load(), t_k=t_k, friction_f0=0.0, friction_f1=0.0)
+    rig = VirtualRig(mode="pressure", Ts=0.1, load_kg=load, params=P)
+    for _ in range(300):
+        rig.step(0.2)
+    s = rig.state
+    assert abs(s.velocity) < 1e-9 and 0.0 < s.displacement < P.l_max
+    S = -float(muscle.thick_wall_dvolume_dlength(s.length, rig.geometry))
+    held = load * muscle.G + P.wire_tension + P.k_contract * s.displacement
+    assert s.pressure * S == pytest.approx(held, rel=1e-10)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -4,26 +4,16 @@ method I)."""
 
 from __future__ import annotations
 
+from .base import DisplacementEstimator, EstimateInfo, estimate_series
 from .flex import FlexCalibration, FlexDisplacementEstimator
-from .flow import (
-    THESIS_COEFFICIENTS,
-    ClosedLoopRun,
-    DisplacementEstimator,
-    EstimateInfo,
-    FlowDisplacementEstimator,
-    ModifiedFlowEstimator,
-    NetVolume,
-    estimate_series,
-    fit_volume_polynomial,
-    length_from_volume,
-    run_closed_loop,
-    volume_from_length,
-)
+from .flow import FlowDisplacementEstimator, length_from_volume, volume_from_length
+from .modified_flow import THESIS_COEFFICIENTS, ModifiedFlowEstimator, fit_volume_polynomial
+from .net_volume import NetVolume
 from .outliers import InnovationGate
 from .rls import RLS, RLSInfo
 
-__all__ = ["RLS", "THESIS_COEFFICIENTS", "ClosedLoopRun", "DisplacementEstimator",
-           "EstimateInfo", "FlexCalibration", "FlexDisplacementEstimator", "InnovationGate",
+__all__ = ["RLS", "THESIS_COEFFICIENTS", "DisplacementEstimator", "EstimateInfo",
+           "FlexCalibration", "FlexDisplacementEstimator", "InnovationGate",
            "FlowDisplacementEstimator", "ModifiedFlowEstimator", "NetVolume", "RLSInfo",
-           "estimate_series", "fit_volume_polynomial", "length_from_volume", "run_closed_loop",
+           "estimate_series", "fit_volume_polynomial", "length_from_volume",
            "volume_from_length"]

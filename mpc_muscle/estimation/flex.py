@@ -31,7 +31,8 @@ from numpy.typing import ArrayLike
 
 from .._validate import finite_array, finite_float
 from ..muscle import REFERENCE_GEOMETRY, MuscleGeometry, diameter_from_length
-from .flow import EstimateInfo, _check_geometry
+from ..muscle.geometry import checked_geometry
+from .base import EstimateInfo
 
 __all__ = ["FlexCalibration", "FlexDisplacementEstimator"]
 
@@ -100,7 +101,7 @@ class FlexCalibration:
         geometry : MuscleGeometry
             Braid geometry.
         """
-        g = _check_geometry(geometry)
+        g = checked_geometry(geometry)
         lm = finite_array("displacement", displacement, "mm", min_len=2)
         L = np.clip(g.L0 - lm, 0.0, g.b)
         return cls.fit(signal, np.asarray(diameter_from_length(L, g)))
@@ -134,7 +135,7 @@ class FlexDisplacementEstimator:
             raise ValueError(f"calibration must be a FlexCalibration, got "
                              f"{type(calibration).__name__}")
         self.calibration = calibration
-        self.geometry = g = _check_geometry(geometry)
+        self.geometry = g = checked_geometry(geometry)
         self.D_max = g.b * math.sqrt(2.0 / 3.0) / (g.n * math.pi)  # D at psi_max, Eq. 4.9
         self.reset()
 

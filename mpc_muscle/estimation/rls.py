@@ -22,71 +22,36 @@ from __future__ import annotations
 import copy as _copy
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import solve_triangular
 
-from .._validate import finite_array, finite_float, positive_int
+from .._validate import finite_array, finite_float
 from .outliers import InnovationGate
+from .rls_support import (
+    DEFAULT_TRACE_FACTOR as DEFAULT_TRACE_FACTOR,  # re-exported: the default bound lives there
+)
+from .rls_support import (
+    RLSInfo,
+    covariance_matrix,
+    kept_sign,
+    new_prior,
+    project,
+    refactor_period,
+    solve_upper,
+    trace_bound,
+    window_length,
+)
 
 __all__ = ["RLS", "RLSInfo"]
 
-#: Default covariance bound, as a multiple of ``trace(P0)`` (only reachable with forgetting).
-DEFAULT_TRACE_FACTOR = 10.0
 # Samples with |phi|^2 above this are treated as corrupt (they would overflow phi^T P phi).
 _PHI_SQ_MAX = 1e150
 _PHI_PRESCALE = 1e-160
 # trace(P) beyond this is a covariance blow-up (wind-up without excitation): P is reset to P0.
 # Far above any useful covariance, far below the overflow of phi^T P phi for |phi| ~ 1e3.
 _P_BLOWUP = 1e100
-
-
-@dataclass(frozen=True, slots=True)
-class RLSInfo:
-    """Diagnostics of the last :meth:`RLS.update` call.
-
-    Attributes
-    ----------
-    k : int
-        Number of accepted samples since construction or :meth:`RLS.reset`.
-    ok : bool
-        ``True`` when the last sample was accepted (``False`` before the first update too).
-    status : str
-        ``"initial"`` (no update yet), ``"ok"``, ``"rejected_nonfinite"`` (state unchanged),
-        ``"rejected_outlier"`` (the innovation test refused the sample; state unchanged),
-        ``"outlier_restart"`` (the test accepted a persistent change after refusing it: the
-        sample is not learnt from; regressors should be re-synchronised with measurements),
-        ``"trace_rescaled"`` or ``"trace_reset"`` (the covariance bound acted), or
-        ``"covariance_reset"`` (``max_trace = inf`` and ``trace(P)`` passed 1e100, the onset of
-        an overflow: ``P`` was re-initialised to ``P0``, ``theta`` kept).
-    error : float
-        A-priori prediction error ``eps(k) = y(k) - phi(k)^T theta(k-1)`` of the last accepted
-        sample, Eq. 5.23 [unit of ``y``, e.g. mm]; ``nan`` before the first one.
-    rejected : int
-        Number of rejected samples (non-finite or outliers).
-    outliers : int
-        Of those, samples refused by the innovation test.
-    trace_events : int
-        Number of times the covariance bound (or the blow-up guard) rescaled or reset ``P``.
-    projected : bool
-        ``True`` when the returned ``theta`` differs from the least-squares estimate because of
-        the parameter projection.
-    refactorizations : int
-        Number of QR factorisations of the window estimator (one per accepted sample).
-    """
-
-    k: int
-    ok: bool
-    status: str
-    error: float
-    rejected: int
-    trace_events: int
-    projected: bool
-    refactorizations: int
-    outliers: int = 0
 
 
 class RLS:
@@ -109,16 +74,14 @@ class RLS:
         theta(k) = theta(k-1) + P(k) phi(k) [y(k) - phi(k)^T theta(k-1)]
                               - P(k) phi(k-L) [y(k-L) - phi(k-L)^T theta(k-1)]  (5.33 corrected)
 
-    The window estimator is the square-root (orthogonal) form of Eq. 5.27-5.33: every accepted
-    sample, the stacked window problem ``[R0; Phi_L] theta ~ [R0 theta0; Y_L]`` (``R0^T R0 =
-    P0^-1``, ``Phi_L``, ``Y_L`` the last L samples) is triangularised by Householder QR,
-    ``R^T R = F(k)``, and ``theta(k) = R^-1 z``. Its error grows with ``cond(F)^(1/2)`` instead
-    of ``cond(F)`` for the information-matrix solve (4.2e-9 relative at ``cond(F) = 7e6``
-    against an exact rational reference) or worse for the Sherman-Morrison pair Eq. 5.34-5.35,
-    and nothing accumulates from step to step. The cost is one QR of an ``(L + n) x (n + 1)``
-    matrix per sample (~10-20 us for L = 100). The recursion Eq. 5.33 gives the same estimate
-    in exact arithmetic. Until ``L`` samples have been accepted there is nothing to remove and
-    the window estimator equals standard RLS.
+    The window estimator is the square-root form of Eq. 5.27-5.33 (the same estimate as the
+    recursion Eq. 5.33 in exact arithmetic): each accepted sample, Householder QR triangularises
+    the stacked window problem ``[R0; Phi_L] theta ~ [R0 theta0; Y_L]`` (``R0^T R0 = P0^-1``;
+    ``Phi_L``, ``Y_L`` the last L samples), ``R^T R = F(k)``, ``theta(k) = R^-1 z``. Cost: one
+    QR of an ``(L + n) x (n + 1)`` matrix (~10-20 us for L = 100). Error: ``~ cond(F)^(1/2)``,
+    nothing accumulating, against ``cond(F)`` for the information-matrix solve (4.2e-9 relative
+    at ``cond(F) = 7e6`` against an exact rational reference) and worse for the Sherman-Morrison
+    pair Eq. 5.34-5.35. Until ``L`` samples are accepted it equals standard RLS.
 
     Parameters
     ----------
@@ -135,12 +98,11 @@ class RLS:
         Rectangular window length ``L`` [samples], ``L >= n``; ``None`` for standard RLS. A window
         and ``forgetting < 1`` are alternatives and cannot be combined.
     max_trace : float or None
-        Covariance bound: after an update with ``trace(P) > max_trace`` the ``on_trace`` action
-        is taken. Default ``10 * trace(P0)``; must be ``>= trace(P0)``; ``math.inf`` disables it
-        (a guard still re-initialises ``P`` before it overflows, status ``"covariance_reset"``).
-        Without forgetting (standard or window) ``P(k) <= P0`` in the Loewner order, so the bound
-        holds by construction and is not checked; with forgetting it prevents covariance wind-up
-        when the data are not exciting.
+        Bound on ``trace(P)`` against covariance wind-up under forgetting when the data are not
+        exciting: exceeded after an update, the ``on_trace`` action is taken. Default
+        ``10 * trace(P0)``, ``>= trace(P0)``; ``math.inf`` disables it (a guard still re-initialises
+        ``P`` before it overflows, status ``"covariance_reset"``). Not checked without forgetting
+        (standard or window), where ``P(k) <= P0`` (Loewner order) holds by construction.
     on_trace : {"rescale", "reset"}
         ``"rescale"`` (default) scales ``P`` so that ``trace(P) = max_trace`` (keeps its shape;
         while the bound is active the excited directions then adapt as with ``lambda = 1``);
@@ -155,48 +117,36 @@ class RLS:
         Extra projection ``theta -> theta`` (shape ``(n,)`` in and out), applied after the sign
         projection.
     refactor_every : int or None
-        Accepted for compatibility and validated; the window estimator now refactorises
-        (QR) at every sample, so no period is needed.
+        Accepted for compatibility and validated; unused (the window estimator runs QR per sample).
     innovation_gate : InnovationGate, optional
-        Outlier test on the a-priori error ``eps(k)``
-        (:class:`~mpc_muscle.estimation.outliers.InnovationGate`): a sample it refuses leaves
-        the state unchanged (status ``"rejected_outlier"``). Default None (every finite sample
-        is used, as in the thesis); the adaptive MPC's default estimator uses one.
+        Outlier test on the a-priori error ``eps(k)`` (:class:`~.outliers.InnovationGate`): a
+        sample it refuses leaves the state unchanged (status ``"rejected_outlier"``). Default
+        None (every finite sample is used, as in the thesis); the adaptive MPC's default
+        estimator uses one.
 
     Attributes
     ----------
-    theta : ndarray, shape (n,)
-        Current estimate (a copy), after projection.
-    theta_unprojected : ndarray, shape (n,)
-        Current unconstrained least-squares estimate (a copy).
+    theta, theta_unprojected : ndarray, shape (n,)
+        Current estimate after projection / unconstrained least-squares estimate (copies).
     P : ndarray, shape (n, n)
         Current covariance ``P(k)`` (a copy), symmetric.
-    n_params : int
-        Number of parameters ``n``.
-    forgetting : float
-        Forgetting factor ``lambda``.
-    window : int or None
-        Window length ``L`` [samples].
-    max_trace : float
-        Covariance bound (``inf`` when disabled).
-    k : int
-        Number of accepted samples.
+    n_params, forgetting, window, max_trace : int, float, int or None, float
+        ``n``; ``lambda``; ``L`` [samples]; the covariance bound (``inf`` when disabled).
+    k, rejected : int
+        Numbers of accepted and of rejected samples.
     last_update_ok : bool
         Whether the last sample was accepted.
-    rejected : int
-        Number of rejected samples.
     last_error : float
-        A-priori prediction error of the last accepted sample, Eq. 5.23.
+        A-priori prediction error of the last accepted sample, Eq. 5.23 [unit of ``y``].
     info : RLSInfo
         Diagnostics of the last update.
 
     Notes
     -----
-    *Robustness.* A sample with non-finite ``phi`` or ``y``, or with ``|phi|^2 > 1e150`` (it
-    would overflow the update), is rejected without any numpy warning: ``theta``, ``P`` and the
-    window are left untouched, ``last_update_ok`` becomes ``False`` and ``rejected`` is
-    incremented. ``P`` stays exactly symmetric because every correction is the outer product of
-    one vector with itself.
+    *Robustness.* A sample with non-finite ``phi`` or ``y``, or ``|phi|^2 > 1e150`` (it would
+    overflow the update), is rejected without a numpy warning: ``theta``, ``P`` and the window
+    stay untouched, ``last_update_ok`` becomes ``False``, ``rejected`` grows by one. ``P`` stays
+    exactly symmetric: every correction is the outer product of one vector with itself.
 
     *Thesis typos corrected* (SPEC section 5): Eq. 5.31 prints ``phi(k-L) y(k-L)`` for
     ``phi(k-L) phi(k-L)^T``; Eq. 5.33 lacks the ``+`` after ``theta(k-1)``; the downdate
@@ -230,26 +180,18 @@ class RLS:
         "_refactorizations", "_gate", "_outliers",
     )
 
-    def __init__(
-        self,
-        theta0: ArrayLike,
-        P0: float | ArrayLike = 1e3,
-        forgetting: float = 1.0,
-        window: int | None = None,
-        *,
-        max_trace: float | None = None,
-        on_trace: Literal["rescale", "reset"] = "rescale",
-        sign_index: int | None = None,
-        min_abs: float = 0.0,
-        projection: Callable[[NDArray[np.float64]], ArrayLike] | None = None,
-        refactor_every: int | None = None,
-        innovation_gate: InnovationGate | None = None,
-    ) -> None:
+    def __init__(self, theta0: ArrayLike, P0: float | ArrayLike = 1e3, forgetting: float = 1.0,
+                 window: int | None = None, *, max_trace: float | None = None,
+                 on_trace: Literal["rescale", "reset"] = "rescale", sign_index: int | None = None,
+                 min_abs: float = 0.0,
+                 projection: Callable[[NDArray[np.float64]], ArrayLike] | None = None,
+                 refactor_every: int | None = None,
+                 innovation_gate: InnovationGate | None = None) -> None:
         theta0_a = finite_array("theta0", theta0, ndim=1, min_len=1).copy()
         n = theta0_a.size
         self._n = n
         self._theta0 = theta0_a
-        self._P0 = _covariance("P0", P0, n)
+        self._P0 = covariance_matrix("P0", P0, n)
         P0inv = np.linalg.inv(self._P0)
         self._P0inv = 0.5 * (P0inv + P0inv.T)
         self._P0inv_theta0 = self._P0inv @ theta0_a
@@ -257,51 +199,15 @@ class RLS:
         self._R0aug[:, :n] = np.linalg.cholesky(self._P0inv).T
         self._lam = finite_float("forgetting", forgetting, lo=0.0, hi=1.0, lo_open=True)
         self._inv_lam = 1.0 / self._lam
-
-        if window is None:
-            self._L = None
-        else:
-            self._L = positive_int("window", window, minimum=n)
-            if self._lam != 1.0:
-                raise ValueError(
-                    f"forgetting must be 1.0 when window is set (window = {self._L} samples); "
-                    f"a rectangular window and exponential forgetting are alternatives, "
-                    f"got forgetting = {forgetting!r}"
-                )
-
-        tr0 = float(np.trace(self._P0))
-        if max_trace is None:
-            self._max_trace = DEFAULT_TRACE_FACTOR * tr0
-        else:
-            try:
-                mt = float(max_trace)
-            except (TypeError, ValueError):
-                raise ValueError(f"max_trace must be a real number, got {max_trace!r}") from None
-            if math.isnan(mt) or mt < tr0:
-                raise ValueError(
-                    f"max_trace must be in [trace(P0), inf] = [{tr0:g}, inf], got {max_trace!r}"
-                )
-            self._max_trace = mt
+        self._L = window_length(window, n, self._lam, forgetting)
+        self._max_trace = trace_bound(max_trace, float(np.trace(self._P0)))
         # Without forgetting P(k) <= P0, so only the forgetting estimator can exceed the bound.
         self._check_trace = self._lam < 1.0 and math.isfinite(self._max_trace)
         if on_trace not in ("rescale", "reset"):
             raise ValueError(f"on_trace must be 'rescale' or 'reset', got {on_trace!r}")
         self._on_reset = on_trace == "reset"
 
-        if sign_index is None:
-            self._sign_index = None
-            self._sign = 1.0
-            if min_abs != 0.0:
-                raise ValueError("min_abs needs sign_index (the parameter it applies to)")
-        else:
-            self._sign_index = positive_int("sign_index", sign_index, minimum=0, maximum=n - 1)
-            s = float(theta0_a[self._sign_index])
-            if s == 0.0:
-                raise ValueError(
-                    f"theta0[sign_index] must be non-zero (its sign is kept), "
-                    f"got theta0[{self._sign_index}] = 0"
-                )
-            self._sign = math.copysign(1.0, s)
+        self._sign_index, self._sign = kept_sign(sign_index, min_abs, theta0_a)
         self._min_abs = finite_float("min_abs", min_abs, lo=0.0)
         if projection is not None and not callable(projection):
             raise ValueError(f"projection must be a callable theta -> theta, got {projection!r}")
@@ -310,13 +216,7 @@ class RLS:
         if innovation_gate is not None and not isinstance(innovation_gate, InnovationGate):
             raise ValueError(f"innovation_gate must be an InnovationGate, got {innovation_gate!r}")
         self._gate = innovation_gate
-
-        if self._L is None:
-            self._refactor_every = 0
-        elif refactor_every is None:
-            self._refactor_every = 1
-        else:
-            self._refactor_every = positive_int("refactor_every", refactor_every, minimum=1)
+        self._refactor_every = refactor_period(refactor_every, self._L)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------
@@ -329,15 +229,7 @@ class RLS:
             New prior estimate; default the one given at construction.
         """
         if theta0 is not None:
-            t = finite_array("theta0", theta0, ndim=1)
-            if t.shape != (self._n,):
-                raise ValueError(f"theta0 must have shape ({self._n},), got {t.shape}")
-            if self._sign_index is not None and t[self._sign_index] * self._sign <= 0.0:
-                raise ValueError(
-                    f"theta0[{self._sign_index}] must keep the sign of the original theta0 "
-                    f"({'+' if self._sign > 0 else '-'}), got {t[self._sign_index]!r}"
-                )
-            self._theta0 = t.copy()
+            self._theta0 = new_prior(theta0, self._n, self._sign_index, self._sign)
             self._P0inv_theta0 = self._P0inv @ self._theta0
         self._R0aug[:, self._n] = self._R0aug[:, : self._n] @ self._theta0
         self._theta = self._theta0.copy()
@@ -494,7 +386,7 @@ class RLS:
         R = np.linalg.qr(M, mode="r")
         Rn = R[:n, :n]
         with np.errstate(all="ignore"):
-            new = _solve_upper(Rn, R[:n, n])
+            new = solve_upper(Rn, R[:n, n])
         if not math.isfinite(new.dot(new)):              # overflow: keep the old state
             self._Phi[h] = old_phi
             self._Y[h] = old_y
@@ -521,39 +413,13 @@ class RLS:
             self._theta_out = self._theta
             self._projected = False
             return
-        th = self._theta.copy()
-        projected = False
-        i = self._sign_index
-        if i is not None and th[i] * self._sign < self._min_abs:
-            # keep the sign of theta0[i] and |theta[i]| >= min_abs (a controller divides by it)
-            th[i] = self._sign * self._min_abs if self._min_abs > 0.0 else 0.0
-            projected = True
-        if self._projection is not None:
-            out = np.asarray(self._projection(th.copy()), dtype=float)
-            if out.shape != (self._n,):
-                raise ValueError(
-                    f"projection must return shape ({self._n},), got {out.shape}"
-                )
-            if not np.array_equal(out, th):
-                projected = True
-            th = out
-        self._theta_out = th
-        self._projected = projected
+        self._theta_out, self._projected = project(self._theta, self._sign_index, self._sign,
+                                                   self._min_abs, self._projection)
 
     # -- read-only views ---------------------------------------------------------------------
     def predict(self, phi: ArrayLike) -> float:
-        """One-step-ahead prediction ``y_hat = phi^T theta`` with the current (projected) theta.
-
-        Parameters
-        ----------
-        phi : array_like, shape (n,)
-            Regression vector.
-
-        Returns
-        -------
-        float
-            Predicted output [unit of ``y``].
-        """
+        """One-step-ahead prediction ``y_hat = phi^T theta`` [unit of ``y``] with the current
+        (projected) theta, for the regression vector ``phi`` of shape ``(n,)``."""
         phi = np.asarray(phi, dtype=float)
         if phi.shape != (self._n,):
             raise ValueError(f"phi must have shape ({self._n},), got {phi.shape}")
@@ -573,7 +439,7 @@ class RLS:
     def P(self) -> NDArray[np.float64]:
         """Current covariance ``P(k)``, shape ``(n, n)`` (a copy), symmetric."""
         if not self._P_valid:               # window: P(k) = F(k)^-1 = R^-1 R^-T, on demand
-            Ri = _solve_upper(self._Rw, np.eye(self._n))
+            Ri = solve_upper(self._Rw, np.eye(self._n))
             P = Ri @ Ri.T
             self._P = 0.5 * (P + P.T)
             self._P_valid = True
@@ -611,7 +477,7 @@ class RLS:
 
     @property
     def rejected(self) -> int:
-        """Number of rejected (non-finite) samples."""
+        """Number of rejected samples (non-finite or outliers)."""
         return self._rejected
 
     @property
@@ -632,42 +498,3 @@ class RLS:
     def __repr__(self) -> str:
         mode = f"window={self._L}" if self._L is not None else f"forgetting={self._lam:g}"
         return f"RLS(n_params={self._n}, {mode}, k={self._k}, theta={self.theta!r})"
-
-
-def _solve_upper(R: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``R^-1 b`` for an upper-triangular ``R`` (LAPACK trtrs)."""
-    return np.asarray(solve_triangular(R, b, lower=False, check_finite=False))
-
-
-def _covariance(name: str, value: Any, n: int) -> NDArray[np.float64]:
-    """Return ``P0`` as a symmetric positive-definite ``(n, n)`` matrix or raise ValueError."""
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"{name} must be a positive scalar, ({n},) vector or ({n}, {n}) SPD matrix, "
-            f"got {value!r}"
-        ) from None
-    if a.ndim == 0:
-        zeta = finite_float(name, float(a), lo=0.0, lo_open=True)
-        return zeta * np.eye(n)
-    if a.ndim == 1:
-        if a.shape != (n,) or not np.all(np.isfinite(a)) or not np.all(a > 0.0):
-            raise ValueError(
-                f"{name} as a vector must have shape ({n},) with finite entries in (0, inf), "
-                f"got {a!r}"
-            )
-        return np.diag(a)
-    if a.shape != (n, n) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be a finite ({n}, {n}) matrix, got shape {a.shape}")
-    scale = float(np.max(np.abs(a))) if a.size else 0.0
-    if not np.allclose(a, a.T, rtol=0.0, atol=1e-12 * max(scale, 1e-300)):
-        raise ValueError(f"{name} must be symmetric positive definite, got a non-symmetric matrix")
-    a = 0.5 * (a + a.T)
-    try:
-        np.linalg.cholesky(a)
-    except np.linalg.LinAlgError:
-        raise ValueError(
-            f"{name} must be symmetric positive definite (all eigenvalues in (0, inf))"
-        ) from None
-    return a

@@ -2,6 +2,7 @@
 
 from .measurement import Measurement
 from .model_plant import ModelPlant
-from .plant import RigParameters, RigState, VirtualRig
+from .parameters import RigParameters
+from .plant import RigState, VirtualRig
 
 __all__ = ["Measurement", "ModelPlant", "RigParameters", "RigState", "VirtualRig"]

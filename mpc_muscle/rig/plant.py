@@ -9,7 +9,7 @@ Coordinates: displacement ``l = L0 - L`` [mm] (positive = contraction), velocity
   ``C``, so the stored fluid volume is ``V_f = V(L) + C p`` and
   ``dp/dt = (q_in - q_out - dV/dt) / C`` (the rig integrates ``dV_f/dt = q_in - q_out``, which
   conserves volume to rounding, and takes ``p = (V_f - V(L)) / C``);
-* ``V(L)`` and ``-dV/dL`` from the McKibben geometry, Eq. 4.4 / 4.12 (``mpc_muscle.muscle``);
+* ``V(L)`` and ``-dV/dL``, Eq. 4.4 / 4.12 (:func:`mpc_muscle.muscle.volume_and_area`);
 * orifice flows ``q = Cd A x sqrt(2 dp / rho)`` with sign through PV1 (``dp = p_s - p``) and PV2
   (``dp = p``), openings with a first-order lag (:mod:`mpc_muscle.rig.valves`);
 * force balance ``M dv/dt = p S(L) - F_rubber(l) - m g - F_wire - c v - F_fric - F_stop`` with
@@ -21,23 +21,21 @@ Coordinates: displacement ``l = L0 - L`` [mm] (positive = contraction), velocity
   integrated linearly implicitly, the rest explicitly, with a fixed ``dt <= dt_max``.
 
 Sensor noise is the only randomness (``np.random.default_rng(seed)``); the physics is
-deterministic. Parameters: ``models/virtual-rig.toml`` (each with unit and how it was chosen).
+deterministic. Parameters: ``models/virtual-rig.toml``, read by :mod:`mpc_muscle.rig.parameters`.
 """
 
 from __future__ import annotations
 
 import math
-import sys
-from dataclasses import dataclass, fields, replace
-from functools import lru_cache
-from pathlib import Path
+from dataclasses import dataclass, replace
 from typing import Any
 
 from .._validate import finite_float, positive_float
-from ..catalog import _package_models_dir
-from ..dynamics.boucwen import bibo_class, increment
-from ..muscle import G, MuscleGeometry, volume_ml
+from ..dynamics.boucwen import increment
+from ..muscle import G, volume_and_area, volume_ml
 from .measurement import Measurement
+from .parameters import RIG_FILE as RIG_FILE  # re-exported for old imports
+from .parameters import RigParameters
 from .sensors import (
     FlexSensor,
     LagFlowmeter,
@@ -49,143 +47,11 @@ from .sensors import (
 )
 from .valves import OnOffValves, ProportionalValves, orifice_conductance
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 __all__ = ["RigParameters", "RigState", "VirtualRig", "VALVES", "MODES", "FLOWMETERS"]
 
 VALVES = ("proportional", "onoff")
 MODES = ("valve", "pressure")
 FLOWMETERS = ("fig6.12", "fd-m10ay")
-RIG_FILE = "virtual-rig.toml"
-
-
-@dataclass(frozen=True)
-class RigParameters:
-    """Physical and sensor parameters of the virtual rig (``models/virtual-rig.toml``).
-
-    Units as in the file: lengths [mm], masses [kg], forces [N], stiffness [N/mm], damping
-    [N s/mm], pressure [MPa], compliance [mL/MPa], areas [mm^2], time constants [s], voltages [V],
-    flows [L/min], pulse constants [mL/pulse]. Each field's meaning and the reason for its value
-    are in the TOML file's notes; :meth:`load` reads it, ``dataclasses.replace`` changes fields.
-    """
-
-    L0: float
-    b: float
-    D0: float
-    n_turns: float
-    t_k: float
-    moving_mass: float
-    damping: float
-    k_contract: float
-    k_stretch: float
-    wire_tension: float
-    l_max: float
-    l_min: float
-    k_stop: float
-    c_stop: float
-    bw_A: float
-    bw_beta: float
-    bw_gamma: float
-    friction_f0: float
-    friction_f1: float
-    compliance: float
-    density: float
-    cd: float
-    supply_area: float
-    discharge_area: float
-    dp_laminar: float
-    tau_proportional: float
-    dead_band: float
-    tau_onoff: float
-    onoff_area: float
-    tau_regulator: float
-    pot_noise: float
-    pot_resolution: float
-    pressure_noise: float
-    pressure_resolution: float
-    fm1_pulse: float
-    fm2_pulse: float
-    fm_q_min: float
-    fm_gate: float
-    fd_tau: float
-    fd_q_min: float
-    fd_q_max: float
-    fd_noise: float
-    flex_gain: float
-    flex_offset: float
-    flex_noise: float
-    flex_drift: float
-    loadcell_noise: float
-    loadcell_resolution: float
-    dt_max: float
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            object.__setattr__(self, f.name, finite_float(f.name, getattr(self, f.name)))
-        for name, unit in (("moving_mass", "kg"), ("compliance", "mL/MPa"), ("density", "kg/m^3"),
-                           ("supply_area", "mm^2"), ("discharge_area", "mm^2"),
-                           ("onoff_area", "mm^2"), ("dp_laminar", "MPa"),
-                           ("tau_proportional", "s"), ("tau_onoff", "s"), ("tau_regulator", "s"),
-                           ("k_stretch", "N/mm"), ("k_stop", "N/mm"), ("dt_max", "s")):
-            positive_float(name, getattr(self, name), unit)
-        for name, unit in (("damping", "N s/mm"), ("k_contract", "N/mm"), ("c_stop", "N s/mm"),
-                           ("wire_tension", "N"), ("friction_f0", "N"),
-                           ("friction_f1", "N/MPa")):
-            finite_float(name, getattr(self, name), unit, lo=0.0)
-        finite_float("cd", self.cd, "-", lo=0.0, hi=1.0, lo_open=True)
-        finite_float("dead_band", self.dead_band, "V", lo=0.0, hi=10.0, hi_open=True)
-        finite_float("l_min", self.l_min, "mm", hi=0.0)
-        geo = self.geometry  # validates L0, b, n, t_k
-        finite_float("l_max", self.l_max, "mm", lo=0.0, lo_open=True,
-                     hi=geo.L0 - geo.b / math.sqrt(3.0), hi_open=True)
-        finite_float("l_min", self.l_min, "mm", lo=geo.L0 - geo.b, lo_open=True, hi=0.0)
-        if self.bw_A <= 0 or bibo_class(self.bw_A, self.bw_beta, self.bw_gamma) != "I":
-            raise ValueError(f"Bouc-Wen friction parameters must be class I (Table 4.1: A > 0, "
-                             f"beta + gamma > 0, beta - gamma >= 0) [1/mm], got "
-                             f"A={self.bw_A:g}, beta={self.bw_beta:g}, gamma={self.bw_gamma:g}")
-
-    @property
-    def geometry(self) -> MuscleGeometry:
-        """The muscle braid geometry (Table 6.2 by default)."""
-        return MuscleGeometry(L0=self.L0, b=self.b, D0=self.D0, n=self.n_turns, t_k=self.t_k)
-
-    @classmethod
-    def load(cls, path: str | Path | None = None) -> RigParameters:
-        """Read ``{section: {name: {value, unit, note}}}`` from ``path`` (default: the shipped
-        ``models/virtual-rig.toml``, found like the model catalogue)."""
-        if path is None:
-            return _default_parameters()
-        return _read_parameters(Path(path))
-
-
-def _read_parameters(path: Path) -> RigParameters:
-    with open(path, "rb") as fh:
-        doc = tomllib.load(fh)
-    values: dict[str, float] = {}
-    for section, table in doc.items():
-        if not isinstance(table, dict):
-            raise ValueError(f"{path}: top-level key {section!r} must be a table")
-        for name, rec in table.items():
-            if not isinstance(rec, dict) or "value" not in rec or "unit" not in rec:
-                raise ValueError(f"{path}: [{section}] {name} must be {{ value, unit, note }}")
-            values[name] = rec["value"]
-    names = {f.name for f in fields(RigParameters)}
-    unknown = sorted(set(values) - names)
-    missing = sorted(names - set(values))
-    if unknown or missing:
-        raise ValueError(f"{path}: unknown rig parameters {unknown}, missing {missing}")
-    return RigParameters(**values)
-
-
-@lru_cache(maxsize=1)
-def _default_parameters() -> RigParameters:
-    folder = _package_models_dir()
-    if folder is None or not (folder / RIG_FILE).is_file():
-        raise FileNotFoundError(f"{RIG_FILE} not found in the model catalogue folder {folder}")
-    return _read_parameters(folder / RIG_FILE)
 
 
 @dataclass(frozen=True)
@@ -334,8 +200,7 @@ class VirtualRig:
         self.potentiometer = Potentiometer(P.pot_noise, P.pot_resolution)
         self.pressure_sensor = PressureSensor(P.pressure_noise, P.pressure_resolution)
         self.load_cell = LoadCell(P.loadcell_noise, P.loadcell_resolution)
-        g = self.geometry
-        self._D_ref = math.sqrt(g.b**2 - g.L0**2) / (g.n * math.pi)
+        self._D_ref = self.geometry.D_geometric0  # Eq. 4.1 at L0
         self.flex_sensor = FlexSensor(P.flex_gain, P.flex_offset, self._D_ref, P.flex_noise,
                                       P.flex_drift, self.Ts)
         self.flowmeter_in: PulseFlowmeter | LagFlowmeter
@@ -344,23 +209,9 @@ class VirtualRig:
             self.flowmeter_in = PulseFlowmeter(P.fm1_pulse, P.fm_q_min, P.fm_gate, self.Ts)
             self.flowmeter_out = PulseFlowmeter(P.fm2_pulse, P.fm_q_min, P.fm_gate, self.Ts)
         else:
-            self.flowmeter_in = LagFlowmeter(P.fd_tau, P.fd_q_min, P.fd_q_max, P.fd_noise,
-                                             self.Ts)
-            self.flowmeter_out = LagFlowmeter(P.fd_tau, P.fd_q_min, P.fd_q_max, P.fd_noise,
-                                              self.Ts)
+            lag = (P.fd_tau, P.fd_q_min, P.fd_q_max, P.fd_noise, self.Ts)
+            self.flowmeter_in, self.flowmeter_out = LagFlowmeter(*lag), LagFlowmeter(*lag)
         self.reset(seed)
-
-    # ------------------------------------------------------------------------------------------
-    # geometry (Eq. 4.4 / 4.12), inlined for speed; tests check it against mpc_muscle.muscle
-
-    def _vol_S(self, L: float) -> tuple[float, float]:
-        """Volume V(L) [mm^3] and ``S = -dV/dL`` [mm^2]."""
-        g = self.geometry
-        s = math.sqrt(g.b * g.b - L * L)
-        npi = g.n * math.pi
-        di = s / npi - 2.0 * g.t_k
-        return (0.25 * math.pi * L * di * di,
-                -0.25 * math.pi * di * (di - 2.0 * L * L / (npi * s)))
 
     def _rest_displacement(self) -> float:
         """Static rest at 0 MPa with w = 0: the rubber carries the load and wire."""
@@ -393,15 +244,13 @@ class VirtualRig:
         self._w = 0.0
         self._x1 = self._x2 = 0.0
         self._x1c = self._x2c = 0.0
-        V, _ = self._vol_S(self.geometry.L0 - self._l)
+        V, _ = volume_and_area(self.geometry.L0 - self._l, self.geometry)
         self._Vf = V  # p = 0
-        self._Vf0 = V
         self._p = 0.0
         self._p_cmd = 0.0
         self._net = self._vol1 = self._vol2 = 0.0
         for s in (self.flowmeter_in, self.flowmeter_out, self.flex_sensor):
             s.reset()
-        self._last_flow = (0.0, 0.0, 0.0, 0.0)
         self._last = self._measure(0.0, 0.0, advance=False)
         return self._last
 
@@ -432,7 +281,7 @@ class VirtualRig:
 
     def _tension(self) -> float:
         """Muscle pull minus rubber restoring force at the lower end [N]."""
-        _, S = self._vol_S(self.geometry.L0 - self._l)
+        _, S = volume_and_area(self.geometry.L0 - self._l, self.geometry)
         return self._p * S - self._rubber(self._l)
 
     def measure(self) -> Measurement:
@@ -497,13 +346,8 @@ class VirtualRig:
         """Integrate one sample period; return the forward volumes through PV1, PV2 [mm^3]."""
         P = self.params
         g = self.geometry
-        b2 = g.b * g.b
-        npi = g.n * math.pi
-        tk2 = 2.0 * g.t_k
-        L0 = g.L0
-        dt = self.dt
-        C = self._C
-        ps = self.supply_pressure
+        b2, npi, tk2, L0 = g.b * g.b, g.n * math.pi, 2.0 * g.t_k, g.L0
+        dt, C, ps = self.dt, self._C, self.supply_pressure
         K1, K2, dpl = self._K1, self._K2, P.dp_laminar
         av, areg = self._av, self._areg
         x1, x2, x1c, x2c = self._x1, self._x2, self._x1c, self._x2c
@@ -521,7 +365,8 @@ class VirtualRig:
         A, beta, gamma = P.bw_A, P.bw_beta, P.bw_gamma
         sqrt = math.sqrt
         for _ in range(self.n_sub):
-            # geometry at the start of the substep (Eq. 4.4 / 4.12)
+            # geometry at the start of the substep: muscle.volume_and_area (Eq. 4.12) inlined
+            # for speed; tests/test_rig.py holds this copy to the muscle module
             L = L0 - l
             s = sqrt(b2 - L * L)
             di = s / npi - tk2
@@ -602,25 +447,23 @@ class VirtualRig:
             dl = dt * v
             l += dl
             w += increment(w, dl, A, beta, gamma, 1)
+        if not iso:
+            # V(L) where the last substep ended (each substep recomputes p from V at its top)
+            L = L0 - l
+            s = sqrt(b2 - L * L)
+            di = s / npi - tk2
+            V = 0.785398163397448 * L * di * di
             if pressure_mode:
-                continue
-            # keep p consistent with the new length (V_f unchanged by the motion)
-            L = L0 - l
-            s = sqrt(b2 - L * L)
-            di = s / npi - tk2
-            p = (Vf - 0.785398163397448 * L * di * di) / C
-        if pressure_mode and not iso:
-            L = L0 - l
-            s = sqrt(b2 - L * L)
-            di = s / npi - tk2
-            Vnew = 0.785398163397448 * L * di * di + C * p
-            dV = Vnew - Vf
-            Vf = Vnew
-            net += dV
-            if dV > 0.0:
-                fwd1 += dV
+                Vnew = V + C * p
+                dV = Vnew - Vf
+                Vf = Vnew
+                net += dV
+                if dV > 0.0:
+                    fwd1 += dV
+                else:
+                    fwd2 -= dV
             else:
-                fwd2 -= dV
+                p = (Vf - V) / C  # consistent with the new length (V_f unchanged by the motion)
         self._x1, self._x2 = x1, x2
         self._l, self._v, self._w, self._Vf, self._p = l, v, w, Vf, p
         self._net = net
