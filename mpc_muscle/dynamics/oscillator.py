@@ -19,191 +19,38 @@ integrated at 15 kHz).
 For identification with CasADi + IPOPT the parameter vector
 ``p = [m_L, c_L, k_L, alpha, beta, gamma, delta, nu]`` is an input of every CasADi Function, and
 a smooth ``|x| ~ sqrt(x^2 + eps^2)`` variant is available (``smooth_eps``).
+
+The parameters and the linearisation live in :mod:`~.oscillator_parameters`, the input
+interpolation in :mod:`~.upsampling`; both are re-exported here.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import astuple, dataclass, fields
+from dataclasses import fields
 from functools import cached_property
 from typing import Any
 
 import casadi as ca
 import numpy as np
-import scipy.signal as sig
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import CubicSpline
 
 from .._validate import finite_array, finite_float, positive_float, positive_int
 from .discrete import DiscreteModel
+from .oscillator_parameters import (
+    PARAM_NAMES,
+    PARAM_UNITS,
+    OscillatorLinearisation,
+    OscillatorParameters,
+)
+from .upsampling import INTERP_METHODS, half_step_samples, upsample_input
 
-#: Names of the entries of the parameter vector ``p``, in order.
-PARAM_NAMES: tuple[str, ...] = ("m_L", "c_L", "k_L", "alpha", "beta", "gamma", "delta", "nu")
-
-#: Units of the entries of ``p`` (``beta`` is in 1/m for ``nu = 1``, N^(1-nu)/m in general).
-PARAM_UNITS: tuple[str, ...] = ("kg", "N s/m", "N/m", "N/m", "1/m", "-", "-", "-")
-
-#: Input interpolation methods of :func:`upsample_input`.
-INTERP_METHODS: tuple[str, ...] = ("fft", "spline", "zoh")
+__all__ = ["INTERP_METHODS", "PARAM_NAMES", "PARAM_UNITS", "BoucWenOscillator",
+           "OscillatorLinearisation", "OscillatorParameters", "upsample_input"]
 
 # Data-rate intervals per CasADi call in ``simulate``: building ``mapaccum(N)`` grows faster
 # than linearly in N (about 9 s for N = 153000), so long records are run in chunks.
 _CHUNK = 1000
-
-
-@dataclass(frozen=True)
-class OscillatorParameters:
-    """Physical parameters of the Bouc-Wen oscillator (defaults: the benchmark's true values).
-
-    ``m_L y'' + c_L y' + k_L y + z = u``,
-    ``z' = alpha y' - beta (gamma |y'| |z|^(nu-1) z + delta y' |z|^nu)``.
-
-    Parameters
-    ----------
-    m_L : float
-        Mass [kg], ``> 0``.
-    c_L : float
-        Viscous damping [N s/m], ``>= 0``.
-    k_L : float
-        Linear stiffness [N/m], ``>= 0``.
-    alpha : float
-        Initial stiffness of the hysteretic force, ``dz/dy`` at ``z = 0`` [N/m], ``>= 0``.
-    beta : float
-        Scale of the hysteresis loop shape [1/m] (for ``nu = 1``; N^(1-nu)/m in general), ``>= 0``.
-    gamma, delta : float
-        Loop-shape coefficients [-], finite (any sign).
-    nu : float
-        Exponent [-], ``>= 1`` (``nu >= 1`` keeps ``|z|^(nu-1)`` bounded at ``z = 0``).
-
-    Notes
-    -----
-    In the Wen form ``z' = A y' - b |y'| |z|^(nu-1) z - g y' |z|^nu`` of SPEC section 3,
-    ``A = alpha``, ``b = beta gamma``, ``g = beta delta``. The benchmark values give ``b = 800``,
-    ``g = -1100``, so ``b + g < 0``: in the classification of Table 4.1 (Ikhouane et al.) the
-    benchmark is class V (a hardening loop, ``z`` grows faster than linearly with ``y``). It is
-    not rejected here because this model is not the class-restricted ``BoucWen`` of SPEC
-    section 3.
-    """
-
-    m_L: float = 2.0
-    c_L: float = 10.0
-    k_L: float = 5.0e4
-    alpha: float = 5.0e4
-    beta: float = 1.0e3
-    gamma: float = 0.8
-    delta: float = -1.1
-    nu: float = 1.0
-
-    def __post_init__(self) -> None:
-        checked = {
-            "m_L": positive_float("m_L", self.m_L, "kg"),
-            "c_L": finite_float("c_L", self.c_L, "N s/m", lo=0.0),
-            "k_L": finite_float("k_L", self.k_L, "N/m", lo=0.0),
-            "alpha": finite_float("alpha", self.alpha, "N/m", lo=0.0),
-            "beta": finite_float("beta", self.beta, "1/m", lo=0.0),
-            "gamma": finite_float("gamma", self.gamma, "-"),
-            "delta": finite_float("delta", self.delta, "-"),
-            "nu": finite_float("nu", self.nu, "-", lo=1.0),
-        }
-        for key, value in checked.items():
-            object.__setattr__(self, key, value)
-
-    @classmethod
-    def from_vector(cls, p: ArrayLike) -> OscillatorParameters:
-        """Build from ``p = [m_L, c_L, k_L, alpha, beta, gamma, delta, nu]``, shape ``(8,)``."""
-        v = finite_array("p", p)
-        if v.shape != (len(PARAM_NAMES),):
-            raise ValueError(f"p must have {len(PARAM_NAMES)} entries {list(PARAM_NAMES)}, "
-                             f"got shape {v.shape}")
-        return cls(*(float(e) for e in v))
-
-    def as_vector(self) -> NDArray[np.float64]:
-        """``p = [m_L, c_L, k_L, alpha, beta, gamma, delta, nu]``, shape ``(8,)``."""
-        return np.array(astuple(self), dtype=float)
-
-
-@dataclass(frozen=True)
-class OscillatorLinearisation:
-    """Small-amplitude linearisation of the oscillator about rest.
-
-    ``x' = A x + B u``, ``y = C x + D u`` with ``x = [y, y', z]``. The Bouc-Wen terms in
-    ``beta`` are of second order or higher (``nu >= 1``), so ``z' = alpha y'`` and the total
-    stiffness is ``k_L + alpha``.
-
-    Attributes
-    ----------
-    A : ndarray, shape ``(3, 3)``
-        State matrix [SI].
-    B : ndarray, shape ``(3, 1)``
-        Input matrix [SI].
-    C : ndarray, shape ``(1, 3)``
-        Output matrix (displacement) [-].
-    D : ndarray, shape ``(1, 1)``
-        Feed-through [m/N].
-    eigenvalues : ndarray, shape ``(3,)``
-        Eigenvalues of ``A`` [rad/s]: the complex pair and a zero (``z - alpha y`` is conserved).
-    natural_frequency : float
-        Undamped natural frequency ``|lambda| / (2 pi)`` [Hz].
-    damping_ratio : float
-        ``-Re(lambda) / |lambda|`` [-].
-    """
-
-    A: NDArray[np.float64]
-    B: NDArray[np.float64]
-    C: NDArray[np.float64]
-    D: NDArray[np.float64]
-    eigenvalues: NDArray[np.complex128]
-    natural_frequency: float
-    damping_ratio: float
-
-    def to_lti(self) -> sig.StateSpace:
-        """The linearisation as a continuous ``scipy.signal.StateSpace`` (force [N] -> y [m])."""
-        return sig.StateSpace(self.A, self.B, self.C, self.D)
-
-
-def upsample_input(u: ArrayLike, factor: int, interp: str = "fft", *,
-                   periodic: bool = False) -> NDArray[np.float64]:
-    """Interpolate a data-rate input onto a grid ``factor`` times finer.
-
-    Parameters
-    ----------
-    u : array_like, shape ``(N,)``
-        Samples ``u(k Ts)``, ``k = 0 .. N-1``, in any unit (N for the oscillator).
-    factor : int
-        Upsampling factor ``>= 1``; the fine grid is ``t_j = j Ts / factor``.
-    interp : {"fft", "spline", "zoh"}
-        ``"fft"``: band-limited (``scipy.signal.resample``); for a non-periodic record the signal
-        is first extended by its mirror image so that the implied periodic signal has no jump
-        (the sweep ends at -16.9 N, not 0). ``"spline"``: ``scipy.interpolate.CubicSpline``
-        (not-a-knot, or periodic). ``"zoh"``: zero-order hold, ``u(t) = u(k Ts)`` on
-        ``[k Ts, (k+1) Ts)``.
-    periodic : bool
-        Treat ``u`` as one period of a periodic signal (``u(N Ts) = u(0)``).
-
-    Returns
-    -------
-    u_fine : ndarray
-        Shape ``(factor * N,)`` when ``periodic`` (one period, ``t`` in ``[0, N Ts)``), else
-        ``(factor * (N - 1) + 1,)`` (``t`` in ``[0, (N-1) Ts]``).
-    """
-    x = finite_array("u", u, "N", min_len=2)
-    r = positive_int("factor", factor)
-    if interp not in INTERP_METHODS:
-        raise ValueError(f"interp must be one of {INTERP_METHODS}, got {interp!r}")
-    N = x.size
-    n_out = r * N if periodic else r * (N - 1) + 1
-    if interp == "zoh":
-        return np.repeat(x, r)[:n_out]
-    if interp == "spline":
-        t = np.arange(N + 1) if periodic else np.arange(N)
-        vals = np.append(x, x[0]) if periodic else x
-        cs = CubicSpline(t, vals, bc_type="periodic" if periodic else "not-a-knot")
-        return cs(np.arange(n_out) / r)
-    if periodic:
-        return sig.resample(x, r * N)
-    # Mirror extension: [x, reversed x] is continuous when wrapped, so no Gibbs ringing.
-    ext = np.concatenate([x, x[::-1]])
-    return sig.resample(ext, 2 * r * N)[:n_out]
 
 
 def _abs_sym(v: Any, eps: float | None) -> Any:
@@ -375,7 +222,7 @@ class BoucWenOscillator(DiscreteModel):
         k4 = self._rhs_sym(x + h * k3, u1, p)
         return x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
 
-    def _f_sym(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+    def step_expression(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
         return self._rk4_sym(x, u[0], u[1], u[2], p, self.Ts)
 
     def step_numpy(self, x: NDArray[np.float64], u: Any) -> NDArray[np.float64]:
@@ -490,23 +337,8 @@ class BoucWenOscillator(DiscreteModel):
             raise ValueError("warmup_periods > 0 needs periodic=True (the record is repeated)")
         xs = self._as_state(x0)
         N = uu.size
-        m = 2 * r  # fine samples per data interval: starts and middles of the RK4 sub-steps
-        if periodic:
-            n_int = N * (n_warm + 1)
-            if interp == "zoh":
-                cols = np.repeat(np.tile(uu, n_warm + 1)[:, None], m + 1, axis=1)
-            else:
-                fine = np.tile(upsample_input(uu, m, interp, periodic=True), n_warm + 1)
-                fine = np.append(fine, fine[0])
-        else:
-            n_int = N - 1
-            if interp == "zoh":
-                cols = np.repeat(uu[:-1, None], m + 1, axis=1)
-            else:
-                fine = upsample_input(uu, m, interp)
-        if interp != "zoh":
-            # Row k holds u(t_k + j h/2), j = 0 .. m; the shared end points are duplicated.
-            cols = np.lib.stride_tricks.sliding_window_view(fine, m + 1)[::m]
+        cols = half_step_samples(uu, r, interp, periodic=periodic, periods=n_warm + 1)
+        n_int = cols.shape[0]  # periodic: N (n_warm + 1), else N - 1
         X = np.empty((n_int + 1, 3))
         X[0] = xs
         if backend == "numpy":

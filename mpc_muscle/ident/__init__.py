@@ -1,14 +1,11 @@
-"""System identification: input design, ARX least squares, order selection, data import."""
+"""System identification: input design, ARX least squares, order selection, data import, and
+the Bouc-Wen output-error fits (hysteresis-ARX hybrid, benchmark oscillator)."""
 
 from .arx_fit import ARXFit, OrderSelection, compare, fit_arx, predict, regressors, select_order
-from .boucwen_fit import (
-    BoucWenFit,
-    OscillatorFit,
-    fit_boucwen_oscillator,
-    fit_hysteresis_arx,
-)
 from .data import IdentData, load_csv
+from .hysteresis_fit import BoucWenFit, fit_hysteresis_arx
 from .metrics import fit_percent
+from .oscillator_fit import OscillatorFit, fit_boucwen_oscillator
 from .prbs import prbs, staircase, step_input
 
 __all__ = ["ARXFit", "BoucWenFit", "OscillatorFit", "fit_boucwen_oscillator",

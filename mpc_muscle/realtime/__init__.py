@@ -6,13 +6,15 @@
 * :mod:`~.server` -- :class:`RigServer` / :class:`RemoteRigIO`: the virtual rig in its own
   process, enforcing the device-side deadline however the loop's interpreter is stalled.
 * :mod:`~.monitors` -- measurement checks (frozen sensor included) and the saturation monitor.
-* :mod:`~.loop` -- :class:`RealtimeLoop`, :class:`RealtimeRun`, :class:`FaultEvent`,
-  :func:`run_realtime`.
+* :mod:`~.loop` -- :class:`RealtimeLoop`, :func:`run_realtime`.
+* :mod:`~.record` -- the run record :class:`RealtimeRun` (deadline statistics), :class:`FaultEvent`,
+  the JSON-lines log.
 """
 
 from .clocks import MonotonicClock, SimulatedClock
 from .devices import DEFAULT_Y_RANGE, IODevice, RigIO
-from .loop import FAULT_KINDS, ON_FAULT, FaultEvent, RealtimeLoop, RealtimeRun, run_realtime
+from .loop import ON_FAULT, RealtimeLoop, run_realtime
+from .record import FAULT_KINDS, FaultEvent, RealtimeRun
 from .server import RemoteRigIO, RigServer
 
 __all__ = ["DEFAULT_Y_RANGE", "FAULT_KINDS", "ON_FAULT", "FaultEvent", "IODevice",

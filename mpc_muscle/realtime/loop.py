@@ -1,4 +1,4 @@
-"""The fixed-rate real-time loop and its run record (SPEC section 10).
+"""The fixed-rate real-time loop (SPEC section 10); its run record is in :mod:`~.record`.
 
 The loop runs on absolute deadlines ``t_k = t0 + k Ts`` of a monotonic clock (never
 ``t_{k-1} + Ts``, so the schedule cannot drift). Each period it
@@ -10,21 +10,13 @@ The loop runs on absolute deadlines ``t_k = t0 + k Ts`` of a monotonic clock (ne
 4. ``io.write(command)`` -- or ``io.safe_state()`` on any fault;
 5. appends one JSON line to the log and flushes it.
 
-Every exception raised by the device, the reference or the controller is a fault of its
-period: the safe state is commanded and the run continues (or stops, ``on_fault="stop"``). A
-failing log is a ``log_error`` fault: it ends the run under ``"stop"``, and otherwise the rig
-stays under control (the log is a record, not a safety input). The summary line is always
-written (as far as the log can still be written). All device calls are serialised with the
-watchdog thread.
-
-Faults (``FAULT_KINDS``): ``read_error``, ``missing``, ``nonfinite``, ``out_of_range``,
-``jump``, ``stale``, ``stuck`` (measurement); ``reference_error``, ``controller_exception``,
-``solver_fallback`` (``controller.info.fallback``), ``bad_command``, ``saturated`` (at a bound
-for ``saturation_timeout`` s while the error grows); ``write_error``; ``overrun`` (the command
-was not written by ``t_k + budget Ts`` -- a write that returns after it counts too -- or the
-period was slept through); ``log_error``. On a real clock a
-watchdog thread commands the safe state at the write deadline; a device with its own deadline
-(:mod:`~.devices`) covers what a stalled interpreter cannot.
+Every exception raised by the device, the reference or the controller is a fault of its period
+(kinds: :data:`~.record.FAULT_KINDS`): the safe state is commanded and the run continues (or
+stops, ``on_fault="stop"``). A failing log is a ``log_error`` fault: it ends the run under
+``"stop"``, otherwise the rig stays under control (the log is a record, not a safety input); the
+summary line is always written (as far as the log still can be). All device calls are serialised
+with the watchdog thread, which on a real clock commands the safe state at the write deadline; a
+device with its own deadline (:mod:`~.devices`) covers what a stalled interpreter cannot.
 
 Fault policy (``on_fault``), each commanding the safe state in the fault's period:
 ``"hold-last"`` (default: safe state while the fault lasts and during recovery; the controller
@@ -35,12 +27,9 @@ then the controller is reset (``reset_on_recover``) and its command written agai
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import threading
-from dataclasses import dataclass, field
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,193 +40,33 @@ from .devices import DEFAULT_Y_RANGE
 from .monitors import (
     MeasurementCheck,
     SaturationMonitor,
-    _motion_arx,
     command_value,
     default_stuck_samples,
+    motion_arx,
 )
+from .record import FAULT_KINDS, FaultEvent, PeriodRecord, RealtimeRun, RunLog, RunRecorder
 
 __all__ = ["FAULT_KINDS", "ON_FAULT", "FaultEvent", "RealtimeLoop", "RealtimeRun",
            "run_realtime"]
 
 ON_FAULT = ("hold-last", "retry", "stop")
-FAULT_KINDS = ("read_error", "missing", "nonfinite", "out_of_range", "jump", "stale", "stuck",
-               "reference_error", "controller_exception", "solver_fallback", "bad_command",
-               "saturated", "write_error", "overrun", "log_error")
 #: default saturation monitor: timeout [s] and error growth [mm]
 SATURATION_TIMEOUT = 3.0
 SATURATION_MARGIN = 10.0
+_WATCHDOG_FIRED = "watchdog commanded the safe state"
 
 
-@dataclass(frozen=True)
-class FaultEvent:
-    """One detected fault.
-
-    Attributes
-    ----------
-    k : int
-        Period index (deadline ``t0 + k Ts``).
-    kind : str
-        One of :data:`FAULT_KINDS`.
-    detail : str
-        Human-readable detail (the bad value, the exception, the solver status ...).
-    safe_after : int
-        Periods from the fault's period to the safe state: 0 when commanded in the same
-        period, 1 when the watchdog (or the device's own deadline) did it at the end of it.
-    retried : bool
-        ``on_fault="retry"`` cleared the fault within the period.
-    """
-
-    k: int
-    kind: str
-    detail: str
-    safe_after: int = 0
-    retried: bool = False
-
-
-@dataclass
-class RealtimeRun:
-    """Record of a real-time run; arrays have one entry per period (executed or slept through).
-
-    Attributes
-    ----------
-    k : ndarray of int
-        Period index.
-    deadline : ndarray
-        ``k Ts`` [s] relative to the start ``t0``.
-    lateness : ndarray
-        Wake-up time minus the period's deadline [s]; for a period slept through, the time
-        the loop woke up minus its deadline (it can exceed Ts).
-    compute : ndarray
-        Wake-up to write / safe-state time [s] (0 for a period slept through).
-    measured : ndarray
-        Displacement read [mm] (NaN when missing or slept through).
-    command : ndarray
-        Command the loop applied [V] (the safe state counts as 0 V; a mode as its voltage).
-    mode : list of str
-        ``ValveMode`` name of the applied command (from the voltage sign for proportional).
-    state : list of str
-        ``"run"``, ``"fault"``, ``"recover"``, ``"retried"`` or ``"skipped"`` (slept through).
-    reason : list of str
-        Fault kind of the period ('' when none).
-    faults : list of FaultEvent
-    Ts : float
-        Period [s].
-    stopped : bool
-        ``on_fault="stop"`` ended the run; ``stop_reason`` holds the fault kind.
-    skipped : int
-        Periods slept through (each also an overrun fault).
-    recoveries : list of (int, int)
-        ``(k_first_good, k_resumed)`` for each recovery.
-    config : dict
-        Loop settings.
-    """
-
-    k: NDArray[np.int64]
-    deadline: NDArray[np.float64]
-    lateness: NDArray[np.float64]
-    compute: NDArray[np.float64]
-    measured: NDArray[np.float64]
-    command: NDArray[np.float64]
-    mode: list[str]
-    state: list[str]
-    reason: list[str]
-    faults: list[FaultEvent]
-    Ts: float
-    stopped: bool = False
-    stop_reason: str = ""
-    skipped: int = 0
-    recoveries: list[tuple[int, int]] = field(default_factory=list)
-    config: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def overruns(self) -> int:
-        """Number of periods whose command missed the write deadline (slept-through ones
-        included)."""
-        return sum(1 for f in self.faults if f.kind == "overrun")
-
-    def deadline_stats(self) -> dict[str, float]:
-        """Deadline statistics [s].
-
-        Keys: ``steps`` (periods executed), ``overruns``, ``skipped``, ``worst_overrun``
-        (largest finish time beyond the write deadline, a slept-through period's included),
-        ``lateness_max`` / ``lateness_p99`` / ``lateness_mean`` (true lateness, every
-        period), ``jitter_max`` / ``jitter_std`` (``|actual period - Ts|`` between consecutive
-        executed wake-ups, leaving out the periods next to an overrun), ``compute_median``,
-        ``compute_max``.
-        """
-        ex = np.array([s != "skipped" for s in self.state], dtype=bool)
-        n = int(np.count_nonzero(ex))
-        out: dict[str, float] = {"steps": n, "overruns": self.overruns, "skipped": self.skipped}
-        budget = float(self.config.get("budget", 1.0)) * self.Ts
-        if self.k.size == 0:
-            out.update(worst_overrun=0.0, lateness_max=0.0, lateness_p99=0.0, lateness_mean=0.0,
-                       jitter_max=0.0, jitter_std=0.0, compute_median=0.0, compute_max=0.0)
-            return out
-        finish = self.lateness + self.compute
-        out["worst_overrun"] = float(max(0.0, (finish - budget).max()))
-        out["lateness_max"] = float(self.lateness.max())
-        out["lateness_p99"] = float(np.percentile(self.lateness, 99))
-        out["lateness_mean"] = float(self.lateness.mean())
-        over = np.array([r == "overrun" for r in self.reason], dtype=bool)
-        k, wake = self.k[ex], (self.deadline + self.lateness)[ex]
-        ov = over[ex]
-        ok = (np.diff(k) == 1) & ~ov[:-1] & ~ov[1:]
-        if ov.size > 2:
-            ok[1:] &= ~ov[:-2]
-        per = np.diff(wake)[ok] - self.Ts
-        out["jitter_max"] = float(np.abs(per).max()) if per.size else 0.0
-        out["jitter_std"] = float(per.std()) if per.size else 0.0
-        comp = self.compute[ex]
-        out["compute_median"] = float(np.median(comp)) if comp.size else 0.0
-        out["compute_max"] = float(comp.max()) if comp.size else 0.0
-        return out
-
-    def fault_counts(self) -> dict[str, int]:
-        """Detected faults by kind."""
-        out: dict[str, int] = {}
-        for f in self.faults:
-            out[f.kind] = out.get(f.kind, 0) + 1
-        return out
-
-
-class _State:
-    """Mutable state of one run (one instance per :meth:`RealtimeLoop.run`)."""
+class _State(RunRecorder):
+    """State of one :meth:`RealtimeLoop.run`: the record being written, fault and recovery."""
 
     def __init__(self, n: int, t0: float) -> None:
-        self.n, self.t0 = n, t0
-        self.k = 0
-        self.ks: list[int] = []
-        self.late: list[float] = []
-        self.comp: list[float] = []
-        self.meas: list[float] = []
-        self.cmds: list[float] = []
-        self.modes: list[str] = []
-        self.states: list[str] = []
-        self.reasons: list[str] = []
-        self.faults: list[FaultEvent] = []
-        self.recoveries: list[tuple[int, int]] = []
+        super().__init__()
+        self.n, self.t0, self.k = n, t0, 0
         self.faulted = False          # in fault or recovery: safe state held
         self.good_run = 0             # consecutive good measurements while faulted
         self.first_good = -1
-        self.stopped, self.stop_reason, self.skipped = False, "", 0
         self.r_now = math.nan         # r(t_k), previewed at k - 1
         self.summary_written = False
-
-
-@dataclass
-class _Period:
-    """What happens in one executed period."""
-
-    k: int
-    deadline: float
-    wake: float
-    write_by: float
-    y: float = math.nan
-    u: Any = None
-    kind: str = ""
-    detail: str = ""
-    state: str = "run"
-    retried: bool = False
 
 
 class RealtimeLoop:
@@ -246,8 +75,8 @@ class RealtimeLoop:
     Parameters
     ----------
     io : IODevice
-        ``read()``, ``write(command)``, ``safe_state()`` (optional ``start(t0)``, ``y_range``,
-        ``end_stops``).
+        ``read()``, ``write(command)``, ``safe_state()``; optional ``start(t0)``, ``y_range``,
+        ``end_stops``.
     controller : Controller
         ``step(y, r) -> u``, ``reset()``, ``info``; its ``Ts``, if any, must equal ``Ts``.
     reference : Reference, float or callable
@@ -297,8 +126,7 @@ class RealtimeLoop:
                  reset_on_recover: bool = True, budget: float = 1.0,
                  y_range: tuple[float, float] | None = None, max_rate: float | None = 500.0,
                  stuck_samples: int | str | None = "auto", stuck_command: float = 1.0,
-                 stuck_motion: float = 1.0,
-                 saturation_timeout: float | None = SATURATION_TIMEOUT,
+                 stuck_motion: float = 1.0, saturation_timeout: float | None = SATURATION_TIMEOUT,
                  saturation_margin: float = SATURATION_MARGIN, preview: int | None = None,
                  log: Any = None, fsync: bool = False, watchdog: bool = True) -> None:
         from ..references import as_reference
@@ -312,10 +140,8 @@ class RealtimeLoop:
             raise ValueError("controller must have step(y, r) and reset()")
         self.io = io
         self.controller = controller
-        if Ts is None:
-            Ts = getattr(io, "Ts", None)
-            if Ts is None:
-                Ts = getattr(controller, "Ts", None)
+        for source in (io, controller):    # default Ts: io.Ts, else controller.Ts
+            Ts = getattr(source, "Ts", None) if Ts is None else Ts
         self.Ts = positive_float("Ts", Ts, "s")
         cts = getattr(controller, "Ts", None)
         if cts is not None and not math.isclose(float(cts), self.Ts, rel_tol=1e-9):
@@ -341,18 +167,16 @@ class RealtimeLoop:
         self.y_range = (lo, hi)
         self.max_rate = None if max_rate is None else positive_float("max_rate", max_rate,
                                                                      "mm/s")
+        self.stuck_samples: int | None = None
         if stuck_samples == "auto":
-            self.stuck_samples: int | None = default_stuck_samples(self.Ts)
-        elif stuck_samples is None:
-            self.stuck_samples = None
-        else:
+            self.stuck_samples = default_stuck_samples(self.Ts)
+        elif stuck_samples is not None:
             self.stuck_samples = positive_int("stuck_samples", stuck_samples, minimum=2)
         self.stuck_command = finite_float("stuck_command", stuck_command, "V", lo=0.0)
         self.stuck_motion = finite_float("stuck_motion", stuck_motion, "mm", lo=0.0)
         self.saturation_timeout = (None if saturation_timeout is None else
                                    positive_float("saturation_timeout", saturation_timeout, "s"))
-        self.saturation_margin = finite_float("saturation_margin", saturation_margin, "mm",
-                                              lo=0.0)
+        self.saturation_margin = finite_float("saturation_margin", saturation_margin, "mm", lo=0.0)
         self.preview = int(preview or getattr(controller, "Hp", None)
                            or getattr(controller, "horizon", None) or 1)
         positive_int("preview", self.preview)
@@ -388,22 +212,14 @@ class RealtimeLoop:
                 except Exception:  # pragma: no cover - reported by the loop's own call
                     pass
 
-    def _emit(self, st: _State | None, fh: IO[str] | None, rec: dict[str, Any]) -> None:
-        """Append one JSON line and flush it; a failing log is a fault, never an exception
-        (a full disk must not stop the control of the rig)."""
-        if fh is None:
-            return
-        try:
-            fh.write(json.dumps(rec, allow_nan=True, default=str) + "\n")
-            fh.flush()
-            if self.fsync:
-                os.fsync(fh.fileno())
-        except Exception as exc:
-            if st is not None:
-                st.faults.append(FaultEvent(int(rec.get("k", st.k)), "log_error",
-                                            f"log: {type(exc).__name__}: {exc}"))
-                if self.on_fault == "stop" and not st.stopped:
-                    st.stopped, st.stop_reason = True, "log_error"
+    def _emit(self, st: _State | None, log: RunLog, rec: dict[str, Any]) -> None:
+        """Append one log line; a failing log is a fault, never an exception (a full disk
+        must not stop the control of the rig)."""
+        err = log.write(rec)
+        if err and st is not None:
+            st.faults.append(FaultEvent(int(rec.get("k", st.k)), "log_error", f"log: {err}"))
+            if self.on_fault == "stop" and not st.stopped:
+                st.stopped, st.stop_reason = True, "log_error"
 
     # -- the loop ------------------------------------------------------------------------------
     def run(self, n_steps: int | None = None, duration: float | None = None) -> RealtimeRun:
@@ -415,45 +231,39 @@ class RealtimeLoop:
         if (n_steps is None) == (duration is None):
             raise ValueError("give exactly one of n_steps and duration")
         if n_steps is None:
-            n = int(round(finite_float("duration", duration, "s", lo=0.0, lo_open=True)
-                          / self.Ts))
+            n = round(finite_float("duration", duration, "s", lo=0.0, lo_open=True) / self.Ts)
         else:
             n = positive_int("n_steps", n_steps)
         n = max(n, 1)
-        own = isinstance(self.log, (str, os.PathLike))
-        fh: IO[str] | None = (open(self.log, "w", encoding="utf-8", buffering=1)  # noqa: SIM115
-                              if own else self.log)
+        log = RunLog(self.log, self.fsync)
         st = _State(n, self.clock.now() + min(self.Ts, 0.002))
-        self._cfg: dict[str, Any] = {}
         try:
-            self._begin(st, fh)
+            self._begin(st, log)
             while st.k < st.n and not st.stopped:
-                self._period(st, fh)
-            return self._record(st)
+                self._period(st, log)
+            return st.to_run(self.Ts)
         finally:
             try:
                 self._safe()
                 self.clock.disarm()
                 if not st.summary_written:
-                    self._summary(st, fh)
+                    self._summary(st, log)
             finally:
-                if own and fh is not None:
-                    fh.close()
+                log.close()
 
-    def _begin(self, st: _State, fh: IO[str] | None) -> None:
-        self._cfg = {"Ts": self.Ts, "n_steps": st.n, "on_fault": self.on_fault,
-                     "recover_after": self.recover_after,
-                     "reset_on_recover": self.reset_on_recover, "budget": self.budget,
-                     "y_range": list(self.y_range), "max_rate": self.max_rate,
-                     "stuck_samples": self.stuck_samples,
+    def _begin(self, st: _State, log: RunLog) -> None:
+        st.config = {"Ts": self.Ts, "n_steps": st.n, "on_fault": self.on_fault,
+                     "recover_after": self.recover_after, "reset_on_recover": self.reset_on_recover,
+                     "budget": self.budget, "y_range": list(self.y_range),
+                     "max_rate": self.max_rate, "stuck_samples": self.stuck_samples,
                      "saturation_timeout": self.saturation_timeout, "preview": self.preview,
                      "controller": type(self.controller).__name__,
                      "clock": type(self.clock).__name__}
-        self._emit(st, fh, {"type": "start", **self._cfg})
+        self._emit(st, log, {"type": "start", **st.config})
         self.controller.reset()
         self._check = MeasurementCheck(
             self.Ts, self.y_range, self.max_rate, self.stuck_samples, self.stuck_command,
-            self.stuck_motion, getattr(self.io, "end_stops", None), _motion_arx(self.controller))
+            self.stuck_motion, getattr(self.io, "end_stops", None), motion_arx(self.controller))
         self._sat = (None if self.saturation_timeout is None else
                      SaturationMonitor(self.Ts, self.saturation_timeout, self.saturation_margin,
                                        self.u_min, self.u_max))
@@ -466,17 +276,17 @@ class RealtimeLoop:
         else:
             self._safe()
 
-    def _period(self, st: _State, fh: IO[str] | None) -> None:
+    def _period(self, st: _State, log: RunLog) -> None:
         """One period: wake (accounting for periods slept through), sense, control, act, log."""
         clock, Ts = self.clock, self.Ts
         clock.sleep_until(st.t0 + st.k * Ts)
         wake = clock.now()
         behind = math.floor((wake - st.t0) / Ts + 1e-9)
         if behind > st.k:
-            self._slept_through(st, behind, wake, fh)
+            self._slept_through(st, behind, wake, log)
             if st.k >= st.n or st.stopped:
                 return
-        p = _Period(st.k, st.t0 + st.k * Ts, wake, st.t0 + (st.k + self.budget) * Ts)
+        p = PeriodRecord(st.k, st.t0 + st.k * Ts, wake, st.t0 + (st.k + self.budget) * Ts)
         if self.watchdog:
             with self._lock:
                 self._pending = p.k
@@ -484,26 +294,19 @@ class RealtimeLoop:
         self._sense(st, p)
         self._decide(st, p)
         self._act(st, p)
-        self._log_period(st, p, fh)
+        self._log_period(st, p, log)
         if p.kind and self.on_fault == "stop":
             st.stopped, st.stop_reason = True, p.kind
         st.k += 1
 
-    def _slept_through(self, st: _State, behind: int, wake: float,
-                       fh: IO[str] | None) -> None:
+    def _slept_through(self, st: _State, behind: int, wake: float, log: RunLog) -> None:
         """Periods ``st.k .. behind - 1`` passed without the loop (a stalled process): each is
         an overrun fault; the device's own deadline put it in the safe state."""
         last = min(behind, st.n)
         for j in range(st.k, last):
-            late = wake - (st.t0 + j * self.Ts)
-            st.faults.append(FaultEvent(j, "overrun", f"period slept through: the loop woke "
-                                        f"{late:.6f} s after its deadline", 1))
-            self._append(st, j, late, 0.0, math.nan, 0.0, "KEEP", "skipped", "overrun")
+            line = st.skip(j, self.Ts, wake - (st.t0 + j * self.Ts))
             self._check.applied(0.0)
-            self._emit(st, fh, {"type": "step", "k": j, "t": j * self.Ts, "lateness": late,
-                            "compute": 0.0, "y": None, "u": 0.0, "mode": "KEEP",
-                            "state": "skipped", "reason": "overrun",
-                            "detail": "period slept through", "status": ""})
+            self._emit(st, log, line)
         st.skipped += last - st.k
         st.faulted, st.good_run = True, 0
         if self.on_fault == "stop" and last > st.k:
@@ -512,7 +315,7 @@ class RealtimeLoop:
             self._sat.reset()
         st.k = last
 
-    def _sense(self, st: _State, p: _Period) -> None:
+    def _sense(self, st: _State, p: PeriodRecord) -> None:
         """Read and check the measurement (with one re-read under ``"retry"``)."""
         m, kind, detail = self._read()
         y = math.nan
@@ -538,8 +341,23 @@ class RealtimeLoop:
         except Exception as exc:
             return None, "read_error", f"{type(exc).__name__}: {exc}"
 
-    def _decide(self, st: _State, p: _Period) -> None:
+    def _decide(self, st: _State, p: PeriodRecord) -> None:
         """Fault bookkeeping and recovery; the controller's command when not faulted."""
+        self._recover(st, p)
+        if st.faulted or p.kind:
+            return
+        kind, detail = self._command(st, p)
+        if kind:
+            p.kind, p.detail = kind, detail
+            st.faulted, st.good_run = True, 0
+        elif self.clock.now() > p.write_by:
+            p.kind = "overrun"
+            p.detail = (f"command ready {self.clock.now() - p.deadline:.6f} s after the "
+                        f"deadline, budget {self.budget * self.Ts:.6f} s")
+            st.faulted, st.good_run = True, 0
+
+    def _recover(self, st: _State, p: PeriodRecord) -> None:
+        """Count good measurements while faulted; after ``recover_after``, resume control."""
         if p.kind:
             st.faulted, st.good_run = True, 0
         elif st.faulted:
@@ -558,37 +376,32 @@ class RealtimeLoop:
                     st.recoveries.append((st.first_good, p.k))
             else:
                 p.state = "recover"
-        if st.faulted or p.kind:
-            return
+
+    def _command(self, st: _State, p: PeriodRecord) -> tuple[str, str]:
+        """Preview, controller (once more on "retry"), saturation: set p.u; (kind, detail)."""
         r, kind, detail = self._preview(p.k)
-        if not kind:
-            u, kind, detail = self._control(p.y, r)
-            if kind and self.on_fault == "retry" and self.clock.now() < p.write_by:
-                self._safe()
-                try:
-                    self.controller.reset()
-                    u2, kind2, _ = self._control(p.y, r)
-                except Exception:
-                    u2, kind2 = None, "controller_exception"
-                if not kind2:
-                    st.faults.append(FaultEvent(p.k, kind, detail, 0, retried=True))
-                    u, kind, detail, p.retried = u2, "", "", True
-            p.u = u
-            if not kind and self._sat is not None:
-                cv = command_value(u, self.u_min, self.u_max)
-                if not isinstance(cv, str):
-                    msg = self._sat.update(cv[0], st.r_now - p.y)
-                    if msg:
-                        kind, detail = "saturated", msg
-            st.r_now = float(r[0])
         if kind:
-            p.kind, p.detail = kind, detail
-            st.faulted, st.good_run = True, 0
-        elif self.clock.now() > p.write_by:
-            p.kind = "overrun"
-            p.detail = (f"command ready {self.clock.now() - p.deadline:.6f} s after the "
-                        f"deadline, budget {self.budget * self.Ts:.6f} s")
-            st.faulted, st.good_run = True, 0
+            return kind, detail
+        u, kind, detail = self._control(p.y, r)
+        if kind and self.on_fault == "retry" and self.clock.now() < p.write_by:
+            self._safe()
+            try:
+                self.controller.reset()
+                u2, kind2, _ = self._control(p.y, r)
+            except Exception:
+                u2, kind2 = None, "controller_exception"
+            if not kind2:
+                st.faults.append(FaultEvent(p.k, kind, detail, 0, retried=True))
+                u, kind, detail, p.retried = u2, "", "", True
+        p.u = u
+        if not kind and self._sat is not None:
+            cv = command_value(u, self.u_min, self.u_max)
+            if not isinstance(cv, str):
+                msg = self._sat.update(cv[0], st.r_now - p.y)
+                if msg:
+                    kind, detail = "saturated", msg
+        st.r_now = float(r[0])
+        return kind, detail
 
     def _preview(self, k: int) -> tuple[Any, str, str]:
         try:
@@ -615,7 +428,7 @@ class RealtimeLoop:
             return u, "bad_command", cv
         return u, "", ""
 
-    def _act(self, st: _State, p: _Period) -> None:
+    def _act(self, st: _State, p: PeriodRecord) -> None:
         """Write the command or the safe state (unless the watchdog already did)."""
         with self._lock:
             fired = self._wd_fired == p.k
@@ -646,69 +459,36 @@ class RealtimeLoop:
             p.state = "fault"
             safe_after = 1 if (fired or p.kind == "overrun") else 0
             if fired and p.kind != "overrun":
-                st.faults.append(FaultEvent(p.k, "overrun", "watchdog commanded the safe state",
-                                            1))
+                st.faults.append(FaultEvent(p.k, "overrun", _WATCHDOG_FIRED, 1))
             st.faults.append(FaultEvent(p.k, p.kind, p.detail, safe_after))
         elif fired:  # the command was ready in time only by the watchdog's clock
             p.state, p.kind = "fault", "overrun"
-            st.faults.append(FaultEvent(p.k, "overrun", "watchdog commanded the safe state", 1))
+            st.faults.append(FaultEvent(p.k, "overrun", _WATCHDOG_FIRED, 1))
             st.faulted, st.good_run = True, 0
         elif p.retried:
             p.state = "retried"
 
-    def _log_period(self, st: _State, p: _Period, fh: IO[str] | None) -> None:
+    def _log_period(self, st: _State, p: PeriodRecord, log: RunLog) -> None:
         done = self.clock.now()
-        if p.state in ("run", "retried"):
-            cv = command_value(p.u, self.u_min, self.u_max)
-            v, mode = cv if not isinstance(cv, str) else (0.0, "KEEP")
-        else:
-            v, mode = 0.0, "KEEP"
+        v, mode = p.applied(self.u_min, self.u_max)
         self._check.applied(v)
         if p.state not in ("run", "retried") and self._sat is not None:
             self._sat.reset()
-        self._append(st, p.k, p.wake - p.deadline, done - p.wake, p.y, v, mode, p.state, p.kind)
         info = getattr(self.controller, "info", None)
-        rec = {"type": "step", "k": p.k, "t": p.k * self.Ts, "lateness": p.wake - p.deadline,
-               "compute": done - p.wake, "y": p.y, "u": v, "mode": mode, "state": p.state,
-               "reason": p.kind, "detail": p.detail,
-               "status": getattr(info, "status", "") if p.state != "recover" else ""}
-        self._emit(st, fh, rec)
+        status = getattr(info, "status", "") if p.state != "recover" else ""
+        self._emit(st, log, st.executed(p, self.Ts, done, v, mode, status))
 
-    @staticmethod
-    def _append(st: _State, k: int, late: float, comp: float, y: float, v: float, mode: str,
-                state: str, reason: str) -> None:
-        st.ks.append(k)
-        st.late.append(late)
-        st.comp.append(comp)
-        st.meas.append(y)
-        st.cmds.append(v)
-        st.modes.append(mode)
-        st.states.append(state)
-        st.reasons.append(reason)
-
-    def _record(self, st: _State) -> RealtimeRun:
-        return RealtimeRun(
-            k=np.array(st.ks, dtype=np.int64), deadline=np.array(st.ks, dtype=float) * self.Ts,
-            lateness=np.array(st.late), compute=np.array(st.comp), measured=np.array(st.meas),
-            command=np.array(st.cmds), mode=st.modes, state=st.states, reason=st.reasons,
-            faults=st.faults, Ts=self.Ts, stopped=st.stopped, stop_reason=st.stop_reason,
-            skipped=st.skipped, recoveries=st.recoveries, config=dict(self._cfg))
-
-    def _summary(self, st: _State, fh: IO[str] | None) -> None:
+    def _summary(self, st: _State, log: RunLog) -> None:
         st.summary_written = True
-        run = self._record(st)
-        self._emit(None, fh, {"type": "summary", "stopped": st.stopped,
-                              "stop_reason": st.stop_reason, "faults": run.fault_counts(),
-                              **run.deadline_stats()})
+        self._emit(None, log, st.summary_line(self.Ts))
 
 
 def run_realtime(plant: Any, controller: Any, reference: Any, n_steps: int, *,
                  clock: Any = None, seed: int | None = None, **kwargs: Any) -> RealtimeRun:
     """Convenience: wrap ``plant`` in :class:`~.devices.RigIO` and run a :class:`RealtimeLoop`.
 
-    ``clock`` defaults to a :class:`MonotonicClock` (wall-clock time); pass a
-    :class:`~.clocks.SimulatedClock` for a fast simulated-time run. Other keywords go to
-    :class:`RealtimeLoop`.
+    ``clock``: default a :class:`MonotonicClock` (wall clock); a :class:`~.clocks.SimulatedClock`
+    gives a fast simulated-time run. Other keywords go to :class:`RealtimeLoop`.
     """
     from .devices import RigIO
 
