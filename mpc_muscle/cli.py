@@ -298,9 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--out", default=".", help="output folder for the TOML and PNG")
     i.set_defaults(func=cmd_identify)
 
-    from .experiments import CONFIGURATIONS
+    from .configs import THESIS
 
-    names = list(CONFIGURATIONS)
+    names = list(THESIS)          # one naming for compare, simulate, sweep (and export)
     c = sub.add_parser("compare", help="thesis controllers on the virtual rig, no load and "
                        "3.5 kg: table like Tables 5.2 + 5.4, figures and CSV (the default job)")
     c.add_argument("--duration", type=_positive, default=30.0,
@@ -313,7 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--loads", type=_load, nargs="+", default=[0.0, 3.5], metavar="KG",
                    help="loads [kg] (default 0 3.5)")
     c.add_argument("--controllers", nargs="+", choices=names, metavar="NAME",
-                   help=f"subset of {', '.join(names)}")
+                   help=f"configurations to run (default all but MRAC): {', '.join(names)}")
     c.add_argument("--seed", type=int, default=1, help="rig noise seed (default 1)")
     c.add_argument("--no-figures", action="store_true", help="skip the PNG/PDF figures")
     c.add_argument("--no-output", action="store_true", help="write no files")

@@ -1,7 +1,8 @@
 """The thesis controller comparisons as data, and ``compare`` (Tables 5.2 + 5.4 on the rig).
 
-Each :class:`Configuration` names one controller with the thesis settings (chapter 5), the
-sampling period and the valves it needs; :func:`run_configuration` runs it on the virtual rig
+Each configuration (:class:`~mpc_muscle.configs.ControllerConfig`, :data:`CONFIGURATIONS`)
+names one controller with the thesis settings (chapter 5), the sampling period and the valves
+it needs; :func:`run_configuration` runs it on the virtual rig
 against the thesis sine (0.2 Hz, 25 mm amplitude, offset 95 mm; 75 mm under load, section
 5.6.4) and :func:`compare` runs all of them for each load, writes one tidy CSV, every run
 (``Run.save``) and the figures, and returns the table.
@@ -21,31 +22,28 @@ import csv
 import io
 import json
 import time
-import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import catalog
 from ._io import atomic_write_text
-from .controllers import MPC, PI, AdaptiveMPC, OneCoincidentMPC, PredictiveOnOff, RelayOnOff
-from .dynamics import ARX, HysteresisARX
+from .configs import NOMINAL_Y_OP, RELAY_BAND, THESIS, ControllerConfig, nominal, resolve
 from .references import Sine
 from .rig import VirtualRig
 from .sim import Run, simulate
+
+__all__ = ["CONFIGURATIONS", "METRIC_KEYS", "NOMINAL_Y_OP", "RELAY_BAND", "SKIP", "Comparison",
+           "Configuration", "compare", "configuration", "file_key", "format_table", "nominal",
+           "run_configuration", "thesis_offset", "thesis_sine", "tidy_csv"]
 
 #: reference offset [mm] per load [kg] (sections 5.2 and 5.6.4)
 THESIS_OFFSET = {0.0: 95.0, 3.5: 75.0}
 #: thesis sine: amplitude [mm], frequency [Hz]
 THESIS_AMPLITUDE = 25.0
 THESIS_FREQUENCY = 0.2
-#: operating point [mm] of the nominal models (see the module docstring)
-NOMINAL_Y_OP = 95.0
 #: seconds left out of the metrics at the start (the start-up from rest at 0 mm)
 SKIP = 5.0
-#: relay thresholds r -/+ RELAY_BAND [mm]; the thesis gives no value (assumption, section 5.8)
-RELAY_BAND = 2.0
 METRIC_KEYS = ("mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
                "step_time_median", "step_time_p99")
 
@@ -61,92 +59,16 @@ def thesis_sine(load_kg: float = 0.0, frequency: float = THESIS_FREQUENCY,
     return Sine(offset=thesis_offset(load_kg), amplitude=amplitude, frequency=frequency)
 
 
-def nominal(name: str, y_op: float = NOMINAL_Y_OP) -> ARX | HysteresisARX:
-    """Catalogue model ``name`` in deviation variables about ``y_op`` [mm] (0: as printed)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the printed G2 is unstable (deviation 3)
-        m = catalog.load(name)
-    arx = m.arx if isinstance(m, HysteresisARX) else m
-    shifted = ARX(arx.theta, arx.na, arx.nb, arx.nk, arx.Ts, y_op=y_op, u_op=arx.u_op,
-                  name=arx.name, input_unit=arx.input_unit, output_unit=arx.output_unit)
-    if isinstance(m, HysteresisARX):
-        return HysteresisARX(shifted, m.boucwen, alpha=m.alpha)
-    return shifted
+#: the configurations ``compare`` runs (every thesis configuration of :mod:`~mpc_muscle.configs`
+#: but MRAC, which the thesis did not include in Tables 5.2 / 5.4)
+CONFIGURATIONS: dict[str, ControllerConfig] = {k: v for k, v in THESIS.items() if k != "MRAC"}
+#: old name of :class:`~mpc_muscle.configs.ControllerConfig`
+Configuration = ControllerConfig
 
 
-@dataclass(frozen=True)
-class Configuration:
-    """One controller of the thesis comparisons.
-
-    Attributes
-    ----------
-    name : str
-        Short key (CLI, JSON, CSV).
-    label : str
-        Human-readable description with the thesis settings.
-    Ts : float
-        Sampling period [s].
-    valves : {"proportional", "onoff"}
-        Valves of the rig.
-    build : callable
-        ``build(y_op) -> Controller`` (``y_op`` [mm]: operating point of the nominal model).
-    source : str
-        Thesis section / table.
-    """
-
-    name: str
-    label: str
-    Ts: float
-    valves: str
-    build: Callable[[float], Any] = field(repr=False)
-    source: str = ""
-
-
-def _pi(kp: float, ki: float) -> Callable[[float], Any]:
-    return lambda y_op: PI(kp=kp, ki=ki, Ts=0.01)
-
-
-CONFIGURATIONS: dict[str, Configuration] = {c.name: c for c in (
-    Configuration("PI", "PI, Kp 0.65, Ki 12.12, Ts 0.01 s", 0.01, "proportional",
-                  _pi(0.65, 12.12), "5.2, Table 5.2"),
-    Configuration("PI-retuned", "PI retuned for 3.5 kg, Kp 1.363, Ki 0.431, Ts 0.01 s", 0.01,
-                  "proportional", _pi(1.363, 0.431), "5.2, Fig. 5.5"),
-    Configuration("MPC-1pt", "MPC one coincident point, G2, Hp 4, Ts 0.01 s", 0.01,
-                  "proportional",
-                  lambda y_op: OneCoincidentMPC(nominal("thesis-g2", y_op), Hp=4),
-                  "5.4, Table 5.1, 5.2"),
-    Configuration("MPC", "MPC 5 coincident points, G3, Hp Hu 5, Q 1, R 0.1, Ts 0.1 s", 0.1,
-                  "proportional",
-                  lambda y_op: MPC(nominal("thesis-g3", y_op), Hp=5, Hu=5, Q=1.0, R=0.1),
-                  "5.6"),
-    Configuration("AMPC", "adaptive MPC (RLS), G3 initial, Hp Hu 5, Q 1, R 0.1, Ts 0.1 s", 0.1,
-                  "proportional",
-                  lambda y_op: AdaptiveMPC(nominal("thesis-g3", y_op), Hp=5, Hu=5, Q=1.0,
-                                           R=0.1),
-                  "5.5, 5.6.4"),
-    Configuration("OnOff-relay", f"On/Off relay, thresholds r -/+ {RELAY_BAND:g} mm, Ts 0.1 s",
-                  0.1, "onoff", lambda y_op: RelayOnOff(band=RELAY_BAND, Ts=0.1),
-                  "5.8, Table 5.4"),
-    Configuration("OnOff-pred", "predictive On/Off, G4, P 4, Keep holds, Ts 0.1 s", 0.1,
-                  "onoff",
-                  lambda y_op: PredictiveOnOff(nominal("thesis-g4", y_op), horizon=4,
-                                               method="bnb"),
-                  "5.8, Table 5.4"),
-    Configuration("OnOff-pred-BW", "predictive On/Off, G4 + Bouc-Wen, P 4, Ts 0.1 s", 0.1,
-                  "onoff",
-                  lambda y_op: PredictiveOnOff(nominal("thesis-g4-bw", y_op), horizon=4,
-                                               method="bnb"),
-                  "5.8, Eq. 5.58, Table 5.3"),
-)}
-
-
-def configuration(name: str) -> Configuration:
-    """The configuration called ``name``; ``ValueError`` listing the names if unknown."""
-    try:
-        return CONFIGURATIONS[name]
-    except KeyError:
-        raise ValueError(f"unknown controller {name!r}; choose from "
-                         f"{', '.join(CONFIGURATIONS)}") from None
+def configuration(name: str | ControllerConfig) -> ControllerConfig:
+    """The configuration called ``name`` (see :func:`mpc_muscle.configs.resolve`)."""
+    return resolve(name)
 
 
 def run_configuration(config: Configuration | str, load_kg: float = 0.0,
@@ -156,7 +78,7 @@ def run_configuration(config: Configuration | str, load_kg: float = 0.0,
 
     ``reference`` defaults to :func:`thesis_sine` for the load; ``seed`` seeds the rig noise.
     """
-    c = configuration(config) if isinstance(config, str) else config
+    c = resolve(config)
     rig = VirtualRig(load_kg=load_kg, Ts=c.Ts, valves=c.valves, seed=seed, **rig_kwargs)
     ref = thesis_sine(load_kg) if reference is None else reference
     return simulate(rig, c.build(y_op), ref, duration, seed=seed,
@@ -254,7 +176,7 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
     """
     t0 = time.perf_counter()
     names = list(CONFIGURATIONS) if controllers is None else list(controllers)
-    confs = [configuration(n) for n in names]
+    confs = [resolve(n) for n in names]
     if not loads:
         raise ValueError("loads must name at least one load [kg]")
     sk = min(float(skip), float(duration) / 2.0)

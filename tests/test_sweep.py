@@ -72,8 +72,13 @@ def test_grid_rejects_bad_axes(axes, match):
 
 def test_normalize_fills_thesis_defaults():
     cfg = sweep.normalize({"plant": {"kind": "rig", "load_kg": 3.5}})
-    assert cfg["controller"] == {"kind": "mpc", "model": "thesis-g3", "Hp": 5, "Hu": None,
-                                 "Q": 1.0, "R": 0.1, "solver": "osqp"}
+    # the thesis configuration "MPC" of mpc_muscle.configs, the same one compare runs
+    assert cfg["controller"] == {"kind": "mpc", "name": "MPC", "model": "thesis-g3", "Hp": 5,
+                                 "Hu": None, "Q": 1.0, "R": 0.1}
+    assert cfg["plant"]["Ts"] == 0.1
+    pi = sweep.normalize({"controller": {"kind": "PI"}})     # names and kinds alike
+    assert pi["controller"]["name"] == "PI" and pi["plant"]["Ts"] == 0.01
+    assert sweep.normalize({"controller": {"kind": "pi"}}) == pi
     assert cfg["reference"]["offset"] == 75.0  # SPEC 9: 75 mm under 3.5 kg
     assert sweep.normalize({})["reference"]["offset"] == 95.0
     assert sweep.normalize({"controller": {"kind": "relay"}})["plant"]["valves"] == "onoff"
@@ -89,7 +94,7 @@ def test_a_failing_configuration_is_recorded_and_the_sweep_goes_on():
     assert [r["status"] for r in rows] == ["ok", "error", "ok", "error", "error"]
     assert rows[1]["error"].startswith("ValueError: Hu must be")
     assert rows[1]["controller.Hu"] == 5 and "mean_abs_error" not in rows[1]
-    assert "controller kind must be one of" in rows[3]["error"]
+    assert "unknown controller" in rows[3]["error"] and "MPC-1pt" in rows[3]["error"]
     assert "no-such-model" in rows[4]["error"]
     for r in (rows[0], rows[2]):
         assert r["error"] is None and math.isfinite(r["mean_abs_error"]) and r["wall_time"] > 0

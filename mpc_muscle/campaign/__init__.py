@@ -38,16 +38,9 @@ from typing import Any
 import numpy as np
 
 from .._validate import positive_int
-from ..controllers import (
-    MPC,
-    MRAC,
-    PI,
-    AdaptiveMPC,
-    OneCoincidentMPC,
-    PredictiveOnOff,
-    RelayOnOff,
-)
-from ..experiments import nominal, thesis_sine
+from ..configs import THESIS, ControllerConfig, nominal
+from ..controllers import PI, AdaptiveMPC
+from ..experiments import thesis_sine
 from ..realtime import MonotonicClock, RealtimeLoop, RigIO, SimulatedClock
 from ..references import Rectangle
 from ..rig import VirtualRig
@@ -73,25 +66,21 @@ DEFAULT_STEPS = 45_000
 #: load of the load step [kg]
 LOAD_STEP_KG = 7.0
 
+def _campaign_configs() -> dict[str, ControllerConfig]:
+    c = THESIS
+    return {"PI": c["PI"], "MRAC": c["MRAC"], "MPC-1pt": c["MPC-1pt"],
+            "MPC-osqp": c["MPC"].with_params(name="MPC-osqp"),
+            "MPC-active-set": c["MPC"].with_params(name="MPC-active-set", solver="active-set"),
+            "AMPC": c["AMPC"], "OnOff-relay": c["OnOff-relay"], "OnOff-pred": c["OnOff-pred"],
+            "OnOff-pred-BW": c["OnOff-pred-BW"]}
+
+
+#: the controllers of the campaign: the thesis configurations (:mod:`mpc_muscle.configs`),
+#: MPC once on OSQP and once on the exact active-set path
+CONFIGS: dict[str, ControllerConfig] = _campaign_configs()
 #: name -> (Ts [s], valves, builder)
 CONTROLLERS: dict[str, tuple[float, str, Callable[[], Any]]] = {
-    "PI": (0.01, "proportional", lambda: PI(kp=0.65, ki=12.12, Ts=0.01)),
-    "MRAC": (0.01, "proportional", lambda: MRAC(nominal("thesis-g2"))),
-    "MPC-1pt": (0.01, "proportional", lambda: OneCoincidentMPC(nominal("thesis-g2"), Hp=4)),
-    "MPC-osqp": (0.1, "proportional",
-                 lambda: MPC(nominal("thesis-g3"), Hp=5, Hu=5, Q=1.0, R=0.1)),
-    "MPC-active-set": (0.1, "proportional",
-                       lambda: MPC(nominal("thesis-g3"), Hp=5, Hu=5, Q=1.0, R=0.1,
-                                   solver="active-set")),
-    "AMPC": (0.1, "proportional",
-             lambda: AdaptiveMPC(nominal("thesis-g3"), Hp=5, Hu=5, Q=1.0, R=0.1)),
-    "OnOff-relay": (0.1, "onoff", lambda: RelayOnOff(band=2.0, Ts=0.1)),
-    "OnOff-pred": (0.1, "onoff",
-                   lambda: PredictiveOnOff(nominal("thesis-g4"), horizon=4, method="bnb")),
-    "OnOff-pred-BW": (0.1, "onoff",
-                      lambda: PredictiveOnOff(nominal("thesis-g4-bw"), horizon=4,
-                                              method="bnb")),
-}
+    name: (c.Ts, c.valves, c.build) for name, c in CONFIGS.items()}
 #: OSQP controllers with max_iter = 1 and the exact completion disabled (else DAQP answers
 #: exactly and there is no failure to handle)
 SOLVER_FAILURE = {

@@ -10,7 +10,7 @@ from typing import Any
 
 from .config import ALIASES, default_config, grid, parse_grid
 from .executors import DEFAULT_TIMEOUT, run_sweep
-from .tidy import _cell, _columns
+from .tidy import cell, columns
 
 __all__ = ["DEFAULT_GRID", "add_arguments", "main", "run_from_args"]
 
@@ -24,7 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="sweep axes, e.g. Hp=4,5,6 R=0.01,0.1,1 load=0,3.5 (the default); "
                         "names: " + ", ".join(sorted(ALIASES)) + ", or dotted paths "
                         "such as controller.du_max; a one-value axis sets a parameter "
-                        "(controller=ampc)")
+                        "(controller=ampc); controller takes the configuration names of "
+                        "compare and simulate (PI, MPC, AMPC, MPC-1pt, OnOff-pred ...) or a "
+                        "kind (pi, mpc ...)")
     parser.add_argument("--duration", type=float, default=30.0,
                         help="simulated time per configuration [s] (default 30)")
     parser.add_argument("--seed", type=int, default=0,
@@ -52,8 +54,8 @@ def _out_path(out: str) -> Path:
 
 
 def _summary(rows: Sequence[Mapping[str, Any]]) -> str:
-    cfg_cols = [c for c in _columns(rows) if "." in c or c in ("duration", "seed", "skip")]
-    varying = [c for c in cfg_cols if len({_cell(r.get(c)) for r in rows}) > 1]
+    cfg_cols = [c for c in columns(rows) if "." in c or c in ("duration", "seed", "skip")]
+    varying = [c for c in cfg_cols if len({cell(r.get(c)) for r in rows}) > 1]
     cols = ["index", *varying, "status", "mean_abs_error", "max_abs_error", "rms_error"]
     names = {"mean_abs_error": "mean|e| [mm]", "max_abs_error": "max|e| [mm]",
              "rms_error": "rms [mm]"}
@@ -62,7 +64,7 @@ def _summary(rows: Sequence[Mapping[str, Any]]) -> str:
         line = []
         for c in cols:
             v = r.get(c)
-            line.append(f"{v:.3f}" if isinstance(v, float) and c in names else _cell(v))
+            line.append(f"{v:.3f}" if isinstance(v, float) and c in names else cell(v))
         table.append(line)
     widths = [max(len(t[i]) for t in table) for i in range(len(cols))]
     text = ["  ".join(v.rjust(w) for v, w in zip(t, widths)) for t in table]

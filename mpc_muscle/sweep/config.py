@@ -71,20 +71,22 @@ ALIASES: dict[str, tuple[str | None, str]] = {
     "label": (None, "label"),
 }
 
-#: thesis settings filled in for each controller kind (Ts 0.1 s, G3 for proportional MPC,
-#: G4 for predictive On/Off; PI gains of section 5.2)
-CONTROLLER_DEFAULTS: dict[str, dict[str, Any]] = {
-    "mpc": {"model": "thesis-g3", "Hp": 5, "Hu": None, "Q": 1.0, "R": 0.1, "solver": "osqp"},
-    "ampc": {"model": "thesis-g3", "Hp": 5, "Hu": None, "Q": 1.0, "R": 0.1, "solver": "osqp"},
-    "one-point": {"model": "thesis-g3", "Hp": 5, "Tref": 0.0},
-    "pi": {"kp": 0.65, "ki": 12.12},
-    "mrac": {"model": "thesis-g3"},
-    "predictive-onoff": {"model": "thesis-g4", "horizon": 4, "method": "enumerate"},
-    "relay": {"band": 1.0},
-}
-ONOFF_KINDS = ("predictive-onoff", "relay")
+def _controller_defaults() -> dict[str, dict[str, Any]]:
+    """kind -> the settings of its thesis configuration (:mod:`mpc_muscle.configs`)."""
+    from ..configs import KIND_DEFAULT, THESIS
+
+    out = {}
+    for kind, name in KIND_DEFAULT.items():
+        c = THESIS[name]
+        out[kind] = {**({"model": c.model} if c.model else {}), **c.settings}
+    return out
+
+
+#: the settings each controller kind gets by default: its thesis configuration's, from the
+#: one table of :data:`mpc_muscle.configs.THESIS` (the same as ``compare``)
+CONTROLLER_DEFAULTS: dict[str, dict[str, Any]] = _controller_defaults()
 PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
-    "rig": {"load_kg": 0.0, "Ts": 0.1},
+    "rig": {"load_kg": 0.0},
     "model": {"model": "thesis-g3"},
 }
 REFERENCE_DEFAULTS: dict[str, dict[str, Any]] = {
@@ -182,9 +184,18 @@ def normalize(config: Mapping[str, Any]) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"unknown configuration keys {sorted(unknown)}; allowed: "
                          f"{list(SECTIONS) + list(TOP_LEVEL)}")
+    from ..configs import resolve
+
     cfg: dict[str, Any] = {}
-    for section, table, default_kind in (("controller", CONTROLLER_DEFAULTS, "mpc"),
-                                         ("plant", PLANT_DEFAULTS, "rig"),
+    sec = config.get("controller") or {}
+    if not isinstance(sec, Mapping):
+        raise ValueError(f"controller must be a dict with a 'kind', got {sec!r}")
+    # the controller: a configuration name or a kind, validated by its frozen configuration
+    conf = resolve(sec.get("kind", "mpc"), **{k: copy.deepcopy(v) for k, v in sec.items()
+                                              if k not in ("kind", "name")})
+    cfg["controller"] = {"kind": conf.kind, "name": conf.name,
+                         **({"model": conf.model} if conf.model else {}), **conf.settings}
+    for section, table, default_kind in (("plant", PLANT_DEFAULTS, "rig"),
                                          ("reference", REFERENCE_DEFAULTS, "sine")):
         sec = config.get(section) or {}
         if not isinstance(sec, Mapping):
@@ -194,9 +205,10 @@ def normalize(config: Mapping[str, Any]) -> dict[str, Any]:
             raise ValueError(f"{section} kind must be one of {sorted(table)}, got {kind!r}")
         cfg[section] = {"kind": kind, **table[kind],
                         **{k: copy.deepcopy(v) for k, v in sec.items() if k != "kind"}}
-    plant, ctrl, ref = cfg["plant"], cfg["controller"], cfg["reference"]
+    plant, ref = cfg["plant"], cfg["reference"]
     if plant["kind"] == "rig":
-        plant.setdefault("valves", "onoff" if ctrl["kind"] in ONOFF_KINDS else "proportional")
+        plant.setdefault("valves", conf.valves)
+        plant.setdefault("Ts", conf.Ts)
     if ref["kind"] == "sine" and ref.get("offset") is None:
         loaded = float(plant.get("load_kg", 0.0) or 0.0) > 0.0
         ref["offset"] = OFFSET_LOADED if loaded else OFFSET_NO_LOAD
@@ -232,27 +244,12 @@ def _build_plant(p: dict[str, Any], seed: int) -> Any:
 
 
 def _build_controller(c: dict[str, Any], Ts: float) -> Any:
-    from ..controllers import (
-        MPC,
-        MRAC,
-        PI,
-        AdaptiveMPC,
-        OneCoincidentMPC,
-        PredictiveOnOff,
-        RelayOnOff,
-    )
+    from ..configs import resolve
 
-    kind = c["kind"]
-    kw = {k: v for k, v in c.items() if k != "kind"}
-    if kind == "pi":
-        return PI(**{"Ts": Ts, **kw})
-    if kind == "relay":
-        band = kw.pop("band", 1.0)
-        return RelayOnOff(tuple(band) if isinstance(band, list) else band, **{"Ts": Ts, **kw})
-    cls = {"mpc": MPC, "ampc": AdaptiveMPC, "one-point": OneCoincidentMPC, "mrac": MRAC,
-           "predictive-onoff": PredictiveOnOff}[kind]
-    model = _model(kw.pop("model"))
-    return cls(model, **kw)
+    conf = resolve(c["name"], **{k: v for k, v in c.items() if k not in ("kind", "name")})
+    if conf.kind in ("pi", "relay") and abs(conf.Ts - Ts) > 1e-12 * Ts:
+        conf = conf.with_params(Ts=Ts)         # model-free: it runs at the plant's period
+    return conf.build()
 
 
 def _build_reference(r: dict[str, Any]) -> Any:

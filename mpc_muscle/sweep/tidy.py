@@ -20,10 +20,11 @@ from typing import Any
 from .._io import atomic_write_text
 from .config import METRIC_COLUMNS, SECTIONS, TOP_LEVEL
 
-__all__ = ["PartialRows", "read_csv", "read_partial", "to_csv_text", "write_csv"]
+__all__ = ["PartialRows", "cell", "columns", "read_csv", "read_partial", "to_csv_text", "write_csv"]
 
 
-def _columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+def columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """CSV column order: index, configuration columns by section, others, status and metrics."""
     head = ["index"]
     cfg_cols: list[str] = []
     other: list[str] = []
@@ -39,7 +40,8 @@ def _columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     return [c for c in head + cfg_cols + other + tail if c in present]
 
 
-def _cell(v: Any) -> str:
+def cell(v: Any) -> str:
+    """One CSV cell: blank for None, ``repr`` for floats (round trip), JSON for containers."""
     if v is None:
         return ""
     if isinstance(v, bool):
@@ -49,7 +51,7 @@ def _cell(v: Any) -> str:
     if isinstance(v, (list, tuple, dict)):
         return json.dumps(v)
     if hasattr(v, "item") and not isinstance(v, str):  # numpy scalars
-        return _cell(v.item())
+        return cell(v.item())
     return str(v)
 
 
@@ -80,12 +82,12 @@ def to_csv_text(rows: Sequence[Mapping[str, Any]]) -> str:
 
     Floats are written with ``repr`` (exact round trip), lists as JSON, ``None`` as blank.
     """
-    cols = _columns(rows)
+    cols = columns(rows)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
     for r in rows:
-        w.writerow([_cell(r.get(c)) for c in cols])
+        w.writerow([cell(r.get(c)) for c in cols])
     return buf.getvalue()
 
 

@@ -1,0 +1,202 @@
+"""Controller configurations as frozen, validated data: the one source of the thesis settings.
+
+A :class:`ControllerConfig` names a controller kind, its constructor settings (plain data),
+its sampling period, the valves it needs and the catalogue model it predicts with.
+:data:`THESIS` holds the thesis's configurations (chapter 5) under the names every front end
+uses -- ``mpc-muscle compare --controllers``, ``simulate --controller``, ``sweep --grid
+controller=...``, ``export``, the studies and the fault campaign -- so "the thesis defaults"
+exist once. :func:`resolve` accepts those names (any case) and the controller kinds
+(``mpc``, ``pi`` ...: the kind's thesis configuration).
+
+Nominal models are used in deviation variables about their operating point
+(:data:`NOMINAL_Y_OP`, see :mod:`mpc_muscle.experiments`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["KINDS", "NOMINAL_Y_OP", "THESIS", "ControllerConfig", "nominal", "resolve"]
+
+#: operating point [mm] of the nominal models (the no-load point of the thesis experiments)
+NOMINAL_Y_OP = 95.0
+#: relay thresholds r -/+ RELAY_BAND [mm]; the thesis gives no value (assumption, section 5.8)
+RELAY_BAND = 2.0
+
+#: kind -> (constructor keywords it accepts, needs a model, valves)
+KINDS: dict[str, tuple[frozenset[str], bool, str]] = {
+    "pi": (frozenset({"kp", "ki", "u_min", "u_max", "anti_windup"}), False, "proportional"),
+    "mrac": (frozenset({"lam", "eps", "min_gain", "ref_pole", "u_min", "u_max", "adapt",
+                        "b1_min"}), True, "proportional"),
+    "one-point": (frozenset({"Hp", "Tref", "u_min", "u_max"}), True, "proportional"),
+    "mpc": (frozenset({"Hp", "Hu", "Q", "R", "u_min", "u_max", "constrained", "solver",
+                       "du_min", "du_max", "y_min", "y_max", "soft_weight", "disturbance",
+                       "disturbance_gain", "solver_settings"}), True, "proportional"),
+    "ampc": (frozenset({"Hp", "Hu", "Q", "R", "u_min", "u_max", "constrained", "solver",
+                        "solver_settings"}), True, "proportional"),
+    "relay": (frozenset({"band", "three_state"}), False, "onoff"),
+    "predictive-onoff": (frozenset({"horizon", "keep", "method", "switch_penalty",
+                                    "supply_penalty"}), True, "onoff"),
+}
+
+
+def nominal(name: str, y_op: float = NOMINAL_Y_OP) -> Any:
+    """Catalogue model ``name`` in deviation variables about ``y_op`` [mm] (0: as printed)."""
+    from . import catalog
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the printed G2 is unstable (deviation 3)
+        return catalog.load(name, y_op=y_op)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """One controller with its settings (SPEC sections 6, 11), validated on construction.
+
+    Attributes
+    ----------
+    name : str
+        Configuration name (CLI, JSON, CSV), e.g. ``"MPC"``.
+    kind : str
+        Controller kind, a key of :data:`KINDS`.
+    Ts : float
+        Sampling period [s] (the controller's, and the rig's unless a plant says otherwise).
+    params : tuple of (str, value)
+        Constructor keywords (plain data), e.g. ``(("Hp", 5), ("R", 0.1))``.
+    model : str or None
+        Catalogue model the controller predicts with (kinds that need one).
+    valves : str
+        ``"proportional"`` or ``"onoff"`` (default: the kind's).
+    label : str
+        Human-readable description with the thesis settings.
+    source : str
+        Thesis section / table.
+    """
+
+    name: str
+    kind: str
+    Ts: float
+    params: tuple[tuple[str, Any], ...] = ()
+    model: str | None = None
+    valves: str = ""
+    label: str = ""
+    source: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"kind must be one of {sorted(KINDS)}, got {self.kind!r}")
+        allowed, needs_model, valves = KINDS[self.kind]
+        if not (isinstance(self.Ts, (int, float)) and math.isfinite(self.Ts) and self.Ts > 0):
+            raise ValueError(f"Ts must be a number > 0 [s], got {self.Ts!r}")
+        params = dict(self.params)
+        unknown = sorted(set(params) - allowed)
+        if unknown:
+            raise ValueError(f"{self.name}: unknown {self.kind} settings {unknown}; allowed: "
+                             f"{sorted(allowed)}")
+        if needs_model and not isinstance(self.model, str):
+            raise ValueError(f"{self.name}: kind {self.kind!r} needs a catalogue model name, "
+                             f"got {self.model!r}")
+        object.__setattr__(self, "params", tuple(sorted(params.items())))
+        object.__setattr__(self, "valves", self.valves or valves)
+        if self.valves not in ("proportional", "onoff"):
+            raise ValueError(f"valves must be 'proportional' or 'onoff', got {self.valves!r}")
+        if not self.label:
+            object.__setattr__(self, "label", self.name)
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The constructor keywords as a dict (a copy)."""
+        return dict(self.params)
+
+    def with_params(self, name: str | None = None, **changes: Any) -> ControllerConfig:
+        """A copy with some settings changed (``model=``, ``Ts=``, ``valves=`` too)."""
+        top = {k: changes.pop(k) for k in ("model", "Ts", "valves") if k in changes}
+        return dataclasses.replace(self, name=name or self.name,
+                                   params=tuple({**self.settings, **changes}.items()), **top)
+
+    def build(self, y_op: float = NOMINAL_Y_OP) -> Any:
+        """The controller; its nominal model about ``y_op`` [mm]."""
+        from . import controllers as c
+
+        kw = self.settings
+        if self.kind == "pi":
+            return c.PI(Ts=self.Ts, **kw)
+        if self.kind == "relay":
+            band = kw.pop("band", RELAY_BAND)
+            return c.RelayOnOff(tuple(band) if isinstance(band, list) else band, Ts=self.Ts,
+                                **kw)
+        model = nominal(str(self.model), y_op)
+        if abs(float(model.Ts) - self.Ts) > 1e-12 * self.Ts:
+            raise ValueError(f"{self.name}: Ts = {self.Ts:g} s but model {self.model!r} has "
+                             f"Ts = {model.Ts:g} s")
+        cls = {"mpc": c.MPC, "ampc": c.AdaptiveMPC, "one-point": c.OneCoincidentMPC,
+               "mrac": c.MRAC, "predictive-onoff": c.PredictiveOnOff}[self.kind]
+        return cls(model, **kw)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data (JSON-able) of this configuration."""
+        return {"name": self.name, "kind": self.kind, "Ts": self.Ts, "model": self.model,
+                "valves": self.valves, **self.settings}
+
+
+def _thesis() -> dict[str, ControllerConfig]:
+    C = ControllerConfig
+    confs = (
+        C("PI", "pi", 0.01, (("kp", 0.65), ("ki", 12.12)),
+          label="PI, Kp 0.65, Ki 12.12, Ts 0.01 s", source="5.2, Table 5.2"),
+        C("PI-retuned", "pi", 0.01, (("kp", 1.363), ("ki", 0.431)),
+          label="PI retuned for 3.5 kg, Kp 1.363, Ki 0.431, Ts 0.01 s", source="5.2, Fig. 5.5"),
+        C("MRAC", "mrac", 0.01, (), "thesis-g2",
+          label="MRAC projection algorithm, G2 initial, Ts 0.01 s", source="5.3"),
+        C("MPC-1pt", "one-point", 0.01, (("Hp", 4),), "thesis-g2",
+          label="MPC one coincident point, G2, Hp 4, Ts 0.01 s", source="5.4, Table 5.1, 5.2"),
+        # Hu None: the control horizon follows Hp (all points coincident, section 5.6)
+        C("MPC", "mpc", 0.1, (("Hp", 5), ("Hu", None), ("Q", 1.0), ("R", 0.1)), "thesis-g3",
+          label="MPC 5 coincident points, G3, Hp Hu 5, Q 1, R 0.1, Ts 0.1 s", source="5.6"),
+        C("AMPC", "ampc", 0.1, (("Hp", 5), ("Hu", None), ("Q", 1.0), ("R", 0.1)), "thesis-g3",
+          label="adaptive MPC (RLS), G3 initial, Hp Hu 5, Q 1, R 0.1, Ts 0.1 s",
+          source="5.5, 5.6.4"),
+        C("OnOff-relay", "relay", 0.1, (("band", RELAY_BAND),),
+          label=f"On/Off relay, thresholds r -/+ {RELAY_BAND:g} mm, Ts 0.1 s",
+          source="5.8, Table 5.4"),
+        C("OnOff-pred", "predictive-onoff", 0.1, (("horizon", 4), ("method", "bnb")),
+          "thesis-g4", label="predictive On/Off, G4, P 4, Keep holds, Ts 0.1 s",
+          source="5.8, Table 5.4"),
+        C("OnOff-pred-BW", "predictive-onoff", 0.1, (("horizon", 4), ("method", "bnb")),
+          "thesis-g4-bw", label="predictive On/Off, G4 + Bouc-Wen, P 4, Ts 0.1 s",
+          source="5.8, Eq. 5.58, Table 5.3"),
+    )
+    return {c.name: c for c in confs}
+
+
+#: the thesis configurations, by name (``compare`` runs all but MRAC)
+THESIS: dict[str, ControllerConfig] = _thesis()
+#: kind -> name of its thesis configuration
+KIND_DEFAULT = {"pi": "PI", "mrac": "MRAC", "one-point": "MPC-1pt", "mpc": "MPC",
+                "ampc": "AMPC", "relay": "OnOff-relay", "predictive-onoff": "OnOff-pred"}
+
+
+def resolve(name: str | ControllerConfig, **changes: Any) -> ControllerConfig:
+    """The configuration called ``name`` (a :data:`THESIS` name in any case, or a kind of
+    :data:`KINDS`), with ``changes`` applied; ``ValueError`` listing the names if unknown."""
+    if isinstance(name, ControllerConfig):
+        return name.with_params(**changes) if changes else name
+    if not isinstance(name, str):
+        raise ValueError(f"controller must be a configuration name, got {name!r}")
+    low = {k.lower(): k for k in THESIS}
+    key = low.get(name.lower()) or KIND_DEFAULT.get(name.lower())
+    if key is None:
+        raise ValueError(f"unknown controller {name!r}; choose from {', '.join(THESIS)} (or a "
+                         f"kind: {', '.join(KINDS)})")
+    conf = THESIS[key]
+    return conf.with_params(**changes) if changes else conf
+
+
+def settings_of(config: Mapping[str, Any]) -> dict[str, Any]:
+    """Keyword settings of a plain-data controller section (``kind`` and ``name`` removed)."""
+    return {k: v for k, v in config.items() if k not in ("kind", "name")}
