@@ -10,11 +10,11 @@ from importlib.metadata import PackageNotFoundError, version
 from . import (
     campaign,
     catalog,
+    configs,
     estimation,
     experiments,
     ident,
     muscle,
-    plotting,
     realtime,
     references,
     sweep,
@@ -100,6 +100,7 @@ __all__ = [
     "RigParameters",
     "campaign",
     "catalog",
+    "configs",
     "estimation",
     "experiments",
     "fit_arx",
@@ -113,3 +114,12 @@ __all__ = [
     "sweep",
     "muscle",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """``mm.plotting`` is imported on first use: ``import mpc_muscle`` imports no matplotlib."""
+    if name == "plotting":
+        import importlib
+
+        return importlib.import_module(".plotting", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

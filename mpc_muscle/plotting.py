@@ -1,4 +1,9 @@
-"""Matplotlib figures (Agg backend: files, no screen), labelled with units."""
+"""Matplotlib figures labelled with units.
+
+The figures are :class:`matplotlib.figure.Figure` objects made without pyplot, so importing or
+using this module never selects a backend or opens a window (a notebook or ``MPLBACKEND``
+keeps its own); saving renders with Agg whatever the backend.
+"""
 
 from __future__ import annotations
 
@@ -7,22 +12,24 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from numpy.typing import ArrayLike
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from numpy.typing import ArrayLike  # noqa: E402
-
-from ._io import atomic_write_bytes  # noqa: E402
+from ._io import atomic_write_bytes
 
 
-def save_figure(fig: plt.Figure, path: str | os.PathLike[str]) -> Path:
+def _subplots(*args: int, figsize: tuple[float, float], **kw: object) -> tuple[Figure, object]:
+    """``Figure`` and axes, as ``pyplot.subplots`` but without pyplot's global state."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kw)  # type: ignore[arg-type]
+
+
+def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
     """Save ``fig`` atomically (format from the suffix: .png, .pdf, .svg) and close it."""
     p = Path(path)
     buf = io.BytesIO()
     fig.savefig(buf, format=p.suffix.lstrip(".") or "png", dpi=150, bbox_inches="tight")
-    plt.close(fig)
     return atomic_write_bytes(p, buf.getvalue())
 
 
@@ -36,7 +43,7 @@ def plot_compare(t: ArrayLike, y: ArrayLike, predictions: Mapping[str, ArrayLike
     """
     tt = np.asarray(t, dtype=float)
     rows = 2 if u is not None else 1
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 3.2 * rows), sharex=True, squeeze=False)
+    fig, axes = _subplots(rows, 1, figsize=(8, 3.2 * rows), sharex=True, squeeze=False)
     ax = axes[0, 0]
     ax.plot(tt, np.asarray(y, dtype=float), "k-", lw=1.2, label="measured")
     for label, yh in predictions.items():
@@ -54,7 +61,7 @@ def plot_compare(t: ArrayLike, y: ArrayLike, predictions: Mapping[str, ArrayLike
     return save_figure(fig, path)
 
 
-def save_figures(fig: plt.Figure, stem: str | os.PathLike[str],
+def save_figures(fig: Figure, stem: str | os.PathLike[str],
                  formats: tuple[str, ...] = ("png", "pdf")) -> list[Path]:
     """Save ``fig`` as ``<stem>.png`` and ``<stem>.pdf`` (atomically) and close it."""
     p = Path(stem)
@@ -64,7 +71,6 @@ def save_figures(fig: plt.Figure, stem: str | os.PathLike[str],
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=150, bbox_inches="tight")
         paths.append(atomic_write_bytes(base.with_name(f"{base.name}.{fmt}"), buf.getvalue()))
-    plt.close(fig)
     return paths
 
 
@@ -75,7 +81,7 @@ def plot_tracking(runs: Mapping[str, object], stem: str | os.PathLike[str], *,
     ``runs`` maps a legend label to a :class:`~mpc_muscle.sim.Run`; the reference of the first
     run is drawn in black. ``t_max`` [s] limits the time axis. Writes PNG + PDF.
     """
-    fig, (ax, axu) = plt.subplots(2, 1, figsize=(9, 6.2), sharex=True,
+    fig, (ax, axu) = _subplots(2, 1, figsize=(9, 6.2), sharex=True,
                                   gridspec_kw={"height_ratios": [2, 1]})
     first = True
     for label, run in runs.items():
@@ -107,7 +113,7 @@ def plot_estimates(run: object, stem: str | os.PathLike[str], *,
         raise ValueError("the run has no parameter estimates (not an adaptive controller)")
     t = np.asarray(run.t)  # type: ignore[attr-defined]
     th = np.asarray(theta, dtype=float)
-    fig, axes = plt.subplots(th.shape[1], 1, figsize=(8, 1.8 * th.shape[1]), sharex=True,
+    fig, axes = _subplots(th.shape[1], 1, figsize=(8, 1.8 * th.shape[1]), sharex=True,
                              squeeze=False)
     for i in range(th.shape[1]):
         a = axes[i, 0]
@@ -124,7 +130,7 @@ def plot_hysteresis(loops: Mapping[str, tuple[ArrayLike, ArrayLike]],
                     stem: str | os.PathLike[str], *, x_label: str = "pressure p [MPa]",
                     y_label: str = "displacement l [mm]", title: str = "") -> list[Path]:
     """Hysteresis loops (Fig. 4.9-4.12): ``loops`` maps a label to ``(x, y)`` series."""
-    fig, ax = plt.subplots(figsize=(6.5, 5))
+    fig, ax = _subplots(figsize=(6.5, 5))
     for i, (label, (x, y)) in enumerate(loops.items()):
         ax.plot(np.asarray(x, dtype=float), np.asarray(y, dtype=float),
                 "k-" if i == 0 else "-", lw=1.6 if i == 0 else 1.0, label=label)
@@ -142,7 +148,7 @@ def plot_bars(values: Mapping[str, Mapping[str, float]], stem: str | os.PathLike
     """Grouped bars: ``values[group][series]`` (e.g. controller -> load -> error)."""
     groups = list(values)
     series = sorted({s for g in groups for s in values[g]}, key=str)
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(groups)), 4))
+    fig, ax = _subplots(figsize=(max(6.0, 1.1 * len(groups)), 4))
     w = 0.8 / max(1, len(series))
     x = np.arange(len(groups))
     for j, s in enumerate(series):
