@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import TOL_CERTIFIED
 from test_mpc import History, random_arx, sparse_move
 
-from mpc_muscle.controllers.mpc import CERTIFY_TOL, MPC
+from mpc_muscle.controllers.mpc import MPC
 
-# certified answers are within CERTIFY_TOL (1e-6 V); quadprog and DAQP themselves differ by
-# up to 2e-7 V on the degenerate vertices of these QPs
-TOL_U = 10 * CERTIFY_TOL
+TOL_U = TOL_CERTIFIED
 
 
 def closed_loop(seed: int, steps: int = 30, solver: str = "osqp") -> tuple[float, int, int]:
