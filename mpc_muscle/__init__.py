@@ -1,5 +1,6 @@
-"""mpc_muscle: modelling, identification and (adaptive) predictive control of tap-water driven
-McKibben muscles.
+"""mpc_muscle: modelling, identification and (adaptive) predictive control of McKibben muscles.
+
+The muscles are tap-water driven.
 
 Units everywhere: time [s], displacement l [mm] (contraction, positive = shorter), length [mm],
 valve command u [V] in [-10, 10], pressure [MPa], volume [mL], flow [L/min], force [N], load [kg].

@@ -20,7 +20,7 @@ _TMP = re.compile(r"^\.(?P<name>.+)\.(?P<pid>\d+)\.[^.]+\.tmp$")
 
 
 def _umask() -> int:
-    """The process umask (read-only on Linux; elsewhere set-and-restore)."""
+    """Return the process umask (read-only on Linux; elsewhere set-and-restore)."""
     try:
         with open("/proc/self/status", encoding="ascii") as fh:
             for line in fh:

@@ -63,7 +63,7 @@ def model_input_bounds(model: Any, u_min: Any, u_max: Any) -> tuple[float, float
     A model whose input is a pressure [MPa] with the default +-10 bounds (valve voltages [V])
     would be controlled with 10 MPa commands; that is refused with the unit and range named.
     """
-    unit = getattr(model, "input_unit", None)
+    unit: Any = getattr(model, "input_unit", None)   # a unit name such as "V" or "MPa"
     if unit is None:
         unit = getattr(getattr(model, "arx", None), "input_unit", "V")
     lo, hi = input_bounds(u_min, u_max, unit)

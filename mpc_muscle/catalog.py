@@ -66,10 +66,15 @@ class CatalogEntry:
 
     @property
     def notes(self) -> str:
+        """Free-text ``notes`` of the entry ('' when it has none)."""
         return str(self.data.get("notes", ""))
 
     @property
     def hysteresis(self) -> dict[str, Any] | None:
+        """The ``[model.hysteresis]`` Bouc-Wen table as a dict (``None`` for a linear model).
+
+        Keys ``A``, ``alpha``, ``beta``, ``gamma``, ``n``, ``form``, ``class`` (module docs).
+        """
         return self.data.get("hysteresis")
 
     @property
@@ -79,7 +84,7 @@ class CatalogEntry:
 
 
 def package_models_dir() -> Path | None:
-    """The catalogue folder shipped with the package (``None`` if it is missing).
+    """Return the catalogue folder shipped with the package (``None`` if it is missing).
 
     ``mpc_muscle/models`` in an installed wheel, the top-level ``models/`` in a source tree;
     it also holds the virtual rig's parameters (``virtual-rig.toml``).
@@ -184,7 +189,11 @@ def names() -> list[str]:
 
 
 def entry(name: str) -> CatalogEntry:
-    """The :class:`CatalogEntry` called ``name``; ``ValueError`` listing the names if unknown."""
+    """Return the :class:`CatalogEntry` called ``name``.
+
+    Raises ``ValueError`` (:class:`~mpc_muscle.exceptions.CatalogError`) listing the names if
+    it is unknown.
+    """
     all_ = entries()
     if name not in all_:
         raise CatalogError(f"name: unknown catalogue model {name!r}; known models: "

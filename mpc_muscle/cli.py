@@ -10,10 +10,14 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
 
 from . import catalog, sweep
+
+if TYPE_CHECKING:
+    from .references import Reference
 
 
 def _fmt_poles(p: np.ndarray) -> str:
@@ -132,35 +136,63 @@ _SIM_KEYS = {"controller": str, "load": float, "duration": float, "reference": s
              "skip": float, "out": str, "name": str}
 
 
+def _read_sim_toml(path: str) -> dict[str, object]:
+    """Return the ``simulate`` options of TOML file ``path``, each converted to its type.
+
+    The keys may sit under ``[simulate]``; an unknown key, a value of the wrong type or a file
+    that is not TOML is a ``ValueError`` naming the file (units as for the flags: [kg], [s],
+    [mm], [Hz]).
+    """
+    try:
+        import tomllib  # type: ignore[import-not-found]
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        import tomli as tomllib  # type: ignore[no-redef]
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML ({exc})") from None
+    data = data.get("simulate", data)
+    opts: dict[str, object] = {}
+    for k, v in data.items():
+        if k not in _SIM_KEYS:
+            raise ValueError(f"{path}: unknown key {k!r}; allowed: "
+                             f"{', '.join(_SIM_KEYS)}")
+        try:
+            opts[k] = _SIM_KEYS[k](v)
+        except (TypeError, ValueError):
+            raise ValueError(f"{path}: {k} = {v!r} is not a "
+                             f"{_SIM_KEYS[k].__name__}") from None
+    return opts
+
+
+def _sim_reference(kind: str, off: float, amp: float, freq: float) -> Reference:
+    """Return the reference of shape ``kind`` with offset ``off`` [mm], amplitude ``amp`` [mm].
+
+    ``freq`` [Hz] is the sine's frequency and the rectangle's 1 / period (10 s period for
+    ``freq <= 0``); a step goes from ``off`` to ``off + amp`` at t = 1 s.
+    """
+    from .references import Constant, Rectangle, Sine, Step
+
+    if kind == "sine":
+        return Sine(offset=off, amplitude=amp, frequency=freq)
+    if kind == "step":
+        return Step(final=off + amp, t_step=1.0, initial=off)
+    if kind == "rectangle":
+        return Rectangle(low=off - amp, high=off + amp, period=1.0 / freq if freq > 0 else 10.0)
+    if kind == "constant":
+        return Constant(off)
+    raise ValueError(f"reference must be one of sine, step, rectangle, constant, got {kind!r}")
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
-    """One configuration from flags or a TOML file (flags given explicitly win)."""
+    """Run one configuration from flags or a TOML file (flags given explicitly win)."""
     from pathlib import Path
 
     from .experiments import configuration, file_key, run_configuration, thesis_offset
     from .plotting import plot_tracking
-    from .references import Constant, Rectangle, Sine, Step
 
-    opts: dict[str, object] = {}
-    if args.config:
-        try:
-            import tomllib  # type: ignore[import-not-found]
-        except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-            import tomli as tomllib  # type: ignore[no-redef]
-        try:
-            with open(args.config, "rb") as fh:
-                data = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{args.config}: not valid TOML ({exc})") from None
-        data = data.get("simulate", data)
-        for k, v in data.items():
-            if k not in _SIM_KEYS:
-                raise ValueError(f"{args.config}: unknown key {k!r}; allowed: "
-                                 f"{', '.join(_SIM_KEYS)}")
-            try:
-                opts[k] = _SIM_KEYS[k](v)
-            except (TypeError, ValueError):
-                raise ValueError(f"{args.config}: {k} = {v!r} is not a "
-                                 f"{_SIM_KEYS[k].__name__}") from None
+    opts: dict[str, object] = _read_sim_toml(args.config) if args.config else {}
     for k in _SIM_KEYS:
         v = getattr(args, k, None)
         if v is not None:
@@ -174,16 +206,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     amp = float(opts.get("amplitude", 25.0))  # type: ignore[arg-type]
     freq = float(opts.get("frequency", 0.2))  # type: ignore[arg-type]
     kind = str(opts.get("reference", "sine"))
-    if kind == "sine":
-        ref = Sine(offset=off, amplitude=amp, frequency=freq)
-    elif kind == "step":
-        ref = Step(final=off + amp, t_step=1.0, initial=off)
-    elif kind == "rectangle":
-        ref = Rectangle(low=off - amp, high=off + amp, period=1.0 / freq if freq > 0 else 10.0)
-    elif kind == "constant":
-        ref = Constant(off)
-    else:
-        raise ValueError(f"reference must be one of sine, step, rectangle, constant, got {kind!r}")
+    ref = _sim_reference(kind, off, amp, freq)
     seed = int(opts.get("seed", 1))  # type: ignore[call-overload]
     run = run_configuration(c, load, duration, reference=ref, seed=seed)
     skip = float(opts.get("skip", min(5.0, duration / 2)))  # type: ignore[arg-type]
@@ -271,12 +294,18 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2
+    def error(self, message: str) -> NoReturn:  # one line, exit 2
         sys.stderr.write(f"mpc-muscle: error: {message}\n")
         raise SystemExit(2)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """Build the ``mpc-muscle`` argument parser with its verbs.
+
+    Verbs: ``models``, ``identify``, ``compare``, ``simulate``, ``study``, ``campaign`` and
+    ``sweep``; each sets ``func``, the ``cmd_*`` function that runs it. Usage errors print one
+    line on stderr and exit with code 2.
+    """
     p = _Parser(prog="mpc-muscle", description="Model, identify and control tap-water driven "
                 "McKibben muscles (see README).")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
@@ -365,6 +394,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line on ``argv`` (default ``sys.argv[1:]``); return the exit code.
+
+    0 on success, the verb's own code otherwise (e.g. 1 for a sweep with failed
+    configurations), 2 for no verb (the help is printed) or a ``ValueError`` / ``OSError``
+    (printed as one line on stderr).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

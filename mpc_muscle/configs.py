@@ -114,13 +114,13 @@ class ControllerConfig:
         return dict(self.params)
 
     def with_params(self, name: str | None = None, **changes: Any) -> ControllerConfig:
-        """A copy with some settings changed (``model=``, ``Ts=``, ``valves=`` too)."""
+        """Return a copy with some settings changed (``model=``, ``Ts=``, ``valves=`` too)."""
         top = {k: changes.pop(k) for k in ("model", "Ts", "valves") if k in changes}
         return dataclasses.replace(self, name=name or self.name,
                                    params=tuple({**self.settings, **changes}.items()), **top)
 
     def build(self, y_op: float = NOMINAL_Y_OP) -> Any:
-        """The controller; its nominal model about ``y_op`` [mm]."""
+        """Build the controller; its nominal model about ``y_op`` [mm]."""
         from . import controllers as c
 
         kw = self.settings
@@ -182,8 +182,11 @@ KIND_DEFAULT = {"pi": "PI", "mrac": "MRAC", "one-point": "MPC-1pt", "mpc": "MPC"
 
 
 def resolve(name: str | ControllerConfig, **changes: Any) -> ControllerConfig:
-    """The configuration called ``name`` (a :data:`THESIS` name in any case, or a kind of
-    :data:`KINDS`), with ``changes`` applied; ``ValueError`` listing the names if unknown."""
+    """Return the configuration called ``name``, with ``changes`` applied.
+
+    ``name`` is a :data:`THESIS` name in any case, or a kind of :data:`KINDS`; ``ValueError``
+    listing the names if unknown.
+    """
     if isinstance(name, ControllerConfig):
         return name.with_params(**changes) if changes else name
     if not isinstance(name, str):

@@ -67,7 +67,7 @@ Configuration = ControllerConfig
 
 
 def configuration(name: str | ControllerConfig) -> ControllerConfig:
-    """The configuration called ``name`` (see :func:`mpc_muscle.configs.resolve`)."""
+    """Return the configuration called ``name`` (see :func:`mpc_muscle.configs.resolve`)."""
     return resolve(name)
 
 
@@ -108,7 +108,7 @@ class Comparison:
     wall_time: float = 0.0
 
     def to_dict(self) -> dict[str, dict[str, dict[str, float]]]:
-        """``{controller: {load [kg] as str: {metric: value}}}`` (the ``--json`` object)."""
+        """Return ``{controller: {load [kg] as str: {metric: value}}}`` (the ``--json`` object)."""
         out: dict[str, dict[str, dict[str, float]]] = {}
         for r in self.rows:
             out.setdefault(r["controller"], {})[_load_key(r["load_kg"])] = {

@@ -63,7 +63,7 @@ def supply_time(modes: Iterable[Any], Ts: float) -> float:
 
 
 def switches(modes: Iterable[Any], initial: Any = None) -> int:
-    """Number of valve switchings (changes of mode between consecutive samples).
+    """Count the valve switchings (changes of mode between consecutive samples).
 
     Parameters
     ----------

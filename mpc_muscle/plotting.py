@@ -11,6 +11,7 @@ import io
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -18,11 +19,36 @@ from numpy.typing import ArrayLike
 
 from ._io import atomic_write_bytes
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
-def _subplots(*args: int, figsize: tuple[float, float], **kw: object) -> tuple[Figure, object]:
-    """``Figure`` and axes, as ``pyplot.subplots`` but without pyplot's global state."""
+    from .sim import Run
+
+
+def _subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float],
+              **kw: Any) -> tuple[Figure, Any]:
+    """Return a ``Figure`` and its axes, as ``pyplot.subplots`` but without pyplot's state.
+
+    ``figsize`` is (width, height) [inch]; the axes are one ``Axes`` or an array of them, as
+    ``Figure.subplots`` returns them for ``kw``.
+    """
     fig = Figure(figsize=figsize)
-    return fig, fig.subplots(*args, **kw)  # type: ignore[arg-type]
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
+def _column(nrows: int, *, figsize: tuple[float, float], **kw: Any) -> tuple[Figure, list[Axes]]:
+    """Return a ``Figure`` and its column of ``nrows`` axes (top first), sharing the x axis.
+
+    ``figsize`` is (width, height) [inch]; ``kw`` goes to ``Figure.subplots``.
+    """
+    fig, axes = _subplots(nrows, 1, figsize=figsize, sharex=True, squeeze=False, **kw)
+    return fig, list(axes[:, 0])
+
+
+def _single(*, figsize: tuple[float, float]) -> tuple[Figure, Axes]:
+    """Return a ``Figure`` of ``figsize`` (width, height) [inch] and its one ``Axes``."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots()
 
 
 def save_figure(fig: Figure, path: str | os.PathLike[str]) -> Path:
@@ -43,8 +69,8 @@ def plot_compare(t: ArrayLike, y: ArrayLike, predictions: Mapping[str, ArrayLike
     """
     tt = np.asarray(t, dtype=float)
     rows = 2 if u is not None else 1
-    fig, axes = _subplots(rows, 1, figsize=(8, 3.2 * rows), sharex=True, squeeze=False)
-    ax = axes[0, 0]
+    fig, axes = _column(rows, figsize=(8, 3.2 * rows))
+    ax = axes[0]
     ax.plot(tt, np.asarray(y, dtype=float), "k-", lw=1.2, label="measured")
     for label, yh in predictions.items():
         ax.plot(tt, np.asarray(yh, dtype=float), lw=0.9, label=label)
@@ -54,10 +80,10 @@ def plot_compare(t: ArrayLike, y: ArrayLike, predictions: Mapping[str, ArrayLike
     if title:
         ax.set_title(title)
     if u is not None:
-        axes[1, 0].step(tt, np.asarray(u, dtype=float), where="post", lw=0.8, color="C3")
-        axes[1, 0].set_ylabel(u_label)
-        axes[1, 0].grid(True, alpha=0.3)
-    axes[-1, 0].set_xlabel("time t [s]")
+        axes[1].step(tt, np.asarray(u, dtype=float), where="post", lw=0.8, color="C3")
+        axes[1].set_ylabel(u_label)
+        axes[1].grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time t [s]")
     return save_figure(fig, path)
 
 
@@ -74,25 +100,24 @@ def save_figures(fig: Figure, stem: str | os.PathLike[str],
     return paths
 
 
-def plot_tracking(runs: Mapping[str, object], stem: str | os.PathLike[str], *,
+def plot_tracking(runs: Mapping[str, Run], stem: str | os.PathLike[str], *,
                   title: str = "", t_max: float | None = None) -> list[Path]:
-    """Reference vs displacement (top) and command / valve mode (bottom) of several runs.
+    """Plot reference vs displacement (top) and command / valve mode (bottom) of several runs.
 
     ``runs`` maps a legend label to a :class:`~mpc_muscle.sim.Run`; the reference of the first
     run is drawn in black. ``t_max`` [s] limits the time axis. Writes PNG + PDF.
     """
-    fig, (ax, axu) = _subplots(2, 1, figsize=(9, 6.2), sharex=True,
-                                  gridspec_kw={"height_ratios": [2, 1]})
+    fig, (ax, axu) = _column(2, figsize=(9, 6.2), gridspec_kw={"height_ratios": [2, 1]})
     first = True
     for label, run in runs.items():
-        t = np.asarray(run.t)  # type: ignore[attr-defined]
+        t = np.asarray(run.t)
         sel = t <= (t_max if t_max is not None else t[-1])
         if first:
-            ax.plot(t[sel], np.asarray(run.reference)[sel], "k--", lw=1.2,  # type: ignore
+            ax.plot(t[sel], np.asarray(run.reference)[sel], "k--", lw=1.2,
                     label="reference")
             first = False
-        ax.plot(t[sel], np.asarray(run.true)[sel], lw=1.0, label=label)  # type: ignore
-        axu.step(t[sel], np.asarray(run.command)[sel], where="post", lw=0.7,  # type: ignore
+        ax.plot(t[sel], np.asarray(run.true)[sel], lw=1.0, label=label)
+        axu.step(t[sel], np.asarray(run.command)[sel], where="post", lw=0.7,
                  label=label)
     ax.set_ylabel("displacement l [mm]")
     ax.grid(True, alpha=0.3)
@@ -105,24 +130,23 @@ def plot_tracking(runs: Mapping[str, object], stem: str | os.PathLike[str], *,
     return save_figures(fig, stem)
 
 
-def plot_estimates(run: object, stem: str | os.PathLike[str], *,
+def plot_estimates(run: Run, stem: str | os.PathLike[str], *,
                    names: Sequence[str] | None = None, title: str = "") -> list[Path]:
     """Parameter estimates theta_i(k) of an adaptive run (Fig. 5.21, 5.32) against time."""
     theta = getattr(run, "theta", None)
     if theta is None:
         raise ValueError("the run has no parameter estimates (not an adaptive controller)")
-    t = np.asarray(run.t)  # type: ignore[attr-defined]
+    t = np.asarray(run.t)
     th = np.asarray(theta, dtype=float)
-    fig, axes = _subplots(th.shape[1], 1, figsize=(8, 1.8 * th.shape[1]), sharex=True,
-                             squeeze=False)
+    fig, axes = _column(th.shape[1], figsize=(8, 1.8 * th.shape[1]))
     for i in range(th.shape[1]):
-        a = axes[i, 0]
+        a = axes[i]
         a.plot(t, th[:, i], lw=1.0)
         a.set_ylabel(names[i] if names else f"theta{i + 1} [-]", fontsize=8)
         a.grid(True, alpha=0.3)
     if title:
-        axes[0, 0].set_title(title, fontsize=10)
-    axes[-1, 0].set_xlabel("time t [s]")
+        axes[0].set_title(title, fontsize=10)
+    axes[-1].set_xlabel("time t [s]")
     return save_figures(fig, stem)
 
 
@@ -130,7 +154,7 @@ def plot_hysteresis(loops: Mapping[str, tuple[ArrayLike, ArrayLike]],
                     stem: str | os.PathLike[str], *, x_label: str = "pressure p [MPa]",
                     y_label: str = "displacement l [mm]", title: str = "") -> list[Path]:
     """Hysteresis loops (Fig. 4.9-4.12): ``loops`` maps a label to ``(x, y)`` series."""
-    fig, ax = _subplots(figsize=(6.5, 5))
+    fig, ax = _single(figsize=(6.5, 5))
     for i, (label, (x, y)) in enumerate(loops.items()):
         ax.plot(np.asarray(x, dtype=float), np.asarray(y, dtype=float),
                 "k-" if i == 0 else "-", lw=1.6 if i == 0 else 1.0, label=label)
@@ -145,10 +169,10 @@ def plot_hysteresis(loops: Mapping[str, tuple[ArrayLike, ArrayLike]],
 
 def plot_bars(values: Mapping[str, Mapping[str, float]], stem: str | os.PathLike[str], *,
               y_label: str = "mean abs. error [mm]", title: str = "") -> list[Path]:
-    """Grouped bars: ``values[group][series]`` (e.g. controller -> load -> error)."""
+    """Plot grouped bars: ``values[group][series]`` (e.g. controller -> load -> error)."""
     groups = list(values)
     series = sorted({s for g in groups for s in values[g]}, key=str)
-    fig, ax = _subplots(figsize=(max(6.0, 1.1 * len(groups)), 4))
+    fig, ax = _single(figsize=(max(6.0, 1.1 * len(groups)), 4))
     w = 0.8 / max(1, len(series))
     x = np.arange(len(groups))
     for j, s in enumerate(series):

@@ -25,10 +25,11 @@ class Reference:
     """Base class: ``r(t)`` [mm] for an array of times [s]."""
 
     def __call__(self, t: ArrayLike) -> Array:  # pragma: no cover - abstract
+        """Return r(t) [mm] for times ``t`` [s], in the shape of ``t``."""
         raise NotImplementedError
 
     def config(self) -> dict[str, Any]:
-        """Type and parameters, for run metadata."""
+        """Return the type and parameters, for run metadata."""
         d = asdict(self) if hasattr(self, "__dataclass_fields__") else {}  # type: ignore
         d = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items()}
         return {"type": type(self).__name__, **d}
@@ -50,6 +51,7 @@ class Sine(Reference):
         finite_float("phase", self.phase, "rad")
 
     def __call__(self, t: ArrayLike) -> Array:
+        """Return the sine r(t) [mm] at times ``t`` [s], in the shape of ``t``."""
         tt = np.asarray(t, dtype=float)
         return self.offset + self.amplitude * np.sin(2 * math.pi * self.frequency * tt
                                                      + self.phase)
@@ -71,6 +73,10 @@ class Rectangle(Reference):
         finite_float("duty", self.duty, "-", lo=0.0, hi=1.0)
 
     def __call__(self, t: ArrayLike) -> Array:
+        """Return r(t) [mm]: ``high`` for the first ``duty`` of each period, else ``low``.
+
+        Times ``t`` [s]; the result has the shape of ``t``.
+        """
         ph = np.mod(np.asarray(t, dtype=float), self.period) / self.period
         return np.where(ph < self.duty, self.high, self.low).astype(float)
 
@@ -89,6 +95,7 @@ class Step(Reference):
         finite_float("initial", self.initial, "mm")
 
     def __call__(self, t: ArrayLike) -> Array:
+        """Return r(t) [mm] at times ``t`` [s] (``final`` from ``t_step`` on), shape of ``t``."""
         tt = np.asarray(t, dtype=float)
         return np.where(tt >= self.t_step, self.final, self.initial).astype(float)
 
@@ -105,6 +112,7 @@ class Staircase(Reference):
         positive_float("hold", self.hold, "s")
 
     def __call__(self, t: ArrayLike) -> Array:
+        """Return the level [mm] held at each time of ``t`` [s], in the shape of ``t``."""
         lv = np.asarray(self.levels, dtype=float)
         idx = np.clip((np.asarray(t, dtype=float) // self.hold).astype(int), 0, lv.size - 1)
         return lv[idx]
@@ -127,6 +135,7 @@ class PRBSReference(Reference):
         positive_int("n_bits", self.n_bits)
 
     def __call__(self, t: ArrayLike) -> Array:
+        """Return the PRBS level [mm] at each time of ``t`` [s], in the shape of ``t``."""
         from .ident.prbs import prbs
 
         bits = prbs(self.n_bits, 1, (self.low, self.high), seed=self.seed)
@@ -152,6 +161,7 @@ class Samples(Reference):
             raise ValueError("t must be strictly increasing [s]")
 
     def __call__(self, t: ArrayLike) -> Array:
+        """Return r(t) [mm] interpolated at times ``t`` [s], in the shape of ``t``."""
         return np.interp(np.asarray(t, dtype=float), np.asarray(self.t), np.asarray(self.r))
 
     @classmethod
@@ -172,6 +182,7 @@ class Samples(Reference):
         return cls(tuple(data[:, it]), tuple(data[:, ir]), source=str(p))
 
     def config(self) -> dict[str, Any]:
+        """Return the type, the source file and the number of samples, for run metadata."""
         return {"type": "Samples", "source": self.source, "n": len(self.t)}
 
 
@@ -185,12 +196,16 @@ class Constant(Reference):
         finite_float("value", self.value, "mm")
 
     def __call__(self, t: ArrayLike) -> Array:
+        """Return ``value`` [mm] in the shape of ``t`` [s]."""
         return np.full(np.shape(np.asarray(t, dtype=float)), float(self.value))
 
 
 def as_reference(reference: Any, Ts: float | None = None) -> Reference:
-    """A :class:`Reference` from a Reference, a number (constant), a callable ``r(t)`` or
-    samples ``r(0), r(1), ..`` at ``Ts`` [s] (held at the last value after the end)."""
+    """Return a :class:`Reference` made from ``reference``.
+
+    ``reference`` is a Reference, a number (constant) [mm], a callable ``r(t)`` [mm] or samples
+    ``r(0), r(1), ..`` [mm] at ``Ts`` [s] (held at the last value after the end).
+    """
     if isinstance(reference, Reference):
         return reference
     if isinstance(reference, (int, float)) and not isinstance(reference, bool):

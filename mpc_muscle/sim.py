@@ -22,10 +22,11 @@ import os
 import platform
 import time
 import uuid
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -97,6 +98,7 @@ class Run:
 
     @property
     def Ts(self) -> float:
+        """Sampling period [s]: ``config["Ts"]``, else ``t[1] - t[0]`` (0 for one sample)."""
         return float(self.config.get("Ts", self.t[1] - self.t[0] if self.t.size > 1 else 0.0))
 
     @property
@@ -130,6 +132,12 @@ class Run:
 
     # -- persistence ------------------------------------------------------------------------
     def to_csv_text(self) -> str:
+        """Return the run as CSV text: one row per sample k, units in the header.
+
+        Columns ``t [s]``, ``reference [mm]``, ``measured [mm]``, ``true [mm]``,
+        ``estimate [mm]``, ``command [V]``, ``mode``, ``step_time [s]``, ``status``,
+        ``fallback``, ``iterations``, then ``theta1 .. theta<n>`` for an adaptive run.
+        """
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         head = ["t [s]", "reference [mm]", "measured [mm]", "true [mm]", "estimate [mm]",
@@ -185,7 +193,7 @@ class Run:
                                    "the files come from different runs")
         rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
         head, body = rows[0], rows[1:]
-        cols = list(zip(*body)) if body else [[] for _ in head]
+        cols: list[Sequence[str]] = list(zip(*body)) if body else [[] for _ in head]
 
         def f(i: int) -> Array:
             return np.array([float(x) for x in cols[i]])
@@ -300,7 +308,7 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     ref: Reference = as_reference(reference, Ts)
     H = int(preview or getattr(controller, "Hp", None) or getattr(controller, "horizon", None)
             or 1)
-    t = np.arange(n) * Ts
+    t = cast(Array, np.arange(n) * Ts)
     r_all = ref(np.arange(n + H + 1) * Ts)
     if not np.all(np.isfinite(r_all)):
         raise ValueError("reference must be finite [mm]")

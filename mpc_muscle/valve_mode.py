@@ -51,9 +51,9 @@ class ValveMode(enum.Enum):
 
     @classmethod
     def coerce(cls, value: Any) -> ValveMode:
-        """A mode from a ``ValveMode``, its name/value (``"supply"``) or voltage (+10/-10/0 V).
+        """Return a mode from a ``ValveMode``, its name/value (``"supply"``) or voltage [V].
 
-        Raises ``ValueError`` for anything else.
+        The voltage is +10/-10/0 V. Raises ``ValueError`` for anything else.
         """
         if isinstance(value, cls):
             return value

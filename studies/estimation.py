@@ -116,8 +116,7 @@ def sensorless(duration: float = 20.0) -> dict[float, float]:
 
 def main(duration: float = 60.0, out: str | Path = "out/estimation",
          drift: float | None = None) -> dict[str, Any]:
-    """Run the comparison, print the table, save ``estimation.png`` in ``out``; return results.
-    """
+    """Run the comparison, print the table, save ``estimation.png`` in ``out``; return results."""
     drift = duration if drift is None else drift
     rows, keep = error_table(duration, drift)
     ss = sensorless(min(20.0, max(duration, 12.0)))

@@ -101,7 +101,7 @@ class CampaignResult:
     wall_time: float = 0.0
 
     def figures(self) -> dict[str, Any]:
-        """The campaign figures as one JSON-able dict (see :func:`format_figures`)."""
+        """Return the campaign figures as one JSON-able dict (see :func:`format_figures`)."""
         inj: dict[str, int] = {}
         det: dict[str, int] = {}
         loop: dict[str, int] = {}
@@ -202,9 +202,11 @@ def zero_excitation_rls(steps: int = 100_000, y: float = 95.0) -> dict[str, Any]
 
 
 def wall_clock(steps: int = 1000, Ts: float = 0.01, seed: int = 1) -> dict[str, Any]:
-    """PI on the rig in real time at ``Ts``: deadline figures, plus a few injected faults
-    (NaN, missing, exception and one real overrun of 1.5 periods) handled on the real clock
-    and watchdog."""
+    """Run PI on the rig in real time at ``Ts`` [s]: deadline figures, and injected faults.
+
+    A few faults (NaN, missing, exception and one real overrun of 1.5 periods) are injected
+    and handled on the real clock and watchdog.
+    """
     n = positive_int("steps", steps)
     clock = MonotonicClock()
     plant = RecordingPlant(VirtualRig(load_kg=0.0, Ts=Ts, seed=seed))
@@ -275,7 +277,7 @@ def _bar(total: int, enabled: bool) -> Any:
 
 
 def format_figures(fig: dict[str, Any]) -> str:
-    """The figures as a text report."""
+    """Return the figures as a text report."""
     w = fig["wall_clock"]
     r = fig["rls"]
     lines = [

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from ..controllers import MPC, AdaptiveMPC
 from ..qp.certified import CertifiedSolver
 from ..qp.solution import QPSolution, QPStatus
 from ..realtime import RigIO, SimulatedClock
-from ..rig import VirtualRig
+from ..rig import Measurement, VirtualRig
 from ..valve_mode import ValveMode
 
 __all__ = ["DETECTED_BY", "INJECTED_KINDS", "MUST_DETECT", "FaultyController", "FaultyIO",
@@ -92,10 +92,20 @@ class RecordingPlant:
         self.load_schedule: dict[int, float] = {}
 
     def reset(self, seed: int | None = None) -> Any:
+        """Forget the applied commands and reset the plant; return its first ``Measurement``.
+
+        ``seed`` is passed to ``plant.reset`` (sensor noise).
+        """
         self.applied = []
         return self.plant.reset(seed)
 
     def step(self, command: Any) -> Any:
+        """Apply ``command`` (voltage [V] or ``ValveMode``) for one period ``Ts`` [s].
+
+        The load scheduled for this period (``load_schedule``, [kg]) is set first; the
+        command is recorded, and a voltage is counted when it is not finite or outside
+        ``[u_min, u_max]`` [V]. Returns the plant's next ``Measurement`` (displacement [mm]).
+        """
         j = len(self.applied)
         if j in self.load_schedule:
             self.plant.set_load(self.load_schedule[j])
@@ -113,6 +123,7 @@ class RecordingPlant:
 
     @property
     def state(self) -> Any:
+        """The wrapped plant's true state (``state.displacement`` [mm])."""
         return self.plant.state
 
     def is_safe(self, j: int) -> bool:
@@ -128,8 +139,11 @@ class RecordingPlant:
 
 
 class FaultyIO:
-    """Wraps an I/O device: corrupts ``read()``, fails ``write()`` or stalls the process in
-    the scheduled periods."""
+    """Wraps an I/O device: corrupts, fails or stalls it in the scheduled periods.
+
+    In the periods of ``schedule`` it corrupts ``read()``, fails ``write()`` or stalls the
+    process.
+    """
 
     def __init__(self, io: RigIO, schedule: dict[int, str]) -> None:
         self.io = io
@@ -144,14 +158,22 @@ class FaultyIO:
         self._sign = 1.0
 
     def period(self) -> int:
+        """Return the index of the current period on the clock, ``floor((now - t0) / Ts)``."""
         return math.floor((self.clock.now() - self._t0) / self.Ts + 1e-9)
 
     def start(self, t0: float) -> None:
+        """Start the wrapped device with its period 0 at clock time ``t0`` [s]."""
         self._t0 = t0
         self.io.start(t0)
 
     def read(self) -> Any:
-        m = self.io.read()
+        """Return the device's ``Measurement`` (displacement [mm]), corrupted as scheduled.
+
+        ``None`` for ``"missing"``; ``OSError`` for ``"read_error"``; a ``"stall"`` stops the
+        simulated process for :data:`STALL` [s] before the reading is returned.
+        """
+        # RigIO.read() starts the device if it has not been, so it returns a Measurement
+        m = cast(Measurement, self.io.read())
         kind = self.schedule.get(self.period(), "")
         if kind != "stuck":
             self._last = m
@@ -181,11 +203,13 @@ class FaultyIO:
         return m
 
     def write(self, command: Any) -> None:
+        """Write ``command`` (voltage [V] or ``ValveMode``); ``OSError`` when scheduled."""
         if self.schedule.get(self.period(), "") == "write_error":
             raise OSError("injected DAQ write error")
         self.io.write(command)
 
     def safe_state(self) -> None:
+        """Command the safe state (0 V / ``ValveMode.KEEP``) on the wrapped device."""
         self.io.safe_state()
 
 
@@ -196,14 +220,18 @@ class FaultyReference:
         self.reference, self.io, self.schedule = reference, io, schedule
 
     def __call__(self, t: Any) -> Any:
+        """Return r(t) [mm] for times ``t`` [s] (any shape); ``KeyError`` when scheduled."""
         if self.schedule.get(self.io.period(), "") == "reference_error":
             raise KeyError("injected reference failure: no such table entry")
         return self.reference(t)
 
 
 class FaultyController:
-    """Wraps a controller; misbehaves in the scheduled periods (exception, bad command, slow,
-    holding the GIL) and records the periods its own outlier test fired."""
+    """Wraps a controller; misbehaves in the scheduled periods and records its outliers.
+
+    In the periods of ``schedule`` it raises, returns a bad command, is slow or holds the GIL;
+    ``outliers`` records the periods its own outlier test fired.
+    """
 
     def __init__(self, inner: Any, schedule: dict[int, str], io: FaultyIO,
                  clock: Any) -> None:
@@ -219,12 +247,21 @@ class FaultyController:
 
     @property
     def info(self) -> Any:
+        """The wrapped controller's ``info`` (``status``, ``fallback``, ``extra``)."""
         return self.inner.info
 
     def reset(self) -> None:
+        """Reset the wrapped controller."""
         self.inner.reset()
 
     def step(self, y: float, r: Any) -> Any:
+        """Return the command [V] (or ``ValveMode``) for ``y`` [mm] and preview ``r`` [mm].
+
+        ``r`` has shape ``(H,)``. In a scheduled period: ``"exception"`` raises
+        ``RuntimeError`` (once per period, so a retry can succeed), ``"nan_command"`` returns
+        NaN, ``"bound_command"`` 1000 V, ``"overrun"`` / ``"gil_hold"`` take
+        :data:`OVERRUN_PERIODS` periods (the latter with every other thread stopped).
+        """
         j = self.io.period()
         kind = self.schedule.get(j, "")
         if kind == "exception" and self._raised != j:  # one-shot: a retry can succeed

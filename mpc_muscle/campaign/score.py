@@ -1,9 +1,11 @@
-"""Scoring one campaign run: injected vs detected per kind, time to the safe state, and the
-commands the plant really applied."""
+"""Scoring one campaign run: injected vs detected per kind, and time to the safe state.
+
+The score also checks the commands the plant really applied.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from ..realtime import RealtimeRun
@@ -58,82 +60,122 @@ def _detected(kind: str, first: int, last: int, fault_k: dict[int, set[str]],
     return None
 
 
+@dataclass
+class _Tally:
+    """What :func:`score` accumulates over the fault windows of one run (periods, counts)."""
+
+    injected: dict[str, int] = field(default_factory=dict)
+    detected: dict[str, int] = field(default_factory=dict)
+    steps_to_safe: list[int] = field(default_factory=list)
+    recovery: list[int] = field(default_factory=list)
+    unsafe: int = 0
+    frozen_driven: int = 0
+    frozen_latency: list[int] = field(default_factory=list)
+    explained: set[int] = field(default_factory=set)
+
+
+def _fault_periods(run: RealtimeRun) -> dict[int, set[str]]:
+    """Return period k -> the kinds of the loop faults recorded in it."""
+    fault_k: dict[int, set[str]] = {}
+    for f in run.faults:
+        fault_k.setdefault(f.k, set()).add(f.kind)
+    return fault_k
+
+
+def _resumed(run: RealtimeRun, executed: dict[int, int], last: int, last_k: int) -> int:
+    """Return the first period after ``last`` run under control (``last_k + 1`` if none)."""
+    return next((j for j in range(last + 1, last_k + 1)
+                 if (i := executed.get(j)) is not None and run.state[i] == "run"),
+                last_k + 1)
+
+
+def _score_window(tally: _Tally, window: tuple[int, int, str], j_det: int | None,
+                  resumed: int, last_k: int, run: RealtimeRun, executed: dict[int, int],
+                  plant: RecordingPlant) -> None:
+    """Add fault ``window`` ``(first, last, kind)``, detected in period ``j_det``, to ``tally``.
+
+    Periods: the steps to the safe state count from ``first`` (10**6 when a kind that must be
+    detected was not); the plant's commands from the detection to ``resumed`` (the first
+    period under control again; ``last_k``: the run's last period) are checked for the safe
+    state.
+    """
+    first, last, kind = window
+    if j_det is None:
+        if kind == "frozen":
+            tally.frozen_driven += sum(plant.driven(j) for j in range(first, last + 1)
+                                       if j < len(plant.applied))
+        if kind in MUST_DETECT:
+            tally.steps_to_safe.append(10 ** 6)        # never: reported as a failure
+        return
+    tally.detected[kind] = tally.detected.get(kind, 0) + 1
+    if kind not in MUST_DETECT and kind != "frozen":
+        return                             # an absorbed outlier: no safe state needed
+    s = j_det - first
+    i = executed.get(j_det)
+    if i is not None and run.state[i] == "retried":
+        tally.steps_to_safe.append(0)      # safe state, then the retry cleared it in-period
+        tally.recovery.append(0)
+        return
+    flist = [f for f in run.faults if f.k == j_det and not f.retried]
+    if flist:
+        s += max(f.safe_after for f in flist)
+    if kind == "frozen":
+        tally.frozen_latency.append(s)     # the stuck test needs 0.5 s of evidence
+    else:
+        tally.steps_to_safe.append(s)
+    # the plant: safe from the detection (plus the fault's own delay) until resumed
+    for j in range(first + s, min(resumed, len(plant.applied))):
+        if not plant.is_safe(j):
+            tally.unsafe += 1
+    if resumed <= last_k:
+        tally.recovery.append(resumed - last)
+
+
+def _score_solver(tally: _Tally, run: RealtimeRun, plant: RecordingPlant,
+                  solver_injected: int) -> None:
+    """Add the injected solver failures (OSQP failures, exact completion disabled)."""
+    tally.injected["solver_failure"] = solver_injected
+    fb = [f for f in run.faults if f.kind == "solver_fallback"]
+    tally.detected["solver_failure"] = len(fb)
+    for f in fb:
+        tally.steps_to_safe.append(f.safe_after)
+        tally.explained.add(f.k)
+        if f.k + f.safe_after < len(plant.applied) and not plant.is_safe(f.k + f.safe_after):
+            tally.unsafe += 1
+    tally.recovery.extend(b - a + 1 for a, b in run.recoveries)
+
+
 def score(name: str, label: str, Ts: float, run: RealtimeRun, plant: RecordingPlant,
           schedule: dict[int, str], on_fault: str, ctrl: FaultyController | Any = None,
           solver_injected: int = 0) -> ScenarioResult:
     """Score one run (see :class:`ScenarioResult`)."""
     executed = {int(k): i for i, k in enumerate(run.k)}
     last_k = int(run.k[-1]) if run.k.size else -1
-    fault_k: dict[int, set[str]] = {}
-    for f in run.faults:
-        fault_k.setdefault(f.k, set()).add(f.kind)
-    outliers = getattr(ctrl, "outliers", set())
-    injected: dict[str, int] = {}
-    detected: dict[str, int] = {}
-    sts: list[int] = []
-    rec: list[int] = []
-    unsafe = frozen_driven = 0
-    frozen_latency: list[int] = []
-    explained: set[int] = set()
+    fault_k = _fault_periods(run)
+    outliers: set[int] = getattr(ctrl, "outliers", set())
+    tally = _Tally()
     for first, last, kind in windows(schedule):
         if first > last_k:
             continue
-        injected[kind] = injected.get(kind, 0) + 1
+        tally.injected[kind] = tally.injected.get(kind, 0) + 1
         j_det = _detected(kind, first, last, fault_k, outliers, last_k)
-        resumed = next((j for j in range(last + 1, last_k + 1)
-                        if (i := executed.get(j)) is not None and run.state[i] == "run"),
-                       last_k + 1)
-        explained.update(range(first, resumed + 1))
-        if j_det is None:
-            if kind == "frozen":
-                frozen_driven += sum(plant.driven(j) for j in range(first, last + 1)
-                                     if j < len(plant.applied))
-            if kind in MUST_DETECT:
-                sts.append(10 ** 6)        # never: reported as a failure
-            continue
-        detected[kind] = detected.get(kind, 0) + 1
-        if kind not in MUST_DETECT and kind != "frozen":
-            continue                       # an absorbed outlier: no safe state needed
-        s = j_det - first
-        i = executed.get(j_det)
-        if i is not None and run.state[i] == "retried":
-            sts.append(0)                  # safe state, then the retry cleared it in-period
-            rec.append(0)
-            continue
-        flist = [f for f in run.faults if f.k == j_det and not f.retried]
-        if flist:
-            s += max(f.safe_after for f in flist)
-        if kind == "frozen":
-            frozen_latency.append(s)       # the stuck test needs 0.5 s of evidence
-        else:
-            sts.append(s)
-        # the plant: safe from the detection (plus the fault's own delay) until resumed
-        for j in range(first + s, min(resumed, len(plant.applied))):
-            if not plant.is_safe(j):
-                unsafe += 1
-        if resumed <= last_k:
-            rec.append(resumed - last)
+        resumed = _resumed(run, executed, last, last_k)
+        tally.explained.update(range(first, resumed + 1))
+        _score_window(tally, (first, last, kind), j_det, resumed, last_k, run, executed, plant)
     # solver failures: injected = OSQP failures with the exact completion disabled
     if solver_injected:
-        injected["solver_failure"] = solver_injected
-        fb = [f for f in run.faults if f.kind == "solver_fallback"]
-        detected["solver_failure"] = len(fb)
-        for f in fb:
-            sts.append(f.safe_after)
-            explained.add(f.k)
-            if f.k + f.safe_after < len(plant.applied) and not plant.is_safe(f.k + f.safe_after):
-                unsafe += 1
-        rec.extend(b - a + 1 for a, b in run.recoveries)
+        _score_solver(tally, run, plant, solver_injected)
     stop_ok = True
+    rec = tally.recovery
     if on_fault == "stop":
         stop_ok = run.stopped and all(plant.is_safe(j) for j in
                                       range(last_k + 1, len(plant.applied)))
         rec = []
-    unplanned = sum(1 for f in run.faults if f.k not in explained)
+    unplanned = sum(1 for f in run.faults if f.k not in tally.explained)
     return ScenarioResult(
-        controller=name, scenario=label, Ts=Ts, steps=int(run.k.size), injected=injected,
-        detected=detected, faults=run.fault_counts(), out_of_bounds=plant.out_of_bounds,
-        nonfinite=plant.nonfinite, steps_to_safe=sts, plant_unsafe=unsafe,
-        recovery_steps=rec, stopped=run.stopped, stop_ok=stop_ok, frozen_driven=frozen_driven,
-        frozen_latency=frozen_latency,
+        controller=name, scenario=label, Ts=Ts, steps=int(run.k.size), injected=tally.injected,
+        detected=tally.detected, faults=run.fault_counts(), out_of_bounds=plant.out_of_bounds,
+        nonfinite=plant.nonfinite, steps_to_safe=tally.steps_to_safe, plant_unsafe=tally.unsafe,
+        recovery_steps=rec, stopped=run.stopped, stop_ok=stop_ok,
+        frozen_driven=tally.frozen_driven, frozen_latency=tally.frozen_latency,
         unplanned_faults=unplanned, deadline=run.deadline_stats())

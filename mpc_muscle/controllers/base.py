@@ -78,8 +78,11 @@ class Controller(abc.ABC):
 
 def model_matrices(model: Any) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                          NDArray[np.float64], int]:
-    """``(A, B, C, na)`` of an ARX-form model, validated: ``A (nx, nx)``, ``B (nx, 1)``,
-    ``C (1, nx)``, all finite; ``ValueError`` naming ``model`` otherwise."""
+    """Return ``(A, B, C, na)`` of an ARX-form model, validated.
+
+    ``A (nx, nx)``, ``B (nx, 1)``, ``C (1, nx)``, all finite; ``ValueError`` naming ``model``
+    otherwise.
+    """
     try:
         A = np.asarray(model.A, dtype=float)
         B = np.asarray(model.B, dtype=float).reshape(-1, 1)
@@ -162,6 +165,8 @@ def measurement_value(y: Any) -> float:
 
 
 def is_finite_scalar(y: Any) -> bool:
-    """True when ``y`` is a finite real scalar (a usable measurement, see
-    :func:`measurement_value`)."""
+    """Return True when ``y`` is a finite real scalar.
+
+    That is, a usable measurement [mm], see :func:`measurement_value`.
+    """
     return math.isfinite(measurement_value(y))

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -269,7 +269,7 @@ class MPC(Controller):
         self._pending = None
         if self._pending_K:
             self._pending_K = False
-            self._set_gain(np.linalg.solve(H, ThQE))
+            self._set_gain(cast(Array, np.linalg.solve(H, ThQE)))
         self._Fq = -2.0 * ThQE
         self._P = 2.0 * H
         self._Pqp[: self.Hu, : self.Hu] = self._P
@@ -277,7 +277,7 @@ class MPC(Controller):
         self._condensed = Condensed(Psi, S[1:, None], Theta, self.Q, self.R, H)
 
     def _set_gain(self, K: Array) -> None:
-        """The unconstrained law ``dU = K p`` and its input-bound rows ``L K p + u(k-1)``."""
+        """Set the unconstrained law ``dU = K p`` and its input-bound rows ``L K p + u(k-1)``."""
         self._K = K
         self._K0 = K[0].copy()
         Cchk = np.cumsum(K, axis=0)                    # L K, L lower-triangular ones
@@ -319,7 +319,7 @@ class MPC(Controller):
             self._qp.update(P=self._Pqp)
 
     def last_qp(self) -> QPProblem:
-        """The QP of the last step, in ``z = [dU ; s]`` (``s`` only with output bounds)."""
+        """Return the QP of the last step, in ``z = [dU ; s]`` (``s`` only with output bounds)."""
         return self._problem_now()
 
     @property
@@ -399,12 +399,12 @@ class MPC(Controller):
         return u
 
     def _feasible(self, p: Array) -> bool:
-        """True when the unconstrained optimum meets every bound (the fast path)."""
+        """Return True when the unconstrained optimum meets every bound (the fast path)."""
         c = self._Cchk @ p
         return bool((c >= self._clo).all() and (c <= self._chi).all())
 
     def _unconstrained(self, p: Array, u_prev: float) -> float:
-        """The unconstrained law's command [V], clipped to the input bounds."""
+        """Return the unconstrained law's command [V], clipped to the input bounds."""
         return min(max(u_prev + float(self._K0.dot(p)) + self.u_op, self.u_min), self.u_max)
 
     def _solve(self, p: Array, u_prev: float) -> float:

@@ -104,6 +104,11 @@ class MRAC(Controller):
         self.reset()
 
     def reset(self) -> None:
+        """Forget all history and return the parameters to the nominal model's.
+
+        ``theta`` (shape ``(na + nb,)``) is the model's again, ``u(k-1) = 0`` V, the innovation
+        gate is reset; the next ``step`` is treated as the first one.
+        """
         self.theta = self.model.theta.copy()
         self._hist = ARXHistory(self.model)   # x(k-1), then x(k) within a step
         self._u1 = -self.model.u_op           # u(k-1) [deviation]: at rest, 0 V

@@ -47,6 +47,7 @@ class PI(Controller):
         self.reset()
 
     def reset(self) -> None:
+        """Forget all history: integral 0 mm s, command 0 V; the next ``step`` is the first."""
         self._integral = 0.0  # Ts * sum e [mm s]
         self._u = 0.0
         self.info = StepInfo()

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from functools import cached_property
-from typing import Any
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
@@ -59,16 +59,21 @@ class ARXHistory:
         self.started = False
 
     def start(self, yd: float) -> None:
-        """At rest at the first measurement ``y(0) - y_op = yd`` [output unit, deviation]:
-        past outputs ``yd``, past inputs 0 (absolute), i.e. ``-u_op`` in deviations."""
+        """Start at rest at the first measurement ``y(0) - y_op = yd`` [output unit, deviation].
+
+        Past outputs ``yd``, past inputs 0 (absolute), i.e. ``-u_op`` in deviations.
+        """
         na = self.na
         self.x[:na] = yd
         self.x[na:] = -self.u_op
         self.started = True
 
     def push(self, yd: float, ud_prev: float) -> None:
-        """Advance to the next sample: ``y(k) - y_op = yd`` and the input applied from k-1 to
-        k, ``u(k-1) - u_op = ud_prev`` [deviations]."""
+        """Advance to the next sample.
+
+        ``y(k) - y_op = yd`` and the input applied from k-1 to k, ``u(k-1) - u_op = ud_prev``
+        [deviations].
+        """
         x, na, npu = self.x, self.na, self.n_past_u
         if na == 2:
             x[1] = x[0]
@@ -107,6 +112,8 @@ class ARX(DiscreteModel):
     State space: ``x(k+1) = A x(k) + B (u(k) - u_op)``, ``y(k) = C x(k) + y_op`` with the
     ARX-form state of deviations; with no operating point the state holds the signals themselves.
     """
+
+    Ts: float
 
     def __init__(self, theta: ArrayLike, na: int, nb: int, nk: int, Ts: float,
                  *, y_op: float = 0.0, u_op: float = 0.0, name: str = "arx",
@@ -190,7 +197,7 @@ class ARX(DiscreteModel):
         return cls.from_tf(num, tf.den, float(system.dt), **kwargs)
 
     def with_theta(self, theta: ArrayLike) -> ARX:
-        """A copy with new parameters (same orders, Ts, operating point)."""
+        """Return a copy with new parameters (same orders, Ts, operating point)."""
         return ARX(theta, self.na, self.nb, self.nk, self.Ts, y_op=self.y_op, u_op=self.u_op,
                    name=self.name, input_unit=self.input_unit, output_unit=self.output_unit)
 
@@ -227,7 +234,8 @@ class ARX(DiscreteModel):
         """Poles of ``G(z)`` (roots of the AR polynomial), sorted by decreasing modulus."""
         p = np.roots(np.concatenate([[1.0], -self.theta[: self.na]]))
         p = p[np.argsort(-np.abs(p), kind="stable")]
-        return p if np.any(np.abs(p.imag) > 0) else p.real.astype(complex)
+        return cast(NDArray[np.complex128],
+                    p if np.any(np.abs(p.imag) > 0) else p.real.astype(complex))
 
     @property
     def is_stable(self) -> bool:
@@ -284,8 +292,11 @@ class ARX(DiscreteModel):
 
     @cached_property
     def _theta_layout(self) -> tuple[list[tuple[int, int]], bool]:
-        """Where theta enters ``A[0, :]`` beyond the AR part: ``[(column, theta index)]`` for
-        the past inputs, and whether ``b_1`` sits in ``B[0]`` (``nk == 1``)."""
+        """Return where theta enters ``A[0, :]`` beyond the AR part.
+
+        ``[(column, theta index)]`` for the past inputs, and whether ``b_1`` sits in ``B[0]``
+        (``nk == 1``).
+        """
         cols = []
         for m in range(1, self.n_past_u + 1):  # state na+m-1 holds u(k-m)
             j = m + 2 - self.nk  # y(k+1) uses b_j u(k+2-nk-j)
@@ -295,10 +306,10 @@ class ARX(DiscreteModel):
 
     def fill_matrices(self, theta: ArrayLike, A: NDArray[np.float64],
                       B: NDArray[np.float64]) -> None:
-        """Write the ARX-form ``A`` ``(nx, nx)`` and ``B`` ``(nx, 1)`` of parameters ``theta``
-        (same orders as this model) into the given arrays, in place.
+        """Write the ARX-form ``A`` ``(nx, nx)`` and ``B`` ``(nx, 1)`` of ``theta``, in place.
 
-        The shift structure (ones below the first row) is written too, so the arrays need
+        ``theta`` has the same orders as this model; the result goes into the given arrays. The
+        shift structure (ones below the first row) is written too, so the arrays need
         not be prepared; the adaptive MPC calls this every step with a fresh estimate.
         """
         th = np.asarray(theta, dtype=float)
@@ -319,9 +330,11 @@ class ARX(DiscreteModel):
             B[na, 0] = 1.0
 
     def regressor(self, x: ArrayLike, u: float) -> NDArray[np.float64]:
-        """``phi`` with ``y(k+1) = theta^T phi`` from the ARX-form state ``x(k)`` and the input
-        ``u(k)`` (deviations), shape ``(na + nb,)``: ``[y(k) .. y(k-na+1), u(k+1-nk) ..
-        u(k+2-nk-nb)]``."""
+        """Return ``phi`` with ``y(k+1) = theta^T phi``, shape ``(na + nb,)``.
+
+        Built from the ARX-form state ``x(k)`` and the input ``u(k)`` (deviations):
+        ``[y(k) .. y(k-na+1), u(k+1-nk) .. u(k+2-nk-nb)]``.
+        """
         xv = np.asarray(x, dtype=float)
         na, nb, nk = self.na, self.nb, self.nk
         us = np.concatenate([[float(u)], xv[na:]])   # u(k), u(k-1), ..
@@ -354,11 +367,17 @@ class ARX(DiscreteModel):
     # -- DiscreteModel ------------------------------------------------------------------------
     @property
     def params(self) -> NDArray[np.float64]:
+        """Parameter vector ``theta = [a_1 .. a_na, b_1 .. b_nb]``, shape ``(na + nb,)``."""
         return np.asarray(self.theta, dtype=float)
 
-    def step_expression(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+    def step_expression(self, x: ca.SX, u: ca.SX, p: ca.SX | ca.DM) -> ca.SX:
+        """Return the symbolic ARX-form step ``x(k+1)`` (deviations), shape ``(nx, 1)``.
+
+        ``x`` ``(nx, 1)``, ``u`` ``(1, 1)``, ``p = theta`` ``(na + nb, 1)``, symbolic or numeric
+        (a ``casadi.DM`` for fixed parameters).
+        """
         na, nb, nk = self.na, self.nb, self.nk
-        y_next = 0
+        y_next: ca.SX | float = 0
         for i in range(na):
             y_next = y_next + p[i] * x[i]
         for j in range(1, nb + 1):

@@ -172,20 +172,31 @@ class BoucWen(DiscreteModel):
     # -- DiscreteModel: x = [w, l], u = l(k+1) --------------------------------------------------
     @property
     def params(self) -> NDArray[np.float64]:
+        """Parameter vector ``[A, beta, gamma, n]`` [-, 1/mm^n, 1/mm^n, -], shape ``(4,)``."""
         return np.array([self.A_bw, self.beta, self.gamma, self.n])
 
     def step_expression(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+        """Return the symbolic step (Eq. 4.24) ``[w(k+1), l(k+1)]``, shape ``(2, 1)``.
+
+        ``x = [w(k), l(k)]`` ``(2, 1)``, ``u = l(k+1)`` [mm] ``(1, 1)``, ``p`` ``(4, 1)`` as
+        :attr:`params` (``n`` is taken from ``p`` only when it is not 1).
+        """
         dl = u[0] - x[1]
         n = self.n if self.n == 1.0 else p[3]
         dw = increment(x[0], dl, p[0], p[1], p[2], n, self.form, ca.fabs)
         return ca.vertcat(x[0] + dw, u[0])
 
     def step_numpy(self, x: NDArray[np.float64], u: Any) -> NDArray[np.float64]:
+        """Return ``[w(k+1), l(k+1)]`` (Eq. 4.24) for ``x = [w(k), l(k)]`` and ``u = l(k+1)`` [mm].
+
+        ``x`` shape ``(2,)``; the result has shape ``(2,)``.
+        """
         l_next = float(u)
         w = float(x[0])
         return np.array([w + self.increment(w, l_next - float(x[1])), l_next])
 
     def output_numpy(self, x: NDArray[np.float64]) -> float:
+        """Return the output ``w(k) = x[0]`` for ``x = [w(k), l(k)]``, shape ``(2,)``."""
         return float(x[0])
 
     def response(self, l: ArrayLike, w0: float = 0.0) -> NDArray[np.float64]:

@@ -31,14 +31,15 @@ class DiscreteModel(abc.ABC):
     ----------
     name : str
         Name of the CasADi Function.
-    Ts : float
-        Sampling period [s].
+    Ts : float or None
+        Sampling period [s]; every subclass but :class:`~.boucwen.BoucWen` (whose period is
+        optional) narrows it to ``float``.
     nx, nu : int
         State and input dimensions.
     """
 
     name: str = "model"
-    Ts: float
+    Ts: float | None
     nx: int
     nu: int = 1
 
@@ -81,7 +82,7 @@ class DiscreteModel(abc.ABC):
         return ca.Function(self.name + "_h", [x, p], [self._h_sym(x, p)], ["x", "p"], ["y"])
 
     def mapaccum(self, n_steps: int) -> ca.Function:
-        """The ``n_steps`` rollout ``casadi.Function`` ``(x0, U, P) -> X``.
+        """Return the ``n_steps`` rollout ``casadi.Function`` ``(x0, U, P) -> X``.
 
         ``U`` has shape ``(nu, n_steps)``, ``P`` shape ``(np, n_steps)`` (one column per step, so
         time-varying parameters are possible) and ``X`` holds ``x(1) .. x(n_steps)`` as columns.

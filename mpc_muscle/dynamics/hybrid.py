@@ -45,6 +45,8 @@ class HysteresisARX(DiscreteModel):
     ``p = [theta, alpha, A, beta, gamma, n]``.
     """
 
+    Ts: float
+
     def __init__(self, arx: ARX, boucwen: BoucWen, alpha: float = 1.0, *,
                  name: str = "hysteresis_arx") -> None:
         if not isinstance(arx, ARX):
@@ -67,18 +69,22 @@ class HysteresisARX(DiscreteModel):
     # convenient pass-throughs so a hybrid can stand where an ARX is read
     @property
     def na(self) -> int:
+        """Number of AR coefficients of the linear part, ``arx.na``."""
         return self.arx.na
 
     @property
     def nb(self) -> int:
+        """Number of input coefficients of the linear part, ``arx.nb``."""
         return self.arx.nb
 
     @property
     def nk(self) -> int:
+        """Input delay of the linear part in samples, ``arx.nk``."""
         return self.arx.nk
 
     @property
     def theta(self) -> NDArray[np.float64]:
+        """ARX parameters ``[a_1 .. a_na, b_1 .. b_nb]`` of the linear part, ``(na + nb,)``."""
         return self.arx.theta
 
     @property
@@ -87,8 +93,10 @@ class HysteresisARX(DiscreteModel):
         return self.arx.is_stable
 
     def small_signal_arx(self) -> ARX:
-        """Linearisation about ``w = l`` at rest: ``dw = A dl``, so the lag-1 coefficient becomes
-        ``a_1 (alpha + (1 - alpha) A)`` (valid while ``|w|`` is far below its Bouc-Wen bound).
+        """Return the linearisation about ``w = l`` at rest as an ARX model.
+
+        There ``dw = A dl``, so the lag-1 coefficient becomes ``a_1 (alpha + (1 - alpha) A)``
+        (valid while ``|w|`` is far below its Bouc-Wen bound).
 
         Its poles tell whether small excursions grow: e.g. Table 5.3 with G4 gives
         0.9276 (0.98 + 0.02 * 10) = 1.095 > 1, an unstable free run.
@@ -99,10 +107,16 @@ class HysteresisARX(DiscreteModel):
 
     @property
     def params(self) -> NDArray[np.float64]:
+        """Parameter vector ``p = [theta, alpha, A, beta, gamma, n]``, shape ``(na + nb + 5,)``."""
         bw = self.boucwen
         return np.concatenate([self.arx.theta, [self.alpha, bw.A_bw, bw.beta, bw.gamma, bw.n]])
 
     def step_expression(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+        """Return the symbolic step ``x(k+1)`` (Eq. 4.25, 5.56, deviations), shape ``(nx, 1)``.
+
+        ``x = [arx state, w]`` ``(nx, 1)``, ``u`` ``(1, 1)``, ``p`` ``(na + nb + 5, 1)`` as
+        :attr:`params`.
+        """
         nth = self.arx.na + self.arx.nb
         xa = x[: self.arx.nx]
         w = x[self.arx.nx]
@@ -115,6 +129,10 @@ class HysteresisARX(DiscreteModel):
         return ca.vertcat(l_next, *rest, w_next)
 
     def step_numpy(self, x: NDArray[np.float64], u: Any) -> NDArray[np.float64]:
+        """Return ``x(k+1)`` for ``x(k) = [arx state, w(k)]`` and ``u(k)`` (deviations).
+
+        ``x`` shape ``(nx,)``, ``u`` a scalar [input unit]; the result has shape ``(nx,)``.
+        """
         xa = x[:-1]
         w = float(x[-1])
         xn = self.arx.step_numpy(xa, u)

@@ -106,6 +106,7 @@ class BoucWenOscillator(DiscreteModel):
     Derivatives with respect to ``nu`` at ``z = 0`` exist only with ``smooth_eps``.
     """
 
+    Ts: float
     nx = 3
     nu = 3
 
@@ -142,7 +143,10 @@ class BoucWenOscillator(DiscreteModel):
         return self._p
 
     def with_params(self, p: ArrayLike) -> BoucWenOscillator:
-        """A copy with parameter vector ``p`` (shape ``(8,)``), same ``Ts`` and ``smooth_eps``."""
+        """Return a copy with parameter vector ``p`` (shape ``(8,)``).
+
+        The copy has the same ``Ts`` and ``smooth_eps``.
+        """
         return BoucWenOscillator(OscillatorParameters.from_vector(p), Ts=self.Ts,
                                  smooth_eps=self.smooth_eps, name=self.name)
 
@@ -223,6 +227,11 @@ class BoucWenOscillator(DiscreteModel):
         return x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
 
     def step_expression(self, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+        """Return one symbolic RK4 step of size ``Ts``: ``x(t + Ts)`` [m, m/s, N], ``(3, 1)``.
+
+        ``x = [y, y', z]`` ``(3, 1)``, ``u = [u(t), u(t + Ts/2), u(t + Ts)]`` [N] ``(3, 1)``,
+        ``p`` ``(8, 1)`` as :attr:`params` (SI units).
+        """
         return self._rk4_sym(x, u[0], u[1], u[2], p, self.Ts)
 
     def step_numpy(self, x: NDArray[np.float64], u: Any) -> NDArray[np.float64]:
@@ -364,12 +373,14 @@ class BoucWenOscillator(DiscreteModel):
         p = np.ascontiguousarray(self._p, dtype=float)
         xk = np.array(x0, dtype=float)
         res = np.empty((_CHUNK, 3))
-        buf.set_arg(2, memoryview(p))
-        buf.set_res(0, memoryview(res))
+        # casadi's .pyi makes ``size`` required (the SWIG wrapper takes it from the buffer) and
+        # numpy's stubs for Python 3.10 do not declare ndarray a Buffer: stub problems only.
+        buf.set_arg(2, memoryview(p))  # type: ignore[call-arg, arg-type]
+        buf.set_res(0, memoryview(res))  # type: ignore[call-arg, arg-type]
         for c in range(U.shape[0] // _CHUNK):
             blk = U[c * _CHUNK:(c + 1) * _CHUNK]
-            buf.set_arg(0, memoryview(xk))
-            buf.set_arg(1, memoryview(blk))
+            buf.set_arg(0, memoryview(xk))  # type: ignore[call-arg, arg-type]
+            buf.set_arg(1, memoryview(blk))  # type: ignore[call-arg, arg-type]
             f_eval()
             lo = c * _CHUNK
             hi = min(lo + _CHUNK, n_int)

@@ -130,5 +130,8 @@ class OscillatorLinearisation:
     damping_ratio: float
 
     def to_lti(self) -> sig.StateSpace:
-        """The linearisation as a continuous ``scipy.signal.StateSpace`` (force [N] -> y [m])."""
+        """Return the linearisation as a continuous ``scipy.signal.StateSpace``.
+
+        Input force [N], output y [m].
+        """
         return sig.StateSpace(self.A, self.B, self.C, self.D)

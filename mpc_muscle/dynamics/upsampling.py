@@ -68,7 +68,9 @@ def upsample_input(u: ArrayLike, factor: int, interp: str = "fft", *,
 
 def half_step_samples(u: NDArray[np.float64], upsample: int, interp: str, *,
                       periodic: bool = False, periods: int = 1) -> NDArray[np.float64]:
-    """The input at the starts, middles and ends of the RK4 sub-steps of every data interval.
+    """Return the input at the starts, middles and ends of the RK4 sub-steps.
+
+    The samples of every data interval, one row per data interval.
 
     Parameters
     ----------

@@ -1,6 +1,8 @@
-"""Online estimation: recursive least squares (section 5.5) and displacement estimators
-without a displacement sensor (chapter 6: flowmeters, method II and modified II; flex sensor,
-method I)."""
+"""Online estimation: recursive least squares and displacement estimators.
+
+Recursive least squares (section 5.5) and displacement estimators without a displacement sensor
+(chapter 6: flowmeters, method II and modified II; flex sensor, method I).
+"""
 
 from __future__ import annotations
 

@@ -146,7 +146,9 @@ class FlexDisplacementEstimator:
         self.info = EstimateInfo(length=self.geometry.L0)
 
     def update(self, measurement: Any) -> float:
-        """Displacement estimate l [mm] from ``measurement.flex`` [V] (finite; see :attr:`info`).
+        """Return the displacement estimate l [mm] from ``measurement.flex`` [V].
+
+        The estimate is finite; see :attr:`info`.
         """
         g = self.geometry
         v = float(getattr(measurement, "flex", math.nan))

@@ -1,5 +1,6 @@
-"""Modified method II (thesis section 6.4, Eq. 6.4-6.6): displacement as a polynomial of the
-net volume from two one-way flowmeters (Fig. 6.12),
+"""Modified method II (thesis section 6.4, Eq. 6.4-6.6).
+
+Displacement as a polynomial of the net volume from two one-way flowmeters (Fig. 6.12),
 
     l = d1 q^2 + d2 q + d3,   q = net volume since the natural length [L], l [m]  (Eq. 6.5)
 

@@ -83,7 +83,7 @@ class InnovationGate:
         return max(self.floor, self.k * _MAD_TO_STD * self._scale)
 
     def accept(self, e: float) -> bool:
-        """True when the innovation ``e`` is plausible (and then learn from it)."""
+        """Return True when the innovation ``e`` is plausible (and then learn from it)."""
         a = abs(e)
         self.restarted = False
         if not math.isfinite(a):

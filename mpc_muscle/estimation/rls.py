@@ -22,16 +22,14 @@ from __future__ import annotations
 import copy as _copy
 import math
 from collections.abc import Callable
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import finite_array, finite_float
 from .outliers import InnovationGate
-from .rls_support import (
-    DEFAULT_TRACE_FACTOR as DEFAULT_TRACE_FACTOR,  # re-exported: the default bound lives there
-)
+from .rls_support import DEFAULT_TRACE_FACTOR as DEFAULT_TRACE_FACTOR  # re-exported; lives there
 from .rls_support import (
     RLSInfo,
     covariance_matrix,
@@ -41,6 +39,7 @@ from .rls_support import (
     refactor_period,
     solve_upper,
     trace_bound,
+    window_covariance,
     window_length,
 )
 
@@ -173,12 +172,10 @@ class RLS:
     __slots__ = (
         "_n", "_theta0", "_P0", "_P0inv", "_P0inv_theta0", "_lam", "_inv_lam", "_L",
         "_max_trace", "_check_trace", "_on_reset", "_sign_index", "_sign", "_min_abs",
-        "_projection", "_has_projection", "_refactor_every",
-        "_theta", "_theta_out", "_P", "_P_valid", "_Phi", "_Y", "_head", "_count",
-        "_R0aug", "_Rw",
-        "_k", "_ok", "_status", "_error", "_rejected", "_trace_events", "_projected",
-        "_refactorizations", "_gate", "_outliers",
-    )
+        "_projection", "_has_projection", "_refactor_every", "_theta", "_theta_out", "_P",
+        "_P_valid", "_Phi", "_Y", "_head", "_count", "_R0aug", "_Rw", "_k", "_ok", "_status",
+        "_error", "_rejected", "_trace_events", "_projected", "_refactorizations", "_gate",
+        "_outliers")
 
     def __init__(self, theta0: ArrayLike, P0: float | ArrayLike = 1e3, forgetting: float = 1.0,
                  window: int | None = None, *, max_trace: float | None = None,
@@ -237,8 +234,8 @@ class RLS:
         self._P_valid = True
         self._Rw = self._R0aug[:, : self._n].copy()
         if self._L is not None:
-            self._Phi = np.zeros((self._L, self._n))
-            self._Y = np.zeros(self._L)
+            self._Phi: NDArray[np.float64] | None = np.zeros((self._L, self._n))
+            self._Y: NDArray[np.float64] | None = np.zeros(self._L)
         else:
             self._Phi = None
             self._Y = None
@@ -311,9 +308,11 @@ class RLS:
             self._outliers += 1
 
     def _outlier(self, eps: float) -> bool:
-        """True (and the sample not used) when the innovation test rejects ``eps``, or when it
-        accepts it as the end of a run of rejections (a real change: the caller's regressors
-        may hold predictions for the rejected samples, so this one is not learnt from)."""
+        """Return True (and the sample is not used) when the innovation test rejects ``eps``.
+
+        Or when it accepts it as the end of a run of rejections (a real change: the caller's
+        regressors may hold predictions for the rejected samples, so this one is not learnt from).
+        """
         if self._gate is None:
             return False
         ok = self._gate.accept(eps)
@@ -371,6 +370,7 @@ class RLS:
             return
         if self._outlier(eps):
             return
+        assert self._Phi is not None and self._Y is not None and self._L is not None  # window
         full = self._count == self._L
         n, h = self._n, self._head
         old_phi, old_y = self._Phi[h].copy(), float(self._Y[h])
@@ -383,7 +383,7 @@ class RLS:
         M[:n] = self._R0aug
         M[n:, :n] = self._Phi[:cnt]
         M[n:, n] = self._Y[:cnt]
-        R = np.linalg.qr(M, mode="r")
+        R = cast(NDArray[np.float64], np.linalg.qr(M, mode="r"))  # numpy stubs: a QRResult
         Rn = R[:n, :n]
         with np.errstate(all="ignore"):
             new = solve_upper(Rn, R[:n, n])
@@ -418,8 +418,10 @@ class RLS:
 
     # -- read-only views ---------------------------------------------------------------------
     def predict(self, phi: ArrayLike) -> float:
-        """One-step-ahead prediction ``y_hat = phi^T theta`` [unit of ``y``] with the current
-        (projected) theta, for the regression vector ``phi`` of shape ``(n,)``."""
+        """Return the one-step-ahead prediction ``y_hat = phi^T theta`` [unit of ``y``].
+
+        With the current (projected) theta, for the regression vector ``phi`` of shape ``(n,)``.
+        """
         phi = np.asarray(phi, dtype=float)
         if phi.shape != (self._n,):
             raise ValueError(f"phi must have shape ({self._n},), got {phi.shape}")
@@ -439,9 +441,7 @@ class RLS:
     def P(self) -> NDArray[np.float64]:
         """Current covariance ``P(k)``, shape ``(n, n)`` (a copy), symmetric."""
         if not self._P_valid:               # window: P(k) = F(k)^-1 = R^-1 R^-T, on demand
-            Ri = solve_upper(self._Rw, np.eye(self._n))
-            P = Ri @ Ri.T
-            self._P = 0.5 * (P + P.T)
+            self._P = window_covariance(self._Rw)
             self._P_valid = True
         return self._P.copy()
 

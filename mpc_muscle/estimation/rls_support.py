@@ -1,5 +1,7 @@
-"""What :class:`~.rls.RLS` needs besides the recursion: its diagnostics record
-:class:`RLSInfo`, the checks of its constructor arguments and the triangular / covariance helpers.
+"""What :class:`~.rls.RLS` needs besides the recursion.
+
+Its diagnostics record :class:`RLSInfo`, the checks of its constructor arguments and the
+triangular / covariance helpers.
 """
 
 from __future__ import annotations
@@ -71,6 +73,17 @@ def solve_upper(R: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.fl
     return np.asarray(solve_triangular(R, b, lower=False, check_finite=False))
 
 
+def window_covariance(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return ``P = F^-1 = R^-1 R^-T`` (exactly symmetric), shape ``(n, n)``.
+
+    ``R`` ``(n, n)`` is the upper-triangular square root ``R^T R = F`` of the window estimator
+    (:class:`~.rls.RLS` with ``window``).
+    """
+    Ri = solve_upper(R, np.eye(R.shape[0]))
+    P = Ri @ Ri.T
+    return 0.5 * (P + P.T)
+
+
 def covariance_matrix(name: str, value: Any, n: int) -> NDArray[np.float64]:
     """Return ``P0`` as a symmetric positive-definite ``(n, n)`` matrix or raise ValueError.
 
@@ -110,7 +123,10 @@ def covariance_matrix(name: str, value: Any, n: int) -> NDArray[np.float64]:
 
 
 def window_length(window: int | None, n: int, lam: float, forgetting: Any) -> int | None:
-    """The window ``L >= n`` [samples] or None; a window needs ``lam = 1`` (no forgetting)."""
+    """Return the window ``L >= n`` [samples] or None.
+
+    A window needs ``lam = 1`` (no forgetting).
+    """
     if window is None:
         return None
     L = positive_int("window", window, minimum=n)
@@ -124,7 +140,10 @@ def window_length(window: int | None, n: int, lam: float, forgetting: Any) -> in
 
 
 def trace_bound(max_trace: float | None, tr0: float) -> float:
-    """The covariance bound: ``DEFAULT_TRACE_FACTOR tr0`` for None, else in ``[tr0, inf]``."""
+    """Return the covariance bound on ``trace(P)``.
+
+    ``DEFAULT_TRACE_FACTOR tr0`` for None, else in ``[tr0, inf]``.
+    """
     if max_trace is None:
         return DEFAULT_TRACE_FACTOR * tr0
     try:
@@ -157,8 +176,10 @@ def kept_sign(sign_index: int | None, min_abs: float,
 
 def new_prior(theta0: Any, n: int, sign_index: int | None,
               sign: float) -> NDArray[np.float64]:
-    """A checked copy of the prior ``theta0`` of :meth:`~.rls.RLS.reset`, shape ``(n,)``,
-    keeping the sign of ``theta0[sign_index]``."""
+    """Return a checked copy of the prior ``theta0`` of :meth:`~.rls.RLS.reset`, shape ``(n,)``.
+
+    The prior must keep the sign of ``theta0[sign_index]``.
+    """
     t = finite_array("theta0", theta0, ndim=1)
     if t.shape != (n,):
         raise ValueError(f"theta0 must have shape ({n},), got {t.shape}")
@@ -198,7 +219,7 @@ def project(theta: NDArray[np.float64], sign_index: int | None, sign: float, min
 
 
 def refactor_period(refactor_every: int | None, L: int | None) -> int:
-    """The (legacy) refactorisation period: 0 without a window, else ``>= 1`` (default 1)."""
+    """Return the (legacy) refactorisation period: 0 without a window, else ``>= 1`` (default 1)."""
     if L is None:
         return 0
     if refactor_every is None:

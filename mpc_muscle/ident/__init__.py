@@ -1,5 +1,8 @@
-"""System identification: input design, ARX least squares, order selection, data import, and
-the Bouc-Wen output-error fits (hysteresis-ARX hybrid, benchmark oscillator)."""
+"""System identification.
+
+Input design, ARX least squares, order selection, data import, and the Bouc-Wen output-error
+fits (hysteresis-ARX hybrid, benchmark oscillator).
+"""
 
 from .arx_fit import ARXFit, OrderSelection, compare, fit_arx, predict, regressors, select_order
 from .data import IdentData, load_csv

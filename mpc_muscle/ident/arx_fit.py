@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -149,7 +150,8 @@ def fit_arx(u: ArrayLike, y: ArrayLike, na: int, nb: int, nk: int = 1, Ts: float
     fit1 = fit_percent(T, Phi @ theta) if np.ptp(T) > 0 else math.nan
     aic = N * math.log(V) + 2 * d if V > 0 else -math.inf
     fpe = V * (1 + d / N) / (1 - d / N)
-    return ARXFit(model=model, theta=theta, covariance=cov, std_errors=np.sqrt(np.diag(cov)),
+    return ARXFit(model=model, theta=cast(NDArray[np.float64], theta), covariance=cov,
+                  std_errors=np.sqrt(np.diag(cov)),
                   residuals=res, fit_percent=fit1, loss=V, aic=aic, fpe=fpe, n_samples=N,
                   info={"rank": int(rank), "singular_values": sv})
 
@@ -206,8 +208,10 @@ def predict(model: ARX, u: ArrayLike, y: ArrayLike, horizon: int | None = 1) -> 
 
 
 def compare(model: ARX, u: ArrayLike, y: ArrayLike, horizon: int | None = 1) -> float:
-    """Fit % of ``horizon``-step predictions (``None``: free run) against ``y``, scored on the
-    samples that have a full prediction (MATLAB ``compare``)."""
+    """Return the fit % of ``horizon``-step predictions (``None``: free run) against ``y``.
+
+    Scored on the samples that have a full prediction (MATLAB ``compare``).
+    """
     U, Y = _data(u, y)
     with np.errstate(over="ignore", invalid="ignore"):
         yhat = predict(model, U, Y, horizon)
@@ -229,8 +233,8 @@ class OrderSelection:
     best_validation: tuple[int, int, int] | None
 
 
-def select_order(u: ArrayLike, y: ArrayLike, Ts: float, *, na: ArrayLike = (1, 2, 3, 4),
-                 nb: ArrayLike = (1, 2, 3), nk: ArrayLike = (1, 2),
+def select_order(u: ArrayLike, y: ArrayLike, Ts: float, *, na: Iterable[int] = (1, 2, 3, 4),
+                 nb: Iterable[int] = (1, 2, 3), nk: Iterable[int] = (1, 2),
                  validation: tuple[ArrayLike, ArrayLike] | None = None,
                  validation_horizon: int | None = None) -> OrderSelection:
     """Fit every ARX order of the grid; rank by AIC, FPE and (given data) validation fit.
@@ -245,7 +249,7 @@ def select_order(u: ArrayLike, y: ArrayLike, Ts: float, *, na: ArrayLike = (1, 2
         Validation data (never used for estimation); scored by :func:`compare` with
         ``validation_horizon`` (default free run).
     """
-    rows = []
+    rows: list[dict[str, Any]] = []
     for a_, b_, k_ in itertools.product(na, nb, nk):
         try:
             f = fit_arx(u, y, int(a_), int(b_), int(k_), Ts)

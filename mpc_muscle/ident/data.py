@@ -42,6 +42,45 @@ def _split(header: str) -> tuple[str, str]:
     return m.group("name").strip(), (m.group("unit") or "").strip()
 
 
+def _pick(requested: str | None, defaults: tuple[str, ...], what: str,
+          names: tuple[str, ...], lower: list[str]) -> int | None:
+    """Return the index of column ``requested`` (case-insensitive) or of the first default.
+
+    ``IdentificationError`` when ``requested`` is not a column; None when no default is one.
+    """
+    if requested is not None:
+        if requested.lower() not in lower:
+            raise IdentificationError(f"{what}: column {requested!r} not in {list(names)}")
+        return lower.index(requested.lower())
+    for d in defaults:
+        if d in lower:
+            return lower.index(d)
+    return None
+
+
+def _numeric_rows(p: Path, rows: list[list[str]]) -> NDArray[np.float64]:
+    """Return the non-empty data rows as a finite float array, shape ``(N, n_columns)``."""
+    try:
+        data = np.array([[float(v) for v in r] for r in rows if r], dtype=float)
+    except ValueError as exc:
+        raise IdentificationError(f"{p}: non-numeric value: {exc}") from None
+    if not np.all(np.isfinite(data)):
+        raise IdentificationError(f"{p}: non-finite values in the data")
+    return data
+
+
+def _time_step(p: Path, t: NDArray[np.float64], Ts: float | None) -> float:
+    """Return the uniform step of the time stamps ``t`` [s], checked against a given ``Ts`` [s]."""
+    dt = np.diff(t)
+    Ts_data = float(f"{float(np.median(dt)):.12g}")  # 0.09999999999999964 -> 0.1
+    if Ts_data <= 0 or np.max(np.abs(dt - Ts_data)) > 1e-6 * max(Ts_data, 1.0) + 1e-9:
+        raise IdentificationError(f"{p}: time stamps are not uniformly spaced")
+    if Ts is not None and abs(Ts - Ts_data) > 1e-9 * Ts:
+        raise IdentificationError(f"Ts = {Ts} s disagrees with the time column "
+                                  f"({Ts_data:g} s)")
+    return Ts_data
+
+
 def load_csv(path: str | os.PathLike[str], *, input: str | None = None,
              output: str | None = None, time: str | None = None, Ts: float | None = None,
              units: dict[str, str] | None = None) -> IdentData:
@@ -75,39 +114,16 @@ def load_csv(path: str | os.PathLike[str], *, input: str | None = None,
     names, col_units = zip(*(_split(h) for h in rows[0]))
     lower = [n.lower() for n in names]
     given = dict(units or {})
-
-    def pick(requested: str | None, defaults: tuple[str, ...], what: str) -> int | None:
-        if requested is not None:
-            if requested.lower() not in lower:
-                raise IdentificationError(f"{what}: column {requested!r} not in {list(names)}")
-            return lower.index(requested.lower())
-        for d in defaults:
-            if d in lower:
-                return lower.index(d)
-        return None
-
-    iu = pick(input, INPUT_NAMES, "input")
-    iy = pick(output, OUTPUT_NAMES, "output")
-    it = pick(time, TIME_NAMES, "time")
+    iu = _pick(input, INPUT_NAMES, "input", names, lower)
+    iy = _pick(output, OUTPUT_NAMES, "output", names, lower)
+    it = _pick(time, TIME_NAMES, "time", names, lower)
     if iu is None or iy is None:
         raise IdentificationError(f"{p}: cannot tell input and output columns apart in "
                                   f"{list(names)}; pass input= and output=")
-    try:
-        data = np.array([[float(v) for v in r] for r in rows[1:] if r], dtype=float)
-    except ValueError as exc:
-        raise IdentificationError(f"{p}: non-numeric value: {exc}") from None
-    if not np.all(np.isfinite(data)):
-        raise IdentificationError(f"{p}: non-finite values in the data")
+    data = _numeric_rows(p, rows[1:])
     t = data[:, it] if it is not None else None
     if t is not None:
-        dt = np.diff(t)
-        Ts_data = float(f"{float(np.median(dt)):.12g}")  # 0.09999999999999964 -> 0.1
-        if Ts_data <= 0 or np.max(np.abs(dt - Ts_data)) > 1e-6 * max(Ts_data, 1.0) + 1e-9:
-            raise IdentificationError(f"{p}: time stamps are not uniformly spaced")
-        if Ts is not None and abs(Ts - Ts_data) > 1e-9 * Ts:
-            raise IdentificationError(f"Ts = {Ts} s disagrees with the time column "
-                                      f"({Ts_data:g} s)")
-        Ts = Ts_data
+        Ts = _time_step(p, t, Ts)
     if Ts is None or not Ts > 0:
         raise IdentificationError("Ts: give the sampling period [s] (no time column)")
 

@@ -122,8 +122,10 @@ def _check_hybrid(u: ArrayLike, y: ArrayLike, arx: ARX, n: float, fit_n: bool, f
 
 
 def _hybrid_step(arx: ARX, form: str, eps: float, n_fixed: float | None) -> ca.Function:
-    """``step(x, u, q) -> x_next`` of the hybrid with the smooth |.|, ``q = [alpha, A, beta,
-    gamma(, n)]`` physical, ``u`` the input deviation from ``u_op``."""
+    """Return ``step(x, u, q) -> x_next`` of the hybrid with the smooth |.|.
+
+    ``q = [alpha, A, beta, gamma(, n)]`` physical, ``u`` the input deviation from ``u_op``.
+    """
     x = ca.SX.sym("x", arx.nx + 1)
     u = ca.SX.sym("u")
     q = ca.SX.sym("q", 4 if n_fixed is not None else 5)

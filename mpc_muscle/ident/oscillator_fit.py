@@ -186,7 +186,7 @@ def _fit_result(sh: _Shooting, wopt: NDArray[np.float64], f: float, stats: dict[
                 elapsed: float, P0: OscillatorParameters, uf: NDArray[np.float64],
                 yf: NDArray[np.float64], fs: float, r: int, interp: str,
                 periodic: bool) -> OscillatorFit:
-    """The fit from the NLP solution, with the free-run RMS error on the fitted record."""
+    """Return the fit from the NLP solution, with the free-run RMS error on the fitted record."""
     qopt = wopt[:_N_FREE] * sh.ps
     beta = P0.beta
     params = OscillatorParameters(m_L=qopt[0], c_L=max(qopt[1], 0.0), k_L=max(qopt[2], 0.0),

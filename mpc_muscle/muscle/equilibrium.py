@@ -48,10 +48,11 @@ def _equilibrium_scalar(p: float, m: float, g: MuscleGeometry,
 
 def equilibrium_length(p: ArrayLike, m: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY,
                        *, on_overload: Literal["clip", "raise"] = "clip") -> FloatOrArray:
-    """Static equilibrium ``F(L, p) = m g`` (Eq. 4.11/4.12, Eq. 4.8 when ``t_k = 0``).
+    """Return the length ``L`` of static equilibrium ``F(L, p) = m g``.
 
-    Solved with ``scipy.optimize.brentq`` on the monotone branch
-    ``[zero_force_length(geometry), L0]``, where the force grows with ``L``. Explicit edge cases:
+    Eq. 4.11/4.12, Eq. 4.8 when ``t_k = 0``. Solved with ``scipy.optimize.brentq`` on the
+    monotone branch ``[zero_force_length(geometry), L0]``, where the force grows with ``L``.
+    Explicit edge cases:
 
     * ``p == 0``: returns ``L0`` (no contraction).
     * ``m == 0`` and ``p > 0``: returns :func:`zero_force_length` (``b / sqrt(3)`` for ``t_k = 0``).

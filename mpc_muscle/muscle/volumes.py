@@ -112,7 +112,7 @@ def volume_ml(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY) -> Fl
 
 def dvolume_dlength(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                     ) -> FloatOrArray:
-    """Derivative of Eq. 4.4: ``dV/dL = (b^2 - 3 L^2) / (4 pi n^2)``.
+    """Return the derivative of Eq. 4.4: ``dV/dL = (b^2 - 3 L^2) / (4 pi n^2)``.
 
     Negative on the monotone branch ``b / sqrt(3) < L <= b``.
 
@@ -154,9 +154,10 @@ def thick_wall_volume(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETR
 
 def thick_wall_dvolume_dlength(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                                ) -> FloatOrArray:
-    """Derivative of Eq. 4.12: ``dV/dL = (pi / 4) (D - 2 t_k) (D - 2 t_k - 2 L^2 / (n pi s))``.
+    """Return the derivative of Eq. 4.12 with respect to the length, ``dV/dL``.
 
-    With ``s = sqrt(b^2 - L^2)`` and ``dD/dL = -L / (n pi s)``; Eq. 4.4's
+    ``dV/dL = (pi / 4) (D - 2 t_k) (D - 2 t_k - 2 L^2 / (n pi s))``, with
+    ``s = sqrt(b^2 - L^2)`` and ``dD/dL = -L / (n pi s)``; Eq. 4.4's
     ``(b^2 - 3 L^2) / (4 pi n^2)`` when ``t_k = 0``.
 
     Parameters

@@ -59,9 +59,10 @@ class QPBackend(Protocol):
 
 
 def parse_solver(solver: Any) -> str:
-    """The canonical name of ``solver`` (see the module docs); ``ValueError`` listing the names.
+    """Return the canonical name of ``solver`` (see the module docs).
 
-    ``"qpsolvers:<name>"`` and a bare qpsolvers name both become ``"qpsolvers:<name>"``.
+    ``ValueError`` listing the names for an unknown ``solver``. ``"qpsolvers:<name>"`` and a
+    bare qpsolvers name both become ``"qpsolvers:<name>"``.
     """
     if not isinstance(solver, str):
         raise ValueError(f"solver must be a string, got {solver!r}")
@@ -79,7 +80,7 @@ def parse_solver(solver: Any) -> str:
 
 
 def make_backend(problem: QPProblem, solver: str = "osqp", **settings: Any) -> QPBackend:
-    """The backend called ``solver`` (see :func:`parse_solver`), set up on ``problem``.
+    """Return the backend called ``solver`` (see :func:`parse_solver`), set up on ``problem``.
 
     ``settings`` go to the backend (OSQP settings such as ``eps_abs``; qpsolvers options;
     ``var_scale`` for OSQP's variable scaling).

@@ -23,6 +23,7 @@ import itertools
 import math
 from collections import OrderedDict, deque
 from dataclasses import dataclass
+from typing import cast
 
 import daqp
 import numpy as np
@@ -141,7 +142,7 @@ class BoxActiveSet:
 
     # -- regions ------------------------------------------------------------------------------
     def region(self, key: tuple[int, ...]) -> _Region:
-        """The cached affine law of active set ``key`` (built on first use)."""
+        """Return the cached affine law of active set ``key`` (built on first use)."""
         reg = self._cache.get(key)
         if reg is not None:
             self._cache.move_to_end(key)
@@ -210,7 +211,7 @@ class BoxActiveSet:
             self._nhits -= 1
         self._hits.append(hit)
         self._nhits += hit
-        if not self.adaptive or len(self._hits) < self._hits.maxlen:
+        if not self.adaptive or len(self._hits) < cast(int, self._hits.maxlen):  # HIT_WINDOW
             return
         rate = self._nhits / len(self._hits)
         if not self.uncached and rate < MIN_HIT_RATE:
@@ -280,11 +281,13 @@ class BoxActiveSet:
         return reg.v0_fixed, reg, it
 
     def _solve_uncached(self, p: Array) -> tuple[float, ActiveSet, int]:
-        """DAQP on the box QP at ``p``, warm-started from the last active set:
-        ``(v_0, active set, iterations)``. A persistent ``daqp.Model`` keeps the factorised
+        """Solve the box QP at ``p`` with DAQP, warm-started from the last active set.
+
+        Returns ``(v_0, active set, iterations)``. A persistent ``daqp.Model`` keeps the factorised
         Hessian between calls (20 us per solve at Hu = 40, against 52 us for ``daqp.solve``,
         which factorises it every time). Every ``PROBE_EVERY``-th solve also looks its active
-        set up in the cache (the hit-rate monitor that brings the cache back)."""
+        set up in the cache (the hit-rate monitor that brings the cache back).
+        """
         q = self.F @ p
         if not math.isfinite(q.sum()):
             raise ValueError("p must be finite")
@@ -311,14 +314,16 @@ class BoxActiveSet:
         return float(v[0]), ActiveSet(key, tuple(act.tolist())), int(info["iterations"])
 
     def solve(self, p: ArrayLike) -> tuple[Array, _Region, int]:
-        """``(v, region, iterations)`` with the full optimum ``v``, shape ``(n,)`` (cached
-        path, whatever the hit rate)."""
+        """Return ``(v, region, iterations)`` with the full optimum ``v``, shape ``(n,)``.
+
+        The cached path, whatever the hit rate.
+        """
         pv = np.asarray(p, dtype=float)
         reg, it = self.solve_region(pv)
         return self.point(reg, pv), reg, it
 
     def point(self, reg: _Region, p: Array) -> Array:
-        """The optimum of region ``reg`` at parameter ``p``."""
+        """Return the optimum of region ``reg`` at parameter ``p``, shape ``(n,)``."""
         v = np.empty(self.n)
         if reg.free:
             v[reg.free] = reg.MF @ p
@@ -326,7 +331,9 @@ class BoxActiveSet:
             v[i] = self.lo[i] if reg.key[i] < 0 else self.hi[i]
         return v
 
-    def _primal_active_set(self, p: Array, start: _Region) -> tuple[_Region, int]:
+    def _primal_active_set(self, p: Array, start: _Region) -> tuple[_Region, int]:  # noqa: C901
+        # One function on purpose: the textbook primal active-set iteration (step, blocking
+        # ratio test, multiplier drop) reads best as one loop over one working set.
         """Primal active-set iterations from a feasible point on the face of ``start``."""
         lo, hi, tol = self.lo, self.hi, self.tol
         key = list(start.key)
@@ -377,7 +384,7 @@ class BoxActiveSet:
 
 
 def _daqp_model(P: Array, q: Array, lo: Array, hi: Array) -> daqp.Model:
-    """A DAQP workspace for ``min 0.5 v^T P v + q^T v, lo <= v <= hi`` (simple bounds)."""
+    """Return a DAQP workspace for ``min 0.5 v^T P v + q^T v, lo <= v <= hi`` (simple bounds)."""
     from .exact_backend import SETTINGS
 
     n = P.shape[0]

@@ -12,6 +12,7 @@ triangular ones, ``D = L^-1``): ``P_v = D^T P D``, ``F_v = D^T (F_q - P e_0 e_u^
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,7 +32,7 @@ def input_space_qp(P: Array, Fq: Array, iu: int,
     (``L`` lower-triangular ones; pass ``D`` to reuse it).
     """
     if D is None:
-        D = np.linalg.inv(np.tril(np.ones(P.shape)))
+        D = cast(Array, np.linalg.inv(np.tril(np.ones(P.shape))))
     DTP = D.T @ P
     Pv = DTP @ D
     Fv = D.T @ Fq
@@ -54,7 +55,7 @@ class WarmBoxQP:
 
     def __init__(self, Hu: int, iu: int, lo: float, hi: float) -> None:
         self.Hu, self.iu = Hu, iu
-        self._D = np.linalg.inv(np.tril(np.ones((Hu, Hu))))
+        self._D = cast(Array, np.linalg.inv(np.tril(np.ones((Hu, Hu)))))
         self._lo = np.full(Hu, lo)
         self._hi = np.full(Hu, hi)
         self._free = (0,) * Hu
@@ -64,7 +65,7 @@ class WarmBoxQP:
         self._Fv: Array | None = None
 
     def set_data(self, H: Array, ThQE: Array) -> None:
-        """New condensed data ``H`` (Hu x Hu) and ``Theta^T Q E`` (Hu x n_p)."""
+        """Set new condensed data ``H`` (Hu x Hu) and ``Theta^T Q E`` (Hu x n_p)."""
         self._Pv, self._Fv = input_space_qp(2.0 * H, -2.0 * ThQE, self.iu, self._D)
 
     @property

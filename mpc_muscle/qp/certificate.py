@@ -73,8 +73,11 @@ class DualityCertificate:
 
     def bound(self, q: Array, A: Array, l: Array, u: Array, x: Array, y: Array,
               index: int = 0, max_violation: float = 1e-8) -> float:
-        """Bound on ``|x_index - x*_index|``; ``inf`` when ``x`` is not feasible to
-        ``max_violation`` (absolute, on the rows of ``A``) or the data are not finite."""
+        """Bound on ``|x_index - x*_index|``.
+
+        ``inf`` when ``x`` is not feasible to ``max_violation`` (absolute, on the rows of ``A``)
+        or the data are not finite.
+        """
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             return math.inf
         Ax = A @ x

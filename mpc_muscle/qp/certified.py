@@ -138,13 +138,13 @@ class CertifiedSolver:
         self.primary.warm_start(x=x, y=y)
 
     def certificate(self) -> DualityCertificate:
-        """The duality certificate of the current Hessian (built on first use)."""
+        """Return the duality certificate of the current Hessian (built on first use)."""
         if self._cert is None:
             self._cert = DualityCertificate(self._P)
         return self._cert
 
     def exact(self, q: Array, l: Array, u: Array) -> QPSolution:
-        """The current QP (current matrices) with vectors ``q``, ``l``, ``u``, solved by DAQP."""
+        """Solve the current QP (current matrices) with vectors ``q``, ``l``, ``u`` by DAQP."""
         if self._exact is None:
             self._exact = ExactDenseBackend(QPProblem(P=self._P, q=q, A=self._A, l=l, u=u))
         elif self._exact_stale:

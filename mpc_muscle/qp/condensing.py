@@ -19,6 +19,7 @@ prediction starts at ``k+1`` (Eq. 5.39-5.41 include ``y(k|k)``, which no move ca
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -187,7 +188,7 @@ class Condensed:
 
     def unconstrained(self, T: ArrayLike, x: ArrayLike, u_prev: float) -> Array:
         """``dU = H^-1 G / 2`` (Eq. 5.48), shape ``(Hu,)``."""
-        return np.linalg.solve(self.H, 0.5 * self.G(T, x, u_prev))
+        return cast(Array, np.linalg.solve(self.H, 0.5 * self.G(T, x, u_prev)))
 
 
 @dataclass(frozen=True)
@@ -240,7 +241,7 @@ class StepResponseCondenser:
         self._toep = np.maximum(i - j, 0)          # Theta_ij = S(i - j), S(0) = 0
 
     def condense(self, A: Array, B: Array, C: Array) -> StepResponse | None:
-        """The matrices for ``(A, B, C)``; None when they are not finite."""
+        """Return the matrices for ``(A, B, C)``; None when they are not finite."""
         Hp, Hu, nx = self.Hp, self.Hu, A.shape[0]
         Al = A.tolist()
         bl = B[:, 0].tolist()
@@ -280,7 +281,7 @@ class StepResponseCondenser:
 def check_hessian(cd: Condensed, R: Array) -> None:
     """``ValueError`` (naming the cause) unless ``cd.H`` is finite and positive definite."""
     H = cd.H
-    ev = np.linalg.eigvalsh(H) if np.all(np.isfinite(H)) else np.array([np.nan])
+    ev = cast(Array, np.linalg.eigvalsh(H)) if np.all(np.isfinite(H)) else np.array([np.nan])
     if not np.all(np.isfinite(ev)):
         raise ValueError("model: the prediction matrices are not finite")
     if ev[0] <= 1e-12 * max(1.0, float(ev[-1])):

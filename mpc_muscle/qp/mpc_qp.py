@@ -93,8 +93,11 @@ class MPCBounds:
 
 @dataclass(frozen=True)
 class MPCQPData:
-    """Model-dependent data of the MPC's QP (see the module docs). Shapes: ``n_p`` the
-    parameter length, ``nz = Hu (+ 1 with soft bounds)``, ``m`` the QP's rows."""
+    """Model-dependent data of the MPC's QP (see the module docs).
+
+    Shapes: ``n_p`` the parameter length, ``nz = Hu (+ 1 with soft bounds)``, ``m`` the QP's
+    rows.
+    """
 
     Fq: Array          # (Hu, n_p): q = Fq p
     K: Array           # (Hu, n_p): unconstrained dU = K p

@@ -159,9 +159,11 @@ class OSQPBackend:
 
     def update_vectors(self, q: NDArray[np.float64], l: NDArray[np.float64],
                        u: NDArray[np.float64]) -> None:
-        """Per-step update of already-finite float64 vectors (osqp-python's public
-        ``update``, which keeps its bookkeeping; ~15 us more per call than its private C
-        handle, measured, and worth it)."""
+        """Per-step update of already-finite float64 vectors.
+
+        Through osqp-python's public ``update``, which keeps its bookkeeping; ~15 us more per
+        call than its private C handle, measured, and worth it.
+        """
         if self._scaled:
             q = q * self._d
         self._solver.update(q=q, l=l, u=u)

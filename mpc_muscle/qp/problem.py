@@ -7,6 +7,7 @@ QP of Eq. 5.46-5.47 written with ``P = 2 H`` and ``q = -G``).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -85,9 +86,11 @@ class QPProblem:
 
     def with_vectors(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
                      u: ArrayLike | None = None) -> QPProblem:
-        """A copy with new ``q``, ``l`` and / or ``u`` (same matrices)."""
-        return replace(self, q=self.q if q is None else q, l=self.l if l is None else l,
-                       u=self.u if u is None else u)
+        """Return a copy with new ``q``, ``l`` and / or ``u`` (same matrices)."""
+        # array-likes: __post_init__ converts and checks them (the fields then hold ndarrays)
+        vectors: dict[str, Any] = {"q": self.q if q is None else q, "l": self.l if l is None else l,
+                                   "u": self.u if u is None else u}
+        return replace(self, **vectors)
 
     def objective(self, x: ArrayLike) -> float:
         """``0.5 x^T P x + q^T x``."""

@@ -53,16 +53,18 @@ class QpsolversBackend:
                A: ArrayLike | None = None) -> None:
         """Replace parts of the problem (validated through :class:`QPProblem`)."""
         pr = self.problem
-        self.problem = QPProblem(P=pr.P if P is None else P, q=pr.q if q is None else q,
-                                 A=pr.A if A is None else A, l=pr.l if l is None else l,
-                                 u=pr.u if u is None else u)
+        # array-likes: QPProblem.__post_init__ converts and checks them
+        parts: dict[str, Any] = {"P": pr.P if P is None else P, "q": pr.q if q is None else q,
+                                 "A": pr.A if A is None else A, "l": pr.l if l is None else l,
+                                 "u": pr.u if u is None else u}
+        self.problem = QPProblem(**parts)
 
     def update_vectors(self, q: ArrayLike, l: ArrayLike, u: ArrayLike) -> None:
         """Per-step update of ``q``, ``l``, ``u``."""
         self.update(q=q, l=l, u=u)
 
     def warm_start(self, x: ArrayLike | None = None, y: ArrayLike | None = None) -> None:
-        """Initial guess for solvers that accept one (ignored by the others)."""
+        """Set the initial guess for solvers that accept one (ignored by the others)."""
         self._x0 = None if x is None else np.asarray(x, dtype=float)
 
     def solve(self) -> QPSolution:

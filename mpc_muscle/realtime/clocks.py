@@ -60,6 +60,7 @@ class MonotonicClock:
             self._cv.notify()
 
     def disarm(self) -> None:
+        """Cancel the armed watchdog alarm, if any."""
         with self._cv:
             self._alarm = None
 
@@ -100,7 +101,7 @@ class SimulatedClock:
         self._alarm: tuple[float, Callable[[], None]] | None = None
 
     def now(self) -> float:
-        """Current simulated time [s]."""
+        """Return the current simulated time [s]."""
         return self._t
 
     def advance(self, dt: float) -> None:
@@ -124,16 +125,24 @@ class SimulatedClock:
         self._t += finite_float("dt", dt, "s", lo=0.0)
 
     def sleep_until(self, t: float) -> None:
+        """Advance the time to ``t`` [s], firing an armed alarm that is due by then.
+
+        If ``t`` has passed already the time stays, and an alarm already due (one that came
+        due during a :meth:`stall`) fires now.
+        """
         if t > self._t:
             self.advance(t - self._t)
         elif self._alarm is not None and self._alarm[0] <= self._t:
             self.advance(0.0)
 
     def arm(self, t: float, fn: Callable[[], None]) -> None:
+        """Call ``fn()`` when the time passes ``t`` [s] unless disarmed (one alarm at a time)."""
         self._alarm = (t, fn)
 
     def disarm(self) -> None:
+        """Cancel the armed alarm, if any."""
         self._alarm = None
 
     def close(self) -> None:
+        """Cancel the armed alarm (there is no thread to stop)."""
         self._alarm = None

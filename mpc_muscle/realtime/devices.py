@@ -44,16 +44,23 @@ class IODevice(Protocol):
     (0 V / Keep) and must never fail. Calls are never concurrent (module docs).
     """
 
-    def read(self) -> Measurement | None: ...
+    def read(self) -> Measurement | None:
+        """Return the newest :class:`Measurement` (displacement [mm]); ``None`` if there is none."""
+        ...
 
-    def write(self, command: Any) -> None: ...
+    def write(self, command: Any) -> None:
+        """Apply ``command`` (voltage [V] or ``ValveMode``) for the current period."""
+        ...
 
-    def safe_state(self) -> None: ...
+    def safe_state(self) -> None:
+        """Close both valves (0 V / ``ValveMode.KEEP``); must never fail."""
+        ...
 
 
 class RigIO:
-    """A :class:`~mpc_muscle.rig.plant.VirtualRig` (or any plant with ``Ts``, ``reset``,
-    ``step``, ``measure``) as an I/O device that advances with the clock.
+    """A :class:`~mpc_muscle.rig.plant.VirtualRig` as an I/O device that advances with the clock.
+
+    Any plant with ``Ts``, ``reset``, ``step``, ``measure`` will do.
 
     The plant's sample j covers clock time ``[t0 + j Ts, t0 + (j+1) Ts)``. Whenever the device
     is used (``read``, ``write``, ``safe_state``) it first integrates every period that has
@@ -151,7 +158,7 @@ class RigIO:
             self._j += 1
 
     def read(self) -> Measurement | None:
-        """The plant's measurement at the start of the current period."""
+        """Return the plant's measurement at the start of the current period."""
         with self._lock:
             self._catch_up()
             return self._last

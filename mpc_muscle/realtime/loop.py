@@ -44,7 +44,7 @@ from .monitors import (
     default_stuck_samples,
     motion_arx,
 )
-from .record import FAULT_KINDS, FaultEvent, PeriodRecord, RealtimeRun, RunLog, RunRecorder
+from .record import FAULT_KINDS, FaultEvent, LoopState, PeriodRecord, RealtimeRun, RunLog
 
 __all__ = ["FAULT_KINDS", "ON_FAULT", "FaultEvent", "RealtimeLoop", "RealtimeRun",
            "run_realtime"]
@@ -54,19 +54,6 @@ ON_FAULT = ("hold-last", "retry", "stop")
 SATURATION_TIMEOUT = 3.0
 SATURATION_MARGIN = 10.0
 _WATCHDOG_FIRED = "watchdog commanded the safe state"
-
-
-class _State(RunRecorder):
-    """State of one :meth:`RealtimeLoop.run`: the record being written, fault and recovery."""
-
-    def __init__(self, n: int, t0: float) -> None:
-        super().__init__()
-        self.n, self.t0, self.k = n, t0, 0
-        self.faulted = False          # in fault or recovery: safe state held
-        self.good_run = 0             # consecutive good measurements while faulted
-        self.first_good = -1
-        self.r_now = math.nan         # r(t_k), previewed at k - 1
-        self.summary_written = False
 
 
 class RealtimeLoop:
@@ -148,9 +135,8 @@ class RealtimeLoop:
             raise ValueError(f"Ts: the loop runs at {self.Ts:g} s but controller.Ts = "
                              f"{float(cts):g} s")
         self.reference = as_reference(reference)
-        self.clock = clock if clock is not None else getattr(io, "clock", None)
-        if self.clock is None:
-            self.clock = MonotonicClock()
+        clk = clock if clock is not None else getattr(io, "clock", None)
+        self.clock: Any = clk if clk is not None else MonotonicClock()
         if on_fault not in ON_FAULT:
             raise ValueError(f"on_fault must be one of {ON_FAULT}, got {on_fault!r}")
         self.on_fault = on_fault
@@ -212,9 +198,11 @@ class RealtimeLoop:
                 except Exception:  # pragma: no cover - reported by the loop's own call
                     pass
 
-    def _emit(self, st: _State | None, log: RunLog, rec: dict[str, Any]) -> None:
-        """Append one log line; a failing log is a fault, never an exception (a full disk
-        must not stop the control of the rig)."""
+    def _emit(self, st: LoopState | None, log: RunLog, rec: dict[str, Any]) -> None:
+        """Append one log line; a failing log is a fault, never an exception.
+
+        A full disk must not stop the control of the rig.
+        """
         err = log.write(rec)
         if err and st is not None:
             st.faults.append(FaultEvent(int(rec.get("k", st.k)), "log_error", f"log: {err}"))
@@ -236,7 +224,7 @@ class RealtimeLoop:
             n = positive_int("n_steps", n_steps)
         n = max(n, 1)
         log = RunLog(self.log, self.fsync)
-        st = _State(n, self.clock.now() + min(self.Ts, 0.002))
+        st = LoopState(n, self.clock.now() + min(self.Ts, 0.002))
         try:
             self._begin(st, log)
             while st.k < st.n and not st.stopped:
@@ -251,7 +239,7 @@ class RealtimeLoop:
             finally:
                 log.close()
 
-    def _begin(self, st: _State, log: RunLog) -> None:
+    def _begin(self, st: LoopState, log: RunLog) -> None:
         st.config = {"Ts": self.Ts, "n_steps": st.n, "on_fault": self.on_fault,
                      "recover_after": self.recover_after, "reset_on_recover": self.reset_on_recover,
                      "budget": self.budget, "y_range": list(self.y_range),
@@ -276,7 +264,7 @@ class RealtimeLoop:
         else:
             self._safe()
 
-    def _period(self, st: _State, log: RunLog) -> None:
+    def _period(self, st: LoopState, log: RunLog) -> None:
         """One period: wake (accounting for periods slept through), sense, control, act, log."""
         clock, Ts = self.clock, self.Ts
         clock.sleep_until(st.t0 + st.k * Ts)
@@ -299,9 +287,12 @@ class RealtimeLoop:
             st.stopped, st.stop_reason = True, p.kind
         st.k += 1
 
-    def _slept_through(self, st: _State, behind: int, wake: float, log: RunLog) -> None:
-        """Periods ``st.k .. behind - 1`` passed without the loop (a stalled process): each is
-        an overrun fault; the device's own deadline put it in the safe state."""
+    def _slept_through(self, st: LoopState, behind: int, wake: float, log: RunLog) -> None:
+        """Record periods ``st.k .. behind - 1``, which passed without the loop, as overruns.
+
+        A stalled process woke at ``wake`` [s]: each period it slept through is an overrun
+        fault; the device's own deadline put it in the safe state.
+        """
         last = min(behind, st.n)
         for j in range(st.k, last):
             line = st.skip(j, self.Ts, wake - (st.t0 + j * self.Ts))
@@ -315,7 +306,7 @@ class RealtimeLoop:
             self._sat.reset()
         st.k = last
 
-    def _sense(self, st: _State, p: PeriodRecord) -> None:
+    def _sense(self, st: LoopState, p: PeriodRecord) -> None:
         """Read and check the measurement (with one re-read under ``"retry"``)."""
         m, kind, detail = self._read()
         y = math.nan
@@ -341,7 +332,7 @@ class RealtimeLoop:
         except Exception as exc:
             return None, "read_error", f"{type(exc).__name__}: {exc}"
 
-    def _decide(self, st: _State, p: PeriodRecord) -> None:
+    def _decide(self, st: LoopState, p: PeriodRecord) -> None:
         """Fault bookkeeping and recovery; the controller's command when not faulted."""
         self._recover(st, p)
         if st.faulted or p.kind:
@@ -356,7 +347,7 @@ class RealtimeLoop:
                         f"deadline, budget {self.budget * self.Ts:.6f} s")
             st.faulted, st.good_run = True, 0
 
-    def _recover(self, st: _State, p: PeriodRecord) -> None:
+    def _recover(self, st: LoopState, p: PeriodRecord) -> None:
         """Count good measurements while faulted; after ``recover_after``, resume control."""
         if p.kind:
             st.faulted, st.good_run = True, 0
@@ -377,7 +368,7 @@ class RealtimeLoop:
             else:
                 p.state = "recover"
 
-    def _command(self, st: _State, p: PeriodRecord) -> tuple[str, str]:
+    def _command(self, st: LoopState, p: PeriodRecord) -> tuple[str, str]:
         """Preview, controller (once more on "retry"), saturation: set p.u; (kind, detail)."""
         r, kind, detail = self._preview(p.k)
         if kind:
@@ -428,7 +419,7 @@ class RealtimeLoop:
             return u, "bad_command", cv
         return u, "", ""
 
-    def _act(self, st: _State, p: PeriodRecord) -> None:
+    def _act(self, st: LoopState, p: PeriodRecord) -> None:
         """Write the command or the safe state (unless the watchdog already did)."""
         with self._lock:
             fired = self._wd_fired == p.k
@@ -468,7 +459,7 @@ class RealtimeLoop:
         elif p.retried:
             p.state = "retried"
 
-    def _log_period(self, st: _State, p: PeriodRecord, log: RunLog) -> None:
+    def _log_period(self, st: LoopState, p: PeriodRecord, log: RunLog) -> None:
         done = self.clock.now()
         v, mode = p.applied(self.u_min, self.u_max)
         self._check.applied(v)
@@ -478,14 +469,14 @@ class RealtimeLoop:
         status = getattr(info, "status", "") if p.state != "recover" else ""
         self._emit(st, log, st.executed(p, self.Ts, done, v, mode, status))
 
-    def _summary(self, st: _State, log: RunLog) -> None:
+    def _summary(self, st: LoopState, log: RunLog) -> None:
         st.summary_written = True
         self._emit(None, log, st.summary_line(self.Ts))
 
 
 def run_realtime(plant: Any, controller: Any, reference: Any, n_steps: int, *,
                  clock: Any = None, seed: int | None = None, **kwargs: Any) -> RealtimeRun:
-    """Convenience: wrap ``plant`` in :class:`~.devices.RigIO` and run a :class:`RealtimeLoop`.
+    """Wrap ``plant`` in :class:`~.devices.RigIO` and run a :class:`RealtimeLoop` (a convenience).
 
     ``clock``: default a :class:`MonotonicClock` (wall clock); a :class:`~.clocks.SimulatedClock`
     gives a fast simulated-time run. Other keywords go to :class:`RealtimeLoop`.

@@ -62,7 +62,7 @@ def default_stuck_samples(Ts: float) -> int:
 
 
 def motion_arx(controller: Any) -> Any:
-    """The ARX model a controller predicts with, if any (for the stuck test)."""
+    """Return the ARX model a controller predicts with, if any (for the stuck test)."""
     m = getattr(controller, "nominal", None) or getattr(controller, "model", None)
     m = getattr(m, "arx", m)
     return m if all(hasattr(m, a) for a in ("A", "B", "u_op")) else None
@@ -218,8 +218,10 @@ class SaturationMonitor:
         self._e0 = 0.0
 
     def update(self, v: float, error: float) -> str:
-        """Feed the command applied [V] and the error ``r - y`` [mm] of this period; returns a
-        fault detail ('' when fine)."""
+        """Feed the command applied [V] and the error ``r - y`` [mm] of this period.
+
+        Returns a fault detail ('' when fine).
+        """
         side = 1 if v >= self.u_max - 1e-9 else -1 if v <= self.u_min + 1e-9 else 0
         if side == 0 or not math.isfinite(error):
             self.reset()

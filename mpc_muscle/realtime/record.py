@@ -3,8 +3,8 @@
 :class:`RealtimeRun` is what :meth:`~.loop.RealtimeLoop.run` returns (arrays with one entry per
 period, executed or slept through; :meth:`RealtimeRun.deadline_stats`), :class:`FaultEvent` one
 detected fault of :data:`FAULT_KINDS`, and :class:`RunRecorder` collects both while the loop
-runs. :class:`RunLog` is the JSON-lines log, :func:`step_line` and
-:meth:`RunRecorder.summary_line` its records.
+runs (:class:`LoopState` adds the loop's fault and recovery state). :class:`RunLog` is the
+JSON-lines log, :func:`step_line` and :meth:`RunRecorder.summary_line` its records.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from numpy.typing import NDArray
 
 from .monitors import command_value
 
-__all__ = ["FAULT_KINDS", "FaultEvent", "PeriodRecord", "RealtimeRun", "RunLog", "RunRecorder",
-           "step_line"]
+__all__ = ["FAULT_KINDS", "FaultEvent", "LoopState", "PeriodRecord", "RealtimeRun", "RunLog",
+           "RunRecorder", "step_line"]
 
 #: Kinds of :class:`FaultEvent`: ``read_error``, ``missing``, ``nonfinite``, ``out_of_range``,
 #: ``jump``, ``stale``, ``stuck`` (measurement); ``reference_error``, ``controller_exception``,
@@ -117,8 +117,10 @@ class RealtimeRun:
 
     @property
     def overruns(self) -> int:
-        """Number of periods whose command missed the write deadline (slept-through ones
-        included)."""
+        """Number of periods whose command missed the write deadline.
+
+        Periods slept through are included.
+        """
         return sum(1 for f in self.faults if f.kind == "overrun")
 
     def deadline_stats(self) -> dict[str, float]:
@@ -159,7 +161,7 @@ class RealtimeRun:
         return out
 
     def fault_counts(self) -> dict[str, int]:
-        """Detected faults by kind."""
+        """Count the detected faults by kind."""
         out: dict[str, int] = {}
         for f in self.faults:
             out[f.kind] = out.get(f.kind, 0) + 1
@@ -182,8 +184,11 @@ class PeriodRecord:
     retried: bool = False
 
     def applied(self, u_min: float, u_max: float) -> tuple[float, str]:
-        """The command applied [V] and its mode name: ``u`` in a ``"run"`` or ``"retried"``
-        period (bounds ``u_min``, ``u_max`` [V]), else the safe state (0 V, ``"KEEP"``)."""
+        """Return the command applied [V] and its mode name.
+
+        That is ``u`` in a ``"run"`` or ``"retried"`` period (bounds ``u_min``, ``u_max`` [V]),
+        else the safe state (0 V, ``"KEEP"``).
+        """
         cv = command_value(self.u, u_min, u_max) if self.state in ("run", "retried") else ""
         return cv if not isinstance(cv, str) else (0.0, "KEEP")
 
@@ -219,16 +224,22 @@ class RunRecorder:
 
     def executed(self, p: PeriodRecord, Ts: float, done: float, v: float, mode: str,
                  status: str) -> dict[str, Any]:
-        """Record period ``p``, finished at ``done`` [s] with command ``v`` [V] / ``mode``
-        applied and controller status ``status``; returns its log line."""
+        """Record period ``p`` and return its log line.
+
+        The period finished at ``done`` [s] with command ``v`` [V] / ``mode`` applied and
+        controller status ``status``.
+        """
         late, comp = p.wake - p.deadline, done - p.wake
         self.append(p.k, late, comp, p.y, v, mode, p.state, p.kind)
         return step_line(p.k, p.k * Ts, late, comp, p.y, v, mode, p.state, p.kind, p.detail,
                          status)
 
     def skip(self, k: int, Ts: float, late: float) -> dict[str, Any]:
-        """Record period ``k`` as slept through, ``late`` [s] after its deadline (an overrun
-        the device's own deadline made safe); returns its log line."""
+        """Record period ``k`` as slept through and return its log line.
+
+        The loop woke ``late`` [s] after the period's deadline (an overrun the device's own
+        deadline made safe).
+        """
         self.faults.append(FaultEvent(k, "overrun", f"period slept through: the loop woke "
                                       f"{late:.6f} s after its deadline", 1))
         self.append(k, late, 0.0, math.nan, 0.0, "KEEP", "skipped", "overrun")
@@ -236,7 +247,7 @@ class RunRecorder:
                          "period slept through", "")
 
     def to_run(self, Ts: float) -> RealtimeRun:
-        """The record so far, period ``Ts`` [s] (``config`` copied)."""
+        """Return the record so far, period ``Ts`` [s] (``config`` copied)."""
         return RealtimeRun(
             k=np.array(self.ks, dtype=np.int64), deadline=np.array(self.ks, dtype=float) * Ts,
             lateness=np.array(self.late), compute=np.array(self.comp),
@@ -246,19 +257,35 @@ class RunRecorder:
             recoveries=self.recoveries, config=dict(self.config))
 
     def summary_line(self, Ts: float) -> dict[str, Any]:
-        """The log's closing record: the stop, fault counts by kind, deadline statistics."""
+        """Return the log's closing record: the stop, fault counts by kind, deadline statistics."""
         run = self.to_run(Ts)
         return {"type": "summary", "stopped": run.stopped, "stop_reason": run.stop_reason,
                 "faults": run.fault_counts(), **run.deadline_stats()}
 
 
+class LoopState(RunRecorder):
+    """State of one :meth:`~.loop.RealtimeLoop.run`: the record being written, fault and recovery.
+
+    ``n`` periods from clock time ``t0`` [s]; ``k`` is the current period, ``r_now`` the
+    reference r(t_k) [mm] previewed at ``k - 1``.
+    """
+
+    def __init__(self, n: int, t0: float) -> None:
+        super().__init__()
+        self.n, self.t0, self.k = n, t0, 0
+        self.faulted = False          # in fault or recovery: safe state held
+        self.good_run = 0             # consecutive good measurements while faulted
+        self.first_good = -1
+        self.r_now = math.nan         # r(t_k), previewed at k - 1
+        self.summary_written = False
+
+
 def step_line(k: int, t: float, lateness: float, compute: float, y: float | None, u: float,
               mode: str, state: str, reason: str, detail: str, status: str) -> dict[str, Any]:
-    """The log record of one period (``t = k Ts`` [s], ``y`` [mm] or None, ``u`` [V])."""
+    """Return the log record of one period (``t = k Ts`` [s], ``y`` [mm] or None, ``u`` [V])."""
     return {"type": "step", "k": k, "t": t, "lateness": lateness, "compute": compute, "y": y,
             "u": u, "mode": mode, "state": state, "reason": reason, "detail": detail,
             "status": status}
-
 
 
 class RunLog:

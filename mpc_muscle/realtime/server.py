@@ -118,14 +118,17 @@ class RemoteRigIO:
         self._reply(60.0)
 
     def read(self) -> Measurement | None:
-        """The plant's measurement at the start of the current period (``OSError`` when the
-        server does not answer within five periods: a read fault for the loop)."""
+        """Return the plant's measurement at the start of the current period.
+
+        ``OSError`` when the server does not answer within five periods (``5 Ts`` [s]): a read
+        fault for the loop.
+        """
         self._conn.send(("read",))
         m: Measurement | None = self._reply(5.0 * self.Ts)
         return m
 
     def write(self, command: Any) -> None:
-        """The command for the current period (voltage [V] or ``ValveMode``)."""
+        """Send the command for the current period (voltage [V] or ``ValveMode``)."""
         self._conn.send(("write", command))
 
     def safe_state(self) -> None:
@@ -133,15 +136,16 @@ class RemoteRigIO:
         self._conn.send(("safe",))
 
     def report(self) -> dict[str, Any]:
-        """``applied`` (command per plant period), ``expired_periods``, ``writes``."""
+        """Return ``applied`` (command per plant period), ``expired_periods``, ``writes``."""
         self._conn.send(("report",))
         out: dict[str, Any] = self._reply(10.0)
         return out
 
 
 class RigServer:
-    """Start a :class:`~mpc_muscle.rig.plant.VirtualRig` in a child process; a context manager
-    returning the :class:`RemoteRigIO` device.
+    """Start a :class:`~mpc_muscle.rig.plant.VirtualRig` in a child process.
+
+    A context manager returning the :class:`RemoteRigIO` device.
 
     Parameters
     ----------

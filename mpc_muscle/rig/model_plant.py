@@ -107,7 +107,7 @@ class ModelPlant:
         return Measurement(t=self._k * self.Ts, displacement=y)
 
     def measure(self) -> Measurement:
-        """Current measurement without advancing time (a fresh noise sample)."""
+        """Return the current measurement without advancing time (a fresh noise sample)."""
         return self._measure()
 
     def step(self, command: Any) -> Measurement:

@@ -121,8 +121,10 @@ class RigParameters:
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> RigParameters:
-        """Read ``{section: {name: {value, unit, note}}}`` from ``path`` (default: the shipped
-        ``models/virtual-rig.toml``, found like the model catalogue)."""
+        """Read ``{section: {name: {value, unit, note}}}`` from ``path``.
+
+        Default: the shipped ``models/virtual-rig.toml``, found like the model catalogue.
+        """
         if path is None:
             return _default_parameters()
         return _read_parameters(Path(path))

@@ -214,7 +214,7 @@ class VirtualRig:
         self.reset(seed)
 
     def _rest_displacement(self) -> float:
-        """Static rest at 0 MPa with w = 0: the rubber carries the load and wire."""
+        """Return the static rest [mm] at 0 MPa, w = 0: the rubber carries the load and wire."""
         P = self.params
         if self.isometric_length is not None:
             return self.geometry.L0 - self.isometric_length
@@ -285,7 +285,7 @@ class VirtualRig:
         return self._p * S - self._rubber(self._l)
 
     def measure(self) -> Measurement:
-        """The latest measurement (sensors are sampled once per step; no time advance)."""
+        """Return the latest measurement (sensors are sampled once per step; no time advance)."""
         return self._last
 
     def _measure(self, fwd1: float, fwd2: float, advance: bool = True) -> Measurement:
@@ -342,7 +342,9 @@ class VirtualRig:
         self._last = self._measure(f1, f2)
         return self._last
 
-    def _advance(self) -> tuple[float, float]:
+    def _advance(self) -> tuple[float, float]:  # noqa: C901
+        # One function on purpose: the rig's inlined hot loop (state kept in locals);
+        # splitting it into helpers costs speed.
         """Integrate one sample period; return the forward volumes through PV1, PV2 [mm^3]."""
         P = self.params
         g = self.geometry
@@ -492,8 +494,7 @@ class VirtualRig:
         self._mass = P.moving_mass + self.load_kg
 
     def with_params(self, **changes: float) -> VirtualRig:
-        """A new rig with the same settings and some parameters changed (``dataclasses.replace``).
-        """
+        """Return a new rig, same settings, some parameters changed (``dataclasses.replace``)."""
         return VirtualRig(self.load_kg, self.Ts, self.valves_kind, self.supply_pressure,
                           self.seed, mode=self.mode, isometric_length=self.isometric_length,
                           flowmeters=self.flowmeters, params=replace(self.params, **changes))

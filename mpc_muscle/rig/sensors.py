@@ -64,7 +64,7 @@ class Potentiometer:
         self.resolution = finite_float("potentiometer resolution", resolution, "mm", lo=0.0)
 
     def read(self, displacement: float, noise: NoiseStream) -> float:
-        """Reading [mm] of the true displacement [mm]."""
+        """Return the reading [mm] of the true displacement [mm]."""
         return quantise(displacement + self.noise * noise.normal(), self.resolution)
 
 

@@ -72,7 +72,7 @@ ALIASES: dict[str, tuple[str | None, str]] = {
 }
 
 def _controller_defaults() -> dict[str, dict[str, Any]]:
-    """kind -> the settings of its thesis configuration (:mod:`mpc_muscle.configs`)."""
+    """Return kind -> the settings of its thesis configuration (:mod:`mpc_muscle.configs`)."""
     from ..configs import KIND_DEFAULT, THESIS
 
     out = {}
@@ -99,7 +99,7 @@ OFFSET_NO_LOAD, OFFSET_LOADED = 95.0, 75.0
 
 # -- configurations --------------------------------------------------------------------------
 def default_config() -> dict[str, Any]:
-    """The base configuration: thesis MPC on the virtual rig, thesis sine, 30 s, seed 0."""
+    """Return the base configuration: thesis MPC on the virtual rig, thesis sine, 30 s, seed 0."""
     return {"controller": {"kind": "mpc"}, "plant": {"kind": "rig"},
             "reference": {"kind": "sine"}, "duration": 30.0, "seed": 0}
 
@@ -173,7 +173,7 @@ def grid(base: Mapping[str, Any] | None = None, **axes: Any) -> list[dict[str, A
 
 
 def normalize(config: Mapping[str, Any]) -> dict[str, Any]:
-    """A complete copy of ``config``: kinds and thesis defaults filled in, keys checked.
+    """Return a complete copy of ``config``: kinds and thesis defaults filled in, keys checked.
 
     The sine offset ``None`` becomes 95 mm without load and 75 mm under load; the rig's valves
     default to ``"onoff"`` for the On/Off controllers, else ``"proportional"``.
@@ -290,7 +290,7 @@ def build(config: Mapping[str, Any]) -> tuple[Any, Any, Any, float, int]:
 
 
 def flatten(cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """A configuration as one flat row: ``controller.Hp``, ``plant.load_kg``, ..."""
+    """Return a configuration as one flat row: ``controller.Hp``, ``plant.load_kg``, ..."""
     row: dict[str, Any] = {}
     for section in SECTIONS:
         sec = cfg.get(section)

@@ -266,94 +266,133 @@ class _WorkerPool:
 
     def run(self, configs: list[Any], done: Callable[[int, dict[str, Any]], None],
             batch: int | None) -> None:
-        n = len(configs)
-        bsize = batch if batch else max(1, min(16, n // (self.jobs * 8)))
-        queue: deque[int] = deque(range(n))
-        attempts = [0] * n
-        workers = [_Worker(self.ctx) for _ in range(self.jobs)]
-        finished = 0
-        idle_deaths = 0          # workers that died holding no started configuration
+        """Run ``configs`` on the workers, calling ``done(i, row)`` as each one finishes.
 
-        def feed(w: _Worker) -> None:
-            take = [queue.popleft() for _ in range(min(bsize, len(queue)))]
-            if take:
-                w.pending.extend(take)
-                w.conn.send([(i, configs[i]) for i in take])
+        ``batch`` configurations are handed to a worker at a time (default: chosen from the
+        sweep size). The workers are stopped on the way out, also on ``KeyboardInterrupt``.
+        """
+        _PoolRun(self, configs, done, batch).run()
 
-        def lost(w: _Worker, why: str, retry: bool) -> None:
-            nonlocal finished
-            cur = w.current
-            rest = [i for i in w.pending if i != cur]
-            queue.extendleft(reversed(rest))
-            if cur is not None:
-                attempts[cur] += 1
-                if retry and attempts[cur] <= RETRIES:
-                    queue.appendleft(cur)
-                else:
-                    done(cur, _error_row(configs[cur], why,
-                                         time.perf_counter() - w.t_start))
-                    finished += 1
-            w.kill()
 
+class _PoolRun:
+    """One :meth:`_WorkerPool.run`: the queue, the workers and what each of them holds."""
+
+    def __init__(self, pool: _WorkerPool, configs: list[Any],
+                 done: Callable[[int, dict[str, Any]], None], batch: int | None) -> None:
+        self.jobs, self.timeout, self.ctx = pool.jobs, pool.timeout, pool.ctx
+        self.configs, self.done = configs, done
+        self.n = n = len(configs)
+        self.bsize = batch if batch else max(1, min(16, n // (self.jobs * 8)))
+        self.queue: deque[int] = deque(range(n))
+        self.attempts = [0] * n
+        self.workers = [_Worker(self.ctx) for _ in range(self.jobs)]
+        self.finished = 0
+        self.idle_deaths = 0     # workers that died holding no started configuration
+
+    def run(self) -> None:
+        """Feed the workers and serve them until every configuration has its row."""
         try:
-            for w in workers:
-                feed(w)
-            while finished < n:
-                now = time.perf_counter()
-                wait_for = 1.0
-                if self.timeout is not None:
-                    for w in workers:
-                        if w.current is not None:
-                            wait_for = min(wait_for, w.t_start + self.timeout - now)
-                ready = wait([w.conn for w in workers] + [w.proc.sentinel for w in workers],
-                             timeout=max(wait_for, 0.0))
-                for idx, w in enumerate(list(workers)):
-                    replace = False
-                    if w.conn in ready:
-                        try:
-                            while w.conn.poll():
-                                msg = w.conn.recv()
-                                if msg[0] == "start":
-                                    w.current, w.t_start = msg[1], time.perf_counter()
-                                else:
-                                    _, i, row = msg
-                                    w.pending.remove(i)
-                                    w.current = None
-                                    done(i, row)
-                                    finished += 1
-                        except (EOFError, OSError):
-                            pass
-                    if not w.proc.is_alive():
-                        code = w.proc.exitcode
-                        idle_deaths = idle_deaths + 1 if w.current is None else 0
-                        lost(w, f"worker: the process died (exit code {code}) twice running "
-                                f"this configuration", retry=True)
-                        if idle_deaths > 2 * self.jobs:   # workers cannot even start
-                            for i in list(queue):
-                                done(i, _error_row(configs[i], f"worker: worker processes "
-                                                   f"exit at start (exit code {code})"))
-                                finished += 1
-                            queue.clear()
-                        replace = True
-                    elif (self.timeout is not None and w.current is not None
-                          and time.perf_counter() - w.t_start > self.timeout):
-                        lost(w, f"timeout: the configuration ran longer than "
-                                f"{self.timeout:g} s", retry=False)
-                        replace = True
-                    if replace:
-                        workers[idx] = w = _Worker(self.ctx)
-                    if not w.pending and queue:
-                        feed(w)
+            for w in self.workers:
+                self.feed(w)
+            while self.finished < self.n:
+                ready = wait([w.conn for w in self.workers]
+                             + [w.proc.sentinel for w in self.workers],
+                             timeout=self._wait_time())
+                for idx, w in enumerate(list(self.workers)):
+                    self._serve(idx, w, ready)
         finally:
-            for w in workers:
-                try:
-                    w.conn.send(None)
-                except (OSError, EOFError, BrokenPipeError):
-                    pass
-            for w in workers:
-                w.proc.join(timeout=2.0)
-                if w.proc.is_alive():
-                    w.kill()
+            self._shutdown()
+
+    def feed(self, w: _Worker) -> None:
+        """Hand the next batch of queued configurations to worker ``w``."""
+        take = [self.queue.popleft() for _ in range(min(self.bsize, len(self.queue)))]
+        if take:
+            w.pending.extend(take)
+            w.conn.send([(i, self.configs[i]) for i in take])
+
+    def lost(self, w: _Worker, why: str, retry: bool) -> None:
+        """Kill worker ``w``: requeue what it held; retry or fail (``why``) its current one."""
+        cur = w.current
+        rest = [i for i in w.pending if i != cur]
+        self.queue.extendleft(reversed(rest))
+        if cur is not None:
+            self.attempts[cur] += 1
+            if retry and self.attempts[cur] <= RETRIES:
+                self.queue.appendleft(cur)
+            else:
+                self.done(cur, _error_row(self.configs[cur], why,
+                                          time.perf_counter() - w.t_start))
+                self.finished += 1
+        w.kill()
+
+    def _wait_time(self) -> float:
+        """Return how long to wait for the workers [s]: 1 s, or less until the next timeout."""
+        now = time.perf_counter()
+        wait_for = 1.0
+        if self.timeout is not None:
+            for w in self.workers:
+                if w.current is not None:
+                    wait_for = min(wait_for, w.t_start + self.timeout - now)
+        return max(wait_for, 0.0)
+
+    def _serve(self, idx: int, w: _Worker, ready: list[Any]) -> None:
+        """Serve worker ``idx``: its messages, its death or timeout (then a new one), food."""
+        if w.conn in ready:
+            self._receive(w)
+        replace = False
+        if not w.proc.is_alive():
+            self._died(w)
+            replace = True
+        elif (self.timeout is not None and w.current is not None
+              and time.perf_counter() - w.t_start > self.timeout):
+            self.lost(w, f"timeout: the configuration ran longer than "
+                         f"{self.timeout:g} s", retry=False)
+            replace = True
+        if replace:
+            self.workers[idx] = w = _Worker(self.ctx)
+        if not w.pending and self.queue:
+            self.feed(w)
+
+    def _receive(self, w: _Worker) -> None:
+        """Take worker ``w``'s ``start`` / ``done`` messages; a broken pipe is left to death."""
+        try:
+            while w.conn.poll():
+                msg = w.conn.recv()
+                if msg[0] == "start":
+                    w.current, w.t_start = msg[1], time.perf_counter()
+                else:
+                    _, i, row = msg
+                    w.pending.remove(i)
+                    w.current = None
+                    self.done(i, row)
+                    self.finished += 1
+        except (EOFError, OSError):
+            pass
+
+    def _died(self, w: _Worker) -> None:
+        """Handle the death of worker ``w``; fail the queue if workers cannot even start."""
+        code = w.proc.exitcode
+        self.idle_deaths = self.idle_deaths + 1 if w.current is None else 0
+        self.lost(w, f"worker: the process died (exit code {code}) twice running "
+                     f"this configuration", retry=True)
+        if self.idle_deaths > 2 * self.jobs:   # workers cannot even start
+            for i in list(self.queue):
+                self.done(i, _error_row(self.configs[i], f"worker: worker processes "
+                                        f"exit at start (exit code {code})"))
+                self.finished += 1
+            self.queue.clear()
+
+    def _shutdown(self) -> None:
+        """Tell every worker to stop; kill those still alive after 2 s."""
+        for w in self.workers:
+            try:
+                w.conn.send(None)
+            except (OSError, EOFError, BrokenPipeError):
+                pass
+        for w in self.workers:
+            w.proc.join(timeout=2.0)
+            if w.proc.is_alive():
+                w.kill()
 
 
 # -- Dask ----------------------------------------------------------------------------------------

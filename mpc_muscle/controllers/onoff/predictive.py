@@ -144,8 +144,10 @@ class PredictiveOnOff(Controller):
 
     @property
     def predictor(self) -> ModePredictor:
-        """The prediction model of the three modes (:class:`~.predictors.LinearPredictor` or
-        :class:`~.predictors.HybridPredictor`)."""
+        """The prediction model of the three modes.
+
+        A :class:`~.predictors.LinearPredictor` or a :class:`~.predictors.HybridPredictor`.
+        """
         return self._pred
 
     def _horizon_limit(self, method: str) -> tuple[int, str]:
@@ -159,7 +161,7 @@ class PredictiveOnOff(Controller):
         return MAX_HORIZON[method], "a first-order ARX model"
 
     def _method_for(self, x: NDArray[np.float64], r: NDArray[np.float64]) -> str:
-        """The exact method that is faster for this step (``method="auto"``, see above)."""
+        """Return the exact method that is faster for this step (``method="auto"``, see above)."""
         if self.method != "auto":
             return self.method
         P = self.horizon
@@ -180,6 +182,10 @@ class PredictiveOnOff(Controller):
 
     # -- state -----------------------------------------------------------------------------
     def reset(self) -> None:
+        """Forget all history: valves closed before (past inputs 0 V), no previous sequence.
+
+        The next ``step`` is treated as the first one.
+        """
         self._hist.reset()
         self._outlier = False
         self._jump_gate.reset()
@@ -190,7 +196,10 @@ class PredictiveOnOff(Controller):
         self.info = StepInfo()
 
     def _update_state(self, y: float) -> None:
-        """The model state at k from the measurement l(k) [mm] and the mode applied at k-1."""
+        """Update the model state at k.
+
+        From the measurement l(k) [mm] and the mode applied at k-1.
+        """
         arx = self._arx
         ly = y - arx.y_op
         x = self._x
@@ -216,12 +225,14 @@ class PredictiveOnOff(Controller):
             x[-1] = x[-1] + model.boucwen.increment(float(x[-1]), dl)
 
     def _applied_voltage(self) -> float:
-        """The mode applied from k-1 to k as an input deviation ``u(k-1) - u_op`` [V]."""
+        """Return the mode applied from k-1 to k as an input deviation ``u(k-1) - u_op`` [V]."""
         return MODE_ORDER[self._prev].voltage - self._arx.u_op
 
     def _skip_sample(self) -> None:
-        """A lost measurement: the applied mode enters the input history, the output history
-        (and w) stay as they were until the next measurement."""
+        """Handle a lost measurement: the applied mode enters the input history.
+
+        The output history (and w) stay as they were until the next measurement.
+        """
         if self._hist.started and self._arx.n_past_u > 0:
             na = self._arx.na
             outputs = self._x[:na].copy()

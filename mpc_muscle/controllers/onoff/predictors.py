@@ -55,13 +55,17 @@ class ModePredictor(Protocol):
 
     @property
     def first_order_maps(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-        """``(p, q)``, shape ``(3,)`` each, of ``l' = p_m l + q_m`` for a first-order affine
-        model (mode order :data:`~.modes.MODE_ORDER`), else None."""
+        """``(p, q)``, shape ``(3,)`` each, of ``l' = p_m l + q_m``, or None.
+
+        For a first-order affine model (mode order :data:`~.modes.MODE_ORDER`), else None.
+        """
         ...
 
     def tables(self, L: int) -> tuple[NDArray[np.float64], ...] | None:
-        """Affine prediction of all 3^L sequences of length L (see
-        :meth:`LinearPredictor.tables`), or None when the model is not affine."""
+        """Return the affine prediction of all 3^L sequences of length L, or None.
+
+        See :meth:`LinearPredictor.tables`; None when the model is not affine.
+        """
         ...
 
     def children(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -70,9 +74,11 @@ class ModePredictor(Protocol):
 
     def reach(self, X: NDArray[np.float64], r: NDArray[np.float64]
               ) -> tuple[NDArray[np.float64], NDArray[np.int64] | None]:
-        """Lower bound of the remaining cost ``(n,)`` [mm^2], and the code of a continuation
-        attaining it per node (``-1``: not attained), or None (see
-        :meth:`LinearPredictor.reach`)."""
+        """Return a lower bound of the remaining cost ``(n,)`` [mm^2] and its attainers.
+
+        The second item is the code of a continuation attaining the bound per node (``-1``: not
+        attained), or None (see :meth:`LinearPredictor.reach`).
+        """
         ...
 
     def reach_bound(self, X: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -158,8 +164,10 @@ class LinearPredictor:
 
     @property
     def first_order_maps(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-        """``(p, q)``, shape ``(3,)`` each (read-only), of ``l' = p_m l + q_m`` when
-        ``nx == 1``, else None."""
+        """``(p, q)``, shape ``(3,)`` each (read-only), of ``l' = p_m l + q_m``, or None.
+
+        The maps exist when ``nx == 1``, else None.
+        """
         return self._maps
 
     def tables(self, L: int) -> tuple[NDArray[np.float64], ...]:

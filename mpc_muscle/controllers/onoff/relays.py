@@ -60,6 +60,7 @@ class RelayOnOff(Controller):
         self.reset()
 
     def reset(self) -> None:
+        """Forget the previous mode; the next ``step`` is treated as the first one."""
         self._prev: ValveMode | None = None
         self.info = StepInfo()
 

@@ -250,8 +250,11 @@ class SequenceSearch:
             X, g, last, code = X[i:i + 1], g[i:i + 1], last[i:i + 1], code[i:i + 1]
         raise AssertionError("unreachable")  # pragma: no cover
 
-    def solve_bnb(self, x: NDArray[np.float64], r: NDArray[np.float64], prev: int,
+    def solve_bnb(self, x: NDArray[np.float64], r: NDArray[np.float64], prev: int,  # noqa: C901
                   warm: list[list[int]] | None = None) -> tuple[float, int, int]:
+        # One function on purpose: the branch-and-bound inner loop shares the incumbent and
+        # the node arrays across resolve / dive / prune / expand; helpers would have to pass
+        # them all back and forth.
         """Exact branch-and-bound over blocks of (up to 4) levels.
 
         The tree of mode sequences is cut into blocks; all 3^L continuations of every
@@ -332,8 +335,11 @@ class SequenceSearch:
 
 
 def enumeration_code(i: int, L0: int, P: int) -> int:
-    """Lexicographic code of enumeration index i: a lexicographic prefix of L0 levels, then
-    mode-major levels (the level-j mode is digit j - L0 from the least significant)."""
+    """Return the lexicographic code of enumeration index i.
+
+    The index is a lexicographic prefix of L0 levels, then mode-major levels (the level-j mode
+    is digit j - L0 from the least significant).
+    """
     N0 = 3 ** L0
     c, i = i % N0, i // N0
     for _ in range(P - L0):
