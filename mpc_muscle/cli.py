@@ -10,14 +10,11 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import NoReturn
 
 import numpy as np
 
 from . import catalog, sweep
-
-if TYPE_CHECKING:
-    from .references import Reference
 
 
 def _fmt_poles(p: np.ndarray) -> str:
@@ -166,31 +163,13 @@ def _read_sim_toml(path: str) -> dict[str, object]:
     return opts
 
 
-def _sim_reference(kind: str, off: float, amp: float, freq: float) -> Reference:
-    """Return the reference of shape ``kind`` with offset ``off`` [mm], amplitude ``amp`` [mm].
-
-    ``freq`` [Hz] is the sine's frequency and the rectangle's 1 / period (10 s period for
-    ``freq <= 0``); a step goes from ``off`` to ``off + amp`` at t = 1 s.
-    """
-    from .references import Constant, Rectangle, Sine, Step
-
-    if kind == "sine":
-        return Sine(offset=off, amplitude=amp, frequency=freq)
-    if kind == "step":
-        return Step(final=off + amp, t_step=1.0, initial=off)
-    if kind == "rectangle":
-        return Rectangle(low=off - amp, high=off + amp, period=1.0 / freq if freq > 0 else 10.0)
-    if kind == "constant":
-        return Constant(off)
-    raise ValueError(f"reference must be one of sine, step, rectangle, constant, got {kind!r}")
-
-
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run one configuration from flags or a TOML file (flags given explicitly win)."""
     from pathlib import Path
 
-    from .experiments import configuration, file_key, run_configuration, thesis_offset
+    from .experiments import configuration, file_key, run_configuration
     from .plotting import plot_tracking
+    from .references import THESIS_AMPLITUDE, THESIS_FREQUENCY, shaped_reference, thesis_offset
 
     opts: dict[str, object] = _read_sim_toml(args.config) if args.config else {}
     for k in _SIM_KEYS:
@@ -203,10 +182,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise ValueError(f"load must be >= 0 kg, got {load}")
     duration = float(opts.get("duration", 30.0))  # type: ignore[arg-type]
     off = float(opts.get("offset", thesis_offset(load)))  # type: ignore[arg-type]
-    amp = float(opts.get("amplitude", 25.0))  # type: ignore[arg-type]
-    freq = float(opts.get("frequency", 0.2))  # type: ignore[arg-type]
+    amp = float(opts.get("amplitude", THESIS_AMPLITUDE))  # type: ignore[arg-type]
+    freq = float(opts.get("frequency", THESIS_FREQUENCY))  # type: ignore[arg-type]
     kind = str(opts.get("reference", "sine"))
-    ref = _sim_reference(kind, off, amp, freq)
+    ref = shaped_reference(kind, off, amp, freq)
     seed = int(opts.get("seed", 1))  # type: ignore[call-overload]
     run = run_configuration(c, load, duration, reference=ref, seed=seed)
     skip = float(opts.get("skip", min(5.0, duration / 2)))  # type: ignore[arg-type]

@@ -29,34 +29,28 @@ from typing import Any
 
 from ._io import atomic_write_text
 from .configs import NOMINAL_Y_OP, RELAY_BAND, THESIS, ControllerConfig, nominal, resolve
-from .references import Sine
+from .references import (
+    THESIS_AMPLITUDE,
+    THESIS_FREQUENCY,
+    THESIS_OFFSET_LOADED,
+    THESIS_OFFSET_NO_LOAD,
+    thesis_offset,
+    thesis_sine,
+)
 from .rig import VirtualRig
 from .sim import Run, simulate
 
-__all__ = ["CONFIGURATIONS", "METRIC_KEYS", "NOMINAL_Y_OP", "RELAY_BAND", "SKIP", "Comparison",
-           "Configuration", "compare", "configuration", "file_key", "format_table", "nominal",
-           "run_configuration", "thesis_offset", "thesis_sine", "tidy_csv"]
+__all__ = ["CONFIGURATIONS", "METRIC_KEYS", "NOMINAL_Y_OP", "RELAY_BAND", "SKIP",
+           "THESIS_AMPLITUDE", "THESIS_FREQUENCY", "Comparison", "Configuration", "compare",
+           "configuration", "file_key", "format_table", "nominal", "run_configuration",
+           "thesis_offset", "thesis_sine", "tidy_csv"]
 
 #: reference offset [mm] per load [kg] (sections 5.2 and 5.6.4)
-THESIS_OFFSET = {0.0: 95.0, 3.5: 75.0}
-#: thesis sine: amplitude [mm], frequency [Hz]
-THESIS_AMPLITUDE = 25.0
-THESIS_FREQUENCY = 0.2
+THESIS_OFFSET = {0.0: THESIS_OFFSET_NO_LOAD, 3.5: THESIS_OFFSET_LOADED}
 #: seconds left out of the metrics at the start (the start-up from rest at 0 mm)
 SKIP = 5.0
 METRIC_KEYS = ("mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
                "step_time_median", "step_time_p99")
-
-
-def thesis_offset(load_kg: float) -> float:
-    """Sine offset [mm] for a load [kg]: 95 mm without load, 75 mm with any load."""
-    return THESIS_OFFSET.get(float(load_kg), 95.0 if load_kg == 0 else 75.0)
-
-
-def thesis_sine(load_kg: float = 0.0, frequency: float = THESIS_FREQUENCY,
-                amplitude: float = THESIS_AMPLITUDE) -> Sine:
-    """Thesis reference: ``offset(load) + 25 sin(2 pi 0.2 t)`` [mm]."""
-    return Sine(offset=thesis_offset(load_kg), amplitude=amplitude, frequency=frequency)
 
 
 #: the configurations ``compare`` runs (every thesis configuration of :mod:`~mpc_muscle.configs`

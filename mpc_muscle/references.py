@@ -200,6 +200,88 @@ class Constant(Reference):
         return np.full(np.shape(np.asarray(t, dtype=float)), float(self.value))
 
 
+#: thesis sine (sections 5.2 and 5.6.4): offset [mm] without / with load, amplitude [mm],
+#: frequency [Hz]
+THESIS_OFFSET_NO_LOAD = 95.0
+THESIS_OFFSET_LOADED = 75.0
+THESIS_AMPLITUDE = 25.0
+THESIS_FREQUENCY = 0.2
+
+#: the reference kinds of configuration files, sweeps and the CLI, and their classes
+REFERENCE_KINDS: dict[str, type[Reference]] = {
+    "sine": Sine, "rectangle": Rectangle, "step": Step, "staircase": Staircase,
+    "prbs": PRBSReference, "constant": Constant, "csv": Samples,
+}
+
+
+def thesis_offset(load_kg: float) -> float:
+    """Return the thesis sine's offset [mm] for a load [kg]: 95 mm without load, 75 mm with."""
+    return THESIS_OFFSET_NO_LOAD if float(load_kg) == 0.0 else THESIS_OFFSET_LOADED
+
+
+def thesis_sine(load_kg: float = 0.0, frequency: float = THESIS_FREQUENCY,
+                amplitude: float = THESIS_AMPLITUDE) -> Sine:
+    """Return the thesis reference ``offset(load) + 25 sin(2 pi 0.2 t)`` [mm] (load [kg])."""
+    return Sine(offset=thesis_offset(load_kg), amplitude=amplitude, frequency=frequency)
+
+
+def make_reference(kind: str, **params: Any) -> Reference:
+    """Build a reference from its kind and keyword parameters.
+
+    The one reference factory of the CLI, configuration files and sweeps.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`REFERENCE_KINDS` (``"csv"``: :meth:`Samples.from_csv` with ``path``,
+        optional ``time`` and ``column``).
+    **params
+        The class's keywords (e.g. ``offset`` [mm], ``amplitude`` [mm], ``frequency`` [Hz] for
+        ``"sine"``; ``levels`` [mm] as any sequence for ``"staircase"``).
+
+    Raises
+    ------
+    ValueError
+        Unknown kind, a CSV reference without ``path``, or parameters the class refuses.
+    """
+    if kind not in REFERENCE_KINDS:
+        raise ValueError(f"reference kind must be one of {sorted(REFERENCE_KINDS)}, "
+                         f"got {kind!r}")
+    if kind == "csv":
+        if "path" not in params:
+            raise ValueError("reference kind 'csv' needs a 'path'")
+        kw = dict(params)
+        return Samples.from_csv(kw.pop("path"), **kw)
+    if kind == "staircase" and "levels" in params:
+        params = {**params, "levels": tuple(params["levels"])}
+    try:
+        return REFERENCE_KINDS[kind](**params)
+    except TypeError as exc:   # an unknown keyword
+        raise ValueError(f"reference {kind!r}: {exc}") from None
+
+
+def shaped_reference(kind: str, offset: float, amplitude: float,
+                     frequency: float) -> Reference:
+    """Return a reference of ``kind`` about ``offset`` [mm] with ``amplitude`` [mm].
+
+    The form of the CLI's ``simulate`` flags.
+    ``frequency`` [Hz] is the sine's frequency and the rectangle's 1 / period (a 10 s period for
+    ``frequency <= 0``); a step goes from ``offset`` to ``offset + amplitude`` at t = 1 s; a
+    constant stays at ``offset``.
+    """
+    shapes: dict[str, dict[str, Any]] = {
+        "sine": {"offset": offset, "amplitude": amplitude, "frequency": frequency},
+        "step": {"final": offset + amplitude, "t_step": 1.0, "initial": offset},
+        "rectangle": {"low": offset - amplitude, "high": offset + amplitude,
+                      "period": 1.0 / frequency if frequency > 0 else 10.0},
+        "constant": {"value": offset},
+    }
+    if kind not in shapes:
+        raise ValueError(f"reference must be one of sine, step, rectangle, constant, "
+                         f"got {kind!r}")
+    return make_reference(kind, **shapes[kind])
+
+
 def as_reference(reference: Any, Ts: float | None = None) -> Reference:
     """Return a :class:`Reference` made from ``reference``.
 

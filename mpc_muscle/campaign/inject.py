@@ -67,7 +67,7 @@ def exact_disabled(cls: type) -> type:
             return QPSolution(QPStatus.FAILED, 0, 0.0, np.full(q.size, np.nan))
 
     def injected(self: Any) -> int:
-        return int(getattr(self._qp, "injected_failures", 0))
+        return int(getattr(self.qp_solver, "injected_failures", 0))
 
     return type(f"{cls.__name__}NoExact", (cls,), {"certified_solver": FailingExact,
                                                     "injected_failures": property(injected)})

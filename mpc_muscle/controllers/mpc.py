@@ -475,6 +475,11 @@ class MPC(Controller):
         return self._unconstrained(p, u_prev)
 
     @property
+    def qp_solver(self) -> CertifiedSolver | None:
+        """The certified QP solver of the iterative path (None for the exact box solvers)."""
+        return self._qp
+
+    @property
     def exact_completions(self) -> int:
         """Steps whose QP the iterative solver did not certify and DAQP solved exactly."""
         return 0 if self._qp is None else self._qp.exact_completions

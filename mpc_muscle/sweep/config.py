@@ -22,6 +22,8 @@ import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
+from ..references import REFERENCE_KINDS, thesis_offset
+
 __all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "METRIC_COLUMNS", "SECTIONS", "TIMING_COLUMNS",
            "TOP_LEVEL", "build", "default_config", "flatten", "grid", "normalize",
            "parse_grid"]
@@ -91,10 +93,8 @@ PLANT_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 REFERENCE_DEFAULTS: dict[str, dict[str, Any]] = {
     "sine": {"offset": None, "amplitude": 25.0, "frequency": 0.2, "phase": 0.0},
-    "rectangle": {}, "step": {}, "staircase": {}, "prbs": {}, "constant": {}, "csv": {},
+    **{k: {} for k in REFERENCE_KINDS if k != "sine"},
 }
-#: thesis sine offsets [mm]: 95 mm without load, 75 mm under load (SPEC section 9)
-OFFSET_NO_LOAD, OFFSET_LOADED = 95.0, 75.0
 
 
 # -- configurations --------------------------------------------------------------------------
@@ -210,8 +210,7 @@ def normalize(config: Mapping[str, Any]) -> dict[str, Any]:
         plant.setdefault("valves", conf.valves)
         plant.setdefault("Ts", conf.Ts)
     if ref["kind"] == "sine" and ref.get("offset") is None:
-        loaded = float(plant.get("load_kg", 0.0) or 0.0) > 0.0
-        ref["offset"] = OFFSET_LOADED if loaded else OFFSET_NO_LOAD
+        ref["offset"] = thesis_offset(float(plant.get("load_kg", 0.0) or 0.0))
     cfg["duration"] = config.get("duration", 30.0)
     cfg["seed"] = config.get("seed", 0)
     cfg["skip"] = config.get("skip", 0.0)
@@ -253,20 +252,9 @@ def _build_controller(c: dict[str, Any], Ts: float) -> Any:
 
 
 def _build_reference(r: dict[str, Any]) -> Any:
-    from .. import references as refs
+    from ..references import make_reference
 
-    kind = r["kind"]
-    kw = {k: v for k, v in r.items() if k != "kind"}
-    if kind == "csv":
-        if "path" not in kw:
-            raise ValueError("reference kind 'csv' needs a 'path'")
-        return refs.Samples.from_csv(kw.pop("path"), **kw)
-    if kind == "staircase" and "levels" in kw:
-        kw["levels"] = tuple(kw["levels"])
-    cls = {"sine": refs.Sine, "rectangle": refs.Rectangle, "step": refs.Step,
-           "staircase": refs.Staircase, "prbs": refs.PRBSReference,
-           "constant": refs.Constant}[kind]
-    return cls(**kw)
+    return make_reference(r["kind"], **{k: v for k, v in r.items() if k != "kind"})
 
 
 def build(config: Mapping[str, Any]) -> tuple[Any, Any, Any, float, int]:
