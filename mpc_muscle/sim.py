@@ -257,6 +257,55 @@ def _describe(obj: Any) -> dict[str, Any]:
     return d
 
 
+def _check_run(plant: Any, controller: Any, duration: Any, estimator: Any,
+               feedback: str | None) -> tuple[float, float, int, str]:
+    """Validate :func:`simulate`'s arguments: ``(Ts [s], duration [s], samples, feedback)``."""
+    Ts = finite_float("plant.Ts", getattr(plant, "Ts", None), "s", lo=0.0, lo_open=True)
+    if getattr(controller, "Ts", None) is not None:
+        same_Ts("plant", Ts, "controller", float(controller.Ts))
+    dur = finite_float("duration", duration, "s", lo=0.0, lo_open=True)
+    n = int(round(dur / Ts))
+    if n < 1:
+        raise ValueError(f"duration must be at least one sampling period ({Ts:g} s)")
+    if feedback is None:
+        feedback = "measured" if estimator is None else "estimate"
+    if feedback not in ("estimate", "measured"):
+        raise ValueError(f"feedback must be 'estimate' or 'measured', got {feedback!r}")
+    if feedback == "estimate" and estimator is None:
+        raise ValueError("feedback='estimate' needs an estimator")
+    return Ts, dur, n, feedback
+
+
+def _reference_samples(reference: Any, controller: Any, preview: int | None, Ts: float,
+                       n: int) -> tuple[Reference, int, Array]:
+    """Return ``(reference, preview length H, r(0 .. n + H) [mm])`` for ``n`` samples."""
+    ref: Reference = as_reference(reference, Ts)
+    H = int(preview or getattr(controller, "Hp", None) or getattr(controller, "horizon", None)
+            or 1)
+    r_all = ref(np.arange(n + H + 1) * Ts)
+    if not np.all(np.isfinite(r_all)):
+        raise ValueError("reference must be finite [mm]")
+    return ref, H, r_all
+
+
+def _info_fields(info: Any) -> tuple[str, bool, int, Array | None]:
+    """Return ``(status, fallback, iterations, theta)`` of a ``StepInfo`` (or of None)."""
+    if info is None:
+        return "", False, 0, None
+    th = info.extra.get("theta") if info.extra else None
+    return (info.status, info.fallback, info.iterations,
+            None if th is None else np.asarray(th, dtype=float))
+
+
+def _stack_thetas(thetas: list[Any]) -> Array | None:
+    """Return the per-step estimates, shape ``(N, n_theta)`` (NaN rows where none), or None."""
+    if not any(th is not None for th in thetas):
+        return None
+    m = max(th.size for th in thetas if th is not None)
+    return np.array([th if th is not None and th.size == m else np.full(m, np.nan)
+                     for th in thetas])
+
+
 def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
              seed: int | None = None, estimator: Any = None, feedback: str | None = None,
              preview: int | None = None, config: dict[str, Any] | None = None,
@@ -291,86 +340,49 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
         Keep the plant's readings in ``run.measurements`` (e.g. to calibrate estimators or
         replay them offline, :func:`mpc_muscle.estimation.estimate_series`).
     """
-    Ts = finite_float("plant.Ts", getattr(plant, "Ts", None), "s", lo=0.0, lo_open=True)
-    if getattr(controller, "Ts", None) is not None:
-        same_Ts("plant", Ts, "controller", float(controller.Ts))
-    dur = finite_float("duration", duration, "s", lo=0.0, lo_open=True)
-    n = int(round(dur / Ts))
-    if n < 1:
-        raise ValueError(f"duration must be at least one sampling period ({Ts:g} s)")
-    if feedback is None:
-        feedback = "measured" if estimator is None else "estimate"
-    if feedback not in ("estimate", "measured"):
-        raise ValueError(f"feedback must be 'estimate' or 'measured', got {feedback!r}")
-    if feedback == "estimate" and estimator is None:
-        raise ValueError("feedback='estimate' needs an estimator")
+    Ts, dur, n, feedback = _check_run(plant, controller, duration, estimator, feedback)
     on_estimate = feedback == "estimate"
-    ref: Reference = as_reference(reference, Ts)
-    H = int(preview or getattr(controller, "Hp", None) or getattr(controller, "horizon", None)
-            or 1)
-    t = cast(Array, np.arange(n) * Ts)
-    r_all = ref(np.arange(n + H + 1) * Ts)
-    if not np.all(np.isfinite(r_all)):
-        raise ValueError("reference must be finite [mm]")
+    ref, H, r_all = _reference_samples(reference, controller, preview, Ts, n)
     controller.reset()
     meas = plant.reset(seed) if seed is not None else plant.reset()
     if estimator is not None:
         estimator.reset()
-    measured = np.empty(n)
-    true = np.empty(n)
-    est = np.full(n, np.nan)
-    cmd = np.empty(n)
+    measured, true, cmd, st = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    est, fb, its = np.full(n, np.nan), np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64)
     modes: list[str] = []
-    st = np.empty(n)
     status: list[str] = []
-    fb = np.zeros(n, dtype=bool)
-    its = np.zeros(n, dtype=np.int64)
-    thetas: list[Any] = []
     est_status: list[str] = []
-    kept: list[Any] = []
+    thetas: list[Any] = []
+    kept: list[Any] | None = [] if keep_measurements else None
     state_ok = hasattr(plant, "state")
     perf = time.perf_counter
     for k in range(n):
         y = meas.displacement
         measured[k] = y
-        if keep_measurements:
+        if kept is not None:
             kept.append(meas)
         true[k] = plant.state.displacement if state_ok else y
         if estimator is not None:
-            y_hat = estimator.update(meas)
-            est[k] = y_hat
+            est[k] = y_hat = estimator.update(meas)
             est_status.append(str(getattr(getattr(estimator, "info", None), "status", "")))
-            if on_estimate:
-                y = y_hat
-        prev = r_all[k + 1: k + 1 + H]
+            y = y_hat if on_estimate else y
         t0 = perf()
-        u = controller.step(y, prev)
+        u = controller.step(y, r_all[k + 1: k + 1 + H])
         st[k] = perf() - t0
-        info = getattr(controller, "info", None)
-        if info is not None:
-            status.append(info.status)
-            fb[k] = info.fallback
-            its[k] = info.iterations
-            th = info.extra.get("theta") if info.extra else None
-            thetas.append(None if th is None else np.asarray(th, dtype=float))
-        else:
-            status.append("")
-            thetas.append(None)
+        stat, fb[k], its[k], th = _info_fields(getattr(controller, "info", None))
+        status.append(stat)
+        thetas.append(th)
         cmd[k] = float(getattr(u, "voltage", u))
         modes.append(valve_mode_of(u).name)
         meas = plant.step(u)
-    theta = None
-    if any(th is not None for th in thetas):
-        m = max(th.size for th in thetas if th is not None)
-        theta = np.array([th if th is not None and th.size == m else np.full(m, np.nan)
-                          for th in thetas])
+    theta = _stack_thetas(thetas)
     cfg = {"Ts": Ts, "duration": dur, "seed": seed, "preview": H,
            "plant": _describe(plant), "controller": _describe(controller),
            "reference": ref.config(), "estimator": None if estimator is None
-           else type(estimator).__name__, "feedback": feedback, "versions": versions()}
-    cfg.update(config or {})
-    return Run(t=t, reference=r_all[:n], measured=measured, true=true, estimate=est,
-               command=cmd, mode=modes, step_time=st, status=status, fallback=fb,
-               iterations=its, theta=theta, config=cfg,
+           else type(estimator).__name__, "feedback": feedback, "versions": versions(),
+           **(config or {})}
+    return Run(t=cast(Array, np.arange(n) * Ts), reference=r_all[:n], measured=measured,
+               true=true, estimate=est, command=cmd, mode=modes, step_time=st, status=status,
+               fallback=fb, iterations=its, theta=theta, config=cfg,
                estimate_status=None if estimator is None else est_status,
-               measurements=kept if keep_measurements else None)
+               measurements=kept)

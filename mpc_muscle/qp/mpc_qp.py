@@ -115,6 +115,22 @@ class MPCQPData:
     hi_u: Array        # (Hu,)
 
 
+def _error_maps(cd: Condensed, n_p: int, ix: int, iu: int) -> tuple[Array, Array]:
+    """Return ``E`` (``eps = E p``, Eq. 5.45) and ``O`` (the free response in p-form).
+
+    ``E = [I, -Psi, -Upsilon, 0]``, shape ``(Hp, n_p)``; ``O = -E`` without the reference part:
+    the predicted outputs are ``Theta dU + O p`` [mm].
+    """
+    Hp = cd.Theta.shape[0]
+    E = np.zeros((Hp, n_p))
+    E[:, :Hp] = np.eye(Hp)
+    E[:, ix:iu] = -cd.Psi
+    E[:, iu] = -cd.Upsilon[:, 0]
+    O = -E
+    O[:, :Hp] = 0.0
+    return E, O
+
+
 def assemble(cd: Condensed, n_p: int, ix: int, iu: int, u_bounds: tuple[float, float],
              du_bounds: tuple[float | None, float | None] | None,
              y_bounds: tuple[float | None, float | None] | None,
@@ -139,13 +155,7 @@ def assemble(cd: Condensed, n_p: int, ix: int, iu: int, u_bounds: tuple[float, f
     """
     Hp, Hu = cd.Theta.shape
     H = cd.H
-    # eps = E p, E = [I, -Psi, -Upsilon, 0] (Eq. 5.45)
-    E = np.zeros((Hp, n_p))
-    E[:, :Hp] = np.eye(Hp)
-    E[:, ix:iu] = -cd.Psi
-    E[:, iu] = -cd.Upsilon[:, 0]
-    O = -E  # predicted output offset (free response) in p-form, without the T part
-    O[:, :Hp] = 0.0
+    E, O = _error_maps(cd, n_p, ix, iu)
     ThQ = cd.Theta.T * cd.Q  # Theta^T Q, shape (Hu, Hp)
     Fq = -2.0 * ThQ @ E  # q = -G = Fq p
     K = np.linalg.solve(H, ThQ @ E)  # dU_unc = H^-1 G / 2 = K p
