@@ -1,12 +1,12 @@
 """Exact active-set MPC on long horizons: bounded cache of affine laws vs DAQP called directly.
 
 Thesis G3 (Eq. 5.49) as model and plant, ``MPC(solver="active-set")``, Hp = Hu = H, a
-random-level reference (levels uniform in 0-130 mm, each held 5 samples, seed 0) that makes
-active sets rarely repeat. For each step the same box QP (``P_v``, ``q_v = F_v p``, input bounds)
-is also handed to ``daqp.solve`` directly, warm-started from its own previous active set, in the
-same process: the ratio of medians is the figure (target <= 1.2 for the controller's whole
-step against DAQP's solve alone). Prints the cache size [laws, MB], the hit rate and how many
-steps ran uncached.
+random-level reference (``mm.references.random_levels``: levels uniform in 0-130 mm, each held
+5 samples, seed 0) that makes active sets rarely repeat. For each step the same box QP
+(``P_v``, ``q_v = F_v p``, input bounds) is also handed to ``daqp.solve`` directly,
+warm-started from its own previous active set, in the same process: the ratio of medians is
+the figure (target <= 1.2 for the controller's whole step against DAQP's solve alone). Prints
+the cache size [laws, MB], the hit rate and how many steps ran uncached.
 
 Run: ``python benchmarks/bench_active_set_cache.py [--steps 6000] [--horizons 10 20 40]``
 """
@@ -25,8 +25,7 @@ from mpc_muscle.controllers.mpc import MPC
 
 def run(H: int, steps: int, mode: str = "auto") -> dict[str, float]:
     g3 = mm.catalog.load("thesis-g3", y_op=0.0)
-    rng = np.random.default_rng(0)
-    levels = np.repeat(rng.uniform(0.0, 130.0, steps // 5 + H + 2), 5)
+    levels = mm.references.random_levels(steps + H + 1)
     ctrl = MPC(g3, Hp=H, Hu=H, solver="active-set")
     plant = mm.ModelPlant(g3)
     y = plant.reset().displacement

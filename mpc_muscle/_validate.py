@@ -111,6 +111,28 @@ def finite_array(name: str, value: Any, unit: str = "-", *, ndim: int | None = 1
     return a
 
 
+FloatOrArray = float | NDArray[np.float64]
+"""What a vectorised function returns: a ``float`` for scalar inputs, else an array."""
+
+
+def checked_array(name: str, value: Any, unit: str, lo: float = -math.inf,
+                  hi: float = math.inf) -> NDArray[np.float64]:
+    """Float array of ``value``; ``ValueError`` naming ``name`` unless finite and in [lo, hi]."""
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number or array [{unit}], got {value!r}") from None
+    if not np.all(np.isfinite(a)) or np.any(a < lo) or np.any(a > hi):
+        raise ValueError(
+            f"{name} must be finite and in [{lo:g}, {hi:g}] [{unit}], got {value!r}")
+    return a
+
+
+def scalar_or_array(a: NDArray[np.float64]) -> FloatOrArray:
+    """Return 0-d arrays as ``float`` and anything else unchanged."""
+    return float(a) if np.ndim(a) == 0 else a
+
+
 def same_Ts(name_a: str, Ts_a: float, name_b: str, Ts_b: float) -> None:
     """Raise ``ValueError`` when two sampling periods differ (relative tolerance 1e-9)."""
     if not math.isclose(Ts_a, Ts_b, rel_tol=1e-9, abs_tol=0.0):

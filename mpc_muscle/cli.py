@@ -8,9 +8,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import NoReturn, TypeVar
 
 import numpy as np
 
@@ -89,24 +89,29 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive(text: str) -> float:
+_T = TypeVar("_T", int, float)
+
+
+def _checked_arg(text: str, convert: Callable[[str], _T], what: str, ok: Callable[[_T], bool],
+                 must: str) -> _T:
+    """``convert(text)``; ``ArgumentTypeError`` unless it converts (``not what``) and is ``ok``."""
     try:
-        v = float(text)
+        v = convert(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+        raise argparse.ArgumentTypeError(f"not {what}: {text!r}") from None
+    if not ok(v):
+        raise argparse.ArgumentTypeError(f"{must}, got {text!r}")
     return v
+
+
+def _positive(text: str) -> float:
+    return _checked_arg(text, float, "a number", lambda v: bool(np.isfinite(v)) and v > 0,
+                        "must be a positive number of seconds")
 
 
 def _load(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a load in kg: {text!r}") from None
-    if not np.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"load must be >= 0 kg, got {text!r}")
-    return v
+    return _checked_arg(text, float, "a load in kg", lambda v: bool(np.isfinite(v)) and v >= 0,
+                        "load must be >= 0 kg")
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -247,13 +252,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def _count(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return v
+    return _checked_arg(text, int, "an integer", lambda v: v >= 0, "must be >= 0")
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:

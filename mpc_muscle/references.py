@@ -225,6 +225,23 @@ def thesis_sine(load_kg: float = 0.0, frequency: float = THESIS_FREQUENCY,
     return Sine(offset=thesis_offset(load_kg), amplitude=amplitude, frequency=frequency)
 
 
+def random_levels(n: int, low: float = 0.0, high: float = 130.0, hold: int = 5,
+                  seed: int = 0) -> Array:
+    """Return ``n`` reference samples [mm]: levels uniform in ``[low, high]`` [mm], each held.
+
+    Each level is held ``hold`` samples; the levels come from ``numpy.random.default_rng(seed)``,
+    so a longer reference starts with the samples of a shorter one. The defaults are the
+    random-level reference on which active sets of a long-horizon MPC rarely repeat (the
+    bounded cache of the exact active-set MPC is tested and benchmarked on it). Shape ``(n,)``.
+    """
+    n = positive_int("n", n)
+    hold = positive_int("hold", hold)
+    lo = finite_float("low", low, "mm")
+    hi = finite_float("high", high, "mm", lo=lo)
+    rng = np.random.default_rng(seed)
+    return np.repeat(rng.uniform(lo, hi, -(-n // hold)), hold)[:n]
+
+
 def make_reference(kind: str, **params: Any) -> Reference:
     """Build a reference from its kind and keyword parameters.
 

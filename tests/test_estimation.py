@@ -269,7 +269,8 @@ def test_simulate_feedback_errors(kwargs, match):
 # ---------------------------------------------------------------------------------------------
 # drift under repeated contraction / extension
 
-def drift_check(duration: float, load: float, calibration_runs):
+def drift_check(duration: float, load: float, calibration_runs, capsys):
+    """Drift and max error [mm] of both flow methods on a tracking run, printed as it goes."""
     cal = calibration_runs[load]
     run = tracking(load, duration, seed=3)
     out = {}
@@ -282,16 +283,16 @@ def drift_check(duration: float, load: float, calibration_runs):
         first = (run.t >= 5.0) & (run.t < 25.0)
         last = run.t >= run.t[-1] - 20.0
         out[name] = (float(np.mean(e[last]) - np.mean(e[first])), float(np.max(np.abs(e))))
+    with capsys.disabled():
+        for name, (d, mx) in out.items():
+            print(f"\n  drift {duration:g} s load {load:g} kg {name:14s} {d:+.2f} mm "
+                  f"(max {mx:.2f})", end="")
     return out
 
 
 @pytest.mark.parametrize("load", [0.0, 3.5])
 def test_drift_two_minutes(load, calibration_runs, capsys):
-    res = drift_check(120.0, load, calibration_runs)
-    with capsys.disabled():
-        for name, (d, mx) in res.items():
-            print(f"\n  drift 120 s load {load:g} kg {name:14s} {d:+.2f} mm (max {mx:.2f})",
-                  end="")
+    res = drift_check(120.0, load, calibration_runs, capsys)
     for d, mx in res.values():
         assert abs(d) < 4.0 and mx < 8.0
 
@@ -302,11 +303,7 @@ def test_drift_ten_minutes(load, calibration_runs, capsys):
     # The calibration of modified II is a static map of the net volume: it cannot bound a drift
     # of the integrated volume (flow lost below 0.5 L/min accumulates), so both flow methods
     # drift alike.
-    res = drift_check(600.0, load, calibration_runs)
-    with capsys.disabled():
-        for name, (d, mx) in res.items():
-            print(f"\n  drift 600 s load {load:g} kg {name:14s} {d:+.2f} mm (max {mx:.2f})",
-                  end="")
+    res = drift_check(600.0, load, calibration_runs, capsys)
     # measured (seed 3 run): no load about +20 mm after 600 s (outflow below 0.5 L/min at low
     # pressure is lost), 3.5 kg about -1.5 mm: the drift is not bounded
     (d2, _), (dm, _) = res["II calibrated"], res["modified II"]

@@ -182,8 +182,7 @@ def test_long_horizon_random_levels_stay_within_32_mb_and_exact():
 
     g3 = mm.catalog.load("thesis-g3", y_op=0.0)
     H, N = 40, 1200
-    rng = np.random.default_rng(0)
-    levels = np.repeat(rng.uniform(0.0, 130.0, N // 5 + H + 2), 5)
+    levels = mm.references.random_levels(N + H + 1)
     ctrl = MPC(g3, Hp=H, Hu=H, solver="active-set")
     plant = mm.ModelPlant(g3)
     y = plant.reset().displacement

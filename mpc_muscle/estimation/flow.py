@@ -25,14 +25,14 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from .._validate import finite_array, finite_float
 from ..muscle import (
     REFERENCE_GEOMETRY,
     MuscleGeometry,
     length_from_volume_ml,
-    thick_wall_volume,
+    thick_wall_volume_ml,
     zero_force_length,
 )
 from ..muscle.geometry import checked_geometry
@@ -55,28 +55,9 @@ __all__ = [
 ]
 
 
-def volume_from_length(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
-                       ) -> float | NDArray[np.float64]:
-    """Eq. 4.4 / 4.12 in mL: :func:`mpc_muscle.muscle.thick_wall_volume` / 1000.
-
-    ``V(L) = pi L (D - 2 t_k)^2 / 4`` with ``D = sqrt(b^2 - L^2) / (n pi)``; equals
-    ``L (b^2 - L^2) / (4 pi n^2)`` for ``t_k = 0``; 90.24 mL at L0 for Table 6.2.
-
-    Parameters
-    ----------
-    L : float or array, any shape
-        Muscle length [mm], in ``[0, b]``.
-    geometry : MuscleGeometry
-        Braid geometry.
-
-    Returns
-    -------
-    float or array, shape of ``L``
-        Volume [mL].
-    """
-    v = np.asarray(thick_wall_volume(L, checked_geometry(geometry)), dtype=float) / 1000.0
-    return float(v) if v.ndim == 0 else v
-
+volume_from_length = thick_wall_volume_ml
+"""V(L) of Eq. 4.4 / 4.12 in mL (Eq. 6.2): :func:`mpc_muscle.muscle.thick_wall_volume_ml`
+(``L`` [mm] -> ``V`` [mL], 90.24 mL at L0 for Table 6.2)."""
 
 length_from_volume = length_from_volume_ml
 """Invert V(L) on the monotone branch (Eq. 6.3): :func:`mpc_muscle.muscle.length_from_volume_ml`

@@ -22,65 +22,11 @@ is importable from ``mpc_muscle.muscle``.
 
 from __future__ import annotations
 
-from .equilibrium import equilibrium_contraction_rate, equilibrium_length, holding_pressure
-from .forces import (
-    ideal_force,
-    ideal_force_from_angle,
-    thick_wall_force,
-    thick_wall_force_function,
-    tondu_lopez_force,
-)
-from .geometry import (
-    PSI_MAX,
-    REFERENCE_GEOMETRY,
-    G,
-    MuscleGeometry,
-    angle_from_diameter,
-    angle_from_length,
-    contraction_rate,
-    diameter_from_angle,
-    diameter_from_length,
-    length_from_angle,
-    length_from_contraction_rate,
-)
-from .geometry import FloatOrArray as FloatOrArray  # the type alias, as in the former module
-from .volumes import (
-    dvolume_dlength,
-    length_from_volume_ml,
-    thick_wall_dvolume_dlength,
-    thick_wall_volume,
-    volume,
-    volume_and_area,
-    volume_ml,
-    zero_force_length,
-)
+from .._validate import FloatOrArray as FloatOrArray  # the type alias, as in the former module
+from . import equilibrium, forces, geometry, volumes
+from .equilibrium import *  # noqa: F403
+from .forces import *  # noqa: F403
+from .geometry import *  # noqa: F403
+from .volumes import *  # noqa: F403
 
-__all__ = [
-    "G",
-    "PSI_MAX",
-    "MuscleGeometry",
-    "REFERENCE_GEOMETRY",
-    "angle_from_diameter",
-    "angle_from_length",
-    "contraction_rate",
-    "diameter_from_angle",
-    "diameter_from_length",
-    "dvolume_dlength",
-    "equilibrium_contraction_rate",
-    "equilibrium_length",
-    "holding_pressure",
-    "ideal_force",
-    "ideal_force_from_angle",
-    "length_from_angle",
-    "length_from_contraction_rate",
-    "length_from_volume_ml",
-    "thick_wall_dvolume_dlength",
-    "thick_wall_force",
-    "thick_wall_force_function",
-    "thick_wall_volume",
-    "tondu_lopez_force",
-    "volume",
-    "volume_and_area",
-    "volume_ml",
-    "zero_force_length",
-]
+__all__ = [*geometry.__all__, *volumes.__all__, *forces.__all__, *equilibrium.__all__]

@@ -2,7 +2,15 @@
 
 The thick-wall force of Eq. 4.11 / 4.12 (Eq. 4.8 for ``t_k = 0``) against a hanging load
 ``m g`` on the monotone branch ``[zero_force_length, L0]``, where the force grows with ``L``.
-Units: pressure [MPa], load [kg], length [mm]; arrays broadcast, scalars give a ``float``.
+Units: pressure [MPa], load [kg], length [mm].
+
+Arguments of the functions, each a float or an array: ``p`` the gauge pressure [MPa], ``>= 0``,
+``m`` the hanging load [kg], ``>= 0``, ``L`` the muscle length [mm], broadcasting against each
+other (numpy rules); ``geometry`` a :class:`~mpc_muscle.muscle.geometry.MuscleGeometry`
+(default ``REFERENCE_GEOMETRY``, the Table 6.2 muscle; the thick-wall force, Eq. 4.8 when
+``t_k = 0``); ``on_overload`` ``"clip"`` (default) or ``"raise"``, what to do when the load
+exceeds the force at ``L0`` (see :func:`equilibrium_length`). Values out of range raise
+``ValueError``. Results have the broadcast shape, a ``float`` for scalar arguments.
 """
 
 from __future__ import annotations
@@ -13,16 +21,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import brentq
 
+from .._validate import FloatOrArray, checked_array, scalar_or_array
 from .forces import thick_wall_force
-from .geometry import (
-    REFERENCE_GEOMETRY,
-    FloatOrArray,
-    G,
-    MuscleGeometry,
-    checked_array,
-    checked_geometry,
-    scalar_or_array,
-)
+from .geometry import REFERENCE_GEOMETRY, G, MuscleGeometry, checked_geometry
 from .volumes import zero_force_length
 
 __all__ = ["equilibrium_contraction_rate", "equilibrium_length", "holding_pressure"]
@@ -48,7 +49,7 @@ def _equilibrium_scalar(p: float, m: float, g: MuscleGeometry,
 
 def equilibrium_length(p: ArrayLike, m: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY,
                        *, on_overload: Literal["clip", "raise"] = "clip") -> FloatOrArray:
-    """Return the length ``L`` of static equilibrium ``F(L, p) = m g``.
+    """Return the length [mm] of static equilibrium ``F(L, p) = m g``, ``p`` [MPa], ``m`` [kg].
 
     Eq. 4.11/4.12, Eq. 4.8 when ``t_k = 0``. Solved with ``scipy.optimize.brentq`` on the
     monotone branch ``[zero_force_length(geometry), L0]``, where the force grows with ``L``.
@@ -59,22 +60,6 @@ def equilibrium_length(p: ArrayLike, m: ArrayLike, geometry: MuscleGeometry = RE
     * ``m g >= F(L0, p)`` (load too large for the pressure): the model has no rubber elasticity
       and cannot stretch beyond ``L0``; ``on_overload="clip"`` returns ``L0`` (contraction rate
       0), ``on_overload="raise"`` raises ``ValueError``.
-
-    Parameters
-    ----------
-    p : float or array
-        Gauge pressure [MPa], ``>= 0``; broadcasts with ``m``.
-    m : float or array
-        Hanging load [kg], ``>= 0``.
-    geometry : MuscleGeometry
-        Braid geometry.
-    on_overload : {"clip", "raise"}
-        Behaviour when the load exceeds the force at ``L0``.
-
-    Returns
-    -------
-    float or array, broadcast shape of ``p`` and ``m``
-        Equilibrium length [mm].
     """
     g = checked_geometry(geometry)
     if on_overload not in ("clip", "raise"):
@@ -90,26 +75,11 @@ def equilibrium_length(p: ArrayLike, m: ArrayLike, geometry: MuscleGeometry = RE
 def equilibrium_contraction_rate(p: ArrayLike, m: ArrayLike,
                                  geometry: MuscleGeometry = REFERENCE_GEOMETRY, *,
                                  on_overload: Literal["clip", "raise"] = "clip") -> FloatOrArray:
-    """Eq. 3.2 at the static equilibrium: ``eta = (L0 - L_eq) / L0`` (Fig. 4.2, 4.3).
+    """Return Eq. 3.2 at the static equilibrium, ``eta = (L0 - L_eq) / L0`` [-] (Fig. 4.2, 4.3).
 
+    At pressure ``p`` [MPa] and load ``m`` [kg]; ``eta`` in ``[0, 1 - zero_force_length / L0]``.
     See :func:`equilibrium_length` for the solver and the edge cases (``p = 0`` or overload give
     ``eta = 0`` with ``on_overload="clip"``).
-
-    Parameters
-    ----------
-    p : float or array
-        Gauge pressure [MPa], ``>= 0``; broadcasts with ``m``.
-    m : float or array
-        Hanging load [kg], ``>= 0``.
-    geometry : MuscleGeometry
-        Braid geometry.
-    on_overload : {"clip", "raise"}
-        Behaviour when the load exceeds the force at ``L0``.
-
-    Returns
-    -------
-    float or array, broadcast shape of ``p`` and ``m``
-        Contraction rate [-], in ``[0, 1 - zero_force_length / L0]``.
     """
     g = checked_geometry(geometry)
     L = np.asarray(equilibrium_length(p, m, g, on_overload=on_overload))
@@ -118,21 +88,10 @@ def equilibrium_contraction_rate(p: ArrayLike, m: ArrayLike,
 
 def holding_pressure(m: ArrayLike, L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                      ) -> FloatOrArray:
-    """Pressure that holds load ``m`` at length ``L``: ``p = m g / F(L, 1 MPa)`` (F linear in p).
+    """Return the pressure [MPa] that holds the load ``m`` [kg] at the length ``L`` [mm].
 
-    Parameters
-    ----------
-    m : float or array
-        Hanging load [kg], ``>= 0``; broadcasts with ``L``.
-    L : float or array
-        Muscle length [mm], in ``(zero_force_length(geometry), L0]`` (no force below it).
-    geometry : MuscleGeometry
-        Braid geometry (thick-wall force; Eq. 4.8 when ``t_k = 0``).
-
-    Returns
-    -------
-    float or array, broadcast shape of ``m`` and ``L``
-        Gauge pressure [MPa].
+    ``p = m g / F(L, 1 MPa)`` (F linear in p), for ``L`` in ``(zero_force_length(geometry), L0]``
+    (no force below it).
     """
     g = checked_geometry(geometry)
     mm = checked_array("m", m, "kg", 0.0)

@@ -5,7 +5,14 @@
     F = (pi p / 4) (b / (pi n))^2 (3 cos^2 psi - 1)                  (Eq. 4.8, t_k = 0)
 
 zero at ``psi_max = arccos(1/sqrt(3))`` (Eq. 4.9). Units: length [mm], angle [rad], gauge
-pressure [MPa], force [N] (1 MPa * 1 mm^2 = 1 N). Arrays broadcast; scalars give a ``float``.
+pressure [MPa], force [N] (1 MPa * 1 mm^2 = 1 N).
+
+Arguments of the functions, each a float or an array: ``L`` the muscle length [mm] in ``[0, b]``
+(``[0, b)`` for the thick wall) or ``psi`` the braid angle [rad] in ``[0, pi/2]``, and ``p`` the
+gauge pressure [MPa], ``>= 0``, broadcasting against each other (numpy rules); ``geometry`` a
+:class:`~mpc_muscle.muscle.geometry.MuscleGeometry` (default ``REFERENCE_GEOMETRY``, the
+Table 6.2 muscle; the ideal-cylinder forms ignore its ``t_k``). Values out of range raise
+``ValueError``. Results: the axial tension [N] in the broadcast shape, a ``float`` for scalars.
 """
 
 from __future__ import annotations
@@ -16,15 +23,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validate import finite_float
-from .geometry import (
-    REFERENCE_GEOMETRY,
-    FloatOrArray,
-    MuscleGeometry,
-    checked_array,
-    checked_geometry,
-    scalar_or_array,
-)
+from .._validate import FloatOrArray, checked_array, finite_float, scalar_or_array
+from .geometry import REFERENCE_GEOMETRY, MuscleGeometry, checked_geometry
 from .volumes import thick_wall_dvolume_dlength, volume_expression
 
 __all__ = [
@@ -38,21 +38,10 @@ __all__ = [
 
 def ideal_force_from_angle(psi: ArrayLike, p: ArrayLike,
                            geometry: MuscleGeometry = REFERENCE_GEOMETRY) -> FloatOrArray:
-    """Eq. 4.8: ``F = (pi p / 4) (b / (pi n))^2 (3 cos^2 psi - 1)``.
+    """Return Eq. 4.8's ``F = (pi p / 4) (b / (pi n))^2 (3 cos^2 psi - 1)`` [N] at ``psi``, ``p``.
 
-    Parameters
-    ----------
-    psi : float or array
-        Braid angle [rad], in ``[0, pi/2]``; broadcasts with ``p``.
-    p : float or array
-        Gauge pressure [MPa], ``>= 0``.
-    geometry : MuscleGeometry
-        Braid geometry (``t_k`` ignored: ideal thin-walled cylinder).
-
-    Returns
-    -------
-    float or array, broadcast shape of ``psi`` and ``p``
-        Axial tension [N]; zero at ``PSI_MAX`` (Eq. 4.9), negative beyond it.
+    Ideal thin-walled cylinder, ``psi`` [rad], ``p`` [MPa]; zero at ``PSI_MAX`` (Eq. 4.9),
+    negative beyond it.
     """
     g = checked_geometry(geometry)
     a = checked_array("psi", psi, "rad", 0.0, math.pi / 2)
@@ -63,21 +52,10 @@ def ideal_force_from_angle(psi: ArrayLike, p: ArrayLike,
 
 def ideal_force(L: ArrayLike, p: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                 ) -> FloatOrArray:
-    """Eq. 4.8 in terms of length (``cos psi = L / b``): ``F = p (3 L^2 - b^2) / (4 pi n^2)``.
+    """Return Eq. 4.8 in the length, ``F = p (3 L^2 - b^2) / (4 pi n^2)`` [N], at ``L``, ``p``.
 
-    Parameters
-    ----------
-    L : float or array
-        Muscle length [mm], in ``[0, b]``; broadcasts with ``p``.
-    p : float or array
-        Gauge pressure [MPa], ``>= 0``.
-    geometry : MuscleGeometry
-        Braid geometry (``t_k`` ignored).
-
-    Returns
-    -------
-    float or array, broadcast shape of ``L`` and ``p``
-        Axial tension [N]; 356.1 N at L = 540 mm and 0.25 MPa for the Table 6.2 muscle.
+    ``cos psi = L / b``, ``L`` [mm], ``p`` [MPa]; 356.1 N at L = 540 mm and 0.25 MPa for the
+    Table 6.2 muscle.
     """
     g = checked_geometry(geometry)
     a = checked_array("L", L, "mm", 0.0, g.b)
@@ -88,27 +66,17 @@ def ideal_force(L: ArrayLike, p: ArrayLike, geometry: MuscleGeometry = REFERENCE
 
 def tondu_lopez_force(L: ArrayLike, p: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY,
                       psi0: float | None = None) -> FloatOrArray:
-    """Tondu-Lopez form ``F = pi r0^2 p (3 (1 - eps)^2 cot^2 psi0 - 1 / sin^2 psi0)``.
+    """Return the Tondu-Lopez force ``pi r0^2 p (3 (1 - eps)^2 cot^2 psi0 - 1 / sin^2 psi0)`` [N].
 
-    Relative to an initial state of braid angle ``psi0``, initial length ``L0' = b cos psi0``,
-    geometric radius ``r0 = b sin(psi0) / (2 n pi)`` and strain ``eps = (L0' - L) / L0'``. For the
-    ideal cylinder this is identical to Eq. 4.8 for every ``psi0`` (independent cross-check).
+    At length ``L`` [mm] and pressure ``p`` [MPa], relative to an initial state of braid angle
+    ``psi0``: initial length ``L0' = b cos psi0``, geometric radius ``r0 = b sin(psi0) / (2 n pi)``
+    and strain ``eps = (L0' - L) / L0'``. For the ideal cylinder this is identical to Eq. 4.8 for
+    every ``psi0`` (independent cross-check).
 
     Parameters
     ----------
-    L : float or array
-        Muscle length [mm], in ``[0, b]``; broadcasts with ``p``.
-    p : float or array
-        Gauge pressure [MPa], ``>= 0``.
-    geometry : MuscleGeometry
-        Braid geometry.
     psi0 : float, optional
         Initial braid angle [rad], in ``(0, pi/2)``; default ``geometry.psi0`` (angle at L0).
-
-    Returns
-    -------
-    float or array, broadcast shape of ``L`` and ``p``
-        Axial tension [N].
     """
     g = checked_geometry(geometry)
     a = checked_array("L", L, "mm", 0.0, g.b)
@@ -125,28 +93,15 @@ def tondu_lopez_force(L: ArrayLike, p: ArrayLike, geometry: MuscleGeometry = REF
 
 def thick_wall_force(L: ArrayLike, p: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                      ) -> FloatOrArray:
-    """Eq. 4.11 with Eq. 4.12: ``F = -p dV/dL``, ``V = pi L (D - 2 t_k)^2 / 4``.
+    """Return Eq. 4.11 with Eq. 4.12, ``F = -p dV/dL`` [N], at ``L`` [mm] and ``p`` [MPa].
 
-    Closed form (equal to the CasADi derivative of :func:`thick_wall_force_function`)::
+    ``V = pi L (D - 2 t_k)^2 / 4`` with the geometry's wall thickness ``t_k``, ``L < b``. Closed
+    form (equal to the CasADi derivative of :func:`thick_wall_force_function`)::
 
         F = (pi p / 4) (b / (pi n))^2 (3 cos^2 psi - 1)
             + pi p t_k [ (b / (pi n)) (2 sin psi - 1 / sin psi) - t_k ]
 
     which reduces to Eq. 4.8 for ``t_k = 0``.
-
-    Parameters
-    ----------
-    L : float or array
-        Muscle length [mm], in ``[0, b)``; broadcasts with ``p``.
-    p : float or array
-        Gauge pressure [MPa], ``>= 0``.
-    geometry : MuscleGeometry
-        Braid geometry including ``t_k``.
-
-    Returns
-    -------
-    float or array, broadcast shape of ``L`` and ``p``
-        Axial tension [N].
     """
     # Eq. 4.12-4.15 as printed are inconsistent; implemented from the definition F = -p dV/dL
     # (SPEC section 3)
@@ -156,17 +111,10 @@ def thick_wall_force(L: ArrayLike, p: ArrayLike, geometry: MuscleGeometry = REFE
 
 
 def thick_wall_force_function(geometry: MuscleGeometry = REFERENCE_GEOMETRY) -> ca.Function:
-    """Eq. 4.11/4.12 derived symbolically: CasADi ``F(L, p) = -p jacobian(V(L), L)``.
+    """Return Eq. 4.11/4.12 derived symbolically, CasADi ``F(L, p) = -p jacobian(V(L), L)``.
 
-    Parameters
-    ----------
-    geometry : MuscleGeometry
-        Braid geometry including ``t_k``.
-
-    Returns
-    -------
-    casadi.Function
-        ``thick_wall_force(L [mm], p [MPa]) -> F [N]``, scalar SX inputs and output.
+    A ``casadi.Function`` ``thick_wall_force(L [mm], p [MPa]) -> F [N]`` of scalar SX inputs and
+    output, for the geometry including ``t_k``.
     """
     g = checked_geometry(geometry)
     L = ca.SX.sym("L")

@@ -2,8 +2,14 @@
 
 Units (SPEC section 1): lengths and diameters [mm], braid angle [rad]. The braid is a set of
 inextensible threads of length ``b`` making ``n`` turns: ``L = b cos(psi)``,
-``D = b sin(psi) / (n pi)`` (Eq. 4.1). Array arguments broadcast (numpy rules); scalar inputs
-give a ``float``. The volume V(L) is in :mod:`mpc_muscle.muscle.volumes`.
+``D = b sin(psi) / (n pi)`` (Eq. 4.1). The volume V(L) is in :mod:`mpc_muscle.muscle.volumes`.
+
+Arguments of the functions, each a float or an array of any shape: ``psi`` the braid angle
+[rad] in ``[0, pi/2]``, ``L`` the muscle length [mm] in ``[0, b]``, ``D`` the geometric outer
+diameter [mm] in ``[0, b / (n pi)]``, ``eta`` the contraction rate [-] in ``[1 - b / L0, 1]``;
+``geometry`` a :class:`MuscleGeometry` (default :data:`REFERENCE_GEOMETRY`, the Table 6.2
+muscle). Values out of range raise ``ValueError`` naming the argument. Results have the shape
+of the argument (numpy broadcasting), a ``float`` for a scalar argument.
 """
 
 from __future__ import annotations
@@ -13,10 +19,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from .._validate import finite_float, positive_float
+from .._validate import FloatOrArray, checked_array, finite_float, positive_float, scalar_or_array
 
+# checked_geometry is shared with the sibling modules; __all__ is what mpc_muscle.muscle exports
 __all__ = [
     "G",
     "PSI_MAX",
@@ -24,11 +31,8 @@ __all__ = [
     "REFERENCE_GEOMETRY",
     "angle_from_diameter",
     "angle_from_length",
-    "checked_array",
-    "checked_geometry",
     "contraction_rate",
     "diameter_from_angle",
-    "scalar_or_array",
     "diameter_from_length",
     "length_from_angle",
     "length_from_contraction_rate",
@@ -39,8 +43,6 @@ G: float = 9.81
 
 PSI_MAX: float = math.acos(1.0 / math.sqrt(3.0))
 """Braid angle of zero force, Eq. 4.9: arccos(1/sqrt(3)) = 0.9553 rad = 54.7356 deg."""
-
-FloatOrArray = float | NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -103,24 +105,6 @@ REFERENCE_GEOMETRY = MuscleGeometry()
 # ---------------------------------------------------------------------------------------------
 # helpers
 
-def checked_array(name: str, value: Any, unit: str, lo: float = -math.inf,
-         hi: float = math.inf) -> NDArray[np.float64]:
-    """Float array of ``value``; ``ValueError`` naming ``name`` unless finite and in [lo, hi]."""
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number or array [{unit}], got {value!r}") from None
-    if not np.all(np.isfinite(a)) or np.any(a < lo) or np.any(a > hi):
-        raise ValueError(
-            f"{name} must be finite and in [{lo:g}, {hi:g}] [{unit}], got {value!r}")
-    return a
-
-
-def scalar_or_array(a: NDArray[np.float64]) -> FloatOrArray:
-    """Return 0-d arrays as ``float`` and anything else unchanged."""
-    return float(a) if np.ndim(a) == 0 else a
-
-
 def checked_geometry(geometry: Any) -> MuscleGeometry:
     """``geometry`` itself; ``ValueError`` unless it is a :class:`MuscleGeometry`."""
     if not isinstance(geometry, MuscleGeometry):
@@ -133,40 +117,14 @@ def checked_geometry(geometry: Any) -> MuscleGeometry:
 
 def length_from_angle(psi: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                       ) -> FloatOrArray:
-    """Eq. 4.1: ``L = b cos(psi)``.
-
-    Parameters
-    ----------
-    psi : float or array, any shape
-        Braid angle between thread and axis [rad], in ``[0, pi/2]``.
-    geometry : MuscleGeometry
-        Braid geometry.
-
-    Returns
-    -------
-    float or array, shape of ``psi``
-        Muscle length [mm].
-    """
+    """Return Eq. 4.1's length ``L = b cos(psi)`` [mm] at the braid angle ``psi`` [rad]."""
     g = checked_geometry(geometry)
     return scalar_or_array(g.b * np.cos(checked_array("psi", psi, "rad", 0.0, math.pi / 2)))
 
 
 def diameter_from_angle(psi: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                         ) -> FloatOrArray:
-    """Eq. 4.1: ``D = b sin(psi) / (n pi)``.
-
-    Parameters
-    ----------
-    psi : float or array, any shape
-        Braid angle [rad], in ``[0, pi/2]``.
-    geometry : MuscleGeometry
-        Braid geometry.
-
-    Returns
-    -------
-    float or array, shape of ``psi``
-        Geometric outer diameter [mm].
-    """
+    """Return Eq. 4.1's geometric outer diameter ``D = b sin(psi) / (n pi)`` [mm] at ``psi``."""
     g = checked_geometry(geometry)
     psi_a = checked_array("psi", psi, "rad", 0.0, math.pi / 2)
     return scalar_or_array(g.b * np.sin(psi_a) / (g.n * math.pi))
@@ -174,39 +132,16 @@ def diameter_from_angle(psi: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEO
 
 def angle_from_length(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                       ) -> FloatOrArray:
-    """Inverse of Eq. 4.1: ``psi = arccos(L / b)``.
-
-    Parameters
-    ----------
-    L : float or array, any shape
-        Muscle length [mm], in ``[0, b]``.
-    geometry : MuscleGeometry
-        Braid geometry.
-
-    Returns
-    -------
-    float or array, shape of ``L``
-        Braid angle [rad], in ``[0, pi/2]``.
-    """
+    """Return the braid angle ``psi = arccos(L / b)`` [rad] at the length ``L`` [mm] (Eq. 4.1)."""
     g = checked_geometry(geometry)
     return scalar_or_array(np.arccos(checked_array("L", L, "mm", 0.0, g.b) / g.b))
 
 
 def angle_from_diameter(D: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                         ) -> FloatOrArray:
-    """Inverse of Eq. 4.1 (flex-sensor method I, SPEC section 7): ``psi = arcsin(D n pi / b)``.
+    """Return the braid angle ``psi = arcsin(D n pi / b)`` [rad] at the diameter ``D`` [mm].
 
-    Parameters
-    ----------
-    D : float or array, any shape
-        Geometric outer diameter [mm], in ``[0, b / (n pi)]``.
-    geometry : MuscleGeometry
-        Braid geometry.
-
-    Returns
-    -------
-    float or array, shape of ``D``
-        Braid angle [rad], in ``[0, pi/2]``.
+    The inverse of Eq. 4.1 used by the flex sensor, method I (SPEC section 7).
     """
     g = checked_geometry(geometry)
     d_max = g.b / (g.n * math.pi)
@@ -216,19 +151,9 @@ def angle_from_diameter(D: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOME
 
 def diameter_from_length(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                          ) -> FloatOrArray:
-    """Eq. 4.1 eliminated for psi: ``D = sqrt(b^2 - L^2) / (n pi)``.
+    """Return the geometric outer diameter ``D = sqrt(b^2 - L^2) / (n pi)`` [mm] at ``L`` [mm].
 
-    Parameters
-    ----------
-    L : float or array, any shape
-        Muscle length [mm], in ``[0, b]``.
-    geometry : MuscleGeometry
-        Braid geometry.
-
-    Returns
-    -------
-    float or array, shape of ``L``
-        Geometric outer diameter [mm].
+    Eq. 4.1 with the braid angle eliminated.
     """
     g = checked_geometry(geometry)
     a = checked_array("L", L, "mm", 0.0, g.b)
@@ -237,19 +162,9 @@ def diameter_from_length(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOM
 
 def contraction_rate(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                      ) -> FloatOrArray:
-    """Eq. 3.2: ``eta = (L0 - L) / L0``.
+    """Return Eq. 3.2's contraction rate ``eta = (L0 - L) / L0`` [-] at the length ``L`` [mm].
 
-    Parameters
-    ----------
-    L : float or array, any shape
-        Muscle length [mm], in ``[0, b]``.
-    geometry : MuscleGeometry
-        Braid geometry (gives ``L0``).
-
-    Returns
-    -------
-    float or array, shape of ``L``
-        Contraction rate [-] (positive = shorter than L0).
+    Positive when the muscle is shorter than ``L0``.
     """
     g = checked_geometry(geometry)
     return scalar_or_array((g.L0 - checked_array("L", L, "mm", 0.0, g.b)) / g.L0)
@@ -257,19 +172,6 @@ def contraction_rate(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
 
 def length_from_contraction_rate(eta: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                                  ) -> FloatOrArray:
-    """Inverse of Eq. 3.2: ``L = L0 (1 - eta)``.
-
-    Parameters
-    ----------
-    eta : float or array, any shape
-        Contraction rate [-], in ``[1 - b / L0, 1]``.
-    geometry : MuscleGeometry
-        Braid geometry.
-
-    Returns
-    -------
-    float or array, shape of ``eta``
-        Muscle length [mm].
-    """
+    """Return the length ``L = L0 (1 - eta)`` [mm] at the contraction rate ``eta`` [-] (Eq. 3.2)."""
     g = checked_geometry(geometry)
     return scalar_or_array(g.L0 * (1.0 - checked_array("eta", eta, "-", 1.0 - g.b / g.L0, 1.0)))

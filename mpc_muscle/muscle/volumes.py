@@ -10,6 +10,12 @@ flowmeter estimators (Eq. 6.2 / 6.3, via :func:`length_from_volume_ml`) and the 
 module by ``tests/test_rig.py``).
 
 Units: lengths [mm], volume [mm^3] (``*_ml``: mL, 1 mL = 1000 mm^3), dV/dL [mm^2].
+
+Arguments of the functions: ``L`` the muscle length [mm], a float or an array of any shape, in
+``[0, b]`` (non-finite or out-of-range lengths raise ``ValueError``); ``geometry`` a
+:class:`~mpc_muscle.muscle.geometry.MuscleGeometry` (default ``REFERENCE_GEOMETRY``, the
+Table 6.2 muscle; the ``thick_wall_*`` functions use its wall thickness ``t_k``, the others
+ignore it). Results have the shape of ``L``, a ``float`` for a scalar ``L``.
 """
 
 from __future__ import annotations
@@ -22,23 +28,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from .geometry import (
-    REFERENCE_GEOMETRY,
-    FloatOrArray,
-    MuscleGeometry,
-    checked_array,
-    checked_geometry,
-    scalar_or_array,
-)
+from .._validate import FloatOrArray, checked_array, scalar_or_array
+from .geometry import REFERENCE_GEOMETRY, MuscleGeometry, checked_geometry
 
+# volume_expression is shared with forces; __all__ is what mpc_muscle.muscle exports
 __all__ = [
     "dvolume_dlength",
     "length_from_volume_ml",
     "thick_wall_dvolume_dlength",
     "thick_wall_volume",
+    "thick_wall_volume_ml",
     "volume",
     "volume_and_area",
-    "volume_expression",
     "volume_ml",
     "zero_force_length",
 ]
@@ -74,59 +75,24 @@ def _dvolume(a: NDArray[np.float64], g: MuscleGeometry, t_k: float) -> NDArray[n
 
 
 def volume(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY) -> FloatOrArray:
-    """Eq. 4.3/4.4: ``V = pi L D^2 / 4 = L (b^2 - L^2) / (4 pi n^2)`` (ideal cylinder, t_k ignored).
+    """Return Eq. 4.3/4.4's volume ``V = L (b^2 - L^2) / (4 pi n^2)`` [mm^3] at ``L`` [mm].
 
-    Parameters
-    ----------
-    L : float or array, any shape
-        Muscle length [mm], in ``[0, b]``.
-    geometry : MuscleGeometry
-        Braid geometry.
-
-    Returns
-    -------
-    float or array, shape of ``L``
-        Volume [mm^3]; 90.24e3 mm^3 at L0 for the Table 6.2 muscle.
+    The ideal cylinder ``pi L D^2 / 4`` (``t_k`` ignored); 90.24e3 mm^3 at L0 for Table 6.2.
     """
     g = checked_geometry(geometry)
     return scalar_or_array(volume_expression(checked_array("L", L, "mm", 0.0, g.b), g, 0.0))
 
 
 def volume_ml(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY) -> FloatOrArray:
-    """Eq. 4.4 in mL: ``V = L (b^2 - L^2) / (4 pi n^2) / 1000``.
-
-    Parameters
-    ----------
-    L : float or array, any shape
-        Muscle length [mm], in ``[0, b]``.
-    geometry : MuscleGeometry
-        Braid geometry.
-
-    Returns
-    -------
-    float or array, shape of ``L``
-        Volume [mL]; 90.2 mL at L0 for the Table 6.2 muscle (SPEC section 7).
-    """
+    """Return :func:`volume` (Eq. 4.4) in mL at ``L`` [mm]; 90.2 mL at L0 for Table 6.2 (SPEC 7)."""
     return scalar_or_array(np.asarray(volume(L, geometry)) / 1000.0)
 
 
 def dvolume_dlength(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                     ) -> FloatOrArray:
-    """Return the derivative of Eq. 4.4: ``dV/dL = (b^2 - 3 L^2) / (4 pi n^2)``.
+    """Return Eq. 4.4's derivative ``dV/dL = (b^2 - 3 L^2) / (4 pi n^2)`` [mm^2] at ``L`` [mm].
 
     Negative on the monotone branch ``b / sqrt(3) < L <= b``.
-
-    Parameters
-    ----------
-    L : float or array, any shape
-        Muscle length [mm], in ``[0, b]``.
-    geometry : MuscleGeometry
-        Braid geometry.
-
-    Returns
-    -------
-    float or array, shape of ``L``
-        dV/dL [mm^3/mm = mm^2].
     """
     g = checked_geometry(geometry)
     return scalar_or_array(_dvolume(checked_array("L", L, "mm", 0.0, g.b), g, 0.0))
@@ -134,22 +100,19 @@ def dvolume_dlength(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
 
 def thick_wall_volume(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                       ) -> FloatOrArray:
-    """Eq. 4.12 (left-hand side): ``V = pi L (D - 2 t_k)^2 / 4``, ``D = sqrt(b^2 - L^2) / (n pi)``.
+    """Return Eq. 4.12's inner volume ``V = pi L (D - 2 t_k)^2 / 4`` [mm^3] at ``L`` [mm].
 
-    Parameters
-    ----------
-    L : float or array, any shape
-        Muscle length [mm], in ``[0, b]`` (physical only while ``D(L) > 2 t_k``).
-    geometry : MuscleGeometry
-        Braid geometry including the wall thickness ``t_k`` (Eq. 4.4 when ``t_k = 0``).
-
-    Returns
-    -------
-    float or array, shape of ``L``
-        Inner volume [mm^3].
+    ``D = sqrt(b^2 - L^2) / (n pi)``; Eq. 4.4 when ``t_k = 0``. Physical only while
+    ``D(L) > 2 t_k``.
     """
     g = checked_geometry(geometry)
     return scalar_or_array(volume_expression(checked_array("L", L, "mm", 0.0, g.b), g, g.t_k))
+
+
+def thick_wall_volume_ml(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
+                         ) -> FloatOrArray:
+    """Return :func:`thick_wall_volume` (Eq. 4.12) in mL at ``L`` [mm]; 90.24 mL at L0 (Tab 6.2)."""
+    return scalar_or_array(np.asarray(thick_wall_volume(L, geometry)) / 1000.0)
 
 
 def thick_wall_dvolume_dlength(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY
@@ -158,19 +121,7 @@ def thick_wall_dvolume_dlength(L: ArrayLike, geometry: MuscleGeometry = REFERENC
 
     ``dV/dL = (pi / 4) (D - 2 t_k) (D - 2 t_k - 2 L^2 / (n pi s))``, with
     ``s = sqrt(b^2 - L^2)`` and ``dD/dL = -L / (n pi s)``; Eq. 4.4's
-    ``(b^2 - 3 L^2) / (4 pi n^2)`` when ``t_k = 0``.
-
-    Parameters
-    ----------
-    L : float or array, any shape
-        Muscle length [mm], in ``[0, b)``.
-    geometry : MuscleGeometry
-        Braid geometry including ``t_k``.
-
-    Returns
-    -------
-    float or array, shape of ``L``
-        dV/dL [mm^2].
+    ``(b^2 - 3 L^2) / (4 pi n^2)`` when ``t_k = 0``. Result [mm^2]; ``L`` [mm] in ``[0, b)``.
     """
     g = checked_geometry(geometry)
     a = checked_array("L", L, "mm", 0.0, g.b)
@@ -181,24 +132,12 @@ def thick_wall_dvolume_dlength(L: ArrayLike, geometry: MuscleGeometry = REFERENC
 
 def volume_and_area(L: float, geometry: MuscleGeometry = REFERENCE_GEOMETRY
                     ) -> tuple[float, float]:
-    """Scalar fast form of Eq. 4.12: ``(V(L) [mm^3], S = -dV/dL [mm^2])``.
+    """Return Eq. 4.12's ``(V(L) [mm^3], S = -dV/dL [mm^2])`` at a float ``L`` [mm] in ``(0, b)``.
 
-    The same V(L) as :func:`thick_wall_volume` and :func:`thick_wall_dvolume_dlength` (equal to
-    rounding; ``tests/test_muscle.py`` holds it there), for one length and without argument
+    The scalar fast form of :func:`thick_wall_volume` and :func:`thick_wall_dvolume_dlength`
+    (equal to rounding; ``tests/test_muscle.py`` holds it there) for one length, without argument
     checks: the virtual rig evaluates it at every state it reports. ``S`` is the effective area
     of ``F = p S`` (Eq. 4.11).
-
-    Parameters
-    ----------
-    L : float
-        Muscle length [mm], in ``(0, b)``.
-    geometry : MuscleGeometry
-        Braid geometry including ``t_k``.
-
-    Returns
-    -------
-    (float, float)
-        Volume [mm^3] and ``-dV/dL`` [mm^2].
     """
     g = geometry
     s = math.sqrt(g.b * g.b - L * L)
@@ -213,17 +152,8 @@ def zero_force_length(geometry: MuscleGeometry = REFERENCE_GEOMETRY) -> float:
 
     Solving ``3 L^2 - b^2 + 2 t_k n pi sqrt(b^2 - L^2) = 0`` with ``s = sqrt(b^2 - L^2)``:
     ``s = (t_k n pi + sqrt(t_k^2 n^2 pi^2 + 6 b^2)) / 3``, ``L = sqrt(b^2 - s^2)``; equals
-    ``b / sqrt(3)`` (342.95 mm for Table 6.2) when ``t_k = 0``.
-
-    Parameters
-    ----------
-    geometry : MuscleGeometry
-        Braid geometry including ``t_k``.
-
-    Returns
-    -------
-    float
-        Lower end of the monotone branch [mm].
+    ``b / sqrt(3)`` (342.95 mm for Table 6.2) when ``t_k = 0``. Returns the lower end of the
+    monotone branch [mm], a float.
     """
     g = checked_geometry(geometry)
     c = g.t_k * g.n * math.pi
@@ -245,8 +175,6 @@ def length_from_volume_ml(V: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEO
     ----------
     V : float or array, any shape
         Muscle volume [mL] (finite).
-    geometry : MuscleGeometry
-        Braid geometry.
 
     Returns
     -------
@@ -269,7 +197,7 @@ def length_from_volume_ml(V: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEO
     if not np.all(np.isfinite(Va)):
         raise ValueError(f"V must be finite [mL], got {V!r}")
     L_lo = zero_force_length(g)
-    V_hi = float(np.asarray(thick_wall_volume(L_lo, g)) / 1000.0)  # mL
+    V_hi = float(thick_wall_volume_ml(L_lo, g))
     flag = np.where(Va < 0.0, -1, np.where(Va > V_hi, 1, 0)).astype(np.int8)
     Vc = np.clip(Va, 0.0, V_hi) * 1000.0  # mm^3
     if g.t_k == 0.0:

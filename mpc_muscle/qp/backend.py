@@ -25,7 +25,8 @@ from .box_active_set import solve_box_qp
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 
-__all__ = ["BoxQPBackend", "EXACT_BOX_SOLVERS", "QPBackend", "make_backend", "parse_solver"]
+__all__ = ["BoxQPBackend", "DenseQPData", "EXACT_BOX_SOLVERS", "QPBackend", "check_same_shape",
+           "make_backend", "parse_solver"]
 
 #: solver names of the MPC's exact parametric box-QP paths (input bounds only)
 EXACT_BOX_SOLVERS = ("active-set", "explicit")
@@ -56,6 +57,50 @@ class QPBackend(Protocol):
 
     def solve_problem(self, problem: QPProblem) -> QPSolution:
         """Update all data from ``problem`` (same shapes) and solve."""
+
+
+class _Shaped(Protocol):
+    n: int
+    m: int
+
+
+def check_same_shape(backend: _Shaped, problem: QPProblem) -> None:
+    """Raise ``ValueError`` unless ``problem`` has the ``n`` and ``m`` of ``backend``.
+
+    What a backend's ``solve_problem`` checks before it replaces all the data.
+    """
+    if problem.n != backend.n or problem.m != backend.m:
+        raise ValueError(f"problem must have n = {backend.n} and m = {backend.m}, "
+                         f"got n = {problem.n}, m = {problem.m}")
+
+
+class DenseQPData:
+    """A backend's own dense float copy of the QP data, ``_P``, ``_q``, ``_A``, ``_l``, ``_u``.
+
+    Base of the backends that keep the data themselves: set from a :class:`QPProblem` at
+    construction, replaced by :meth:`update` (each given part copied as a float array).
+
+    Parameters
+    ----------
+    problem : QPProblem
+        The first data; fixes ``n`` and ``m``.
+    """
+
+    def __init__(self, problem: QPProblem) -> None:
+        self.n, self.m = problem.n, problem.m
+        self._P = np.array(problem.P, dtype=float)
+        self._A = np.array(problem.A, dtype=float)
+        self._q = np.array(problem.q, dtype=float)
+        self._l = np.array(problem.l, dtype=float)
+        self._u = np.array(problem.u, dtype=float)
+
+    def update(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
+               u: ArrayLike | None = None, P: ArrayLike | None = None,
+               A: ArrayLike | None = None) -> None:
+        """Replace vectors and / or (dense) matrices; ``None`` keeps a part."""
+        for attr, v in (("_q", q), ("_l", l), ("_u", u), ("_P", P), ("_A", A)):
+            if v is not None:
+                setattr(self, attr, np.array(v, dtype=float))
 
 
 def parse_solver(solver: Any) -> str:
@@ -104,7 +149,7 @@ def make_backend(problem: QPProblem, solver: str = "osqp", **settings: Any) -> Q
     return QpsolversBackend(problem, name.split(":", 1)[1], **settings)
 
 
-class BoxQPBackend:
+class BoxQPBackend(DenseQPData):
     """Exact active-set solver for box-constrained QPs (``A`` the identity, finite bounds).
 
     Each solve is warm-started from the previous active set
@@ -117,11 +162,7 @@ class BoxQPBackend:
         n = problem.n
         if problem.m != n or not np.array_equal(problem.A, np.eye(n)):
             raise ValueError("the active-set backend solves box QPs: A must be the identity")
-        self.n = self.m = n
-        self._P = np.array(problem.P, dtype=float)
-        self._q = np.array(problem.q, dtype=float)
-        self._l = np.array(problem.l, dtype=float)
-        self._u = np.array(problem.u, dtype=float)
+        super().__init__(problem)
         self._key: tuple[int, ...] | None = None
 
     def update(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
@@ -130,9 +171,7 @@ class BoxQPBackend:
         """Replace vectors and / or ``P`` (``A`` must stay the identity)."""
         if A is not None and not np.array_equal(np.asarray(A), np.eye(self.n)):
             raise ValueError("the active-set backend solves box QPs: A must be the identity")
-        for attr, v in (("_q", q), ("_l", l), ("_u", u), ("_P", P)):
-            if v is not None:
-                setattr(self, attr, np.array(v, dtype=float))
+        super().update(q=q, l=l, u=u, P=P)
 
     def update_vectors(self, q: NDArray[np.float64], l: NDArray[np.float64],
                        u: NDArray[np.float64]) -> None:

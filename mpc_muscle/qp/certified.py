@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .backend import QPBackend, make_backend
+from .backend import DenseQPData, QPBackend, check_same_shape, make_backend
 from .certificate import DualityCertificate
 from .exact_backend import ExactDenseBackend
 from .problem import QPProblem
@@ -71,7 +71,7 @@ class CertifiedSolution:
         return self.primary.solve_time + (self.solution.solve_time if self.exact else 0.0)
 
 
-class CertifiedSolver:
+class CertifiedSolver(DenseQPData):
     """A backend (default OSQP) with a duality-gap check and an exact (DAQP) completion.
 
     Parameters
@@ -97,13 +97,8 @@ class CertifiedSolver:
             raise ValueError(f"tol must be a positive finite number, got {tol!r}")
         self.primary: QPBackend = make_backend(problem, solver, **settings)
         self.name = f"{self.primary.name}+{ExactDenseBackend.name}"
-        self.n, self.m = problem.n, problem.m
+        super().__init__(problem)
         self.tol = float(tol)
-        self._P = np.array(problem.P, dtype=float)
-        self._A = np.array(problem.A, dtype=float)
-        self._q = np.array(problem.q, dtype=float)
-        self._l = np.array(problem.l, dtype=float)
-        self._u = np.array(problem.u, dtype=float)
         self._cert: DualityCertificate | None = None
         self._exact: ExactDenseBackend | None = None
         self._exact_stale = False
@@ -114,18 +109,10 @@ class CertifiedSolver:
                A: ArrayLike | None = None) -> None:
         """Replace vectors and / or matrix values (same shapes and patterns)."""
         self.primary.update(q=q, l=l, u=u, P=P, A=A)
-        if q is not None:
-            self._q = np.array(q, dtype=float)
-        if l is not None:
-            self._l = np.array(l, dtype=float)
-        if u is not None:
-            self._u = np.array(u, dtype=float)
+        super().update(q=q, l=l, u=u, P=P, A=A)
         if P is not None:
-            self._P = np.array(P, dtype=float)
             self._cert = None
-            self._exact_stale = True
-        if A is not None:
-            self._A = np.array(A, dtype=float)
+        if P is not None or A is not None:
             self._exact_stale = True
 
     def update_vectors(self, q: Array, l: Array, u: Array) -> None:
@@ -170,8 +157,6 @@ class CertifiedSolver:
 
     def solve_problem(self, problem: QPProblem) -> CertifiedSolution:
         """Update all data from ``problem`` (same shapes) and solve."""
-        if problem.n != self.n or problem.m != self.m:
-            raise ValueError(f"problem must have n = {self.n} and m = {self.m}, "
-                             f"got n = {problem.n}, m = {problem.m}")
+        check_same_shape(self, problem)
         self.update(q=problem.q, l=problem.l, u=problem.u, P=problem.P, A=problem.A)
         return self.solve()

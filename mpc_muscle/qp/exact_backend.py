@@ -20,6 +20,7 @@ import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .backend import DenseQPData, check_same_shape
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 
@@ -46,7 +47,7 @@ def solve_dense(P: NDArray[np.float64], q: NDArray[np.float64], A: NDArray[np.fl
             int(info["iterations"]))
 
 
-class ExactDenseBackend:
+class ExactDenseBackend(DenseQPData):
     """DAQP on a dense QP, behind the interface of the other backends.
 
     ``update`` / ``update_vectors`` / ``warm_start`` / ``solve`` (-> :class:`QPSolution`, status
@@ -62,28 +63,8 @@ class ExactDenseBackend:
     name = "daqp"
 
     def __init__(self, problem: QPProblem) -> None:
-        self.n, self.m = problem.n, problem.m
-        self._P = np.array(problem.P, dtype=float)
-        self._A = np.array(problem.A, dtype=float)
-        self._q = np.array(problem.q, dtype=float)
-        self._l = np.array(problem.l, dtype=float)
-        self._u = np.array(problem.u, dtype=float)
+        super().__init__(problem)
         self._active: NDArray[np.int32] | None = None
-
-    def update(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
-               u: ArrayLike | None = None, P: ArrayLike | None = None,
-               A: ArrayLike | None = None) -> None:
-        """Replace vectors and / or (dense) matrices."""
-        if q is not None:
-            self._q = np.array(q, dtype=float)
-        if l is not None:
-            self._l = np.array(l, dtype=float)
-        if u is not None:
-            self._u = np.array(u, dtype=float)
-        if P is not None:
-            self._P = np.array(P, dtype=float)
-        if A is not None:
-            self._A = np.array(A, dtype=float)
 
     def update_vectors(self, q: NDArray[np.float64], l: NDArray[np.float64],
                        u: NDArray[np.float64]) -> None:
@@ -116,8 +97,6 @@ class ExactDenseBackend:
 
     def solve_problem(self, problem: QPProblem) -> QPSolution:
         """Update all data from ``problem`` (same shapes) and solve."""
-        if problem.n != self.n or problem.m != self.m:
-            raise ValueError(f"problem must have n = {self.n} and m = {self.m}, "
-                             f"got n = {problem.n}, m = {problem.m}")
+        check_same_shape(self, problem)
         self.update(q=problem.q, l=problem.l, u=problem.u, P=problem.P, A=problem.A)
         return self.solve()

@@ -20,6 +20,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import SolverError
+from .backend import check_same_shape
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 
@@ -192,8 +193,6 @@ class OSQPBackend:
 
     def solve_problem(self, problem: QPProblem) -> QPSolution:
         """Update all data from ``problem`` (same shapes) and solve."""
-        if problem.n != self.n or problem.m != self.m:
-            raise ValueError(f"problem must have n = {self.n} and m = {self.m}, "
-                             f"got n = {problem.n}, m = {problem.m}")
+        check_same_shape(self, problem)
         self.update(q=problem.q, l=problem.l, u=problem.u, P=problem.P, A=problem.A)
         return self.solve()

@@ -78,6 +78,17 @@ def orifice_flow(K: float, dp: float, dp_lam: float) -> tuple[float, float]:
     return K * dp / r, K * (0.5 * abs(dp) + dp_lam) / (a * r)
 
 
+def _voltage(value: Any, command: Any, accepted: str) -> float:
+    """``value`` as a finite voltage [V]; ``ValueError`` naming ``command`` and what is accepted."""
+    try:
+        u = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"command must be {accepted}, got {command!r}") from None
+    if not math.isfinite(u):
+        raise ValueError(f"command must be finite [V], got {command!r}")
+    return u
+
+
 class ProportionalValves:
     """PV1 / PV2 pair (KFPV300, Table 3.1) driven by one voltage ``u`` [V].
 
@@ -101,14 +112,7 @@ class ProportionalValves:
 
     def targets(self, command: Any) -> tuple[float, float]:
         """Target openings ``(x1, x2)`` [-] for a voltage [V] or a ``ValveMode`` (its voltage)."""
-        u = getattr(command, "voltage", command)
-        try:
-            u = float(u)
-        except (TypeError, ValueError):
-            raise ValueError(f"command must be a voltage [V] or a ValveMode, "
-                             f"got {command!r}") from None
-        if not math.isfinite(u):
-            raise ValueError(f"command must be finite [V], got {command!r}")
+        u = _voltage(getattr(command, "voltage", command), command, "a voltage [V] or a ValveMode")
         u = min(max(u, -10.0), 10.0)
         db = self.dead_band
         if u > db:
@@ -145,13 +149,7 @@ class OnOffValves(ProportionalValves):
         if isinstance(command, (ValveMode, str)):
             mode = ValveMode.coerce(command)
         else:
-            try:
-                u = float(command)
-            except (TypeError, ValueError):
-                raise ValueError(f"command must be a ValveMode, a mode name or a voltage [V], "
-                                 f"got {command!r}") from None
-            if not math.isfinite(u):
-                raise ValueError(f"command must be finite [V], got {command!r}")
+            u = _voltage(command, command, "a ValveMode, a mode name or a voltage [V]")
             mode = (ValveMode.SUPPLY if u >= 5.0 else
                     ValveMode.DISCHARGE if u <= -5.0 else ValveMode.KEEP)
         return (1.0 if mode.pv1 else 0.0), (1.0 if mode.pv2 else 0.0)

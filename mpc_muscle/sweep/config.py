@@ -26,7 +26,7 @@ from ..references import REFERENCE_KINDS, thesis_offset
 
 __all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "METRIC_COLUMNS", "SECTIONS", "TIMING_COLUMNS",
            "TOP_LEVEL", "build", "default_config", "flatten", "grid", "normalize",
-           "parse_grid"]
+           "parse_grid", "parse_literal"]
 
 #: columns that measure time on the machine and so differ between otherwise identical runs
 TIMING_COLUMNS = ("wall_time", "step_time_median", "step_time_p99")
@@ -312,24 +312,37 @@ def _split_top(s: str) -> list[str]:
     return [p.strip() for p in parts]
 
 
-def _value(s: str) -> Any:
-    low = s.lower()
-    if low in ("none", "null"):
-        return None
-    if low in ("true", "false"):
-        return low == "true"
+def parse_literal(s: str, containers: str = "[", strict: bool = True) -> Any:
+    """Return the number, JSON container or plain string that the text ``s`` spells.
+
+    An ``int`` for an integer literal, else a ``float`` when ``float`` reads it; text opening
+    with one of ``containers`` is read as JSON: when that fails, ``strict`` raises
+    ``ValueError`` and otherwise ``s`` comes back as it is. Anything else stays the string.
+    The grid values of :func:`parse_grid` and the cells of :func:`~.tidy.read_csv` are read so.
+    """
     if _INT.fullmatch(s):
         return int(s)
     try:
         return float(s)
     except ValueError:
         pass
-    if s.startswith("["):
+    if s.startswith(tuple(containers)):
         try:
             return json.loads(s)
         except ValueError:
-            raise ValueError(f"bad list value {s!r} (write it as JSON, e.g. [1,1,2])") from None
+            if strict:
+                raise ValueError(f"bad list value {s!r} (write it as JSON, e.g. "
+                                 "[1,1,2])") from None
     return s
+
+
+def _value(s: str) -> Any:
+    low = s.lower()
+    if low in ("none", "null"):
+        return None
+    if low in ("true", "false"):
+        return low == "true"
+    return parse_literal(s)
 
 
 def parse_grid(specs: Sequence[str]) -> dict[str, list[Any]]:

@@ -12,13 +12,12 @@ import csv
 import io
 import json
 import os
-import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from .._io import atomic_write_text
-from .config import METRIC_COLUMNS, SECTIONS, TOP_LEVEL
+from .config import METRIC_COLUMNS, SECTIONS, TOP_LEVEL, parse_literal
 
 __all__ = ["PartialRows", "cell", "columns", "read_csv", "read_partial", "to_csv_text", "write_csv"]
 
@@ -55,26 +54,12 @@ def cell(v: Any) -> str:
     return str(v)
 
 
-_INT = re.compile(r"[+-]?\d+")
-
-
 def _parse(s: str) -> Any:
     if s == "":
         return None
     if s in ("True", "False"):
         return s == "True"
-    if _INT.fullmatch(s):
-        return int(s)
-    try:
-        return float(s)
-    except ValueError:
-        pass
-    if s[:1] in "[{":
-        try:
-            return json.loads(s)
-        except ValueError:
-            pass
-    return s
+    return parse_literal(s, "[{", strict=False)
 
 
 def to_csv_text(rows: Sequence[Mapping[str, Any]]) -> str:

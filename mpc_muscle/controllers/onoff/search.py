@@ -46,10 +46,9 @@ class SequenceSearch:
         Prediction model of the three modes.
     horizon : int
         Prediction horizon P [samples].
-    switch_penalty : float
-        Cost per valve switch [mm^2], ``>= 0``.
-    supply_penalty : float
-        Cost per Supply step [mm^2], ``>= 0``.
+    switch_penalty, supply_penalty : float
+        The costs of :class:`~.predictive.PredictiveOnOff` [mm^2], ``>= 0``: per valve switch and
+        per Supply step.
 
     Notes
     -----
