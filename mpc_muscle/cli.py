@@ -10,7 +10,7 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 import numpy as np
 
@@ -277,19 +277,13 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the ``mpc-muscle`` argument parser with its verbs.
-
-    Verbs: ``models``, ``identify``, ``compare``, ``simulate``, ``study``, ``campaign`` and
-    ``sweep``; each sets ``func``, the ``cmd_*`` function that runs it. Usage errors print one
-    line on stderr and exit with code 2.
-    """
-    p = _Parser(prog="mpc-muscle", description="Model, identify and control tap-water driven "
-                "McKibben muscles (see README).")
-    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+def _add_models(sub: Any) -> None:
     m = sub.add_parser("models", help="list the model catalogue with poles, stability, DC gain")
     m.add_argument("--json", action="store_true", help="print as JSON")
     m.set_defaults(func=cmd_models)
+
+
+def _add_identify(sub: Any) -> None:
     i = sub.add_parser("identify", help="fit an ARX model to a CSV rig log (columns with "
                        "units, e.g. 't [s],u [V],l [mm]')")
     i.add_argument("file", help="CSV file")
@@ -305,9 +299,8 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--out", default=".", help="output folder for the TOML and PNG")
     i.set_defaults(func=cmd_identify)
 
-    from .configs import THESIS
 
-    names = list(THESIS)          # one naming for compare, simulate, sweep (and export)
+def _add_compare(sub: Any, names: list[str]) -> None:
     c = sub.add_parser("compare", help="thesis controllers on the virtual rig, no load and "
                        "3.5 kg: table like Tables 5.2 + 5.4, figures and CSV (the default job)")
     c.add_argument("--duration", type=_positive, default=30.0,
@@ -326,6 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--no-output", action="store_true", help="write no files")
     c.set_defaults(func=cmd_compare)
 
+
+def _add_simulate(sub: Any, names: list[str]) -> None:
     s = sub.add_parser("simulate", help="run one controller configuration on the virtual rig "
                        "(flags or a TOML file)")
     s.add_argument("--config", help="TOML file with keys " + ", ".join(_SIM_KEYS)
@@ -346,6 +341,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print the metrics as JSON")
     s.set_defaults(func=cmd_simulate)
 
+
+def _add_study_and_campaign(sub: Any) -> None:
     st = sub.add_parser("study", help="run a study script of studies/ (see --list)")
     st.add_argument("name", nargs="?", help="study name, e.g. table_5_2_pi_vs_mpc")
     st.add_argument("--duration", type=_positive, help="duration [s] (study default if omitted)")
@@ -364,6 +361,26 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--seed", type=int, default=1, help="rig noise seed (default 1)")
     ca.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     ca.set_defaults(func=cmd_campaign)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the ``mpc-muscle`` argument parser with its verbs.
+
+    Verbs: ``models``, ``identify``, ``compare``, ``simulate``, ``study``, ``campaign`` and
+    ``sweep``; each sets ``func``, the ``cmd_*`` function that runs it. Usage errors print one
+    line on stderr and exit with code 2.
+    """
+    from .configs import THESIS
+
+    p = _Parser(prog="mpc-muscle", description="Model, identify and control tap-water driven "
+                "McKibben muscles (see README).")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+    names = list(THESIS)          # one naming for compare, simulate, sweep (and export)
+    _add_models(sub)
+    _add_identify(sub)
+    _add_compare(sub, names)
+    _add_simulate(sub, names)
+    _add_study_and_campaign(sub)
     sw = sub.add_parser("sweep", help="run a grid of configurations in parallel (local "
                         "processes or a Dask cluster); one tidy CSV")
     sweep.add_arguments(sw)
