@@ -357,3 +357,43 @@ def test_step_info_and_reset():
     assert len(ex["sequence"]) == 4 and c.info.iterations == ex["nodes"]
     c.reset()
     assert c.step(30.0, 30.0) is K                  # at the reference: hold it
+
+
+@pytest.mark.parametrize("theta, na, nb, nk", [
+    ([1.3, -0.4, 0.3], 2, 1, 1),            # ARX(2,1,1): two past outputs, no past input
+    ([1.2, -0.35, 0.25, 0.18], 2, 2, 1),    # ARX(2,2,1): two past outputs, one past input
+    ([1.5, -0.74, 0.12, 0.3], 3, 1, 2),     # ARX(3,1,2): three past outputs, delay 2
+])
+def test_lost_measurement_is_replaced_by_the_prediction_in_the_output_history(theta, na, nb,
+                                                                              nk):
+    # the outputs and inputs of the history must stay in step after a lost sample: the missing
+    # l(k) is the model's prediction for the mode applied from k-1 (as for a spike), not the
+    # previous output left in place (which made y(k-1) stand for y(k), one sample out of step)
+    arx = mm.ARX.from_theta(theta, na, nb, nk, 0.1)
+    a, b = np.asarray(theta[:na]), np.asarray(theta[na:])
+    ctrl = PredictiveOnOff(arx, 5, keep="zero-input")
+    ys = [10.0, 12.0, 15.0, 19.0]
+    u = {}                                    # applied voltage per step (Keep = 0 V)
+    l_hist = {-i: ys[0] for i in range(1, 4)}  # at rest at the first measurement
+    for k in range(4):
+        l_hist[k] = ys[k]
+        m = ctrl.step(ys[k], 30.0)
+        u[k] = m.voltage
+    ctrl.step(float("nan"), 30.0)            # l(4) lost: Keep applied from 4 to 5
+    u[4] = 0.0
+    u.update({-i: 0.0 for i in range(1, 4)})
+
+    def model(k):                            # l(k) from the difference equation
+        return (sum(a[i] * l_hist[k - 1 - i] for i in range(na))
+                + sum(b[j] * u[k - nk - j] for j in range(nb)))
+
+    l_hist[4] = model(4)                     # what stands in for the lost sample
+    y5 = 24.0
+    l_hist[5] = y5
+    ctrl.step(y5, 30.0)
+    J_ctrl = ctrl.info.extra["cost"]
+    # the same decision from a fresh controller fed the true history with l(4) predicted
+    ref = PredictiveOnOff(arx, 5, keep="zero-input")
+    x = [l_hist[5 - i] for i in range(na)] + [u[4 - j] for j in range(arx.n_past_u)]
+    _, J_ref, _ = ref.solve(np.array(x), np.full(5, 30.0), ValveMode.KEEP)
+    assert J_ctrl == pytest.approx(J_ref, rel=1e-12)

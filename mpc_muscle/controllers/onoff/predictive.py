@@ -229,15 +229,13 @@ class PredictiveOnOff(Controller):
         return MODE_ORDER[self._prev].voltage - self._arx.u_op
 
     def _skip_sample(self) -> None:
-        """Handle a lost measurement: the applied mode enters the input history.
+        """Handle a lost measurement: the model's prediction stands in for l(k).
 
-        The output history (and w) stay as they were until the next measurement.
+        The prediction from x(k-1) for the mode applied from k-1 (as for a refused jump), so
+        outputs, inputs and w advance together; before the first measurement nothing changes.
         """
-        if self._hist.started and self._arx.n_past_u > 0:
-            na = self._arx.na
-            outputs = self._x[:na].copy()
-            self._hist.push(float(outputs[0]), self._applied_voltage())
-            self._x[:na] = outputs
+        if self._hist.started:
+            self._x[:] = self._pred.children(self._x.reshape(1, -1))[0, self._prev]
         self._prev = _K
 
     # -- step ------------------------------------------------------------------------------
