@@ -78,6 +78,9 @@ class Run:
     measurements : list of Measurement or None
         The plant's reading at each sample, with ``simulate(..., keep_measurements=True)``
         (``None`` otherwise).
+    pressure : ndarray or None
+        Measured muscle pressure [MPa] per sample (the pressure sensor's reading; NaN where the
+        plant has none), e.g. for :func:`mpc_muscle.rig.calibrate`.
     """
 
     t: Array
@@ -95,6 +98,7 @@ class Run:
     config: dict[str, Any] = field(default_factory=dict)
     estimate_status: list[str] | None = None
     measurements: list[Any] | None = None
+    pressure: Array | None = None
 
     @property
     def Ts(self) -> float:
@@ -136,7 +140,8 @@ class Run:
 
         Columns ``t [s]``, ``reference [mm]``, ``measured [mm]``, ``true [mm]``,
         ``estimate [mm]``, ``command [V]``, ``mode``, ``step_time [s]``, ``status``,
-        ``fallback``, ``iterations``, then ``theta1 .. theta<n>`` for an adaptive run.
+        ``fallback``, ``iterations``, then ``theta1 .. theta<n>`` for an adaptive run and
+        ``pressure [MPa]`` when the run recorded it.
         """
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
@@ -144,6 +149,8 @@ class Run:
                 "command [V]", "mode", "step_time [s]", "status", "fallback", "iterations"]
         nth = 0 if self.theta is None else self.theta.shape[1]
         head += [f"theta{i + 1}" for i in range(nth)]
+        if self.pressure is not None:
+            head.append("pressure [MPa]")
         w.writerow(head)
         for k in range(self.t.size):
             row = [repr(float(self.t[k])), repr(float(self.reference[k])),
@@ -153,6 +160,8 @@ class Run:
                    int(self.iterations[k])]
             if nth:
                 row += [repr(float(v)) for v in self.theta[k]]  # type: ignore[index]
+            if self.pressure is not None:
+                row.append(repr(float(self.pressure[k])))
             w.writerow(row)
         return buf.getvalue()
 
@@ -200,11 +209,12 @@ class Run:
 
         nth = sum(1 for h in head if h.startswith("theta"))
         theta = np.column_stack([f(11 + i) for i in range(nth)]) if nth else None
+        pressure = f(head.index("pressure [MPa]")) if "pressure [MPa]" in head else None
         return cls(t=f(0), reference=f(1), measured=f(2), true=f(3), estimate=f(4),
                    command=f(5), mode=list(cols[6]), step_time=f(7), status=list(cols[8]),
                    fallback=np.array([x == "1" for x in cols[9]]),
                    iterations=np.array([int(x) for x in cols[10]], dtype=np.int64),
-                   theta=theta, config=meta["config"])
+                   theta=theta, config=meta["config"], pressure=pressure)
 
 
 class RunMismatchError(ValueError):
@@ -244,6 +254,10 @@ def _describe(obj: Any) -> dict[str, Any]:
         v = getattr(obj, k, None)
         if isinstance(v, (int, float, str, bool)):
             d[k] = v
+    for k in ("valves_kind", "mode", "flowmeters"):   # a rig's valves, command mode, meters
+        v = getattr(obj, k, None)
+        if isinstance(v, str):
+            d["valves" if k == "valves_kind" else k] = v
     for k in ("Q", "R"):
         v = getattr(obj, k, None)
         if isinstance(v, np.ndarray):
@@ -347,7 +361,7 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     meas = plant.reset(seed) if seed is not None else plant.reset()
     if estimator is not None:
         estimator.reset()
-    measured, true, cmd, st = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    measured, true, cmd, st, pres = (np.empty(n) for _ in range(5))
     est, fb, its = np.full(n, np.nan), np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64)
     modes: list[str] = []
     status: list[str] = []
@@ -358,7 +372,7 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     perf = time.perf_counter
     for k in range(n):
         y = meas.displacement
-        measured[k] = y
+        measured[k], pres[k] = y, getattr(meas, "pressure", math.nan)
         if kept is not None:
             kept.append(meas)
         true[k] = plant.state.displacement if state_ok else y
@@ -385,4 +399,4 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
                true=true, estimate=est, command=cmd, mode=modes, step_time=st, status=status,
                fallback=fb, iterations=its, theta=theta, config=cfg,
                estimate_status=None if estimator is None else est_status,
-               measurements=kept)
+               measurements=kept, pressure=pres)
