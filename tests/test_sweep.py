@@ -124,7 +124,7 @@ def test_dask_local_cluster_gives_the_local_process_results(small_sweep_configs,
     distributed = pytest.importorskip("distributed")
     local = run_sweep(small_sweep_configs, jobs=2, progress=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as cluster:
+                                  host="127.0.0.1", dashboard_address=":0") as cluster:
         # by address, as `mpc-muscle sweep --dask ADDRESS` does
         rows = run_sweep(small_sweep_configs, dask=cluster.scheduler_address, progress=False)
         with distributed.Client(cluster) as client:
