@@ -78,6 +78,17 @@ class CatalogEntry:
         return self.data.get("hysteresis")
 
     @property
+    def operating_point(self) -> dict[str, Any]:
+        """The identification's operating point: ``y_op`` [output unit], ``u_op`` [input unit].
+
+        With ``provenance`` (where the numbers come from; '' when the entry gives none). An
+        entry without ``[model.operating_point]`` is read about ``y_op = u_op = 0``.
+        """
+        op = self.data.get("operating_point", {})
+        return {"y_op": float(op.get("y_op", 0.0)), "u_op": float(op.get("u_op", 0.0)),
+                "provenance": str(op.get("provenance", ""))}
+
+    @property
     def hypothesis(self) -> bool:
         """True for entries that are a hypothesis (e.g. sign-corrected), not a thesis result."""
         return bool(self.data.get("hypothesis", False))
@@ -125,6 +136,28 @@ def _table(path: Path, rec: dict[str, Any], key: str) -> dict[str, str]:
     return {str(k): str(x) for k, x in v.items()}
 
 
+def _check_operating_point(path: Path, rec: dict[str, Any]) -> None:
+    """``[model.operating_point]``: finite ``y_op``, ``u_op`` and a ``provenance`` string."""
+    op = rec.get("operating_point")
+    if op is None:
+        return
+    if not isinstance(op, dict):
+        raise CatalogError(f"{path}: model {rec['name']!r}: operating_point must be a table "
+                           f"{{ y_op, u_op, provenance }}, got {op!r}")
+    unknown = sorted(set(op) - {"y_op", "u_op", "provenance"})
+    if unknown:
+        raise CatalogError(f"{path}: model {rec['name']!r}: unknown operating_point keys "
+                           f"{unknown} (allowed: y_op, u_op, provenance)")
+    for key in ("y_op", "u_op"):
+        v = op.get(key, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise CatalogError(f"{path}: model {rec['name']!r}: operating_point.{key} must be "
+                               f"a finite number, got {v!r}")
+    if not isinstance(op.get("provenance", ""), str):
+        raise CatalogError(f"{path}: model {rec['name']!r}: operating_point.provenance must "
+                           f"be a string")
+
+
 def _read_file(path: Path) -> list[CatalogEntry]:
     """Entries of one file; :class:`CatalogError` naming the file for anything malformed."""
     try:
@@ -153,6 +186,7 @@ def _read_file(path: Path) -> list[CatalogEntry]:
                 math.isfinite(Ts) and Ts > 0):
             raise CatalogError(f"{path}: model {rec['name']!r}: Ts must be a number > 0 [s], "
                                f"got {Ts!r}")
+        _check_operating_point(path, rec)
         out.append(CatalogEntry(name=rec["name"], source=str(rec["source"]), Ts=float(Ts),
                                 input=_table(path, rec, "input"),
                                 output=_table(path, rec, "output"), path=path, data=rec))
@@ -207,9 +241,9 @@ def _build(e: CatalogEntry, y_op: float | None = None,
     kw: dict[str, Any] = {"name": e.name.replace("-", "_"),
                           "input_unit": e.input.get("unit", "V"),
                           "output_unit": e.output.get("unit", "mm")}
-    op = d.get("operating_point", {})
-    kw["y_op"] = float(op.get("y_op", 0.0)) if y_op is None else y_op
-    kw["u_op"] = float(op.get("u_op", 0.0)) if u_op is None else u_op
+    op = e.operating_point
+    kw["y_op"] = op["y_op"] if y_op is None else y_op
+    kw["u_op"] = op["u_op"] if u_op is None else u_op
     try:
         if "num" in d and "den" in d:
             arx = ARX.from_tf(d["num"], d["den"], e.Ts, **kw)
@@ -262,7 +296,9 @@ def load(name: str, y_op: float | None = None, u_op: float | None = None
         Catalogue name (see :func:`names`).
     y_op : float, optional
         Operating point of the output [mm] (``y - y_op = G (u - u_op)``, SPEC section 2);
-        default: the one the entry records for its identification (0 when it records none).
+        default: the one the entry records for its identification
+        (:attr:`CatalogEntry.operating_point`, e.g. 95 mm for the thesis's G2-G4; 0 when it
+        records none). ``y_op=0`` gives the printed model read literally.
     u_op : float, optional
         Operating point of the input [unit of the model's input]; default: the entry's.
 
@@ -302,5 +338,6 @@ def summary_rows() -> list[dict[str, Any]]:
                 "poles": arx.poles, "stable": arx.is_stable, "dc_gain": arx.dc_gain,
                 "hysteresis": (m.boucwen.bibo_class if isinstance(m, HysteresisARX) else "-"),
                 "load_kg": e.load_kg, "hypothesis": e.hypothesis,
+                "y_op": arx.y_op, "u_op": arx.u_op,
             })
     return rows

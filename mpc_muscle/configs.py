@@ -8,8 +8,9 @@ controller=...``, ``export``, the studies and the fault campaign -- so "the thes
 exist once. :func:`resolve` accepts those names (any case) and the controller kinds
 (``mpc``, ``pi`` ...: the kind's thesis configuration).
 
-Nominal models are used in deviation variables about their operating point
-(:data:`NOMINAL_Y_OP`, see :mod:`mpc_muscle.experiments`).
+Nominal models are the catalogue's, in deviation variables about the operating point each
+catalogue entry records (``[model.operating_point]``; 95 mm for G2-G4,
+:data:`NOMINAL_Y_OP`), loaded by :func:`nominal` exactly as ``mm.catalog.load(name)`` does.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from typing import Any
 
 __all__ = ["KINDS", "NOMINAL_Y_OP", "THESIS", "ControllerConfig", "nominal", "resolve"]
 
-#: operating point [mm] of the nominal models (the no-load point of the thesis experiments)
+#: operating point [mm] the catalogue records for G2-G4 (the no-load point of the thesis
+#: experiments; ``models/thesis-g3.toml``); kept as a name for the studies' tables
 NOMINAL_Y_OP = 95.0
 #: relay thresholds r -/+ RELAY_BAND [mm]; the thesis gives no value (assumption, section 5.8)
 RELAY_BAND = 2.0
@@ -45,8 +47,12 @@ KINDS: dict[str, tuple[frozenset[str], bool, str]] = {
 }
 
 
-def nominal(name: str, y_op: float = NOMINAL_Y_OP) -> Any:
-    """Catalogue model ``name`` in deviation variables about ``y_op`` [mm] (0: as printed)."""
+def nominal(name: str, y_op: float | None = None) -> Any:
+    """Catalogue model ``name`` about ``y_op`` [mm] (default: the entry's operating point).
+
+    ``mm.catalog.load(name, y_op)`` with the printed G2's instability warning silenced
+    (deviation 3); ``y_op=0`` gives the printed model read literally.
+    """
     from . import catalog
 
     with warnings.catch_warnings():
@@ -119,8 +125,8 @@ class ControllerConfig:
         return dataclasses.replace(self, name=name or self.name,
                                    params=tuple({**self.settings, **changes}.items()), **top)
 
-    def build(self, y_op: float = NOMINAL_Y_OP) -> Any:
-        """Build the controller; its nominal model about ``y_op`` [mm]."""
+    def build(self, y_op: float | None = None) -> Any:
+        """Build the controller; its nominal model about ``y_op`` [mm] (default: catalogue's)."""
         from . import controllers as c
 
         kw = self.settings

@@ -40,5 +40,13 @@ class HysteresisClassWarning(MpcMuscleWarning):
     """Bouc-Wen parameters in classes II-IV (not thermodynamically admissible)."""
 
 
+class ReachWarning(MpcMuscleWarning):
+    """A reference outside the steady reach of a controller's model.
+
+    The reach follows from the model's operating point, DC gain and the input bounds; the
+    model cannot predict reaching such a reference.
+    """
+
+
 class CatalogWarning(MpcMuscleWarning):
     """A catalogue file on the search path was skipped (malformed, or a duplicate name)."""

@@ -8,12 +8,14 @@ against the thesis sine (0.2 Hz, 25 mm amplitude, offset 95 mm; 75 mm under load
 (``Run.save``) and the figures, and returns the table.
 
 Operating point of the nominal models. The catalogue entries are the printed transfer
-functions with ``y_op = 0``. Read literally, their finite DC gains cap the displacement they
-can predict (G3: 8.29 mm/V, i.e. 83 mm at 10 V; G4: 4.17 mm/V, 42 mm) below the 95 mm offset
-the thesis tracked with them, so they must have been identified in deviation variables. Here the
-nominal models are used in deviation variables about ``NOMINAL_Y_OP`` = 95 mm (the no-load
-operating point; the same value under load, the model stays the no-load one);
-``nominal(name, y_op=0.0)`` gives the literal model (see ``docs/findings.md``).
+functions with the operating point of their identification as data
+(``[model.operating_point]``). Read literally (``y_op = 0``), their finite DC gains cap the
+displacement they can predict (G3: 8.29 mm/V, i.e. 83 mm at 10 V; G4: 4.17 mm/V, 42 mm) below
+the 95 mm offset the thesis tracked with them, so they must have been identified in deviation
+variables: the catalogue records ``y_op`` = 95 mm (``NOMINAL_Y_OP``, the no-load operating
+point; the same value under load, the model stays the no-load one) with that provenance, and
+everything loads them with ``mm.catalog.load(name)``; ``nominal(name, y_op=0.0)`` gives the
+literal model (see ``docs/findings.md``).
 """
 
 from __future__ import annotations
@@ -67,17 +69,21 @@ def configuration(name: str | ControllerConfig) -> ControllerConfig:
 
 def run_configuration(config: Configuration | str, load_kg: float = 0.0,
                       duration: float = 30.0, *, reference: Any = None, seed: int = 1,
-                      y_op: float = NOMINAL_Y_OP, **rig_kwargs: Any) -> Run:
+                      y_op: float | None = None, **rig_kwargs: Any) -> Run:
     """Run one configuration on ``VirtualRig(load_kg, Ts, valves)`` for ``duration`` [s].
 
-    ``reference`` defaults to :func:`thesis_sine` for the load; ``seed`` seeds the rig noise.
+    ``reference`` defaults to :func:`thesis_sine` for the load; ``seed`` seeds the rig noise;
+    ``y_op`` [mm] overrides the catalogue operating point of the nominal model.
     """
     c = resolve(config)
     rig = VirtualRig(load_kg=load_kg, Ts=c.Ts, valves=c.valves, seed=seed, **rig_kwargs)
     ref = thesis_sine(load_kg) if reference is None else reference
-    return simulate(rig, c.build(y_op), ref, duration, seed=seed,
+    ctrl = c.build(y_op)
+    model = getattr(ctrl, "model", None)
+    used = getattr(getattr(model, "arx", model), "y_op", None)
+    return simulate(rig, ctrl, ref, duration, seed=seed,
                     config={"configuration": c.name, "label": c.label, "source": c.source,
-                            "nominal_y_op": y_op})
+                            "nominal_y_op": used})
 
 
 def _load_key(load: float) -> str:
@@ -144,7 +150,7 @@ def tidy_csv(rows: Sequence[Mapping[str, Any]]) -> str:
 
 def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
             loads: Sequence[float] = (0.0, 3.5), controllers: Sequence[str] | None = None, *,
-            seed: int = 1, skip: float = SKIP, y_op: float = NOMINAL_Y_OP,
+            seed: int = 1, skip: float = SKIP, y_op: float | None = None,
             figures: bool = True) -> Comparison:
     """Run the thesis controllers on the rig for each load (Tables 5.2 + 5.4).
 
@@ -163,8 +169,8 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
         Rig noise seed.
     skip : float
         Start-up left out of the metrics [s] (``min(skip, duration / 2)``).
-    y_op : float
-        Operating point of the nominal models [mm].
+    y_op : float, optional
+        Operating point of the nominal models [mm] (default: each catalogue entry's).
     figures : bool
         Write the figures.
     """

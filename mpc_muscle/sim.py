@@ -22,6 +22,7 @@ import os
 import platform
 import time
 import uuid
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -33,6 +34,7 @@ from numpy.typing import NDArray
 
 from ._io import atomic_write_text
 from ._validate import finite_float, same_Ts
+from .exceptions import ReachWarning
 from .metrics import VALVE_DEAD_BAND, supply_time, switches, valve_mode_of
 from .references import Reference, as_reference
 
@@ -302,6 +304,30 @@ def _reference_samples(reference: Any, controller: Any, preview: int | None, Ts:
     return ref, H, r_all
 
 
+def _warn_out_of_reach(controller: Any, r: Array) -> None:
+    """:class:`ReachWarning` when ``r`` [mm] leaves the steady reach of the controller's model.
+
+    The reach is ``y_op + G(1) (u - u_op)`` over the controller's input bounds
+    (:meth:`~mpc_muscle.dynamics.arx.ARX.reach`): a printed catalogue model read about the
+    wrong operating point (e.g. ``y_op = 0`` for G3, reach +-83 mm) cannot predict a 95 mm
+    reference, and the controller chatters or stalls (docs/findings.md).
+    """
+    model = getattr(controller, "model", None)
+    arx: Any = getattr(model, "arx", model)
+    u_min, u_max = getattr(controller, "u_min", None), getattr(controller, "u_max", None)
+    if not hasattr(arx, "reach") or not isinstance(u_min, float) or not isinstance(u_max, float):
+        return
+    lo, hi = arx.reach(u_min, u_max)
+    r_lo, r_hi = float(np.min(r)), float(np.max(r))
+    if r_lo < lo or r_hi > hi:
+        name = getattr(getattr(arx, "catalog_entry", None), "name", getattr(arx, "name", "model"))
+        warnings.warn(f"reference {r_lo:.4g} .. {r_hi:.4g} mm leaves the reach {lo:.4g} .. "
+                      f"{hi:.4g} mm of the controller's model {name} (y_op = {arx.y_op:g} mm, "
+                      f"DC gain {arx.dc_gain:.4g} mm/V, u in [{u_min:g}, {u_max:g}]); check its "
+                      f"operating point (mm.catalog.load(name, y_op=...))", ReachWarning,
+                      stacklevel=3)
+
+
 def _info_fields(info: Any) -> tuple[str, bool, int, Array | None]:
     """Return ``(status, fallback, iterations, theta)`` of a ``StepInfo`` (or of None)."""
     if info is None:
@@ -357,6 +383,7 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     Ts, dur, n, feedback = _check_run(plant, controller, duration, estimator, feedback)
     on_estimate = feedback == "estimate"
     ref, H, r_all = _reference_samples(reference, controller, preview, Ts, n)
+    _warn_out_of_reach(controller, r_all[1:n + 1])
     controller.reset()
     meas = plant.reset(seed) if seed is not None else plant.reset()
     if estimator is not None:

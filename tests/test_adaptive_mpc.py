@@ -13,7 +13,7 @@ LOADED = [1.5, -0.56, 0.25]   # poles 0.8, 0.7; DC gain 4.17 mm/V (slower, weake
 
 @pytest.fixture
 def g3():
-    return mm.catalog.load("thesis-g3")
+    return mm.catalog.load("thesis-g3", y_op=0.0)  # the printed model read literally (deviation semantics)
 
 
 def run_switching(ctrl, g3, n=1200, switch=600, ref=None):
@@ -76,7 +76,7 @@ def test_rebuilt_matrices_equal_a_fresh_design(g3):
 
 def test_g2_structure(g3):
     # Eq. 5.36-5.38: phi = [l(k-1), l(k-2), u(k-1), u(k-2)]; the signfix G2 as the true plant
-    g2 = mm.catalog.load("thesis-g2-signfix")
+    g2 = mm.catalog.load("thesis-g2-signfix", y_op=0.0)
     nominal = g2.with_theta([1.0, -0.2, 0.3, 0.1])
     ctrl = AdaptiveMPC(nominal, Hp=4, Hu=4, rls=mm.RLS(nominal.theta, P0=1e3))
     rng = np.random.default_rng(0)

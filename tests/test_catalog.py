@@ -113,7 +113,8 @@ def test_model_plant_follows_model():
     plant = mm.ModelPlant(g3)
     u = np.random.default_rng(0).uniform(-10, 10, 100)
     y = [plant.step(v).displacement for v in u]
-    np.testing.assert_allclose(y, g3.rollout(u)[1:, 0], rtol=1e-12, atol=1e-12)
+    assert g3.y_op == 95.0 and plant.y0 == 95.0  # starts at rest at the recorded operating point
+    np.testing.assert_allclose(y, g3.rollout(u)[1:, 0] + g3.y_op, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(y[:-1], g3.simulate(u)[1:], rtol=1e-9, atol=1e-9)
     plant2 = mm.ModelPlant(g3, noise_std=0.5, seed=7)
     a = [plant2.step(1.0).displacement for _ in range(10)]
@@ -174,3 +175,61 @@ def test_voltage_bounds_on_a_pressure_input_model_are_refused(make):
     with pytest.raises(ValueError, match=r"u_min.*MPa"):
         make(g1)
     mm.MPC(g1, Hp=5, u_min=0.0, u_max=0.3)                          # a pressure range is fine
+
+
+# --- operating points are data (issue: calibrated twin, item 1) ------------------------------
+
+def test_every_entry_states_its_operating_point_with_provenance():
+    for name in mm.catalog.names():
+        e = mm.catalog.entry(name)
+        op = e.operating_point
+        assert "operating_point" in e.data, name
+        assert len(op["provenance"]) > 40, name        # says where the numbers come from
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            m = mm.catalog.load(name)
+        arx = getattr(m, "arx", m)
+        assert (arx.y_op, arx.u_op) == (op["y_op"], op["u_op"]), name
+    for name in ("thesis-g2", "thesis-g3", "thesis-g4", "thesis-g4-bw"):
+        assert mm.catalog.entry(name).operating_point["y_op"] == 95.0
+    assert mm.catalog.entry("thesis-g1").operating_point["y_op"] == 0.0
+
+
+def test_y_op_argument_overrides_the_recorded_operating_point():
+    g3 = mm.catalog.load("thesis-g3")
+    lit = mm.catalog.load("thesis-g3", y_op=0.0)
+    assert g3.y_op == 95.0 and lit.y_op == 0.0
+    np.testing.assert_array_equal(g3.theta, lit.theta)
+    # every front end takes the same model: configs.nominal, the THESIS configurations
+    from mpc_muscle.configs import NOMINAL_Y_OP, THESIS, nominal
+    assert nominal("thesis-g3").y_op == g3.y_op == NOMINAL_Y_OP
+    for conf in THESIS.values():
+        if conf.model is not None:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UnstableModelWarning)
+                model = conf.build().model
+            assert getattr(model, "arx", model).y_op == 95.0, conf.name
+    assert mm.catalog.load("thesis-g3", y_op=50.0).reach(-10, 10) == pytest.approx(
+        (50 - 82.91, 50 + 82.91), abs=0.01)
+
+
+def test_model_plant_starts_at_rest_at_the_operating_point():
+    g3 = mm.catalog.load("thesis-g3")
+    plant = mm.ModelPlant(g3)
+    ys = [plant.step(0.0).displacement for _ in range(50)]
+    assert ys == pytest.approx([95.0] * 50, abs=1e-12)   # at rest: u = u_op holds y_op
+    assert mm.ModelPlant(g3, y0=10.0).y0 == 10.0
+
+
+@pytest.mark.parametrize("table, match", [
+    ('y_op = "high"', "operating_point.y_op must be a finite number"),
+    ("y_op = 1.0\nspeed = 2.0", "unknown operating_point keys"),
+    ("y_op = 1.0\nprovenance = 3", "provenance must be a string"),
+])
+def test_malformed_operating_point_is_refused(tmp_path, table, match):
+    f = tmp_path / "op.toml"
+    f.write_text('[[model]]\nname = "op"\nsource = "test"\nTs = 0.1\n'
+                 'input = { name = "u", unit = "V" }\noutput = { name = "l", unit = "mm" }\n'
+                 f'num = [0.5]\nden = [1.0, -0.5]\n[model.operating_point]\n{table}\n')
+    with pytest.raises(ValueError, match=match):
+        mm.catalog.load_file(f)

@@ -65,7 +65,7 @@ def test_casadi_numpy_mapaccum_agree_1000_steps():
             x = np.asarray(f(x, u[k], p)).ravel()
             np.testing.assert_allclose(x, Xc[k + 1], rtol=1e-14, atol=1e-12)
         y = m.simulate(u)
-        assert np.max(np.abs(y - X[:-1, 0])) <= 1e-12 * scale
+        assert np.max(np.abs(y - m.arx.y_op - X[:-1, 0])) <= 1e-12 * scale  # states are deviations
 
 
 def test_hysteresis_loop_has_area(g1, bw42):

@@ -15,7 +15,7 @@ from mpc_muscle.ident import compare, fit_arx, fit_percent, load_csv, predict, s
 
 @pytest.fixture
 def g3():
-    return mm.catalog.load("thesis-g3")
+    return mm.catalog.load("thesis-g3", y_op=0.0)  # the printed model read literally (deviation semantics)
 
 
 def test_prbs_is_scipy_max_len_seq_held():

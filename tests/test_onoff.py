@@ -24,8 +24,9 @@ from mpc_muscle.controllers.onoff import (
 from mpc_muscle.valve_mode import ValveMode
 
 S, D, K = ValveMode.SUPPLY, ValveMode.DISCHARGE, ValveMode.KEEP
-G4 = mm.catalog.load("thesis-g4")
-G4BW = mm.catalog.load("thesis-g4-bw")
+# the printed models read literally (y_op = 0): the tests are in deviation variables
+G4 = mm.catalog.load("thesis-g4", y_op=0.0)
+G4BW = mm.catalog.load("thesis-g4-bw", y_op=0.0)
 RTOL = RTOL_ONOFF_METHODS
 
 

@@ -35,7 +35,7 @@ def test_pi_by_hand_and_saturation():
 
 
 def test_pi_anti_windup_limits_overshoot():
-    g3 = mm.catalog.load("thesis-g3")
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)
     r = np.full(400, 60.0)
     res = {}
     for aw in ("clamp", "none"):
@@ -48,7 +48,7 @@ def test_pi_anti_windup_limits_overshoot():
 
 def test_mrac_tracks_reachable_sine_on_g3():
     # 30 +/- 15 mm, 0.2 Hz on G3 (DC gain 8.29 mm/V: reachable with |u| <= 10 V)
-    g3 = mm.catalog.load("thesis-g3")
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)
     n = 600
     r = sine(30.0, 15.0, 0.2, 0.1, n)
     c = MRAC(g3.with_theta([1.2, -0.3, 0.5]))   # start away from the truth
@@ -66,7 +66,7 @@ def test_mrac_tracks_reachable_sine_on_g3():
 
 
 def test_mrac_exact_model_is_deadbeat():
-    g3 = mm.catalog.load("thesis-g3")
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)
     r = sine(30.0, 15.0, 0.2, 0.1, 200)
     ys, us = closed_loop(mm.ModelPlant(g3), MRAC(g3), r, 200)
     assert np.all(np.abs(us[:3]) == 10.0)  # starts saturated (30 mm away)
@@ -74,7 +74,7 @@ def test_mrac_exact_model_is_deadbeat():
 
 
 def test_mrac_a_rule_avoids_zero_gain():
-    g3 = mm.catalog.load("thesis-g3")
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)
     c = MRAC(g3.with_theta([1.4406, -0.4619, 0.01]), min_gain=5e-3, lam=0.5)
     # drive the estimate: measurements that push b_1 towards 0 along phi
     y = 0.0
@@ -90,7 +90,7 @@ def test_mrac_a_rule_avoids_zero_gain():
 ])
 def test_mrac_bad_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        MRAC(mm.catalog.load("thesis-g3"), **kwargs)
+        MRAC(mm.catalog.load("thesis-g3", y_op=0.0), **kwargs)
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -105,7 +105,7 @@ def test_pi_bad_input(kwargs, match):
 
 @pytest.mark.parametrize("make", [
     lambda: PI(kp=0.65, ki=12.12, Ts=0.01),
-    lambda: MRAC(mm.catalog.load("thesis-g3")),
+    lambda: MRAC(mm.catalog.load("thesis-g3", y_op=0.0)),
 ])
 def test_random_measurements_never_break_bounds(make):
     rng = np.random.default_rng(5)

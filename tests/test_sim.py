@@ -47,7 +47,7 @@ def test_metrics_by_hand():
 
 
 def test_csv_json_round_trip(tmp_path):
-    g3 = mm.catalog.load("thesis-g3")
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)
     run = mm.simulate(mm.ModelPlant(g3), mm.AdaptiveMPC(g3, Hp=5, Hu=5), Sine(30, 10, 0.2), 5.0)
     csv_p, json_p = run.save(tmp_path / "runs" / "ampc")
     back = Run.load(csv_p)
@@ -80,7 +80,7 @@ def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
 
 
 def test_simulate_semantics_and_preview():
-    g3 = mm.catalog.load("thesis-g3")
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)
 
     class Spy:
         Ts = 0.1
@@ -133,9 +133,31 @@ def test_references(tmp_path):
 
 
 def test_reference_as_samples():
-    g3 = mm.catalog.load("thesis-g3")
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)
     r = np.array([0.0, 1.0, 2.0])
     run = mm.simulate(mm.ModelPlant(g3), mm.MPC(g3, Hp=2, Hu=2), r, 0.5)
     np.testing.assert_array_equal(run.reference, [0.0, 1.0, 2.0, 2.0, 2.0])
     with pytest.raises(ValueError, match="reference"):
         mm.simulate(mm.ModelPlant(g3), mm.MPC(g3, Hp=2, Hu=2), [np.nan], 0.5)
+
+
+def test_reference_outside_the_models_reach_warns():
+    """G3 read literally (y_op = 0) reaches +-83 mm: a 95 mm sine is out of reach (warning);
+    about its recorded operating point (95 mm) it is not."""
+    import warnings
+
+    from mpc_muscle.exceptions import ReachWarning
+    ref = mm.references.Sine(offset=95, amplitude=25, frequency=0.2)
+    literal = mm.MPC(mm.catalog.load("thesis-g3", y_op=0.0), Hp=5, Hu=5, solver="active-set")
+    plant = mm.ModelPlant(mm.catalog.load("thesis-g3"))
+    with pytest.warns(ReachWarning, match=r"leaves the reach -82.91 .. 82.91 mm of the controller.s model thesis-g3"):
+        mm.simulate(plant, literal, ref, 2.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ReachWarning)
+        run = mm.simulate(plant, mm.MPC(mm.catalog.load("thesis-g3"), Hp=5, Hu=5,
+                                        solver="active-set"), ref, 2.0)
+    assert np.isfinite(run.command).all()
+    # bounds narrow the reach: +-2 V reaches 95 +- 16.6 mm, a 25 mm amplitude leaves it
+    with pytest.warns(ReachWarning, match="u in \\[-2, 2\\]"):
+        mm.simulate(plant, mm.MPC(mm.catalog.load("thesis-g3"), Hp=5, Hu=5, u_min=-2.0,
+                                  u_max=2.0, solver="active-set"), ref, 2.0)

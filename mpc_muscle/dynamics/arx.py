@@ -254,6 +254,20 @@ class ARX(DiscreteModel):
             return math.copysign(math.inf, g)
         return g / s
 
+    def reach(self, u_min: float, u_max: float) -> tuple[float, float]:
+        """Steady outputs for constant inputs in ``[u_min, u_max]`` [input unit], ``(lo, hi)``.
+
+        ``y_op + G(1) (u - u_op)`` at the bounds [output unit]; ``(-inf, inf)`` for a model
+        that is not stable (no steady state, or an integrator that reaches everything).
+        """
+        lo_u = finite_float("u_min", u_min, self.input_unit)
+        hi_u = finite_float("u_max", u_max, self.input_unit, lo=lo_u)
+        g = self.dc_gain
+        if not self.is_stable or not math.isfinite(g):
+            return -math.inf, math.inf
+        a, b = self.y_op + g * (lo_u - self.u_op), self.y_op + g * (hi_u - self.u_op)
+        return (a, b) if a <= b else (b, a)
+
     def step_response(self, n_steps: int) -> NDArray[np.float64]:
         """Unit-step response ``S(1) .. S(n_steps)`` of the deviation model, ``(n_steps,)``."""
         n_steps = positive_int("n_steps", n_steps)

@@ -57,7 +57,8 @@ class ModelPlant:
         ``"zero-input"`` applies the literal u = 0 V. Voltage commands are unaffected.
     """
 
-    def __init__(self, model: ARX | HysteresisARX, *, y0: float = 0.0, noise_std: float = 0.0,
+    def __init__(self, model: ARX | HysteresisARX, *, y0: float | None = None,
+                 noise_std: float = 0.0,
                  u_min: float = -10.0, u_max: float = 10.0, seed: int = 0,
                  allow_unstable: bool = False, keep: str = "hold") -> None:
         if not isinstance(model, (ARX, HysteresisARX)):
@@ -69,7 +70,8 @@ class ModelPlant:
                              "allow_unstable=True to simulate it anyway")
         self.model = model
         self.Ts = model.Ts
-        self.y0 = finite_float("y0", y0, "mm")
+        arx = model.arx if isinstance(model, HysteresisARX) else model
+        self.y0 = arx.y_op if y0 is None else finite_float("y0", y0, "mm")
         self.noise_std = finite_float("noise_std", noise_std, "mm", lo=0.0)
         self.u_min, self.u_max = input_bounds(u_min, u_max)
         if keep not in KEEP_MODELS:
