@@ -315,9 +315,10 @@ def _warn_out_of_reach(controller: Any, r: Array) -> None:
     model = getattr(controller, "model", None)
     arx: Any = getattr(model, "arx", model)
     u_min, u_max = getattr(controller, "u_min", None), getattr(controller, "u_max", None)
-    if not hasattr(arx, "reach") or not isinstance(u_min, float) or not isinstance(u_max, float):
+    reach = getattr(arx, "reach", None)
+    if reach is None or not isinstance(u_min, float) or not isinstance(u_max, float):
         return
-    lo, hi = arx.reach(u_min, u_max)
+    lo, hi = reach(u_min, u_max)
     r_lo, r_hi = float(np.min(r)), float(np.max(r))
     if r_lo < lo or r_hi > hi:
         name = getattr(getattr(arx, "catalog_entry", None), "name", getattr(arx, "name", "model"))
