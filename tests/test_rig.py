@@ -7,6 +7,7 @@ Thesis values sit beside each check; the tolerances are those of SPEC section 8 
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -19,6 +20,11 @@ from mpc_muscle.rig.model_plant import ModelPlant
 from mpc_muscle.rig.plant import RigParameters, VirtualRig
 from mpc_muscle.rig.sensors import LagFlowmeter, NoiseStream, PulseFlowmeter
 from mpc_muscle.valve_mode import ValveMode
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 # thesis facts and their tolerances (SPEC section 8)
 ETA_MAX = 0.25            # Eq. 3.3: contraction rate at 0.26 MPa, no load
@@ -476,3 +482,44 @@ def test_rig_parameters_file_is_not_a_catalogue_model():
     assert "virtual-rig" not in mm.catalog.names()
     P = RigParameters.load()
     assert P.L0 == 540.0 and P.fm1_pulse == 1.12 and P.fd_tau == 0.5
+
+
+# ---------------------------------------------------------------------------------------------
+# RigParameters.save: the format RigParameters.load reads, exact round trip
+
+def test_rig_parameters_save_round_trips_the_default_file(tmp_path):
+    P = RigParameters.load()
+    path = P.save(tmp_path / "rig.toml")
+    assert RigParameters.load(path) == P
+    text = path.read_text()
+    shipped = (mm.catalog.package_models_dir() / "virtual-rig.toml").read_text()
+    assert text.startswith(shipped[:shipped.index("\n[")])  # header comment kept
+    assert P.save(tmp_path / "again.toml").read_text() == text  # deterministic
+    # same sections, units and notes as the shipped file
+    assert {s: {n: (r["unit"], r["note"]) for n, r in t.items()}
+            for s, t in tomllib.loads(text).items()} == \
+        {s: {n: (r["unit"], r["note"]) for n, r in t.items()}
+         for s, t in tomllib.loads(shipped).items()}
+    assert not [f for f in tmp_path.iterdir() if f.suffix == ".tmp"]  # atomic, no leftovers
+
+
+def test_rig_parameters_save_is_exact_after_replace_and_overrides_notes(tmp_path):
+    P = replace(RigParameters.load(), k_contract=0.1 + 0.2, friction_f1=1 / 3, l_min=-1e-17,
+                pressure_resolution=6.1e-5 * (1 + 2 ** -50), compliance=1e16)
+    note = 'calibrated: 0.3 +- 0.01 (1 sigma, "log A"), \\ tab\t done'
+    path = P.save(tmp_path / "sub" / "cal.toml", notes={"k_contract": note})
+    Q = RigParameters.load(path)
+    assert Q == P and Q.k_contract == 0.1 + 0.2 and Q.friction_f1 == 1 / 3
+    doc = tomllib.loads(path.read_text())
+    assert doc["mechanics"]["k_contract"]["note"] == note
+    assert doc["mechanics"]["damping"]["note"] == \
+        tomllib.loads((mm.catalog.package_models_dir() / "virtual-rig.toml").read_text())[
+            "mechanics"]["damping"]["note"]
+
+
+@pytest.mark.parametrize("notes, match", [({"k_nope": "x"}, "unknown rig parameters"),
+                                          ({"k_contract": 1.0}, "must be a str")])
+def test_rig_parameters_save_rejects_bad_notes(tmp_path, notes, match):
+    with pytest.raises(ValueError, match=match):
+        RigParameters.load().save(tmp_path / "x.toml", notes=notes)
+    assert not (tmp_path / "x.toml").exists()

@@ -3,17 +3,23 @@
 The file holds ``{section: {name: {value, unit, note}}}``; each note says what the parameter
 means and why it has its value. :meth:`RigParameters.load` reads it (default: the file shipped
 with the model catalogue, :func:`mpc_muscle.catalog.package_models_dir`);
-``dataclasses.replace`` changes fields, validated again on construction.
+``dataclasses.replace`` changes fields, validated again on construction;
+:meth:`RigParameters.save` writes the same format back (e.g. after a calibration). Sections,
+units, notes and the header comment have one home: the shipped file.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from functools import lru_cache
 from pathlib import Path
 
+from .._io import atomic_write_text
 from .._validate import finite_float, positive_float
 from ..catalog import package_models_dir
 from ..dynamics.boucwen import bibo_class
@@ -53,6 +59,8 @@ class RigParameters:
     l_min: float
     k_stop: float
     c_stop: float
+    hanger_stiffness: float
+    hanger_damping: float
     bw_A: float
     bw_beta: float
     bw_gamma: float
@@ -96,11 +104,12 @@ class RigParameters:
                            ("supply_area", "mm^2"), ("discharge_area", "mm^2"),
                            ("onoff_area", "mm^2"), ("dp_laminar", "MPa"),
                            ("tau_proportional", "s"), ("tau_onoff", "s"), ("tau_regulator", "s"),
-                           ("k_stretch", "N/mm"), ("k_stop", "N/mm"), ("dt_max", "s")):
+                           ("k_stretch", "N/mm"), ("k_stop", "N/mm"),
+                           ("hanger_stiffness", "N/mm"), ("dt_max", "s")):
             positive_float(name, getattr(self, name), unit)
         for name, unit in (("damping", "N s/mm"), ("k_contract", "N/mm"), ("c_stop", "N s/mm"),
-                           ("wire_tension", "N"), ("friction_f0", "N"),
-                           ("friction_f1", "N/MPa")):
+                           ("hanger_damping", "N s/mm"), ("wire_tension", "N"),
+                           ("friction_f0", "N"), ("friction_f1", "N/MPa")):
             finite_float(name, getattr(self, name), unit, lo=0.0)
         finite_float("cd", self.cd, "-", lo=0.0, hi=1.0, lo_open=True)
         finite_float("dead_band", self.dead_band, "V", lo=0.0, hi=10.0, hi_open=True)
@@ -129,6 +138,50 @@ class RigParameters:
             return _default_parameters()
         return _read_parameters(Path(path))
 
+    def save(self, path: str | os.PathLike[str], notes: Mapping[str, str] | None = None) -> Path:
+        """Write the parameters to ``path`` in the format :meth:`load` reads; return the path.
+
+        The sections, units, notes, order and header comment are those of the shipped
+        ``models/virtual-rig.toml``; values are written with ``repr`` so that
+        ``RigParameters.load(p.save(path)) == p`` exactly. The file is written atomically
+        (:func:`mpc_muscle._io.atomic_write_text`).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            Target TOML file (folders are created).
+        notes : Mapping[str, str], optional
+            New notes of chosen fields, e.g. ``{"k_contract": "calibrated: 0.55 +- 0.01"}``;
+            the other fields keep the shipped notes.
+
+        Returns
+        -------
+        Path
+            ``path``.
+
+        Raises
+        ------
+        ValueError
+            ``notes`` names a field that does not exist or is not a string.
+        """
+        notes = dict(notes or {})
+        names = {f.name for f in fields(self)}
+        unknown = sorted(set(notes) - names)
+        if unknown:
+            raise ValueError(f"notes: unknown rig parameters {unknown}")
+        for name, note in notes.items():
+            if not isinstance(note, str):
+                raise ValueError(f"notes[{name!r}] must be a str, got {note!r}")
+        header, layout = _layout()
+        lines = [header]
+        for section, entries in layout:
+            lines.append(f"\n[{section}]")
+            for name, unit, note in entries:
+                lines.append(f"{name} = {{ value = {float(getattr(self, name))!r}, "
+                             f"unit = {_toml_string(unit)}, "
+                             f"note = {_toml_string(notes.get(name, note))} }}")
+        return atomic_write_text(path, "\n".join(lines) + "\n")
+
 
 def _read_parameters(path: Path) -> RigParameters:
     with open(path, "rb") as fh:
@@ -149,9 +202,38 @@ def _read_parameters(path: Path) -> RigParameters:
     return RigParameters(**values)
 
 
-@lru_cache(maxsize=1)
-def _default_parameters() -> RigParameters:
+def _shipped_file() -> Path:
     folder = package_models_dir()
     if folder is None or not (folder / RIG_FILE).is_file():
         raise FileNotFoundError(f"{RIG_FILE} not found in the model catalogue folder {folder}")
-    return _read_parameters(folder / RIG_FILE)
+    return folder / RIG_FILE
+
+
+@lru_cache(maxsize=1)
+def _default_parameters() -> RigParameters:
+    return _read_parameters(_shipped_file())
+
+
+@lru_cache(maxsize=1)
+def _layout() -> tuple[str, list[tuple[str, list[tuple[str, str, str]]]]]:
+    """Header comment and ``[(section, [(name, unit, note)])]`` of the shipped file."""
+    path = _shipped_file()
+    text = path.read_text(encoding="utf-8")
+    header = []
+    for line in text.splitlines():
+        if line.startswith("["):
+            break
+        header.append(line)
+    doc = tomllib.loads(text)
+    layout = [(section, [(name, str(rec["unit"]), str(rec.get("note", "")))
+                         for name, rec in table.items()]) for section, table in doc.items()]
+    listed = {name for _, entries in layout for name, _, _ in entries}
+    missing = sorted({f.name for f in fields(RigParameters)} - listed)
+    if missing:
+        raise ValueError(f"{path}: missing rig parameters {missing}")
+    return "\n".join(header).rstrip(), layout
+
+
+def _toml_string(text: str) -> str:
+    """``text`` as a TOML basic string (JSON's escapes are TOML's; DEL must be escaped too)."""
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")

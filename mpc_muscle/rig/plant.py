@@ -3,7 +3,9 @@
 Fig. 3.3 / 6.12 of the thesis: tap supply -> PV1 -> muscle -> PV2 -> drain, a hanging load,
 potentiometer, pressure sensor, flowmeters FM1 (in) and FM2 (out), flex sensor, load cell.
 Coordinates: displacement ``l = L0 - L`` [mm] (positive = contraction), velocity ``v = dl/dt``
-[mm/s], forces [N] positive upwards (contracting). The model, per integration substep ``dt``:
+[mm/s], load position ``y`` [mm] and velocity ``v_y`` (upwards, in the frame of ``l``; the
+hanger stretch is ``l - y``), forces [N] positive upwards (contracting). The model, per
+integration substep ``dt``:
 
 * water is incompressible; the hoses, fittings and trapped air give an effective compliance
   ``C``, so the stored fluid volume is ``V_f = V(L) + C p`` and
@@ -12,13 +14,19 @@ Coordinates: displacement ``l = L0 - L`` [mm] (positive = contraction), velocity
 * ``V(L)`` and ``-dV/dL``, Eq. 4.4 / 4.12 (:func:`mpc_muscle.muscle.volume_and_area`);
 * orifice flows ``q = Cd A x sqrt(2 dp / rho)`` with sign through PV1 (``dp = p_s - p``) and PV2
   (``dp = p``), openings with a first-order lag (:mod:`mpc_muscle.rig.valves`);
-* force balance ``M dv/dt = p S(L) - F_rubber(l) - m g - F_wire - c v - F_fric - F_stop`` with
+* force balance ``M dv/dt = p S(L) - F_rubber(l) - T - F_wire - c v - F_fric - F_stop`` with
   ``S = -dV/dL`` (Eq. 4.8/4.11), a linear rubber restoring force (stiffer when stretched beyond
   L0), the potentiometer wire tension, Bouc-Wen friction ``F_fric = (f0 + f1 p) w / w_max``
   (Wen form, n = 1, ``w`` driven by the displacement increment, :func:`~mpc_muscle.dynamics.
   boucwen.increment`) and end stops;
+* the load ``m`` on its hanger (hook, cable, weight stack), ``m dv_y/dt = T - m g`` with the
+  tension ``T = k_h (l - y) + c_h (v - v_y)``: the load can sway (frequency and damping:
+  :func:`mpc_muscle.rig.load.load_mode`); at rest ``T = m g``, so the static equilibria are
+  those of a rigid load. No load DOF and ``T = 0`` without load (``m = 0``, or isometric);
 * the stiff terms (orifice slope over ``C``, hydraulic spring ``S^2 / C``, stops, damping) are
-  integrated linearly implicitly, the rest explicitly, with a fixed ``dt <= dt_max``.
+  integrated linearly implicitly, the rest explicitly, with a fixed ``dt <= dt_max``; the
+  hanger's spring explicitly (symplectic Euler: no numerical damping of the sway) unless it is
+  stiff for ``dt`` (``omega dt > 0.5``, a load of grams), then linearly implicitly.
 
 Sensor noise is the only randomness (``np.random.default_rng(seed)``); the physics is
 deterministic. Parameters: ``models/virtual-rig.toml``, read by :mod:`mpc_muscle.rig.parameters`.
@@ -27,12 +35,13 @@ deterministic. Parameters: ``models/virtual-rig.toml``, read by :mod:`mpc_muscle
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 from .._validate import finite_float, positive_float
 from ..dynamics.boucwen import increment
 from ..muscle import G, volume_and_area, volume_ml
+from .load import hanger_coefficient, rest_displacement
 from .measurement import Measurement
 from .parameters import RIG_FILE as RIG_FILE  # re-exported for old imports
 from .parameters import RigParameters
@@ -45,6 +54,7 @@ from .sensors import (
     PressureSensor,
     PulseFlowmeter,
 )
+from .state import RigState
 from .valves import OnOffValves, ProportionalValves, orifice_conductance
 
 __all__ = ["RigParameters", "RigState", "VirtualRig", "VALVES", "MODES", "FLOWMETERS"]
@@ -52,60 +62,6 @@ __all__ = ["RigParameters", "RigState", "VirtualRig", "VALVES", "MODES", "FLOWME
 VALVES = ("proportional", "onoff")
 MODES = ("valve", "pressure")
 FLOWMETERS = ("fig6.12", "fd-m10ay")
-
-
-@dataclass(frozen=True)
-class RigState:
-    """True values of the virtual rig (for scoring; no sensor effects).
-
-    Attributes
-    ----------
-    t : float
-        Time [s].
-    displacement : float
-        Contraction ``l = L0 - L`` [mm].
-    length : float
-        Muscle length L [mm].
-    volume : float
-        Muscle volume V(L) [mL] (Eq. 4.4 / 4.12).
-    pressure : float
-        Muscle gauge pressure [MPa].
-    velocity : float
-        ``dl/dt`` [mm/s] (positive = contracting).
-    w : float
-        Bouc-Wen friction state [mm] (``|w| <= A / (beta + gamma)``).
-    friction : float
-        Friction force opposing contraction, ``(f0 + f1 p) w / w_max`` [N].
-    pv1, pv2 : float
-        Valve openings [-] in [0, 1].
-    net_inflow : float
-        Cumulative ``integral (q_in - q_out) dt`` since reset [mL].
-    inflow, outflow : float
-        Cumulative volumes through PV1 (into the muscle) / PV2 (to the drain) since reset [mL],
-        signed (a back flow counts negative; the one-way flowmeters see only the forward part);
-        ``inflow - outflow = net_inflow``.
-    stored_volume : float
-        Fluid volume in muscle and compliance, ``V(L) + C p`` [mL]; its change equals
-        ``net_inflow``.
-    force : float
-        Tension at the muscle's lower end [N]: the load-cell force in isometric mode.
-    """
-
-    t: float
-    displacement: float
-    length: float
-    volume: float
-    pressure: float
-    velocity: float
-    w: float
-    friction: float
-    pv1: float
-    pv2: float
-    net_inflow: float
-    inflow: float
-    outflow: float
-    stored_volume: float
-    force: float
 
 
 class VirtualRig:
@@ -117,7 +73,7 @@ class VirtualRig:
     Parameters
     ----------
     load_kg : float
-        Hanging load m [kg], ``>= 0`` (the thesis used 0, 3.5, 5, 7, 10 kg).
+        Hanging load m [kg], ``>= 0`` (the thesis used 0, 3.5, 5, 7, 10 kg), on its hanger.
     Ts : float
         Sample period [s], ``> 0`` (0.01 and 0.1 s in the thesis). The physics runs with
         ``ceil(Ts / dt_max)`` equal substeps per sample.
@@ -192,9 +148,7 @@ class VirtualRig:
         self._av = self.valves.lag_factor(self.dt)
         self._areg = -math.expm1(-self.dt / P.tau_regulator)
         self._C = P.compliance * 1000.0  # mm^3/MPa
-        self._weight = 0.0 if isometric_length is not None else (
-            self.load_kg * G + P.wire_tension)
-        self._mass = P.moving_mass + self.load_kg
+        self._load_terms()
         self._wmax = P.bw_A / (P.bw_beta + P.bw_gamma)
         # sensors
         self.potentiometer = Potentiometer(P.pot_noise, P.pot_resolution)
@@ -213,15 +167,24 @@ class VirtualRig:
             self.flowmeter_in, self.flowmeter_out = LagFlowmeter(*lag), LagFlowmeter(*lag)
         self.reset(seed)
 
+    def _load_terms(self) -> None:
+        """Set the weights, masses and hanger terms of the current load (for ``_advance``)."""
+        P = self.params
+        iso = self.isometric_length is not None
+        self._weight = 0.0 if iso else self.load_kg * G + P.wire_tension  # static, all weights
+        self._mL = 0.0 if iso else self.load_kg  # mass of the load DOF (0: none)
+        if self._mL > 0.0:
+            self._mass, self._W_end = P.moving_mass, P.wire_tension
+            self._hc = hanger_coefficient(P, self._mL, self.dt)
+        else:
+            self._mass = P.moving_mass + self.load_kg  # load 0: exactly the rig without load
+            self._W_end, self._hc = self._weight, 0.0
+
     def _rest_displacement(self) -> float:
         """Return the static rest [mm] at 0 MPa, w = 0: the rubber carries the load and wire."""
-        P = self.params
         if self.isometric_length is not None:
             return self.geometry.L0 - self.isometric_length
-        l0 = -self._weight / P.k_stretch
-        if l0 < P.l_min:  # on the stretch stop
-            l0 = P.l_min - (self._weight + P.k_stretch * P.l_min) / P.k_stop
-        return l0
+        return rest_displacement(self.params, self._weight)
 
     # ------------------------------------------------------------------------------------------
 
@@ -241,6 +204,9 @@ class VirtualRig:
         self._k = 0
         self._l = self._rest_displacement()
         self._v = 0.0
+        # the load hangs at rest, the hanger stretched by m g / k_h
+        self._y = self._l - self._mL * G / self.params.hanger_stiffness
+        self._vy = 0.0
         self._w = 0.0
         self._x1 = self._x2 = 0.0
         self._x1c = self._x2c = 0.0
@@ -264,12 +230,19 @@ class VirtualRig:
         """True values at the latest sample (see :class:`RigState`)."""
         L = self.geometry.L0 - self._l
         p = self._p
+        if self._mL > 0.0:
+            y, vy = self._y, self._vy
+            T = (self.params.hanger_stiffness * (self._l - y)
+                 + self.params.hanger_damping * (self._v - vy))
+        else:
+            y, vy, T = self._l, self._v, 0.0
         return RigState(
             t=self.t, displacement=self._l, length=L, volume=float(volume_ml(L, self.geometry)),
             pressure=p, velocity=self._v, w=self._w, friction=self._friction(p, self._w),
             pv1=self._x1, pv2=self._x2, net_inflow=self._net / 1000.0,
             inflow=self._vol1 / 1000.0, outflow=self._vol2 / 1000.0,
-            stored_volume=self._Vf / 1000.0, force=self._tension())
+            stored_volume=self._Vf / 1000.0, force=self._tension(), load_displacement=y,
+            load_velocity=vy, hanger_tension=T)
 
     def _friction(self, p: float, w: float) -> float:
         P = self.params
@@ -360,7 +333,16 @@ class VirtualRig:
         pressure_mode = self.mode == "pressure"
         iso = self.isometric_length is not None
         a = 1000.0 / self._mass  # N/kg -> mm/s^2
-        W = self._weight
+        dta = dt * a  # the same rounding as dt * a * x
+        W = self._W_end
+        loaded = self._mL > 0.0
+        y, vy = self._y, self._vy
+        if loaded:
+            dtaL, WL = dt * 1000.0 / self._mL, self._mL * G
+            khg, e2 = P.hanger_stiffness, dtaL * self._hc
+            qh = 1.0 / (1.0 + e2)
+            g1 = dta * self._hc * qh
+            c0 = 1.0 + g1
         kc, ks, c = P.k_contract, P.k_stretch, P.damping
         lmax, lmin, kst, cst = P.l_max, P.l_min, P.k_stop, P.c_stop
         f0, f1, inv_wmax = P.friction_f0, P.friction_f1, 1.0 / self._wmax
@@ -444,8 +426,18 @@ class VirtualRig:
                 F += kst * (lmin - l)
                 k += kst
                 cc += cst
-            # linearly implicit in damping and stiffness: M dv = dt (F - cc v' - k dt v')
-            v = (v + dt * a * F) / (1.0 + dt * a * (cc + dt * k))
+            if loaded:
+                # two DOF, linearly implicit in the hanger's damping (and stiffness if stiff):
+                # M dv = dt (F - T' - cc v' - k dt v'), m dv_y = dt (T' - m g), with
+                # T' = k_h (l - y) + hc (v' - v_y'); v_y' eliminated (qh, g1, c0 above)
+                T = khg * (l - y)
+                r2 = vy + dtaL * (T - WL)
+                v = (v + dta * (F - T) + g1 * r2) / (c0 + dta * (cc + dt * k))
+                vy = (r2 + e2 * v) * qh
+                y += dt * vy
+            else:
+                # linearly implicit in damping and stiffness: M dv = dt (F - cc v' - k dt v')
+                v = (v + dta * F) / (1.0 + dta * (cc + dt * k))
             dl = dt * v
             l += dl
             w += increment(w, dl, A, beta, gamma, 1)
@@ -468,6 +460,7 @@ class VirtualRig:
                 p = (Vf - V) / C  # consistent with the new length (V_f unchanged by the motion)
         self._x1, self._x2 = x1, x2
         self._l, self._v, self._w, self._Vf, self._p = l, v, w, Vf, p
+        self._y, self._vy = y, vy
         self._net = net
         if pressure_mode:  # the regulator's flow: in when positive, out when negative
             sum1, sum2 = fwd1, fwd2
@@ -479,8 +472,10 @@ class VirtualRig:
         """Change the hanging load m [kg] from now on, without a reset (a load step).
 
         The state (displacement, velocity, pressure, friction) is kept; the new weight and
-        moving mass act from the next :meth:`step`. In isometric mode the load is recorded but
-        has no effect (the hanging load is absent).
+        mass act from the next :meth:`step`. The hanger keeps its stretch (continuous tension),
+        so the new load sways: hung on the unloaded hanger (from ``load_kg = 0``) it is released
+        at the muscle end's position and velocity and falls up to ``2 m g / k_h``. ``0``
+        removes the load DOF. Isometric mode: recorded, no effect (no hanging load).
 
         Raises
         ------
@@ -488,10 +483,9 @@ class VirtualRig:
             ``load_kg`` not finite or negative.
         """
         self.load_kg = finite_float("load_kg", load_kg, "kg", lo=0.0)
-        P = self.params
-        self._weight = 0.0 if self.isometric_length is not None else (
-            self.load_kg * G + P.wire_tension)
-        self._mass = P.moving_mass + self.load_kg
+        if self._mL == 0.0:  # the unloaded hanger moves with the muscle end, unstretched
+            self._y, self._vy = self._l, self._v
+        self._load_terms()
 
     def with_params(self, **changes: float) -> VirtualRig:
         """Return a new rig, same settings, some parameters changed (``dataclasses.replace``)."""
