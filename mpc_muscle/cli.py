@@ -37,13 +37,13 @@ def cmd_models(args: argparse.Namespace) -> int:
         print(json.dumps(out, indent=1))
         return 0
     head = (f"{'name':<20} {'source':<38} {'Ts [s]':>6}  {'input -> output':<22} "
-            f"{'poles':<28} {'stable':<6} {'DC gain':>9}  {'BW class':<8}")
+            f"{'poles':<28} {'stable':<6} {'DC gain':>9}  {'y_op':>6}  {'BW class':<8}")
     print(head)
     print("-" * len(head))
     for r in rows:
         print(f"{r['name']:<20} {r['source'][:38]:<38} {r['Ts']:>6g}  {r['io']:<22} "
               f"{_fmt_poles(r['poles']):<28} {('yes' if r['stable'] else 'NO'):<6} "
-              f"{r['dc_gain']:>9.4g}  {r['hysteresis']:<8}")
+              f"{r['dc_gain']:>9.4g}  {r['y_op']:>6g}  {r['hysteresis']:<8}")
     return 0
 
 
@@ -51,14 +51,20 @@ def cmd_identify(args: argparse.Namespace) -> int:
     """Fit an ARX model to a rig log; print it with a fit table; write TOML + comparison PNG."""
     from pathlib import Path
 
+    from .exceptions import IdentificationError
     from .ident import compare, fit_arx, load_csv, predict
     from .ident.export import write_model_toml
     from .plotting import plot_compare
 
-    data = load_csv(args.file, input=args.input, output=args.output, Ts=args.Ts)
-    fit = fit_arx(data.u, data.y, args.na, args.nb, args.nk, data.Ts,
-                  remove_mean=args.remove_mean, input_unit=data.input_unit or "V",
-                  output_unit=data.output_unit or "mm", name=args.name)
+    data = load_csv(args.file, input=args.input, output=args.output, time=args.time,
+                    Ts=args.Ts)
+    try:
+        fit = fit_arx(data.u, data.y, args.na, args.nb, args.nk, data.Ts,
+                      remove_mean=args.remove_mean, input_unit=data.input_unit or "V",
+                      output_unit=data.output_unit or "mm", name=args.name)
+    except IdentificationError as exc:  # e.g. too short for the orders: name the log
+        raise IdentificationError(f"log {data.source!r} ({data.input_name} -> "
+                                  f"{data.output_name}): {exc}") from None
     m = fit.model
     print(f"ARX(na={m.na}, nb={m.nb}, nk={m.nk}), Ts = {m.Ts:g} s, {data.input_name} "
           f"[{m.input_unit}] -> {data.output_name} [{m.output_unit}], N = {data.y.size}")
@@ -230,18 +236,31 @@ def study_names() -> list[str]:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    """Run ``studies/NAME.py``'s ``main(duration=, out=)``."""
+    """Run ``studies/NAME.py``'s ``main(duration=, out=)``; ``--list``: name and description.
+
+    A study's description is the first line of its module docstring, read with ``ast``
+    (the script is not imported, so listing costs no imports).
+    """
+    import ast
     import importlib.util
 
-    if args.list or not args.name:
-        print("\n".join(study_names()))
-        return 0
     names = study_names()
+    if args.list or not args.name:
+        width = max((len(n) for n in names), default=0)
+        for n in names:
+            try:
+                doc = ast.get_docstring(ast.parse(
+                    (_studies_dir() / f"{n}.py").read_text(encoding="utf-8"))) or ""
+            except (SyntaxError, UnicodeDecodeError) as exc:
+                doc = f"(docstring unreadable: {type(exc).__name__})"
+            print(f"{n:<{width}}  {doc.strip().splitlines()[0] if doc.strip() else ''}")
+        return 0
     if args.name not in names:
         raise ValueError(f"unknown study {args.name!r}; choose from {', '.join(names)}")
     path = _studies_dir() / f"{args.name}.py"
     spec = importlib.util.spec_from_file_location(f"mpc_muscle_study_{args.name}", path)
-    assert spec is not None and spec.loader is not None
+    if spec is None or spec.loader is None:
+        raise ValueError(f"study {args.name!r}: {path} cannot be loaded as a module")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     kw: dict[str, object] = {"out": args.out or f"out/{args.name}"}
@@ -271,6 +290,30 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Fit the virtual rig's parameters to logs; write the rig TOML, JSON and a figure.
+
+    Returns 1 when the fit did not converge within ``--max-nfev``.
+    """
+    from ._io import atomic_write_text
+    from .plotting import plot_calibration
+    from .rig import RigParameters, VirtualRig, calibrate
+
+    names = [s.strip() for s in args.parameters.split(",") if s.strip()] if args.parameters \
+        else None
+    prior = RigParameters.load(args.rig) if args.rig else None
+    rig = VirtualRig(load_kg=args.load_kg, valves=args.valves,
+                     supply_pressure=args.supply_pressure, params=prior)
+    cal = calibrate(args.logs, names, rig, max_nfev=args.max_nfev, max_rel_se=args.max_rel_se)
+    out = Path(args.out)
+    files = [cal.save(out / "virtual-rig.toml"),
+             atomic_write_text(out / "calibration.json", json.dumps(cal.to_dict(), indent=1)),
+             plot_calibration(cal, out / "calibration.png", title="rig calibration")]
+    print(cal.summary())
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0 if cal.converged else 1
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2
         sys.stderr.write(f"mpc-muscle: error: {message}\n")
@@ -284,14 +327,18 @@ def _add_models(sub: Any) -> None:
 
 
 def _add_identify(sub: Any) -> None:
-    i = sub.add_parser("identify", help="fit an ARX model to a CSV rig log (columns with "
-                       "units, e.g. 't [s],u [V],l [mm]')")
-    i.add_argument("file", help="CSV file")
+    i = sub.add_parser("identify", help="fit an ARX model to a rig log: CSV with units in the "
+                       "header (e.g. 't [s],u [V],l [mm]' or 't [ms];u [V];l [mm]'), a saved "
+                       "run's CSV, or a MAT file")
+    i.add_argument("file", help="CSV or MAT file")
     i.add_argument("--na", type=int, default=2, help="number of AR coefficients (default 2)")
     i.add_argument("--nb", type=int, default=1, help="number of input coefficients (default 1)")
     i.add_argument("--nk", type=int, default=1, help="input delay [samples] (default 1)")
-    i.add_argument("--input", help="input column name (default: u, p, voltage, ...)")
-    i.add_argument("--output", help="output column name (default: l, y, displacement)")
+    i.add_argument("--input", help="input column name (default: u, voltage, command, p, "
+                   "pressure)")
+    i.add_argument("--output", help="output column name (default: l, y, displacement, "
+                   "measured)")
+    i.add_argument("--time", help="time column name (default: t, time)")
     i.add_argument("--Ts", type=float, help="sampling period [s] if there is no time column")
     i.add_argument("--k", type=int, default=5, help="k of the k-step fit (default 5)")
     i.add_argument("--remove-mean", action="store_true", help="remove the data means")
@@ -363,12 +410,33 @@ def _add_study_and_campaign(sub: Any) -> None:
     ca.set_defaults(func=cmd_campaign)
 
 
+def _add_calibrate(sub: Any) -> None:
+    c = sub.add_parser("calibrate", help="fit the virtual rig's physical parameters to rig logs "
+                       "(run CSV, plain CSV, MAT) by simulation error; writes virtual-rig.toml")
+    c.add_argument("logs", nargs="+", metavar="LOG", help="log files, each starting at rest")
+    c.add_argument("--out", required=True, help="output folder: virtual-rig.toml, "
+                   "calibration.json, calibration.png")
+    c.add_argument("--parameters", help="comma-separated RigParameters fields (default: "
+                   "orifice areas, dead band, rubber stiffness, friction, compliance)")
+    c.add_argument("--load-kg", type=_load, default=0.0,
+                   help="load [kg] of logs that do not record it (default 0)")
+    c.add_argument("--valves", choices=("proportional", "onoff"), default="proportional",
+                   help="valves of logs that do not record them (default proportional)")
+    c.add_argument("--supply-pressure", type=_positive, default=0.27,
+                   help="supply pressure [MPa] of logs that do not record it (default 0.27)")
+    c.add_argument("--rig", help="prior rig TOML (default: the shipped virtual-rig.toml)")
+    c.add_argument("--max-nfev", type=_count, help="most residual evaluations per fit")
+    c.add_argument("--max-rel-se", type=_positive, default=0.1, help="relative standard "
+                   "error above which a parameter is reported not identifiable (default 0.1)")
+    c.set_defaults(func=cmd_calibrate)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the ``mpc-muscle`` argument parser with its verbs.
 
-    Verbs: ``models``, ``identify``, ``compare``, ``simulate``, ``study``, ``campaign`` and
-    ``sweep``; each sets ``func``, the ``cmd_*`` function that runs it. Usage errors print one
-    line on stderr and exit with code 2.
+    Verbs: ``models``, ``identify``, ``compare``, ``simulate``, ``study``, ``campaign``,
+    ``calibrate`` and ``sweep``; each sets ``func``, the ``cmd_*`` function that runs it. Usage
+    errors print one line on stderr and exit with code 2.
     """
     from .configs import THESIS
 
@@ -381,6 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_compare(sub, names)
     _add_simulate(sub, names)
     _add_study_and_campaign(sub)
+    _add_calibrate(sub)
     sw = sub.add_parser("sweep", help="run a grid of configurations in parallel (local "
                         "processes or a Dask cluster); one tidy CSV")
     sweep.add_arguments(sw)

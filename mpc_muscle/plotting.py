@@ -22,6 +22,7 @@ from ._io import atomic_write_bytes
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
+    from .rig.calibration import Calibration
     from .sim import Run
 
 
@@ -186,3 +187,33 @@ def plot_bars(values: Mapping[str, Mapping[str, float]], stem: str | os.PathLike
     if title:
         ax.set_title(title, fontsize=10)
     return save_figures(fig, stem)
+
+
+def plot_calibration(cal: Calibration, path: str | os.PathLike[str], *,
+                     title: str = "") -> Path:
+    """Measured vs calibrated-rig vs prior-rig response of each log of a rig calibration.
+
+    One axis per log and fitted channel (displacement [mm], pressure [MPa] when logged),
+    against time [s]; the legends give each rig's fit [%]. ``cal`` is a
+    :class:`~mpc_muscle.rig.Calibration`; the figure is written to ``path`` (PNG, PDF, SVG).
+    """
+    units = {"displacement": "displacement l [mm]", "pressure": "pressure p [MPa]"}
+    rows = [(i, ch) for i, fit in enumerate(cal.fit_percent_per_log) for ch in fit]
+    fig, axes = _subplots(len(rows), 1, figsize=(9, 2.6 * len(rows)), squeeze=False)
+    preds = {i: (cal.predict(i), cal.predict(i, prior=True)) for i, _ in rows}
+    for ax, (i, ch) in zip(axes[:, 0], rows):
+        log = cal.logs[i]
+        ax.plot(log.t, log.channels[ch], "-", color="0.6", lw=2.4, label="measured")
+        ax.plot(log.t, preds[i][0][ch], "C0-", lw=1.0,
+                label=f"calibrated rig, fit {cal.fit_percent_per_log[i][ch]:.1f} %")
+        ax.plot(log.t, preds[i][1][ch], "C3--", lw=0.9,
+                label=f"prior rig, fit {cal.prior_fit_percent[i][ch]:.1f} %")
+        ax.set_ylabel(units.get(ch, ch), fontsize=8)
+        ax.set_title(log.source, fontsize=8, loc="left")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+        ax.set_xlabel("time t [s]", fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
