@@ -10,7 +10,10 @@ import pytest
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 NAMES = ["table_5_2_pi_vs_mpc", "mpc_vs_ampc_load", "coincident_points", "reference_frequency",
          "onoff_table_5_4", "hysteresis_loops", "model_comparison", "design_hp_r_sweep",
-         "constrained_vs_unconstrained", "solver_comparison"]
+         "constrained_vs_unconstrained", "solver_comparison", "mrac_figs_5_7_5_10",
+         "pi_ts_and_load", "saturation_figs_5_16_5_17", "one_point_ampc_long_term",
+         "sensorless_sine_tracking", "identification_workflow", "sampling_time",
+         "static_model_vs_load", "pressure_estimation_load"]
 
 
 def _load(name: str):
@@ -32,3 +35,19 @@ def test_study_main_runs(name, tmp_path, capsys):
 def test_every_study_script_is_smoke_tested():
     scripts = {p.stem for p in STUDIES.glob("*.py")} - {"estimation"}
     assert scripts == set(NAMES)
+
+
+def test_study_list_describes_every_study(capsys):
+    """``mpc-muscle study --list``: one line per script, its name then its docstring's first line."""
+    import ast
+
+    from mpc_muscle.cli import main
+
+    assert main(["study", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    scripts = sorted(p.stem for p in STUDIES.glob("*.py") if not p.name.startswith("_"))
+    assert [ln.split()[0] for ln in lines] == scripts
+    for name, line in zip(scripts, lines):
+        first = ast.get_docstring(ast.parse((STUDIES / f"{name}.py").read_text())).splitlines()[0]
+        assert first, f"{name} has no one-line description"
+        assert line.split(None, 1)[1] == first
