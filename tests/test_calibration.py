@@ -59,7 +59,9 @@ def perturbed(names, factors=(1.3, 0.7)):
 
 @pytest.fixture(scope="module")
 def log_no_load() -> Log:
-    return rig_log()
+    # 60 s: on the calibrated (slower) rig 30 s of 1 s levels excite the friction too little
+    # (friction_f1 standard error 7.7 %, 6.3 % off); 60 s give 1.5 %
+    return rig_log(600)
 
 
 @pytest.fixture(scope="module")

@@ -266,7 +266,11 @@ def test_undamped_sway_neither_grows_nor_decays():
     seg = np.array_split(y, 10)
     amp = np.array([np.ptp(s) for s in seg])
     assert amp[0] > 0.1
-    assert np.all(np.diff(amp) <= 1e-6 * amp[0])    # no growth (energy)
+    # no growth (energy): the peak-to-peak of a 3.25 Hz sine sampled at 100 Hz is low by up to
+    # 1 - cos(pi f Ts) = 0.5 %, so segments may differ by that much; an explicit integrator
+    # would grow the sway by ~3x over these 6 s (dt omega^2 / 2 per 1 ms substep)
+    assert np.all(np.diff(amp) <= 0.005 * amp[0])
+    assert amp[-1] <= amp[0]
     assert amp[-1] > 0.98 * amp[0]                   # and little numerical damping
 
 

@@ -11,8 +11,9 @@ standard deviation and by ``sqrt(N)`` of their log, so every log and channel wei
 an optional per-channel weight); the cost is half their sum of squares.
 
 Parameters are fitted in log scale ``z = ln(x / x_prior)`` (linear relative scale for bounds
-containing 0) with forward differences of step 1e-3 in ``z`` (0.1 %: large enough to step over
-the valve-seating threshold of the rig's substeps, small against the parameters' uncertainty).
+containing 0); the Jacobian of the diagnosis is by central differences of step 1e-2 in ``z``
+(1 %: the rig's residual is piecewise smooth, with kinks at valve seating, dead band and end
+stops, that a smaller forward step mistakes for slopes).
 Standard errors come from the Jacobian at the optimum, ``cov = A^-1 B A^-1`` with ``A = J^T J``
 and ``B = sum_g s_g^2 J_g^T J_g`` (``s_g^2``: the residual variance of each log and channel).
 A parameter is *not identifiable* when it has no effect on the logs (a zero Jacobian column), is

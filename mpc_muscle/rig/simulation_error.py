@@ -29,8 +29,8 @@ Array = NDArray[np.float64]
 
 #: Channels compared by the simulation error (others, e.g. the pulse flowmeters, are not).
 FIT_CHANNELS = ("displacement", "pressure")
-#: Forward-difference step in the scaled parameter ``z`` (0.1 % of a log-scaled parameter).
-FD_STEP = 1e-3
+#: Central-difference step in the scaled parameter ``z`` (1 % of a log-scaled parameter).
+FD_STEP = 1e-2
 #: Sensor fields zeroed for the replay: the prediction is the noise-free reading.
 _NOISELESS = {"pot_noise": 0.0, "pot_resolution": 0.0, "pressure_noise": 0.0,
               "pressure_resolution": 0.0}
@@ -280,7 +280,7 @@ class SimulationError:
         """Return the scaled residuals at ``z``, shape ``(m,)`` (one replay of every log)."""
         key = z.tobytes()
         if key in self._cache:
-            return self._cache[key]
+            return self._cache[key].copy()  # callers (scipy) may modify it in place
         params = self.params(z)
         self.nfev += 1
         parts = []
@@ -295,14 +295,21 @@ class SimulationError:
         return r
 
     def jacobian(self, z: Array, cols: Sequence[int]) -> Array:
-        """Forward differences in ``z`` (backward at an upper bound), columns ``cols``."""
+        """Central differences in ``z`` (one-sided at a bound), columns ``cols``.
+
+        The rig's residual is piecewise smooth (valve seating, dead band, end stops): forward
+        differences with a small step pick up those kinks (measured: an exact invariance
+        ``cd * area`` showed as a 0.89 column mismatch at step 1e-3, 0.04 with central
+        differences at :data:`FD_STEP` = 1e-2), which made standard errors too small.
+        """
         r0 = self.residual(z)
         J = np.empty((r0.size, len(cols)))
+        h = FD_STEP
         for j, c in enumerate(cols):
-            h = FD_STEP if z[c] + FD_STEP <= self.zhi[c] else -FD_STEP
-            zz = z.copy()
-            zz[c] += h
-            J[:, j] = (self.residual(zz) - r0) / h
+            up, dn = z.copy(), z.copy()
+            up[c] = min(z[c] + h, self.zhi[c])
+            dn[c] = max(z[c] - h, self.zlo[c])
+            J[:, j] = (self.residual(up) - self.residual(dn)) / (up[c] - dn[c])
         return J
 
     def covariance(self, z: Array, J: Array) -> Array:
