@@ -29,17 +29,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..catalog import load as load_model
+from ..dynamics.arx import ARX
 from ..ident import fit_arx, prbs
 from .parameters import RigParameters
 from .plant import VirtualRig
 
-__all__ = ["BIT_PERIODS", "DEFAULT_WEIGHTS", "STEP_SAMPLES", "THESIS_FIGURES",
+__all__ = ["BIT_PERIODS", "DEFAULT_WEIGHTS", "THESIS_FIGURES",
            "IdentifiedOnRig", "identify_on_rig", "settling_time", "thesis_report",
            "thesis_residuals"]
 
@@ -47,8 +46,6 @@ Array = NDArray[np.float64]
 
 #: PRBS bit periods [samples] of the identification targets
 BIT_PERIODS: tuple[int, ...] = (1, 2, 3, 5, 7, 10)
-#: samples of the compared 10 V step responses (10 s at Ts = 0.1 s)
-STEP_SAMPLES = 100
 #: PRBS length [samples] per identification experiment (80 s at Ts = 0.1 s)
 PRBS_SAMPLES = 800
 #: the published numbers the targets compare with
@@ -73,7 +70,7 @@ class IdentifiedOnRig:
     bit_period: int
     pole: float            # dominant pole modulus [-]
     dc_gain: float         # [mm/V]
-    step: Array            # 10 V step response of the model, STEP_SAMPLES samples [mm]
+    model: ARX             # the identified model (about the mean: y_op, u_op)
     y_min: float           # displacement range during the experiment [mm]
     y_max: float
     y_mean: float
@@ -110,9 +107,8 @@ def identify_on_rig(params: RigParameters | None, bit_period: int, *, valves: st
         m = rig.step(float(u[k]))
     na, nb, nk = orders or ((2, 2, 1) if valves == "proportional" else (1, 1, 1))
     model = fit_arx(u, y, na, nb, nk, 0.1, remove_mean=True).model
-    step = 10.0 * model.step_response(STEP_SAMPLES)
     return IdentifiedOnRig(bit_period=bit_period, pole=float(np.max(np.abs(model.poles))),
-                           dc_gain=float(model.dc_gain), step=step, y_min=float(y.min()),
+                           dc_gain=float(model.dc_gain), model=model, y_min=float(y.min()),
                            y_max=float(y.max()), y_mean=float(y.mean()))
 
 
@@ -138,12 +134,6 @@ def contraction_rate(params: RigParameters | None = None, pressure: float = 0.26
     for _ in range(int(round(hold / 0.1))):
         rig.step(pressure)
     return float(rig.state.displacement / rig.geometry.L0)
-
-
-def _model_steps(name: str) -> Array:
-    m = load_model(name)
-    arx: Any = getattr(m, "arx", m)
-    return cast(Array, 10.0 * arx.step_response(STEP_SAMPLES))
 
 
 def thesis_residuals(params: RigParameters | None = None,
