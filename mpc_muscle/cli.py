@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -471,6 +472,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args))
+    except BrokenPipeError:  # e.g. `mpc-muscle models | head`: the reader left; no error line
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # as the Python docs advise (SIGPIPE note)
+        return 1
     except (ValueError, OSError) as exc:
         sys.stderr.write(f"mpc-muscle: error: {exc}\n")
         return 2

@@ -235,6 +235,7 @@ def _short(log):
     (None, {"parameters": ["t_k"]}, "'t_k' starts at 0"),
     (None, {"parameters": ["k_contract"], "x0": {"nope": 1.0}}, "'nope'"),
     (None, {"parameters": ["k_contract"], "weights": {"pressure": -1.0}}, "pressure"),
+    (None, {"parameters": ["k_contract"], "weights": {"pressur": 0.0}}, "unknown channels.*pressur"),
     (None, {"parameters": ["k_contract"], "method": "ipopt"}, "method"),
     (_nan_displacement, {"parameters": ["k_contract"]}, r"logs\[0\].*'measured.*sample 57"),
     (_nan_command, {"parameters": ["k_contract"]}, r"logs\[0\].*'command.*sample 12"),

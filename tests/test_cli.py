@@ -31,3 +31,20 @@ def test_bad_command_exits_2(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "error" in err
+
+
+def test_broken_pipe_ends_quietly():
+    """``mpc-muscle ... | head``: the reader leaves; no error line, exit 1 (Python's advice)."""
+    import subprocess
+    import sys
+    code = ("import mpc_muscle.cli as c\n"
+            "def spam(args):\n"
+            "    for i in range(10**6):\n"
+            "        print('line', i)\n"
+            "    return 0\n"
+            "c.cmd_models = spam\n"
+            "raise SystemExit(c.main(['models']))\n")
+    p = subprocess.run(f'"{sys.executable}" -c "$CODE" | head -1', shell=True, env={
+        **__import__("os").environ, "CODE": code}, capture_output=True, text=True, timeout=60)
+    assert p.stdout == "line 0\n"
+    assert "error" not in p.stderr and "Traceback" not in p.stderr, p.stderr

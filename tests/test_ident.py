@@ -171,6 +171,15 @@ def test_identify_cli_writes_loadable_toml_and_png(tmp_path, g3, capsys):
     assert (out / "my-g3-compare.png").stat().st_size > 10_000
 
 
+def test_exported_entry_states_its_operating_point(tmp_path):
+    from mpc_muscle.ident.export import model_to_toml
+    for y_op, words in ((0.0, "not detrended"), (42.0, "means of the identification data")):
+        f = tmp_path / f"m{y_op:g}.toml"
+        f.write_text(model_to_toml(mm.catalog.load("thesis-g3", y_op=y_op), name="m", source="t"))
+        e = mm.catalog.load_file(f)["m"].catalog_entry
+        assert e.operating_point["y_op"] == y_op and words in e.operating_point["provenance"]
+
+
 def test_identify_cli_bad_file(tmp_path, capsys):
     assert main(["identify", str(tmp_path / "missing.csv")]) == 2
     assert "no such file" in capsys.readouterr().err

@@ -306,6 +306,7 @@ def test_bad_hanger_parameters_raise(change, match):
 @pytest.mark.parametrize("kwargs, match", [
     (dict(load_kg=-1.0), r"load_kg .*\[kg\]"),
     (dict(load_kg=3.5, pressure=-0.1), r"pressure .*\[MPa\]"),
+    (dict(load_kg=3.5, pressure=5.0), r"pressure .*\[MPa\]"),   # above any tap supply
     (dict(load_kg=3.5, displacement=300.0), r"displacement .*\[mm\]"),
     (dict(load_kg=3.5, pressure=0.0001, displacement=None, params="x"), r"RigParameters"),
 ])

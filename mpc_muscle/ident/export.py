@@ -21,8 +21,13 @@ def _toml_value(v: object) -> str:
 
 
 def model_to_toml(model: ARX, *, name: str, source: str, input_name: str = "u",
-                  output_name: str = "l", load_kg: float = 0.0, notes: str = "") -> str:
-    """Catalogue entry text for an identified ARX model (loadable with ``catalog.load_file``)."""
+                  output_name: str = "l", load_kg: float = 0.0, notes: str = "",
+                  provenance: str | None = None) -> str:
+    """Catalogue entry text for an identified ARX model (loadable with ``catalog.load_file``).
+
+    The entry states its operating point (``[model.operating_point]``) with ``provenance``
+    (default: the data means when the model has an operating point, else "not detrended").
+    """
     lines = [
         "[[model]]",
         f"name = {_toml_value(name)}",
@@ -42,10 +47,15 @@ def model_to_toml(model: ARX, *, name: str, source: str, input_name: str = "u",
         lines.append(f"dc_gain = {_toml_value(float(model.dc_gain))}")
     if notes:
         lines.append(f"notes = {_toml_value(notes)}")
-    if model.y_op or model.u_op:  # a sub-table: must come after the entry's own keys
-        lines.append("[model.operating_point]")
-        lines.append(f"y_op = {_toml_value(float(model.y_op))}")
-        lines.append(f"u_op = {_toml_value(float(model.u_op))}")
+    if provenance is None:
+        provenance = ("means of the identification data (fitted about the mean)"
+                      if model.y_op or model.u_op else
+                      "identification data not detrended: y_op = u_op = 0")
+    # a sub-table: must come after the entry's own keys
+    lines.append("[model.operating_point]")
+    lines.append(f"y_op = {_toml_value(float(model.y_op))}")
+    lines.append(f"u_op = {_toml_value(float(model.u_op))}")
+    lines.append(f"provenance = {_toml_value(provenance)}")
     return "\n".join(lines) + "\n"
 
 

@@ -179,7 +179,7 @@ def load_mode(params: RigParameters, load_kg: float, pressure: float = 0.2,
         raise ValueError(f"params must be a RigParameters, got {type(params).__name__}")
     P = params
     mL = finite_float("load_kg", load_kg, "kg", lo=0.0)
-    p = finite_float("pressure", pressure, "MPa", lo=0.0)
+    p = finite_float("pressure", pressure, "MPa", lo=0.0, hi=1.0)  # the supply is <= 1 MPa
     l = (static_displacement(P, mL, p) if displacement is None else
          finite_float("displacement", displacement, "mm", lo=P.L0 - P.b, hi=P.L0 - P.b /
                       math.sqrt(3.0), lo_open=True, hi_open=True))

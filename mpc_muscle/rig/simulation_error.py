@@ -190,6 +190,10 @@ def channel_weights(log: Log, weights: Mapping[str, float], n_par: int) -> list[
     if len(log) < need:
         raise IdentificationError(f"log {log.source!r} is too short: {len(log)} samples for "
                                   f"{n_par} parameters (needs >= {need})")
+    unknown = sorted(set(weights) - set(FIT_CHANNELS))
+    if unknown:
+        raise IdentificationError(f"weights: unknown channels {unknown} (fitted channels: "
+                                  f"{', '.join(FIT_CHANNELS)})")
     out = []
     for ch in FIT_CHANNELS:
         w = float(weights.get(ch, 1.0))
