@@ -101,16 +101,24 @@ def error_table(duration: float, drift: float) -> tuple[list[dict[str, Any]], di
     return rows, keep
 
 
-def sensorless(duration: float = 20.0) -> dict[float, float]:
-    """Fig. 6.11: steady-state error of the true displacement [mm] (mean of the last 1 s)."""
+def sensorless(duration: float = 20.0) -> dict[tuple[float, float], tuple[float, float]]:
+    """Fig. 6.11: steady-state error of the true displacement [mm] (mean of the last 1 s).
+
+    Keys ``(load [kg], reference [mm])``: 100 mm (Fig. 6.11) at every load, and 75 mm (the
+    loaded operating point, section 5.6.4) under load; values ``(error [mm], share of samples
+    whose pressure left the estimator's calibration)``.
+    """
     out = {}
     for load in LOADS:
         est = calibrated_estimators(load)["II (calibrated)"]
-        rig = mm.VirtualRig(load_kg=load, Ts=TS, seed=1)
-        run = closed_loop(rig, mm.PI(kp=KP, ki=KI, Ts=TS, u_min=0.0), 100.0, duration,
-                          estimator=est)
-        last = run.t >= run.t[-1] - 1.0
-        out[load] = float(np.mean(run.reference[last] - run.true[last]))
+        for ref in (100.0,) if load == 0.0 else (100.0, 75.0):
+            rig = mm.VirtualRig(load_kg=load, Ts=TS, seed=1)
+            run = closed_loop(rig, mm.PI(kp=KP, ki=KI, Ts=TS, u_min=0.0), ref, duration,
+                              estimator=est)
+            last = run.t >= run.t[-1] - 1.0
+            status = run.estimate_status or []
+            out[(load, ref)] = (float(np.mean(run.reference[last] - run.true[last])),
+                                status.count("extrapolated") / max(len(status), 1))
     return out
 
 
@@ -126,9 +134,9 @@ def main(duration: float = 60.0, out: str | Path = "out/estimation",
         print(f"{r['meters']:9s} {r['method']:24s} {r['load']:5.1f} {r['mean']:6.2f} "
               f"{r['max']:6.2f} {r['drift']:+6.2f}")
     print(f"drift = mean error of the last 20 s - first 20 s over {max(duration, drift):g} s")
-    for load, e in ss.items():
-        print(f"sensorless PI (calibrated II, 100 mm), load {load:g} kg: steady-state error "
-              f"{e:+.2f} mm")
+    for (load, ref), (e, share) in ss.items():
+        print(f"sensorless PI (calibrated II, {ref:g} mm), load {load:g} kg: steady-state error "
+              f"{e:+.2f} mm ({100 * share:.0f} % of samples beyond the calibrated pressures)")
     fig = Figure(figsize=(9, 6.5))  # no pyplot: no backend chosen, no global state
     axes = fig.subplots(2, 1, sharex=True)
     for ax, load in zip(axes, LOADS):

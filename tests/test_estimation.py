@@ -208,6 +208,13 @@ def test_estimation_errors_on_the_sine(load, calibration_runs, sine_runs, capsys
 # ---------------------------------------------------------------------------------------------
 # sensorless PI on the method II estimate, constant 100 mm (Fig. 6.11)
 
+#: constant references of the sensorless PI [mm]: Fig. 6.11's 100 mm without load; under 3.5 kg
+#: the thesis's loaded operating point (75 mm, section 5.6.4). 100 mm lies at the edge of the
+#: loaded reach (122 mm at 0.27 MPa), where the pressure nears the supply, beyond what the
+#: compliance was calibrated over (test below)
+SENSORLESS_REFERENCE = {0.0: 100.0, 3.5: 75.0}
+
+
 @pytest.mark.parametrize("load", [0.0, 3.5])
 def test_sensorless_pi_on_method_ii(load, calibration_runs, capsys):
     cal = calibration_runs[load]
@@ -215,17 +222,32 @@ def test_sensorless_pi_on_method_ii(load, calibration_runs, capsys):
     rig = mm.VirtualRig(load_kg=load, Ts=TS, seed=1)
     # supply only (u >= 0), as the thesis's one-direction control of Fig. 6.11: a small
     # steady opening would pass flow below the meters' 0.5 L/min, invisible to the estimate
-    run = loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS, u_min=0.0), 100.0, 20.0, estimator=est)
+    ref = SENSORLESS_REFERENCE[load]
+    run = loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS, u_min=0.0), ref, 20.0, estimator=est)
     last = run.t >= run.t[-1] - 1.0
     ss = float(np.mean(run.reference[last] - run.true[last]))
     with capsys.disabled():
-        print(f"\n  sensorless load {load:g} kg: steady-state error {ss:+.2f} mm", end="")
+        print(f"\n  sensorless load {load:g} kg, {ref:g} mm: steady-state error {ss:+.2f} mm",
+              end="")
     assert abs(ss) < 5.0
     assert np.all(np.isfinite(run.estimate))
     # the controller saw the estimate, not the potentiometer
     late = run.t >= 10.0
     assert run.config["feedback"] == "estimate"
     assert np.max(np.abs(run.estimate[late] - run.measured[late])) > 0.0
+
+
+def test_method_ii_says_when_the_pressure_leaves_its_calibration(calibration_runs):
+    """Under 3.5 kg at 100 mm the valve opens fully and the pressure nears the supply: the
+    estimate (then 23 mm low, measured) is flagged ``extrapolated``."""
+    cal = calibration_runs[3.5]
+    est = FlowDisplacementEstimator.calibrate(cal.measurements, cal.measured, **PULSE)
+    assert est.compliance > 0.0
+    rig = mm.VirtualRig(load_kg=3.5, Ts=TS, seed=1)
+    run = loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS, u_min=0.0), 100.0, 20.0, estimator=est)
+    late = run.t >= 15.0
+    assert all(s == "extrapolated" for s, k in zip(run.estimate_status, late) if k)
+    assert np.mean(run.true[late] - run.estimate[late]) > 10.0
 
 
 # ---------------------------------------------------------------------------------------------

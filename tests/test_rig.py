@@ -31,9 +31,11 @@ ETA_MAX = 0.25            # Eq. 3.3: contraction rate at 0.26 MPa, no load
 ETA_TOL = 0.02
 SETTLING = 1.83           # section 4.4.1 / Fig. 4.4: 95 % settling time of a 10 V step [s]
 SETTLING_REL_TOL = 0.30
-# the rig calibrated to G3 (models/virtual-rig-g3.toml): G3 wins over the 1.83 s, which that
-# rig misses by 2.0x (measured 3.69 s, docs/findings.md)
+# the default rig is calibrated to G3 (models/virtual-rig.toml supply_area): G3 wins over the
+# 1.83 s, which it misses by 2.0x (measured 3.69 s, docs/findings.md); the areas before the
+# calibration reproduce the 1.83 s
 SETTLING_CALIBRATED = 3.69
+PRE_CALIBRATION = {"supply_area": 5.71, "discharge_area": 5.71}
 REPEAT_TOL = 0.5          # Fig. 4.8: the five hysteresis cycles trace the same loop [mm]
 VOLUME_SINGLE_TOL = 1.0   # Fig. 6.14: displacement-volume without hysteresis [mm]
 CONSERVATION_RTOL = 1e-9
@@ -89,8 +91,8 @@ def _settling_time(y: np.ndarray, t: np.ndarray, y0: float) -> float:
     return float(t[outside[-1] + 1]) if outside.size else 0.0
 
 
-def test_step_settling_time_no_load():
-    rig = VirtualRig(Ts=0.01)
+def test_step_settling_time_no_load_before_the_calibration():
+    rig = VirtualRig(Ts=0.01, params=replace(RigParameters.load(), **PRE_CALIBRATION))
     y0 = rig.state.displacement
     y = np.array([(rig.step(10.0), rig.state.displacement)[1] for _ in range(800)])
     t = rig.Ts * np.arange(1, y.size + 1)
@@ -98,10 +100,8 @@ def test_step_settling_time_no_load():
     assert abs(ts - SETTLING) <= SETTLING_REL_TOL * SETTLING, ts  # thesis: 1.83 s
 
 
-def test_step_settling_time_of_the_g3_calibrated_rig():
-    from mpc_muscle.catalog import package_models_dir
-    P = RigParameters.load(package_models_dir() / "virtual-rig-g3.toml")
-    rig = VirtualRig(Ts=0.01, params=P)
+def test_step_settling_time_of_the_g3_calibrated_default_rig():
+    rig = VirtualRig(Ts=0.01)
     y0 = rig.state.displacement
     y = np.array([(rig.step(10.0), rig.state.displacement)[1] for _ in range(800)])
     ts = _settling_time(y, rig.Ts * np.arange(1, y.size + 1), y0)

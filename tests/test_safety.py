@@ -365,14 +365,19 @@ RECOVERY_CONTROLLERS = {
 }
 BAD_SAMPLES = {"spike+45": 45.0, "spike-30": -30.0, "spike+20": 20.0, "1e16": 1e16,
                "1e300": 1e300, "nan": math.nan}
-T_BAD, T_BACK, T_END = 10.0, 2.0, 16.0
+T_BAD, T_BACK, T_END = 10.0, 2.0, 24.0  # a 12 s window averages the limit cycles
+#: sensor-noise seeds of the clean runs: one bad sample perturbs a loop that limit-cycles (valve
+#: dead band, On/Off switching) as much as another noise realisation does (measured spread of
+#: the 12-16 s mean error over six seeds: AMPC 0.85 mm, relay 0.48, MPC with disturbance
+#: model 0.32, MRAC 0.05), so "washed out" means no worse than the worst clean realisation
+CLEAN_SEEDS = (5, 6, 7, 8)
 
 
-def _tracking_error(name, bad=None):
+def _tracking_error(name, bad=None, seed=5):
     """|r - l| (true displacement) per sample of the thesis sine, with one bad sample."""
     Ts, valves, make = RECOVERY_CONTROLLERS[name]
     ctrl = make()
-    rig = mm.VirtualRig(Ts=Ts, valves=valves, seed=5)
+    rig = mm.VirtualRig(Ts=Ts, valves=valves, seed=seed)
     ref = Sine(95.0, 25.0, 0.2)
     H = getattr(ctrl, "Hp", None) or getattr(ctrl, "horizon", None) or 1
     y = rig.reset().displacement
@@ -392,13 +397,14 @@ def test_one_bad_sample_washes_out_within_two_seconds(name):
     # issue item 6: AdaptiveMPC crashed every later step after one 1e16 sample; AMPC 0.24 ->
     # 8.00 mm mean error after one 1e300 sample; MPC with the disturbance model 0.24 -> 84.9
     # mm; PredictiveOnOff G4 + BW after one +20 mm spike: w -158 -> -1573, then Keep forever.
-    clean, t = _tracking_error(name)
+    cleans = [_tracking_error(name, seed=s) for s in CLEAN_SEEDS]
+    t = cleans[0][1]
     window = (t >= T_BAD + T_BACK) & (t < T_END)
-    ref_err = clean[window].mean()
+    ref_err = max(c[window].mean() for c, _ in cleans)
     for kind, value in BAD_SAMPLES.items():
         err, _ = _tracking_error(name, value)
         assert np.all(np.isfinite(err))
-        # "within 10 % of the clean run's": mean |error| from 2 s after the bad sample on
+        # "within 10 % of the clean runs'": mean |error| from 2 s after the bad sample on
         # (0.05 mm absolute slack for the sensor-noise level of the best controllers)
         assert err[window].mean() <= 1.1 * ref_err + 0.05, (kind, err[window].mean(), ref_err)
 
@@ -410,7 +416,7 @@ def _mrac_run(seed, spike):
     ref = Sine(95.0, 25.0, 0.2)
     y = rig.reset().displacement
     err, signs_ok = [], True
-    for k in range(1600):
+    for k in range(round(T_END / 0.01)):
         u = ctrl.step(y + (spike if k == 1000 else 0.0), ref((k + 1) * 0.01))
         b1 = ctrl.theta[ctrl.model.na]
         signs_ok &= bool(np.sign(b1) == np.sign(b0) and abs(b1) >= ctrl.b1_min)
@@ -423,14 +429,16 @@ def test_mrac_spike_keeps_the_input_gain_sign_and_tracking():
     # issue item 1: one in-range spike (+/-30-45 mm) flipped the sign of the input-gain
     # estimate; in 32 of 64 runs the valve then stayed at +/-10 V for the rest of the run
     rng = np.random.default_rng(0)
-    t = (np.arange(1600) + 1) * 0.01
+    t = (np.arange(round(T_END / 0.01)) + 1) * 0.01
     window = (t >= T_BAD + T_BACK) & (t < T_END)
+    cleans = [_mrac_run(i, 0.0) for i in range(8)]
+    assert all(ok for _, ok in cleans)
+    worst_clean = max(c[window].mean() for c, _ in cleans)   # see CLEAN_SEEDS
     for i in range(8):
         spike = float(rng.uniform(30.0, 45.0) * rng.choice([-1.0, 1.0]))
-        clean, ok_clean = _mrac_run(i, 0.0)
         err, ok = _mrac_run(i, spike)
-        assert ok and ok_clean
-        assert err[window].mean() <= 1.1 * clean[window].mean() + 0.05, (i, spike)
+        assert ok
+        assert err[window].mean() <= 1.1 * worst_clean + 0.05, (i, spike)
 
 
 def test_loop_reports_a_saturated_command_while_the_error_grows():

@@ -33,7 +33,8 @@ class EstimateInfo:
         ``"ok"``; ``"bad_input"`` (a needed reading was NaN or infinite: the last estimate is
         held); ``"clipped_low"`` / ``"clipped_high"`` (the volume or diameter lay outside the
         monotone branch and the length was clipped to ``b`` / ``b / sqrt(3)``);
-        ``"extrapolated"`` (modified method II outside the calibrated volume range).
+        ``"extrapolated"`` (modified method II outside the calibrated volume range; method II
+        with a pressure outside the range its compliance was calibrated over).
     clipped : bool
         True when the estimate was clipped to the branch.
     net_volume : float

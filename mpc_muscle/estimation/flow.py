@@ -83,13 +83,23 @@ class FlowDisplacementEstimator:
         Compliance of the circuit between the meters and the muscle [mL/MPa], ``>= 0``
         (default 0, as the thesis). When positive, ``C (p - p0)`` of the measured pressure is
         taken off the net volume (water stored in hoses, not in the muscle).
+    pressure_range : (float, float), optional
+        Pressures [MPa] the compliance was calibrated over (set by :meth:`calibrate`); a
+        reading beyond it by more than a tenth of its span gives ``info.status ==
+        "extrapolated"`` (the estimate is still returned: ``C (p - p0)`` is a linear guess there).
     """
 
     def __init__(self, geometry: MuscleGeometry = REFERENCE_GEOMETRY, *, meter: str = "pulse",
                  tau: float = 0.5, lag_compensation: bool = True, use_outlet: bool = True,
                  pulse_ml: tuple[float, float] | None = None, l_init: float = 0.0,
-                 compliance: float = 0.0) -> None:
+                 compliance: float = 0.0,
+                 pressure_range: tuple[float, float] | None = None) -> None:
         self.geometry = g = checked_geometry(geometry)
+        if pressure_range is not None:
+            lo = finite_float("pressure_range[0]", pressure_range[0], "MPa")
+            hi = finite_float("pressure_range[1]", pressure_range[1], "MPa", lo=lo)
+            pressure_range = (lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
+        self._p_ok = pressure_range
         self.l_init = finite_float("l_init", l_init, "mm", lo=g.L0 - g.b,
                                    hi=g.L0 - zero_force_length(g), hi_open=True)
         self.compliance = finite_float("compliance", compliance, "mL/MPa", lo=0.0)
@@ -155,7 +165,8 @@ class FlowDisplacementEstimator:
         l_init = min(max(g.L0 - float(L_init), g.L0 - g.b), g.L0 - L_lo - 1e-9)
         return cls(g, meter=meter, tau=tau, lag_compensation=lag_compensation,
                    use_outlet=use_outlet, pulse_ml=pulse_ml, l_init=l_init,
-                   compliance=float(C))
+                   compliance=float(C),
+                   pressure_range=(float(p.min()), float(p.max())) if C > 0.0 else None)
 
     def reset(self) -> None:
         """Back to the initial displacement ``l_init`` with zero net volume."""
@@ -171,15 +182,18 @@ class FlowDisplacementEstimator:
             self.info = EstimateInfo(status="bad_input", net_volume=dV,
                                      length=self.geometry.L0 - self.displacement)
             return self.displacement
+        outside = False
         if self.compliance > 0.0:
             p = float(getattr(measurement, "pressure", math.nan))
             if math.isfinite(p):
                 if self._p0 is None:
                     self._p0 = p
                 dV -= self.compliance * (p - self._p0)
+                outside = self._p_ok is not None and not self._p_ok[0] <= p <= self._p_ok[1]
         L, flag = length_from_volume(self.V_init + dV, self.geometry)
         self.displacement = self.geometry.L0 - float(L)
-        status = {0: "ok", -1: "clipped_low", 1: "clipped_high"}[int(flag)]
+        status = {0: "extrapolated" if outside else "ok", -1: "clipped_low",
+                  1: "clipped_high"}[int(flag)]
         self.info = EstimateInfo(status=status, clipped=flag != 0, net_volume=dV, length=float(L))
         return self.displacement
 
