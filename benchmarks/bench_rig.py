@@ -1,6 +1,9 @@
-"""Real-time factor of the virtual rig (simulated s per wall s), and its hysteresis figure.
+"""Rig step time (compiled vs interpreted physics), real-time factor, hysteresis figure.
 
-Run: ``python benchmarks/bench_rig.py [--seconds S] [--repeats R] [--figure PATH]``. For
+Run: ``python benchmarks/bench_rig.py [--steps N] [--seconds S] [--repeats R] [--figure PATH]``.
+First the step time of ``VirtualRig.step`` (median and p99 over N steps of a random command
+held 5 samples, the two physics kernels interleaved in blocks of 100 steps in one process, and
+the ratio interpreted / compiled) for Ts = 0.1 and 0.01 s, both valve kinds, 0 / 3.5 kg. For
 Ts = 0.01 s and 0.1 s the rig is driven for S simulated seconds by a 0.2 Hz sine valve command
 (+-10 V) under the thesis loads 0 and 3.5 kg; the median over R repeats is printed (the thesis
 needs real time, factor 1, at Ts = 0.01 s). With ``--figure`` the displacement-pressure
@@ -35,6 +38,29 @@ def real_time_factor(Ts: float, seconds: float, load_kg: float = 0.0,
     for x in u:
         step(x)
     return n * Ts / (time.perf_counter() - t0)
+
+
+def step_times(Ts: float, load_kg: float, valves: str, n: int) -> dict[str, np.ndarray]:
+    """Per-step wall times [s] of ``rig.step`` for both physics kernels, interleaved."""
+    rigs = {k: VirtualRig(load_kg=load_kg, Ts=Ts, valves=valves, physics=k)
+            for k in ("compiled", "python")}
+    rng = np.random.default_rng(0)
+    if valves == "onoff":
+        cmds = rng.choice([-10.0, 0.0, 10.0], size=n).tolist()
+    else:
+        cmds = np.repeat(rng.uniform(-10.0, 10.0, n // 5 + 1), 5)[:n].tolist()
+    for r in rigs.values():
+        r.step(0.0)  # compile / warm up
+    out: dict[str, list[float]] = {k: [] for k in rigs}
+    perf = time.perf_counter
+    for b in range(0, n, 100):
+        for k, r in rigs.items():
+            step, acc = r.step, out[k]
+            for u in cmds[b:b + 100]:
+                t0 = perf()
+                step(u)
+                acc.append(perf() - t0)
+    return {k: np.array(v) for k, v in out.items()}
 
 
 def staircase_loop(cycles: int = 5, hold: float = 5.0) -> tuple[np.ndarray, np.ndarray,
@@ -85,11 +111,23 @@ def save_figure(path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--steps", type=int, default=5000)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--figure", nargs="?", const=str(ROOT / "docs" / "figures" /
                                                      "rig-hysteresis.png"), default=None)
     args = ap.parse_args(argv)
+    print(f"VirtualRig.step [us], {args.steps} steps per case; interpreted / compiled ratio")
+    print(f"{'Ts [s]':>7} {'valves':>13} {'load':>5} {'compiled med':>13} {'p99':>7} "
+          f"{'python med':>11} {'p99':>7} {'ratio':>6}")
+    for Ts in (0.1, 0.01):
+        for valves, load in (("proportional", 0.0), ("proportional", 3.5),
+                             ("proportional", 7.0), ("onoff", 0.0)):
+            tt = step_times(Ts, load, valves, args.steps)
+            c, p = (np.median(tt[k]) * 1e6 for k in ("compiled", "python"))
+            c99, p99 = (np.percentile(tt[k], 99) * 1e6 for k in ("compiled", "python"))
+            print(f"{Ts:7.2f} {valves:>13} {load:5.1f} {c:13.2f} {c99:7.2f} {p:11.2f} "
+                  f"{p99:7.2f} {p / c:6.1f}")
     print(f"virtual rig real-time factor, {args.seconds:g} s simulated, median of "
           f"{args.repeats} repeats (0.2 Hz sine command)")
     print(f"{'Ts [s]':>7} {'substeps':>9} {'valves':>13} {'load [kg]':>10} {'RTF median':>11} "

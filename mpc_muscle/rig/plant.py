@@ -38,9 +38,12 @@ import math
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from .._validate import finite_float, positive_float
-from ..dynamics.boucwen import increment
 from ..muscle import G, volume_and_area, volume_ml
+from . import physics as _ph
 from .load import hanger_coefficient, rest_displacement
 from .measurement import Measurement
 from .parameters import RIG_FILE as RIG_FILE  # re-exported for old imports
@@ -53,15 +56,29 @@ from .sensors import (
     Potentiometer,
     PressureSensor,
     PulseFlowmeter,
+    quantise,
 )
 from .state import RigState
 from .valves import OnOffValves, ProportionalValves, orifice_conductance
 
-__all__ = ["RigParameters", "RigState", "VirtualRig", "VALVES", "MODES", "FLOWMETERS"]
+__all__ = ["RigParameters", "RigState", "VirtualRig", "VALVES", "MODES", "FLOWMETERS", "PHYSICS"]
 
 VALVES = ("proportional", "onoff")
+#: physics kernels: "auto" (compiled when numba imports), "compiled", "python" (reference)
+PHYSICS = ("auto", "compiled", "python")
 MODES = ("valve", "pressure")
 FLOWMETERS = ("fig6.12", "fd-m10ay")
+
+
+def _state_field(index: int, doc: str) -> Any:
+    """Return a float attribute kept in the rig's state vector ``_s`` (the kernel's state)."""
+    def get(self: VirtualRig) -> float:
+        return float(self._s[index])
+
+    def set(self: VirtualRig, value: float) -> None:
+        self._s[index] = value
+
+    return property(get, set, doc=doc)
 
 
 class VirtualRig:
@@ -98,6 +115,11 @@ class VirtualRig:
         ``"fd-m10ay"``: two FD-M10AY (0.5 s response, 0.5 L/min minimum).
     params : RigParameters, optional
         Physical parameters (default: ``models/virtual-rig.toml``).
+    physics : {"auto", "compiled", "python"}
+        The substep kernel (:mod:`mpc_muscle.rig.physics`): ``"compiled"`` by numba (10x
+        faster; compiled once per machine, ~2 s, then cached), ``"python"`` the interpreted
+        reference (the same source), ``"auto"`` compiled when numba imports, else the reference
+        after one warning. ``rig.physics`` says which runs.
 
     Raises
     ------
@@ -105,10 +127,28 @@ class VirtualRig:
         A parameter outside its range (the message names it, its unit and the range).
     """
 
+    _x1 = _state_field(_ph.S_X1, "PV1 opening [-]")
+    _x2 = _state_field(_ph.S_X2, "PV2 opening [-]")
+    _x1c = _state_field(_ph.S_X1C, "PV1 target opening [-]")
+    _x2c = _state_field(_ph.S_X2C, "PV2 target opening [-]")
+    _l = _state_field(_ph.S_L, "displacement [mm]")
+    _v = _state_field(_ph.S_V, "velocity [mm/s]")
+    _w = _state_field(_ph.S_W, "Bouc-Wen friction state [mm]")
+    _Vf = _state_field(_ph.S_VF, "stored fluid volume [mm^3]")
+    _p = _state_field(_ph.S_P, "pressure [MPa]")
+    _y = _state_field(_ph.S_Y, "load position [mm]")
+    _vy = _state_field(_ph.S_VY, "load velocity [mm/s]")
+    _net = _state_field(_ph.S_NET, "net inflow [mm^3]")
+    _vol1 = _state_field(_ph.S_VOL1, "volume through PV1 [mm^3]")
+    _vol2 = _state_field(_ph.S_VOL2, "volume through PV2 [mm^3]")
+    _p_cmd = _state_field(_ph.S_PCMD, "pressure command [MPa]")
+
     def __init__(self, load_kg: float = 0.0, Ts: float = 0.1, valves: str = "proportional",
                  supply_pressure: float = 0.27, seed: int = 0, *, mode: str = "valve",
                  isometric_length: float | None = None, flowmeters: str = "fig6.12",
-                 params: RigParameters | None = None) -> None:
+                 params: RigParameters | None = None, physics: str = "auto") -> None:
+        if physics not in PHYSICS:
+            raise ValueError(f"physics must be one of {PHYSICS}, got {physics!r}")
         self.load_kg = finite_float("load_kg", load_kg, "kg", lo=0.0)
         self.Ts = positive_float("Ts", Ts, "s")
         self.supply_pressure = finite_float("supply_pressure", supply_pressure, "MPa", lo=0.0,
@@ -148,8 +188,14 @@ class VirtualRig:
         self._av = self.valves.lag_factor(self.dt)
         self._areg = -math.expm1(-self.dt / P.tau_regulator)
         self._C = P.compliance * 1000.0  # mm^3/MPa
-        self._load_terms()
         self._wmax = P.bw_A / (P.bw_beta + P.bw_gamma)
+        kernel = None if physics == "python" else _ph.compiled_advance()
+        if kernel is None and physics == "compiled":
+            raise ValueError("physics='compiled' needs numba (pip install numba)")
+        self.physics = "python" if kernel is None else "compiled"
+        self._kernel = _ph.advance if kernel is None else kernel
+        self._s = np.zeros(_ph.NS)
+        self._load_terms()
         # sensors
         self.potentiometer = Potentiometer(P.pot_noise, P.pot_resolution)
         self.pressure_sensor = PressureSensor(P.pressure_noise, P.pressure_resolution)
@@ -179,6 +225,34 @@ class VirtualRig:
         else:
             self._mass = P.moving_mass + self.load_kg  # load 0: exactly the rig without load
             self._W_end, self._hc = self._weight, 0.0
+        self._c = self._constants()
+
+    def _constants(self) -> NDArray[np.float64]:
+        """Return the constants vector of :func:`mpc_muscle.rig.physics.advance`."""
+        P, g, dt = self.params, self.geometry, self.dt
+        c = np.zeros(_ph.NC)
+        c[[_ph.C_B2, _ph.C_NPI, _ph.C_TK2, _ph.C_L0]] = (g.b * g.b, g.n * math.pi,
+                                                         2.0 * g.t_k, g.L0)
+        c[[_ph.C_DT, _ph.C_C, _ph.C_PS]] = dt, self._C, self.supply_pressure
+        c[[_ph.C_K1, _ph.C_K2, _ph.C_DPL]] = self._K1, self._K2, P.dp_laminar
+        c[[_ph.C_AV, _ph.C_AREG]] = self._av, self._areg
+        c[_ph.C_DTA] = dt * (1000.0 / self._mass)  # N/kg -> mm/s^2
+        c[_ph.C_W] = self._W_end
+        if self._mL > 0.0:
+            dtaL = dt * 1000.0 / self._mL
+            e2 = dtaL * self._hc
+            qh = 1.0 / (1.0 + e2)
+            g1 = c[_ph.C_DTA] * self._hc * qh
+            c[[_ph.C_LOADED, _ph.C_DTAL, _ph.C_WL, _ph.C_KHG]] = (1.0, dtaL, self._mL * G,
+                                                                 P.hanger_stiffness)
+            c[[_ph.C_E2, _ph.C_QH, _ph.C_G1, _ph.C_C0]] = e2, qh, g1, 1.0 + g1
+        c[[_ph.C_KC, _ph.C_KS, _ph.C_DAMP]] = P.k_contract, P.k_stretch, P.damping
+        c[[_ph.C_LMAX, _ph.C_LMIN, _ph.C_KST, _ph.C_CST]] = P.l_max, P.l_min, P.k_stop, P.c_stop
+        c[[_ph.C_F0, _ph.C_F1, _ph.C_INV_WMAX]] = P.friction_f0, P.friction_f1, 1.0 / self._wmax
+        c[[_ph.C_A, _ph.C_BETA, _ph.C_GAMMA]] = P.bw_A, P.bw_beta, P.bw_gamma
+        c[_ph.C_PRESSURE_MODE] = float(self.mode == "pressure")
+        c[_ph.C_ISO] = float(self.isometric_length is not None)
+        return c
 
     def _rest_displacement(self) -> float:
         """Return the static rest [mm] at 0 MPa, w = 0: the rubber carries the load and wire."""
@@ -202,6 +276,7 @@ class VirtualRig:
             self.seed = seed
         self._noise = NoiseStream(self.seed)
         self._k = 0
+        self._s = np.zeros(_ph.NS)
         self._l = self._rest_displacement()
         self._v = 0.0
         # the load hangs at rest, the hanger stretched by m g / k_h
@@ -262,22 +337,25 @@ class VirtualRig:
         return self._last
 
     def _measure(self, fwd1: float, fwd2: float, advance: bool = True) -> Measurement:
+        # hot path: the sensor models' reads inlined (sensors.py holds them; the order of the
+        # noise draws is theirs: flowmeters, load cell, potentiometer, pressure, flex)
         nz = self._noise
         if advance:
             q_in, v_in = self.flowmeter_in.update(fwd1, nz)
             q_out, v_out = self.flowmeter_out.update(fwd2, nz)
         else:
             q_in = q_out = v_in = v_out = 0.0
-        L = self.geometry.L0 - self._l
-        g = self.geometry
+        s, g = self._s, self.geometry
+        l, p = float(s[_ph.S_L]), float(s[_ph.S_P])
+        L = g.L0 - l
         D = math.sqrt(max(g.b * g.b - L * L, 0.0)) / (g.n * math.pi)  # Eq. 4.1
         force = (self.load_cell.read(self._tension(), nz)
                  if self.isometric_length is not None else math.nan)
-        return Measurement(
-            t=self.t, displacement=self.potentiometer.read(self._l, nz),
-            pressure=self.pressure_sensor.read(self._p, nz), flow_in=q_in, flow_out=q_out,
-            flex=self.flex_sensor.read(D, nz, advance), force=force,
-            volume_in=v_in, volume_out=v_out)
+        pot, ps = self.potentiometer, self.pressure_sensor
+        y = quantise(l + pot.noise * nz.normal(), pot.resolution)
+        pm = quantise(p + ps.noise * nz.normal(), ps.resolution)
+        return Measurement.make(self._k * self.Ts, y, pm, q_in, q_out,
+                                self.flex_sensor.read(D, nz, advance), force, v_in, v_out)
 
     # ------------------------------------------------------------------------------------------
 
@@ -309,164 +387,16 @@ class VirtualRig:
                 raise ValueError(f"command must be a finite pressure [MPa], got {command!r}")
             self._p_cmd = min(max(pc, 0.0), self.supply_pressure)
         else:
-            self._x1c, self._x2c = self.valves.targets(command)
-        f1, f2 = self._advance()
+            s = self._s
+            s[_ph.S_X1C], s[_ph.S_X2C] = self.valves.targets(command)
+        f1, f2 = self._kernel(self._s, self._c, self.n_sub)
         self._k += 1
         self._last = self._measure(f1, f2)
         return self._last
 
-    def _advance(self) -> tuple[float, float]:  # noqa: C901
-        # One function on purpose: the rig's inlined hot loop (state kept in locals);
-        # splitting it into helpers costs speed.
+    def _advance(self) -> tuple[float, float]:
         """Integrate one sample period; return the forward volumes through PV1, PV2 [mm^3]."""
-        P = self.params
-        g = self.geometry
-        b2, npi, tk2, L0 = g.b * g.b, g.n * math.pi, 2.0 * g.t_k, g.L0
-        dt, C, ps = self.dt, self._C, self.supply_pressure
-        K1, K2, dpl = self._K1, self._K2, P.dp_laminar
-        av, areg = self._av, self._areg
-        x1, x2, x1c, x2c = self._x1, self._x2, self._x1c, self._x2c
-        l, v, w, Vf, p = self._l, self._v, self._w, self._Vf, self._p
-        net = self._net
-        fwd1 = fwd2 = sum1 = sum2 = 0.0
-        pcmd = self._p_cmd
-        pressure_mode = self.mode == "pressure"
-        iso = self.isometric_length is not None
-        a = 1000.0 / self._mass  # N/kg -> mm/s^2
-        dta = dt * a  # the same rounding as dt * a * x
-        W = self._W_end
-        loaded = self._mL > 0.0
-        y, vy = self._y, self._vy
-        if loaded:
-            dtaL, WL = dt * 1000.0 / self._mL, self._mL * G
-            khg, e2 = P.hanger_stiffness, dtaL * self._hc
-            qh = 1.0 / (1.0 + e2)
-            g1 = dta * self._hc * qh
-            c0 = 1.0 + g1
-        kc, ks, c = P.k_contract, P.k_stretch, P.damping
-        lmax, lmin, kst, cst = P.l_max, P.l_min, P.k_stop, P.c_stop
-        f0, f1, inv_wmax = P.friction_f0, P.friction_f1, 1.0 / self._wmax
-        A, beta, gamma = P.bw_A, P.bw_beta, P.bw_gamma
-        sqrt = math.sqrt
-        for _ in range(self.n_sub):
-            # geometry at the start of the substep: muscle.volume_and_area (Eq. 4.12) inlined
-            # for speed; tests/test_rig.py holds this copy to the muscle module
-            L = L0 - l
-            s = sqrt(b2 - L * L)
-            di = s / npi - tk2
-            V = 0.785398163397448 * L * di * di
-            S = -0.785398163397448 * di * (di - 2.0 * L * L / (npi * s))
-            if pressure_mode:
-                p += (pcmd - p) * areg  # ideal regulator; it supplies whatever flow is needed
-                Vnew = V + C * p
-                dV = Vnew - Vf
-                Vf = Vnew
-                net += dV
-                if dV > 0.0:
-                    fwd1 += dV
-                else:
-                    fwd2 -= dV
-                kh = 0.0
-            else:
-                x1 += (x1c - x1) * av
-                x2 += (x2c - x2) * av
-                # a closing valve seats (closes fully) once the lag brings it to 1 % open
-                if x1 < 0.01 and x1c == 0.0:
-                    x1 = 0.0
-                if x2 < 0.01 and x2c == 0.0:
-                    x2 = 0.0
-                p = (Vf - V) / C
-                q = gs = 0.0
-                q1 = q2 = 0.0
-                if x1 > 0.0:
-                    d = ps - p
-                    ad = abs(d) + dpl
-                    r = sqrt(ad)
-                    k1 = K1 * x1
-                    q1 = k1 * d / r
-                    gs = k1 * (0.5 * abs(d) + dpl) / (ad * r)
-                if x2 > 0.0:
-                    ad = abs(p) + dpl
-                    r = sqrt(ad)
-                    k2 = K2 * x2
-                    q2 = k2 * p / r
-                    gs += k2 * (0.5 * abs(p) + dpl) / (ad * r)
-                if gs > 0.0:
-                    # linearly implicit in p: q(p + dp) ~ q(p) - gs dp, dp = dV / C
-                    fac = dt / (1.0 + dt * gs / C)
-                    d1 = q1 * fac
-                    d2 = q2 * fac
-                    q = d1 - d2
-                    Vf += q
-                    net += q
-                    sum1 += d1
-                    sum2 += d2
-                    if d1 > 0.0:
-                        fwd1 += d1
-                    if d2 > 0.0:
-                        fwd2 += d2
-                    p = (Vf - V) / C
-                kh = S * S / C  # hydraulic spring of the closed volume [N/mm]
-            if iso:
-                continue
-            # force balance (upwards = contracting), explicit part
-            F = p * S - W - (f0 + f1 * (p if p > 0.0 else 0.0)) * w * inv_wmax
-            if l >= 0.0:
-                F -= kc * l
-                k = kh + kc
-            else:
-                F -= ks * l
-                k = kh + ks
-            cc = c
-            if l > lmax:
-                F -= kst * (l - lmax)
-                k += kst
-                cc += cst
-            elif l < lmin:
-                F += kst * (lmin - l)
-                k += kst
-                cc += cst
-            if loaded:
-                # two DOF, linearly implicit in the hanger's damping (and stiffness if stiff):
-                # M dv = dt (F - T' - cc v' - k dt v'), m dv_y = dt (T' - m g), with
-                # T' = k_h (l - y) + hc (v' - v_y'); v_y' eliminated (qh, g1, c0 above)
-                T = khg * (l - y)
-                r2 = vy + dtaL * (T - WL)
-                v = (v + dta * (F - T) + g1 * r2) / (c0 + dta * (cc + dt * k))
-                vy = (r2 + e2 * v) * qh
-                y += dt * vy
-            else:
-                # linearly implicit in damping and stiffness: M dv = dt (F - cc v' - k dt v')
-                v = (v + dta * F) / (1.0 + dta * (cc + dt * k))
-            dl = dt * v
-            l += dl
-            w += increment(w, dl, A, beta, gamma, 1)
-        if not iso:
-            # V(L) where the last substep ended (each substep recomputes p from V at its top)
-            L = L0 - l
-            s = sqrt(b2 - L * L)
-            di = s / npi - tk2
-            V = 0.785398163397448 * L * di * di
-            if pressure_mode:
-                Vnew = V + C * p
-                dV = Vnew - Vf
-                Vf = Vnew
-                net += dV
-                if dV > 0.0:
-                    fwd1 += dV
-                else:
-                    fwd2 -= dV
-            else:
-                p = (Vf - V) / C  # consistent with the new length (V_f unchanged by the motion)
-        self._x1, self._x2 = x1, x2
-        self._l, self._v, self._w, self._Vf, self._p = l, v, w, Vf, p
-        self._y, self._vy = y, vy
-        self._net = net
-        if pressure_mode:  # the regulator's flow: in when positive, out when negative
-            sum1, sum2 = fwd1, fwd2
-        self._vol1 += sum1
-        self._vol2 += sum2
-        return fwd1, fwd2
+        return self._kernel(self._s, self._c, self.n_sub)  # type: ignore[no-any-return]
 
     def set_load(self, load_kg: float) -> None:
         """Change the hanging load m [kg] from now on, without a reset (a load step).

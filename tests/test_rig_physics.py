@@ -1,0 +1,61 @@
+"""The compiled rig physics against the interpreted reference (mpc_muscle.rig.physics)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mpc_muscle as mm
+from mpc_muscle.rig import physics
+
+#: compiled vs interpreted, true displacement [mm] (the issue's bound; measured: 0, bit-identical)
+TOL_COMPILED_MM = 1e-9
+
+needs_numba = pytest.mark.skipif(physics.compiled_advance() is None, reason="numba missing")
+
+
+def _run(physics_kind, load, valves, Ts, n, seed=0):
+    rig = mm.VirtualRig(load_kg=load, Ts=Ts, valves=valves, seed=seed, physics=physics_kind)
+    rng = np.random.default_rng(seed)
+    if valves == "onoff":
+        cmds = rng.choice([-10.0, 0.0, 10.0], size=n)
+    else:
+        cmds = np.repeat(rng.uniform(-10.0, 10.0, n // 5 + 1), 5)[:n]  # held 5 samples
+    out = np.empty((n, 5))
+    for k, u in enumerate(cmds):
+        m = rig.step(float(u))
+        s = rig.state
+        out[k] = (s.displacement, s.pressure, s.load_displacement, m.displacement, m.flow_in)
+    return out
+
+
+@needs_numba
+@pytest.mark.parametrize("valves", ["proportional", "onoff"])
+@pytest.mark.parametrize("load", [0.0, 3.5, 7.0])
+def test_compiled_equals_interpreted_over_random_steps(load, valves):
+    n, Ts = 10_000, 0.01
+    a = _run("compiled", load, valves, Ts, n)
+    b = _run("python", load, valves, Ts, n)
+    assert np.max(np.abs(a[:, 0] - b[:, 0])) <= TOL_COMPILED_MM
+    assert np.max(np.abs(a[:, 2] - b[:, 2])) <= TOL_COMPILED_MM
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    assert np.ptp(a[:, 0]) > 10.0                     # the commands moved the muscle
+
+
+@needs_numba
+def test_compiled_equals_interpreted_in_pressure_and_isometric_modes():
+    for kw in (dict(mode="pressure"), dict(isometric_length=480.0, load_kg=3.5)):
+        rigs = [mm.VirtualRig(Ts=0.1, physics=k, **kw) for k in ("compiled", "python")]
+        for k in range(300):
+            cmd = 0.13 + 0.12 * np.sin(0.05 * k) if "mode" in kw else 8.0 * np.sin(0.1 * k)
+            ms = [r.step(float(cmd)) for r in rigs]
+            assert ms[0] == ms[1]
+        assert rigs[0].state == rigs[1].state
+
+
+def test_physics_choice_is_validated_and_reported():
+    with pytest.raises(ValueError, match="physics must be one of"):
+        mm.VirtualRig(physics="fortran")
+    assert mm.VirtualRig(physics="python").physics == "python"
+    expected = "python" if physics.compiled_advance() is None else "compiled"
+    assert mm.VirtualRig().physics == expected
