@@ -14,6 +14,7 @@ and returns a :class:`Run` with every signal, the controller diagnostics and the
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import io
 import json
@@ -239,9 +240,14 @@ def _json_default(o: Any) -> Any:
 
 
 def versions() -> dict[str, str]:
-    """Versions of Python and the packages a result depends on."""
+    """Versions of Python and the packages a result depends on (a copy; looked up once)."""
+    return dict(_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
-    for pkg in ("mpc-muscle", "numpy", "scipy", "casadi", "osqp", "qpsolvers"):
+    for pkg in ("mpc-muscle", "numpy", "scipy", "casadi", "osqp", "qpsolvers", "numba"):
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:
@@ -396,6 +402,8 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     est_status: list[str] = []
     thetas: list[Any] = []
     kept: list[Any] | None = [] if keep_measurements else None
+    # the true value: a plant's cheap ``true_displacement``, else its ``state``, else measured
+    fast_true = hasattr(type(plant), "true_displacement")
     state_ok = hasattr(plant, "state")
     perf = time.perf_counter
     for k in range(n):
@@ -403,7 +411,8 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
         measured[k], pres[k] = y, getattr(meas, "pressure", math.nan)
         if kept is not None:
             kept.append(meas)
-        true[k] = plant.state.displacement if state_ok else y
+        true[k] = (plant.true_displacement if fast_true else
+                   plant.state.displacement if state_ok else y)
         if estimator is not None:
             est[k] = y_hat = estimator.update(meas)
             est_status.append(str(getattr(getattr(estimator, "info", None), "status", "")))

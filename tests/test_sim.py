@@ -161,3 +161,20 @@ def test_reference_outside_the_models_reach_warns():
     with pytest.warns(ReachWarning, match="u in \\[-2, 2\\]"):
         mm.simulate(plant, mm.MPC(mm.catalog.load("thesis-g3"), Hp=5, Hu=5, u_min=-2.0,
                                   u_max=2.0, solver="active-set"), ref, 2.0)
+
+
+def test_true_values_read_cheaply_equal_the_plant_state():
+    """simulate reads ``plant.true_displacement`` (no RigState per step): the same numbers."""
+    for plant in (mm.VirtualRig(Ts=0.1, load_kg=3.5, seed=2),
+                  mm.ModelPlant(mm.catalog.load("thesis-g3"), noise_std=0.2, seed=2)):
+        ctrl = mm.PI(kp=0.5, ki=0.2, Ts=0.1)
+        run = mm.simulate(plant, ctrl, 100.0, 5.0, seed=2)
+        ctrl.reset()
+        m = plant.reset(2)
+        true = []
+        for k in range(run.t.size):
+            true.append(plant.state.displacement)
+            assert plant.true_displacement == plant.state.displacement
+            m = plant.step(ctrl.step(m.displacement, np.full(1, 100.0)))
+        np.testing.assert_array_equal(run.true, true)
+        assert not np.array_equal(run.true, run.measured)     # noise: true is not measured

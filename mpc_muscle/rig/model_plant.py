@@ -95,6 +95,11 @@ class ModelPlant:
         return self._measure()
 
     @property
+    def true_displacement(self) -> float:
+        """True (noise-free) output at the latest sample [mm], ``state.displacement``."""
+        return self._true_y()
+
+    @property
     def state(self) -> ModelPlantState:
         """True values (no noise)."""
         return ModelPlantState(self._k * self.Ts, self._true_y(), self._x.copy())

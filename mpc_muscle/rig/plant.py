@@ -301,6 +301,14 @@ class VirtualRig:
         return self._k * self.Ts
 
     @property
+    def true_displacement(self) -> float:
+        """True displacement at the latest sample [mm], ``state.displacement``.
+
+        Read without building the whole :class:`RigState` (what a closed loop scores each sample).
+        """
+        return float(self._s[_ph.S_L])
+
+    @property
     def state(self) -> RigState:
         """True values at the latest sample (see :class:`RigState`)."""
         L = self.geometry.L0 - self._l

@@ -147,9 +147,12 @@ class OnOffValves(ProportionalValves):
     def targets(self, command: Any) -> tuple[float, float]:
         """Target openings ``(x1, x2)``, each 0 or 1."""
         if isinstance(command, (ValveMode, str)):
-            mode = ValveMode.coerce(command)
-        else:
-            u = _voltage(command, command, "a ValveMode, a mode name or a voltage [V]")
-            mode = (ValveMode.SUPPLY if u >= 5.0 else
-                    ValveMode.DISCHARGE if u <= -5.0 else ValveMode.KEEP)
-        return (1.0 if mode.pv1 else 0.0), (1.0 if mode.pv2 else 0.0)
+            return _OPENINGS[ValveMode.coerce(command)]
+        u = _voltage(command, command, "a ValveMode, a mode name or a voltage [V]")
+        # the relay driver: >= 5 V Supply (PV1 open), <= -5 V Discharge (PV2), else Keep
+        return (1.0 if u >= 5.0 else 0.0), (1.0 if u <= -5.0 else 0.0)
+
+
+#: target openings (PV1, PV2) of each mode (Table 5.5)
+_OPENINGS = {ValveMode.SUPPLY: (1.0, 0.0), ValveMode.DISCHARGE: (0.0, 1.0),
+             ValveMode.KEEP: (0.0, 0.0)}
