@@ -52,6 +52,22 @@ def test_import_mpc_muscle_imports_no_matplotlib_and_keeps_the_backend():
     assert res.stdout.strip() == "svg"
 
 
+#: heavy imports that ``import mpc_muscle`` must not pay (measured cost of each alone):
+#: each loads where it is used, so the CLI starts in ~0.28 s and sweep workers start fast
+LAZY_IMPORTS = {"scipy": "scipy.linalg 0.22 s, scipy.signal 0.66 s",
+                "osqp": "0.21 s (jinja2 for its code generation)", "numba": "0.22 s",
+                "matplotlib": "0.4-0.6 s", "qpsolvers": "0.26 s", "h5py": "file reading only"}
+
+
+def test_import_mpc_muscle_loads_no_heavy_dependency():
+    code = ("import sys\nimport mpc_muscle, mpc_muscle.cli\n"
+            f"print([m for m in {sorted(LAZY_IMPORTS)!r} if m in sys.modules])\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=REPO, env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(REPO)})
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[]", res.stdout
+
+
 @pytest.mark.parametrize("path", [f for f, _ in _modules()], ids=lambda p: str(p.name))
 def test_modules_stay_within_500_lines(path):
     n = len(path.read_text().splitlines())

@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg.lapack import dposv as _dposv
 
 from ..dynamics.arx import ARX, ARXHistory
 from ..estimation.outliers import InnovationGate
@@ -133,7 +132,9 @@ class AdaptiveMPC(MPC):
             return True
         # Cholesky solve (LAPACK dposv): K = H^-1 Theta^T Q E; info > 0 means H is not
         # positive definite (possible only with zero move weights)
-        _, K, info = _dposv(H, ThQE, lower=0, overwrite_a=0, overwrite_b=0)
+        from scipy.linalg.lapack import dposv  # loaded on use: scipy.linalg costs ~0.2 s
+
+        _, K, info = dposv(H, ThQE, lower=0, overwrite_a=0, overwrite_b=0)
         if info != 0:
             return False
         # what only a QP solve (or a reader of .condensed / last_qp()) needs is derived later

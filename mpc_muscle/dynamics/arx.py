@@ -13,16 +13,18 @@ from __future__ import annotations
 
 import math
 from functools import cached_property
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import casadi as ca
 import numpy as np
-import scipy.signal as sig
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import finite_array, finite_float, positive_float, positive_int
 from ..exceptions import ModelError
 from .discrete import DiscreteModel
+
+if TYPE_CHECKING:  # scipy.signal costs ~0.5 s to import: loaded where it is used
+    import scipy.signal as sig
 
 
 class ARXHistory:
@@ -188,6 +190,8 @@ class ARX(DiscreteModel):
     @classmethod
     def from_dlti(cls, system: sig.dlti, **kwargs: Any) -> ARX:
         """Build from a SISO ``scipy.signal.dlti`` (any representation)."""
+        import scipy.signal as sig
+
         if not isinstance(system, sig.dlti):
             raise ValueError("system must be a scipy.signal.dlti instance")
         tf = system.to_tf() if hasattr(system, "to_tf") else system
@@ -271,10 +275,14 @@ class ARX(DiscreteModel):
     def step_response(self, n_steps: int) -> NDArray[np.float64]:
         """Unit-step response ``S(1) .. S(n_steps)`` of the deviation model, ``(n_steps,)``."""
         n_steps = positive_int("n_steps", n_steps)
+        import scipy.signal as sig
+
         return sig.lfilter(self.num, self.den, np.ones(n_steps + 1))[1:]
 
     def to_dlti(self) -> sig.dlti:
         """``scipy.signal.dlti`` transfer function ``num / den`` with ``dt = Ts``."""
+        import scipy.signal as sig
+
         return sig.dlti(np.trim_zeros(self.num, "f"), self.den, dt=self.Ts)
 
     def to_control(self) -> Any:
@@ -445,6 +453,8 @@ class ARX(DiscreteModel):
         y_hist = np.concatenate([yp - self.y_op, np.full(max(n - yp.size, 0), yp[-1] - self.y_op)])
         u_hist = np.concatenate([[U[0] - self.u_op], up - self.u_op])
         u_hist = np.concatenate([u_hist, np.zeros(max(n - u_hist.size, 0))])[:n]
+        import scipy.signal as sig
+
         zi = sig.lfiltic(self.num, self.den, y_hist[:n], u_hist)
         y[0] = yp[0]
         if N > 1:
@@ -462,6 +472,8 @@ class ARX(DiscreteModel):
         if U.shape != Y.shape:
             raise ValueError(f"u and y must have the same length, got {U.size} and {Y.size}")
         num = np.concatenate([[0.0], self.theta[: self.na]])
+        import scipy.signal as sig
+
         yhat = sig.lfilter(num, [1.0], Y) + sig.lfilter(self.num, [1.0], U)
         start = max(self.na, self.nk + self.nb - 1)
         yhat[:start] = Y[:start]

@@ -8,9 +8,9 @@ delta y' |z|^nu)`` (Noel & Schoukens, doi:10.4121/12967592); the model itself is
 from __future__ import annotations
 
 from dataclasses import astuple, dataclass
+from typing import Any
 
 import numpy as np
-import scipy.signal as sig
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import finite_array, finite_float, positive_float
@@ -129,9 +129,11 @@ class OscillatorLinearisation:
     natural_frequency: float
     damping_ratio: float
 
-    def to_lti(self) -> sig.StateSpace:
+    def to_lti(self) -> Any:
         """Return the linearisation as a continuous ``scipy.signal.StateSpace``.
 
         Input force [N], output y [m].
         """
+        import scipy.signal as sig
+
         return sig.StateSpace(self.A, self.B, self.C, self.D)

@@ -8,9 +8,7 @@ the starts, middles and ends of those steps, :func:`upsample_input` the interpol
 from __future__ import annotations
 
 import numpy as np
-import scipy.signal as sig
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import CubicSpline
 
 from .._validate import finite_array, positive_int
 
@@ -54,10 +52,14 @@ def upsample_input(u: ArrayLike, factor: int, interp: str = "fft", *,
     if interp == "zoh":
         return np.repeat(x, r)[:n_out]
     if interp == "spline":
+        from scipy.interpolate import CubicSpline  # loaded where used
+
         t = np.arange(N + 1) if periodic else np.arange(N)
         vals = np.append(x, x[0]) if periodic else x
         cs = CubicSpline(t, vals, bc_type="periodic" if periodic else "not-a-knot")
         return cs(np.arange(n_out) / r)
+    import scipy.signal as sig  # loaded where used (~0.5 s)
+
     if periodic:
         return sig.resample(x, r * N)
     # Mirror extension: [x, reversed x] is continuous when wrapped, so no Gibbs ringing.

@@ -12,7 +12,6 @@ from typing import Any, Callable
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import solve_triangular
 
 from .._validate import finite_array, finite_float, positive_int
 
@@ -70,6 +69,8 @@ class RLSInfo:
 
 def solve_upper(R: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """``R^-1 b`` for an upper-triangular ``R`` (LAPACK trtrs)."""
+    from scipy.linalg import solve_triangular  # loaded on use (~0.2 s at import)
+
     return np.asarray(solve_triangular(R, b, lower=False, check_finite=False))
 
 

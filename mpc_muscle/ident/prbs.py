@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.signal as sig
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import finite_array, finite_float, positive_int
@@ -54,6 +53,8 @@ def prbs(n_samples: int, bit_period: int = 1, levels: tuple[float, float] = (-10
     state = rng.integers(0, 2, nbits)
     if not state.any():
         state[0] = 1
+    import scipy.signal as sig  # loaded where used (~0.5 s)
+
     seq, _ = sig.max_len_seq(nbits, state=state, length=n_bits_needed)
     u = np.where(np.repeat(seq, bp)[:n] > 0, hi, lo).astype(float)
     return u

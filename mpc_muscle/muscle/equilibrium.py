@@ -19,7 +19,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import brentq
 
 from .._validate import FloatOrArray, checked_array, scalar_or_array
 from .forces import thick_wall_force
@@ -43,6 +42,8 @@ def _equilibrium_scalar(p: float, m: float, g: MuscleGeometry,
                 f"m = {m:g} kg needs {w:g} N but p = {p:g} MPa gives at most {f_L0:g} N at "
                 f"L0 = {g.L0:g} mm; the load would stretch the muscle beyond L0 (not modelled)")
         return g.L0
+    from scipy.optimize import brentq  # loaded where used (~0.2 s)
+
     return float(brentq(lambda x: float(thick_wall_force(x, p, g)) - w,
                         zero_force_length(g), g.L0, xtol=1e-12, rtol=4 * np.finfo(float).eps))
 

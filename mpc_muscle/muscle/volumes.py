@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import brentq
 
 from .._validate import FloatOrArray, checked_array, scalar_or_array
 from .geometry import REFERENCE_GEOMETRY, MuscleGeometry, checked_geometry
@@ -216,6 +215,8 @@ def length_from_volume_ml(V: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEO
     else:
         # the inner diameter D - 2 t_k vanishes at L_hi < b: the physical end of the branch
         L_hi = math.sqrt(g.b**2 - (2.0 * g.t_k * g.n * math.pi) ** 2)
+        from scipy.optimize import brentq  # loaded where used (~0.2 s)
+
         L = np.empty_like(Vc)
         for idx in np.ndindex(Vc.shape):
             v = float(Vc[idx])

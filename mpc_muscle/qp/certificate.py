@@ -21,7 +21,6 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import cho_factor, cho_solve
 
 Array = NDArray[np.float64]
 
@@ -44,13 +43,16 @@ class DualityCertificate:
     """
 
     def __init__(self, P: Array) -> None:
+        from scipy.linalg import cho_factor, cho_solve  # loaded on use (~0.2 s at import)
+
+        self._cho_solve = cho_solve
         P = np.asarray(P, dtype=float)
         try:
             self._cho = cho_factor(P, lower=True)
         except np.linalg.LinAlgError:
             raise ValueError("P must be positive definite for the duality certificate") from None
         self.P = P
-        self._pinv_diag = np.diag(cho_solve(self._cho, np.eye(P.shape[0])))
+        self._pinv_diag = np.diag(self._cho_solve(self._cho, np.eye(P.shape[0])))
 
     def gap(self, q: Array, A: Array, l: Array, u: Array, x: Array, y: Array) -> float:
         """``f(x) - g(y)`` [cost units] for a feasible ``x``, in cancellation-free form.
@@ -68,7 +70,7 @@ class DualityCertificate:
         r = self.P @ x + q + A.T @ yy
         yp, ym = np.maximum(yy, 0.0), np.maximum(-yy, 0.0)
         comp = float(yp @ np.where(yp > 0.0, u - Ax, 0.0) + ym @ np.where(ym > 0.0, Ax - l, 0.0))
-        gap = 0.5 * float(r @ cho_solve(self._cho, r)) + max(comp, 0.0)
+        gap = 0.5 * float(r @ self._cho_solve(self._cho, r)) + max(comp, 0.0)
         return gap if math.isfinite(gap) else math.inf
 
     def bound(self, q: Array, A: Array, l: Array, u: Array, x: Array, y: Array,

@@ -11,12 +11,11 @@ is not OSQP's word anyway: the MPC checks it with a duality-gap bound
 
 from __future__ import annotations
 
+import functools
 import time
 from typing import Any
 
 import numpy as np
-import osqp
-import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import SolverError
@@ -24,21 +23,38 @@ from .backend import check_same_shape
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 
-_S = osqp.SolverStatus
-#: OSQP status value -> ours (every member of ``osqp.SolverStatus``).
-STATUS_MAP: dict[int, QPStatus] = {
-    int(_S.OSQP_SOLVED): QPStatus.SOLVED,
-    int(_S.OSQP_SOLVED_INACCURATE): QPStatus.SOLVED_INACCURATE,
-    int(_S.OSQP_PRIMAL_INFEASIBLE): QPStatus.PRIMAL_INFEASIBLE,
-    int(_S.OSQP_PRIMAL_INFEASIBLE_INACCURATE): QPStatus.PRIMAL_INFEASIBLE_INACCURATE,
-    int(_S.OSQP_DUAL_INFEASIBLE): QPStatus.DUAL_INFEASIBLE,
-    int(_S.OSQP_DUAL_INFEASIBLE_INACCURATE): QPStatus.DUAL_INFEASIBLE_INACCURATE,
-    int(_S.OSQP_MAX_ITER_REACHED): QPStatus.MAX_ITER_REACHED,
-    int(_S.OSQP_TIME_LIMIT_REACHED): QPStatus.TIME_LIMIT_REACHED,
-    int(_S.OSQP_NON_CVX): QPStatus.NON_CONVEX,
-    int(_S.OSQP_SIGINT): QPStatus.INTERRUPTED,
-    int(_S.OSQP_UNSOLVED): QPStatus.UNSOLVED,
-}
+
+@functools.lru_cache(maxsize=1)
+def status_map() -> dict[int, QPStatus]:
+    """OSQP status value -> ours, every member of ``osqp.SolverStatus``.
+
+    A function so that ``osqp`` (70 ms to import, with jinja2 for its code generation) loads
+    only when an OSQP problem is built.
+    """
+    import osqp
+
+    S = osqp.SolverStatus
+    return {
+        int(S.OSQP_SOLVED): QPStatus.SOLVED,
+        int(S.OSQP_SOLVED_INACCURATE): QPStatus.SOLVED_INACCURATE,
+        int(S.OSQP_PRIMAL_INFEASIBLE): QPStatus.PRIMAL_INFEASIBLE,
+        int(S.OSQP_PRIMAL_INFEASIBLE_INACCURATE): QPStatus.PRIMAL_INFEASIBLE_INACCURATE,
+        int(S.OSQP_DUAL_INFEASIBLE): QPStatus.DUAL_INFEASIBLE,
+        int(S.OSQP_DUAL_INFEASIBLE_INACCURATE): QPStatus.DUAL_INFEASIBLE_INACCURATE,
+        int(S.OSQP_MAX_ITER_REACHED): QPStatus.MAX_ITER_REACHED,
+        int(S.OSQP_TIME_LIMIT_REACHED): QPStatus.TIME_LIMIT_REACHED,
+        int(S.OSQP_NON_CVX): QPStatus.NON_CONVEX,
+        int(S.OSQP_SIGINT): QPStatus.INTERRUPTED,
+        int(S.OSQP_UNSOLVED): QPStatus.UNSOLVED,
+    }
+
+
+def __getattr__(name: str) -> Any:
+    """``STATUS_MAP``, the former module constant, built on first use (:func:`status_map`)."""
+    if name == "STATUS_MAP":
+        return status_map()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 #: Settings used by the MPC: tolerances tight enough that the move is within ~1e-6 V of the
 #: exact optimum at Hp = Hu = 5 (OSQP's 1e-3 defaults are off by about a volt there). On 100
@@ -57,7 +73,7 @@ DEFAULT_SETTINGS: dict[str, Any] = {
 
 def map_status(status_val: int) -> QPStatus:
     """Map an OSQP ``info.status_val`` to :class:`QPStatus` (unknown values: FAILED)."""
-    return STATUS_MAP.get(int(status_val), QPStatus.FAILED)
+    return status_map().get(int(status_val), QPStatus.FAILED)
 
 
 def _triu_pattern(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -109,6 +125,9 @@ class OSQPBackend:
         order = np.lexsort((Ar, Ac))  # CSC: column-major
         self._Ar, self._Ac = Ar[order], Ac[order]
         Ps, As = self._scale_P(problem.P), self._scale_A(problem.A)
+        import osqp
+        import scipy.sparse as sp
+
         P = sp.csc_matrix((Ps[self._Pr, self._Pc], (self._Pr, self._Pc)), shape=(n, n))
         A = sp.csc_matrix((As[self._Ar, self._Ac] if m else np.zeros(0),
                            (self._Ar, self._Ac)), shape=(m, n))

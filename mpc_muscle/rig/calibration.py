@@ -45,7 +45,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from ..exceptions import IdentificationError
 from ..ident.logs import Log, read_log
@@ -389,6 +388,8 @@ def _solve(prob: SimulationError, z: Array, active: list[int], solver: str,
         zz = z.copy()
         zz[active] = za
         return zz
+
+    from scipy.optimize import least_squares  # loaded where used (~0.2 s)
 
     return least_squares(lambda za: prob.residual(embed(za)),
                          z[active], jac=lambda za: prob.jacobian(embed(za), active),

@@ -29,7 +29,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .._validate import finite_float
 from ..muscle import G, volume_and_area, zero_force_length
@@ -136,6 +135,8 @@ def static_displacement(params: RigParameters, load_kg: float, pressure: float) 
     if _static_force(lo, params, p, weight) <= 0.0 or _static_force(hi, params, p, weight) >= 0:
         raise ValueError(f"no static equilibrium at pressure = {p:g} MPa under "
                          f"load_kg = {load_kg:g} kg")
+    from scipy.optimize import brentq  # loaded where used (~0.2 s)
+
     return float(brentq(_static_force, lo, hi, args=(params, p, weight), xtol=1e-12))
 
 
