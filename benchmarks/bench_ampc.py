@@ -16,7 +16,7 @@ import mpc_muscle as mm
 
 
 def run(make, ref, n=600):
-    g3 = mm.catalog.load("thesis-g3")
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)  # the printed model: 95 mm saturates it
     ctrl = make()
     x = np.zeros(2)
     times = np.empty(n)
@@ -32,7 +32,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeats", type=int, default=10)
     args = ap.parse_args(argv)
-    g3 = mm.catalog.load("thesis-g3")
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)  # the printed model: 95 mm saturates it
     t = np.arange(700) * 0.1
     refs = {"sine 95+/-25": 95 + 25 * np.sin(2 * np.pi * 0.2 * t),
             "sine 30+/-15": 30 + 15 * np.sin(2 * np.pi * 0.2 * t)}

@@ -231,7 +231,7 @@ def main() -> None:
     warnings.filterwarnings("ignore", module="do_mpc")
     # do-mpc 5.1 calls np.any on casadi values (casadi >= 3.8 warns once, issue #2959)
     warnings.filterwarnings("ignore", category=FutureWarning, module="casadi")
-    g3 = mm.catalog.load("thesis-g3")
+    g3 = mm.catalog.load("thesis-g3", y_op=0.0)  # deviation variables, as the contenders
     n = args.steps
 
     vers = {k: version(k) for k in ("numpy", "osqp", "cvxpy", "do_mpc", "casadi")}

@@ -26,8 +26,8 @@ SINES = {"95+/-25": (95.0, 25.0), "20+/-15": (20.0, 15.0)}
 
 def run(model_name: str, P: int, method: str, offset: float, amp: float, steps: int
         ) -> tuple[np.ndarray, np.ndarray, float]:
-    model = mm.catalog.load(model_name)
-    plant = mm.ModelPlant(mm.catalog.load("thesis-g4"), keep="hold")
+    model = mm.catalog.load(model_name, y_op=0.0)  # printed: 95 mm is beyond its reach
+    plant = mm.ModelPlant(mm.catalog.load("thesis-g4", y_op=0.0), keep="hold")
     ctrl = PredictiveOnOff(model, horizon=P, method=method)
     Ts = 0.1
     r = offset + amp * np.sin(2 * np.pi * 0.2 * Ts * np.arange(steps + P + 1))

@@ -275,6 +275,10 @@ def _count(text: str) -> int:
     return _checked_arg(text, int, "an integer", lambda v: v >= 0, "must be >= 0")
 
 
+def _positive_int(text: str) -> int:
+    return _checked_arg(text, int, "an integer", lambda v: v >= 1, "must be >= 1")
+
+
 def cmd_campaign(args: argparse.Namespace) -> int:
     """Fault-injection campaign on the virtual rig with every controller (SPEC section 10)."""
     from .campaign import format_figures, run_campaign
@@ -282,7 +286,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     if args.steps < 100:
         raise ValueError(f"steps must be >= 100 (periods per scenario), got {args.steps}")
     res = run_campaign(args.steps, rls_steps=args.rls_steps, wall_steps=args.wall_steps,
-                       seed=args.seed, progress=True)
+                       seed=args.seed, progress=True, jobs=args.jobs)
     fig = res.figures()
     if args.json:
         print(json.dumps(fig, indent=1))
@@ -407,6 +411,9 @@ def _add_study_and_campaign(sub: Any) -> None:
     ca.add_argument("--wall-steps", type=_count, default=1000,
                     help="wall-clock periods at Ts = 0.01 s (default 1000; 0 skips)")
     ca.add_argument("--seed", type=int, default=1, help="rig noise seed (default 1)")
+    ca.add_argument("--jobs", type=_positive_int, default=None,
+                    help="worker processes for the simulated-time scenarios (default: the "
+                         "number of cores; 1 = in this process); the figures do not depend on it")
     ca.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     ca.set_defaults(func=cmd_campaign)
 

@@ -58,11 +58,11 @@ class ValveMode(enum.Enum):
         if isinstance(value, cls):
             return value
         if isinstance(value, str):
-            key = value.strip().lower()
-            for m in cls:
-                if key in (m.value, m.name.lower()):
-                    return m
-            raise ValueError(f"mode must be one of 'supply', 'discharge', 'keep', got {value!r}")
+            m = _BY_NAME.get(value) or _BY_NAME.get(value.strip().lower())
+            if m is None:
+                raise ValueError(f"mode must be one of 'supply', 'discharge', 'keep', got "
+                                 f"{value!r}")
+            return m
         try:
             v = float(value)
         except (TypeError, ValueError):
@@ -75,3 +75,5 @@ class ValveMode(enum.Enum):
 
 
 _VOLTAGE = {ValveMode.SUPPLY: 10.0, ValveMode.DISCHARGE: -10.0, ValveMode.KEEP: 0.0}
+#: names and values (any case as written by runs: "SUPPLY", "supply") -> mode
+_BY_NAME = {k: m for m in ValveMode for k in (m.value, m.name, m.name.lower())}

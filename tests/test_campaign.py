@@ -61,3 +61,13 @@ def test_cli_campaign_json(capsys):
 def test_cli_campaign_bad_steps(capsys):
     assert cli.main(["campaign", "--steps", "10"]) == 2
     assert "steps" in capsys.readouterr().err
+
+
+def test_figures_do_not_depend_on_the_worker_processes():
+    kw = dict(rls_steps=500, wall_steps=0, controllers=["PI", "OnOff-pred"])
+    one = run_campaign(300, jobs=1, **kw).figures()
+    two = run_campaign(300, jobs=2, **kw).figures()
+    for fig in (one, two):        # wall times are measurements, not figures of the run
+        fig.pop("campaign_wall_time_s", None)
+        fig["rls"].pop("wall_time_s")
+    assert one == two

@@ -30,6 +30,7 @@ runs more than 10^6 steps.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -234,34 +235,64 @@ def wall_clock(steps: int = 1000, Ts: float = 0.01, seed: int = 1) -> dict[str, 
             "nonfinite": sc.nonfinite}
 
 
+def _scenario_task(task: tuple[str, str, int, int]) -> ScenarioResult:
+    """Run one scenario ``(controller name, policy or "solver-failure", steps, seed)``.
+
+    Given by name, so that a worker process builds everything itself.
+    """
+    name, label, n, seed = task
+    Ts, valves, build = CONTROLLERS[name]
+    if label == "solver-failure":
+        return _scenario(name, label, Ts, valves, SOLVER_FAILURE[name](), n, {}, "hold-last",
+                         Rectangle(low=40.0, high=140.0, period=5.0), load_step=False,
+                         seed=seed)
+    return _scenario(name, label, Ts, valves, build(), n, fault_schedule(n, Ts), label,
+                     thesis_sine(0.0), seed=seed)
+
+
 def run_campaign(steps: int = DEFAULT_STEPS, *, rls_steps: int = 100_000, wall_steps: int = 1000,
                  controllers: list[str] | None = None, policies: tuple[str, ...] =
                  ("hold-last", "retry", "stop"), seed: int = 1,
-                 progress: bool = False) -> CampaignResult:
-    """Run the whole campaign (module docstring); ``steps`` periods per scenario (>= 100)."""
+                 progress: bool = False, jobs: int | None = None) -> CampaignResult:
+    """Run the whole campaign (module docstring); ``steps`` periods per scenario (>= 100).
+
+    ``jobs`` worker processes (default: the number of cores; 1 runs in this process) run the
+    simulated-time scenarios and the RLS test; every scenario is deterministic, so the figures
+    do not depend on ``jobs``. The wall-clock section runs afterwards, alone.
+    """
     n = positive_int("steps", steps, minimum=100)
+    n_jobs = positive_int("jobs", (os.cpu_count() or 1) if jobs is None else jobs)
     names = list(CONTROLLERS) if controllers is None else list(controllers)
     for c in names:
         if c not in CONTROLLERS:
             raise ValueError(f"controllers: unknown {c!r}; choose from {', '.join(CONTROLLERS)}")
     t_start = time.perf_counter()
     res = CampaignResult()
-    bar = _bar(len(names) * (len(policies) + 1) + bool(rls_steps) + bool(wall_steps), progress)
-    for name in names:
-        Ts, valves, build = CONTROLLERS[name]
-        schedule = fault_schedule(n, Ts)
-        for pol in policies:
-            res.scenarios.append(_scenario(name, pol, Ts, valves, build(), n, schedule, pol,
-                                           thesis_sine(0.0), seed=seed))
+    tasks = [(name, pol, n, seed) for name in names for pol in policies]
+    tasks += [(name, "solver-failure", n, seed) for name in names if name in SOLVER_FAILURE]
+    bar = _bar(len(tasks) + bool(rls_steps) + bool(wall_steps), progress)
+    if n_jobs == 1:
+        for task in tasks:
+            res.scenarios.append(_scenario_task(task))
             bar.update(1)
-        if name in SOLVER_FAILURE:
-            res.scenarios.append(_scenario(
-                name, "solver-failure", Ts, valves, SOLVER_FAILURE[name](), n, {}, "hold-last",
-                Rectangle(low=40.0, high=140.0, period=5.0), load_step=False, seed=seed))
-        bar.update(1)
-    if rls_steps:
-        res.rls = zero_excitation_rls(rls_steps)
-        bar.update(1)
+        if rls_steps:
+            res.rls = zero_excitation_rls(rls_steps)
+            bar.update(1)
+    else:
+        import concurrent.futures as cf
+        import multiprocessing
+
+        with cf.ProcessPoolExecutor(n_jobs, mp_context=multiprocessing.get_context("spawn")
+                                    ) as pool:
+            rls = pool.submit(zero_excitation_rls, rls_steps) if rls_steps else None
+            futures = [pool.submit(_scenario_task, task) for task in tasks]
+            pending: list[cf.Future[Any]] = [*futures, *([rls] if rls is not None else [])]
+            for f in cf.as_completed(pending):
+                f.result()  # raise a worker's error here
+                bar.update(1)
+            res.scenarios = [f.result() for f in futures]
+            if rls is not None:
+                res.rls = rls.result()
     if wall_steps:
         res.wall = wall_clock(wall_steps, seed=seed)
         bar.update(1)

@@ -118,6 +118,23 @@ def reference_preview(r: ArrayLike | float, H: int) -> NDArray[np.float64]:
     return out
 
 
+def reference_first(r: ArrayLike | float) -> float:
+    """Return ``r(k+1)``, the first value of the preview ``r`` [mm] (see :func:`reference_preview`).
+
+    The per-step form for one-step controllers: a float or a 1-d float array is read directly.
+    """
+    tr = type(r)
+    if tr is float:
+        v = r
+    elif tr is np.ndarray and r.ndim == 1 and r.shape[0] > 0:  # type: ignore[union-attr]
+        v = float(r[0])  # type: ignore[index, arg-type]
+    else:
+        return float(reference_preview(r, 1)[0])
+    if not math.isfinite(v):  # type: ignore[arg-type]
+        reference_preview(r, 1)  # raises, naming r
+    return v  # type: ignore[return-value]
+
+
 def reference_into(out: NDArray[np.float64], r: ArrayLike | float) -> None:
     """Write the preview of ``r`` (see :func:`reference_preview`) into ``out`` [mm].
 

@@ -7,7 +7,7 @@ import math
 from numpy.typing import ArrayLike
 
 from .._validate import finite_float, input_bounds, positive_float
-from .base import Controller, StepInfo, measurement_value, reference_preview
+from .base import Controller, StepInfo, measurement_value, reference_first
 
 ANTI_WINDUP = ("clamp", "backcalc", "none")
 
@@ -54,7 +54,7 @@ class PI(Controller):
 
     def step(self, y: float, r: ArrayLike | float) -> float:
         """Command [V] for measurement ``y`` = l(k) [mm] and reference preview ``r`` [mm]."""
-        ref = float(reference_preview(r, 1)[0])
+        ref = reference_first(r)
         yv = measurement_value(y)
         if not math.isfinite(yv):
             # hold the last command, integrator frozen

@@ -208,5 +208,11 @@ def compiled_advance() -> Callable[..., Any] | None:
                           "rig runs its interpreted physics (about 10x slower)", RuntimeWarning,
                           stacklevel=3)
         else:
-            _compiled = numba.njit(cache=True, fastmath=False, nogil=True)(advance)
+            fn = numba.njit(cache=True, fastmath=False, nogil=True)(advance)
+            # compile (or load from the cache) now, not in a rig's first step: a real-time loop
+            # must not pay it in its first period (measured: a 0.28 s overrun)
+            c = np.zeros(NC)
+            c[C_ISO] = 1.0  # n_sub = 0 and no tail: nothing is computed
+            fn(np.zeros(NS), c, 0)
+            _compiled = fn
     return _compiled
