@@ -59,3 +59,26 @@ def test_physics_choice_is_validated_and_reported():
     assert mm.VirtualRig(physics="python").physics == "python"
     expected = "python" if physics.compiled_advance() is None else "compiled"
     assert mm.VirtualRig().physics == expected
+
+
+def test_without_numba_the_interpreted_kernel_runs_after_one_warning():
+    import subprocess
+    import sys
+    from pathlib import Path
+    code = ("import sys, warnings\n"
+            "sys.modules['numba'] = None  # import numba fails\n"
+            "import mpc_muscle as mm\n"
+            "with warnings.catch_warnings(record=True) as w:\n"
+            "    warnings.simplefilter('always')\n"
+            "    rigs = [mm.VirtualRig(), mm.VirtualRig(Ts=0.01)]\n"
+            "    rigs[0].step(5.0)\n"
+            "print(rigs[0].physics, rigs[1].physics, sum('numba' in str(x.message) for x in w))\n")
+    repo = Path(__file__).resolve().parents[1]
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=repo,
+                         timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["python", "python", "1"]
+    res = subprocess.run([sys.executable, "-c", "import sys; sys.modules['numba'] = None\n"
+                          "import mpc_muscle as mm; mm.VirtualRig(physics='compiled')"],
+                         capture_output=True, text=True, cwd=repo, timeout=120)
+    assert res.returncode != 0 and "physics='compiled' needs numba" in res.stderr
