@@ -124,3 +124,24 @@ def test_weights_need_one_positive():
 def test_horizons_validated(Hp, Hu, match):
     with pytest.raises(ValueError, match=match):
         prediction_matrices(A3, B3, Hp, Hu)
+
+
+def test_compiled_step_response_condensing_equals_numpy():
+    """The adaptive MPC's compiled condensing (qp/step_response_kernel) against the numpy one."""
+    from mpc_muscle.qp.condensing import StepResponseCondenser
+    from mpc_muscle.qp.step_response_kernel import compiled_condense
+    if compiled_condense() is None:
+        pytest.skip("numba missing")
+    rng = np.random.default_rng(3)
+    for nx, Hp, Hu in ((1, 4, 4), (2, 5, 5), (3, 10, 4), (4, 12, 1), (2, 30, 7)):
+        A = rng.normal(size=(nx, nx)) * 0.4
+        B = rng.normal(size=(nx, 1))
+        C = rng.normal(size=(1, nx))
+        Q, R = rng.uniform(0.5, 2.0, Hp), rng.uniform(0.01, 1.0, Hu)
+        cd = StepResponseCondenser(Hp, Hu, Q, R, Hp + nx + 2, Hp, Hp + nx)
+        a, b = cd.condense(A, B, C), cd.condense_numpy(A, B, C)
+        for f in ("Psi", "S", "Theta", "H", "ThQE"):
+            x, y = getattr(a, f), getattr(b, f)
+            assert x.shape == y.shape, f
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(y).max()))
+        assert cd.condense(A * np.inf, B, C) is None

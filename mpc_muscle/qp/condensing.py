@@ -19,12 +19,13 @@ prediction starts at ``k+1`` (Eq. 5.39-5.41 include ``y(k|k)``, which no move ca
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import positive_int
+from .step_response_kernel import compiled_condense
 
 Array = NDArray[np.float64]
 
@@ -239,9 +240,32 @@ class StepResponseCondenser:
         i = np.arange(1, Hp + 1)[:, None]
         j = np.arange(Hu)[None, :]
         self._toep = np.maximum(i - j, 0)          # Theta_ij = S(i - j), S(0) = 0
+        self._Qv = np.ascontiguousarray(np.broadcast_to(np.asarray(Q, dtype=float), (Hp,)))
+        self._Rv = np.ascontiguousarray(np.broadcast_to(np.asarray(R, dtype=float), (Hu,)))
+        self._kernel: Any = None   # resolved at the first condense (numba loads there)
+        self._kernel_tried = False
 
     def condense(self, A: Array, B: Array, C: Array) -> StepResponse | None:
-        """Return the matrices for ``(A, B, C)``; None when they are not finite."""
+        """Return the matrices for ``(A, B, C)``; None when they are not finite.
+
+        Compiled (:mod:`~mpc_muscle.qp.step_response_kernel`) when numba imports, else
+        :meth:`condense_numpy`, the reference.
+        """
+        if not self._kernel_tried:
+            self._kernel_tried = True
+            self._kernel = compiled_condense()
+        if self._kernel is None:
+            return self.condense_numpy(A, B, C)
+        Psi, S, Theta, H, ThQE = self._kernel(A, np.ascontiguousarray(B[:, 0]),
+                                              np.ascontiguousarray(C[0], dtype=float),
+                                              self._Qv, self._Rv, self.n_p, self.ix, self.iu,
+                                              self.Hu)
+        if not np.isfinite(H).all():
+            return None
+        return StepResponse(Psi, S, Theta, H, ThQE)
+
+    def condense_numpy(self, A: Array, B: Array, C: Array) -> StepResponse | None:
+        """:meth:`condense` with numpy on the step response (the reference)."""
         Hp, Hu, nx = self.Hp, self.Hu, A.shape[0]
         Al = A.tolist()
         bl = B[:, 0].tolist()
