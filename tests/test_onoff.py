@@ -398,3 +398,29 @@ def test_lost_measurement_is_replaced_by_the_prediction_in_the_output_history(th
     x = [l_hist[5 - i] for i in range(na)] + [u[4 - j] for j in range(arx.n_past_u)]
     _, J_ref, _ = ref.solve(np.array(x), np.full(5, 30.0), ValveMode.KEEP)
     assert J_ctrl == pytest.approx(J_ref, rel=1e-12)
+
+
+def test_compiled_first_order_bnb_equals_the_numpy_search():
+    """The compiled depth-first search (onoff/bnb_kernel) against the vectorised numpy one."""
+    from mpc_muscle.controllers.onoff.bnb_kernel import compiled_bnb
+    if compiled_bnb() is None:
+        pytest.skip("numba missing")
+    rng = np.random.default_rng(11)
+    for trial in range(40):
+        a = rng.uniform(0.5, 0.99)
+        b = rng.uniform(0.05, 0.6)
+        model = mm.ARX.from_tf([b], [1.0, -a], 0.1)
+        P = int(rng.integers(2, 11))
+        kw = dict(switch_penalty=float(rng.choice([0.0, 2.0])),
+                  supply_penalty=float(rng.choice([0.0, 0.5])))
+        fast = PredictiveOnOff(model, P, method="bnb", **kw)
+        ref = PredictiveOnOff(model, P, method="bnb", **kw)
+        ref._searcher._fo = False                       # the numpy search
+        assert fast._searcher._fo
+        x = [rng.uniform(-20, 60)]
+        r = rng.uniform(-10, 70) + rng.uniform(0, 30) * np.sin(0.5 * np.arange(1, P + 1))
+        prev = int(rng.integers(0, 3))
+        Jf, cf, _ = fast._searcher.solve_bnb(np.array(x), r, prev)
+        Jr, cr, _ = ref._searcher.solve_bnb(np.array(x), r, prev)
+        assert Jf == pytest.approx(Jr, rel=1e-12, abs=1e-12), trial
+        assert cf == cr, trial

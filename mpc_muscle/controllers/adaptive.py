@@ -81,6 +81,12 @@ class AdaptiveMPC(MPC):
         self._B_t = np.array(model.B, dtype=float)
         self._C_t = np.array(model.C, dtype=float)
         self._theta_hat = model.theta.copy()
+        # what the rebuild needs, loaded now rather than in a control period: the compiled
+        # condensing and LAPACK's Cholesky solve
+        self._condenser.prepare()
+        from scipy.linalg.lapack import dposv
+
+        self._dposv = dposv
 
     @property
     def model(self) -> ARX:
@@ -132,9 +138,7 @@ class AdaptiveMPC(MPC):
             return True
         # Cholesky solve (LAPACK dposv): K = H^-1 Theta^T Q E; info > 0 means H is not
         # positive definite (possible only with zero move weights)
-        from scipy.linalg.lapack import dposv  # loaded on use: scipy.linalg costs ~0.2 s
-
-        _, K, info = dposv(H, ThQE, lower=0, overwrite_a=0, overwrite_b=0)
+        _, K, info = self._dposv(H, ThQE, lower=0, overwrite_a=0, overwrite_b=0)
         if info != 0:
             return False
         # what only a QP solve (or a reader of .condensed / last_qp()) needs is derived later

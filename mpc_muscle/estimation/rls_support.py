@@ -126,7 +126,8 @@ def covariance_matrix(name: str, value: Any, n: int) -> NDArray[np.float64]:
 def window_length(window: int | None, n: int, lam: float, forgetting: Any) -> int | None:
     """Return the window ``L >= n`` [samples] or None.
 
-    A window needs ``lam = 1`` (no forgetting).
+    A window needs ``lam = 1`` (no forgetting). With a window, scipy.linalg (its solver) is
+    imported here, at construction, so that no update pays the import.
     """
     if window is None:
         return None
@@ -137,6 +138,7 @@ def window_length(window: int | None, n: int, lam: float, forgetting: Any) -> in
             f"a rectangular window and exponential forgetting are alternatives, "
             f"got forgetting = {forgetting!r}"
         )
+    import scipy.linalg  # noqa: F401 - the window form's solver (solve_upper), loaded now
     return L
 
 

@@ -240,8 +240,9 @@ class StepResponseCondenser:
         i = np.arange(1, Hp + 1)[:, None]
         j = np.arange(Hu)[None, :]
         self._toep = np.maximum(i - j, 0)          # Theta_ij = S(i - j), S(0) = 0
-        self._Qv = np.ascontiguousarray(np.broadcast_to(np.asarray(Q, dtype=float), (Hp,)))
-        self._Rv = np.ascontiguousarray(np.broadcast_to(np.asarray(R, dtype=float), (Hu,)))
+        # writable copies: numba specialises on read-only arrays (another compiled version)
+        self._Qv = np.array(np.broadcast_to(np.asarray(Q, dtype=float), (Hp,)))
+        self._Rv = np.array(np.broadcast_to(np.asarray(R, dtype=float), (Hu,)))
         self._kernel: Any = None   # resolved at the first condense (numba loads there)
         self._kernel_tried = False
 
@@ -252,17 +253,21 @@ class StepResponseCondenser:
         :meth:`condense_numpy`, the reference.
         """
         if not self._kernel_tried:
-            self._kernel_tried = True
-            self._kernel = compiled_condense()
+            self.prepare()
         if self._kernel is None:
             return self.condense_numpy(A, B, C)
-        Psi, S, Theta, H, ThQE = self._kernel(A, np.ascontiguousarray(B[:, 0]),
-                                              np.ascontiguousarray(C[0], dtype=float),
+        Psi, S, Theta, H, ThQE = self._kernel(np.array(A, dtype=float), np.array(B[:, 0]),
+                                              np.array(C[0], dtype=float),
                                               self._Qv, self._Rv, self.n_p, self.ix, self.iu,
                                               self.Hu)
         if not np.isfinite(H).all():
             return None
         return StepResponse(Psi, S, Theta, H, ThQE)
+
+    def prepare(self) -> None:
+        """Compile (or load) the compiled kernel now, e.g. before a real-time loop starts."""
+        self._kernel_tried = True
+        self._kernel = compiled_condense()
 
     def condense_numpy(self, A: Array, B: Array, C: Array) -> StepResponse | None:
         """:meth:`condense` with numpy on the step response (the reference)."""

@@ -23,6 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from .bnb_kernel import compiled_bnb
 from .modes import I_SUPPLY
 from .predictors import ModePredictor
 
@@ -33,6 +34,8 @@ _S = I_SUPPLY
 _BLOCK = 4
 #: Relative slack of the pruning test, so that rounding in the bound never prunes the optimum.
 _PRUNE_RTOL = 1e-10
+#: penalty table when there are no penalties (the compiled search's argument)
+_NO_PEN = np.zeros((3, 3))
 #: Levels of the flat first block of the enumeration for affine predictors (3^6 = 729 rows).
 _FLAT_LEVELS = 6
 
@@ -77,6 +80,13 @@ class SequenceSearch:
             self._enum_blocks = [flat] + [1] * (P - flat)
         else:
             self._enum_blocks = [1] * P
+        # first-order affine maps, all increasing: the compiled depth-first search applies;
+        # compiled (or loaded) now, so that no control period pays it
+        self._fo = (self._maps is not None and predictor.affine and predictor.bounded
+                    and bool(np.all(self._maps[0] >= 0.0)))
+        self._fo_kernel: Any = compiled_bnb() if self._fo else None
+        if self._fo and self._maps is not None:  # writable copies (numba: one compiled version)
+            self._fo_p, self._fo_q = np.array(self._maps[0]), np.array(self._maps[1])
 
     @property
     def predictor(self) -> ModePredictor:
@@ -279,6 +289,13 @@ class SequenceSearch:
                 c = encode(seq)
                 if J < inc_J or (J == inc_J and c < inc_code):
                     inc_J, inc_code = J, c
+        if self._fo and self._fo_kernel is not None and self._maps is not None:
+            pen = self._pen if self._pen is not None else _NO_PEN
+            J, c, n = self._fo_kernel(float(x[0]), np.array(r, dtype=float),
+                                      self._fo_p, self._fo_q, int(prev), pen,
+                                      self._pen is not None, float(inc_J), int(inc_code),
+                                      _PRUNE_RTOL)
+            return float(J), int(c), int(n)
         nodes = 1
         depth = 0
         dived = warm is not None and len(warm) > 0

@@ -1,0 +1,170 @@
+"""Compiled depth-first branch-and-bound for first-order affine mode models (numba).
+
+For a model ``l' = p_m l + q_m`` per mode ``m`` (mode order :data:`~.modes.MODE_ORDER`) with
+increasing maps (``p_m >= 0``), :func:`bnb_first_order` finds the mode sequence of minimum
+``sum_j (r_j - l_j)^2 + penalties``, the lexicographically first among equal costs, exactly as
+:meth:`~.search.ExactSearch.solve_bnb` does with vectorised blocks: a node is pruned when its
+cost so far plus the reachable-interval bound of the rest (the displacements reachable after
+``j`` more steps lie in ``[lo_j, hi_j]``, the iterated pointwise min / max of the maps) exceeds
+the incumbent by more than ``rtol (1 + |J|)``. Children are visited best bound first; ties are
+resolved by the sequence code, so the visiting order does not change the answer. The numpy
+search stays the reference (tests/test_onoff_reference.py checks both against brute force).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["bnb_first_order", "compiled_bnb"]
+
+Array = NDArray[np.float64]
+
+
+def bnb_first_order(l0: float, r: Array, p: Array, q: Array, prev: int,  # noqa: C901
+                    pen: Array,
+                    use_pen: bool, inc_J: float, inc_code: int,
+                    rtol: float) -> tuple[float, int, int]:
+    # One function on purpose: numba compiles it alone (no helpers to resolve)
+    """Return ``(cost [mm^2], code, nodes)`` of the optimal sequence from displacement ``l0``.
+
+    ``r`` (P,) references in deviations [mm]; ``pen[prev, m]`` the penalty of mode ``m`` after
+    ``prev`` (used when ``use_pen``); ``inc_J, inc_code`` a known sequence (``inf, -1`` if none).
+    """
+    P = r.shape[0]
+    cl = np.zeros((P, 3))      # children of the node at each depth: displacement
+    cg = np.zeros((P, 3))      # cost so far
+    cb = np.zeros((P, 3))      # cost so far + bound of the rest
+    order = np.zeros((P, 3), dtype=np.int64)
+    pos = np.zeros(P, dtype=np.int64)
+    code = np.zeros(P + 1, dtype=np.int64)
+    last = np.zeros(P + 1, dtype=np.int64)
+    nodes = 1
+    # the root: when every r_j lies strictly beyond the envelope on one side and the envelope
+    # map is unique at every step, that envelope trajectory is the only optimum of the
+    # tracking cost (the bound is attained); without penalties it is the answer (1 node)
+    for side in range(2):
+        l = l0
+        J = 0.0
+        c = 0
+        pj = prev
+        attained = True
+        for j in range(P):
+            best, bm, unique = 0.0, -1, True
+            for mm in range(3):
+                a = p[mm] * l + q[mm]
+                if bm < 0 or (a > best if side == 0 else a < best):
+                    best, bm, unique = a, mm, True
+                elif a == best:
+                    unique = False
+            if not unique or not (r[j] > best if side == 0 else r[j] < best):
+                attained = False
+                break
+            l = best
+            J += (r[j] - l) * (r[j] - l)
+            if use_pen:
+                J += pen[pj, bm]
+            c = 3 * c + bm
+            pj = bm
+        if attained:
+            if J < inc_J or (J == inc_J and c < inc_code):
+                inc_J, inc_code = J, c
+            if not use_pen:
+                return inc_J, inc_code, nodes
+    d = 0
+    code[0] = 0
+    last[0] = prev
+    lcur, gcur = l0, 0.0
+    expand = True
+    while True:
+        if expand:
+            # the three children of the current node (depth d) at depth d + 1
+            for m in range(3):
+                lm = p[m] * lcur + q[m]
+                e = r[d] - lm
+                gm = gcur + e * e
+                if use_pen:
+                    gm += pen[last[d], m]
+                cl[d, m] = lm
+                cg[d, m] = gm
+                # reachable-interval bound of the rest: lo_j, hi_j the iterated min / max maps
+                lo = hi = lm
+                b = 0.0
+                for j in range(d + 1, P):
+                    nlo = p[0] * lo + q[0]
+                    nhi = p[0] * hi + q[0]
+                    for mm in range(1, 3):
+                        a = p[mm] * lo + q[mm]
+                        if a < nlo:
+                            nlo = a
+                        a = p[mm] * hi + q[mm]
+                        if a > nhi:
+                            nhi = a
+                    lo, hi = nlo, nhi
+                    rj = r[j]
+                    if rj > hi:
+                        b += (rj - hi) * (rj - hi)
+                    elif rj < lo:
+                        b += (lo - rj) * (lo - rj)
+                cb[d, m] = gm + b
+            nodes += 3
+            # best bound first (ties: lower mode index first)
+            order[d, 0], order[d, 1], order[d, 2] = 0, 1, 2
+            for i in range(1, 3):
+                k = order[d, i]
+                j = i - 1
+                while j >= 0 and cb[d, order[d, j]] > cb[d, k]:
+                    order[d, j + 1] = order[d, j]
+                    j -= 1
+                order[d, j + 1] = k
+            pos[d] = 0
+            expand = False
+        if pos[d] == 3:
+            if d == 0:
+                break
+            d -= 1
+            continue
+        m = order[d, pos[d]]
+        pos[d] += 1
+        slack = rtol * (1.0 + abs(inc_J))
+        if cb[d, m] > inc_J + slack:
+            pos[d] = 3      # the others have larger bounds
+            continue
+        c = code[d] * 3 + m
+        if d + 1 == P:
+            J = cg[d, m]
+            if J < inc_J or (J == inc_J and c < inc_code):
+                inc_J, inc_code = J, c
+            continue
+        d += 1
+        code[d] = c
+        last[d] = m
+        lcur, gcur = cl[d - 1, m], cg[d - 1, m]
+        expand = True
+    return inc_J, inc_code, nodes
+
+
+_compiled: Callable[..., Any] | None = None
+_tried = False
+
+
+def compiled_bnb() -> Callable[..., Any] | None:
+    """Return :func:`bnb_first_order` compiled by numba, or None without numba.
+
+    No warning then: the numpy search runs.
+    """
+    global _compiled, _tried
+    if not _tried:
+        _tried = True
+        try:
+            import numba
+        except Exception:  # noqa: BLE001 - any import failure: keep the numpy search
+            return None
+        fn = numba.njit(cache=True, fastmath=False)(bnb_first_order)
+        one = np.ones(3)
+        fn(0.0, np.zeros(2), one, np.zeros(3), 2, np.zeros((3, 3)), False, np.inf, -1, 1e-10)
+        _compiled = fn
+    return _compiled
