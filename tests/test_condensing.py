@@ -145,3 +145,19 @@ def test_compiled_step_response_condensing_equals_numpy():
             assert x.shape == y.shape, f
             np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(y).max()))
         assert cd.condense(A * np.inf, B, C) is None
+
+
+def test_compiled_box_data_equals_input_space_qp():
+    from mpc_muscle.qp.box_warm import input_space_qp
+    from mpc_muscle.qp.step_response_kernel import compiled_box_data
+    kernel = compiled_box_data()
+    if kernel is None:
+        pytest.skip("numba missing")
+    rng = np.random.default_rng(5)
+    for n, m in ((1, 4), (5, 9), (7, 20)):
+        A = rng.normal(size=(n, n))
+        H, T = A @ A.T + np.eye(n), rng.normal(size=(n, m))
+        Pv, Fv = input_space_qp(2.0 * H, -2.0 * T, m - 2)
+        Pk, Fk = kernel(H, T, m - 2)
+        np.testing.assert_allclose(Pk, Pv, rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(Fk, Fv, rtol=1e-13, atol=1e-12)

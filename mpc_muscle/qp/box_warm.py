@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .box_active_set import solve_box_qp
+from .step_response_kernel import compiled_box_data
 
 __all__ = ["WarmBoxQP", "input_space_qp"]
 
@@ -63,10 +64,16 @@ class WarmBoxQP:
         self.key: tuple[int, ...] | None = None
         self._Pv: Array | None = None
         self._Fv: Array | None = None
+        # the compiled transformation (equal to input_space_qp, the reference), loaded now
+        self._kernel = compiled_box_data()
 
     def set_data(self, H: Array, ThQE: Array) -> None:
         """Set new condensed data ``H`` (Hu x Hu) and ``Theta^T Q E`` (Hu x n_p)."""
-        self._Pv, self._Fv = input_space_qp(2.0 * H, -2.0 * ThQE, self.iu, self._D)
+        if self._kernel is not None:
+            self._Pv, self._Fv = self._kernel(np.array(H, dtype=float),
+                                              np.array(ThQE, dtype=float), self.iu)
+        else:
+            self._Pv, self._Fv = input_space_qp(2.0 * H, -2.0 * ThQE, self.iu, self._D)
 
     @property
     def had_active(self) -> bool:

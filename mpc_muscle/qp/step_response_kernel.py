@@ -1,4 +1,4 @@
-"""The adaptive MPC's lean condensing as one compiled kernel (numba).
+"""The adaptive MPC's lean condensing and box-QP data as compiled kernels (numba).
 
 :func:`condense_kernel` computes what :meth:`~mpc_muscle.qp.condensing.StepResponseCondenser.
 condense` computes with numpy (``Psi``, the step response ``S``, ``Theta``, ``H``,
@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["compiled_condense", "condense_kernel"]
+__all__ = ["box_data_kernel", "compiled_box_data", "compiled_condense", "condense_kernel"]
 
 Array = NDArray[np.float64]
 
@@ -69,7 +69,38 @@ def condense_kernel(A: Array, b: Array, c: Array, Q: Array, R: Array, n_p: int, 
     return Psi, S, Theta, H, ThQE
 
 
+def box_data_kernel(H: Array, ThQE: Array, iu: int) -> tuple[Array, Array]:
+    """Return ``(P_v, F_v)`` of :func:`~mpc_muscle.qp.box_warm.input_space_qp` in loops.
+
+    For ``P = 2 H`` and ``F_q = -2 Theta^T Q E``. ``D = L^-1`` is the first-difference matrix:
+    row ``i`` of ``D^T X`` is ``X_i - X_{i+1}`` (the last row ``X_last``).
+    """
+    n = H.shape[0]
+    m = ThQE.shape[1]
+    P = 2.0 * H
+    DTP = np.empty((n, n))
+    Fv = np.empty((n, m))
+    for i in range(n):
+        for j in range(n):
+            DTP[i, j] = P[i, j] - P[i + 1, j] if i + 1 < n else P[i, j]
+        for j in range(m):
+            a = -2.0 * ThQE[i, j]
+            Fv[i, j] = a - (-2.0 * ThQE[i + 1, j]) if i + 1 < n else a
+    Pv = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            Pv[i, j] = DTP[i, j] - DTP[i, j + 1] if j + 1 < n else DTP[i, j]
+    for i in range(n):
+        Fv[i, iu] -= DTP[i, 0]
+    S = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            S[i, j] = 0.5 * (Pv[i, j] + Pv[j, i])
+    return S, Fv
+
+
 _compiled: Callable[..., Any] | None = None
+_compiled_box: Callable[..., Any] | None = None
 _tried = False
 
 
@@ -78,7 +109,7 @@ def compiled_condense() -> Callable[..., Any] | None:
 
     No warning then: the numpy condensing runs, as fast as it always was.
     """
-    global _compiled, _tried
+    global _compiled, _compiled_box, _tried
     if not _tried:
         _tried = True
         try:
@@ -88,5 +119,13 @@ def compiled_condense() -> Callable[..., Any] | None:
         fn = numba.njit(cache=True, fastmath=False)(condense_kernel)
         z = np.zeros((1, 1))
         fn(z, np.zeros(1), np.ones(1), np.ones(1), np.ones(1), 4, 1, 2, 1)  # compile now
-        _compiled = fn
+        box = numba.njit(cache=True, fastmath=False)(box_data_kernel)
+        box(np.ones((2, 2)), np.ones((2, 3)), 1)
+        _compiled, _compiled_box = fn, box
     return _compiled
+
+
+def compiled_box_data() -> Callable[..., Any] | None:
+    """Return :func:`box_data_kernel` compiled (with :func:`compiled_condense`), or None."""
+    compiled_condense()
+    return _compiled_box
