@@ -101,6 +101,7 @@ __all__ = [
     "RigParameters",
     "campaign",
     "catalog",
+    "codegen",
     "configs",
     "estimation",
     "experiments",
@@ -118,9 +119,10 @@ __all__ = [
 
 
 def __getattr__(name: str) -> object:
-    """``mm.plotting`` is imported on first use: ``import mpc_muscle`` imports no matplotlib."""
-    if name == "plotting":
+    """``mm.plotting`` and ``mm.codegen`` are imported on first use (no matplotlib, no CasADi
+    code generator at ``import mpc_muscle``)."""
+    if name in ("plotting", "codegen"):
         import importlib
 
-        return importlib.import_module(".plotting", __name__)
+        return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,20 @@
+"""Embedded code generation: a controller's step as self-contained C99, compiled and verified.
+
+``mm.codegen.export(controller, directory, name=None) -> Export`` writes the sources;
+``Export.compile()`` builds them with the system compiler and returns a controller with
+``step(y, r)`` / ``reset()`` (:class:`~mpc_muscle.codegen.compiled.CompiledController`). The C
+interface is described in :mod:`~mpc_muscle.codegen.cwriter`; docs/codegen.md says how each
+controller is computed and why.
+"""
+
+from .export import CFLAGS, Export, export, find_compiler
+
+__all__ = ["CFLAGS", "Export", "export", "exportable", "find_compiler"]
+
+
+def exportable() -> list[str]:
+    """Class names of the controllers :func:`export` accepts."""
+    from . import emitters  # noqa: F401
+    from .generated import EMITTERS
+
+    return sorted(EMITTERS)

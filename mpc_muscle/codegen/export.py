@@ -1,0 +1,177 @@
+"""``export(controller, directory)``: a controller's step as self-contained C99 sources.
+
+Writes ``NAME.h`` (the interface of :mod:`~mpc_muscle.codegen.cwriter`), ``NAME.c`` (the
+controller: constant tables, fixed-size state, no allocation, no I/O in ``step``) and
+``NAME_bench.c`` (a timing harness, not needed on a target). :meth:`Export.compile` builds
+them with the system C compiler into a shared library and returns a
+:class:`~mpc_muscle.codegen.compiled.CompiledController` that runs in ``simulate`` and the
+real-time loop like the Python controller.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .._io import atomic_write_text
+from .cwriter import c_ident, header_text
+from .generated import Generated, emitter_for
+
+__all__ = ["CFLAGS", "Export", "export", "find_compiler"]
+
+#: flags every generated controller compiles warning-free with (issue "code generation")
+CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
+
+_BENCH = """/* @P@_bench.c: timing harness of @P@_step (not part of the controller) */
+#define _POSIX_C_SOURCE 199309L
+#include <time.h>
+#include "@P@.h"
+
+/* Run n steps on the measurements ys[n] and the previews rs[n * @P@_PREVIEW]; write the
+ * commands to us[n] and the time of each call [ns] to ns[n]. Returns the number of steps. */
+int @P@_bench(@P@_state *s, const double *ys, const double *rs, int n, double *us,
+              double *ns);
+int @P@_bench(@P@_state *s, const double *ys, const double *rs, int n, double *us,
+              double *ns)
+{
+    int k, status = 0;
+    struct timespec a, b;
+    for (k = 0; k < n; ++k) {
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        us[k] = @P@_step(s, ys[k], rs + (size_t)k * @P@_PREVIEW, &status);
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        ns[k] = (double)(b.tv_sec - a.tv_sec) * 1e9 + (double)(b.tv_nsec - a.tv_nsec);
+    }
+    return n;
+}
+
+size_t @P@_state_bytes(void);
+size_t @P@_state_bytes(void) { return sizeof(@P@_state); }
+"""
+
+
+def find_compiler() -> str:
+    """Path of the C compiler (``$CC``, else ``cc``, ``gcc``, ``clang``); ValueError if none."""
+    for cand in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cand:
+            path = shutil.which(cand)
+            if path:
+                return path
+    raise ValueError("no C compiler found: set CC or install gcc (Debian: apt-get install gcc) "
+                     "to compile an exported controller; export() itself needs none")
+
+
+@dataclass(frozen=True)
+class Export:
+    """The files of one exported controller.
+
+    Attributes
+    ----------
+    name : str
+        C prefix of every symbol (``NAME_step`` ...).
+    directory : Path
+    header : Path
+        ``NAME.h``.
+    sources : tuple of Path
+        ``NAME.c`` (the controller) and ``NAME_bench.c`` (timing harness).
+    table_bytes, state_bytes : int
+        Constant tables and mutable state [bytes] (state: ``sizeof`` of the C struct, known
+        after :meth:`compile`; an estimate of 8 bytes per ``double`` member before).
+    preview : int
+        Reference preview ``step`` reads [samples].
+    output : str
+        ``"voltage"`` or ``"mode"``.
+    controller : object
+        The Python controller exported (for the compiled wrapper's validation and bounds).
+    """
+
+    name: str
+    directory: Path
+    header: Path
+    sources: tuple[Path, ...]
+    table_bytes: int
+    preview: int
+    output: str
+    solver: str
+    controller: Any
+
+    def compile(self, compiler: str | None = None, extra_flags: tuple[str, ...] = ()) -> Any:
+        """Build a shared library with the system compiler and load it.
+
+        Flags: :data:`CFLAGS` plus ``-fPIC -shared``. A warning is an error. Returns a
+        :class:`~mpc_muscle.codegen.compiled.CompiledController`. ValueError without a
+        compiler, :class:`~mpc_muscle.exceptions.SolverError` (with the compiler's output) when
+        the build fails.
+        """
+        from ..exceptions import SolverError
+        from .compiled import CompiledController
+
+        cc = compiler or find_compiler()
+        # a name per content: the dynamic loader keeps a loaded path, a rebuilt library needs
+        # a path of its own
+        digest = hashlib.sha1(b"".join(p.read_bytes() for p in (self.header, *self.sources))
+                              + " ".join((cc, *extra_flags)).encode()).hexdigest()[:12]
+        lib = self.directory / "build" / f"lib{self.name}-{digest}.so"
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        tmp = lib.with_suffix(f".{os.getpid()}.tmp.so")
+        cmd = [cc, *CFLAGS, *extra_flags, "-fPIC", "-shared", "-o", str(tmp),
+               *map(str, self.sources), "-lm"]
+        res = subprocess.run(cmd, capture_output=True, text=True, cwd=self.directory)
+        if res.returncode != 0 or res.stderr.strip():
+            tmp.unlink(missing_ok=True)
+            raise SolverError(f"compiling {self.name} failed ({' '.join(cmd)}):\n"
+                              f"{res.stderr}{res.stdout}")
+        os.replace(tmp, lib)
+        return CompiledController(self, lib)
+
+    def summary(self) -> str:
+        """One paragraph: files, footprint, solver."""
+        files = ", ".join(p.name for p in (self.header, *self.sources))
+        return (f"{self.name}: {files} in {self.directory}; tables {self.table_bytes} bytes; "
+                f"preview {self.preview}; {self.solver}")
+
+
+def export(controller: Any, directory: str | os.PathLike[str], name: str | None = None) -> Export:
+    """Write ``controller``'s ``init / step / reset`` as C99 into ``directory``.
+
+    Parameters
+    ----------
+    controller : Controller
+        PI, MRAC, MPC (input, rate and soft output bounds), AdaptiveMPC, OneCoincidentMPC,
+        RelayOnOff or PredictiveOnOff (enumeration / branch-and-bound, with the Bouc-Wen
+        hybrid), as configured; its current settings are frozen into the tables (the state
+        starts from ``reset``).
+    directory : path
+        Created if missing; existing files of the same name are replaced (atomically).
+    name : str, optional
+        C prefix (a C identifier); default the class name in lower case, e.g. ``mpc``.
+
+    Returns
+    -------
+    Export
+
+    Raises
+    ------
+    ValueError
+        A controller kind or setting that cannot be exported (named with the reason), a
+        horizon whose tables would exceed the emitter's stated size, a bad ``name``.
+    """
+    emit = emitter_for(controller)
+    prefix = c_ident(name if name is not None else type(controller).__name__.lower())
+    gen: Generated = emit(controller)
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    h = d / f"{prefix}.h"
+    c = d / f"{prefix}.c"
+    b = d / f"{prefix}_bench.c"
+    atomic_write_text(h, header_text(prefix, gen.state_fields.replace("@P@", prefix),
+                                     gen.preview, gen.doc))
+    atomic_write_text(c, gen.source.replace("@P@", prefix))
+    atomic_write_text(b, _BENCH.replace("@P@", prefix))
+    return Export(prefix, d, h, (c, b), gen.table_bytes, gen.preview, gen.output, gen.solver,
+                  controller)

@@ -1,0 +1,91 @@
+"""Code generation (issue "embedded code generation"): the framework and the PI controller."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from codegen_support import ABSURD, compiled, lockstep, needs_cc
+
+import mpc_muscle as mm
+
+
+def test_export_writes_header_and_sources_and_names_them(tmp_path):
+    e = mm.codegen.export(mm.PI(0.65, 12.12, 0.01), tmp_path, name="pi_thesis")
+    assert e.header.name == "pi_thesis.h"
+    assert [p.name for p in e.sources] == ["pi_thesis.c", "pi_thesis_bench.c"]
+    h = e.header.read_text()
+    for sym in ("pi_thesis_init", "pi_thesis_step", "pi_thesis_reset", "pi_thesis_state"):
+        assert sym in h
+    src = e.sources[0].read_text()
+    assert "malloc" not in src and "printf" not in src and "stdio" not in src
+
+
+@pytest.mark.parametrize("name", ["1abc", "a-b", "", "x" * 60, 3])
+def test_export_refuses_a_bad_name(tmp_path, name):
+    with pytest.raises(ValueError, match="name must be a C identifier"):
+        mm.codegen.export(mm.PI(1.0, 1.0, 0.01), tmp_path, name=name)
+
+
+def test_export_refuses_a_controller_it_cannot_export(tmp_path):
+    class Mine(mm.Controller):
+        Ts = 0.1
+
+        def step(self, y, r):
+            return 0.0
+
+        def reset(self):
+            pass
+
+    with pytest.raises(ValueError, match="Mine cannot be exported"):
+        mm.codegen.export(Mine(), tmp_path)
+
+
+def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch):
+    e = mm.codegen.export(mm.PI(1.0, 1.0, 0.01), tmp_path)
+    monkeypatch.setenv("CC", "no-such-compiler")
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(ValueError, match="no C compiler found"):
+        e.compile()
+
+
+@needs_cc
+@pytest.mark.parametrize("aw", ["clamp", "backcalc", "none"])
+def test_pi_in_c_equals_python_on_the_rig(tmp_path, aw):
+    kw = dict(kp=0.65, ki=12.12, Ts=0.01, anti_windup=aw)
+    c = compiled(mm.PI(**kw), tmp_path)
+    upy, uc, spy, sc = lockstep(mm.PI(**kw), c, n=10_000, load_kg=3.5, bad_every=101)
+    assert np.max(np.abs(np.subtract(upy, uc))) <= 1e-9
+    assert spy == sc
+    assert "bad_measurement" in sc
+
+
+@needs_cc
+def test_pi_absurd_measurements_give_the_python_safe_command(tmp_path):
+    py, c = mm.PI(0.65, 12.12, 0.01), compiled(mm.PI(0.65, 12.12, 0.01), tmp_path)
+    for y in (10.0, 12.0, *ABSURD, "text", None, 10**400, 30.0):
+        a, b = py.step(y, 50.0), c.step(y, 50.0)
+        assert a == b and math.isfinite(b)
+        assert py.info.status == c.info.status
+    c.reset()
+    py.reset()
+    assert c.step(5.0, 20.0) == py.step(5.0, 20.0)
+
+
+@needs_cc
+def test_compiled_controller_runs_in_simulate(tmp_path):
+    c = compiled(mm.PI(0.65, 12.12, 0.01), tmp_path)
+    run_c = mm.simulate(mm.VirtualRig(Ts=0.01, seed=1), c, lambda t: 40.0, 5.0)
+    run_py = mm.simulate(mm.VirtualRig(Ts=0.01, seed=1), mm.PI(0.65, 12.12, 0.01),
+                         lambda t: 40.0, 5.0)
+    assert np.array_equal(run_c.command, run_py.command)
+    assert np.array_equal(run_c.measured, run_py.measured)
+
+
+@needs_cc
+def test_bench_times_inside_c(tmp_path):
+    c = compiled(mm.PI(0.65, 12.12, 0.01), tmp_path)
+    us, ns = c.bench(np.linspace(0, 50, 1000), 40.0)
+    assert us.shape == ns.shape == (1000,)
+    assert np.all(ns >= 0) and np.all(np.abs(us) <= 10)
