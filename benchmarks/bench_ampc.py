@@ -41,15 +41,31 @@ def main(argv=None):
         "AMPC osqp": lambda: mm.AdaptiveMPC(g3, Hp=5, Hu=5),
         "MPC active-set (fixed)": lambda: mm.MPC(g3, Hp=5, Hu=5, solver="active-set"),
         "AMPC active-set": lambda: mm.AdaptiveMPC(g3, Hp=5, Hu=5, solver="active-set"),
+        # the same controller on the numpy references (rebuild, box QP, RLS arithmetic): the
+        # baseline of the ratio column
+        "AMPC active-set, numpy": lambda: mm.AdaptiveMPC(
+            g3, Hp=5, Hu=5, solver="active-set", compiled=False,
+            rls=mm.RLS(g3.theta, P0=1e3, forgetting=0.98, sign_index=g3.na,
+                       min_abs=0.1 * abs(float(g3.theta[g3.na])),
+                       innovation_gate=mm.InnovationGate(k=6.0, floor=2.0), compiled=False)),
         "AMPC unconstrained+clip": lambda: mm.AdaptiveMPC(g3, Hp=5, Hu=5, constrained=False),
     }
-    print(f"{'controller':<26} {'reference':<14} {'median [us]':>12} {'p99 [us]':>10}")
+    # contenders interleaved repeat by repeat, so machine load hits all of them alike
+    times: dict[tuple[str, str], list[np.ndarray]] = {}
     for name, make in makers.items():
         for rname, ref in refs.items():
             run(make, ref)  # warm-up
-            tt = np.concatenate([run(make, ref) for _ in range(args.repeats)])
-            print(f"{name:<26} {rname:<14} {np.median(tt) * 1e6:>12.1f} "
-                  f"{np.percentile(tt, 99) * 1e6:>10.1f}")
+    for _ in range(args.repeats):
+        for name, make in makers.items():
+            for rname, ref in refs.items():
+                times.setdefault((name, rname), []).append(run(make, ref))
+    print(f"{'controller':<26} {'reference':<14} {'median [us]':>12} {'p99 [us]':>10} "
+          f"{'x numpy AMPC':>13}")
+    base = {r: np.median(np.concatenate(times[("AMPC active-set, numpy", r)])) for r in refs}
+    for (name, rname), parts in times.items():
+        tt = np.concatenate(parts)
+        print(f"{name:<26} {rname:<14} {np.median(tt) * 1e6:>12.1f} "
+              f"{np.percentile(tt, 99) * 1e6:>10.1f} {np.median(tt) / base[rname]:>13.2f}")
 
 
 if __name__ == "__main__":

@@ -119,8 +119,10 @@ __all__ = [
 
 
 def __getattr__(name: str) -> object:
-    """``mm.plotting`` and ``mm.codegen`` are imported on first use (no matplotlib, no CasADi
-    code generator at ``import mpc_muscle``)."""
+    """Import ``mm.plotting`` and ``mm.codegen`` on first use.
+
+    So ``import mpc_muscle`` loads neither matplotlib nor the code generator.
+    """
     if name in ("plotting", "codegen"):
         import importlib
 

@@ -141,3 +141,55 @@ def test_exact_path_equals_independent_solver_every_step(g3):
         n_solved += a.info.status == "solved"
         x = (g3 if k < 300 else loaded).step_numpy(x, ua)
     assert n_solved > 100
+
+
+def _reference_ampc(g3, **kw):
+    """AMPC on the numpy references everywhere: rebuild, box QP and the RLS arithmetic."""
+    b1 = float(g3.theta[g3.na])
+    rls = mm.RLS(g3.theta, P0=1e3, forgetting=0.98, sign_index=g3.na, min_abs=0.1 * abs(b1),
+                 innovation_gate=mm.InnovationGate(k=6.0, floor=2.0), compiled=False)
+    return AdaptiveMPC(g3, rls=rls, compiled=False, **kw)
+
+
+@pytest.mark.parametrize("ref_kind", ["saturated sine", "levels", "spikes"])
+def test_compiled_ampc_equals_the_numpy_references(g3, ref_kind):
+    # issue "speed" item 5: the compiled step gives the commands of the numpy paths to 1e-9 V
+    # (the saturated thesis sine 95 +/- 25 mm on the printed G3, random levels, and spikes
+    # that the innovation gate refuses), with a parameter jump of the plant half-way
+    rng = np.random.default_rng(3)
+    t = np.arange(1300) * 0.1
+    ref = {"saturated sine": 95 + 25 * np.sin(2 * np.pi * 0.2 * t),
+           "levels": np.repeat(rng.uniform(0, 130, 140), 10)[:1300],
+           "spikes": 30 + 15 * np.sin(2 * np.pi * 0.2 * t)}[ref_kind]
+    a = AdaptiveMPC(g3, Hp=5, Hu=5, solver="active-set")
+    b = _reference_ampc(g3, Hp=5, Hu=5, solver="active-set")
+    assert a._rb is not None and b._rb is None
+    loaded = g3.with_theta(LOADED)
+    x = np.zeros(2)
+    worst, statuses = 0.0, set()
+    for k in range(1200):
+        y = x[0] + (40.0 if ref_kind == "spikes" and k % 97 == 50 else 0.0)
+        ua = a.step(y, ref[k + 1: k + 6])
+        ub = b.step(y, ref[k + 1: k + 6])
+        worst = max(worst, abs(ua - ub))
+        assert a.info.status == b.info.status
+        statuses.add(a.info.status)
+        x = (g3 if k < 600 else loaded).step_numpy(x, ua)
+    assert worst <= 1e-9
+    np.testing.assert_allclose(a.rls.theta, b.rls.theta, rtol=1e-9)
+    assert {"solved", "fast_path"} <= statuses
+    # and what a reader of the deferred matrices sees is the same (from estimates that differ
+    # by rounding, accumulated over 1,200 samples)
+    np.testing.assert_allclose(a.condensed.H, b.condensed.H, rtol=1e-9)
+    np.testing.assert_allclose(a._K, b._K, rtol=1e-9, atol=1e-12)
+
+
+def test_compiled_rebuild_refuses_a_non_finite_estimate_and_keeps_the_model(g3):
+    a = AdaptiveMPC(g3, Hp=5, Hu=5, solver="active-set")
+    a.step(10.0, 30.0)
+    a.step(10.5, 30.0)
+    H0 = a.condensed.H.copy()
+    A0 = a._A_t.copy()
+    assert a._compiled_rebuild(np.array([np.inf, 0.1, 0.2])) is False
+    np.testing.assert_array_equal(a._A_t, A0)
+    np.testing.assert_array_equal(a.condensed.H, H0)

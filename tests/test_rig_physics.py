@@ -89,15 +89,18 @@ def test_no_control_period_compiles_a_kernel():
     """The compiled kernels are compiled / loaded at construction with the argument types of
     the real calls: a step never compiles another version (it would take 20 ms - 2 s)."""
     from mpc_muscle.controllers.onoff.bnb_kernel import compiled_bnb
+    from mpc_muscle.estimation import rls_standard
+    from mpc_muscle.qp.box_qp_kernel import compiled_box_qp
     from mpc_muscle.qp.step_response_kernel import compiled_box_data, compiled_condense
     rig = mm.VirtualRig(Ts=0.01, load_kg=3.5)
     ampc = mm.AdaptiveMPC(mm.catalog.load("thesis-g3"), Hp=5, Hu=5, solver="active-set")
     onoff = mm.PredictiveOnOff(mm.catalog.load("thesis-g4"), 12, switch_penalty=1.0)
     kernels = (physics.compiled_advance(), compiled_condense(), compiled_bnb(),
-               compiled_box_data())
+               compiled_box_data(), *compiled_box_qp(), *rls_standard.compiled())
     before = [len(k.signatures) for k in kernels]
     m = rig.reset()
     for k in range(20):
-        m = rig.step(ampc.step(m.displacement, np.full(5, 95.0)))
+        m = rig.step(ampc.step(m.displacement, np.full(5, 95.0 + 20 * (k % 2))))
         onoff.step(m.displacement, np.full(12, 60.0 + k))
-    assert [len(k.signatures) for k in kernels] == before == [1, 1, 1, 1]
+    assert ampc._rb is not None
+    assert [len(k.signatures) for k in kernels] == before == [1] * 8

@@ -8,6 +8,7 @@ least-squares solution computed independently here (cumulative or sliding-window
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -528,3 +529,32 @@ def test_reset_and_projection_errors():
         rls.reset(theta0=[1.0, 0.5, -0.2])
     with pytest.raises(ValueError, match=r"projection must return shape \(2,\)"):
         RLS([1.0, 0.5], projection=lambda th: th[:1])     # checked at once on theta0
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(forgetting=0.95),
+                                dict(forgetting=0.9, max_trace=4000.0),
+                                dict(forgetting=0.9, max_trace=4000.0, on_trace="reset"),
+                                dict(forgetting=0.84, max_trace=math.inf),
+                                dict(forgetting=0.97, sign_index=2, min_abs=0.05)])
+def test_compiled_update_equals_the_numpy_reference(kw):
+    # the compiled arithmetic (rls_standard loops) against numpy, sample by sample, including
+    # trace rescaling / resets and the blow-up guard on unexciting data
+    rng = np.random.default_rng(7)
+    a = RLS([0.5, 0.1, 0.3], P0=1e3, **kw)
+    b = RLS([0.5, 0.1, 0.3], P0=1e3, compiled=False, **kw)
+    events = set()
+    for k in range(3500):
+        # excitation drops out (phi = 0: P grows isotropically, up to the guard with max_trace
+        # inf; with phi merely tiny, P grows ill-conditioned to 1e19 and any two
+        # implementations' roundings part once excitation returns)
+        phi = rng.normal(size=3) if k % 1750 < 250 else np.zeros(3)
+        y = float(phi @ [0.9, -0.2, 0.4] + 0.01 * rng.normal())
+        ta, tb = a.update(phi, y), b.update(phi, y)
+        np.testing.assert_allclose(ta, tb, rtol=1e-9, atol=1e-12)
+        ia, ib = a.info, b.info
+        assert ia.error == pytest.approx(ib.error, rel=1e-9, abs=1e-12)
+        assert dataclasses.replace(ia, error=0.0) == dataclasses.replace(ib, error=0.0)
+        events.add(ia.status)
+    np.testing.assert_allclose(a.P, b.P, rtol=1e-9, atol=1e-12)
+    if kw.get("max_trace", 0) > 0:
+        assert events & {"trace_rescaled", "trace_reset", "covariance_reset"}, events

@@ -18,6 +18,9 @@ from ..dynamics.arx import ARX, ARXHistory
 from ..estimation.outliers import InnovationGate
 from ..estimation.rls import RLS
 from ..qp.backend import EXACT_BOX_SOLVERS
+from ..qp.box_qp_kernel import compiled_box_qp
+from ..qp.box_warm import WarmBoxQP
+from ..qp.condensing import StepResponse
 from .base import measurement_value
 from .mpc import MPC
 
@@ -46,6 +49,12 @@ class AdaptiveMPC(MPC):
         control authority, and a sample far outside the recent one-step errors (on the rig
         0.3 mm median, 1 mm p99) is not learnt from (the thesis used plain / window RLS; see
         docs/thesis-deviations.md).
+    compiled : bool
+        For the exact box-QP designs (``solver="active-set"`` / ``"explicit"``, input bounds
+        only): rebuild and solve with the compiled kernels
+        (:mod:`~mpc_muscle.qp.box_qp_kernel`, default); False runs the numpy references for
+        the rebuild and the QP (the same commands to rounding; the estimator is ``rls``'s
+        choice, see :class:`~mpc_muscle.estimation.rls.RLS`). Ignored without numba.
     **kwargs
         Further :class:`~mpc_muscle.controllers.mpc.MPC` keywords.
 
@@ -60,7 +69,7 @@ class AdaptiveMPC(MPC):
     def __init__(self, model: ARX, Hp: int, Hu: int | None = None, Q: ArrayLike = 1.0,
                  R: ArrayLike = 0.1, u_min: float = -10.0, u_max: float = 10.0,
                  constrained: bool = True, solver: str = "osqp", *, rls: RLS | None = None,
-                 **kwargs: Any) -> None:
+                 compiled: bool = True, **kwargs: Any) -> None:
         if not isinstance(model, ARX):
             raise ValueError(f"model must be an ARX model, got {type(model).__name__}")
         if rls is None:
@@ -73,6 +82,7 @@ class AdaptiveMPC(MPC):
             raise ValueError(f"rls must estimate na + nb = {model.na + model.nb} parameters "
                              f"(the model's theta), got {rls.n_params}")
         self.rls = rls
+        self._kernels_on = bool(compiled)
         self.nominal = model
         self._theta_model: ARX = model
         super().__init__(model, Hp, Hu, Q, R, u_min, u_max, constrained, solver, **kwargs)
@@ -83,10 +93,33 @@ class AdaptiveMPC(MPC):
         self._theta_hat = model.theta.copy()
         # what the rebuild needs, loaded now rather than in a control period: the compiled
         # condensing and LAPACK's Cholesky solve
-        self._condenser.prepare()
+        self._condenser.prepare(compiled=self._kernels_on)
         from scipy.linalg.lapack import dposv
 
         self._dposv = dposv
+        self._setup_compiled_rebuild(model, compiled)
+
+    def _setup_compiled_rebuild(self, model: ARX, compiled: bool) -> None:
+        """Prepare the one-call rebuild (theta -> box QP) where the design allows it."""
+        self._rb: Any = None
+        if not (compiled and self.constrained and self.solver in EXACT_BOX_SOLVERS
+                and not (self._has_rate or self._has_soft or self.disturbance)
+                and bool(np.all(self.R > 0))):
+            return
+        kernels = compiled_box_qp()
+        if kernels is None:
+            return
+        self._rb = kernels[1]
+        a0 = np.full(self.nx, -1, dtype=np.int64)
+        a0[: model.na] = np.arange(model.na)
+        cols, b1_in_B = model._theta_layout
+        for col, idx in cols:
+            a0[col] = idx
+        self._rb_layout = (a0, model.na if b1_in_B else -1, model.na, model.n_past_u)
+        self._b_t = np.zeros(self.nx)
+        self._c_t = np.array(self._C_t[0], dtype=float)
+        self._Q_t = np.array(self.Q, dtype=float)   # writable (numba: one compiled version)
+        self._R_t = np.array(self.R, dtype=float)
 
     @property
     def model(self) -> ARX:
@@ -154,6 +187,8 @@ class AdaptiveMPC(MPC):
 
     def _set_theta(self, theta: np.ndarray) -> None:
         """Rebuild the prediction matrices for ``theta`` and update the QP in place."""
+        if self._rb is not None and self._compiled_rebuild(theta):
+            return
         m = self.nominal
         A, B = self._A_t, self._B_t
         m.fill_matrices(theta, A, B)
@@ -161,6 +196,36 @@ class AdaptiveMPC(MPC):
             self.update_model(m.with_theta(theta))
             return
         self._theta_hat = theta  # a fresh array from RLS.update
+
+    def _compiled_rebuild(self, theta: np.ndarray) -> bool:
+        """Rebuild for ``theta`` in one compiled call; False (nothing changed) if not finite.
+
+        The same matrices as :meth:`_fast_rebuild` (tests/test_adaptive_mpc.py); the box QP
+        is always solved (from "all free" after an unconstrained step, which then costs one
+        Cholesky solve), so the unconstrained gain is derived only on demand.
+        """
+        a0, b0, na, npu = self._rb_layout
+        A, b = self._A_t, self._b_t
+        Psi, S, Theta, H, ThQE, Pv, Fv, ok = self._rb(
+            theta, a0, b0, na, npu, self._c_t, self._Q_t, self._R_t, self.n_p, self._ix,
+            self._iu, self.Hu, A, b)
+        if not ok:
+            self.nominal.fill_matrices(self._theta_hat, A, self._B_t)  # back to the last one
+            return False
+        self._A0 = A[0].copy()
+        self._B0 = float(b[0])
+        self._pending = StepResponse(Psi, S, Theta, H, ThQE)
+        self._pending_K = True
+        wb = self._wbox
+        if wb is None:
+            wb = self._wbox = WarmBoxQP(self.Hu, self._iu, self.u_min - self.u_op,
+                                        self.u_max - self.u_op)
+        wb.set_input_space(Pv, Fv)
+        self._box = None
+        self._light = True
+        self._solver_stale = False
+        self._theta_hat = theta  # a fresh array from RLS.update
+        return True
 
     def reset(self) -> None:
         """Forget the history and restart the estimator from its initial estimate."""

@@ -111,6 +111,8 @@ class MPC(Controller):
 
     #: the QP solver of the iterative path (a subclass may substitute, e.g. fault injection)
     certified_solver: type[CertifiedSolver] = CertifiedSolver
+    #: compiled kernels for the per-step rebuild and box QP (AdaptiveMPC(compiled=False): off)
+    _kernels_on = True
 
     def __init__(self, model: Any, Hp: int, Hu: int | None = None, Q: ArrayLike = 1.0,
                  R: ArrayLike = 0.1, u_min: float = -10.0, u_max: float = 10.0,
@@ -299,7 +301,7 @@ class MPC(Controller):
         """Hand the lean rebuild's data to the warm-started box QP (no cache of laws)."""
         if self._wbox is None:
             self._wbox = WarmBoxQP(self.Hu, self._iu, self.u_min - self.u_op,
-                                   self.u_max - self.u_op)
+                                   self.u_max - self.u_op, compiled=self._kernels_on)
         self._wbox.set_data(H, ThQE)
         self._box = None
         self._light = True

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._validate import finite_array, finite_float
+from . import rls_standard as _rs
 from .outliers import InnovationGate
 from .rls_support import DEFAULT_TRACE_FACTOR as DEFAULT_TRACE_FACTOR  # re-exported; lives there
 from .rls_support import (
@@ -48,9 +49,8 @@ __all__ = ["RLS", "RLSInfo"]
 # Samples with |phi|^2 above this are treated as corrupt (they would overflow phi^T P phi).
 _PHI_SQ_MAX = 1e150
 _PHI_PRESCALE = 1e-160
-# trace(P) beyond this is a covariance blow-up (wind-up without excitation): P is reset to P0.
-# Far above any useful covariance, far below the overflow of phi^T P phi for |phi| ~ 1e3.
-_P_BLOWUP = 1e100
+_OUTCOME = {_rs.OK: "ok", _rs.TRACE_RESET: "trace_reset", _rs.TRACE_RESCALED: "trace_rescaled",
+            _rs.COVARIANCE_RESET: "covariance_reset"}
 
 
 class RLS:
@@ -122,6 +122,9 @@ class RLS:
         sample it refuses leaves the state unchanged (status ``"rejected_outlier"``). Default
         None (every finite sample is used, as in the thesis); the adaptive MPC's default
         estimator uses one.
+    compiled : bool
+        Run the standard update's arithmetic compiled by numba (default, ~1 us) rather than
+        with numpy (:mod:`~.rls_standard`, the reference; also the path without numba).
 
     Attributes
     ----------
@@ -175,7 +178,7 @@ class RLS:
         "_projection", "_has_projection", "_refactor_every", "_theta", "_theta_out", "_P",
         "_P_valid", "_Phi", "_Y", "_head", "_count", "_R0aug", "_Rw", "_k", "_ok", "_status",
         "_error", "_rejected", "_trace_events", "_projected", "_refactorizations", "_gate",
-        "_outliers")
+        "_outliers", "_kern", "_Pphi")
 
     def __init__(self, theta0: ArrayLike, P0: float | ArrayLike = 1e3, forgetting: float = 1.0,
                  window: int | None = None, *, max_trace: float | None = None,
@@ -183,7 +186,7 @@ class RLS:
                  min_abs: float = 0.0,
                  projection: Callable[[NDArray[np.float64]], ArrayLike] | None = None,
                  refactor_every: int | None = None,
-                 innovation_gate: InnovationGate | None = None) -> None:
+                 innovation_gate: InnovationGate | None = None, compiled: bool = True) -> None:
         theta0_a = finite_array("theta0", theta0, ndim=1, min_len=1).copy()
         n = theta0_a.size
         self._n = n
@@ -214,6 +217,10 @@ class RLS:
             raise ValueError(f"innovation_gate must be an InnovationGate, got {innovation_gate!r}")
         self._gate = innovation_gate
         self._refactor_every = refactor_period(refactor_every, self._L)
+        # the update's arithmetic compiled (loaded now, not in a control period), else numpy
+        kern = _rs.compiled() if compiled and self._L is None else None
+        self._kern = kern if kern is not None else (_rs.innovation, _rs.correct)
+        self._Pphi = np.zeros(n)
         self.reset()
 
     # -- state -------------------------------------------------------------------------------
@@ -322,10 +329,9 @@ class RLS:
         return True
 
     def _update_standard(self, phi: NDArray[np.float64], y: float) -> None:
-        P = self._P
-        Pphi = P.dot(phi)
-        den = self._lam + phi.dot(Pphi)                   # lambda + phi^T P(k-1) phi   (5.21)
-        eps = y - phi.dot(self._theta)                    # a-priori error             (5.23)
+        P, th, w = self._P, self._theta, self._Pphi
+        inn, cor = self._kern
+        den, eps = inn(P, th, phi, y, self._lam, w)   # lambda + phi^T P phi, eps (5.21, 5.23)
         # Nothing has been written yet: an overflow (absurd P or theta) leaves the state intact.
         if not (math.isfinite(den) and math.isfinite(eps)):
             self._reject()
@@ -338,28 +344,10 @@ class RLS:
             return
         if self._outlier(eps):
             return
-        self._theta += Pphi * (eps / den)                                            # (5.22)
-        v = Pphi * (1.0 / math.sqrt(den))
-        P -= v[:, None] * v             # exactly symmetric: v_i v_j == v_j v_i       (5.20)
-        self._status = "ok"
-        if self._lam != 1.0:
-            P *= self._inv_lam
-            if self._check_trace:
-                tr = P.trace()
-                if tr > self._max_trace:
-                    if self._on_reset:
-                        P[...] = self._P0
-                        self._status = "trace_reset"
-                    else:
-                        P *= self._max_trace / tr
-                        self._status = "trace_rescaled"
-                    self._trace_events += 1
-            elif not P.trace() <= _P_BLOWUP:
-                # max_trace = inf: without excitation P grows like lambda^-k and would overflow
-                # (4,071 samples at lambda = 0.84); re-initialise it before it does
-                P[...] = self._P0
-                self._status = "covariance_reset"
-                self._trace_events += 1
+        code = cor(P, th, w, den, eps, self._lam, self._inv_lam, self._check_trace,
+                   self._max_trace, self._on_reset, self._P0)           # (5.22, 5.20)
+        self._status = _OUTCOME[code]
+        self._trace_events += code != _rs.OK
         self._accept(eps)
 
     def _update_window(self, phi: NDArray[np.float64], y: float) -> None:

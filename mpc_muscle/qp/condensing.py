@@ -264,10 +264,13 @@ class StepResponseCondenser:
             return None
         return StepResponse(Psi, S, Theta, H, ThQE)
 
-    def prepare(self) -> None:
-        """Compile (or load) the compiled kernel now, e.g. before a real-time loop starts."""
+    def prepare(self, compiled: bool = True) -> None:
+        """Compile (or load) the compiled kernel now, e.g. before a real-time loop starts.
+
+        ``compiled=False`` keeps :meth:`condense_numpy`, the reference, for every condense.
+        """
         self._kernel_tried = True
-        self._kernel = compiled_condense()
+        self._kernel = compiled_condense() if compiled else None
 
     def condense_numpy(self, A: Array, B: Array, C: Array) -> StepResponse | None:
         """:meth:`condense` with numpy on the step response (the reference)."""
