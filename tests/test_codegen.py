@@ -89,3 +89,18 @@ def test_bench_times_inside_c(tmp_path):
     us, ns = c.bench(np.linspace(0, 50, 1000), 40.0)
     assert us.shape == ns.shape == (1000,)
     assert np.all(ns >= 0) and np.all(np.abs(us) <= 10)
+
+
+@needs_cc
+def test_compiled_controller_runs_in_the_realtime_loop(tmp_path):
+    # the loop validates commands and handles faults the same for the C controller
+    from mpc_muscle.realtime.clocks import SimulatedClock
+
+    recs = []
+    for ctrl in (mm.PI(0.65, 12.12, 0.01), compiled(mm.PI(0.65, 12.12, 0.01), tmp_path)):
+        recs.append(mm.run_realtime(mm.VirtualRig(Ts=0.01, seed=2), ctrl, 40.0, 300,
+                                    clock=SimulatedClock(), seed=2))
+    a, b = recs
+    assert a.overruns == b.overruns == 0
+    np.testing.assert_array_equal(a.command, b.command)
+    assert np.abs(40.0 - b.measured[-50:]).mean() < 2.0

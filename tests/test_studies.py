@@ -13,7 +13,7 @@ NAMES = ["table_5_2_pi_vs_mpc", "mpc_vs_ampc_load", "coincident_points", "refere
          "constrained_vs_unconstrained", "solver_comparison", "mrac_figs_5_7_5_10",
          "pi_ts_and_load", "saturation_figs_5_16_5_17", "one_point_ampc_long_term",
          "sensorless_sine_tracking", "identification_workflow", "sampling_time",
-         "static_model_vs_load", "pressure_estimation_load"]
+         "static_model_vs_load", "pressure_estimation_load", "codegen_ampc_realtime"]
 
 
 def _load(name: str):
