@@ -24,7 +24,8 @@ from .._validate import finite_float, positive_int
 
 __all__ = ["InnovationGate"]
 
-_MAD_TO_STD = math.sqrt(math.pi / 2.0)
+#: mean absolute deviation -> standard deviation for Gaussian innovations (the generated C uses it)
+MAD_TO_STD = math.sqrt(math.pi / 2.0)
 
 
 class InnovationGate:
@@ -80,7 +81,7 @@ class InnovationGate:
         """Current threshold on ``|e|`` (infinite during the warm-up)."""
         if self._n < self.warmup:
             return math.inf
-        return max(self.floor, self.k * _MAD_TO_STD * self._scale)
+        return max(self.floor, self.k * MAD_TO_STD * self._scale)
 
     def accept(self, e: float) -> bool:
         """Return True when the innovation ``e`` is plausible (and then learn from it)."""
