@@ -1,3 +1,3 @@
 """The emitters, one module per controller family; importing this package registers them."""
 
-from . import mpc, mpc_adaptive, pi  # noqa: F401
+from . import mpc, mpc_adaptive, mrac, onoff, pi  # noqa: F401

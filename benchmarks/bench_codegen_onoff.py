@@ -1,0 +1,104 @@
+"""Step time of the generated C On/Off and MRAC controllers against the Python step.
+
+For each controller a closed loop on the virtual rig (Python controller, ``--steps`` samples,
+thesis reference of tests/codegen_support.py) records the measurements and previews; the
+compiled controller then runs ``--calls`` steps on them (repeated) inside C
+(``CompiledController.bench``: ``clock_gettime`` around each ``NAME_step``), and the Python
+step is timed on the same samples in the same process (``time.perf_counter``). Prints the
+median / p99 [us] of both, their ratio (medians), and the state / table bytes.
+
+Targets (issue "embedded code generation"): predictive On/Off P = 4 median <= 2 us in C.
+
+Run: ``python benchmarks/bench_codegen_onoff.py [--steps N] [--calls N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import mpc_muscle as mm
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from codegen_support import reference_signal  # noqa: E402
+
+
+def cases() -> list[tuple[str, object, object, str]]:
+    """(label, Python controller, its twin for export, valves)."""
+    g4 = mm.catalog.load("thesis-g4")
+    bw = mm.catalog.load("thesis-g4-bw")
+    g3 = mm.catalog.load("thesis-g3")
+
+    def cfg(n: str) -> tuple[object, object]:
+        return mm.configs.resolve(n).build(), mm.configs.resolve(n).build()
+
+    return [
+        ("OnOff-pred (G4, P 4, bnb)", *cfg("OnOff-pred"), "onoff"),
+        ("G4 P 4 auto (enumeration)", mm.PredictiveOnOff(g4, 4), mm.PredictiveOnOff(g4, 4),
+         "onoff"),
+        ("OnOff-pred-BW (G4+BW, P 4, bnb)", *cfg("OnOff-pred-BW"), "onoff"),
+        ("G4+BW P 4 enumerate", mm.PredictiveOnOff(bw, 4, method="enumerate"),
+         mm.PredictiveOnOff(bw, 4, method="enumerate"), "onoff"),
+        ("G4 P 8 auto", mm.PredictiveOnOff(g4, 8), mm.PredictiveOnOff(g4, 8), "onoff"),
+        ("G3 P 4 auto (enumeration)", mm.PredictiveOnOff(g3, 4), mm.PredictiveOnOff(g3, 4),
+         "onoff"),
+        ("G3 P 4 bnb", mm.PredictiveOnOff(g3, 4, method="bnb"),
+         mm.PredictiveOnOff(g3, 4, method="bnb"), "onoff"),
+        ("G4 P 12 bnb", mm.PredictiveOnOff(g4, 12, method="bnb"),
+         mm.PredictiveOnOff(g4, 12, method="bnb"), "onoff"),
+        ("OnOff-relay", *cfg("OnOff-relay"), "onoff"),
+        ("MRAC (G2, Ts 0.01)", *cfg("MRAC"), "proportional"),
+    ]
+
+
+def record(py: object, valves: str, steps: int, P: int) -> tuple[np.ndarray, np.ndarray]:
+    """Measurements and previews of a closed loop with the Python controller."""
+    rig = mm.VirtualRig(load_kg=1.0, Ts=py.Ts, valves=valves, seed=0)  # type: ignore[attr-defined]
+    m = rig.reset()
+    ref = reference_signal(steps + P + 1, py.Ts)  # type: ignore[attr-defined]
+    ys, rs = np.empty(steps), np.empty((steps, P))
+    for k in range(steps):
+        ys[k] = m.displacement
+        rs[k] = ref[k + 1:k + 1 + P]
+        m = rig.step(py.step(ys[k], rs[k]))  # type: ignore[attr-defined]
+    return ys, rs
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--steps", type=int, default=3_000, help="closed-loop samples recorded")
+    ap.add_argument("--calls", type=int, default=100_000, help="C steps timed")
+    ap.add_argument("--py-calls", type=int, default=10_000, help="Python steps timed")
+    a = ap.parse_args()
+    print(f"{'controller':34s} {'C med':>7s} {'C p99':>7s} {'Py med':>8s} {'Py p99':>8s} "
+          f"{'ratio':>6s} {'state B':>7s} {'table B':>8s}")
+    with tempfile.TemporaryDirectory() as d:
+        for i, (label, py, twin, valves) in enumerate(cases()):
+            P = getattr(py, "horizon", 1)
+            ys, rs = record(py, valves, a.steps, P)
+            c = mm.codegen.export(twin, Path(d) / f"c{i}", name=f"c{i}").compile()
+            reps = -(-a.calls // a.steps)
+            c.reset()
+            _, ns = c.bench(np.tile(ys, reps)[:a.calls], np.tile(rs, (reps, 1))[:a.calls])
+            py.reset()  # type: ignore[attr-defined]
+            n = min(a.py_calls, a.steps * max(1, a.py_calls // a.steps))
+            t = np.empty(n)
+            for k in range(n):
+                j = k % a.steps
+                t0 = time.perf_counter()
+                py.step(ys[j], rs[j])  # type: ignore[attr-defined]
+                t[k] = time.perf_counter() - t0
+            cm, c99 = np.median(ns) / 1e3, np.percentile(ns, 99) / 1e3
+            pm, p99 = np.median(t) * 1e6, np.percentile(t, 99) * 1e6
+            print(f"{label:34s} {cm:7.3f} {c99:7.3f} {pm:8.2f} {p99:8.2f} {pm / cm:6.0f} "
+                  f"{c.state_bytes:7d} {c.table_bytes:8d}")
+    print("times in us; ratio = Python median / C median; C over", a.calls, "calls")
+
+
+if __name__ == "__main__":
+    main()

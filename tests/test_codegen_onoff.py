@@ -1,0 +1,227 @@
+"""Code generation of the On/Off controllers (thesis 5.8): relays and predictive On/Off in C.
+
+C and Python step in lockstep on the virtual rig with On/Off valves (tests/codegen_support.py):
+the modes must be identical at every step, and for the predictive controller the optimal
+costs equal to the bit (the C state exposes them: ``cost`` at offset 0, ``nodes`` at 8).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+import pytest
+from codegen_support import ABSURD, compiled, needs_cc, reference_signal
+
+import mpc_muscle as mm
+from mpc_muscle.codegen.emitters.onoff_predictive import MAX_LEAVES
+from mpc_muscle.valve_mode import ValveMode
+
+G4 = mm.catalog.load("thesis-g4")
+BW = mm.catalog.load("thesis-g4-bw")
+G3 = mm.catalog.load("thesis-g3")
+
+
+def c_cost(c):
+    """Optimal cost of the C controller's last step (first member of its state)."""
+    return ctypes.c_double.from_buffer(c._state, 0).value
+
+
+def lockstep_costs(py, c, n, seed=0, bad_every=0, load_kg=0.0):
+    """Lockstep of tests/codegen_support.py, also collecting the optimal costs."""
+    rig = mm.VirtualRig(load_kg=load_kg, Ts=py.Ts, valves="onoff", seed=seed)
+    m = rig.reset()
+    P = getattr(py, "horizon", 1)
+    ref = reference_signal(n + P + 1, py.Ts, seed)
+    out = {"mode_py": [], "mode_c": [], "st_py": [], "st_c": [], "J_py": [], "J_c": [],
+           "method": []}
+    for k in range(n):
+        y = m.displacement
+        if bad_every and k % bad_every == bad_every - 1:
+            y = ABSURD[(k // bad_every) % len(ABSURD)]
+        r = ref[k + 1: k + 1 + P]
+        a = py.step(y, r)
+        b = c.step(y, r)
+        out["mode_py"].append(a.value)
+        out["mode_c"].append(b.value)
+        out["st_py"].append(py.info.status)
+        out["st_c"].append(c.info.status)
+        if hasattr(py, "horizon"):
+            out["J_py"].append(py.info.extra["cost"])
+            out["J_c"].append(c_cost(c))
+            out["method"].append(py.info.extra.get("method"))
+        m = rig.step(a)
+    return out
+
+
+def assert_same(out):
+    modes_py, modes_c = out["mode_py"], out["mode_c"]
+    bad = [k for k, (a, b) in enumerate(zip(modes_py, modes_c)) if a != b]
+    assert not bad, f"modes differ at steps {bad[:10]}"
+    assert out["st_py"] == out["st_c"]
+    if out["J_py"]:
+        jp, jc = np.array(out["J_py"]), np.array(out["J_c"])
+        assert np.array_equal(np.isnan(jp), np.isnan(jc))
+        ok = ~np.isnan(jp)
+        # equal here to the last bit (the C copies numpy's summation order and this BLAS's
+        # fused multiply-adds); asserted to 1e-12 so that another BLAS build's last-bit
+        # rounding is no failure -- the modes above are the requirement
+        np.testing.assert_allclose(jc[ok], jp[ok], rtol=1e-12, atol=0)
+    assert len(set(modes_py)) >= (3 if out["J_py"] else 2), "too few modes used"
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["OnOff-relay", "OnOff-pred", "OnOff-pred-BW"])
+def test_thesis_onoff_configs_in_c_equal_python_on_the_rig(tmp_path, name):
+    cfg = mm.configs.resolve(name)
+    py, c = cfg.build(), compiled(cfg.build(), tmp_path)
+    out = lockstep_costs(py, c, n=10_000, load_kg=1.0)
+    assert_same(out)
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["OnOff-relay", "OnOff-pred", "OnOff-pred-BW"])
+def test_absurd_measurements_give_the_python_safe_command(tmp_path, name):
+    cfg = mm.configs.resolve(name)
+    py, c = cfg.build(), compiled(cfg.build(), tmp_path)
+    out = lockstep_costs(py, c, n=2_000, bad_every=37, seed=3)
+    assert_same(out)
+    st = np.array(out["st_c"])
+    assert np.all(np.array(out["mode_c"])[st == "bad_measurement"] == "keep")
+    assert (st == "bad_measurement").sum() == 2_000 // 37
+
+
+@needs_cc
+@pytest.mark.parametrize("kw", [
+    dict(horizon=4, method="enumerate"),
+    dict(horizon=4, method="auto", keep="zero-input"),
+    dict(horizon=4, method="bnb", switch_penalty=5.0, supply_penalty=2.0),
+    dict(horizon=5, method="enumerate", switch_penalty=3.0),
+    dict(horizon=7, method="auto", supply_penalty=1.0),
+    dict(horizon=8, method="auto"),
+    dict(horizon=9, method="enumerate", switch_penalty=2.0, supply_penalty=1.0),
+    dict(horizon=12, method="bnb", switch_penalty=1.0),
+    dict(horizon=16, method="auto"),
+])
+def test_predictive_g4_in_c_equals_python(tmp_path, kw):
+    py, c = mm.PredictiveOnOff(G4, **kw), compiled(mm.PredictiveOnOff(G4, **kw), tmp_path)
+    out = lockstep_costs(py, c, n=600 if kw["horizon"] > 9 else 1_000, seed=kw["horizon"],
+                         bad_every=53)
+    assert_same(out)
+    if kw == dict(horizon=8, method="auto"):
+        assert {"bnb", "enumerate"} <= set(out["method"])    # both branches of "auto"
+
+
+@needs_cc
+@pytest.mark.parametrize("kw", [
+    dict(horizon=4, method="enumerate"),
+    dict(horizon=3, method="bnb", keep="zero-input"),
+    dict(horizon=4, method="bnb", switch_penalty=5.0, supply_penalty=2.0),
+    dict(horizon=6, method="auto"),
+])
+def test_predictive_boucwen_in_c_equals_python(tmp_path, kw):
+    py, c = mm.PredictiveOnOff(BW, **kw), compiled(mm.PredictiveOnOff(BW, **kw), tmp_path)
+    out = lockstep_costs(py, c, n=400 if kw["horizon"] > 4 else 700, seed=1,
+                         bad_every=41, load_kg=2.0)
+    assert_same(out)
+
+
+@needs_cc
+def test_boucwen_jump_gate_and_state_estimate_match(tmp_path):
+    py, c = mm.PredictiveOnOff(BW, 4), compiled(mm.PredictiveOnOff(BW, 4), tmp_path)
+    ys = [40.0, 41.0, 43.0, 44.0, 70.0, 45.0, 46.0, 80.0, 81.0, 82.0, 83.0, 60.0, math.nan,
+          59.0, 1e300, 58.0]
+    for y in ys * 3:
+        a, b = py.step(y, 50.0), c.step(y, 50.0)
+        assert a is b
+        assert py.info.status == c.info.status
+        if py.info.status == "ok":
+            assert c_cost(c) == pytest.approx(py.info.extra["cost"], rel=1e-12)
+    assert py._jump_gate.rejected > 0
+
+
+@needs_cc
+def test_relay_three_state_and_asymmetric_band(tmp_path):
+    for kw in (dict(band=(1.0, 3.0)), dict(band=2.0, three_state=True)):
+        py = mm.RelayOnOff(**kw, Ts=0.1)
+        c = compiled(mm.RelayOnOff(**kw, Ts=0.1), tmp_path)
+        out = lockstep_costs(py, c, n=3_000, bad_every=29)
+        assert_same(out)
+
+
+@needs_cc
+def test_predictive_reset_and_first_step_at_rest(tmp_path):
+    py, c = mm.PredictiveOnOff(G4, 4), compiled(mm.PredictiveOnOff(G4, 4), tmp_path)
+    for _ in range(2):
+        for y in (30.0, 32.0, 35.0):
+            assert py.step(y, [60.0, 61.0]) is c.step(y, [60.0, 61.0])
+        py.reset()
+        c.reset()
+    assert c.step(math.nan, 40.0) is ValveMode.KEEP and c.info.status == "bad_measurement"
+    with pytest.raises(ValueError, match="finite"):
+        c.step(10.0, math.inf)
+
+
+def test_the_c_search_uses_pythons_pruning_slack():
+    from mpc_muscle.codegen.emitters import onoff_multi, onoff_predictive
+    from mpc_muscle.controllers.onoff import search
+
+    assert onoff_predictive.PRUNE_RTOL == onoff_multi.PRUNE_RTOL == search._PRUNE_RTOL
+
+
+def test_horizon_beyond_the_export_limit_is_refused(tmp_path):
+    P = round(math.log(MAX_LEAVES, 3)) + 1
+    with pytest.raises(ValueError, match=r"horizon: P = 13 gives 3\^13"):
+        mm.codegen.export(mm.PredictiveOnOff(G4, P, method="enumerate"), tmp_path)
+    # branch-and-bound at the same horizon is bounded by the interval bound: exported
+    mm.codegen.export(mm.PredictiveOnOff(G4, P, method="bnb"), tmp_path)
+
+
+@needs_cc
+@pytest.mark.parametrize("kw", [
+    dict(horizon=4),
+    dict(horizon=4, method="bnb"),
+    dict(horizon=6, method="enumerate", switch_penalty=2.0),
+    dict(horizon=7, method="enumerate"),
+    dict(horizon=8),
+    dict(horizon=9, method="bnb", supply_penalty=1.0),
+    dict(horizon=5, method="bnb", keep="zero-input"),
+])
+def test_predictive_second_order_arx_in_c_equals_python(tmp_path, kw):
+    py, c = mm.PredictiveOnOff(G3, **kw), compiled(mm.PredictiveOnOff(G3, **kw), tmp_path)
+    out = lockstep_costs(py, c, n=700, seed=1, bad_every=43, load_kg=1.0)
+    assert_same(out)
+
+
+@needs_cc
+def test_predictive_second_order_long_horizon_same_modes(tmp_path):
+    # P = 12: Python's last block has thousands of rows, and OpenBLAS's threaded product then
+    # rounds a few columns without fused multiply-adds: costs agree to ~1e-16 relative only
+    kw = dict(horizon=12, method="bnb")
+    py, c = mm.PredictiveOnOff(G3, **kw), compiled(mm.PredictiveOnOff(G3, **kw), tmp_path)
+    out = lockstep_costs(py, c, n=100, seed=2, bad_every=43, load_kg=1.0)
+    assert out["mode_py"] == out["mode_c"] and out["st_py"] == out["st_c"]
+    jp, jc = np.array(out["J_py"]), np.array(out["J_c"])
+    ok = ~np.isnan(jp)
+    assert np.allclose(jp[ok], jc[ok], rtol=1e-13, atol=0)
+
+
+def test_unsupported_models_are_refused_with_the_reason(tmp_path):
+    g = mm.ARX([1.2, -0.3, 0.05, 0.2], 3, 1, 1, 0.1)
+    with pytest.raises(ValueError, match="3-state ARX model cannot be exported"):
+        mm.codegen.export(mm.PredictiveOnOff(g, 4), tmp_path)
+    hyb = mm.HysteresisARX(G3, BW.boucwen, 0.98)
+    with pytest.raises(ValueError, match="ARX part has 2 states cannot be exported"):
+        mm.codegen.export(mm.PredictiveOnOff(hyb, 4), tmp_path)
+
+
+@needs_cc
+def test_generated_sources_have_no_allocation_or_io(tmp_path):
+    for ctrl in (mm.PredictiveOnOff(G4, 4), mm.PredictiveOnOff(BW, 4), mm.RelayOnOff()):
+        e = mm.codegen.export(ctrl, tmp_path, name="x")
+        src = e.sources[0].read_text()
+        assert "malloc" not in src and "printf" not in src and "stdio" not in src
+        c = e.compile()
+        us, ns = c.bench(np.full(200, 40.0), np.full((200, e.preview), 50.0))
+        assert set(np.unique(us)) <= {-1.0, 0.0, 1.0} and np.all(ns >= 0)
