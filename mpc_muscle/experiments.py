@@ -148,10 +148,52 @@ def tidy_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     return buf.getvalue()
 
 
+def _write_outputs(res: Comparison, outp: Path, confs: Sequence[ControllerConfig],
+                   loads: Sequence[float], *, figures: bool, report: bool,
+                   settings: Mapping[str, Any]) -> None:
+    """Write the tables, runs, figures and report of ``res`` to ``outp`` as one unit.
+
+    Everything is computed in memory first; each file is written atomically; the report,
+    which records the digests of the tables, comes last.
+    """
+    csv_text = tidy_csv(res.rows)
+    json_text = json.dumps(res.to_dict(), indent=1)
+    page = None
+    if report:
+        from . import report as rp
+
+        page = rp.build_report(
+            res.rows, res.runs, confs, loads=loads, skip=float(settings["skip"]),
+            settings=rp.settings_summary(float(settings["duration"]), int(settings["seed"]),
+                                         loads, float(settings["skip"]), settings["y_op"]),
+            figures=figures, files=["runs/<controller>_load<kg>.csv + .json"]
+            + ([f"compare_{g}_load{file_key(x)}.png + .pdf" for x in loads
+                for g in ("proportional", "onoff") if any(c.valves == g for c in confs)]
+               if figures else []),
+            digests={"compare.csv": rp.sha256_text(csv_text),
+                     "compare.json": rp.sha256_text(json_text)})
+    res.files.append(atomic_write_text(outp / "compare.csv", csv_text))
+    res.files.append(atomic_write_text(outp / "compare.json", json_text))
+    for (name, load), run in res.runs.items():
+        res.files.extend(run.save(outp / "runs" / f"{name}_load{file_key(load)}"))
+    if figures:
+        from .plotting import plot_tracking
+        for load in loads:
+            for group in ("proportional", "onoff"):
+                chosen = {c.name: res.runs[(c.name, float(load))] for c in confs
+                          if c.valves == group}
+                if chosen:
+                    res.files.extend(plot_tracking(
+                        chosen, outp / f"compare_{group}_load{file_key(load)}",
+                        title=f"thesis controllers on the virtual rig, load {load:g} kg"))
+    if page is not None:
+        res.files.append(atomic_write_text(outp / "report.html", page))
+
+
 def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
             loads: Sequence[float] = (0.0, 3.5), controllers: Sequence[str] | None = None, *,
             seed: int = 1, skip: float = SKIP, y_op: float | None = None,
-            figures: bool = True) -> Comparison:
+            figures: bool = True, report: bool = True) -> Comparison:
     """Run the thesis controllers on the rig for each load (Tables 5.2 + 5.4).
 
     Parameters
@@ -159,8 +201,9 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
     duration : float
         Length of each run [s] (default 30 s).
     out : path or None
-        Folder for ``compare.csv`` (tidy), ``compare.json``, each run's CSV + JSON and the
-        figures (PNG + PDF); None writes nothing.
+        Folder for ``compare.csv`` (tidy), ``compare.json``, each run's CSV + JSON, the
+        figures (PNG + PDF) and ``report.html`` (:mod:`mpc_muscle.report`); None writes
+        nothing.
     loads : sequence of float
         Loads [kg].
     controllers : sequence of str, optional
@@ -172,7 +215,11 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
     y_op : float, optional
         Operating point of the nominal models [mm] (default: each catalogue entry's).
     figures : bool
-        Write the figures.
+        Write the figures (and embed them in the report).
+    report : bool
+        Write ``report.html``: built before any file is written (a failing report writes
+        nothing), written last with the SHA-256 of ``compare.csv`` and ``compare.json``
+        (:func:`mpc_muscle.report.check_report`).
     """
     t0 = time.perf_counter()
     names = list(CONFIGURATIONS) if controllers is None else list(controllers)
@@ -191,21 +238,7 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
                          "Ts": c.Ts, **{k: m[k] for k in METRIC_KEYS}})
     res = Comparison(rows, runs)
     if out is not None:
-        outp = Path(out)
-        res.files.append(atomic_write_text(outp / "compare.csv", tidy_csv(rows)))
-        res.files.append(atomic_write_text(outp / "compare.json",
-                                           json.dumps(res.to_dict(), indent=1)))
-        for (name, load), run in runs.items():
-            res.files.extend(run.save(outp / "runs" / f"{name}_load{file_key(load)}"))
-        if figures:
-            from .plotting import plot_tracking
-            for load in loads:
-                for group, sel in (("proportional", "proportional"), ("onoff", "onoff")):
-                    chosen = {c.name: runs[(c.name, float(load))] for c in confs
-                              if c.valves == sel}
-                    if chosen:
-                        res.files.extend(plot_tracking(
-                            chosen, outp / f"compare_{group}_load{file_key(load)}",
-                            title=f"thesis controllers on the virtual rig, load {load:g} kg"))
+        _write_outputs(res, Path(out), confs, loads, figures=figures, report=report,
+                       settings={"duration": duration, "seed": seed, "skip": sk, "y_op": y_op})
     res.wall_time = time.perf_counter() - t0
     return res

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,6 +38,10 @@ from ._validate import finite_float, same_Ts
 from .exceptions import ReachWarning
 from .metrics import VALVE_DEAD_BAND, supply_time, switches, valve_mode_of
 from .references import Reference, as_reference
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 Array = NDArray[np.float64]
 
@@ -136,6 +140,26 @@ class Run:
             "step_time_p99": float(np.percentile(st, 99)),
             "fallbacks": int(np.count_nonzero(self.fallback[sel])),
         }
+
+    def plot(self, ax: Axes | None = None) -> Figure:
+        """Figure of the run, titled with its reference and Ts (see ``run_views.run_plot``).
+
+        ``ax`` given: reference and displacement [mm] drawn into it; else a new figure with
+        displacement, tracking error [mm] and command [V]. Selects no matplotlib backend.
+        """
+        from .run_views import run_plot
+
+        return run_plot(self, ax)
+
+    def to_pandas(self) -> Any:
+        """Return a ``DataFrame`` indexed by ``t [s]``, unit-suffixed columns, config in attrs.
+
+        Needs the optional pandas (``pip install mpc-muscle[pandas]``; ImportError naming it
+        otherwise); see ``run_views.run_to_pandas``.
+        """
+        from .run_views import run_to_pandas
+
+        return run_to_pandas(self)
 
     # -- persistence ------------------------------------------------------------------------
     def to_csv_text(self) -> str:

@@ -1,0 +1,321 @@
+"""The compare report: one self-contained HTML page (``report.html``) of a ``compare`` run.
+
+:func:`build_report` returns the page as text: the results table (units in the headers, a Ts
+column, every column defined), the best controller per load and metric, a tracking-error panel
+per controller, a valve-mode strip per On/Off controller, the tracking overview, the settings
+(each configuration's parameters, duration, seed, loads) and the package versions. Figures are
+embedded as base64 PNG and the CSS is inline; a Content-Security-Policy forbids any network
+access, and the page holds no script. The page records the SHA-256 of the ``compare.csv`` and
+``compare.json`` it was written with (``<meta name="mpc-muscle:...">``), which
+:func:`check_report` compares with the files beside it: ``compare`` writes the report last, so
+a run interrupted before it leaves a report that is refused against the new tables.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import hashlib
+import html
+import io
+import json
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .run_views import describe_reference
+from .sim import versions
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .configs import ControllerConfig
+    from .sim import Run
+
+__all__ = ["COLUMNS", "REPORT_NAME", "best_per_load", "build_report", "check_report",
+           "figure_data_uri", "settings_summary", "sha256_text"]
+
+REPORT_NAME = "report.html"
+#: files of a compare folder whose digest the report records
+DIGESTED = ("compare.csv", "compare.json")
+
+#: results-table columns: (row key, header, unit, scale, format, definition)
+COLUMNS: tuple[tuple[str, str, str, float, str, str], ...] = (
+    ("mean_abs_error", "mean |e|", "mm", 1.0, ".2f",
+     "mean of |e(k)| = |r(k) - l(k)| over t >= skip, r the reference and l the true "
+     "displacement of the rig (not the noisy measurement)"),
+    ("max_abs_error", "max |e|", "mm", 1.0, ".2f", "largest |e(k)| over t >= skip"),
+    ("rms_error", "RMS e", "mm", 1.0, ".2f", "root mean square of e(k) over t >= skip"),
+    ("supply_time", "Supply time", "s", 1.0, ".1f",
+     "time with the supply valve open (Supply mode) over t >= skip, a measure of the water "
+     "used (Table 5.4); a proportional command counts as Supply above +0.3 V"),
+    ("switches", "switches", "-", 1.0, "d",
+     "number of valve-mode changes (Supply / Keep / Discharge) over t >= skip (Table 5.4)"),
+    ("step_time_median", "step median", "ms", 1e3, ".3f",
+     "median wall time of one controller.step() call on this machine"),
+    ("step_time_p99", "step p99", "ms", 1e3, ".3f",
+     "99th percentile of the wall time of controller.step() on this machine"),
+)
+
+_CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:1.5em auto;
+max-width:1250px;padding:0 1em;color:#222;line-height:1.4}
+h1{font-size:1.5em;margin-bottom:.2em}h2{font-size:1.2em;border-bottom:1px solid #ccc;
+margin-top:1.6em}h3{font-size:1.02em}
+table{border-collapse:collapse;margin:.6em 0;font-size:.88em}
+th,td{border:1px solid #ccc;padding:.25em .55em;text-align:right;vertical-align:top}
+th{background:#f0f0f0}td.name,th.name{text-align:left}
+td.best{background:#d9f2d9;font-weight:bold}
+tr.load-start td{border-top:2px solid #888}
+.meta{color:#555;font-size:.9em}dl{font-size:.88em}dt{font-weight:bold;margin-top:.3em}
+dd{margin-left:1.5em}figure{margin:1em 0}figure img{max-width:100%;height:auto;
+border:1px solid #eee}figcaption{font-size:.85em;color:#444}
+code{font-size:.9em;background:#f6f6f6;padding:0 .2em}nav a{margin-right:1em}
+"""
+
+
+def sha256_text(text: str) -> str:
+    """Return the SHA-256 (hex) of ``text`` encoded as UTF-8, as the files are written."""
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def figure_data_uri(fig: Figure, dpi: int = 100) -> str:
+    """Return ``fig`` rendered as PNG (Agg, whatever the backend) in a ``data:`` URI.
+
+    A figure with a layout engine (the plotting module's own) is drawn once, as laid out;
+    others are cropped to their content (``bbox_inches="tight"``, a second draw).
+    """
+    buf = io.BytesIO()
+    tight = None if fig.get_layout_engine() is not None else "tight"
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches=tight)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _e(x: Any) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _key(load: float) -> str:
+    return f"{float(load):g}"
+
+
+def best_per_load(rows: Sequence[Mapping[str, Any]]
+                  ) -> dict[str, dict[str, tuple[list[str], float]]]:
+    """Return ``{load [kg] as str: {metric: ([best controllers], value)}}`` (lowest wins).
+
+    Every metric of :data:`COLUMNS` is better when smaller; ties name every controller.
+    """
+    out: dict[str, dict[str, tuple[list[str], float]]] = {}
+    for load in dict.fromkeys(_key(r["load_kg"]) for r in rows):
+        sel = [r for r in rows if _key(r["load_kg"]) == load]
+        out[load] = {}
+        for key, *_ in COLUMNS:
+            best = min(float(r[key]) for r in sel)
+            out[load][key] = ([str(r["controller"]) for r in sel if float(r[key]) == best],
+                              best)
+    return out
+
+
+def _fmt(value: Any, scale: float, fmt: str) -> str:
+    return format(int(value), "d") if fmt == "d" else format(float(value) * scale, fmt)
+
+
+def _results_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    best = best_per_load(rows)
+    head = ['<th class="name">controller</th>', "<th>load [kg]</th>", "<th>Ts [s]</th>"]
+    head += [f"<th>{_e(h)} [{_e(u)}]</th>" for _, h, u, *_ in COLUMNS]
+    body, last = [], None
+    for r in rows:
+        load = _key(r["load_kg"])
+        cells = [f'<td class="name" title="{_e(r.get("label", ""))}">{_e(r["controller"])}</td>',
+                 f"<td>{_e(load)}</td>", f"<td>{float(r['Ts']):g}</td>"]
+        for key, _, _, scale, fmt, _ in COLUMNS:
+            cls = ' class="best"' if str(r["controller"]) in best[load][key][0] else ""
+            cells.append(f"<td{cls}>{_fmt(r[key], scale, fmt)}</td>")
+        start = ' class="load-start"' if last is not None and load != last else ""
+        last = load
+        body.append(f"<tr{start}>{''.join(cells)}</tr>")
+    return (f'<table id="results-table"><thead><tr>{"".join(head)}</tr></thead>'
+            f"<tbody>{''.join(body)}</tbody></table>")
+
+
+def _definitions(skip: float) -> str:
+    items = [("controller", "configuration name; its settings are listed under Settings"),
+             ("load [kg]", "mass hanging from the muscle"),
+             ("Ts [s]", "sampling period of controller and rig: PI, PI-retuned and the "
+              "one-point MPC run at 0.01 s, the others at 0.1 s (as in the thesis)")]
+    items += [(f"{h} [{u}]", d) for _, h, u, _, _, d in COLUMNS]
+    items.append(("skip", f"metrics leave out the start-up from rest, t < {skip:g} s"))
+    dl = "".join(f"<dt>{_e(k)}</dt><dd>{_e(v)}</dd>" for k, v in items)
+    return (f'<dl id="definitions">{dl}</dl><p class="meta">A green cell is the best (lowest) '
+            "value of its column for that load.</p>")
+
+
+def _best_table(rows: Sequence[Mapping[str, Any]]) -> str:
+    best = best_per_load(rows)
+    loads = list(best)
+    head = '<th class="name">metric</th>' + "".join(f"<th>load {_e(x)} kg</th>" for x in loads)
+    body = []
+    for key, h, u, scale, fmt, _ in COLUMNS:
+        cells = "".join(f'<td class="name">{_e(", ".join(best[x][key][0]))} '
+                        f"({_fmt(best[x][key][1], scale, fmt)} {_e(u)})</td>" for x in loads)
+        body.append(f'<tr><td class="name">{_e(h)} [{_e(u)}]</td>{cells}</tr>')
+    return (f'<table id="best-table"><thead><tr>{head}</tr></thead>'
+            f"<tbody>{''.join(body)}</tbody></table><p class=\"meta\">The lowest value of "
+            "each metric per load (ties name every controller). A short Supply time or few "
+            "switches count only together with a small error; step times depend on the "
+            "machine.</p>")
+
+
+def _figure(fig: Figure, alt: str, caption: str) -> str:
+    return (f'<figure><img src="{figure_data_uri(fig)}" alt="{_e(alt)}">'
+            f"<figcaption>{_e(caption)}</figcaption></figure>")
+
+
+def _figures(runs: Mapping[tuple[str, float], Run], configs: Sequence[ControllerConfig],
+             loads: Sequence[float], skip: float) -> dict[str, str]:
+    """HTML of the error panels, valve-mode strips and tracking overviews, per section."""
+    from .plotting import plot_errors, plot_tracking, plot_valve_modes
+
+    out = {"errors": "", "modes": "", "tracking": ""}
+    for load in loads:
+        sel = {c.name: runs[(c.name, float(load))] for c in configs}
+        ref = describe_reference(next(iter(sel.values())).config.get("reference"))
+        where = f"load {load:g} kg, {ref}"
+        out["errors"] += _figure(
+            plot_errors(sel, skip=skip, title=f"tracking error e = r - l, {where}"),
+            f"tracking error per controller, load {load:g} kg",
+            f"Tracking error e = r - l [mm] of each controller, {where}. Each panel has its "
+            "own scale; the grey band is +-1 mm; shaded: start-up, not in the metrics.")
+        onoff = {c.name: sel[c.name] for c in configs if c.valves == "onoff"}
+        if onoff:
+            out["modes"] += _figure(
+                plot_valve_modes(onoff, title=f"valve modes, {where}"),
+                f"valve modes of the On/Off controllers, load {load:g} kg",
+                f"Valve mode of each On/Off controller against time, {where}: Supply (PV1 "
+                "open), Keep (both closed), Discharge (PV2 open).")
+        out["tracking"] += _figure(
+            plot_tracking(sel, title=f"load {load:g} kg"),
+            f"tracking overview, load {load:g} kg",
+            f"Reference and true displacement [mm] (top), command [V] (bottom), {where}.")
+    return out
+
+
+def _kv_table(pairs: Sequence[tuple[str, Any]], table_id: str) -> str:
+    body = "".join(f'<tr><td class="name">{_e(k)}</td><td class="name">{_e(v)}</td></tr>'
+                   for k, v in pairs)
+    return f'<table id="{table_id}"><tbody>{body}</tbody></table>'
+
+
+def _configs_table(configs: Sequence[ControllerConfig]) -> str:
+    head = "".join(f'<th class="name">{h}</th>' for h in
+                   ("name", "kind", "Ts [s]", "valves", "model", "parameters", "label",
+                    "thesis source"))
+    body = []
+    for c in configs:
+        params = ", ".join(f"{k} = {v!r}" for k, v in c.params) or "(kind defaults)"
+        cells = [c.name, c.kind, f"{c.Ts:g}", c.valves, c.model or "-", params, c.label,
+                 c.source]
+        body.append("<tr>" + "".join(f'<td class="name">{_e(x)}</td>' for x in cells)
+                    + "</tr>")
+    return (f'<table id="configurations"><thead><tr>{head}</tr></thead>'
+            f"<tbody>{''.join(body)}</tbody></table>")
+
+
+def _settings(runs: Mapping[tuple[str, float], Run], settings: Mapping[str, Any],
+              loads: Sequence[float]) -> list[tuple[str, Any]]:
+    pairs: list[tuple[str, Any]] = [(k, v) for k, v in settings.items()]
+    for load in loads:
+        run = next(r for (_, ld), r in runs.items() if ld == float(load))
+        pairs.append((f"reference, load {load:g} kg",
+                      describe_reference(run.config.get("reference"))))
+    return pairs
+
+
+def build_report(rows: Sequence[Mapping[str, Any]], runs: Mapping[tuple[str, float], Run],
+                 configs: Sequence[ControllerConfig], *, settings: Mapping[str, Any],
+                 loads: Sequence[float], skip: float, figures: bool = True,
+                 digests: Mapping[str, str] | None = None, files: Sequence[str] = ()) -> str:
+    """Return the compare report as one self-contained HTML page (text).
+
+    Parameters
+    ----------
+    rows, runs : the ``Comparison`` rows (one per controller and load) and its runs, keyed by
+        ``(configuration name, load [kg])``.
+    configs : the configurations run, in table order.
+    settings : run settings shown as given (duration [s], seed, loads [kg], skip [s], ...).
+    loads : loads [kg], in order.
+    skip : start-up [s] left out of the metrics (shaded in the error panels).
+    figures : embed the figures (error panels, valve modes, tracking); else the tables only.
+    digests : ``{file name: SHA-256}`` of the outputs written with the report.
+    files : names of the other outputs, listed at the end.
+    """
+    now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+    vers = versions()
+    metas = "".join(f'<meta name="mpc-muscle:{_e(k)}-sha256" content="{_e(v)}">'
+                    for k, v in (digests or {}).items())
+    figs = _figures(runs, configs, loads, skip) if figures else None
+    none = '<p class="meta">Figures skipped (compare with figures=False / --no-figures).</p>'
+    sections = [
+        ("results", "Results", _results_table(rows) + "<h3>Column definitions</h3>"
+         + _definitions(skip)),
+        ("best", "Best controller per load and metric", _best_table(rows)),
+        ("errors", "Tracking error per controller", figs["errors"] if figs else none),
+        ("modes", "Valve modes of the On/Off controllers",
+         (figs["modes"] or '<p class="meta">No On/Off controller was run.</p>') if figs
+         else none),
+        ("tracking", "Tracking overview", figs["tracking"] if figs else none),
+        ("settings", "Settings", _kv_table(_settings(runs, settings, loads), "run-settings")
+         + "<h3>Configurations</h3>" + _configs_table(configs)),
+        ("versions", "Versions", _kv_table(list(vers.items()), "versions")),
+        ("files", "Outputs", _kv_table([(k, f"SHA-256 {v}") for k, v in
+                                        (digests or {}).items()]
+                                       + [(f, "") for f in files], "outputs")),
+    ]
+    nav = "".join(f'<a href="#{sid}">{_e(title)}</a>' for sid, title, _ in sections)
+    body = "".join(f'<section id="{sid}"><h2>{_e(title)}</h2>{content}</section>'
+                   for sid, title, content in sections)
+    ctrl = ", ".join(c.name for c in configs)
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; "
+            "img-src data:; style-src 'unsafe-inline'\">"
+            '<meta name="viewport" content="width=device-width, initial-scale=1">'
+            f'<meta name="generator" content="mpc-muscle {_e(vers.get("mpc-muscle", "?"))}">'
+            f"{metas}<title>mpc-muscle compare: thesis controllers on the virtual rig</title>"
+            f"<style>{_CSS}</style></head><body>"
+            "<h1>Thesis controllers on the virtual rig (Tables 5.2 + 5.4)</h1>"
+            f'<p class="meta">{_e(now)}; controllers {_e(ctrl)}; loads '
+            f"{_e(', '.join(f'{x:g}' for x in loads))} kg; metrics from t = {skip:g} s. "
+            f"Settings and versions at the end.</p><nav>{nav}</nav>{body}</body></html>\n")
+
+
+_META = re.compile(r'<meta name="mpc-muscle:(?P<name>[^"]+)-sha256" content="(?P<d>[0-9a-f]+)">')
+
+
+def check_report(folder: str | Path) -> dict[str, bool]:
+    """Return ``{file: matches}`` for each output whose digest ``folder/report.html`` records.
+
+    ``True`` where the file beside the report has the SHA-256 the report was written with;
+    ``False`` where it differs or is missing (the report belongs to another compare run).
+    """
+    f = Path(folder)
+    text = (f / REPORT_NAME).read_text(encoding="utf-8")
+    out = {}
+    for m in _META.finditer(text):
+        p = f / html.unescape(m["name"])
+        out[m["name"]] = p.is_file() and hashlib.sha256(p.read_bytes()).hexdigest() == m["d"]
+    return out
+
+
+def settings_summary(duration: float, seed: int, loads: Sequence[float], skip: float,
+                     y_op: float | None) -> dict[str, Any]:
+    """Return the run settings of a compare as the report lists them (units in the keys)."""
+    return {"duration [s]": f"{duration:g}", "seed": seed,
+            "loads [kg]": ", ".join(f"{x:g}" for x in loads),
+            "metrics from (skip) [s]": f"{skip:g}",
+            "nominal model operating point y_op [mm]": "catalogue entry's" if y_op is None
+            else f"{y_op:g}", "rig": "VirtualRig(load_kg, Ts, valves, seed)",
+            "settings (JSON)": json.dumps({"duration": duration, "seed": seed,
+                                           "loads": list(map(float, loads)), "skip": skip,
+                                           "y_op": y_op})}

@@ -1,0 +1,218 @@
+"""``compare``'s report.html: self-contained, complete, written as a unit, loads in a browser.
+
+The browser test renders the page in headless Chromium (Debian's ``chromium`` package) and
+skips with the reason when no Chromium is installed.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import shutil
+import subprocess
+import warnings
+from html import escape
+from html.parser import HTMLParser
+
+import numpy as np
+import pytest
+
+from mpc_muscle import report as rp
+from mpc_muscle.experiments import CONFIGURATIONS, compare
+from mpc_muscle.sim import versions
+
+DURATION = 6.0
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+class _Page(HTMLParser):
+    """Tags with their attributes, and the text of every table cell by table id."""
+
+    def __init__(self):
+        super().__init__()
+        self.tags, self.tables, self._table, self._cell = [], {}, None, None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        self.tags.append((tag, a))
+        if tag == "table":
+            self._table = a.get("id", "")
+            self.tables[self._table] = []
+        elif tag == "tr" and self._table is not None:
+            self.tables[self._table].append([])
+        elif tag in ("td", "th") and self._table is not None:
+            self._cell = []
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self.tables[self._table][-1].append("".join(self._cell).strip())
+            self._cell = None
+        elif tag == "table":
+            self._table = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+@pytest.fixture(scope="module")
+def compared(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compare")
+    with warnings.catch_warnings():   # the On/Off models' ReachWarning under load
+        warnings.simplefilter("ignore")
+        res = compare(DURATION, out, seed=3)
+    return out, res
+
+
+def _page(out):
+    p = _Page()
+    p.feed((out / "report.html").read_text(encoding="utf-8"))
+    return p
+
+
+def test_report_is_self_contained(compared):
+    out, res = compared
+    assert out / "report.html" in res.files and res.files[-1] == out / "report.html"
+    text = (out / "report.html").read_text(encoding="utf-8")
+    page = _page(out)
+    tags = {t for t, _ in page.tags}
+    assert "script" not in tags and "link" not in tags and "iframe" not in tags
+    imgs = [a for t, a in page.tags if t == "img"]
+    assert imgs
+    for a in imgs:
+        src = a["src"]
+        assert src.startswith("data:image/png;base64,") and a.get("alt")
+        assert base64.b64decode(src.split(",", 1)[1])[:8] == PNG
+    for _, a in page.tags:
+        for key in ("src", "href"):
+            assert not re.match(r"^(https?:)?//", a.get(key, "")), a
+    assert "default-src 'none'" in text and "url(" not in text and "@import" not in text
+
+
+def test_report_holds_the_table_best_figures_settings_and_versions(compared):
+    out, res = compared
+    page = _page(out)
+    head, *rows = page.tables["results-table"]
+    assert head[:3] == ["controller", "load [kg]", "Ts [s]"]
+    assert all(re.search(r"\[(mm|s|ms|-)\]$", h) for h in head[3:]), head
+    assert len(rows) == 2 * len(CONFIGURATIONS)
+    ts = {r[0]: float(r[2]) for r in rows}
+    assert ts["PI"] == ts["MPC-1pt"] == ts["PI-retuned"] == 0.01
+    assert ts["MPC"] == ts["AMPC"] == ts["OnOff-pred"] == 0.1
+    mean_ampc = float(next(r for r in rows if r[0] == "AMPC" and r[1] == "0")[3])
+    assert mean_ampc == pytest.approx(res.to_dict()["AMPC"]["0"]["mean_abs_error"], abs=5e-3)
+    text = (out / "report.html").read_text(encoding="utf-8")
+    defs = re.search(r'<dl id="definitions">(.*?)</dl>', text, re.S).group(1)
+    for h in head:                                   # every column is defined
+        assert f"<dt>{escape(h)}</dt>" in defs, h
+    best = page.tables["best-table"]
+    assert best[0] == ["metric", "load 0 kg", "load 3.5 kg"] and len(best) == 1 + 7
+    for load in ("0", "3.5"):                        # best = lowest, from the rows
+        lowest = min((r for r in res.rows if f"{r['load_kg']:g}" == load),
+                     key=lambda r: r["rms_error"])
+        col = best[0].index(f"load {load} kg")
+        assert best[3][col].startswith(lowest["controller"])
+    # an error panel figure per load, a valve-mode strip per load, tracking overview per load
+    alts = [a["alt"] for t, a in page.tags if t == "img"]
+    for load in ("0", "3.5"):
+        assert f"tracking error per controller, load {load} kg" in alts
+        assert f"valve modes of the On/Off controllers, load {load} kg" in alts
+    settings = dict(r for r in page.tables["run-settings"])
+    assert settings["duration [s]"] == "6" and settings["seed"] == "3"
+    assert settings["loads [kg]"] == "0, 3.5"
+    conf = page.tables["configurations"]
+    assert {r[0] for r in conf[1:]} == set(CONFIGURATIONS)
+    assert any("Hp = 5" in r[5] for r in conf[1:])
+    assert dict(page.tables["versions"]) == versions()
+
+
+def test_report_records_the_tables_it_was_written_with(compared):
+    out, _ = compared
+    assert rp.check_report(out) == {"compare.csv": True, "compare.json": True}
+    tmp = out.parent / "mismatch"
+    shutil.copytree(out, tmp)
+    (tmp / "compare.csv").write_text("controller\n")
+    assert rp.check_report(tmp) == {"compare.csv": False, "compare.json": True}
+
+
+def test_a_failing_report_writes_nothing(tmp_path, monkeypatch):
+    def boom(*a, **k):
+        raise RuntimeError("report failed")
+
+    monkeypatch.setattr(rp, "build_report", boom)
+    with pytest.raises(RuntimeError, match="report failed"):
+        compare(1.0, tmp_path / "out", loads=(0.0,), controllers=["PI"])
+    assert not (tmp_path / "out").exists()
+
+
+def test_report_without_figures_still_has_tables(tmp_path):
+    res = compare(1.0, tmp_path, loads=(0.0,), controllers=["PI", "OnOff-relay"],
+                  figures=False)
+    page = _page(tmp_path)
+    assert not [t for t, _ in page.tags if t == "img"] and len(page.tables["results-table"]) == 3
+    assert not list(tmp_path.glob("*.png")) and tmp_path / "report.html" in res.files
+    assert compare(1.0, tmp_path / "no", loads=(0.0,), controllers=["PI"],
+                   report=False).files and not (tmp_path / "no" / "report.html").exists()
+
+
+def _chromium():
+    for name in ("chromium", "chromium-browser", "google-chrome", "chrome"):
+        exe = shutil.which(name)
+        if exe:
+            return exe
+    pytest.skip("no Chromium to render report.html headless (Debian: apt-get install "
+                "chromium); the static checks above still ran")
+
+
+def _browser(exe, tmp_path, *args):
+    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+           "--no-first-run", "--disable-extensions", f"--user-data-dir={tmp_path / 'profile'}",
+           *args]
+    env = {**os.environ, "HOME": str(tmp_path)}
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=env)
+
+
+#: appended to a copy of the page (its policy extended by inline scripts only): after load,
+#: the count of images and those that did not decode, and the tables, as a body attribute
+_CHECK = """<script>window.addEventListener('load', function () {
+  var imgs = Array.prototype.slice.call(document.images);
+  var bad = imgs.filter(function (i) { return !(i.complete && i.naturalWidth > 0); });
+  document.body.setAttribute('data-check', JSON.stringify({images: imgs.length,
+    broken: bad.map(function (i) { return i.alt; }),
+    data: imgs.every(function (i) { return i.src.indexOf('data:image/png;base64,') === 0; }),
+    rows: document.querySelectorAll('#results-table tbody tr').length,
+    width: imgs.map(function (i) { return i.naturalWidth; })}));
+});</script>"""
+
+
+def test_report_renders_in_headless_chromium(compared, tmp_path):
+    exe = _chromium()
+    out, _ = compared
+    text = (out / "report.html").read_text(encoding="utf-8")
+    probe = tmp_path / "probe.html"
+    probe.write_text(text.replace("default-src 'none';", "default-src 'none'; script-src "
+                                  "'unsafe-inline';").replace("</body>", _CHECK + "</body>"),
+                     encoding="utf-8")
+    res = _browser(exe, tmp_path, "--virtual-time-budget=10000", "--dump-dom",
+                   probe.as_uri())
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert 'id="results-table"' in res.stdout and "Column definitions" in res.stdout
+    m = re.search(r"data-check=\"([^\"]*)\"", res.stdout)
+    assert m, "the inline check did not run: " + res.stdout[:500]
+    check = json.loads(m.group(1).replace("&quot;", '"'))
+    assert check["images"] >= 6 and check["broken"] == [] and check["data"], check
+    assert check["rows"] == 2 * len(CONFIGURATIONS) and min(check["width"]) > 100
+    # the page itself (policy intact, no script): a screenshot that is not blank
+    shot = tmp_path / "report.png"
+    res = _browser(exe, tmp_path, f"--screenshot={shot}", "--window-size=1400,3000",
+                   (out / "report.html").as_uri())
+    assert res.returncode == 0 and shot.exists(), res.stderr[-2000:]
+    from matplotlib.image import imread
+
+    img = np.asarray(imread(shot))[..., :3]
+    assert img.shape[:2] == (3000, 1400)
+    ink = np.mean(img.min(axis=2) < 0.9)         # share of pixels that are not near-white
+    assert 0.03 < ink < 0.9, ink
+    assert img.std() > 0.05
