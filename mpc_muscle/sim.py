@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from ._io import atomic_write_text
 from ._validate import finite_float, same_Ts
+from .controllers.base import preview_length
 from .exceptions import ReachWarning
 from .metrics import VALVE_DEAD_BAND, supply_time, switches, valve_mode_of
 from .references import Reference, as_reference
@@ -326,8 +327,7 @@ def _reference_samples(reference: Any, controller: Any, preview: int | None, Ts:
                        n: int) -> tuple[Reference, int, Array]:
     """Return ``(reference, preview length H, r(0 .. n + H) [mm])`` for ``n`` samples."""
     ref: Reference = as_reference(reference, Ts)
-    H = int(preview or getattr(controller, "Hp", None) or getattr(controller, "horizon", None)
-            or 1)
+    H = int(preview or preview_length(controller))
     r_all = ref(np.arange(n + H + 1) * Ts)
     if not np.all(np.isfinite(r_all)):
         raise ValueError("reference must be finite [mm]")

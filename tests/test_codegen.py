@@ -104,3 +104,23 @@ def test_compiled_controller_runs_in_the_realtime_loop(tmp_path):
     assert a.overruns == b.overruns == 0
     np.testing.assert_array_equal(a.command, b.command)
     assert np.abs(40.0 - b.measured[-50:]).mean() < 2.0
+
+
+@needs_cc
+def test_compiled_mpc_gets_its_preview_in_simulate_and_the_loop(tmp_path):
+    # the loops feed a compiled controller its horizon's preview (not one sample): the exported
+    # exact MPC then gives the Python exact MPC's commands
+    from mpc_muscle.realtime.clocks import SimulatedClock
+
+    conf = mm.configs.resolve("MPC", solver="active-set")
+    c = compiled(conf.build(), tmp_path)
+    assert c.preview == 5 and mm.controllers.base.preview_length(c) == 5
+    ref = mm.references.thesis_sine(0.0)
+    a = mm.simulate(mm.VirtualRig(Ts=0.1, seed=3), conf.build(), ref, 20.0)
+    b = mm.simulate(mm.VirtualRig(Ts=0.1, seed=3), c, ref, 20.0)
+    assert np.max(np.abs(a.command - b.command)) <= 1e-9
+    la = mm.run_realtime(mm.VirtualRig(Ts=0.1, seed=3), conf.build(), ref, 100,
+                         clock=SimulatedClock(), seed=3)
+    lb = mm.run_realtime(mm.VirtualRig(Ts=0.1, seed=3), c, ref, 100, clock=SimulatedClock(),
+                         seed=3)
+    assert np.max(np.abs(la.command - lb.command)) <= 1e-9

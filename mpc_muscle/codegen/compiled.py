@@ -33,6 +33,9 @@ class CompiledController(Controller):
     ----------
     Ts, u_min, u_max : float
         As the exported controller's [s], [V].
+    preview : int
+        Reference preview ``step`` reads [samples] (the exported controller's horizon);
+        ``simulate`` and the real-time loop feed that many values.
     state_bytes, table_bytes : int
         Size of the C state struct and of the constant tables [bytes].
     library : Path
@@ -61,6 +64,7 @@ class CompiledController(Controller):
         self._bench_fn.argtypes = [ctypes.c_void_p, _DP, _DP, ctypes.c_int, _DP, _DP]
         self._state = ctypes.create_string_buffer(max(self.state_bytes, 1))
         self._sp = ctypes.cast(self._state, ctypes.c_void_p)
+        self.preview = int(exported.preview)
         self._r = np.zeros(exported.preview)
         self._rp = self._r.ctypes.data_as(_DP)
         self._status = ctypes.c_int(0)

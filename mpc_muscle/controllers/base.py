@@ -98,6 +98,19 @@ def model_matrices(model: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]
     return A, B, C, na
 
 
+def preview_length(controller: Any) -> int:
+    """Reference preview a controller reads [samples]: ``preview``, ``Hp``, ``horizon``, or 1.
+
+    A compiled controller (:mod:`mpc_muscle.codegen`) states its ``preview``; the Python
+    controllers their horizon. The closed loop and the real-time loop feed that many values.
+    """
+    for name in ("preview", "Hp", "horizon"):
+        v = getattr(controller, name, None)
+        if isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1:
+            return int(v)
+    return 1
+
+
 def reference_preview(r: ArrayLike | float, H: int) -> NDArray[np.float64]:
     """Return the preview ``r(k+1) .. r(k+H)`` as an array of length ``H`` [mm].
 

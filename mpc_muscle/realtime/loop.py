@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._validate import finite_float, positive_float, positive_int
+from ..controllers.base import preview_length
 from .clocks import MonotonicClock
 from .devices import DEFAULT_Y_RANGE
 from .monitors import (
@@ -163,8 +164,7 @@ class RealtimeLoop:
         self.saturation_timeout = (None if saturation_timeout is None else
                                    positive_float("saturation_timeout", saturation_timeout, "s"))
         self.saturation_margin = finite_float("saturation_margin", saturation_margin, "mm", lo=0.0)
-        self.preview = int(preview or getattr(controller, "Hp", None)
-                           or getattr(controller, "horizon", None) or 1)
+        self.preview = int(preview or preview_length(controller))
         positive_int("preview", self.preview)
         self.u_min = float(getattr(controller, "u_min", -10.0))
         self.u_max = float(getattr(controller, "u_max", 10.0))
