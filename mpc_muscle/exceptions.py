@@ -28,6 +28,13 @@ class SolverError(MpcMuscleError, RuntimeError):
     """A numerical solver failed in a way that cannot be recovered from."""
 
 
+class CompileError(SolverError):
+    """The C compiler refused generated code (the message holds the command and its output).
+
+    A :class:`SolverError` (an exported controller that cannot be built cannot run).
+    """
+
+
 class MpcMuscleWarning(UserWarning):
     """Base class of mpc_muscle warnings."""
 

@@ -7,13 +7,17 @@ import math
 import shutil
 
 import numpy as np
-import pytest
 
 import mpc_muscle as mm
 from mpc_muscle.valve_mode import ValveMode
 
 HAVE_CC = any(shutil.which(c) for c in ("cc", "gcc", "clang"))
-needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler (cc / gcc / clang) on PATH")
+try:      # the benchmarks import this module too, without pytest
+    import pytest
+
+    needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler (cc / gcc / clang) on PATH")
+except ImportError:  # pragma: no cover
+    pass
 
 #: measurements a sensor fault can produce: NaN, infinities, absurd magnitudes
 ABSURD = (math.nan, math.inf, -math.inf, 1e300, -1e300, 1e7, -2e6)

@@ -193,3 +193,17 @@ def test_compiled_rebuild_refuses_a_non_finite_estimate_and_keeps_the_model(g3):
     assert a._compiled_rebuild(np.array([np.inf, 0.1, 0.2])) is False
     np.testing.assert_array_equal(a._A_t, A0)
     np.testing.assert_array_equal(a.condensed.H, H0)
+
+
+def test_a_bad_reference_raises_before_the_estimate_moves(g3):
+    a = AdaptiveMPC(g3, Hp=5, Hu=5, solver="active-set")
+    b = AdaptiveMPC(g3, Hp=5, Hu=5, solver="active-set")
+    for k in range(20):
+        a.step(10.0 + k, 40.0)
+        b.step(10.0 + k, 40.0)
+    for bad in (np.nan, [30.0, np.inf], []):
+        with pytest.raises(ValueError, match="r must"):
+            a.step(35.0, bad)
+    for k in range(30):
+        assert a.step(30.0 + 0.1 * k, 40.0) == b.step(30.0 + 0.1 * k, 40.0)
+    np.testing.assert_array_equal(a.rls.theta, b.rls.theta)

@@ -44,7 +44,7 @@ def test_export_refuses_a_controller_it_cannot_export(tmp_path):
 
 def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch):
     e = mm.codegen.export(mm.PI(1.0, 1.0, 0.01), tmp_path)
-    monkeypatch.setenv("CC", "no-such-compiler")
+    monkeypatch.delenv("CC", raising=False)
     monkeypatch.setenv("PATH", str(tmp_path))
     with pytest.raises(ValueError, match="no C compiler found"):
         e.compile()
@@ -124,3 +124,43 @@ def test_compiled_mpc_gets_its_preview_in_simulate_and_the_loop(tmp_path):
     lb = mm.run_realtime(mm.VirtualRig(Ts=0.1, seed=3), c, ref, 100, clock=SimulatedClock(),
                          seed=3)
     assert np.max(np.abs(la.command - lb.command)) <= 1e-9
+
+
+def test_header_states_units_bounds_and_c_linkage(tmp_path):
+    e = mm.codegen.export(mm.PI(0.65, 12.12, 0.01, u_min=-5.0, u_max=8.0), tmp_path)
+    h = e.header.read_text()
+    assert 'extern "C"' in h and "pi_TS" in h and "/* 0.01 */" in h
+    assert "pi_U_MIN (-0x1.4" in h and "/* -5 */" in h and "/* 8 */" in h
+    assert "pi_MODE_KEEP" not in h            # a voltage controller
+    assert "must not be NULL" in h and "ffast-math" in h
+
+
+@pytest.mark.parametrize("name", ["int", "_x", "while"])
+def test_export_refuses_keywords_and_reserved_names(tmp_path, name):
+    with pytest.raises(ValueError, match="not a keyword"):
+        mm.codegen.export(mm.PI(1.0, 1.0, 0.01), tmp_path, name=name)
+
+
+@needs_cc
+def test_relative_output_directory_compiles(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    c = mm.codegen.export(mm.PI(0.65, 12.12, 0.01), "out/pi_c").compile()
+    assert c.step(10.0, 20.0) == mm.PI(0.65, 12.12, 0.01).step(10.0, 20.0)
+
+
+def test_an_unresolvable_compiler_is_named(tmp_path, monkeypatch):
+    e = mm.codegen.export(mm.PI(1.0, 1.0, 0.01), tmp_path)
+    monkeypatch.setenv("CC", "arm-none-eabi-gcc-missing")
+    with pytest.raises(ValueError, match="CC = 'arm-none-eabi-gcc-missing' is not an"):
+        e.compile()
+    monkeypatch.delenv("CC")
+    with pytest.raises(ValueError, match="compiler = '/nonexistent/gcc'"):
+        e.compile(compiler="/nonexistent/gcc")
+
+
+@needs_cc
+def test_a_compiler_error_is_a_compile_error(tmp_path):
+    e = mm.codegen.export(mm.PI(1.0, 1.0, 0.01), tmp_path)
+    e.sources[0].write_text(e.sources[0].read_text() + "\nstatic int unused_thing;\n")
+    with pytest.raises(mm.exceptions.CompileError, match="unused_thing"):
+        e.compile()

@@ -55,13 +55,24 @@ size_t @P@_state_bytes(void) { return sizeof(@P@_state); }
 """
 
 
-def find_compiler() -> str:
-    """Path of the C compiler (``$CC``, else ``cc``, ``gcc``, ``clang``); ValueError if none."""
-    for cand in (os.environ.get("CC"), "cc", "gcc", "clang"):
+def find_compiler(compiler: str | None = None) -> str:
+    """Path of the C compiler: ``compiler``, else ``$CC``, else ``cc``, ``gcc``, ``clang``.
+
+    An explicit ``compiler`` or ``$CC`` that does not resolve is a ValueError naming it (no
+    silent fall-back to the host compiler when a cross compiler was asked for); so is finding
+    none.
+    """
+    for what, cand in (("compiler", compiler), ("$CC", os.environ.get("CC"))):
         if cand:
             path = shutil.which(cand)
-            if path:
-                return path
+            if path is None:
+                raise ValueError(f"{what} = {cand!r} is not an executable on PATH (give a "
+                                 f"single program; put flags in extra_flags)")
+            return path
+    for cand in ("cc", "gcc", "clang"):
+        path = shutil.which(cand)
+        if path:
+            return path
     raise ValueError("no C compiler found: set CC or install gcc (Debian: apt-get install gcc) "
                      "to compile an exported controller; export() itself needs none")
 
@@ -79,9 +90,9 @@ class Export:
         ``NAME.h``.
     sources : tuple of Path
         ``NAME.c`` (the controller) and ``NAME_bench.c`` (timing harness).
-    table_bytes, state_bytes : int
-        Constant tables and mutable state [bytes] (state: ``sizeof`` of the C struct, known
-        after :meth:`compile`; an estimate of 8 bytes per ``double`` member before).
+    table_bytes : int
+        Constant tables [bytes] (the state's ``sizeof`` is known after :meth:`compile`:
+        ``CompiledController.state_bytes``).
     preview : int
         Reference preview ``step`` reads [samples].
     output : str
@@ -105,13 +116,14 @@ class Export:
 
         Flags: :data:`CFLAGS` plus ``-fPIC -shared``. A warning is an error. Returns a
         :class:`~mpc_muscle.codegen.compiled.CompiledController`. ValueError without a
-        compiler, :class:`~mpc_muscle.exceptions.SolverError` (with the compiler's output) when
-        the build fails.
+        compiler (or with a ``compiler`` / ``$CC`` that does not resolve),
+        :class:`~mpc_muscle.exceptions.CompileError` (with the command and the compiler's
+        output) when the build fails.
         """
-        from ..exceptions import SolverError
+        from ..exceptions import CompileError
         from .compiled import CompiledController
 
-        cc = compiler or find_compiler()
+        cc = find_compiler(compiler)
         # a name per content: the dynamic loader keeps a loaded path, a rebuilt library needs
         # a path of its own
         digest = hashlib.sha1(b"".join(p.read_bytes() for p in (self.header, *self.sources))
@@ -124,7 +136,7 @@ class Export:
         res = subprocess.run(cmd, capture_output=True, text=True, cwd=self.directory)
         if res.returncode != 0 or res.stderr.strip():
             tmp.unlink(missing_ok=True)
-            raise SolverError(f"compiling {self.name} failed ({' '.join(cmd)}):\n"
+            raise CompileError(f"compiling {self.name} failed ({' '.join(cmd)}):\n"
                               f"{res.stderr}{res.stdout}")
         os.replace(tmp, lib)
         return CompiledController(self, lib)
@@ -164,13 +176,16 @@ def export(controller: Any, directory: str | os.PathLike[str], name: str | None 
     emit = emitter_for(controller)
     prefix = c_ident(name if name is not None else type(controller).__name__.lower())
     gen: Generated = emit(controller)
-    d = Path(directory)
+    d = Path(directory).resolve()   # the compiler runs in it: relative paths must not break
     d.mkdir(parents=True, exist_ok=True)
     h = d / f"{prefix}.h"
     c = d / f"{prefix}.c"
     b = d / f"{prefix}_bench.c"
-    atomic_write_text(h, header_text(prefix, gen.state_fields.replace("@P@", prefix),
-                                     gen.preview, gen.doc))
+    atomic_write_text(h, header_text(
+        prefix, gen.state_fields.replace("@P@", prefix), gen.preview, gen.doc,
+        output=gen.output, Ts=float(controller.Ts),
+        u_min=float(getattr(controller, "u_min", -10.0)),
+        u_max=float(getattr(controller, "u_max", 10.0))))
     atomic_write_text(c, gen.source.replace("@P@", prefix))
     atomic_write_text(b, _BENCH.replace("@P@", prefix))
     return Export(prefix, d, h, (c, b), gen.table_bytes, gen.preview, gen.output, gen.solver,

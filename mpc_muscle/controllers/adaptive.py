@@ -21,7 +21,7 @@ from ..qp.backend import EXACT_BOX_SOLVERS
 from ..qp.box_qp_kernel import compiled_box_qp
 from ..qp.box_warm import WarmBoxQP
 from ..qp.condensing import StepResponse
-from .base import measurement_value
+from .base import measurement_value, reference_into
 from .mpc import MPC
 
 Array = NDArray[np.float64]
@@ -243,7 +243,11 @@ class AdaptiveMPC(MPC):
         return self.nominal.regressor(self._hx.x, self._u1)
 
     def step(self, y: float, r: ArrayLike | float) -> float:
-        """Update the estimate with l(k) = ``y`` [mm], then one MPC step; returns u(k) [V]."""
+        """Update the estimate with l(k) = ``y`` [mm], then one MPC step; returns u(k) [V].
+
+        A bad reference raises ValueError before anything changes (the estimate included).
+        """
+        reference_into(self._pT, r)   # validated first; MPC.step writes it again
         m = self.nominal
         yv = measurement_value(y)
         good = math.isfinite(yv)
