@@ -24,7 +24,7 @@ import csv
 import io
 import json
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -193,7 +193,8 @@ def _write_outputs(res: Comparison, outp: Path, confs: Sequence[ControllerConfig
 def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
             loads: Sequence[float] = (0.0, 3.5), controllers: Sequence[str] | None = None, *,
             seed: int = 1, skip: float = SKIP, y_op: float | None = None,
-            figures: bool = True, report: bool = True) -> Comparison:
+            figures: bool = True, report: bool = True,
+            progress: Callable[[str, float], None] | None = None) -> Comparison:
     """Run the thesis controllers on the rig for each load (Tables 5.2 + 5.4).
 
     Parameters
@@ -220,6 +221,8 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
         Write ``report.html``: built before any file is written (a failing report writes
         nothing), written last with the SHA-256 of ``compare.csv`` and ``compare.json``
         (:func:`mpc_muscle.report.check_report`).
+    progress : callable, optional
+        Called as ``progress(name, load_kg)`` after each run (e.g. to tick a progress bar).
     """
     t0 = time.perf_counter()
     names = list(CONFIGURATIONS) if controllers is None else list(controllers)
@@ -236,6 +239,8 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
             m = run.metrics(skip=sk)
             rows.append({"controller": c.name, "label": c.label, "load_kg": float(load),
                          "Ts": c.Ts, **{k: m[k] for k in METRIC_KEYS}})
+            if progress is not None:
+                progress(c.name, float(load))
     res = Comparison(rows, runs)
     if out is not None:
         _write_outputs(res, Path(out), confs, loads, figures=figures, report=report,

@@ -37,14 +37,208 @@ def test_broken_pipe_ends_quietly():
     """``mpc-muscle ... | head``: the reader leaves; no error line, exit 1 (Python's advice)."""
     import subprocess
     import sys
-    code = ("import mpc_muscle.cli as c\n"
+    code = ("import mpc_muscle.cli as c, mpc_muscle.cli.commands as cc\n"
             "def spam(args):\n"
             "    for i in range(10**6):\n"
             "        print('line', i)\n"
             "    return 0\n"
-            "c.cmd_models = spam\n"
+            "cc.cmd_models = spam\n"
             "raise SystemExit(c.main(['models']))\n")
     p = subprocess.run(f'"{sys.executable}" -c "$CODE" | head -1', shell=True, env={
         **__import__("os").environ, "CODE": code}, capture_output=True, text=True, timeout=60)
     assert p.stdout == "line 0\n"
     assert "error" not in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
+# -- version, help, exit status ------------------------------------------------------------
+
+def test_version_in_process_and_as_module(capsys):
+    import subprocess
+    import sys
+
+    import mpc_muscle
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out == f"mpc-muscle {mpc_muscle.__version__}\n"
+    p = subprocess.run([sys.executable, "-m", "mpc_muscle.cli", "--version"],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and p.stdout == f"mpc-muscle {mpc_muscle.__version__}\n"
+
+
+def test_console_script_version():
+    import shutil
+    import subprocess
+
+    import mpc_muscle
+    exe = shutil.which("mpc-muscle")
+    if exe is None:
+        pytest.skip("mpc-muscle console script not installed")
+    p = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and p.stdout.strip() == f"mpc-muscle {mpc_muscle.__version__}"
+
+
+def test_help_documents_the_exit_status_and_loads_nothing_heavy():
+    import subprocess
+    import sys
+    code = ("import sys\nfrom mpc_muscle.cli import main\n"
+            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "print([m for m in ('scipy', 'tqdm', 'control', 'pandas', 'matplotlib', 'osqp',"
+            " 'numba') if m in sys.modules])\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert "exit status:" in p.stdout and "1  a run or a configuration failed" in p.stdout
+    assert "2  a usage error" in p.stdout
+    assert p.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_bad_value_exits_2_and_a_failed_run_exits_1(monkeypatch, capsys):
+    import numpy as np
+
+    import mpc_muscle.experiments as ex
+    from mpc_muscle.exceptions import SolverError
+    assert main(["simulate", "--duration", "1", "--reference", "sine",
+                 "--config", "/no/such/file.toml"]) == 2            # unreadable input
+    assert capsys.readouterr().err.startswith("mpc-muscle: error:")
+
+    def failing(exc):
+        def run(*a, **kw):
+            raise exc
+        return run
+    for exc, code in ((SolverError("QP infeasible at k = 3"), 1),
+                      (np.linalg.LinAlgError("singular matrix"), 1),
+                      (FloatingPointError("overflow"), 1),
+                      (ValueError("bad setting x = -1 [mm]"), 2)):
+        monkeypatch.setattr(ex, "run_configuration", failing(exc))
+        assert main(["simulate", "--controller", "PI", "--duration", "1"]) == code, exc
+        err = capsys.readouterr().err
+        assert err == f"mpc-muscle: error: {exc}\n"
+
+
+def test_sweep_with_a_failed_configuration_exits_1(capsys):
+    assert main(["sweep", "--grid", "controller=PI,no-such-thing", "--duration", "0.5",
+                 "--jobs", "1", "-q"]) == 1
+    assert "1 failed" in capsys.readouterr().out
+
+
+# -- one controller naming -------------------------------------------------------------------
+
+def test_controller_names_any_case_and_kinds_in_compare_simulate_sweep(capsys):
+    assert main(["compare", "--controllers", "pi", "ONOFF-relay", "--loads", "0",
+                 "--duration", "1", "--json", "--no-output"]) == 0
+    assert set(json.loads(capsys.readouterr().out)) == {"PI", "OnOff-relay"}
+    assert main(["compare", "--controllers", "relay", "--loads", "0", "--duration", "1",
+                 "--json", "--no-output"]) == 0                     # a kind
+    assert set(json.loads(capsys.readouterr().out)) == {"OnOff-relay"}
+    assert main(["simulate", "--controller", "onoff-RELAY", "--duration", "1"]) == 0
+    assert capsys.readouterr().out.startswith("On/Off relay")
+    assert main(["sweep", "--grid", "controller=pi,OnOff-Relay", "--duration", "0.5",
+                 "--jobs", "1", "-q"]) == 0
+    out = capsys.readouterr().out
+    assert "2 configurations, 0 failed" in out
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", "--controller", "nope"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'nope'" in err and "AMPC" in err and "mpc" in err
+
+
+def test_sweep_help_names_the_configurations(capsys):
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "configuration names of compare and simulate" in out
+
+
+# -- study --list ----------------------------------------------------------------------------
+
+def test_study_list_one_line_description_each(capsys):
+    import ast
+
+    from mpc_muscle.cli.commands import studies_dir, study_names
+    assert main(["study", "--list"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    names = study_names()
+    assert len(lines) == len(names) >= 10
+    for name, line in zip(names, lines):
+        doc = ast.get_docstring(ast.parse((studies_dir() / f"{name}.py").read_text()))
+        assert line.split()[0] == name
+        assert line[len(name):].strip() == doc.strip().splitlines()[0]
+
+
+# -- progress --------------------------------------------------------------------------------
+
+class _TTY(__import__("io").StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_only_on_a_terminal_and_not_when_quiet(monkeypatch, capsys):
+    import argparse
+
+    from mpc_muscle.cli import progress
+    assert not progress.enabled(argparse.Namespace())               # pytest's stderr: no TTY
+    monkeypatch.setattr("sys.stderr", _TTY())
+    assert progress.enabled(argparse.Namespace())
+    assert not progress.enabled(argparse.Namespace(no_progress=True))
+    assert not progress.enabled(argparse.Namespace(global_quiet=True))
+
+
+def test_compare_bar_on_a_terminal(monkeypatch, capsys):
+    import sys
+
+    tty = _TTY()
+    monkeypatch.setattr(sys, "stderr", tty)
+    assert main(["compare", "--controllers", "PI", "--loads", "0", "3.5", "--duration", "0.5",
+                 "--json", "--no-output"]) == 0
+    assert "compare:" in tty.getvalue() and "0/2" in tty.getvalue()
+    assert "PI, 3.5 kg" in tty.getvalue()
+    assert json.loads(capsys.readouterr().out)["PI"]["3.5"]["mean_abs_error"] >= 0
+    quiet = _TTY()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    for flags in (["-q", "compare"], ["compare", "--quiet"], ["compare", "--no-progress"]):
+        assert main([*flags, "--controllers", "PI", "--loads", "0", "--duration", "0.5",
+                     "--json", "--no-output"]) == 0
+    assert quiet.getvalue() == ""
+
+
+def test_elapsed_indicator_keeps_printed_lines_whole(monkeypatch, capsys):
+    import sys
+    import time
+
+    from mpc_muscle.cli.progress import Elapsed
+    tty = _TTY()
+    monkeypatch.setattr(sys, "stderr", tty)
+    with Elapsed("fit", True):
+        print("a line")
+        time.sleep(0.3)
+    assert "fit: " in tty.getvalue()
+    assert capsys.readouterr().out == "a line\n"
+    with Elapsed("fit", False):
+        print("b")
+    assert capsys.readouterr().out == "b\n"
+
+
+# -- simulate: reach, Nyquist, units ---------------------------------------------------------
+
+def test_simulate_prints_metrics_with_units(capsys):
+    assert main(["simulate", "--controller", "PI", "--duration", "1"]) == 0
+    out = capsys.readouterr()
+    lines = {ln.split()[0]: ln for ln in out.out.splitlines()[1:]}
+    assert lines["mean"].endswith(" mm") and lines["RMS"].endswith(" mm")
+    assert "Supply time" in out.out and out.out.count(" ms\n") == 2
+    assert "warning" not in out.err
+
+
+def test_simulate_warns_outside_the_rigs_reach_and_above_nyquist(capsys):
+    assert main(["simulate", "--controller", "PI", "--duration", "0.5", "--offset", "150",
+                 "--amplitude", "20", "--frequency", "60"]) == 0
+    err = capsys.readouterr().err
+    assert "ReachWarning: reference 131 .. 169 mm leaves the rig's reach -0.32 .. 144.6 mm" in err
+    assert "Nyquist frequency 50 Hz of Ts = 0.01 s" in err
+    assert all(ln.startswith("mpc-muscle: warning:") for ln in err.splitlines())
+    assert main(["simulate", "--controller", "MPC", "--duration", "0.5", "--load", "3.5",
+                 "--frequency", "4.9"]) == 0                         # Ts 0.1 s: 5 Hz Nyquist
+    assert "Nyquist" not in capsys.readouterr().err
+    assert main(["simulate", "--controller", "MPC", "--duration", "0.5", "--frequency", "5"]) == 0
+    assert "Nyquist frequency 5 Hz" in capsys.readouterr().err

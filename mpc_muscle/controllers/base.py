@@ -99,7 +99,7 @@ def model_matrices(model: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]
 
 
 def preview_length(controller: Any) -> int:
-    """Reference preview a controller reads [samples]: ``preview``, ``Hp``, ``horizon``, or 1.
+    """Return the reference preview a controller reads [samples] (``preview``, ``Hp``, ...).
 
     A compiled controller (:mod:`mpc_muscle.codegen`) states its ``preview``; the Python
     controllers their horizon. The closed loop and the real-time loop feed that many values.

@@ -1,0 +1,270 @@
+"""The ``mpc-muscle`` argument parser: verbs, options, value checks (bad values exit 2)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable
+from typing import Any, NoReturn, TypeVar
+
+from . import commands, export_cmd, runs
+
+__all__ = ["EPILOG", "CliParser", "build_parser", "controller_name"]
+
+#: the exit status, in every ``--help``
+EPILOG = """\
+exit status:
+  0  success
+  1  a run or a configuration failed: a solver error, a sweep configuration that failed,
+     a calibration that did not converge, a C compilation that failed
+  2  a usage error: an unknown verb or option, a bad value, an unreadable or unusable file,
+     a controller that cannot be exported, no C compiler
+progress bars go to stderr, only when it is a terminal (--quiet or --no-progress: none)."""
+
+
+class CliParser(argparse.ArgumentParser):
+    """``ArgumentParser`` whose usage errors are one line on stderr and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:  # one line, exit 2
+        """Print ``mpc-muscle: error: message`` and exit with status 2."""
+        sys.stderr.write(f"mpc-muscle: error: {message}\n")
+        raise SystemExit(2)
+
+
+_T = TypeVar("_T", int, float)
+
+
+def _checked_arg(text: str, convert: Callable[[str], _T], what: str, ok: Callable[[_T], bool],
+                 must: str) -> _T:
+    """``convert(text)``; ``ArgumentTypeError`` unless it converts (``not what``) and is ``ok``."""
+    try:
+        v = convert(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not {what}: {text!r}") from None
+    if not ok(v):
+        raise argparse.ArgumentTypeError(f"{must}, got {text!r}")
+    return v
+
+
+def _positive(text: str) -> float:
+    return _checked_arg(text, float, "a number", lambda v: math.isfinite(v) and v > 0,
+                        "must be a positive number of seconds")
+
+
+def _positive_value(text: str) -> float:
+    return _checked_arg(text, float, "a number", lambda v: math.isfinite(v) and v > 0,
+                        "must be a positive number")
+
+
+def _load(text: str) -> float:
+    return _checked_arg(text, float, "a load in kg", lambda v: math.isfinite(v) and v >= 0,
+                        "load must be >= 0 kg")
+
+
+def _count(text: str) -> int:
+    return _checked_arg(text, int, "an integer", lambda v: v >= 0, "must be >= 0")
+
+
+def _positive_int(text: str) -> int:
+    return _checked_arg(text, int, "an integer", lambda v: v >= 1, "must be >= 1")
+
+
+def controller_name(text: str) -> str:
+    """Return the configuration name ``text`` means: a THESIS name in any case, or a kind.
+
+    The one naming of ``compare``, ``simulate``, ``export`` (and ``sweep --grid
+    controller=``): :func:`mpc_muscle.configs.resolve`. ``ArgumentTypeError`` ("invalid
+    choice") listing the names otherwise.
+    """
+    from ..configs import KINDS, THESIS, resolve
+
+    try:
+        return resolve(text).name
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"invalid choice: {text!r} (choose from {', '.join(THESIS)}, any case, or a kind: "
+            f"{', '.join(KINDS)})") from None
+
+
+def _names_help() -> str:
+    from ..configs import KINDS, THESIS
+
+    return f"{', '.join(THESIS)} (any case) or a kind ({', '.join(KINDS)})"
+
+
+def _add_quiet(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-q", "--quiet", "--no-progress", dest="no_progress", action="store_true",
+                   help="no progress bar (there is none either when stderr is not a terminal)")
+
+
+def _sub(sub: Any, name: str, text: str) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = sub.add_parser(
+        name, help=text, description=text, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    return p
+
+
+def _add_models_identify(sub: Any) -> None:
+    m = _sub(sub, "models", "list the model catalogue with poles, stability, DC gain")
+    m.add_argument("--json", action="store_true", help="print as JSON")
+    m.set_defaults(func=commands.cmd_models)
+    i = _sub(sub, "identify", "fit an ARX model to a rig log: CSV with units in the header "
+             "(e.g. 't [s],u [V],l [mm]' or 't [ms];u [V];l [mm]'), a saved run's CSV, or a "
+             "MAT file")
+    i.add_argument("file", help="CSV or MAT file")
+    i.add_argument("--na", type=int, default=2, help="number of AR coefficients (default 2)")
+    i.add_argument("--nb", type=int, default=1, help="number of input coefficients (default 1)")
+    i.add_argument("--nk", type=int, default=1, help="input delay [samples] (default 1)")
+    i.add_argument("--input", help="input column name (default: u, voltage, command, p, "
+                   "pressure)")
+    i.add_argument("--output", help="output column name (default: l, y, displacement, "
+                   "measured)")
+    i.add_argument("--time", help="time column name (default: t, time)")
+    i.add_argument("--Ts", type=float, help="sampling period [s] if there is no time column")
+    i.add_argument("--k", type=int, default=5, help="k of the k-step fit (default 5)")
+    i.add_argument("--remove-mean", action="store_true", help="remove the data means")
+    i.add_argument("--name", default="identified", help="model name (default 'identified')")
+    i.add_argument("--out", default=".", help="output folder for the TOML and PNG")
+    _add_quiet(i)
+    i.set_defaults(func=commands.cmd_identify)
+
+
+def _add_compare(sub: Any) -> None:
+    c = _sub(sub, "compare", "thesis controllers on the virtual rig, no load and 3.5 kg: table "
+             "like Tables 5.2 + 5.4, figures and CSV (the default job)")
+    c.add_argument("--duration", type=_positive, default=30.0,
+                   help="length of each run [s] (default 30)")
+    c.add_argument("--out", default="out/compare",
+                   help="output folder (default out/compare)")
+    c.add_argument("--json", action="store_true",
+                   help="print only the metrics as one JSON object: controller -> load [kg] "
+                   "-> metric")
+    c.add_argument("--loads", type=_load, nargs="+", default=[0.0, 3.5], metavar="KG",
+                   help="loads [kg] (default 0 3.5)")
+    c.add_argument("--controllers", nargs="+", type=controller_name, metavar="NAME",
+                   help=f"configurations to run (default all but MRAC): {_names_help()}")
+    c.add_argument("--seed", type=int, default=1, help="rig noise seed (default 1)")
+    c.add_argument("--no-figures", action="store_true", help="skip the PNG/PDF figures")
+    c.add_argument("--no-output", action="store_true", help="write no files")
+    _add_quiet(c)
+    c.set_defaults(func=runs.cmd_compare)
+
+
+def _add_simulate(sub: Any) -> None:
+    s = _sub(sub, "simulate", "run one controller configuration on the virtual rig (flags or a "
+             "TOML file); warns on a reference the rig cannot reach or above the Nyquist "
+             "frequency")
+    s.add_argument("--config", help="TOML file with keys " + ", ".join(runs.SIM_KEYS)
+                   + " (optionally under [simulate]); flags override it")
+    s.add_argument("--controller", type=controller_name, metavar="NAME",
+                   help=f"configuration (default PI): {_names_help()}")
+    s.add_argument("--load", type=_load, help="load [kg] (default 0)")
+    s.add_argument("--duration", type=_positive, help="duration [s] (default 30)")
+    s.add_argument("--reference", choices=("sine", "step", "rectangle", "constant"),
+                   help="reference shape (default sine)")
+    s.add_argument("--offset", type=float,
+                   help="offset [mm] (default 95, 75 under load)")
+    s.add_argument("--amplitude", type=float, help="amplitude [mm] (default 25)")
+    s.add_argument("--frequency", type=float, help="frequency [Hz] (default 0.2)")
+    s.add_argument("--seed", type=int, help="rig noise seed (default 1)")
+    s.add_argument("--skip", type=float, help="start-up left out of the metrics [s]")
+    s.add_argument("--out", help="write the run (CSV + JSON) and its figure here")
+    s.add_argument("--name", help="file stem of the run")
+    s.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    s.set_defaults(func=runs.cmd_simulate)
+
+
+def _add_study_and_campaign(sub: Any) -> None:
+    st = _sub(sub, "study", "run a study script of studies/ (see --list)")
+    st.add_argument("name", nargs="?", help="study name, e.g. table_5_2_pi_vs_mpc")
+    st.add_argument("--duration", type=_positive, help="duration [s] (study default if omitted)")
+    st.add_argument("--out", help="output folder (default out/NAME)")
+    st.add_argument("--list", action="store_true",
+                    help="list the studies, one line each (its docstring's first line)")
+    _add_quiet(st)
+    st.set_defaults(func=commands.cmd_study)
+    ca = _sub(sub, "campaign", "fault-injection campaign on the virtual rig with every "
+              "controller; prints the safety and deadline figures")
+    ca.add_argument("--steps", type=_count, default=45_000,
+                    help="periods per simulated-time scenario (default 45000: with the RLS "
+                    "and wall-clock parts more than 10^6 steps in all; >= 100)")
+    ca.add_argument("--rls-steps", type=_count, default=100_000,
+                    help="zero-excitation AMPC/RLS steps (default 100000; 0 skips)")
+    ca.add_argument("--wall-steps", type=_count, default=1000,
+                    help="wall-clock periods at Ts = 0.01 s (default 1000; 0 skips)")
+    ca.add_argument("--seed", type=int, default=1, help="rig noise seed (default 1)")
+    ca.add_argument("--jobs", type=_positive_int, default=None,
+                    help="worker processes for the simulated-time scenarios (default: the "
+                         "number of cores; 1 = in this process); the figures do not depend on it")
+    ca.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    _add_quiet(ca)
+    ca.set_defaults(func=commands.cmd_campaign)
+
+
+def _add_calibrate(sub: Any) -> None:
+    c = _sub(sub, "calibrate", "fit the virtual rig's physical parameters to rig logs (run "
+             "CSV, plain CSV, MAT) by simulation error; writes virtual-rig.toml")
+    c.add_argument("logs", nargs="+", metavar="LOG", help="log files, each starting at rest")
+    c.add_argument("--out", required=True, help="output folder: virtual-rig.toml, "
+                   "calibration.json, calibration.png")
+    c.add_argument("--parameters", help="comma-separated RigParameters fields (default: "
+                   "orifice areas, dead band, rubber stiffness, friction, compliance)")
+    c.add_argument("--load-kg", type=_load, default=0.0,
+                   help="load [kg] of logs that do not record it (default 0)")
+    c.add_argument("--valves", choices=("proportional", "onoff"), default="proportional",
+                   help="valves of logs that do not record them (default proportional)")
+    c.add_argument("--supply-pressure", type=_positive_value, default=0.27,
+                   help="supply pressure [MPa] of logs that do not record it (default 0.27)")
+    c.add_argument("--rig", help="prior rig TOML (default: the shipped virtual-rig.toml)")
+    c.add_argument("--max-nfev", type=_count, help="most residual evaluations per fit")
+    c.add_argument("--max-rel-se", type=_positive_value, default=0.1, help="relative standard "
+                   "error above which a parameter is reported not identifiable (default 0.1)")
+    _add_quiet(c)
+    c.set_defaults(func=commands.cmd_calibrate)
+
+
+def _add_export_and_sweep(sub: Any) -> None:
+    e = _sub(sub, "export", "write a configuration's controller as self-contained C99 (header, "
+             "source, timing harness) and print its memory footprint")
+    e.add_argument("config", type=controller_name, metavar="NAME",
+                   help=f"configuration as in compare: {_names_help()}")
+    e.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    e.add_argument("--name", dest="prefix", metavar="PREFIX",
+                   help="C prefix of every symbol (default: the class name in lower case)")
+    e.add_argument("--compile", action="store_true", help="compile it with the system C "
+                   "compiler ($CC, cc, gcc, clang) and report the state size too")
+    e.set_defaults(func=export_cmd.cmd_export)
+    from .. import sweep
+
+    sw = _sub(sub, "sweep", "run a grid of configurations in parallel (local processes or a "
+              "Dask cluster); one tidy CSV")
+    sweep.add_arguments(sw)
+    sw.add_argument("-q", "--quiet", dest="no_progress", action="store_true",
+                    help="no progress bar (same as --no-progress)")
+    sw.set_defaults(func=runs.cmd_sweep)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the ``mpc-muscle`` argument parser with its verbs.
+
+    Verbs: ``models``, ``identify``, ``compare``, ``simulate``, ``study``, ``campaign``,
+    ``calibrate``, ``export`` and ``sweep``; each sets ``func``, the ``cmd_*`` function that
+    runs it. Usage errors print one line on stderr and exit with status 2.
+    """
+    from .. import __version__
+
+    p = CliParser(prog="mpc-muscle", description="Model, identify and control tap-water "
+                  "driven McKibben muscles (see README).", epilog=EPILOG,
+                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"mpc-muscle {__version__}")
+    p.add_argument("-q", "--quiet", "--no-progress", dest="global_quiet", action="store_true",
+                   help="no progress bars")
+    sub = p.add_subparsers(dest="command", parser_class=CliParser)
+    _add_models_identify(sub)
+    _add_compare(sub)
+    _add_simulate(sub)
+    _add_study_and_campaign(sub)
+    _add_calibrate(sub)
+    _add_export_and_sweep(sub)
+    return p

@@ -1,0 +1,195 @@
+"""Verbs ``models``, ``identify``, ``study``, ``campaign`` and ``calibrate``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .. import catalog
+from . import progress
+
+__all__ = ["cmd_calibrate", "cmd_campaign", "cmd_identify", "cmd_models", "cmd_study",
+           "format_poles", "study_descriptions", "study_names", "studies_dir"]
+
+
+def format_poles(p: np.ndarray) -> str:
+    """Poles as text: real ones as ``0.9589``, a complex pair once as ``a+/-bj``."""
+    parts = []
+    for z in p:
+        if abs(z.imag) < 1e-12:
+            parts.append(f"{z.real:.4f}")
+        elif z.imag > 0:
+            parts.append(f"{z.real:.4f}+/-{z.imag:.4f}j")
+    return ", ".join(parts)
+
+
+def cmd_models(args: argparse.Namespace) -> int:
+    """Print the catalogue: name, source, Ts, input -> output, poles, stable, DC gain."""
+    rows = catalog.summary_rows()
+    if args.json:
+        out = [{**r, "poles": [[float(z.real), float(z.imag)] for z in r["poles"]]}
+               for r in rows]
+        print(json.dumps(out, indent=1))
+        return 0
+    head = (f"{'name':<20} {'source':<38} {'Ts [s]':>6}  {'input -> output':<22} "
+            f"{'poles':<28} {'stable':<6} {'DC gain':>9}  {'y_op':>6}  {'BW class':<8}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(f"{r['name']:<20} {r['source'][:38]:<38} {r['Ts']:>6g}  {r['io']:<22} "
+              f"{format_poles(r['poles']):<28} {('yes' if r['stable'] else 'NO'):<6} "
+              f"{r['dc_gain']:>9.4g}  {r['y_op']:>6g}  {r['hysteresis']:<8}")
+    return 0
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    """Fit an ARX model to a rig log; print it with a fit table; write TOML + comparison PNG."""
+    from ..exceptions import IdentificationError
+    from ..ident import compare, fit_arx, load_csv, predict
+    from ..ident.export import write_model_toml
+    from ..plotting import plot_compare
+
+    data = load_csv(args.file, input=args.input, output=args.output, time=args.time,
+                    Ts=args.Ts)
+    with progress.Elapsed("identify", progress.enabled(args)):
+        try:
+            fit = fit_arx(data.u, data.y, args.na, args.nb, args.nk, data.Ts,
+                          remove_mean=args.remove_mean, input_unit=data.input_unit or "V",
+                          output_unit=data.output_unit or "mm", name=args.name)
+        except IdentificationError as exc:  # e.g. too short for the orders: name the log
+            raise IdentificationError(f"log {data.source!r} ({data.input_name} -> "
+                                      f"{data.output_name}): {exc}") from None
+        m = fit.model
+        horizons = [("one-step", 1), (f"{args.k}-step", args.k), ("free run", None)]
+        fits = [(label, compare(m, data.u, data.y, h), h) for label, h in horizons]
+        preds = {f"{label}, fit {f_:.1f} %": predict(m, data.u, data.y, h)
+                 for label, f_, h in fits}
+    print(f"ARX(na={m.na}, nb={m.nb}, nk={m.nk}), Ts = {m.Ts:g} s, {data.input_name} "
+          f"[{m.input_unit}] -> {data.output_name} [{m.output_unit}], N = {data.y.size}")
+    print("theta = [" + ", ".join(f"{v:.6g} +/- {s:.2g}" for v, s in
+                                 zip(fit.theta, fit.std_errors)) + "]")
+    print(f"G(z) num = {np.array2string(m.num, precision=5)}, "
+          f"den = {np.array2string(m.den, precision=5)}")
+    print(f"poles {format_poles(m.poles)}; stable: {'yes' if m.is_stable else 'NO'}; "
+          f"DC gain {m.dc_gain:.4g} {m.output_unit}/{m.input_unit}")
+    print(f"{'prediction':<12} {'fit [%]':>8}")
+    for label, f_, _ in fits:
+        print(f"{label:<12} {f_:>8.2f}")
+    out = Path(args.out)
+    toml = write_model_toml(out / f"{args.name}.toml", m, name=args.name,
+                            source=f"identified from {Path(data.source).name}",
+                            input_name=data.input_name, output_name=data.output_name,
+                            notes=f"fit one-step {fit.fit_percent:.2f} %")
+    t = data.t if data.t is not None else np.arange(data.y.size) * data.Ts
+    png = plot_compare(t, data.y, preds, out / f"{args.name}-compare.png", u=data.u,
+                       y_label=f"{data.output_name} [{m.output_unit}]",
+                       u_label=f"{data.input_name} [{m.input_unit}]",
+                       title=f"{args.name}: ARX({m.na},{m.nb},{m.nk})")
+    print(f"wrote {toml} and {png}")
+    return 0
+
+
+def studies_dir() -> Path:
+    """Folder of the study scripts: ``./studies``, the wheel's copy, or the source tree's."""
+    here = Path(__file__).resolve().parent.parent
+    # the wheel ships them as mpc_muscle/studies; a source tree has them beside the package
+    for cand in (Path.cwd() / "studies", here / "studies", here.parent / "studies"):
+        if cand.is_dir():
+            return cand
+    raise ValueError("no studies/ folder found (run from the mpc_muscle source tree)")
+
+
+def study_names() -> list[str]:
+    """Names of the scripts in ``studies/`` (each has ``main(duration=, out=)``)."""
+    return sorted(p.stem for p in studies_dir().glob("*.py") if not p.name.startswith("_"))
+
+
+def study_descriptions() -> dict[str, str]:
+    """``{name: first line of the module docstring}`` of every study, read with ``ast``.
+
+    The scripts are not imported, so listing costs no imports.
+    """
+    import ast
+
+    out = {}
+    for n in study_names():
+        try:
+            doc = ast.get_docstring(ast.parse(
+                (studies_dir() / f"{n}.py").read_text(encoding="utf-8"))) or ""
+        except (SyntaxError, UnicodeDecodeError) as exc:
+            doc = f"(docstring unreadable: {type(exc).__name__})"
+        out[n] = doc.strip().splitlines()[0] if doc.strip() else ""
+    return out
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """Run ``studies/NAME.py``'s ``main(duration=, out=)``; ``--list``: name and description."""
+    import importlib.util
+
+    if args.list or not args.name:
+        docs = study_descriptions()
+        width = max((len(n) for n in docs), default=0)
+        for n, doc in docs.items():
+            print(f"{n:<{width}}  {doc}".rstrip())
+        return 0
+    names = study_names()
+    if args.name not in names:
+        raise ValueError(f"unknown study {args.name!r}; choose from {', '.join(names)}")
+    path = studies_dir() / f"{args.name}.py"
+    spec = importlib.util.spec_from_file_location(f"mpc_muscle_study_{args.name}", path)
+    if spec is None or spec.loader is None:
+        raise ValueError(f"study {args.name!r}: {path} cannot be loaded as a module")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    kw: dict[str, object] = {"out": args.out or f"out/{args.name}"}
+    if args.duration is not None:
+        kw["duration"] = args.duration
+    with progress.Elapsed(f"study {args.name}", progress.enabled(args)):
+        mod.main(**kw)
+    return 0
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """Fault-injection campaign on the virtual rig with every controller (SPEC section 10)."""
+    from ..campaign import format_figures, run_campaign
+
+    if args.steps < 100:
+        raise ValueError(f"steps must be >= 100 (periods per scenario), got {args.steps}")
+    res = run_campaign(args.steps, rls_steps=args.rls_steps, wall_steps=args.wall_steps,
+                       seed=args.seed, progress=progress.enabled(args), jobs=args.jobs)
+    fig = res.figures()
+    if args.json:
+        print(json.dumps(fig, indent=1))
+    else:
+        print(format_figures(fig))
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Fit the virtual rig's parameters to logs; write the rig TOML, JSON and a figure.
+
+    Returns 1 when the fit did not converge within ``--max-nfev``.
+    """
+    from .._io import atomic_write_text
+    from ..ident import read_log
+    from ..plotting import plot_calibration
+    from ..rig import RigParameters, VirtualRig, calibrate
+
+    names = [s.strip() for s in args.parameters.split(",") if s.strip()] if args.parameters \
+        else None
+    prior = RigParameters.load(args.rig) if args.rig else None
+    rig = VirtualRig(load_kg=args.load_kg, valves=args.valves,
+                     supply_pressure=args.supply_pressure, params=prior)
+    logs = [read_log(p) for p in args.logs]  # unreadable logs: bad input (2), before the fit
+    with progress.Elapsed(f"calibrate ({len(logs)} logs)", progress.enabled(args)):
+        cal = calibrate(logs, names, rig, max_nfev=args.max_nfev, max_rel_se=args.max_rel_se)
+    out = Path(args.out)
+    files = [cal.save(out / "virtual-rig.toml"),
+             atomic_write_text(out / "calibration.json", json.dumps(cal.to_dict(), indent=1)),
+             plot_calibration(cal, out / "calibration.png", title="rig calibration")]
+    print(cal.summary())
+    print("wrote " + ", ".join(str(f) for f in files))
+    return 0 if cal.converged else 1
