@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._validate import finite_array, finite_float, positive_float, positive_int
 from ..exceptions import ModelError
+from . import arx_interop
 from .discrete import DiscreteModel
 
 if TYPE_CHECKING:  # scipy.signal costs ~0.5 s to import: loaded where it is used
@@ -116,6 +117,9 @@ class ARX(DiscreteModel):
     """
 
     Ts: float
+    #: signal names (python-control's ``input_labels`` / ``output_labels``)
+    input_name: str = "u"
+    output_name: str = "y"
 
     def __init__(self, theta: ArrayLike, na: int, nb: int, nk: int, Ts: float,
                  *, y_op: float = 0.0, u_op: float = 0.0, name: str = "arx",
@@ -188,17 +192,16 @@ class ARX(DiscreteModel):
         return cls(theta, na, nb, nk, Ts, **kwargs)
 
     @classmethod
-    def from_dlti(cls, system: sig.dlti, **kwargs: Any) -> ARX:
-        """Build from a SISO ``scipy.signal.dlti`` (any representation)."""
-        import scipy.signal as sig
+    def from_dlti(cls, system: sig.dlti | Any, **kwargs: Any) -> ARX:
+        """Build from a SISO ``scipy.signal.dlti`` (any representation) or python-control system."""
+        return arx_interop.arx_from_dlti(cls, system, **kwargs)
 
-        if not isinstance(system, sig.dlti):
-            raise ValueError("system must be a scipy.signal.dlti instance")
-        tf = system.to_tf() if hasattr(system, "to_tf") else system
-        num = np.atleast_1d(np.squeeze(tf.num))
-        if num.ndim != 1:
-            raise ValueError("system must be single-input single-output")
-        return cls.from_tf(num, tf.den, float(system.dt), **kwargs)
+    @classmethod
+    def from_control(cls, system: Any, na: int | None = None, nb: int | None = None,
+                     nk: int | None = None, y_op: float | None = None,
+                     u_op: float | None = None, name: str | None = None, **kwargs: Any) -> ARX:
+        """Build from a discrete SISO python-control system (:func:`.arx_interop.from_control`)."""
+        return arx_interop.from_control(cls, system, na, nb, nk, y_op, u_op, name, **kwargs)
 
     def with_theta(self, theta: ArrayLike) -> ARX:
         """Return a copy with new parameters (same orders, Ts, operating point)."""
@@ -286,12 +289,8 @@ class ARX(DiscreteModel):
         return sig.dlti(np.trim_zeros(self.num, "f"), self.den, dt=self.Ts)
 
     def to_control(self) -> Any:
-        """``control.TransferFunction`` (needs python-control installed)."""
-        try:
-            import control  # type: ignore[import-not-found]
-        except ImportError as exc:  # pragma: no cover - optional
-            raise ImportError("to_control() needs python-control: pip install control") from exc
-        return control.TransferFunction(self.num, self.den, self.Ts)
+        """``control.TransferFunction``, ``dt = Ts`` (:func:`.arx_interop.to_control`)."""
+        return arx_interop.to_control(self)
 
     # -- state space (ARX form) -----------------------------------------------------------------
     @cached_property
