@@ -1,0 +1,169 @@
+"""The documentation: tutorials, API pages, docstring examples and (slow) the Sphinx build.
+
+Fast tests check that every tutorial compiles and is one the gallery runs, that the API
+reference has a page for every public subpackage, and that the docstring examples pass as
+doctests. The slow ones run each tutorial in a clean folder (it must write only to a temporary
+folder) and build the HTML offline with warnings as errors, as the docs CI command does::
+
+    python -m sphinx -W --keep-going -b html docs docs/_build/html
+"""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+import importlib.util
+import os
+import pkgutil
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import mpc_muscle
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+EXAMPLES = ROOT / "examples"
+TUTORIALS = sorted(EXAMPLES.glob("tutorial_*.py"))
+#: the four tutorials of the issue "Users", item 1, by topic
+TOPICS = ("identification", "mpc_design", "compare_controllers", "deploy")
+#: the subpackages the API reference must cover (besides mpc_muscle.__all__ itself)
+REQUIRED_API = ("catalog", "ident", "estimation", "rig", "controllers", "realtime", "sweep",
+                "campaign", "codegen", "plotting")
+
+
+def _conf():
+    spec = importlib.util.spec_from_file_location("mpc_muscle_docs_conf", DOCS / "conf.py")
+    conf = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(conf)
+    return conf
+
+
+def test_the_four_tutorials_exist_in_order():
+    names = [p.stem for p in TUTORIALS]
+    assert names == [f"tutorial_{i}_{t}" for i, t in enumerate(TOPICS, start=1)]
+
+
+@pytest.mark.parametrize("path", TUTORIALS, ids=lambda p: p.stem)
+def test_tutorial_compiles_and_has_a_gallery_title(path):
+    src = path.read_text(encoding="utf-8")
+    compile(src, str(path), "exec")
+    doc = src.split('"""')[1]
+    # the first line is an rst comment (ruff's summary line), then the page title
+    first, blank, title, underline = doc.splitlines()[:4]
+    assert first.startswith(".. ") and first.endswith(".") and blank == ""
+    assert title and re.fullmatch(r"=+", underline) and len(underline) == len(title)
+    # the gallery runs every tutorial at build time
+    assert re.search(_conf().sphinx_gallery_conf["filename_pattern"], str(path))
+
+
+def test_every_example_script_is_a_tutorial_the_gallery_runs():
+    scripts = sorted(p for p in EXAMPLES.glob("*.py"))
+    assert scripts == TUTORIALS
+    header = (EXAMPLES / "GALLERY_HEADER.rst").read_text(encoding="utf-8")
+    assert len(re.findall(r"^\d\. ", header, flags=re.M)) == len(TUTORIALS)
+
+
+def test_api_reference_has_a_page_per_public_module():
+    conf = _conf()
+    pages = {p.stem for p in (DOCS / "api").glob("*.rst")} - {"index"}
+    index = (DOCS / "api" / "index.rst").read_text(encoding="utf-8")
+    for modname in conf.API_MODULES:
+        short = modname.rsplit(".", 1)[-1]
+        assert short in pages, modname
+        page = (DOCS / "api" / f"{short}.rst").read_text(encoding="utf-8")
+        assert f".. public-api:: {modname}" in page
+        assert re.search(rf"^   {re.escape(short)}$", index, flags=re.M), short
+    for sub in REQUIRED_API:
+        assert f"mpc_muscle.{sub}" in conf.API_MODULES
+    for name in mpc_muscle.__all__:  # the subpackages mm.__all__ exposes have pages too
+        obj = getattr(mpc_muscle, name)
+        if type(obj).__name__ == "module":
+            assert obj.__name__ in conf.API_MODULES, obj.__name__
+
+
+def test_api_page_lists_every_public_name():
+    conf = _conf()
+    for modname in conf.API_MODULES:
+        mod = importlib.import_module(modname)
+        text = "\n".join(conf.api_page_lines(modname))
+        for name in conf.public_names(mod):
+            assert re.search(rf"[.~ ]{re.escape(name)}\b", text), f"{modname}.{name}"
+
+
+def test_markdown_pages_are_in_the_toctree():
+    index = (DOCS / "index.rst").read_text(encoding="utf-8")
+    assert ":glob:" in index and re.search(r"^   \*$", index, flags=re.M)
+    for md in ("architecture", "performance", "findings", "thesis-deviations"):
+        assert (DOCS / f"{md}.md").is_file()
+    for fig in (DOCS / "figures").glob("*.png"):
+        assert any(f"/figures/{fig.name}" in p.read_text(encoding="utf-8")
+                   for p in (DOCS / "api").glob("*.rst")), fig.name
+
+
+def _package_modules():
+    for info in pkgutil.walk_packages(mpc_muscle.__path__, "mpc_muscle."):
+        if not info.name.endswith("__main__"):
+            yield info.name
+
+
+def test_docstring_examples_pass_as_doctests():
+    finder, runner = doctest.DocTestFinder(), doctest.DocTestRunner(
+        optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    ran = 0
+    for name in _package_modules():
+        mod = importlib.import_module(name)
+        for test in finder.find(mod, name):
+            if test.examples:
+                ran += 1
+                runner.run(test)
+    res = runner.summarize(verbose=False)
+    assert ran > 0 and res.failed == 0
+
+
+def _run_clean(cmd, cwd, tmp, timeout):
+    env = dict(os.environ, MPLBACKEND="Agg", TMPDIR=str(tmp))
+    return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", TUTORIALS, ids=lambda p: p.stem)
+def test_tutorial_runs_and_writes_only_to_a_temporary_folder(path, tmp_path):
+    # the docs build runs them too; this checks where they write
+    cwd, tmp = tmp_path / "cwd", tmp_path / "tmp"
+    cwd.mkdir()
+    tmp.mkdir()
+    before = sorted(p.name for p in EXAMPLES.iterdir())
+    res = _run_clean([sys.executable, str(path)], cwd, tmp, timeout=120)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert list(cwd.iterdir()) == []
+    assert list(tmp.iterdir()) == []                  # and it removes what it wrote
+    assert sorted(p.name for p in EXAMPLES.iterdir()) == before
+
+
+@pytest.mark.slow
+def test_docs_build_offline_with_warnings_as_errors(tmp_path):
+    # a copy of the sources, so the test writes nothing into the work tree
+    src = tmp_path / "src"
+    shutil.copytree(DOCS, src / "docs", ignore=shutil.ignore_patterns("_build"))
+    shutil.copytree(EXAMPLES, src / "examples")
+    shutil.copy(ROOT / "README.md", src / "README.md")
+    out = src / "docs" / "_build" / "html"
+    res = _run_clean([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
+                      str(src / "docs"), str(out)], src, tmp_path, timeout=600)
+    assert res.returncode == 0, (res.stdout + res.stderr)[-5000:]
+    for page in ("index.html", "api/mpc_muscle.html", "api/ident.html",
+                 "_build/tutorials/index.html", "architecture.html", "findings.html"):
+        assert (out / page).is_file(), page
+    for t in TUTORIALS:
+        html = (out / "_build" / "tutorials" / f"{t.stem}.html").read_text(encoding="utf-8")
+        assert "sphx-glr-script-out" in html, t.stem      # it ran and printed
+    # offline: no page loads a script, style sheet or image from the network
+    for html in out.rglob("*.html"):
+        text = html.read_text(encoding="utf-8")
+        assert not re.search(r'<(script|link|img)[^>]+(src|href)="https?://', text), html
