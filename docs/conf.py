@@ -5,7 +5,9 @@ Build (offline, warnings are errors)::
     python -m sphinx -W --keep-going -b html docs docs/_build/html
 
 Everything the build generates goes under ``docs/_build``: the HTML, the gallery pages made
-from ``examples/`` (``docs/_build/tutorials``, run at every build) and the doctrees. The API
+from ``examples/`` go to ``docs/tutorials`` (generated at every build, git-ignored, served as
+``tutorials/``: a folder starting with ``_`` is dropped by Jekyll-style hosting); the HTML and
+the doctrees under ``docs/_build``. The API
 reference is built from each module's ``__all__`` by the ``public-api`` directive defined below,
 so a name added to ``__all__`` appears without editing these pages (summary tables of the
 docstrings' first paragraphs, then autodoc entries rendered by numpydoc). No network access: no
@@ -16,13 +18,28 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import os
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")  # the gallery draws off screen
+
+
+def _format_warning(message: Any, category: Any, filename: str, lineno: int,
+                    line: str | None = None) -> str:
+    """Format a warning printed by a tutorial with its path relative to the repository."""
+    try:
+        filename = os.path.relpath(filename, ROOT) if os.path.isabs(filename) else filename
+    except ValueError:
+        pass
+    return f"{filename}:{lineno}: {category.__name__}: {message}\n"
+
+
+warnings.formatwarning = _format_warning   # no builder-machine paths in the gallery pages
 
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
@@ -82,7 +99,7 @@ myst_heading_anchors = 3
 # -- sphinx-gallery: the tutorials, run at every build --------------------------------------
 sphinx_gallery_conf = {
     "examples_dirs": str(ROOT / "examples"),
-    "gallery_dirs": "_build/tutorials",
+    "gallery_dirs": "tutorials",            # generated (git-ignored); served as tutorials/
     "filename_pattern": r"tutorial_",       # run every tutorial at build time
     "ignore_pattern": r"__init__\.py|conftest\.py",
     "within_subsection_order": "FileNameSortKey",

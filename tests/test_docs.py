@@ -96,8 +96,9 @@ def test_api_page_lists_every_public_name():
 
 
 def test_markdown_pages_are_in_the_toctree():
-    index = (DOCS / "index.rst").read_text(encoding="utf-8")
-    assert ":glob:" in index and re.search(r"^   \*$", index, flags=re.M)
+    index = (DOCS / "index.md").read_text(encoding="utf-8")
+    assert ":glob:" in index and re.search(r"^\*$", index, flags=re.M)
+    assert ":relative-docs: docs/" in index    # the README's docs/X.md links resolve
     for md in ("architecture", "performance", "findings", "thesis-deviations"):
         assert (DOCS / f"{md}.md").is_file()
     for fig in (DOCS / "figures").glob("*.png"):
@@ -150,7 +151,7 @@ def test_tutorial_runs_and_writes_only_to_a_temporary_folder(path, tmp_path):
 def test_docs_build_offline_with_warnings_as_errors(tmp_path):
     # a copy of the sources, so the test writes nothing into the work tree
     src = tmp_path / "src"
-    shutil.copytree(DOCS, src / "docs", ignore=shutil.ignore_patterns("_build"))
+    shutil.copytree(DOCS, src / "docs", ignore=shutil.ignore_patterns("_build", "tutorials"))
     shutil.copytree(EXAMPLES, src / "examples")
     shutil.copy(ROOT / "README.md", src / "README.md")
     out = src / "docs" / "_build" / "html"
@@ -158,10 +159,10 @@ def test_docs_build_offline_with_warnings_as_errors(tmp_path):
                       str(src / "docs"), str(out)], src, tmp_path, timeout=600)
     assert res.returncode == 0, (res.stdout + res.stderr)[-5000:]
     for page in ("index.html", "api/mpc_muscle.html", "api/ident.html",
-                 "_build/tutorials/index.html", "architecture.html", "findings.html"):
+                 "tutorials/index.html", "architecture.html", "findings.html"):
         assert (out / page).is_file(), page
     for t in TUTORIALS:
-        html = (out / "_build" / "tutorials" / f"{t.stem}.html").read_text(encoding="utf-8")
+        html = (out / "tutorials" / f"{t.stem}.html").read_text(encoding="utf-8")
         assert "sphx-glr-script-out" in html, t.stem      # it ran and printed
     # offline: no page loads a script, style sheet or image from the network
     for html in out.rglob("*.html"):

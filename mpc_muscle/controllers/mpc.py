@@ -110,6 +110,7 @@ class MPC(Controller):
     """
 
     #: the QP solver of the iterative path (a subclass may substitute, e.g. fault injection)
+    #: :meta private:
     certified_solver: type[CertifiedSolver] = CertifiedSolver
     #: compiled kernels for the per-step rebuild and box QP (AdaptiveMPC(compiled=False): off)
     _kernels_on = True
@@ -288,7 +289,7 @@ class MPC(Controller):
 
     @property
     def condensed(self) -> Condensed:
-        """Prediction and QP matrices of the current model (Eq. 5.43-5.47)."""
+        """Prediction and QP matrices of the current model (equations 5.43-5.47)."""
         self._materialize()
         return self._condensed
 
