@@ -89,7 +89,10 @@ for horizon, label in ((1, "one-step"), (10, "10-step"), (None, "free run")):
 # Choose the orders
 # -----------------
 # :func:`~mpc_muscle.ident.select_order` fits a grid of orders and ranks them by AIC, FPE and
-# the validation fit; a second pole buys a little here.
+# the validation fit. The criteria prefer a larger model by a fraction of a percent of fit;
+# the tutorial keeps the first-order G1 structure of the thesis (Eq. 4.17), whose single
+# pole is what the hysteresis model of the next step builds on. Choose the larger model
+# where the extra fit matters more than the structure.
 
 sel = mm.ident.select_order(p_log[:half], l_log[:half], log.Ts, na=(1, 2), nb=(1, 2), nk=(1,),
                             validation=(val_p, val_l))
