@@ -89,7 +89,8 @@ for horizon, label in ((1, "one-step"), (10, "10-step"), (None, "free run")):
 # Choose the orders
 # -----------------
 # :func:`~mpc_muscle.ident.select_order` fits a grid of orders and ranks them by AIC, FPE and
-# the validation fit. The criteria prefer a larger model by a fraction of a percent of fit;
+# the validation fit. The criteria prefer (2, 2, 1), by about one percent of fit (95.95 vs 94.96 %
+# one step, 90.00 vs 89.68 % on the validation half);
 # the tutorial keeps the first-order G1 structure of the thesis (Eq. 4.17), whose single
 # pole is what the hysteresis model of the next step builds on. Choose the larger model
 # where the extra fit matters more than the structure.
