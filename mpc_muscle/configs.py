@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["KINDS", "NOMINAL_Y_OP", "THESIS", "ControllerConfig", "nominal", "resolve"]
+__all__ = ["KINDS", "NOMINAL_Y_OP", "THESIS", "ControllerConfig", "nominal", "resolve",
+           "suggestions"]
 
 #: operating point [mm] the catalogue records for G2-G4 (the no-load point of the thesis
 #: experiments; ``models/thesis-g3.toml``); kept as a name for the studies' tables
@@ -200,10 +202,28 @@ def resolve(name: str | ControllerConfig, **changes: Any) -> ControllerConfig:
     low = {k.lower(): k for k in THESIS}
     key = low.get(name.lower()) or KIND_DEFAULT.get(name.lower())
     if key is None:
-        raise ValueError(f"unknown controller {name!r}; choose from {', '.join(THESIS)} (or a "
-                         f"kind: {', '.join(KINDS)})")
+        near = suggestions(name)
+        hint = f"did you mean {' or '.join(near)}? " if near else ""
+        raise ValueError(f"unknown controller {name!r}; {hint}choose from {', '.join(THESIS)} "
+                         f"(or a kind: {', '.join(KINDS)})")
     conf = THESIS[key]
     return conf.with_params(**changes) if changes else conf
+
+
+def suggestions(name: Any, n: int = 3) -> list[str]:
+    """Return up to ``n`` configuration names or kinds close to the unknown ``name``.
+
+    :func:`difflib.get_close_matches` over the :data:`THESIS` names and the :data:`KINDS`,
+    in any case, with ``_`` and spaces read as ``-``
+    (``predictive_onoff`` -> ``predictive-onoff``, ``"OnOff pred"`` -> ``OnOff-pred``).
+    """
+    import difflib
+
+    if not isinstance(name, str):
+        return []
+    names = {c.lower(): c for c in [*KINDS, *THESIS]}
+    key = re.sub(r"[_\s]+", "-", name.strip()).lower()
+    return [names[k] for k in difflib.get_close_matches(key, list(names), n=n, cutoff=0.6)]
 
 
 def settings_of(config: Mapping[str, Any]) -> dict[str, Any]:

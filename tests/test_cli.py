@@ -115,9 +115,12 @@ def test_bad_value_exits_2_and_a_failed_run_exits_1(monkeypatch, capsys):
         assert err == f"mpc-muscle: error: {exc}\n"
 
 
-def test_sweep_with_a_failed_configuration_exits_1(capsys):
-    assert main(["sweep", "--grid", "controller=PI,no-such-thing", "--duration", "0.5",
-                 "--jobs", "1", "-q"]) == 1
+def test_sweep_with_a_failed_configuration_exits_1(tmp_path, capsys):
+    good, bad = tmp_path / "good.csv", tmp_path / "bad.csv"
+    good.write_text("t,r\n0,90\n10,90\n")
+    bad.write_text("not, a\nreference\n")      # present (so it passes the checks), unreadable
+    assert main(["sweep", "--grid", "reference=csv", f"reference.path={good},{bad}",
+                 "controller=PI", "--duration", "0.5", "--jobs", "1", "-q"]) == 1
     assert "1 failed" in capsys.readouterr().out
 
 
@@ -242,3 +245,90 @@ def test_simulate_warns_outside_the_rigs_reach_and_above_nyquist(capsys):
     assert "Nyquist" not in capsys.readouterr().err
     assert main(["simulate", "--controller", "MPC", "--duration", "0.5", "--frequency", "5"]) == 0
     assert "Nyquist frequency 5 Hz" in capsys.readouterr().err
+
+
+def test_aliased_metrics_are_marked_and_say_so(capsys):
+    assert main(["simulate", "--controller", "MPC", "--duration", "1", "--frequency", "5"]) == 0
+    out = capsys.readouterr()
+    assert "metrics do not measure tracking of the 5 Hz sine (they compare the sampled, aliased" \
+        in out.err
+    head = out.out.splitlines()[0]
+    assert "metrics from t = 0.5 s; ALIASED: 5 Hz is at or above the Nyquist frequency 5 Hz" \
+        in head
+    assert main(["simulate", "--controller", "MPC", "--duration", "1", "--frequency", "4"]) == 0
+    assert "ALIASED" not in capsys.readouterr().out
+
+
+def test_simulate_prints_step_times_with_3_significant_figures(capsys):
+    import re
+    assert main(["simulate", "--controller", "PI", "--duration", "1"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if "step time" in ln]
+    assert len(lines) == 2
+    for ln in lines:
+        value = ln.split()[-2]
+        digits = re.sub(r"e.*$", "", value).replace(".", "").lstrip("0")
+        assert 1 <= len(digits) <= 3, ln
+
+
+# -- warnings, missing files, names ----------------------------------------------------------
+
+def test_compare_warnings_are_one_line_each_once(monkeypatch, capsys):
+    import warnings
+
+    import mpc_muscle.experiments as ex
+    from mpc_muscle.exceptions import ReachWarning
+    original = ex.compare
+
+    def warning_compare(*a, **kw):
+        for _ in range(3):
+            warnings.warn("reference 70 .. 120 mm leaves the reach", ReachWarning, stacklevel=1)
+        return original(*a, **kw)
+    monkeypatch.setattr(ex, "compare", warning_compare)
+    assert main(["compare", "--controllers", "PI", "--loads", "0", "--duration", "0.5",
+                 "--json", "--no-output"]) == 0
+    err = capsys.readouterr().err
+    assert err == "mpc-muscle: warning: ReachWarning: reference 70 .. 120 mm leaves the reach\n"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["simulate", "--config", "/nonexistent.toml"], "--config: no such file '/nonexistent.toml'"),
+    (["identify", "/nonexistent.csv"], "identify: no such file '/nonexistent.csv'"),
+    (["calibrate", "x.csv", "--out", "o", "--rig", "/no.toml"], "--rig: no such file '/no.toml'"),
+])
+def test_a_missing_file_is_named_by_its_option(argv, message, capsys):
+    assert main(argv) == 2
+    assert capsys.readouterr().err == f"mpc-muscle: error: {message}\n"
+
+
+@pytest.mark.parametrize("verb, name, near", [
+    (["simulate", "--controller"], "predictive_onoff", "predictive-onoff"),
+    (["compare", "--controllers"], "OnOff pred", "OnOff-pred"),
+    (["export", "--out", "o"], "ampc_", "AMPC"),
+])
+def test_an_unknown_controller_gets_a_did_you_mean(verb, name, near, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([*verb, name])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"invalid choice: {name!r}; did you mean {near}" in err
+    with pytest.raises(SystemExit):
+        main(["simulate", "--controller", "zzzz"])
+    assert "did you mean" not in capsys.readouterr().err
+
+
+def test_compare_json_help_says_files_are_still_written(capsys):
+    with pytest.raises(SystemExit):
+        main(["compare", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "changes only what is printed: the files are still written to --out" in out
+    assert "--no-output writes none" in out.replace("--no- output", "--no-output")
+
+
+def test_resolve_suggests_the_close_names():
+    # one home of the suggestion (configs), used by every front end
+    from mpc_muscle.configs import resolve, suggestions
+
+    assert suggestions("predictive_onoff")[0] == "predictive-onoff"
+    assert suggestions("OnOff pred")[0] == "OnOff-pred"
+    with pytest.raises(ValueError, match="did you mean predictive-onoff"):
+        resolve("predictive_onoff")

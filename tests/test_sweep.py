@@ -264,9 +264,85 @@ def test_a_killed_worker_takes_nothing_with_it(tmp_path):
 def test_cli_exit_status_is_1_when_a_configuration_fails(tmp_path, capsys):
     from mpc_muscle import cli
 
-    code = cli.main(["sweep", "--grid", "controller=mpc,no-such-kind", "--duration", "1",
-                     "--jobs", "1", "--no-progress", "--out", str(tmp_path)])
+    good, bad = tmp_path / "good.csv", tmp_path / "bad.csv"
+    good.write_text("t,r\n0,90\n10,90\n")
+    bad.write_text("not, a\nreference\n")      # present (so it passes the checks), unreadable
+    code = cli.main(["sweep", "--grid", "reference=csv", f"reference.path={good},{bad}",
+                     "--duration", "1", "--jobs", "1", "--no-progress", "--out", str(tmp_path)])
     assert code == 1
     assert "1 failed" in capsys.readouterr().out
     assert cli.main(["sweep", "--grid", "Hp=4", "--duration", "1", "--jobs", "1",
                      "--no-progress"]) == 0
+
+
+# -- the CLI's defaults, checks and table (a new user's report) ----------------------------------
+def _captured(monkeypatch):
+    """Replace the sweep's runner: record the configurations, return one ok row each."""
+    import mpc_muscle.sweep.cli as sc
+
+    seen = []
+
+    def fake(configs, **kw):
+        seen.extend(configs)
+        return [{"index": i, "status": "ok", "duration": c.get("duration")}
+                for i, c in enumerate(configs)]
+    monkeypatch.setattr(sc, "run_sweep", fake)
+    return seen
+
+
+def test_sweep_defaults_are_those_of_compare_and_simulate(monkeypatch, capsys):
+    from mpc_muscle import cli
+    seen = _captured(monkeypatch)
+    assert cli.main(["sweep", "--grid", "duration=2,30", "--jobs", "1", "-q"]) == 0
+    assert [(c["seed"], c["skip"]) for c in seen] == [(1, 1.0), (1, 5.0)]  # min(5, d / 2)
+    seen.clear()
+    assert cli.main(["sweep", "--grid", "Hp=4", "--skip", "0", "--seed", "3", "-q"]) == 0
+    assert [(c["seed"], c["skip"]) for c in seen] == [(3, 0.0)]
+    seen.clear()
+    assert cli.main(["sweep", "--grid", "Hp=4", "skip=2,3", "-q"]) == 0   # an axis wins
+    assert [c["skip"] for c in seen] == [2, 3]
+
+
+def test_sweep_numbers_are_simulates_and_the_table_names_controller_load_skip(capsys):
+    import json
+
+    from mpc_muscle import cli
+    assert cli.main(["simulate", "--controller", "MPC", "--duration", "4", "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    assert cli.main(["sweep", "--grid", "R=0.1,1", "load=0", "--duration", "4", "--jobs", "1",
+                     "-q"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "sweep: 4 s per configuration, metrics from t = 2 s, seed 1"
+    head = lines[1].split()
+    assert head[:5] == ["index", "controller", "load", "[kg]", "R"]
+    first = lines[3].split()
+    assert first[1:4] == ["MPC", "0", "0.1"]
+    assert float(first[5]) == pytest.approx(sim["mean_abs_error"], abs=5e-4)
+    assert lines[3].split()[5] != lines[4].split()[5]      # R = 0.1 and 1 told apart
+    assert lines[-1] == ("2 configurations, 0 failed; no CSV written (--out FILE.csv or DIR "
+                         "writes one)")
+
+
+def test_a_bad_grid_value_is_a_usage_error_before_anything_runs(monkeypatch, capsys):
+    from mpc_muscle import cli
+    seen = _captured(monkeypatch)
+    for grid_ in (["Hp=4,x"], ["controller=PI,predictive_onoff"], ["Ts=0.01"],
+                  ["reference=csv", "reference.path=/no/such.csv"], ["duration=-1"]):
+        assert cli.main(["sweep", "--grid", *grid_, "--jobs", "1", "-q"]) == 2, grid_
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "nothing was run" in err, err
+    assert seen == []
+    assert cli.main(["sweep", "--grid", "Hp=4,x", "R=0.1,1", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "Hp=x, R=0.1 (and 1 more): Hp must be an integer >= 1, got 'x'" in err
+    assert cli.main(["sweep", "--grid", "controller=OnOff pred", "-q"]) == 2
+    assert "did you mean OnOff-pred" in capsys.readouterr().err
+
+
+def test_sweep_help_says_no_out_writes_no_file(capsys):
+    from mpc_muscle import cli
+    with pytest.raises(SystemExit):
+        cli.main(["sweep", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "without it no file is written" in out
+    assert "default 1, as compare and simulate" in out and "min(5, duration / 2)" in out

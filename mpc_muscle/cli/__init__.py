@@ -3,7 +3,8 @@
 Exit status: 0 success; 1 a run or a configuration failed (a solver error or another failure
 while running, a sweep configuration that failed, a calibration that did not converge, a C
 compilation that failed); 2 a usage error (argparse errors, bad values, unreadable files: the
-package's bad-input errors subclass ``ValueError``). Errors are one line on stderr.
+package's bad-input errors subclass ``ValueError``). Errors are one line on stderr, and so is
+each distinct warning (``mpc-muscle: warning: Category: message``).
 
 Modules: :mod:`~.args` (the parser, value checks), :mod:`~.commands` (``models``,
 ``identify``, ``study``, ``campaign``, ``calibrate``), :mod:`~.runs` (``compare``,
@@ -40,6 +41,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ``RuntimeError``, ``ArithmeticError`` or ``numpy.linalg.LinAlgError`` while running);
     2 for a usage error: no verb (the help is printed), argparse errors, a ``ValueError`` /
     ``OSError`` (bad input). Errors are printed as one line on stderr; 130 on Ctrl-C.
+    Warnings are printed as they come, one line each (``mpc-muscle: warning: Category:
+    message``, once per distinct message; :func:`~.runs.reported_warnings`).
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -49,9 +52,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     import numpy as np
 
     from ..exceptions import MpcMuscleError
+    from .runs import reported_warnings
 
     try:
-        return int(args.func(args))
+        with reported_warnings(every=False):  # one line each, no source line (every verb)
+            return int(args.func(args))
     except BrokenPipeError:  # e.g. `mpc-muscle models | head`: the reader left; no error line
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # as the Python docs advise (SIGPIPE note)

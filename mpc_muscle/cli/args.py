@@ -78,13 +78,16 @@ def controller_name(text: str) -> str:
     choice") listing the names otherwise.
     """
     from ..configs import KINDS, THESIS, resolve
+    from ..configs import suggestions as controller_suggestions
 
     try:
         return resolve(text).name
     except ValueError:
+        near = controller_suggestions(text)
+        hint = f"did you mean {' or '.join(near[:2])}? " if near else ""
         raise argparse.ArgumentTypeError(
-            f"invalid choice: {text!r} (choose from {', '.join(THESIS)}, any case, or a kind: "
-            f"{', '.join(KINDS)})") from None
+            f"invalid choice: {text!r}; {hint}(choose from {', '.join(THESIS)}, any case, or a "
+            f"kind: {', '.join(KINDS)})") from None
 
 
 def _names_help() -> str:
@@ -139,7 +142,8 @@ def _add_compare(sub: Any) -> None:
                    help="output folder (default out/compare)")
     c.add_argument("--json", action="store_true",
                    help="print only the metrics as one JSON object: controller -> load [kg] "
-                   "-> metric")
+                   "-> metric; it changes only what is printed: the files are still written "
+                   "to --out (--no-output writes none)")
     c.add_argument("--loads", type=_load, nargs="+", default=[0.0, 3.5], metavar="KG",
                    help="loads [kg] (default 0 3.5)")
     c.add_argument("--controllers", nargs="+", type=controller_name, metavar="NAME",
@@ -155,8 +159,8 @@ def _add_simulate(sub: Any) -> None:
     s = _sub(sub, "simulate", "run one controller configuration on the virtual rig (flags or a "
              "TOML file); warns on a reference the rig cannot reach or above the Nyquist "
              "frequency")
-    s.add_argument("--config", help="TOML file with keys " + ", ".join(runs.SIM_KEYS)
-                   + " (optionally under [simulate]); flags override it")
+    s.add_argument("--config", metavar="FILE", help="TOML file with keys "
+                   + ", ".join(runs.SIM_KEYS) + " (optionally under [simulate]); flags override it")
     s.add_argument("--controller", type=controller_name, metavar="NAME",
                    help=f"configuration (default PI): {_names_help()}")
     s.add_argument("--load", type=_load, help="load [kg] (default 0)")

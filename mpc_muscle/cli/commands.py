@@ -12,7 +12,21 @@ from .. import catalog
 from . import progress
 
 __all__ = ["cmd_calibrate", "cmd_campaign", "cmd_identify", "cmd_models", "cmd_study",
-           "format_poles", "study_descriptions", "study_names", "studies_dir"]
+           "existing_file", "format_poles", "study_descriptions", "study_names", "studies_dir"]
+
+
+def existing_file(path: str, what: str) -> str:
+    """Return ``path`` if it names a file; else ``ValueError`` ``WHAT: no such file 'PATH'``.
+
+    ``what`` is the option or verb the path was given to (``--config``, ``identify``), so the
+    one-line error names it instead of an ``[Errno 2]`` text.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise ValueError(f"{what}: no such file {path!r}")
+    if p.is_dir():
+        raise ValueError(f"{what}: {path!r} is a folder, not a file")
+    return path
 
 
 def format_poles(p: np.ndarray) -> str:
@@ -52,8 +66,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from ..ident.export import write_model_toml
     from ..plotting import plot_compare
 
-    data = load_csv(args.file, input=args.input, output=args.output, time=args.time,
-                    Ts=args.Ts)
+    data = load_csv(existing_file(args.file, "identify"), input=args.input, output=args.output,
+                    time=args.time, Ts=args.Ts)
     with progress.Elapsed("identify", progress.enabled(args)):
         try:
             fit = fit_arx(data.u, data.y, args.na, args.nb, args.nk, data.Ts,
@@ -180,7 +194,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     names = [s.strip() for s in args.parameters.split(",") if s.strip()] if args.parameters \
         else None
-    prior = RigParameters.load(args.rig) if args.rig else None
+    prior = RigParameters.load(existing_file(args.rig, "--rig")) if args.rig else None
     rig = VirtualRig(load_kg=args.load_kg, valves=args.valves,
                      supply_pressure=args.supply_pressure, params=prior)
     logs = [read_log(p) for p in args.logs]  # unreadable logs: bad input (2), before the fit

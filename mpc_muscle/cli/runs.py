@@ -12,8 +12,9 @@ from pathlib import Path
 from typing import Any
 
 from . import progress
+from .commands import existing_file
 
-__all__ = ["METRIC_UNITS", "SIM_KEYS", "cmd_compare", "cmd_simulate", "cmd_sweep",
+__all__ = ["METRIC_UNITS", "SIM_KEYS", "aliased", "cmd_compare", "cmd_simulate", "cmd_sweep",
            "read_sim_toml", "reference_checks", "reported_warnings"]
 
 #: the keys of a ``simulate --config`` TOML file and their types
@@ -30,10 +31,13 @@ METRIC_UNITS = {"mean_abs_error": ("mean |e|", 1.0, "mm"), "max_abs_error": ("ma
 
 
 @contextmanager
-def reported_warnings() -> Iterator[None]:
+def reported_warnings(every: bool = True) -> Iterator[None]:
     """Print each warning raised in the block once, as it is raised, on stderr.
 
-    One line each: ``mpc-muscle: warning: Category: message``.
+    One line each: ``mpc-muscle: warning: Category: message``, no source line, once per
+    distinct message. ``every``: show every warning category (the filters are set to
+    ``"always"``); otherwise the filters in force decide (e.g. library ``DeprecationWarning``
+    stays hidden), as :func:`mpc_muscle.cli.main` runs every verb.
     """
     seen: set[str] = set()
 
@@ -45,7 +49,8 @@ def reported_warnings() -> Iterator[None]:
             sys.stderr.write(text + "\n")
 
     with warnings.catch_warnings():
-        warnings.simplefilter("always")
+        if every:
+            warnings.simplefilter("always")
         warnings.showwarning = show
         yield
 
@@ -75,16 +80,16 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def read_sim_toml(path: str) -> dict[str, object]:
     """Return the ``simulate`` options of TOML file ``path``, each converted to its type.
 
-    The keys may sit under ``[simulate]``; an unknown key, a value of the wrong type or a file
-    that is not TOML is a ``ValueError`` naming the file (units as for the flags: [kg], [s],
-    [mm], [Hz]).
+    The keys may sit under ``[simulate]``; a missing file (``--config: no such file ...``), an
+    unknown key, a value of the wrong type or a file that is not TOML is a ``ValueError`` naming
+    the file (units as for the flags: [kg], [s], [mm], [Hz]).
     """
     try:
         import tomllib  # type: ignore[import-not-found]
     except ModuleNotFoundError:  # pragma: no cover - Python 3.10
         import tomli as tomllib  # type: ignore[no-redef]
     try:
-        with open(path, "rb") as fh:
+        with open(existing_file(path, "--config"), "rb") as fh:
             data = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML ({exc})") from None
@@ -100,6 +105,15 @@ def read_sim_toml(path: str) -> dict[str, object]:
             raise ValueError(f"{path}: {k} = {v!r} is not a "
                              f"{SIM_KEYS[k].__name__}") from None
     return opts
+
+
+def aliased(kind: str, frequency: float, Ts: float) -> bool:
+    """Return whether a periodic reference (sine, rectangle) is at / above Nyquist ``1/(2 Ts)``.
+
+    Sampled every ``Ts`` [s] it is then an alias (at the Nyquist frequency itself, a sine
+    sampled at its zero crossings is constant), and tracking metrics say nothing of it.
+    """
+    return kind in ("sine", "rectangle") and frequency >= 1.0 / (2.0 * Ts)
 
 
 def reference_checks(ref: Any, kind: str, frequency: float, Ts: float, duration: float,
@@ -119,10 +133,11 @@ def reference_checks(ref: Any, kind: str, frequency: float, Ts: float, duration:
 
     out: list[tuple[str, type[Warning]]] = []
     nyquist = 1.0 / (2.0 * Ts)
-    if kind in ("sine", "rectangle") and frequency >= nyquist:
+    if aliased(kind, frequency, Ts):
         out.append((f"reference frequency {frequency:g} Hz is at or above the Nyquist frequency "
-                   f"{nyquist:g} Hz of Ts = {Ts:g} s: the controller sees an alias",
-                    MpcMuscleWarning))
+                   f"{nyquist:g} Hz of Ts = {Ts:g} s: the controller sees an alias, so the "
+                    f"metrics do not measure tracking of the {frequency:g} Hz {kind} (they "
+                    f"compare the sampled, aliased reference)", MpcMuscleWarning))
     rig = VirtualRig(load_kg=load, Ts=Ts, valves=valves, physics="python")
     try:
         lo = static_displacement(rig.params, load, 0.0)
@@ -141,7 +156,8 @@ def reference_checks(ref: Any, kind: str, frequency: float, Ts: float, duration:
 def _print_metrics(m: dict[str, float]) -> None:
     for k, v in m.items():
         label, scale, unit = METRIC_UNITS.get(k, (k, 1.0, ""))
-        value = f"{v * scale:.6g}" if isinstance(v, float) else f"{v}"
+        digits = 3 if k.startswith("step_time") else 6  # a machine's timing: 3 figures
+        value = f"{v * scale:.{digits}g}" if isinstance(v, float) else f"{v}"
         print(f"  {label:<18} {value:>10} {unit}".rstrip())
 
 
@@ -186,7 +202,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(json.dumps({k: m[k] for k in m}, indent=1))
         return 0
     print(f"{c.label}; load {load:g} kg; reference {kind} offset {off:g} mm, amplitude {amp:g} "
-          f"mm, {freq:g} Hz; {duration:g} s, metrics from t = {skip:g} s")
+          f"mm, {freq:g} Hz; {duration:g} s, metrics from t = {skip:g} s"
+          + (f"; ALIASED: {freq:g} Hz is at or above the Nyquist frequency {0.5 / c.Ts:g} Hz, "
+             f"the metrics do not measure tracking of it" if aliased(kind, freq, c.Ts) else ""))
     _print_metrics(m)
     if files:
         print("wrote " + ", ".join(str(f) for f in files))

@@ -8,7 +8,15 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from .config import ALIASES, default_config, grid, parse_grid
+from ..configs import suggestions as controller_suggestions
+from .config import (
+    ALIASES,
+    check,
+    default_config,
+    default_skip,
+    grid,
+    parse_grid,
+)
 from .executors import DEFAULT_TIMEOUT, run_sweep
 from .tidy import cell, columns
 
@@ -26,13 +34,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "such as controller.du_max; a one-value axis sets a parameter "
                         "(controller=ampc); controller takes the configuration names of "
                         "compare and simulate (PI, MPC, AMPC, MPC-1pt, OnOff-pred ...) or a "
-                        "kind (pi, mpc ...)")
+                        "kind (pi, mpc ...); every configuration is checked before any runs, "
+                        "and a bad value is a usage error (exit 2)")
     parser.add_argument("--duration", type=float, default=30.0,
                         help="simulated time per configuration [s] (default 30)")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="seed of every configuration unless 'seed' is an axis (default 0)")
-    parser.add_argument("--skip", type=float, default=0.0,
-                        help="start of the metrics window [s] (default 0)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="seed of every configuration unless 'seed' is an axis (default 1, "
+                        "as compare and simulate)")
+    parser.add_argument("--skip", type=float, default=None,
+                        help="start-up left out of the metrics [s] unless 'skip' is an axis "
+                        "(default min(5, duration / 2), as compare and simulate)")
     parser.add_argument("--jobs", type=int, default=None,
                         help="local worker processes (default: number of cores; 1 = serial)")
     parser.add_argument("--dask", metavar="ADDRESS", default=None,
@@ -40,7 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(needs the 'dist' extra)")
     parser.add_argument("--out", default=None,
                         help="tidy CSV of the results: a .csv path, or a folder (writes "
-                        "sweep.csv there)")
+                        "sweep.csv there); without it no file is written, only the table "
+                        "printed")
     parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT,
                         help="wall-time limit of one configuration [s] (default "
                         f"{DEFAULT_TIMEOUT:g}); a configuration past it is stopped and "
@@ -53,46 +65,116 @@ def _out_path(out: str) -> Path:
     return p if p.suffix.lower() == ".csv" else p / "sweep.csv"
 
 
+#: columns every row of the printed table shows, whatever varies
+_SHOWN = {"controller.name": "controller", "plant.load_kg": "load [kg]"}
+_METRICS = {"mean_abs_error": "mean|e| [mm]", "max_abs_error": "max|e| [mm]",
+            "rms_error": "rms [mm]"}
+
+
+def _shown(r: Mapping[str, Any], c: str) -> str:
+    v = r.get(c)
+    if c == "controller.name" and v is None:
+        v = r.get("controller.kind")             # a row of a configuration never normalised
+    if v is None and c in _SHOWN:
+        return "-"                               # e.g. the load of a model plant
+    if isinstance(v, float) and c in _METRICS:
+        return f"{v:.3f}"
+    return f"{v:g}" if isinstance(v, float) and c in _SHOWN else cell(v)
+
+
+def _header(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Return the line above the table: duration, metrics window and seed (when common)."""
+    parts = []
+    for key, text in (("duration", "{:g} s per configuration"),
+                      ("skip", "metrics from t = {:g} s"), ("seed", "seed {}")):
+        vals = {cell(r.get(key)) for r in rows}
+        one = rows[0].get(key) if rows else None
+        if len(vals) == 1 and isinstance(one, (int, float)):
+            parts.append(text.format(one))
+        elif len(vals) > 1:
+            parts.append(f"{key}: see the column")
+    return "sweep: " + ", ".join(parts) if parts else "sweep"
+
+
 def _summary(rows: Sequence[Mapping[str, Any]]) -> str:
     cfg_cols = [c for c in columns(rows) if "." in c or c in ("duration", "seed", "skip")]
-    varying = [c for c in cfg_cols if len({cell(r.get(c)) for r in rows}) > 1]
-    cols = ["index", *varying, "status", "mean_abs_error", "max_abs_error", "rms_error"]
-    names = {"mean_abs_error": "mean|e| [mm]", "max_abs_error": "max|e| [mm]",
-             "rms_error": "rms [mm]"}
-    table = [[names.get(c, c.split(".")[-1]) for c in cols]]
-    for r in rows:
-        line = []
-        for c in cols:
-            v = r.get(c)
-            line.append(f"{v:.3f}" if isinstance(v, float) and c in names else cell(v))
-        table.append(line)
+    varying = [c for c in cfg_cols if c not in _SHOWN and c != "controller.kind"
+               and len({cell(r.get(c)) for r in rows}) > 1]
+    cols = ["index", *_SHOWN, *varying, "status", *_METRICS]
+    table = [[{**_SHOWN, **_METRICS}.get(c, c.split(".")[-1]) for c in cols]]
+    table += [[_shown(r, c) for c in cols] for r in rows]
     widths = [max(len(t[i]) for t in table) for i in range(len(cols))]
     text = ["  ".join(v.rjust(w) for v, w in zip(t, widths)) for t in table]
     text.insert(1, "-" * len(text[0]))
+    text.insert(0, _header(rows))
     failed = [r for r in rows if r.get("status") != "ok"]
     for r in failed:
         text.append(f"#{r.get('index')}: {r.get('error')}")
     return "\n".join(text)
 
 
+def _point(axes: Mapping[str, Sequence[Any]], i: int) -> str:
+    """Return ``Hp=x, R=0.1``: the axis values of grid point ``i`` (last axis fastest)."""
+    out = []
+    for name, vals in reversed(list(axes.items())):
+        i, j = divmod(i, len(vals))
+        out.append(f"{name}={cell(vals[j])}")
+    return ", ".join(reversed(out))
+
+
+def _checked(configs: Sequence[dict[str, Any]], axes: Mapping[str, Sequence[Any]]) -> None:
+    """Check every configuration (:func:`~.config.check`) before any runs.
+
+    ``ValueError`` (a usage error) naming each distinct problem, the grid point of its first
+    configuration and how many more have it; nothing has run then.
+    """
+    bad: dict[str, list[int]] = {}
+    for i, c in enumerate(configs):
+        try:
+            check(c)
+        except ValueError as exc:
+            msg = " ".join(str(exc).split()) or type(exc).__name__
+            name = (c.get("controller") or {}).get("kind")
+            near = controller_suggestions(name) if msg.startswith("unknown controller") else []
+            if near:  # the suggestion instead of the list of every name
+                msg = f"unknown controller {name!r}; did you mean {' or '.join(near[:2])}?"
+            bad.setdefault(msg, []).append(i)
+    if bad:
+        parts = [f"{_point(axes, idx[0]) or f'#{idx[0]}'}"
+                 f"{f' (and {len(idx) - 1} more)' if len(idx) > 1 else ''}: {msg}"
+                 for msg, idx in bad.items()]
+        raise ValueError(f"bad sweep value, nothing was run: {'; '.join(parts)}")
+
+
 def run_from_args(args: argparse.Namespace) -> int:
     """Run ``mpc-muscle sweep`` from parsed :func:`add_arguments` options.
 
     Returns 0 when every configuration ran, 1 when any failed (the CSV is written either way).
+    Every configuration is checked first: a bad value raises ``ValueError`` (one line for the
+    CLI, exit 2) before any runs. Seed and metrics window default to those of ``compare`` and
+    ``simulate``: seed 1, ``skip = min(5, duration / 2)`` [s] of each configuration.
 
-    Prints one line per configuration (the varying parameters, status, mean / max / RMS
-    error) and the failures; bad options raise ``ValueError`` (one line for the CLI).
+    Prints a line with the duration, metrics window and seed, one line per configuration (the
+    controller, load, varying parameters, status, mean / max / RMS error) and the failures.
     """
     axes = parse_grid(args.grid if args.grid else DEFAULT_GRID)
     base = default_config()
-    base.update(duration=float(args.duration), seed=int(args.seed), skip=float(args.skip))
+    base.update(duration=float(args.duration), seed=1 if args.seed is None else int(args.seed))
+    if args.skip is not None:
+        base["skip"] = float(args.skip)
     configs = grid(base, **axes)
+    for c in configs:
+        d = c.get("duration")
+        if "skip" not in c and isinstance(d, (int, float)) and not isinstance(d, bool):
+            c["skip"] = default_skip(d)
+    _checked(configs, axes)
     out = _out_path(args.out) if args.out else None
     rows = run_sweep(configs, jobs=args.jobs, dask=args.dask, progress=not args.no_progress,
                      out=out, timeout=getattr(args, "timeout", DEFAULT_TIMEOUT))
     print(_summary(rows))
     n_bad = sum(r["status"] != "ok" for r in rows)
-    print(f"{len(rows)} configurations, {n_bad} failed" + (f"; wrote {out}" if out else ""))
+    print(f"{len(rows)} configurations, {n_bad} failed; "
+          + (f"wrote {out}" if out else "no CSV written (--out FILE.csv or DIR writes one)"))
     return 1 if n_bad else 0
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 import itertools
 import json
+import math
 import re
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
@@ -25,8 +26,8 @@ from typing import Any
 from ..references import REFERENCE_KINDS, thesis_offset
 
 __all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "METRIC_COLUMNS", "SECTIONS", "TIMING_COLUMNS",
-           "TOP_LEVEL", "build", "default_config", "flatten", "grid", "normalize",
-           "parse_grid", "parse_literal"]
+           "TOP_LEVEL", "build", "check", "default_config",
+           "default_skip", "flatten", "grid", "normalize", "parse_grid", "parse_literal"]
 
 #: columns that measure time on the machine and so differ between otherwise identical runs
 TIMING_COLUMNS = ("wall_time", "step_time_median", "step_time_p99")
@@ -219,6 +220,60 @@ def normalize(config: Mapping[str, Any]) -> dict[str, Any]:
     seed = cfg["seed"]
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    return cfg
+
+
+def default_skip(duration: float) -> float:
+    """Return the start-up left out of the metrics [s]: ``min(5, duration / 2)``.
+
+    The window of ``mpc-muscle compare`` and ``simulate``, so that a sweep's numbers are theirs.
+    """
+    return min(5.0, float(duration) / 2.0)
+
+
+def _number(cfg: Mapping[str, Any], key: str) -> float:
+    v = cfg[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"{key} must be a finite number [s], got {v!r}")
+    return float(v)
+
+
+def check(config: Mapping[str, Any]) -> dict[str, Any]:
+    """Return ``normalize(config)`` once its plant and controller build; ``ValueError`` if not.
+
+    What a sweep checks of every configuration before it runs any: the keys and settings,
+    ``duration`` > 0 and 0 <= ``skip`` < ``duration`` [s], the plant and the controller built
+    (e.g. ``Hp='x'`` fails here), the controller's period equal to the plant's, the reference
+    built (a CSV reference: its file present, not read). Only the simulation (and reading a
+    CSV reference) is left to the run.
+    """
+    from pathlib import Path
+
+    cfg = normalize(config)
+    duration, skip = _number(cfg, "duration"), _number(cfg, "skip")
+    if not duration > 0:
+        raise ValueError(f"duration must be > 0 s, got {duration:g}")
+    if not 0 <= skip < duration:
+        raise ValueError(f"skip must be >= 0 s and below the duration {duration:g} s, "
+                         f"got {skip:g}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # unstable catalogue models warn on load
+            plant = _build_plant(cfg["plant"], cfg["seed"])
+            controller = _build_controller(cfg["controller"], float(plant.Ts))
+    except Exception as exc:  # e.g. a TypeError of a setting of the wrong type: a bad value
+        if isinstance(exc, ValueError):
+            raise
+        raise ValueError(f"{type(exc).__name__}: {exc}") from None
+    Ts, cts = float(plant.Ts), getattr(controller, "Ts", None)
+    if cts is not None and abs(float(cts) - Ts) > 1e-12 * Ts:
+        raise ValueError(f"controller {cfg['controller']['name']} runs at Ts = {float(cts):g} s "
+                         f"but the plant at Ts = {Ts:g} s")
+    ref = cfg["reference"]
+    if ref["kind"] != "csv":
+        _build_reference(ref)
+    elif not Path(str(ref.get("path", ""))).exists():  # not read here: it may be a FIFO
+        raise ValueError(f"reference.path: no such file {str(ref.get('path', ''))!r}")
     return cfg
 
 
