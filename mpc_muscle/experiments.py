@@ -24,6 +24,7 @@ import csv
 import io
 import json
 import time
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +41,7 @@ from .references import (
     thesis_sine,
 )
 from .rig import VirtualRig
-from .sim import Run, simulate
+from .sim import STARTUP_SKIP, Run, simulate
 
 __all__ = ["CONFIGURATIONS", "METRIC_KEYS", "NOMINAL_Y_OP", "RELAY_BAND", "SKIP",
            "THESIS_AMPLITUDE", "THESIS_FREQUENCY", "Comparison", "Configuration", "compare",
@@ -50,7 +51,7 @@ __all__ = ["CONFIGURATIONS", "METRIC_KEYS", "NOMINAL_Y_OP", "RELAY_BAND", "SKIP"
 #: reference offset [mm] per load [kg] (sections 5.2 and 5.6.4)
 THESIS_OFFSET = {0.0: THESIS_OFFSET_NO_LOAD, 3.5: THESIS_OFFSET_LOADED}
 #: seconds left out of the metrics at the start (the start-up from rest at 0 mm)
-SKIP = 5.0
+SKIP = STARTUP_SKIP
 METRIC_KEYS = ("mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
                "step_time_median", "step_time_p99")
 
@@ -100,12 +101,17 @@ class Comparison:
     """Result of :func:`compare`: ``rows`` (one dict per controller and load), the runs, files.
 
     ``rows`` entries: ``controller``, ``label``, ``load_kg``, the :data:`METRIC_KEYS`.
+    ``warnings``: each warning raised by a run, as ``"<configuration>, load <kg> kg:
+    <Category>: <message>"`` (also emitted as a Python warning, and listed in the report).
     """
 
     rows: list[dict[str, Any]]
     runs: dict[tuple[str, float], Run]
     files: list[Path] = field(default_factory=list)
     wall_time: float = 0.0
+    warnings: list[str] = field(default_factory=list)
+    #: the warnings as ``(configuration, load [kg], "<Category>: <message>")``
+    warning_records: list[tuple[str, float, str]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, dict[str, dict[str, float]]]:
         """Return ``{controller: {load [kg] as str: {metric: value}}}`` (the ``--json`` object)."""
@@ -166,7 +172,8 @@ def _write_outputs(res: Comparison, outp: Path, confs: Sequence[ControllerConfig
             res.rows, res.runs, confs, loads=loads, skip=float(settings["skip"]),
             settings=rp.settings_summary(float(settings["duration"]), int(settings["seed"]),
                                          loads, float(settings["skip"]), settings["y_op"]),
-            figures=figures, files=["runs/<controller>_load<kg>.csv + .json"]
+            figures=figures, warnings=res.warning_records,
+            files=["runs/<controller>_load<kg>.csv + .json"]
             + ([f"compare_{g}_load{file_key(x)}.png + .pdf" for x in loads
                 for g in ("proportional", "onoff") if any(c.valves == g for c in confs)]
                if figures else []),
@@ -188,6 +195,26 @@ def _write_outputs(res: Comparison, outp: Path, confs: Sequence[ControllerConfig
                         title=f"thesis controllers on the virtual rig, load {load:g} kg"))
     if page is not None:
         res.files.append(atomic_write_text(outp / "report.html", page))
+
+
+def _run_recording(c: ControllerConfig, load: float, duration: float, seed: int,
+                   y_op: float | None, records: list[tuple[str, float, str]]) -> Run:
+    """Run ``c`` at ``load`` [kg]; append its warnings to ``records`` and emit each once.
+
+    The warnings are caught while the run lasts (each distinct one recorded as
+    ``(configuration, load [kg], "<Category>: <message>")``) and emitted again afterwards for
+    the caller of :func:`compare`, so the filters in force there apply as usual.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run = run_configuration(c, load, duration, seed=seed, y_op=y_op)
+    seen: dict[str, tuple[str, type[Warning]]] = {}
+    for w in caught:
+        seen.setdefault(f"{w.category.__name__}: {w.message}", (str(w.message), w.category))
+    for text, (message, category) in seen.items():
+        records.append((c.name, load, text))
+        warnings.warn(message, category, stacklevel=3)   # at the caller of compare
+    return run
 
 
 def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
@@ -232,16 +259,19 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
     sk = min(float(skip), float(duration) / 2.0)
     rows: list[dict[str, Any]] = []
     runs: dict[tuple[str, float], Run] = {}
+    records: list[tuple[str, float, str]] = []
     for load in loads:
         for c in confs:
-            run = run_configuration(c, float(load), duration, seed=seed, y_op=y_op)
+            run = _run_recording(c, float(load), duration, seed, y_op, records)
+            run.config["metrics_skip"] = sk
             runs[(c.name, float(load))] = run
             m = run.metrics(skip=sk)
             rows.append({"controller": c.name, "label": c.label, "load_kg": float(load),
                          "Ts": c.Ts, **{k: m[k] for k in METRIC_KEYS}})
             if progress is not None:
                 progress(c.name, float(load))
-    res = Comparison(rows, runs)
+    res = Comparison(rows, runs, warnings=[f"{n}, load {x:g} kg: {w}" for n, x, w in records],
+                     warning_records=records)
     if out is not None:
         _write_outputs(res, Path(out), confs, loads, figures=figures, report=report,
                        settings={"duration": duration, "seed": seed, "skip": sk, "y_op": y_op})

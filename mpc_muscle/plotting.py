@@ -7,13 +7,18 @@ suffix). The figures are made without pyplot, so importing or using this module 
 a backend or opens a window (a notebook or ``MPLBACKEND`` keeps its own); saving renders with
 Agg whatever the backend. The older call with a path as second argument
 (``plot_tracking(runs, stem)``) still saves and returns the written paths, as before.
+
+Given axes keep the title they have (a title is only set on untitled axes), and a given
+figure without a layout engine gets constrained layout, so one panel's x label does not run
+into the next panel's title. ``plot_tracking`` and ``plot_errors`` take one ``Run`` or a
+mapping of them.
 """
 
 from __future__ import annotations
 
 import io
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, overload
 
@@ -22,7 +27,7 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
 from ._io import atomic_write_bytes
-from .run_views import describe_reference
+from .run_views import describe_reference, run_label
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -65,10 +70,26 @@ def _panels(n: int, ax: AxesArg, fig: Figure | None, *, figsize: tuple[float, fl
     """
     if ax is not None:
         axes = list(np.ravel(np.asarray(ax, dtype=object)))
-        return _root(axes[0]), axes
-    fig = Figure(figsize=figsize, layout=layout) if fig is None else fig
+        root = _root(axes[0])
+        if layout is not None and root.get_layout_engine() is None and all(
+                a.get_subplotspec() is not None for a in root.axes):
+            root.set_layout_engine(layout)
+        return root, axes
+    if fig is None:
+        fig = Figure(figsize=figsize, layout=layout)
+    elif layout is not None and fig.get_layout_engine() is None and not fig.axes:
+        fig.set_layout_engine(layout)
     a = fig.subplots(n, 1, sharex=sharex, squeeze=False, **kw)
     return fig, list(a[:, 0])
+
+
+def _as_runs(runs: Mapping[str, Run] | Run) -> Mapping[str, Run]:
+    """Return ``runs`` as a mapping: one ``Run`` becomes ``{its configuration name: run}``."""
+    return runs if isinstance(runs, Mapping) else {run_label(runs): runs}
+
+
+def _has_title(ax: Axes) -> bool:
+    return any(ax.get_title(loc=loc) for loc in ("center", "left", "right"))
 
 
 def save_figure(fig: Figure, path: PathLike) -> Path:
@@ -99,8 +120,9 @@ def _done(fig: Figure, save: PathLike | None) -> Figure:
 
 
 def _title(ax: Axes, title: str, subtitle: str = "") -> None:
+    """Set ``title`` over ``subtitle`` on ``ax``, unless ``ax`` already has a title."""
     text = "\n".join(s for s in (title, subtitle) if s)
-    if text:
+    if text and not _has_title(ax):
         ax.set_title(text, fontsize=10)
 
 
@@ -160,80 +182,105 @@ def _window(run: Run, t_max: float | None) -> tuple[np.ndarray, np.ndarray]:
 
 
 @overload
-def plot_tracking(runs: Mapping[str, Run], stem: None = None, *, title: str = ...,
+def plot_tracking(runs: Mapping[str, Run] | Run, stem: None = None, *, title: str = ...,
                   t_max: float | None = ..., ax: AxesArg = ..., fig: Figure | None = ...,
-                  save: PathLike | None = ..., subtitle: bool = ...) -> Figure: ...
+                  save: PathLike | None = ..., subtitle: bool = ...,
+                  commands: Collection[str] | None = ...) -> Figure: ...
 @overload
-def plot_tracking(runs: Mapping[str, Run], stem: PathLike, *, title: str = ...,
+def plot_tracking(runs: Mapping[str, Run] | Run, stem: PathLike, *, title: str = ...,
                   t_max: float | None = ..., ax: AxesArg = ..., fig: Figure | None = ...,
-                  save: PathLike | None = ..., subtitle: bool = ...) -> list[Path]: ...
-def plot_tracking(runs: Mapping[str, Run], stem: PathLike | None = None, *, title: str = "",
-                  t_max: float | None = None, ax: AxesArg = None, fig: Figure | None = None,
-                  save: PathLike | None = None, subtitle: bool = True) -> Figure | list[Path]:
+                  save: PathLike | None = ..., subtitle: bool = ...,
+                  commands: Collection[str] | None = ...) -> list[Path]: ...
+def plot_tracking(runs: Mapping[str, Run] | Run, stem: PathLike | None = None, *,
+                  title: str = "", t_max: float | None = None, ax: AxesArg = None,
+                  fig: Figure | None = None, save: PathLike | None = None,
+                  subtitle: bool = True,
+                  commands: Collection[str] | None = None) -> Figure | list[Path]:
     """Plot reference vs displacement (top) and command / valve mode (bottom) of several runs.
 
-    ``runs`` maps a legend label to a :class:`~mpc_muscle.sim.Run`; the reference of the first
-    run is drawn in black; ``t_max`` [s] limits the time axis. ``ax``: one ``Axes`` (the
-    displacement panel only) or two. The title is ``title`` over the reference and Ts
-    (``subtitle=False`` leaves the latter out). Returns the figure (``stem`` given: writes
-    ``<stem>.png`` + ``.pdf`` and returns their paths, the older call).
+    ``runs`` maps a legend label to a :class:`~mpc_muscle.sim.Run` (or is one run); the
+    reference of the first run is drawn in black; ``t_max`` [s] limits the time axis.
+    ``commands``: the labels whose command the bottom panel draws (default all; e.g. the
+    proportional controllers only, whose commands the +-10 V On/Off square waves would hide).
+    ``ax``: one ``Axes`` (the displacement panel only) or two. The title is ``title`` over the
+    reference and Ts (``subtitle=False`` leaves the latter out). Returns the figure (``stem``
+    given: writes ``<stem>.png`` + ``.pdf`` and returns their paths, the older call).
     """
+    runs = _as_runs(runs)
     fig, axes = _panels(2, ax, fig, figsize=(9, 6.2), gridspec_kw={"height_ratios": [2, 1]})
     a = axes[0]
     for i, (label, run) in enumerate(runs.items()):
         t, sel = _window(run, t_max)
         if i == 0:
             a.plot(t[sel], np.asarray(run.reference)[sel], "k--", lw=1.2, label="reference")
-        a.plot(t[sel], np.asarray(run.true)[sel], lw=1.0, label=f"{label} (Ts {run.Ts:g} s)")
-        if len(axes) > 1:
+        line, = a.plot(t[sel], np.asarray(run.true)[sel], lw=1.0,
+                       label=f"{label} (Ts {run.Ts:g} s)")
+        if len(axes) > 1 and (commands is None or label in commands):
             axes[1].step(t[sel], np.asarray(run.command)[sel], where="post", lw=0.7,
-                         label=label)
+                         label=label, color=line.get_color())
     a.set_ylabel("displacement l [mm]")
     a.grid(True, alpha=0.3)
     a.legend(fontsize=7, loc="best", ncol=2)
     _title(a, title, runs_subtitle(runs) if subtitle else "")
     if len(axes) > 1:
-        axes[1].set_ylabel("command u [V]\n(+10 Supply, 0 Keep, -10 Discharge)", fontsize=8)
+        axes[1].set_ylabel("command u [V]\n(+10 Supply, 0 Keep, -10 Discharge)"
+                           if commands is None else "command u [V]", fontsize=8)
         axes[1].grid(True, alpha=0.3)
+        if commands is not None and axes[1].lines:
+            axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.005, 1.0))
     axes[-1].set_xlabel("time t [s]")
     return save_figures(fig, stem) if stem is not None else _done(fig, save)
 
 
-def plot_errors(runs: Mapping[str, Run], *, skip: float = 0.0, t_max: float | None = None,
-                title: str = "", ax: AxesArg = None, fig: Figure | None = None,
-                save: PathLike | None = None, titles: bool = True) -> Figure:
+def plot_errors(runs: Mapping[str, Run] | Run, *, skip: float | None = None,
+                t_max: float | None = None, title: str = "", ax: AxesArg = None,
+                fig: Figure | None = None, save: PathLike | None = None,
+                titles: bool = True) -> Figure:
     """One panel per run: tracking error ``e = r - l`` [mm] against time [s].
 
-    Each panel is scaled to its own error after ``skip`` [s] (the start-up, shaded and left out
-    of the metrics), so a 0.4 mm and a 2 mm controller are both readable; the grey band marks
-    +-1 mm as a common yardstick and each panel's title gives its mean and max |e| [mm] over
-    ``t >= skip`` (``titles=False``: no panel titles). ``ax``: one ``Axes`` per run.
+    ``runs`` maps a label to a :class:`~mpc_muscle.sim.Run` (or is one run). Each panel is
+    scaled to its own error after ``skip`` [s] (default each run's ``startup_skip``, min(5 s,
+    duration / 2); the start-up, shaded and left out of the metrics), so a 0.4 mm and a 2 mm
+    controller are both readable next to a 100 mm start-up; the grey band marks +-1 mm as a
+    common yardstick and each panel's title gives its mean and max |e| [mm] over
+    ``t >= skip`` (in the legend on axes that have a title of their own; ``titles=False``:
+    neither). ``ax``: one ``Axes`` per run.
     """
+    runs = _as_runs(runs)
     n = max(1, len(runs))
     fig, axes = _panels(n, ax, fig, figsize=(11, 1.45 * n + 0.9))
+    skips = []
     for a, (label, run) in zip(axes, runs.items()):
+        sk = run.startup_skip if skip is None else float(skip)
+        skips.append(sk)
         t, sel = _window(run, t_max)
         e = np.asarray(run.error)
         a.axhspan(-1.0, 1.0, color="0.9", zorder=0)
         a.axhline(0.0, color="0.4", lw=0.6)
-        a.plot(t[sel], e[sel], lw=0.9, color="C3")
-        after = sel & (t >= skip)
-        if skip > 0.0:
-            a.axvspan(float(t[0]), min(skip, float(t[sel][-1])), color="0.85", alpha=0.6,
+        line, = a.plot(t[sel], e[sel], lw=0.9, color="C3")
+        after = sel & (t >= sk)
+        if sk > 0.0 and sel.any():
+            a.axvspan(float(t[0]), min(sk, float(t[sel][-1])), color="0.85", alpha=0.6,
                       zorder=0, lw=0)
         if after.any():
             ea = np.abs(e[after])
             lim = max(1.2, 1.1 * float(ea.max()))
             a.set_ylim(-lim, lim)
-            if titles:
-                a.set_title(f"{label} (Ts {run.Ts:g} s): mean |e| {ea.mean():.2f} mm, "
-                            f"max |e| {ea.max():.2f} mm", fontsize=8, loc="left")
+            stats = (f"{label} (Ts {run.Ts:g} s): mean |e| {ea.mean():.2f} mm, "
+                     f"max |e| {ea.max():.2f} mm")
+            if titles and not _has_title(a):
+                a.set_title(stats, fontsize=8, loc="left")
+            elif titles:
+                line.set_label(stats)
+                a.legend(fontsize=7, loc="upper right")
         a.set_ylabel("e = r - l\n[mm]", fontsize=8)
         a.grid(True, alpha=0.3)
-    if title:
+    if title and (ax is None or not fig.texts):
         fig.suptitle(title, fontsize=10)
-    axes[-1].set_xlabel("time t [s]" + (f" (shaded: start-up t < {skip:g} s, not in the "
-                                         "metrics)" if skip > 0 else ""))
+    shaded = sorted(set(skips))
+    axes[-1].set_xlabel("time t [s]" + (
+        f" (shaded: start-up t < {' / '.join(f'{x:g}' for x in shaded)} s, not in the "
+        "metrics)" if shaded and shaded[-1] > 0 else ""))
     return _done(fig, save)
 
 

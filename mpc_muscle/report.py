@@ -1,9 +1,13 @@
 """The compare report: one self-contained HTML page (``report.html``) of a ``compare`` run.
 
-:func:`build_report` returns the page as text: the results table (units in the headers, a Ts
-column, every column defined), the best controller per load and metric, a tracking-error panel
-per controller, a valve-mode strip per On/Off controller, the tracking overview, the settings
-(each configuration's parameters, duration, seed, loads) and the package versions. Figures are
+:func:`build_report` returns the page as text: a "read this first" note (sampling periods, the
+printed G2, where the findings are), the results table (units in the headers, a Ts column,
+every column defined), the best controller per load and metric (ties at the displayed
+precision name every tied controller; Supply time and switches ranked only among controllers
+whose mean |e| is within :data:`ERROR_FACTOR` of the load's best), the warnings the runs
+raised, a tracking-error panel per controller, a valve-mode strip per On/Off controller, the
+tracking overview, the settings (each configuration's parameters, duration, seed, loads) and
+the package versions. Figures are
 embedded as base64 PNG and the CSS is inline; a Content-Security-Policy forbids any network
 access, and the page holds no script. The page records the SHA-256 of the ``compare.csv`` and
 ``compare.json`` it was written with (``<meta name="mpc-muscle:...">``), which
@@ -33,8 +37,8 @@ if TYPE_CHECKING:
     from .configs import ControllerConfig
     from .sim import Run
 
-__all__ = ["COLUMNS", "REPORT_NAME", "best_per_load", "build_report", "check_report",
-           "figure_data_uri", "settings_summary", "sha256_text"]
+__all__ = ["COLUMNS", "ERROR_FACTOR", "REPORT_NAME", "VALVE_METRICS", "best_per_load",
+           "build_report", "check_report", "figure_data_uri", "settings_summary", "sha256_text"]
 
 REPORT_NAME = "report.html"
 #: files of a compare folder whose digest the report records
@@ -57,6 +61,12 @@ COLUMNS: tuple[tuple[str, str, str, float, str, str], ...] = (
     ("step_time_p99", "step p99", "ms", 1e3, ".3f",
      "99th percentile of the wall time of controller.step() on this machine"),
 )
+
+#: metrics ranked only among controllers with a small error: a short Supply time or few
+#: switches mean nothing when the displacement does not follow the reference
+VALVE_METRICS = ("supply_time", "switches")
+#: ... small error: mean |e| at most this factor times the best mean |e| of the load
+ERROR_FACTOR = 2.0
 
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:1.5em auto;
@@ -100,25 +110,33 @@ def _key(load: float) -> str:
     return f"{float(load):g}"
 
 
+def _fmt(value: Any, scale: float, fmt: str) -> str:
+    return format(int(value), "d") if fmt == "d" else format(float(value) * scale, fmt)
+
+
 def best_per_load(rows: Sequence[Mapping[str, Any]]
                   ) -> dict[str, dict[str, tuple[list[str], float]]]:
     """Return ``{load [kg] as str: {metric: ([best controllers], value)}}`` (lowest wins).
 
-    Every metric of :data:`COLUMNS` is better when smaller; ties name every controller.
+    Every metric of :data:`COLUMNS` is better when smaller. Values are compared as the report
+    shows them (the column's unit and precision), so values equal at that precision are ties,
+    and ties name every controller; the value is the lowest unrounded one. The
+    :data:`VALVE_METRICS` (Supply time, switches) rank only the controllers whose mean |e| is
+    at most :data:`ERROR_FACTOR` times the load's best mean |e|.
     """
     out: dict[str, dict[str, tuple[list[str], float]]] = {}
     for load in dict.fromkeys(_key(r["load_kg"]) for r in rows):
         sel = [r for r in rows if _key(r["load_kg"]) == load]
+        good = min(float(r["mean_abs_error"]) for r in sel) * ERROR_FACTOR
         out[load] = {}
-        for key, *_ in COLUMNS:
-            best = min(float(r[key]) for r in sel)
-            out[load][key] = ([str(r["controller"]) for r in sel if float(r[key]) == best],
-                              best)
+        for key, _, _, scale, fmt, _ in COLUMNS:
+            pool = [r for r in sel if key not in VALVE_METRICS
+                    or float(r["mean_abs_error"]) <= good]
+            shown = [float(_fmt(r[key], scale, fmt)) for r in pool]
+            tied = [r for r, v in zip(pool, shown) if v == min(shown)]
+            out[load][key] = ([str(r["controller"]) for r in tied],
+                              min(float(r[key]) for r in tied))
     return out
-
-
-def _fmt(value: Any, scale: float, fmt: str) -> str:
-    return format(int(value), "d") if fmt == "d" else format(float(value) * scale, fmt)
 
 
 def _results_table(rows: Sequence[Mapping[str, Any]]) -> str:
@@ -149,7 +167,13 @@ def _definitions(skip: float) -> str:
     items.append(("skip", f"metrics leave out the start-up from rest, t < {skip:g} s"))
     dl = "".join(f"<dt>{_e(k)}</dt><dd>{_e(v)}</dd>" for k, v in items)
     return (f'<dl id="definitions">{dl}</dl><p class="meta">A green cell is the best (lowest) '
-            "value of its column for that load.</p>")
+            "value of its column for that load at the precision shown (equal values are all "
+            f"green); {_VALVE_RULE}</p>")
+
+
+_VALVE_RULE = ("Supply time and switches are ranked only among the controllers whose mean |e| "
+               f"is within {ERROR_FACTOR:g}x of the load's best mean |e| (a controller that "
+               "saves water or switches by not tracking is not crowned).")
 
 
 def _best_table(rows: Sequence[Mapping[str, Any]]) -> str:
@@ -157,15 +181,21 @@ def _best_table(rows: Sequence[Mapping[str, Any]]) -> str:
     loads = list(best)
     head = '<th class="name">metric</th>' + "".join(f"<th>load {_e(x)} kg</th>" for x in loads)
     body = []
+    pools = "; ".join(f"load {x} kg: " + ", ".join(
+        str(r["controller"]) for r in rows if _key(r["load_kg"]) == x
+        and float(r["mean_abs_error"]) <= ERROR_FACTOR * best[x]["mean_abs_error"][1])
+        for x in loads)
     for key, h, u, scale, fmt, _ in COLUMNS:
+        unit = "" if u == "-" else f" {u}"
         cells = "".join(f'<td class="name">{_e(", ".join(best[x][key][0]))} '
-                        f"({_fmt(best[x][key][1], scale, fmt)} {_e(u)})</td>" for x in loads)
-        body.append(f'<tr><td class="name">{_e(h)} [{_e(u)}]</td>{cells}</tr>')
+                        f"({_fmt(best[x][key][1], scale, fmt)}{_e(unit)})</td>" for x in loads)
+        head_unit = "" if u == "-" else f" [{u}]"
+        body.append(f'<tr><td class="name">{_e(h + head_unit)}</td>{cells}</tr>')
     return (f'<table id="best-table"><thead><tr>{head}</tr></thead>'
             f"<tbody>{''.join(body)}</tbody></table><p class=\"meta\">The lowest value of "
-            "each metric per load (ties name every controller). A short Supply time or few "
-            "switches count only together with a small error; step times depend on the "
-            "machine.</p>")
+            "each metric per load, compared at the precision shown: equal values are ties and "
+            f"name every tied controller. {_e(_VALVE_RULE)} Ranked for Supply time and switches: "
+            f"{_e(pools)}. Step times depend on the machine.</p>")
 
 
 def _figure(fig: Figure, alt: str, caption: str) -> str:
@@ -195,10 +225,13 @@ def _figures(runs: Mapping[tuple[str, float], Run], configs: Sequence[Controller
                 f"valve modes of the On/Off controllers, load {load:g} kg",
                 f"Valve mode of each On/Off controller against time, {where}: Supply (PV1 "
                 "open), Keep (both closed), Discharge (PV2 open).")
+        prop = [c.name for c in configs if c.valves != "onoff"]
         out["tracking"] += _figure(
-            plot_tracking(sel, title=f"load {load:g} kg"),
+            plot_tracking(sel, title=f"load {load:g} kg", commands=prop),
             f"tracking overview, load {load:g} kg",
-            f"Reference and true displacement [mm] (top), command [V] (bottom), {where}.")
+            f"Reference and true displacement [mm] of every controller (top), {where}; "
+            "command [V] of the proportional controllers only (bottom; the On/Off "
+            "controllers' +-10 V commands are their valve modes, shown in the strips above).")
     return out
 
 
@@ -214,13 +247,54 @@ def _configs_table(configs: Sequence[ControllerConfig]) -> str:
                     "thesis source"))
     body = []
     for c in configs:
-        params = ", ".join(f"{k} = {v!r}" for k, v in c.params) or "(kind defaults)"
+        params = ", ".join(f"{k} = Hp" if k == "Hu" and v is None else f"{k} = {v!r}"
+                           for k, v in c.params) or "(kind defaults)"
         cells = [c.name, c.kind, f"{c.Ts:g}", c.valves, c.model or "-", params, c.label,
                  c.source]
         body.append("<tr>" + "".join(f'<td class="name">{_e(x)}</td>' for x in cells)
                     + "</tr>")
     return (f'<table id="configurations"><thead><tr>{head}</tr></thead>'
             f"<tbody>{''.join(body)}</tbody></table>")
+
+
+def _read_first(configs: Sequence[ControllerConfig]) -> str:
+    """Return the note above the results: sampling periods, the printed G2, the findings."""
+    notes = []
+    slow = max(c.Ts for c in configs)
+    fast = [c for c in configs if c.Ts < slow]
+    if fast:
+        rest = ", ".join(c.name for c in configs if c.Ts == slow)
+        notes.append(f"{', '.join(c.name for c in fast)} "
+                     f"{'is' if len(fast) == 1 else 'are'} sampled at Ts = "
+                     f"{', '.join(sorted({f'{c.Ts:g}' for c in fast}))} s, "
+                     f"{slow / min(c.Ts for c in fast):.3g}x the rate of the others ({rest}, "
+                     f"Ts = {slow:g} s), as in the thesis: a faster loop tracks a sine more "
+                     "closely and counts its switches and step times over more samples.")
+    g2 = [c.name for c in configs if c.model == "thesis-g2"]
+    if g2:
+        notes.append(f"{', '.join(g2)} predicts with the thesis's G2 as printed (Eq. 5.1), "
+                     "which is unstable: a pole at 1.31, outside the unit circle, so "
+                     "its prediction runs away from any displacement away from the operating "
+                     "point within the horizon. Its large error is what that printed model "
+                     "gives on the rig, not a tuning fault (the sign-corrected hypothesis "
+                     "thesis-g2-signfix does no better).")
+    notes.append("What these numbers mean and how they compare with the thesis's Tables 5.2 "
+                 "and 5.4 is written up in docs/findings.md of the mpc-muscle source (the "
+                 "departures from the thesis are listed in docs/thesis-deviations.md). The rig "
+                 "is a simulation (VirtualRig), not the laboratory rig.")
+    return '<ul id="read-first">' + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>"
+
+
+def _warnings_table(records: Sequence[tuple[str, float, str]]) -> str:
+    if not records:
+        return '<p class="meta">The runs raised no warnings.</p>'
+    head = "".join(f'<th class="name">{h}</th>' for h in ("configuration", "load [kg]",
+                                                          "warning"))
+    body = "".join(f'<tr><td class="name">{_e(n)}</td><td>{_e(_key(x))}</td>'
+                   f'<td class="name">{_e(w)}</td></tr>' for n, x, w in records)
+    return (f'<table id="warnings-table"><thead><tr>{head}</tr></thead><tbody>{body}</tbody>'
+            "</table><p class=\"meta\">Each warning once per configuration and load, as "
+            "Python emitted it while that run was set up or ran.</p>")
 
 
 def _settings(runs: Mapping[tuple[str, float], Run], settings: Mapping[str, Any],
@@ -236,7 +310,8 @@ def _settings(runs: Mapping[tuple[str, float], Run], settings: Mapping[str, Any]
 def build_report(rows: Sequence[Mapping[str, Any]], runs: Mapping[tuple[str, float], Run],
                  configs: Sequence[ControllerConfig], *, settings: Mapping[str, Any],
                  loads: Sequence[float], skip: float, figures: bool = True,
-                 digests: Mapping[str, str] | None = None, files: Sequence[str] = ()) -> str:
+                 digests: Mapping[str, str] | None = None, files: Sequence[str] = (),
+                 warnings: Sequence[tuple[str, float, str]] = ()) -> str:
     """Return the compare report as one self-contained HTML page (text).
 
     Parameters
@@ -250,6 +325,8 @@ def build_report(rows: Sequence[Mapping[str, Any]], runs: Mapping[tuple[str, flo
     figures : embed the figures (error panels, valve modes, tracking); else the tables only.
     digests : ``{file name: SHA-256}`` of the outputs written with the report.
     files : names of the other outputs, listed at the end.
+    warnings : the warnings the runs raised, as ``(configuration, load [kg], text)``
+        (``Comparison.warning_records``), listed in a section of their own.
     """
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
     vers = versions()
@@ -258,9 +335,11 @@ def build_report(rows: Sequence[Mapping[str, Any]], runs: Mapping[tuple[str, flo
     figs = _figures(runs, configs, loads, skip) if figures else None
     none = '<p class="meta">Figures skipped (compare with figures=False / --no-figures).</p>'
     sections = [
+        ("read-first-note", "Read this first", _read_first(configs)),
         ("results", "Results", _results_table(rows) + "<h3>Column definitions</h3>"
          + _definitions(skip)),
         ("best", "Best controller per load and metric", _best_table(rows)),
+        ("warnings", f"Warnings ({len(warnings)})", _warnings_table(warnings)),
         ("errors", "Tracking error per controller", figs["errors"] if figs else none),
         ("modes", "Valve modes of the On/Off controllers",
          (figs["modes"] or '<p class="meta">No On/Off controller was run.</p>') if figs

@@ -20,7 +20,8 @@ if TYPE_CHECKING:
 
     from .sim import Run
 
-__all__ = ["PANDAS_HINT", "describe_reference", "run_plot", "run_title", "run_to_pandas"]
+__all__ = ["PANDAS_HINT", "describe_reference", "run_label", "run_plot", "run_summary",
+           "run_title", "run_to_pandas"]
 
 #: what to install when pandas is missing
 PANDAS_HINT = "pip install mpc-muscle[pandas]"
@@ -58,6 +59,31 @@ def describe_reference(ref: Mapping[str, Any] | None) -> str:
     return ", ".join([name, *parts])
 
 
+def run_label(run: Run) -> str:
+    """Name of a run: its configuration (``config["configuration"]``), else ``"run"``."""
+    return str(run.config.get("configuration") or "run")
+
+
+def run_summary(run: Run) -> str:
+    """One line on a run (``Run.__repr__``): controller, Ts, duration, samples, error, statuses.
+
+    E.g. ``Run(MPC [MPC], Ts 0.1 s, 20 s, 200 samples, mean |e| 4.12 mm (skip 0 s),
+    status solved 150 / fast_path 50)``; the mean |e| [mm] is over every sample.
+    """
+    cfg = run.config
+    kind = cfg.get("controller", {}).get("type", "?") if isinstance(
+        cfg.get("controller"), Mapping) else "?"
+    n = int(run.t.size)
+    duration = float(cfg.get("duration", n * run.Ts))
+    err = f"{float(np.mean(np.abs(run.error))):.2f} mm" if n else "-"
+    counts: dict[str, int] = {}
+    for s in run.status:
+        counts[s or "-"] = counts.get(s or "-", 0) + 1
+    status = " / ".join(f"{k} {v}" for k, v in counts.items()) or "-"
+    return (f"Run({run_label(run)} [{kind}], Ts {run.Ts:g} s, {duration:g} s, {n} samples, "
+            f"mean |e| {err} (skip 0 s), status {status})")
+
+
 def run_title(run: Run, label: str | None = None) -> str:
     """Title of a run's figure: ``"<label>: <reference>, Ts <Ts> s"``.
 
@@ -75,22 +101,24 @@ def run_plot(run: Run, ax: Axes | None = None, *, label: str | None = None) -> F
     """Figure of one run: reference and displacement, error, valve command (``Run.plot``).
 
     With ``ax``, only the reference and the true displacement [mm] are drawn into it (and its
-    figure returned); without, a new figure of three panels: displacement, tracking error
-    ``r - l`` [mm], command [V]. Titled with the reference and Ts (:func:`run_title`).
+    figure returned; a title the axes already has is kept); without, a new figure
+    (constrained layout) of three panels: displacement, tracking error ``r - l`` [mm] scaled
+    to the error after the start-up ``run.startup_skip`` [s] (shaded), command [V]. Titled
+    with the reference and Ts (:func:`run_title`).
     """
     from .plotting import plot_errors, plot_tracking
 
-    name = label if label is not None else str(run.config.get("configuration") or "run")
+    name = label if label is not None else run_label(run)
     title = run_title(run, label)
     if ax is not None:
         return plot_tracking({name: run}, ax=ax, title=title, subtitle=False)
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(9, 7.5))
+    fig = Figure(figsize=(9, 7.5), layout="constrained")
     a_l, a_e, a_u = fig.subplots(3, 1, sharex=True,
                                  gridspec_kw={"height_ratios": [2, 1.2, 1]})
     plot_tracking({name: run}, ax=[a_l, a_u], title=title, subtitle=False)
-    plot_errors({name: run}, ax=[a_e], titles=False)
+    plot_errors({name: run}, ax=[a_e], titles=False, skip=run.startup_skip)
     a_e.set_xlabel("")
     return fig
 

@@ -50,6 +50,9 @@ Array = NDArray[np.float64]
 #: metrics (the rig's dead band; the one definition is :data:`mpc_muscle.metrics.VALVE_DEAD_BAND`)
 MODE_THRESHOLD_V = VALVE_DEAD_BAND
 
+#: start-up from rest [s] left out of the metrics of a comparison (``Run.startup_skip``)
+STARTUP_SKIP = 5.0
+
 COLUMNS = ("t", "reference", "measured", "true", "estimate", "command", "mode", "step_time",
            "status", "fallback", "iterations")
 
@@ -107,6 +110,24 @@ class Run:
     estimate_status: list[str] | None = None
     measurements: list[Any] | None = None
     pressure: Array | None = None
+
+    def __repr__(self) -> str:
+        """One line (``run_views.run_summary``), not every array; ``==`` stays the dataclass's."""
+        from .run_views import run_summary
+
+        return run_summary(self)
+
+    @property
+    def startup_skip(self) -> float:
+        """Start-up [s] left out of the metrics: ``config["metrics_skip"]``, else 5 s or less.
+
+        ``compare`` records the skip it used; otherwise min(5 s, duration / 2).
+        """
+        skip = self.config.get("metrics_skip")
+        if isinstance(skip, (int, float)) and not isinstance(skip, bool):
+            return float(skip)
+        duration = float(self.config.get("duration", self.t[-1] + self.Ts if self.t.size else 0))
+        return min(STARTUP_SKIP, duration / 2.0)
 
     @property
     def Ts(self) -> float:
@@ -272,7 +293,8 @@ def versions() -> dict[str, str]:
 @functools.lru_cache(maxsize=1)
 def _versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
-    for pkg in ("mpc-muscle", "numpy", "scipy", "casadi", "osqp", "qpsolvers", "numba"):
+    for pkg in ("mpc-muscle", "numpy", "scipy", "casadi", "osqp", "daqp", "qpsolvers", "numba",
+                "h5py", "matplotlib"):
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:
@@ -351,7 +373,8 @@ def _warn_out_of_reach(controller: Any, r: Array) -> None:
     lo, hi = reach(u_min, u_max)
     r_lo, r_hi = float(np.min(r)), float(np.max(r))
     if r_lo < lo or r_hi > hi:
-        name = getattr(getattr(arx, "catalog_entry", None), "name", getattr(arx, "name", "model"))
+        entry = getattr(model, "catalog_entry", None) or getattr(arx, "catalog_entry", None)
+        name = getattr(entry, "name", None) or getattr(model, "name", "model")
         warnings.warn(f"reference {r_lo:.4g} .. {r_hi:.4g} mm leaves the reach {lo:.4g} .. "
                       f"{hi:.4g} mm of the controller's model {name} (y_op = {arx.y_op:g} mm, "
                       f"DC gain {arx.dc_gain:.4g} mm/V, u in [{u_min:g}, {u_max:g}]); check its "

@@ -148,3 +148,69 @@ def test_to_pandas_without_pandas_names_the_extra(monkeypatch):
     with pytest.raises(ImportError, match=r"pip install mpc-muscle\[pandas\]"):
         _run().to_pandas()
     assert "mpc-muscle[pandas]" in PANDAS_HINT
+
+
+def _startup_run(n=200, ts=0.1):
+    """20 s: a 100 mm start-up error for t < 3 s, then e = 0.5 cos t (under 3 mm)."""
+    run = _run(ts=ts, n=n)
+    t = run.t
+    run.true = run.reference - np.where(t < 3.0, 100.0, 0.5 * np.cos(t))
+    return run
+
+
+def test_a_single_run_is_accepted():
+    run = _run()
+    fig = plotting.plot_tracking(run)
+    assert isinstance(fig, Figure) and "AMPC (Ts 0.1 s)" in [
+        t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    fig = plotting.plot_errors(run)
+    assert len(fig.axes) == 1 and fig.axes[0].get_title(loc="left").startswith("AMPC (Ts 0.1 s)")
+
+
+def test_error_axis_is_scaled_after_the_startup_by_default():
+    run = _startup_run()
+    assert run.startup_skip == 5.0                              # min(5 s, 20 s / 2)
+    a = plotting.plot_errors({"AMPC": run}).axes[0]
+    assert a.get_ylim()[1] < 1.5                                # 0.5 mm visible, not +-110 mm
+    assert any(p.get_x() == 0.0 for p in a.patches)             # start-up shaded (axvspan)
+    assert "start-up t < 5 s" in a.get_xlabel()
+    e_panel = run.plot().axes[1]
+    assert e_panel.get_ylim()[1] < 1.5 and len(e_panel.patches) >= 2
+    run.config["metrics_skip"] = 1.0                            # compare's skip is the default
+    assert plotting.plot_errors(run).axes[0].get_ylim()[1] > 100
+    assert plotting.plot_errors(run, skip=4.0).axes[0].get_ylim()[1] < 1.5
+
+
+def test_given_axes_keep_their_title_and_get_a_layout():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Text
+
+    run = _startup_run()
+    host = Figure(figsize=(8, 6))
+    a, b, c = host.subplots(3, 1)
+    a.set_title("my experiment")
+    run.plot(ax=a)
+    assert a.get_title() == "my experiment"
+    b.set_title("errors")
+    plotting.plot_errors({"AMPC": run}, ax=[b], title="ignored on a titled figure")
+    assert b.get_title() == "errors" and b.get_title(loc="left") == ""
+    assert "mean |e|" in b.get_legend().get_texts()[0].get_text()   # the stats moved there
+    plotting.plot_tracking({"AMPC": run}, ax=a)
+    plotting.plot_errors({"AMPC": run}, ax=[c])
+    assert host.get_layout_engine() is not None                 # constrained layout set
+    FigureCanvasAgg(host).draw()
+    r = host.canvas.get_renderer()
+    xlabel = a.xaxis.label.get_window_extent(r)                 # "time t [s]" of the top panel
+    titles = [t for t in b.get_children() + c.get_children() if isinstance(t, Text)
+              and t.get_text() in ("errors",) or (isinstance(t, Text) and "mean |e|" in
+                                                    t.get_text() and t.axes is c)]
+    assert titles and not any(xlabel.overlaps(t.get_window_extent(r)) for t in titles)
+    assert run.plot().get_layout_engine() is not None
+
+
+def test_tracking_commands_of_chosen_runs_only():
+    runs = {"PI": _run(ts=0.01, n=600, name="PI"), "relay": _run(name="relay")}
+    fig = plotting.plot_tracking(runs, commands=["PI"])
+    assert len(fig.axes[0].lines) == 3 and len(fig.axes[1].lines) == 1
+    assert fig.axes[1].get_ylabel() == "command u [V]"
+    assert len(plotting.plot_tracking(runs).axes[1].lines) == 2

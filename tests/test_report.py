@@ -216,3 +216,84 @@ def test_report_renders_in_headless_chromium(compared, tmp_path):
     ink = np.mean(img.min(axis=2) < 0.9)         # share of pixels that are not near-white
     assert 0.03 < ink < 0.9, ink
     assert img.std() > 0.05
+
+
+def _row(name, load, mean, supply, switches, median):
+    return {"controller": name, "label": name, "load_kg": load, "Ts": 0.1,
+            "mean_abs_error": mean, "max_abs_error": 2 * mean, "rms_error": 1.2 * mean,
+            "supply_time": supply, "switches": switches, "step_time_median": median,
+            "step_time_p99": 2 * median}
+
+
+def test_best_is_judged_at_the_displayed_precision_and_valves_need_a_small_error():
+    rows = [_row("PI", 0.0, 1.08, 2.4, 6, 1.6475e-6),       # 0.002 ms both, 1 ns apart
+            _row("PI-retuned", 0.0, 1.50, 2.1, 4, 1.6485e-6),
+            _row("AMPC", 0.0, 0.41, 2.2, 2, 4.9e-5),
+            _row("OnOff-pred", 0.0, 2.24, 0.8, 19, 1.7e-5),  # 5x the best error
+            _row("lazy", 0.0, 30.0, 0.0, 0, 1e-5)]           # no water, no switches, no tracking
+    best = rp.best_per_load(rows)["0"]
+    assert best["step_time_median"][0] == ["PI", "PI-retuned"]
+    assert best["step_time_median"][1] == pytest.approx(1.6475e-6)
+    # Supply time / switches only among mean |e| <= 2 x 0.41 mm: AMPC alone
+    assert best["supply_time"] == (["AMPC"], 2.2) and best["switches"] == (["AMPC"], 2)
+    rows[1]["mean_abs_error"] = 0.82                            # exactly 2x: admitted
+    best = rp.best_per_load(rows)["0"]
+    assert best["supply_time"] == (["PI-retuned"], 2.1) and best["switches"][0] == ["AMPC"]
+    assert rp.best_per_load([_row("a", 0.0, 1.004, 1, 1, 1e-6), _row("b", 0.0, 0.996, 1, 1,
+                                                                     1e-6)])["0"][
+        "mean_abs_error"][0] == ["a", "b"]                       # both show 1.00 mm
+
+
+def test_best_table_rule_units_and_green_cells(compared):
+    out, res = compared
+    page = _page(out)
+    best = {r[0]: r[1:] for r in page.tables["best-table"][1:]}
+    assert "switches" in best and "switches [-]" not in best
+    assert not any(c.endswith(" -)") for c in best["switches"]), best["switches"]
+    text = (out / "report.html").read_text(encoding="utf-8")
+    assert "within 2x of the load&#x27;s best mean |e|" in text
+    for load in (0.0, 3.5):
+        sel = [r for r in res.rows if r["load_kg"] == load]
+        good = 2 * min(r["mean_abs_error"] for r in sel)
+        crowned = rp.best_per_load(sel)[f"{load:g}"]["switches"][0]
+        assert all(r["mean_abs_error"] <= good for r in sel if r["controller"] in crowned)
+        pool = ", ".join(r["controller"] for r in sel if r["mean_abs_error"] <= good)
+        assert f"load {load:g} kg: {pool}" in text.split("Ranked for Supply time")[1][:300]
+
+
+def test_report_lists_the_runs_warnings_and_comparison_returns_them(compared):
+    out, res = compared
+    assert any(w.startswith("OnOff-pred-BW, load 3.5 kg: ReachWarning: reference")
+               and "model thesis-g4-bw " in w for w in res.warnings), res.warnings
+    assert len(res.warnings) == len(res.warning_records) >= 2
+    rows = _page(out).tables["warnings-table"]
+    assert rows[0] == ["configuration", "load [kg]", "warning"]
+    assert ["OnOff-pred", "3.5"] in [r[:2] for r in rows[1:]]
+    assert all(r[2].startswith("ReachWarning: reference ") for r in rows[1:])
+    assert 'href="#warnings"' in (out / "report.html").read_text(encoding="utf-8")
+
+
+def test_compare_emits_each_warning_once_at_its_caller():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = compare(4.0, None, loads=(3.5,), controllers=["OnOff-pred-BW"])
+    reach = [w for w in caught if "leaves the reach" in str(w.message)]
+    assert len(reach) == 1 and reach[0].filename == __file__, [
+        (w.filename, str(w.message)) for w in caught]
+    assert "model thesis-g4-bw " in str(reach[0].message)
+    assert res.warnings == [f"OnOff-pred-BW, load 3.5 kg: ReachWarning: {reach[0].message}"]
+
+
+def test_report_context_note_configurations_and_versions(compared):
+    out, _ = compared
+    text = (out / "report.html").read_text(encoding="utf-8")
+    note = re.search(r'<ul id="read-first">(.*?)</ul>', text, re.S).group(1)
+    assert "PI, PI-retuned, MPC-1pt are sampled at Ts = 0.01 s, 10x the rate" in note
+    assert "G2 as printed" in note and "unstable" in note and "docs/findings.md" in note
+    assert text.index('id="read-first"') < text.index('id="results-table"')
+    conf = _page(out).tables["configurations"]
+    mpc = next(r for r in conf if r[0] == "MPC")
+    assert "Hu = Hp" in mpc[5] and "None" not in mpc[5]
+    vers = dict(_page(out).tables["versions"])
+    assert {"daqp", "h5py", "matplotlib", "numba"} <= set(vers)
+    assert "command [V] of the proportional controllers only" in text

@@ -178,3 +178,35 @@ def test_true_values_read_cheaply_equal_the_plant_state():
             m = plant.step(ctrl.step(m.displacement, np.full(1, 100.0)))
         np.testing.assert_array_equal(run.true, true)
         assert not np.array_equal(run.true, run.measured)     # noise: true is not measured
+
+
+def test_run_repr_is_a_one_line_summary_and_equality_is_unchanged():
+    import dataclasses
+
+    run = hand_run()
+    text = repr(run)
+    assert text == ("Run(run [?], Ts 0.1 s, 0.5 s, 5 samples, mean |e| 1.40 mm (skip 0 s), "
+                    "status ok 5)")
+    run.config.update(configuration="MPC", controller={"type": "MPC"}, duration=0.5)
+    run.status = ["solved", "fast_path", "solved", "solved", "fast_path"]
+    assert repr(run).startswith("Run(MPC [MPC], ") and "status solved 3 / fast_path 2" in repr(run)
+    assert Run.__dataclass_params__.eq and run == run and dataclasses.replace(run) == run
+
+
+def test_startup_skip_and_versions():
+    run = hand_run()
+    assert run.startup_skip == pytest.approx(0.25)          # min(5 s, 0.5 s / 2)
+    run.config["duration"] = 60.0
+    assert run.startup_skip == 5.0
+    run.config["metrics_skip"] = 2.0
+    assert run.startup_skip == 2.0
+    assert {"daqp", "h5py", "matplotlib", "numba", "numpy"} <= set(mm.sim.versions())
+
+
+def test_reach_warning_names_the_catalogue_entry():
+    """OnOff-pred-BW predicts with the hybrid thesis-g4-bw; its ARX part is unnamed in the
+    catalogue (``thesis_g4_bw`` is a sanitised CasADi name): the warning names the entry."""
+    from mpc_muscle.exceptions import ReachWarning
+
+    with pytest.warns(ReachWarning, match=r"controller's model thesis-g4-bw \(y_op = 95 mm"):
+        mm.experiments.run_configuration("OnOff-pred-BW", 3.5, 4.0)
