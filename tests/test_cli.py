@@ -284,8 +284,10 @@ def test_compare_warnings_are_one_line_each_once(monkeypatch, capsys):
             warnings.warn("reference 70 .. 120 mm leaves the reach", ReachWarning, stacklevel=1)
         return original(*a, **kw)
     monkeypatch.setattr(ex, "compare", warning_compare)
-    assert main(["compare", "--controllers", "PI", "--loads", "0", "--duration", "0.5",
-                 "--json", "--no-output"]) == 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")   # as a user's shell has it (not pytest -W ignore)
+        assert main(["compare", "--controllers", "PI", "--loads", "0", "--duration", "0.5",
+                     "--json", "--no-output"]) == 0
     err = capsys.readouterr().err
     assert err == "mpc-muscle: warning: ReachWarning: reference 70 .. 120 mm leaves the reach\n"
 
