@@ -11,7 +11,6 @@ one-way).
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
@@ -122,7 +121,12 @@ class PulseFlowmeter:
         """No pulses counted."""
         self._acc = 0.0  # registered volume [mm^3]
         self.pulses = 0
-        self._hist: deque[int] = deque([0] * self.n_gate, maxlen=self.n_gate)
+        # pulse counts of the last n_gate samples, a ring: _head is the oldest
+        self._hist: list[int] = [0] * self.n_gate
+        self._head = 0
+        # the same products update() evaluated each call, computed once (bit-identical)
+        self._pulse_mm3 = self.pulse_ml * _MM3_PER_ML
+        self._gate = self.gate_time
 
     def update(self, forward_volume: float, noise: NoiseStream) -> tuple[float, float]:
         """Register ``forward_volume`` [mm^3] of one sample; return (flow [L/min], volume [mL]).
@@ -131,11 +135,13 @@ class PulseFlowmeter:
         """
         if forward_volume / self.Ts * _LMIN_PER_MM3S >= max(self.q_min, 1e-12):
             self._acc += forward_volume
-        self.pulses = int(self._acc // (self.pulse_ml * _MM3_PER_ML))
-        old = self._hist[0]
-        self._hist.append(self.pulses)
-        flow = (self.pulses - old) * self.pulse_ml / self.gate_time * 60.0 / 1000.0
-        return flow, self.pulses * self.pulse_ml
+        pulses = self.pulses = int(self._acc // self._pulse_mm3)
+        h, i = self._hist, self._head
+        old = h[i]
+        h[i] = pulses
+        self._head = i + 1 if i + 1 < self.n_gate else 0
+        flow = (pulses - old) * self.pulse_ml / self._gate * 60.0 / 1000.0
+        return flow, pulses * self.pulse_ml
 
 
 class LagFlowmeter:
