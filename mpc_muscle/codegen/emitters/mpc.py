@@ -35,7 +35,8 @@ from ..cwriter import c_array, c_double
 from ..generated import Generated, register
 from .qp_dense import qp_source
 
-__all__ = ["MAX_HU", "MAX_TABLE_BYTES", "emit_mpc", "emit_one_point", "history_source"]
+__all__ = ["MAX_HU", "MAX_TABLE_BYTES", "MPC_PRELUDE", "emit_mpc", "emit_one_point",
+           "history_source"]
 
 #: largest control horizon exported [samples] (the solvers' stack arrays grow as Hu^2)
 MAX_HU = 24
@@ -129,34 +130,44 @@ static double hold(double *u_last, int *status, int code)
 }
 """
 
-#: the MPC step (MPC.step): history and p, then ``solve`` (defined by the variant)
-_STEP = """
-double @P@_step(@P@_state *s, double y, const double *r, int *status)
+#: MPC.step up to the solve, shared by the fixed and the adaptive MPC: the preview into p,
+#: the history (a bad y replaced by the one-step prediction a0 x + b0 u(k-1)), u(k-1) and the
+#: operating point; returns 1 when the step holds the last command (a bad measurement)
+MPC_PRELUDE = """
+static int mpc_prelude(@P@_state *s, double y, const double *r, const double *a0, double b0,
+                       double *u_prev)
 {
     double *p = s->p;
-    double u_prev, yd, u;
     int i, bad = !(y >= -YMAX && y <= YMAX);
     for (i = 0; i < HP; ++i) {
         p[i] = r[i];
     }
     if (bad && !s->started) {
-        return hold(&s->u_last, status, @P@_STATUS_BAD_MEASUREMENT);
+        return 1;
     }
-    u_prev = s->u_last - UOP;
+    *u_prev = s->u_last - UOP;
     if (!s->started) {
         hist_start(p + IX, y - YOP);
         s->started = 1;
     } else {
-        yd = bad ? dot(A0, p + IX, NX) + B0 * u_prev : y - YOP;
-        hist_push(p + IX, yd, u_prev);
+        hist_push(p + IX, bad ? dot(a0, p + IX, NX) + b0 * *u_prev : y - YOP, *u_prev);
     }
-    p[IU] = u_prev;
+    p[IU] = *u_prev;
     if (YOP != 0.0) {
         for (i = 0; i < HP; ++i) {
             p[i] -= YOP;
         }
     }
-    if (bad) {
+    return bad;
+}
+"""
+
+#: the MPC step (MPC.step): the prelude, then ``solve`` (defined by the variant)
+_STEP = MPC_PRELUDE + """
+double @P@_step(@P@_state *s, double y, const double *r, int *status)
+{
+    double u_prev = 0.0, u;
+    if (mpc_prelude(s, y, r, A0, B0, &u_prev)) {
         return hold(&s->u_last, status, @P@_STATUS_BAD_MEASUREMENT);
     }
     u = solve(s, u_prev, status);

@@ -31,6 +31,7 @@ from ..cwriter import c_double
 from ..generated import Generated, register
 from .mpc import (
     C_HELPERS,
+    MPC_PRELUDE,
     check_exportable,
     check_tables,
     common_defines,
@@ -276,29 +277,9 @@ static int rls_update(@P@_state *s, const double *phi, double y, double *th_out)
 static double mpc_step(@P@_state *s, double y, const double *r, int *status)
 {
     double *p = s->p;
-    double u_prev, yd, u, v[HU], q[HU], lo[HU], hi[HU];
-    int i, any = 0, bad = !(y >= -YMAX && y <= YMAX);
-    for (i = 0; i < HP; ++i) {
-        p[i] = r[i];
-    }
-    if (bad && !s->started) {
-        return hold(&s->u_last, status, @P@_STATUS_BAD_MEASUREMENT);
-    }
-    u_prev = s->u_last - UOP;
-    if (!s->started) {
-        hist_start(p + IX, y - YOP);
-        s->started = 1;
-    } else {
-        yd = bad ? dot(s->a0, p + IX, NX) + s->b0 * u_prev : y - YOP;
-        hist_push(p + IX, yd, u_prev);
-    }
-    p[IU] = u_prev;
-    if (YOP != 0.0) {
-        for (i = 0; i < HP; ++i) {
-            p[i] -= YOP;
-        }
-    }
-    if (bad) {
+    double u_prev = 0.0, u, v[HU], q[HU], lo[HU], hi[HU];
+    int i, any = 0;
+    if (mpc_prelude(s, y, r, s->a0, s->b0, &u_prev)) {
         return hold(&s->u_last, status, @P@_STATUS_BAD_MEASUREMENT);
     }
     for (i = 0; i < HU; ++i) {
@@ -409,7 +390,7 @@ def emit_adaptive_mpc(ctrl: AdaptiveMPC) -> Generated:
 {tables_source(tables)}
 size_t @P@_table_bytes(void) {{ return {nbytes}; }}
 {C_HELPERS}{history_source(m.na, m.n_past_u, m.u_op)}{qp_source(ctrl.Hu, 2 * ctrl.Hu, box=True)}
-static void model_row(const double *th, double *a0, double *b0)
+{MPC_PRELUDE}static void model_row(const double *th, double *a0, double *b0)
 {{
 {_model_row_c(m)}}}
 
