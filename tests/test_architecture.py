@@ -18,7 +18,7 @@ from conftest import REPO
 PKG = REPO / "mpc_muscle"
 #: layer of each top-level module / subpackage (docs/architecture.md)
 LAYERS = {
-    "exceptions": 0, "_validate": 0, "_io": 0, "valve_mode": 0, "metrics": 0,
+    "exceptions": 0, "_validate": 0, "_io": 0, "_jit": 0, "valve_mode": 0, "metrics": 0,
     "dynamics": 1, "muscle": 1, "qp": 1,
     "catalog": 2, "ident": 2, "estimation": 2, "rig": 2,
     "controllers": 3, "realtime": 3,

@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._jit import numba_jit
+
 __all__ = ["COVARIANCE_RESET", "OK", "TRACE_RESCALED", "TRACE_RESET", "compiled", "correct",
            "innovation"]
 
@@ -117,26 +119,15 @@ def _correct_loops(P: Array, theta: Array, Pphi: Array, den: float, eps: float, 
     return OK
 
 
-_compiled: tuple[Callable[..., Any], Callable[..., Any]] | None = None
-_tried = False
-
-
 def compiled() -> tuple[Callable[..., Any], Callable[..., Any]] | None:
     """Return the compiled ``(innovation, correct)`` (compiled or loaded now), None without numba.
 
     Same arguments and results as :func:`innovation` and :func:`correct`.
     """
-    global _compiled, _tried
-    if not _tried:
-        _tried = True
-        try:
-            import numba
-        except Exception:  # noqa: BLE001 - any import failure: keep the numpy path
-            return None
-        jit = numba.njit(cache=True, fastmath=False)
-        inn, cor = jit(_innovation_loops), jit(_correct_loops)
-        P, th, w = np.eye(2), np.zeros(2), np.zeros(2)
-        inn(P, th, np.ones(2), 1.0, 1.0, w)
-        cor(P, th, w, 2.0, 0.5, 0.9, 1.0 / 0.9, True, 10.0, False, np.eye(2))
-        _compiled = (inn, cor)
-    return _compiled
+    P, th, w = np.eye(2), np.zeros(2), np.zeros(2)
+    inn = numba_jit(_innovation_loops, (P, th, np.ones(2), 1.0, 1.0, w))
+    if inn is None:
+        return None
+    cor = numba_jit(_correct_loops, (P, th, w, 2.0, 0.5, 0.9, 1.0 / 0.9, True, 10.0, False,
+                                     np.eye(2)))
+    return inn, cor

@@ -19,7 +19,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .step_response_kernel import box_data_kernel, condense_kernel
+from .._jit import numba_jit
+from .step_response_kernel import (
+    box_data_kernel,
+    compiled_box_data,
+    compiled_condense,
+    condense_kernel,
+)
 
 __all__ = ["box_qp_kernel", "compiled_box_qp", "rebuild_kernel"]
 
@@ -178,29 +184,28 @@ def rebuild_kernel(theta: Array, a0_idx: NDArray[np.int64], b0_idx: int, na: int
     return Psi, S, Theta, H, ThQE, Pv, Fv, bool(np.isfinite(Pv.sum() + Fv.sum()))
 
 
-_compiled: tuple[Callable[..., Any], Callable[..., Any]] | None = None
-_tried = False
+_rebuild: Any = None   # the compiled rebuild, built over the shared compiled parts
 
 
 def compiled_box_qp() -> tuple[Callable[..., Any], Callable[..., Any]] | None:
-    """Return ``(box_qp_kernel, rebuild_kernel)`` compiled by numba (now), or None without it."""
-    global _compiled, _tried
-    if not _tried:
-        _tried = True
-        try:
-            import numba
-        except Exception:  # noqa: BLE001 - any import failure: keep the numpy paths
-            return None
-        jit = numba.njit(cache=True, fastmath=False)
-        qp = jit(box_qp_kernel)
-        P = np.eye(2)
-        qp(P, np.ones((2, 3)), np.ones(3), -np.ones(2), np.ones(2), np.zeros(2, dtype=np.int64),
-           np.zeros(2), 1e-10)
-        rb = jit(_rebuild_compiled(jit(fill_arx), jit(condense_kernel), jit(box_data_kernel)))
+    """Return ``(box_qp_kernel, rebuild_kernel)`` compiled by numba (now), or None without it.
+
+    The rebuild calls the same compiled condensing and box-QP data as
+    :mod:`~mpc_muscle.qp.step_response_kernel` (one dispatcher each).
+    """
+    global _rebuild
+    qp = numba_jit(box_qp_kernel, (np.eye(2), np.ones((2, 3)), np.ones(3), -np.ones(2),
+                                   np.ones(2), np.zeros(2, dtype=np.int64), np.zeros(2), 1e-10))
+    if qp is None:
+        return None
+    if _rebuild is None:
+        fill = numba_jit(fill_arx, (np.ones(2), np.array([0, 1]), -1, 1, 1, np.zeros((2, 2)),
+                                    np.zeros(2)))
+        rb = numba_jit(_rebuild_compiled(fill, compiled_condense(), compiled_box_data()))
         rb(np.ones(2), np.array([0, 1]), -1, 1, 1, np.array([1.0, 0.0]), np.ones(2),
            np.ones(1), 5, 2, 4, 1, np.zeros((2, 2)), np.zeros(2))
-        _compiled = (qp, rb)
-    return _compiled
+        _rebuild = rb
+    return qp, _rebuild
 
 
 def _rebuild_compiled(fill: Any, cond: Any, box: Any) -> Callable[..., Any]:

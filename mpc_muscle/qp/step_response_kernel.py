@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._jit import numba_jit
+
 __all__ = ["box_data_kernel", "compiled_box_data", "compiled_condense", "condense_kernel"]
 
 Array = NDArray[np.float64]
@@ -99,33 +101,15 @@ def box_data_kernel(H: Array, ThQE: Array, iu: int) -> tuple[Array, Array]:
     return S, Fv
 
 
-_compiled: Callable[..., Any] | None = None
-_compiled_box: Callable[..., Any] | None = None
-_tried = False
-
-
 def compiled_condense() -> Callable[..., Any] | None:
     """Return :func:`condense_kernel` compiled by numba, or None without numba.
 
     No warning then: the numpy condensing runs, as fast as it always was.
     """
-    global _compiled, _compiled_box, _tried
-    if not _tried:
-        _tried = True
-        try:
-            import numba
-        except Exception:  # noqa: BLE001 - any import failure: keep the numpy path
-            return None
-        fn = numba.njit(cache=True, fastmath=False)(condense_kernel)
-        z = np.zeros((1, 1))
-        fn(z, np.zeros(1), np.ones(1), np.ones(1), np.ones(1), 4, 1, 2, 1)  # compile now
-        box = numba.njit(cache=True, fastmath=False)(box_data_kernel)
-        box(np.ones((2, 2)), np.ones((2, 3)), 1)
-        _compiled, _compiled_box = fn, box
-    return _compiled
+    return numba_jit(condense_kernel, (np.zeros((1, 1)), np.zeros(1), np.ones(1), np.ones(1),
+                                       np.ones(1), 4, 1, 2, 1))
 
 
 def compiled_box_data() -> Callable[..., Any] | None:
-    """Return :func:`box_data_kernel` compiled (with :func:`compiled_condense`), or None."""
-    compiled_condense()
-    return _compiled_box
+    """Return :func:`box_data_kernel` compiled by numba, or None without numba."""
+    return numba_jit(box_data_kernel, (np.ones((2, 2)), np.ones((2, 3)), 1))

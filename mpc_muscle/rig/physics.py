@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._jit import numba_jit, numba_module
+
 __all__ = ["NC", "NS", "advance", "compiled_advance"]
 
 # state vector s
@@ -188,8 +190,7 @@ def advance(s: NDArray[np.float64], c: NDArray[np.float64],  # noqa: C901
     return fwd1, fwd2
 
 
-_compiled: Callable[..., tuple[float, float]] | None = None
-_tried = False
+_warned = False
 
 
 def compiled_advance() -> Callable[..., Any] | None:
@@ -198,21 +199,15 @@ def compiled_advance() -> Callable[..., Any] | None:
     Compiled at the first call of a process and cached on disk (numba ``cache=True``), so
     later processes load it in milliseconds.
     """
-    global _compiled, _tried
-    if not _tried:
-        _tried = True
-        try:
-            import numba
-        except Exception as exc:  # noqa: BLE001 - any import failure means: no compiler
-            warnings.warn(f"numba is not available ({type(exc).__name__}: {exc}); the virtual "
-                          "rig runs its interpreted physics (about 10x slower)", RuntimeWarning,
-                          stacklevel=3)
-        else:
-            fn = numba.njit(cache=True, fastmath=False, nogil=True)(advance)
-            # compile (or load from the cache) now, not in a rig's first step: a real-time loop
-            # must not pay it in its first period (measured: a 0.28 s overrun)
-            c = np.zeros(NC)
-            c[C_ISO] = 1.0  # n_sub = 0 and no tail: nothing is computed
-            fn(np.zeros(NS), c, 0)
-            _compiled = fn
-    return _compiled
+    global _warned
+    if numba_module() is None:
+        if not _warned:
+            _warned = True
+            warnings.warn("numba is not available; the virtual rig runs its interpreted "
+                          "physics (about 10x slower)", RuntimeWarning, stacklevel=3)
+        return None
+    # compile (or load from the cache) now, not in a rig's first step: a real-time loop
+    # must not pay it in its first period (measured: a 0.28 s overrun)
+    c = np.zeros(NC)
+    c[C_ISO] = 1.0  # n_sub = 0 and no tail: nothing is computed
+    return numba_jit(advance, (np.zeros(NS), c, 0), nogil=True)

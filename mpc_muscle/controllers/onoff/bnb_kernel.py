@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._jit import numba_jit
+
 __all__ = ["bnb_first_order", "compiled_bnb"]
 
 Array = NDArray[np.float64]
@@ -147,24 +149,11 @@ def bnb_first_order(l0: float, r: Array, p: Array, q: Array, prev: int,  # noqa:
     return inc_J, inc_code, nodes
 
 
-_compiled: Callable[..., Any] | None = None
-_tried = False
-
-
 def compiled_bnb() -> Callable[..., Any] | None:
     """Return :func:`bnb_first_order` compiled by numba, or None without numba.
 
     No warning then: the numpy search runs.
     """
-    global _compiled, _tried
-    if not _tried:
-        _tried = True
-        try:
-            import numba
-        except Exception:  # noqa: BLE001 - any import failure: keep the numpy search
-            return None
-        fn = numba.njit(cache=True, fastmath=False)(bnb_first_order)
-        one = np.ones(3)
-        fn(0.0, np.zeros(2), one, np.zeros(3), 2, np.zeros((3, 3)), False, np.inf, -1, 1e-10)
-        _compiled = fn
-    return _compiled
+    one = np.ones(3)
+    return numba_jit(bnb_first_order, (0.0, np.zeros(2), one, np.zeros(3), 2, np.zeros((3, 3)),
+                                       False, np.inf, -1, 1e-10))
