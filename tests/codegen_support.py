@@ -39,11 +39,12 @@ def reference_signal(n, Ts, seed=0, lo=10.0, hi=120.0, hold_s=3.0):
 
 
 def lockstep(py, c, n=10_000, load_kg=0.0, seed=0, valves="proportional", preview=1,
-             bad_every=0):
+             bad_every=0, each=None):
     """Run the rig with the Python controller's commands; step C on the same measurements.
 
     Returns ``(u_py, u_c, statuses_py, statuses_c)``; for On/Off the commands are the modes'
-    values. ``bad_every > 0`` replaces every that many measurements with an absurd one.
+    values. ``bad_every > 0`` replaces every that many measurements with an absurd one;
+    ``each(py, c)`` is called after both steps of every sample (to collect diagnostics).
     """
     rig = mm.VirtualRig(load_kg=load_kg, Ts=py.Ts, valves=valves, seed=seed)
     m = rig.reset()
@@ -60,5 +61,7 @@ def lockstep(py, c, n=10_000, load_kg=0.0, seed=0, valves="proportional", previe
         uc.append(b.value if isinstance(b, ValveMode) else b)
         spy.append(py.info.status)
         sc.append(c.info.status)
+        if each is not None:
+            each(py, c)
         m = rig.step(a)
     return upy, uc, spy, sc

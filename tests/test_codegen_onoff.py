@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from codegen_support import ABSURD, compiled, needs_cc, reference_signal
+from codegen_support import compiled, lockstep, needs_cc
 
 import mpc_muscle as mm
 from mpc_muscle.codegen.emitters.onoff_predictive import MAX_LEAVES
@@ -29,29 +29,18 @@ def c_cost(c):
 
 
 def lockstep_costs(py, c, n, seed=0, bad_every=0, load_kg=0.0):
-    """Lockstep of tests/codegen_support.py, also collecting the optimal costs."""
-    rig = mm.VirtualRig(load_kg=load_kg, Ts=py.Ts, valves="onoff", seed=seed)
-    m = rig.reset()
-    P = getattr(py, "horizon", 1)
-    ref = reference_signal(n + P + 1, py.Ts, seed)
-    out = {"mode_py": [], "mode_c": [], "st_py": [], "st_c": [], "J_py": [], "J_c": [],
-           "method": []}
-    for k in range(n):
-        y = m.displacement
-        if bad_every and k % bad_every == bad_every - 1:
-            y = ABSURD[(k // bad_every) % len(ABSURD)]
-        r = ref[k + 1: k + 1 + P]
-        a = py.step(y, r)
-        b = c.step(y, r)
-        out["mode_py"].append(a.value)
-        out["mode_c"].append(b.value)
-        out["st_py"].append(py.info.status)
-        out["st_c"].append(c.info.status)
+    """:func:`codegen_support.lockstep` on On/Off valves, also collecting the optimal costs."""
+    out = {"J_py": [], "J_c": [], "method": []}
+
+    def costs(py, c):
         if hasattr(py, "horizon"):
             out["J_py"].append(py.info.extra["cost"])
             out["J_c"].append(c_cost(c))
             out["method"].append(py.info.extra.get("method"))
-        m = rig.step(a)
+
+    out["mode_py"], out["mode_c"], out["st_py"], out["st_c"] = lockstep(
+        py, c, n, load_kg=load_kg, seed=seed, valves="onoff",
+        preview=getattr(py, "horizon", 1), bad_every=bad_every, each=costs)
     return out
 
 
