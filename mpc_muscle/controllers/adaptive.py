@@ -247,7 +247,7 @@ class AdaptiveMPC(MPC):
 
         A bad reference raises ValueError before anything changes (the estimate included).
         """
-        reference_into(self._pT, r)   # validated first; MPC.step writes it again
+        reference_into(self._pT, r)   # validated (and written) before the estimate moves
         m = self.nominal
         yv = measurement_value(y)
         good = math.isfinite(yv)
@@ -272,17 +272,17 @@ class AdaptiveMPC(MPC):
                 self._hx.x[:] = self._hx_meas.x  # a real change: back to the measurements
         if not started:
             if not good:
-                u = super().step(y, r)
+                u = self._step_on_preview(y)
                 return u
             self._hx.start(yk)        # at rest at the first measurement
             self._hx_meas.start(yk)
-            u = super().step(y, r)
+            u = self._step_on_preview(y)
         else:
             # history for the next regressor: a missing measurement is replaced by the
             # prediction
             if not good:
                 yk = float(self._regressor() @ self._theta_hat)
-            u = super().step(y, r)
+            u = self._step_on_preview(y)
             self._hx_meas.push(yv - m.y_op if good else yk, self._u1)
             self._hx.push(yk, self._u1)
         self._u1 = u - m.u_op

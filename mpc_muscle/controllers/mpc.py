@@ -356,9 +356,13 @@ class MPC(Controller):
         A non-finite measurement holds the last command (flagged ``"bad_measurement"``);
         the missing output is replaced by the model's one-step prediction in the history.
         """
+        reference_into(self._pT, r)
+        return self._step_on_preview(y)
+
+    def _step_on_preview(self, y: float) -> float:
+        """:meth:`step` with the preview already written into ``p`` (validated)."""
         p = self._p
         Hp, ix, iu = self.Hp, self._ix, self._iu
-        reference_into(self._pT, r)
         yv = measurement_value(y)
         bad = not math.isfinite(yv)
         outlier = False
