@@ -19,7 +19,9 @@ def test_thesis_mrac_in_c_equals_python_on_the_rig(tmp_path, load_kg):
     cfg = mm.configs.resolve("MRAC")
     py, c = cfg.build(), compiled(cfg.build(), tmp_path)
     upy, uc, spy, sc = lockstep(py, c, n=10_000, load_kg=load_kg, bad_every=97)
-    assert np.max(np.abs(np.subtract(upy, uc))) <= 1e-9
+    # the same IEEE double operations in the same order (mpc_muscle._ordered.dot, C built with
+    # -ffp-contract=off): equal to the bit, on any numpy / BLAS / CPU that rounds to nearest
+    assert np.array_equal(upy, uc)
     assert spy == sc
     assert "bad_measurement" in sc
     assert np.ptp(upy) > 1.0          # the loop moves
@@ -35,7 +37,7 @@ def test_thesis_mrac_in_c_equals_python_on_the_rig(tmp_path, load_kg):
 def test_mrac_settings_in_c_equal_python(tmp_path, kw):
     py, c = mm.MRAC(G2, **kw), compiled(mm.MRAC(G2, **kw), tmp_path)
     upy, uc, spy, sc = lockstep(py, c, n=3_000, load_kg=2.0, seed=2, bad_every=61)
-    assert np.max(np.abs(np.subtract(upy, uc))) <= 1e-9
+    assert np.array_equal(upy, uc)
     assert spy == sc
 
 
@@ -45,7 +47,7 @@ def test_mrac_theta_and_gate_follow_python(tmp_path):
     ys = 50.0 + 0.1 * np.arange(80.0)
     ys[[40, 55, 70]] += 45.0             # one-sample spikes
     for y in ys:
-        assert abs(py.step(y, 40.0) - c.step(y, 40.0)) <= 1e-9
+        assert py.step(y, 40.0) == c.step(y, 40.0)
     assert py.innovation_gate.rejected > 0
 
 
@@ -54,11 +56,11 @@ def test_mrac_absurd_measurements_hold_the_python_command(tmp_path):
     py, c = mm.MRAC(G2), compiled(mm.MRAC(G2), tmp_path)
     for y in (10.0, 12.0, *ABSURD, "text", None, 10**400, 30.0, 31.0):
         a, b = py.step(y, 50.0), c.step(y, 50.0)
-        assert abs(a - b) <= 1e-9 and math.isfinite(b)
+        assert a == b and math.isfinite(b)
         assert py.info.status == c.info.status
     c.reset()
     py.reset()
-    assert abs(c.step(5.0, 20.0) - py.step(5.0, 20.0)) <= 1e-9
+    assert c.step(5.0, 20.0) == py.step(5.0, 20.0)
     with pytest.raises(ValueError, match="finite"):
         c.step(10.0, math.nan)
 
@@ -68,7 +70,7 @@ def test_mrac_g3_structure_in_c(tmp_path):
     g3 = mm.catalog.load("thesis-g3").with_theta([1.4406, -0.4619, 0.1766])
     py, c = mm.MRAC(g3), compiled(mm.MRAC(g3), tmp_path)
     upy, uc, _, _ = lockstep(py, c, n=2_000, load_kg=1.0)
-    assert np.max(np.abs(np.subtract(upy, uc))) <= 1e-9
+    assert np.array_equal(upy, uc)
 
 
 def test_mrac_with_input_delay_is_refused():

@@ -25,7 +25,7 @@ from .generated import Generated, emitter_for
 __all__ = ["CFLAGS", "Export", "export", "find_compiler"]
 
 #: flags every generated controller compiles warning-free with (issue "code generation")
-CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
+CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-ffp-contract=off")
 
 _BENCH = """/* @P@_bench.c: timing harness of @P@_step (not part of the controller) */
 #define _POSIX_C_SOURCE 199309L

@@ -17,6 +17,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._ordered import dot
 from .._validate import finite_float, model_input_bounds
 from ..dynamics.arx import ARX, ARXHistory
 from ..estimation.outliers import InnovationGate
@@ -133,11 +134,13 @@ class MRAC(Controller):
             hist.start(yk)
         a_k = 0.0
         phi = m.regressor(hist.x, self._u1)             # phi(k-1)
-        e = yk - float(phi @ self.theta)
+        # dot products in a stated order (not BLAS): the exported C repeats them to the bit
+        phl = phi.tolist()
+        e = yk - dot(phl, self.theta.tolist())
         gate = self.innovation_gate
         outlier = gate is not None and math.isfinite(e) and not gate.accept(e)
         if self.adapt and not outlier:
-            gain = phi / (1.0 + float(phi @ phi))
+            gain = phi / (1.0 + dot(phl, phl))
             a_k = 1.0
             cand = self.theta + gain * e
             if abs(cand[self._ib]) < self.min_gain:    # a(k) rule of Eq. 5.8

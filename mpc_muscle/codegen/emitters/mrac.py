@@ -1,12 +1,12 @@
 """MRAC (thesis section 5.3) as C: the projection update, b_1 projection and innovation gate.
 
 The C step is ``MRAC.step`` statement by statement: the same regressor, the same order of the
-sums (left to right, as the Python loops and ``sum`` add), the a(k) rule of Eq. 5.8, the
-projection of the input gain onto its nominal sign and ``b1_min``, the
+sums (left to right, as the Python loops, ``sum`` and :func:`mpc_muscle._ordered.dot` add), the
+a(k) rule of Eq. 5.8, the projection of the input gain onto its nominal sign and ``b1_min``, the
 :class:`~mpc_muscle.estimation.outliers.InnovationGate` (:func:`gate_c`, shared with the
-Bouc-Wen hybrid of the On/Off emitter) and the control law of Eq. 5.9. The only difference
-is the dot products ``phi^T theta`` and ``phi^T phi``, which numpy may compute with BLAS
-(other summation order or fused multiply-adds): the commands agree to ~1e-13 V.
+Bouc-Wen hybrid of the On/Off emitter) and the control law of Eq. 5.9. Every operation is an
+IEEE double operation in the Python order (no BLAS, no fused multiply-add: the build uses
+``-ffp-contract=off``), so the commands are equal to the bit.
 """
 
 from __future__ import annotations
@@ -127,9 +127,8 @@ def emit_mrac(ctrl: MRAC) -> Generated:
 #define B1_SIGN {d(ctrl._b1_sign)}
 #define REF_POLE {d(ctrl.ref_pole)}
 #define ADAPT {int(ctrl.adapt)}
-/* one term of numpy's phi @ theta: a fused multiply-add chain, as the BLAS ddot numpy calls
- * computes a vector this short (checked against numpy bit for bit, tests/test_codegen_mrac.py) */
-#define DOT_STEP(a, b, acc) {"fma((a), (b), (acc))" if nth <= 4 else "((acc) + (a) * (b))"}
+/* one term of mpc_muscle._ordered.dot: a rounded multiply, then a rounded add */
+#define DOT_STEP(a, b, acc) ((acc) + (a) * (b))
 
 {c_array("double", "THETA0", m.theta)}
 size_t @P@_table_bytes(void) {{ return sizeof THETA0; }}
