@@ -35,10 +35,25 @@ from ..muscle import G, volume_and_area, zero_force_length
 from .parameters import RigParameters
 
 __all__ = ["LoadMode", "hanger_coefficient", "load_mode", "rest_displacement",
-           "static_displacement"]
+           "rubber_force", "rubber_stiffness", "static_displacement"]
 
 #: step of the central difference of S(L) for dS/dL [mm] (error ~1e-9 relative)
 _DL = 1e-3
+
+
+def rubber_force(params: RigParameters, l: float) -> float:
+    """Restoring force [N] of the rubber tube and sleeve at displacement ``l`` [mm] (its one home).
+
+    ``k_contract l`` contracted (``l >= 0``), ``k_stretch l`` stretched beyond the natural length.
+    The rig's kernel (:mod:`.physics`) inlines it (tests/test_rig_mechanisms.py holds the two
+    equal).
+    """
+    return params.k_contract * l if l >= 0.0 else params.k_stretch * l
+
+
+def rubber_stiffness(params: RigParameters, l: float) -> float:
+    """``d rubber_force / d l`` [N/mm] at ``l`` [mm] (:func:`rubber_force`)."""
+    return params.k_contract if l >= 0.0 else params.k_stretch
 
 
 @dataclass(frozen=True)
@@ -81,7 +96,7 @@ def _static_force(l: float, params: RigParameters, p: float, weight: float) -> f
     """Upward force [N] on the muscle end at rest: ``p S - F_rubber - weight - F_stop``."""
     P = params
     _, S = volume_and_area(P.L0 - l, P.geometry)
-    F = p * S - weight - (P.k_contract * l if l >= 0.0 else P.k_stretch * l)
+    F = p * S - weight - rubber_force(P, l)
     if l > P.l_max:
         F -= P.k_stop * (l - P.l_max)
     elif l < P.l_min:
@@ -188,7 +203,7 @@ def load_mode(params: RigParameters, load_kg: float, pressure: float = 0.2,
     g = P.geometry
     _, S = volume_and_area(L, g)
     dS = (volume_and_area(L + _DL, g)[1] - volume_and_area(L - _DL, g)[1]) / (2.0 * _DL)
-    km = (P.k_contract if l >= 0.0 else P.k_stretch) + p * dS
+    km = rubber_stiffness(P, l) + p * dS
     if valves_closed:
         km += S * S / (P.compliance * 1000.0)  # C in mm^3/MPa
     c = P.damping

@@ -15,7 +15,7 @@ import math
 import os
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import MISSING, dataclass, fields
 from functools import lru_cache
 from pathlib import Path
 
@@ -96,6 +96,9 @@ class RigParameters:
     loadcell_noise: float
     loadcell_resolution: float
     dt_max: float
+    # mechanisms added later: their defaults switch them off (the physics of older rig files)
+    valve_area: float = 0.0
+    pot_on_load: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -108,11 +111,16 @@ class RigParameters:
                            ("hanger_stiffness", "N/mm"), ("dt_max", "s")):
             positive_float(name, getattr(self, name), unit)
         for name, unit in (("damping", "N s/mm"), ("k_contract", "N/mm"), ("c_stop", "N s/mm"),
+                           ("valve_area", "mm^2"),
                            ("hanger_damping", "N s/mm"), ("wire_tension", "N"),
                            ("friction_f0", "N"), ("friction_f1", "N/MPa")):
             finite_float(name, getattr(self, name), unit, lo=0.0)
         finite_float("cd", self.cd, "-", lo=0.0, hi=1.0, lo_open=True)
         finite_float("dead_band", self.dead_band, "V", lo=0.0, hi=10.0, hi_open=True)
+        if self.pot_on_load not in (0.0, 1.0):
+            raise ValueError(f"pot_on_load must be 0 (the potentiometer's wire on the muscle's "
+                             f"end fitting) or 1 (on the hanging load) [-], got "
+                             f"{self.pot_on_load!r}")
         finite_float("l_min", self.l_min, "mm", hi=0.0)
         geo = self.geometry  # validates L0, b, n, t_k
         finite_float("l_max", self.l_max, "mm", lo=0.0, lo_open=True,
@@ -196,7 +204,10 @@ def _read_parameters(path: Path) -> RigParameters:
             values[name] = rec["value"]
     names = {f.name for f in fields(RigParameters)}
     unknown = sorted(set(values) - names)
-    missing = sorted(names - set(values))
+    # a field with a default is a mechanism added later; an older file without it keeps the
+    # older physics
+    missing = sorted(f.name for f in fields(RigParameters)
+                     if f.name not in values and f.default is MISSING)
     if unknown or missing:
         raise ValueError(f"{path}: unknown rig parameters {unknown}, missing {missing}")
     return RigParameters(**values)

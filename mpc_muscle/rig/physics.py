@@ -39,8 +39,8 @@ NS = 15
 (C_B2, C_NPI, C_TK2, C_L0, C_DT, C_C, C_PS, C_K1, C_K2, C_DPL, C_AV, C_AREG, C_DTA, C_W,
  C_LOADED, C_DTAL, C_WL, C_KHG, C_E2, C_QH, C_G1, C_C0, C_KC, C_KS, C_DAMP, C_LMAX, C_LMIN,
  C_KST, C_CST, C_F0, C_F1, C_INV_WMAX, C_A, C_BETA, C_GAMMA, C_PRESSURE_MODE,
- C_ISO) = range(37)
-NC = 37
+ C_ISO, C_K1V, C_K2V) = range(39)
+NC = 39
 
 #: pi / 4 as the rig has always used it (V = pi/4 L d^2); tests hold it to muscle.volume_and_area
 _QPI = 0.785398163397448
@@ -56,6 +56,8 @@ def advance(s: NDArray[np.float64], c: NDArray[np.float64],  # noqa: C901
     b2, npi, tk2, L0 = float(c[C_B2]), float(c[C_NPI]), float(c[C_TK2]), float(c[C_L0])
     dt, C, ps = float(c[C_DT]), float(c[C_C]), float(c[C_PS])
     K1, K2, dpl = float(c[C_K1]), float(c[C_K2]), float(c[C_DPL])
+    # valve orifices in series with their lines (0: the line alone, scaled by the opening)
+    K1v, K2v = float(c[C_K1V]), float(c[C_K2V])
     av, areg, dta, W = float(c[C_AV]), float(c[C_AREG]), float(c[C_DTA]), float(c[C_W])
     loaded = c[C_LOADED] > 0.0
     dtaL, WL, khg, e2 = float(c[C_DTAL]), float(c[C_WL]), float(c[C_KHG]), float(c[C_E2])
@@ -103,13 +105,21 @@ def advance(s: NDArray[np.float64], c: NDArray[np.float64],  # noqa: C901
                 d = ps - p
                 ad = abs(d) + dpl
                 r = math.sqrt(ad)
-                k1 = K1 * x1
+                if K1v > 0.0:  # valve (K1v x1) in series with the supply line (K1)
+                    kv = K1v * x1
+                    k1 = kv * K1 / math.sqrt(kv * kv + K1 * K1)
+                else:
+                    k1 = K1 * x1
                 q1 = k1 * d / r
                 gs = k1 * (0.5 * abs(d) + dpl) / (ad * r)
             if x2 > 0.0:
                 ad = abs(p) + dpl
                 r = math.sqrt(ad)
-                k2 = K2 * x2
+                if K2v > 0.0:  # valve (K2v x2) in series with the drain line (K2)
+                    kv = K2v * x2
+                    k2 = kv * K2 / math.sqrt(kv * kv + K2 * K2)
+                else:
+                    k2 = K2 * x2
                 q2 = k2 * p / r
                 gs += k2 * (0.5 * abs(p) + dpl) / (ad * r)
             if gs > 0.0:
@@ -132,7 +142,7 @@ def advance(s: NDArray[np.float64], c: NDArray[np.float64],  # noqa: C901
             continue
         # force balance (upwards = contracting), explicit part
         F = p * S - W - (f0 + f1 * (p if p > 0.0 else 0.0)) * w * inv_wmax
-        if l >= 0.0:
+        if l >= 0.0:  # the rubber's restoring force (load.rubber_force inlined)
             F -= kc * l
             k = kh + kc
         else:

@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 from .._validate import finite_float, positive_float
 from ..muscle import G, volume_and_area, volume_ml
 from . import physics as _ph
-from .load import hanger_coefficient, rest_displacement
+from .load import hanger_coefficient, rest_displacement, rubber_force
 from .measurement import Measurement
 from .parameters import RIG_FILE as RIG_FILE  # re-exported for old imports
 from .parameters import RigParameters
@@ -185,6 +185,10 @@ class VirtualRig:
             area1 = area2 = P.onoff_area
         self._K1 = orifice_conductance(P.cd, area1, P.density)
         self._K2 = orifice_conductance(P.cd, area2, P.density)
+        # the proportional valves' own orifice in series with their lines (0: not modelled);
+        # the On/Off valves' onoff_area is their whole path
+        self._Kv = (orifice_conductance(P.cd, P.valve_area, P.density)
+                    if valves == "proportional" and P.valve_area > 0.0 else 0.0)
         self._av = self.valves.lag_factor(self.dt)
         self._areg = -math.expm1(-self.dt / P.tau_regulator)
         self._C = P.compliance * 1000.0  # mm^3/MPa
@@ -225,6 +229,10 @@ class VirtualRig:
         else:
             self._mass = P.moving_mass + self.load_kg  # load 0: exactly the rig without load
             self._W_end, self._hc = self._weight, 0.0
+        # the potentiometer's wire on the load reads the load's position, offset by the hanger's
+        # static stretch so that it reads the muscle end's displacement when the load hangs still
+        self._pot_on_load = self._mL > 0.0 and P.pot_on_load > 0.0
+        self._y_rest_offset = self._mL * G / P.hanger_stiffness if self._mL > 0.0 else 0.0
         self._c = self._constants()
 
     def _constants(self) -> NDArray[np.float64]:
@@ -235,6 +243,7 @@ class VirtualRig:
                                                          2.0 * g.t_k, g.L0)
         c[[_ph.C_DT, _ph.C_C, _ph.C_PS]] = dt, self._C, self.supply_pressure
         c[[_ph.C_K1, _ph.C_K2, _ph.C_DPL]] = self._K1, self._K2, P.dp_laminar
+        c[[_ph.C_K1V, _ph.C_K2V]] = self._Kv, self._Kv
         c[[_ph.C_AV, _ph.C_AREG]] = self._av, self._areg
         c[_ph.C_DTA] = dt * (1000.0 / self._mass)  # N/kg -> mm/s^2
         c[_ph.C_W] = self._W_end
@@ -332,8 +341,7 @@ class VirtualRig:
         return (P.friction_f0 + P.friction_f1 * max(p, 0.0)) * w / self._wmax
 
     def _rubber(self, l: float) -> float:
-        P = self.params
-        return P.k_contract * l if l >= 0.0 else P.k_stretch * l
+        return rubber_force(self.params, l)
 
     def _tension(self) -> float:
         """Muscle pull minus rubber restoring force at the lower end [N]."""
@@ -360,6 +368,8 @@ class VirtualRig:
         force = (self.load_cell.read(self._tension(), nz)
                  if self.isometric_length is not None else math.nan)
         pot, ps = self.potentiometer, self.pressure_sensor
+        if self._pot_on_load:  # the wire on the load: its position, hanger stretch at rest out
+            l = float(s[_ph.S_Y]) + self._y_rest_offset
         y = quantise(l + pot.noise * nz.normal(), pot.resolution)
         pm = quantise(p + ps.noise * nz.normal(), ps.resolution)
         return Measurement.make(self._k * self.Ts, y, pm, q_in, q_out,
