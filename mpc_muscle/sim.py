@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import functools
-import hashlib
 import io
 import json
 import math
@@ -33,7 +32,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from numpy.typing import NDArray
 
-from ._io import atomic_write_text
+from . import _io
 from ._validate import finite_float, same_Ts
 from .controllers.base import preview_length
 from .exceptions import ReachWarning
@@ -217,19 +216,23 @@ class Run:
     def save(self, path: str | os.PathLike[str]) -> tuple[Path, Path]:
         """Write ``<path>.csv`` and ``<path>.json`` (metadata + metrics) as one unit.
 
-        Each file is written atomically, the CSV first; the JSON, written last, records a run
-        id and the SHA-256 of the CSV it belongs to, which :meth:`load` checks: a crash
-        between the two writes leaves a pair that is refused, never one that mixes runs. Only
-        a ``.csv`` / ``.json`` suffix of ``path`` is dropped (``trial.1`` -> ``trial.1.csv``).
+        The JSON records a run id and the SHA-256 of the CSV it belongs to; its atomic rename
+        commits the pair (``_io.save_pair``): a save killed, failing on a full disk (the
+        ``OSError`` is raised) or racing another save to the same path leaves the old run or
+        the new one whole, never neither. Only a ``.csv`` / ``.json`` suffix of ``path`` is
+        dropped (``trial.1`` -> ``trial.1.csv``).
         """
         csv_p, json_p = _pair_paths(path)
-        text = self.to_csv_text()
-        csv_p = atomic_write_text(csv_p, text)
-        meta = {"run_id": uuid.uuid4().hex,
-                "csv_sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
-                "config": self.config, "metrics": self.metrics(), "columns": list(COLUMNS)}
-        json_p = atomic_write_text(json_p, json.dumps(meta, indent=1, default=_json_default))
-        return csv_p, json_p
+        data = self.to_csv_text().encode("utf-8")
+        meta: dict[str, Any] = {"run_id": uuid.uuid4().hex, "csv_sha256": "",
+                                "config": self.config, "metrics": self.metrics(),
+                                "columns": list(COLUMNS)}
+
+        def json_for(digest: str) -> bytes:
+            meta["csv_sha256"] = digest
+            return json.dumps(meta, indent=1, default=_json_default).encode("utf-8")
+
+        return _io.save_pair(csv_p, json_p, data, json_for)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Run:
@@ -238,17 +241,18 @@ class Run:
         Raises
         ------
         RunMismatchError
-            The CSV is not the one the JSON was written with (a save interrupted between
-            the two files, or files of different runs put side by side).
+            The CSV is not the one the JSON was written with (files of different runs put
+            side by side, or a CSV edited after the save).
         """
         csv_p, json_p = _pair_paths(path)
-        meta = json.loads(json_p.read_text())
-        raw = csv_p.read_bytes()
-        digest = meta.get("csv_sha256")
-        if digest is not None and hashlib.sha256(raw).hexdigest() != digest:
+        with _io.folder_lock(json_p.parent, exclusive=False):
+            meta = json.loads(json_p.read_text())
+            digest = meta.get("csv_sha256")
+            raw = _io.committed_csv(csv_p, digest if isinstance(digest, str) else None)
+        if raw is None:
             raise RunMismatchError(f"{csv_p} is not the CSV {json_p} was written with (run "
-                                   f"{meta.get('run_id', '?')}): the save was interrupted or "
-                                   "the files come from different runs")
+                                   f"{meta.get('run_id', '?')}): the files come from "
+                                   "different runs or the CSV was changed")
         rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
         head, body = rows[0], rows[1:]
         cols: list[Sequence[str]] = list(zip(*body)) if body else [[] for _ in head]

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import functools
-import hashlib
 import json
 import os
 import re
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._io import committed_csv, folder_lock, read_regular
 from ..exceptions import IdentificationError
 from .logs import ALIASES, CHANNELS, LogTable, read_table, split_header
 
@@ -104,9 +104,8 @@ def _is_numeric(cells: list[str]) -> bool:
     return True
 
 
-def _lines(p: Path) -> tuple[list[tuple[int, str]], str | None, bytes]:
-    """Return ``(data and header lines with their numbers, last comment line, raw bytes)``."""
-    raw = p.read_bytes()
+def _lines(raw: bytes) -> tuple[list[tuple[int, str]], str | None]:
+    """Return ``(data and header lines with their numbers, last comment line)``."""
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -122,7 +121,7 @@ def _lines(p: Path) -> tuple[list[tuple[int, str]], str | None, bytes]:
                 comment = s.lstrip("#% ")
             continue
         lines.append((i, line))
-    return lines, comment, raw
+    return lines, comment
 
 
 def _parse(cells: list[str]) -> tuple[Array, int | None]:
@@ -142,23 +141,38 @@ def _parse(cells: list[str]) -> tuple[Array, int | None]:
     return out, first
 
 
-def _sibling_meta(p: Path, raw: bytes) -> tuple[dict[str, object], float | None]:
-    """Rig settings and Ts from the run JSON beside ``p`` (checked to be written with it)."""
+def _read_with_meta(p: Path) -> tuple[bytes, dict[str, object], float | None]:
+    """Return the bytes of ``p`` and the rig settings and Ts of the run JSON beside it.
+
+    With a run's JSON beside ``p``, the CSV read is the one that JSON commits (``_io``: a save
+    killed after its commit point left it under its staged name); a CSV that is not it is
+    refused.
+    """
     j = p.with_suffix(".json")
-    if not j.is_file():
-        return {}, None
     try:
-        meta = json.loads(j.read_text())
+        with folder_lock(p.parent, exclusive=False):
+            if not j.is_file():
+                return read_regular(p), {}, None
+            try:
+                meta = json.loads(j.read_bytes())
+            except (OSError, ValueError) as exc:
+                raise IdentificationError(f"log {str(p)!r}: {j.name} beside it is not JSON "
+                                          f"({exc})") from None
+            if not isinstance(meta, dict):
+                return read_regular(p), {}, None
+            digest = meta.get("csv_sha256")
+            raw = committed_csv(p, digest if isinstance(digest, str) else None)
+    except IdentificationError:
+        raise
+    except FileNotFoundError:
+        raise IdentificationError(f"log {str(p)!r}: no such file") from None
     except (OSError, ValueError) as exc:
-        raise IdentificationError(f"log {str(p)!r}: {j.name} beside it is not JSON ({exc})")
-    if not isinstance(meta, dict):
-        return {}, None
-    digest = meta.get("csv_sha256")
-    if digest is not None and hashlib.sha256(raw).hexdigest() != digest:
+        raise IdentificationError(f"log {str(p)!r}: cannot be read: {exc}") from None
+    if raw is None:
         raise IdentificationError(f"log {str(p)!r} is not the CSV {j.name} was written with "
-                                  f"(run {meta.get('run_id', '?')}): an interrupted save or "
-                                  "files of different runs")
-    return run_meta(meta.get("config", meta))
+                                  f"(run {meta.get('run_id', '?')}): files of different runs "
+                                  "or a CSV changed after the save")
+    return (raw, *run_meta(meta.get("config", meta)))
 
 
 def run_meta(config: Any) -> tuple[dict[str, Any], float | None]:
@@ -205,7 +219,8 @@ def read_csv_table(path: str | os.PathLike[str]) -> LogTable:
     p = Path(path)
     if not p.is_file():
         raise IdentificationError(f"log {str(p)!r}: no such file")
-    lines, comment, raw = _lines(p)
+    raw, meta, Ts = _read_with_meta(p)
+    lines, comment = _lines(raw)
     if not lines:
         raise IdentificationError(f"log {str(p)!r}: no data")
     split = _splitter(p, [s for _, s in lines[:_PROBE]])
@@ -235,7 +250,7 @@ def read_csv_table(path: str | os.PathLike[str]) -> LogTable:
         table.values[name], bad = _parse(cells)
         if bad is not None:
             table.unusable[name] = f"is not numeric ({table.where(bad)}: {body[bad][j]!r})"
-    table.meta, table.Ts = _sibling_meta(p, raw)
+    table.meta, table.Ts = meta, Ts
     return table
 
 
