@@ -12,10 +12,15 @@ models load with an :class:`~mpc_muscle.exceptions.UnstableModelWarning`.
 
 Search path: the catalogue shipped with the package, then the folders in
 ``$MPC_MUSCLE_MODELS`` (``os.pathsep``-separated) and any folder passed to :func:`add_path`.
-A file on the search path that cannot be read as a catalogue (invalid TOML, wrong types), or
+Only regular files of at most :data:`MAX_FILE_BYTES` are read (a FIFO would hang every
+command, a symlink to ``/dev/zero`` exhaust the memory), each parsed once per process and again
+only when its size or modification time changes. A file on the search path that cannot be read
+as a catalogue (not a regular file, too large, not UTF-8, invalid TOML, nested deeper than
+:data:`MAX_DEPTH`), a ``[[model]]`` entry that is malformed (wrong types, missing keys), or one
 that defines a name an earlier file already defines, is skipped with a
-:class:`~mpc_muscle.exceptions.CatalogWarning` naming it, so one broken user file does not take
-the catalogue down; :func:`load_file` on that file raises. Every catalogue error names its file.
+:class:`~mpc_muscle.exceptions.CatalogWarning` naming the file (and the entry), so one broken
+user file does not take the catalogue down; :func:`load_file` on that file raises. Every
+catalogue error names its file.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from ._io import read_regular
 from ._validate import finite_float
 from .dynamics.arx import ARX
 from .dynamics.boucwen import BoucWen
@@ -41,10 +47,17 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["CatalogEntry", "names", "load", "entry", "entries", "add_path", "load_file",
-           "package_models_dir", "search_path"]
+__all__ = ["CatalogEntry", "MAX_DEPTH", "MAX_FILE_BYTES", "names", "load", "entry", "entries",
+           "add_path", "load_file", "package_models_dir", "search_path"]
+
+#: largest catalogue file read [bytes] (the shipped files are a few kB)
+MAX_FILE_BYTES = 1 << 20
+#: deepest nesting of tables and arrays in a catalogue file (an entry needs 3)
+MAX_DEPTH = 16
 
 _extra_paths: list[Path] = []
+#: parsed files: path -> (identity (device, inode, size, times), entries, problems)
+_parsed: dict[Path, tuple[tuple[int, ...], list[CatalogEntry], list[tuple[str, str]]]] = {}
 
 
 @dataclass(frozen=True)
@@ -158,55 +171,120 @@ def _check_operating_point(path: Path, rec: dict[str, Any]) -> None:
                            f"be a string")
 
 
-def _read_file(path: Path) -> list[CatalogEntry]:
-    """Entries of one file; :class:`CatalogError` naming the file for anything malformed."""
+def _depth(doc: Any) -> int:
+    """Return how deeply tables and arrays nest in ``doc`` (iteratively: no recursion limit)."""
+    deepest, stack = 0, [(doc, 0)]
+    while stack:
+        node, d = stack.pop()
+        if isinstance(node, (dict, list)):
+            deepest = max(deepest, d + 1)
+            if deepest > MAX_DEPTH:
+                break
+            stack.extend((v, d + 1) for v in (node.values() if isinstance(node, dict) else node))
+    return deepest
+
+
+def _parse(path: Path) -> dict[str, Any]:
+    """Read and parse one file; :class:`CatalogError` naming it for anything unreadable."""
     try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise CatalogError(f"{path}: not valid TOML: {exc}") from None
+        raw = read_regular(path, MAX_FILE_BYTES)
+    except ValueError as exc:
+        raise CatalogError(f"{path}: {exc}") from None
     except OSError as exc:
         raise CatalogError(f"{path}: cannot be read: {exc}") from None
-    models = doc.get("model", [])
-    if not isinstance(models, list):
-        raise CatalogError(f"{path}: 'model' must be an array of tables ([[model]]), "
-                           f"got {type(models).__name__}")
-    out = []
-    for i, rec in enumerate(models):
-        if not isinstance(rec, dict):
-            raise CatalogError(f"{path}: [[model]] entry {i} must be a table, got {rec!r}")
-        for key in ("name", "source", "Ts", "input", "output"):
-            if key not in rec:
-                raise CatalogError(f"{path}: a [[model]] entry lacks the required key {key!r}")
-        if not isinstance(rec["name"], str) or not rec["name"]:
-            raise CatalogError(f"{path}: [[model]] 'name' must be a non-empty string, "
-                               f"got {rec['name']!r}")
-        Ts = rec["Ts"]
-        if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not (
-                math.isfinite(Ts) and Ts > 0):
-            raise CatalogError(f"{path}: model {rec['name']!r}: Ts must be a number > 0 [s], "
-                               f"got {Ts!r}")
-        _check_operating_point(path, rec)
-        out.append(CatalogEntry(name=rec["name"], source=str(rec["source"]), Ts=float(Ts),
-                                input=_table(path, rec, "input"),
-                                output=_table(path, rec, "output"), path=path, data=rec))
-    return out
+    try:
+        doc = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise CatalogError(f"{path}: is not UTF-8 text as TOML must be ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CatalogError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise CatalogError(f"{path}: tables or arrays nested too deeply to parse (a catalogue "
+                           f"entry needs 3 levels, at most {MAX_DEPTH} are read)") from None
+    if _depth(doc) > MAX_DEPTH:
+        raise CatalogError(f"{path}: tables or arrays nested deeper than {MAX_DEPTH} levels "
+                           "(a catalogue entry needs 3)")
+    return doc
+
+
+def _record(path: Path, i: int, rec: Any) -> CatalogEntry:
+    """One ``[[model]]`` table as an entry; :class:`CatalogError` naming file and entry."""
+    if not isinstance(rec, dict):
+        raise CatalogError(f"{path}: [[model]] entry {i} must be a table, got {rec!r}")
+    for key in ("name", "source", "Ts", "input", "output"):
+        if key not in rec:
+            raise CatalogError(f"{path}: [[model]] entry {i} lacks the required key {key!r}")
+    if not isinstance(rec["name"], str) or not rec["name"]:
+        raise CatalogError(f"{path}: [[model]] entry {i}: 'name' must be a non-empty string, "
+                           f"got {rec['name']!r}")
+    Ts = rec["Ts"]
+    if isinstance(Ts, bool) or not isinstance(Ts, (int, float)) or not (
+            math.isfinite(Ts) and Ts > 0):
+        raise CatalogError(f"{path}: model {rec['name']!r}: Ts must be a number > 0 [s], "
+                           f"got {Ts!r}")
+    _check_operating_point(path, rec)
+    return CatalogEntry(name=rec["name"], source=str(rec["source"]), Ts=float(Ts),
+                        input=_table(path, rec, "input"), output=_table(path, rec, "output"),
+                        path=path, data=rec)
+
+
+def _scan(path: Path) -> tuple[list[CatalogEntry], list[tuple[str, str]]]:
+    """Return the good entries of one file and why the others (or the file) are skipped.
+
+    Each reason is ``(what is skipped, message naming the file and the entry)``.
+
+    Cached per process; a file is read again when its device, inode, size or modification
+    time changes.
+    """
+    try:
+        st = os.stat(path)
+        ident: tuple[int, ...] = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns,
+                                  st.st_ctime_ns)
+    except OSError:
+        ident = ()
+    cached = _parsed.get(path)
+    if cached is not None and ident and cached[0] == ident:
+        return cached[1], cached[2]
+    found: list[CatalogEntry] = []
+    problems: list[tuple[str, str]] = []
+    try:
+        models = _parse(path).get("model", [])
+        if not isinstance(models, list):
+            raise CatalogError(f"{path}: 'model' must be an array of tables ([[model]]), "
+                               f"got {type(models).__name__}")
+    except CatalogError as exc:
+        problems.append(("catalogue file", str(exc)))
+    else:
+        for i, rec in enumerate(models):
+            try:
+                found.append(_record(path, i, rec))
+            except CatalogError as exc:
+                problems.append(("an entry of", str(exc)))
+    if ident:
+        _parsed[path] = (ident, found, problems)
+    return found, problems
+
+
+def _read_file(path: Path) -> list[CatalogEntry]:
+    """Entries of one file; :class:`CatalogError` naming the file for anything malformed."""
+    found, problems = _scan(path)
+    if problems:
+        raise CatalogError(problems[0][1])
+    return found
 
 
 def entries() -> dict[str, CatalogEntry]:
     """All catalogue entries by name (files without ``[[model]]`` tables are skipped).
 
-    Malformed files and later definitions of a name already found are skipped with a
-    :class:`~mpc_muscle.exceptions.CatalogWarning` naming the file.
+    Unreadable files, malformed entries and later definitions of a name already found are
+    skipped with a :class:`~mpc_muscle.exceptions.CatalogWarning` naming the file.
     """
     found: dict[str, CatalogEntry] = {}
     for folder in search_path():
         for f in sorted(folder.glob("*.toml")):
-            try:
-                recs = _read_file(f)
-            except CatalogError as exc:
-                warnings.warn(f"skipping catalogue file {exc}", CatalogWarning, stacklevel=3)
-                continue
+            recs, problems = _scan(f)
+            for what, message in problems:
+                warnings.warn(f"skipping {what} {message}", CatalogWarning, stacklevel=3)
             for e in recs:
                 if e.name in found and found[e.name].path != e.path:
                     warnings.warn(f"skipping model {e.name!r} of {e.path}: the name is already "
