@@ -42,6 +42,46 @@ def finite_float(name: str, value: Any, unit: str = "-", *, lo: float = -math.in
     return x
 
 
+def within(name: str, value: Any, unit: str, lo: float, hi: float, why: str, *,
+           slip: str | None = None) -> float:
+    """Return ``value`` as a float in [lo, hi] [unit]; ``ValueError`` stating the range and why.
+
+    The message reads ``"{name} [{unit}] must be within {lo} .. {hi} {unit} ({why}): got
+    {value}"``;
+    with ``slip`` (e.g. ``"grams"``), a value above the range that would fit it read in
+    thousandths of ``unit`` adds ``" - grams?"``: the likely unit slip.
+    """
+    try:
+        x = float(value)
+    except (TypeError, ValueError, OverflowError):
+        x = math.nan
+    if isinstance(value, bool) or not math.isfinite(x) or not lo <= x <= hi:
+        shown = f"{x:g}" if math.isfinite(x) and not isinstance(value, bool) else repr(value)
+        hint = (f" - {slip}?" if slip and math.isfinite(x) and x > hi
+                and lo <= x / 1000.0 <= hi else "")
+        raise ValueError(f"{name} [{unit}] must be within {lo:.4g} .. {hi:.4g} {unit} ({why}): got "
+                         f"{shown}{hint}")
+    return x
+
+
+#: simulated time above which the command line warns [s]: more than an hour of simulated time
+#: is most often a duration meant in milliseconds
+LONG_DURATION = 3600.0
+
+
+def long_duration(duration: float, Ts: float) -> str | None:
+    """Return the warning for a ``duration`` [s] above :data:`LONG_DURATION` at ``Ts`` [s].
+
+    None when it is an hour or less. The text names the duration, the number of steps it
+    takes at ``Ts`` and the likely slip (milliseconds).
+    """
+    if not duration > LONG_DURATION:
+        return None
+    steps = int(round(duration / Ts))
+    return (f"duration {duration:g} s is more than an hour of simulated time ({steps:,} steps "
+            f"at Ts = {Ts:g} s) - milliseconds?")
+
+
 def input_bounds(u_min: Any, u_max: Any, unit: str = "V") -> tuple[float, float]:
     """Return finite command bounds ``(u_min, u_max)`` with ``u_min < u_max`` [unit]."""
     lo = finite_float("u_min", u_min, unit)

@@ -121,3 +121,46 @@ def test_bad_input_names_parameter(call, param):
 
 def test_table_is_large_enough():
     assert len(CASES) >= 30
+
+
+# -- issue 23, item 15: physical ranges a unit slip leaves (grams, milliseconds) ---------------
+def _blocking_load_kg(supply_pressure=0.27):
+    """The largest load the rig's muscle lifts at ``supply_pressure`` [kg], from its force model.
+
+    ``p S(L0) = m g + F_wire`` at the natural length (Eq. 4.8 / 4.11, ``S = -dV/dL``).
+    """
+    from mpc_muscle.muscle import G, volume_and_area
+
+    P = mm.rig.RigParameters.load()
+    _, S = volume_and_area(P.L0, P.geometry)
+    return (supply_pressure * S - P.wire_tension) / G
+
+
+def test_a_load_in_grams_is_refused_with_the_muscles_range():
+    # VirtualRig(load_kg=3500) raised "math domain error" from volumes.py; load_kg=100 was
+    # accepted and rested at -21.85 mm (on the stretch stop)
+    n = _blocking_load_kg()
+    assert 30.0 < n < 50.0                      # the Table 6.2 muscle at 0.27 MPa: ~38.6 kg
+    with pytest.raises(ValueError, match=rf"load_kg \[kg\] must be within 0 \.\. {n:.4g} kg \(the "
+                       r"muscle's blocking force at supply pressure\): got 3500 - grams\?"):
+        mm.VirtualRig(load_kg=3500)
+    with pytest.raises(ValueError, match=r"load_kg \[kg\] must be within 0 \.\. .* got 100"):
+        mm.VirtualRig(load_kg=100)
+    with pytest.raises(ValueError, match=r"load_kg \[kg\] must be within 0 \.\. .* got 3500"):
+        mm.VirtualRig().set_load(3500)
+    # the limit follows the supply pressure
+    low = _blocking_load_kg(0.1)
+    with pytest.raises(ValueError, match=rf"within 0 \.\. {low:.4g} kg"):
+        mm.VirtualRig(load_kg=low + 0.5, supply_pressure=0.1)
+    for kg in (0.0, 3.5, 10.0, n - 0.01):       # the thesis's loads go to 10 kg
+        assert mm.VirtualRig(load_kg=kg, physics="python").load_kg == kg
+
+
+@pytest.mark.parametrize("Ts, hint", [(100.0, " - milliseconds?"), (2.0, ""), (1e-4, "")])
+def test_a_sampling_period_outside_the_rigs_range_is_refused(Ts, hint):
+    # VirtualRig(Ts=100) (meant as ms) was accepted
+    with pytest.raises(ValueError, match=r"Ts \[s\] must be within 0\.001 \.\. 1 s \(the rig "
+                       rf"integrates 1 ms substeps\): got {Ts:g}{hint}"):
+        mm.VirtualRig(Ts=Ts)
+    assert mm.VirtualRig(Ts=0.001, physics="python").Ts == 0.001
+    assert mm.VirtualRig(Ts=1.0, physics="python").Ts == 1.0

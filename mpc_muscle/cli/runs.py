@@ -15,7 +15,7 @@ from . import progress
 from .commands import existing_file
 
 __all__ = ["METRIC_UNITS", "SIM_KEYS", "aliased", "cmd_compare", "cmd_simulate", "cmd_sweep",
-           "read_sim_toml", "reference_checks", "reported_warnings"]
+           "read_sim_toml", "reference_checks", "reported_warnings", "warn_long"]
 
 #: the keys of a ``simulate --config`` TOML file and their types
 SIM_KEYS = {"controller": str, "load": float, "duration": float, "reference": str,
@@ -55,12 +55,24 @@ def reported_warnings(every: bool = True) -> Iterator[None]:
         yield
 
 
+def warn_long(duration: float, Ts: float) -> None:
+    """Warn (``MpcMuscleWarning``) on more than an hour of simulated time (milliseconds?)."""
+    from .._validate import long_duration
+    from ..exceptions import MpcMuscleWarning
+
+    text = long_duration(duration, Ts)
+    if text:
+        warnings.warn(text, MpcMuscleWarning, stacklevel=2)
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     """Thesis controllers on the virtual rig, no load and 3.5 kg (Tables 5.2 + 5.4)."""
+    from ..configs import resolve
     from ..experiments import CONFIGURATIONS, compare
 
     names = list(dict.fromkeys(args.controllers)) if args.controllers else None
     n_runs = len(args.loads) * len(names if names is not None else CONFIGURATIONS)
+    warn_long(args.duration, min(resolve(n).Ts for n in (names or CONFIGURATIONS)))
     with progress.counting(n_runs, "compare", "run", progress.enabled(args)) as bar:
         res = compare(args.duration, None if args.no_output else args.out, loads=args.loads,
                       controllers=names, seed=args.seed, figures=not args.no_figures,
@@ -187,6 +199,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     seed = int(opts.get("seed", 1))
     skip = float(opts.get("skip", min(5.0, duration / 2)))
     with reported_warnings():
+        warn_long(duration, c.Ts)
         for text, category in reference_checks(ref, kind, freq, c.Ts, duration, load,
                                                c.valves):
             warnings.warn(text, category, stacklevel=1)

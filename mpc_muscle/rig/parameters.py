@@ -128,6 +128,19 @@ class RigParameters:
         """The muscle braid geometry (Table 6.2 by default)."""
         return MuscleGeometry(L0=self.L0, b=self.b, D0=self.D0, n=self.n_turns, t_k=self.t_k)
 
+    def blocking_load(self, supply_pressure: float) -> float:
+        """Return the largest load the muscle lifts at ``supply_pressure`` [MPa], in kg.
+
+        The muscle's blocking force at the natural length ``L0`` (Eq. 4.11, ``F = -p dV/dL``,
+        :func:`mpc_muscle.muscle.thick_wall_force`) less the potentiometer wire's tension,
+        over ``g``: a heavier load hangs below the rest length whatever the valves do.
+        """
+        from ..muscle import G, thick_wall_force
+
+        p = finite_float("supply_pressure", supply_pressure, "MPa", lo=0.0)
+        return max(0.0, (float(thick_wall_force(self.L0, p, self.geometry))
+                         - self.wire_tension) / G)
+
     @classmethod
     def load(cls, path: str | Path | None = None) -> RigParameters:
         """Read ``{section: {name: {value, unit, note}}}`` from ``path``.

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import finite_float, positive_float
+from .._validate import finite_float, within
 from ..muscle import G, volume_and_area, volume_ml
 from . import physics as _ph
 from .load import hanger_coefficient, rest_displacement
@@ -61,13 +61,25 @@ from .sensors import (
 from .state import RigState
 from .valves import OnOffValves, ProportionalValves, orifice_conductance
 
-__all__ = ["RigParameters", "RigState", "VirtualRig", "VALVES", "MODES", "FLOWMETERS", "PHYSICS"]
+__all__ = ["RigParameters", "RigState", "VirtualRig", "VALVES", "MODES", "FLOWMETERS", "PHYSICS",
+           "TS_RANGE"]
 
 VALVES = ("proportional", "onoff")
 #: physics kernels: "auto" (compiled when numba imports), "compiled", "python" (reference)
 PHYSICS = ("auto", "compiled", "python")
 MODES = ("valve", "pressure")
 FLOWMETERS = ("fig6.12", "fd-m10ay")
+
+
+#: the sampling periods the rig accepts [s]: it integrates substeps of at most ``dt_max``
+#: (1 ms), and above 1 s a period is far slower than the muscle (a few Hz): a unit slip
+TS_RANGE = (1e-3, 1.0)
+
+
+def _checked_load(load_kg: Any, params: RigParameters, supply_pressure: float) -> float:
+    """``load_kg`` [kg] within 0 .. the muscle's blocking force at ``supply_pressure``."""
+    return within("load_kg", load_kg, "kg", 0.0, params.blocking_load(supply_pressure),
+                  "the muscle's blocking force at supply pressure", slip="grams")
 
 
 def _state_field(index: int, doc: str) -> Any:
@@ -147,33 +159,16 @@ class VirtualRig:
                  supply_pressure: float = 0.27, seed: int = 0, *, mode: str = "valve",
                  isometric_length: float | None = None, flowmeters: str = "fig6.12",
                  params: RigParameters | None = None, physics: str = "auto") -> None:
-        if physics not in PHYSICS:
-            raise ValueError(f"physics must be one of {PHYSICS}, got {physics!r}")
-        self.load_kg = finite_float("load_kg", load_kg, "kg", lo=0.0)
-        self.Ts = positive_float("Ts", Ts, "s")
-        self.supply_pressure = finite_float("supply_pressure", supply_pressure, "MPa", lo=0.0,
-                                            hi=1.0, lo_open=True)
-        if valves not in VALVES:
-            raise ValueError(f"valves must be one of {VALVES}, got {valves!r}")
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if flowmeters not in FLOWMETERS:
-            raise ValueError(f"flowmeters must be one of {FLOWMETERS}, got {flowmeters!r}")
-        if params is None:
-            params = RigParameters.load()
-        if not isinstance(params, RigParameters):
-            raise ValueError(f"params must be a RigParameters, got {type(params).__name__}")
+        a = self.check_arguments(load_kg, Ts, valves, supply_pressure, seed, mode=mode,
+                                 isometric_length=isometric_length, flowmeters=flowmeters,
+                                 params=params, physics=physics)
+        self.load_kg, self.Ts, self.supply_pressure = a["load_kg"], a["Ts"], a["supply_pressure"]
         self.valves_kind = valves
         self.mode = mode
         self.flowmeters = flowmeters
-        self.params = P = params
+        self.params = P = a["params"]
         self.geometry = P.geometry
-        if isometric_length is not None:
-            isometric_length = finite_float(
-                "isometric_length", isometric_length, "mm", lo=P.L0 - P.l_max, hi=P.L0 - P.l_min)
-        self.isometric_length = isometric_length
-        if isinstance(seed, bool) or not isinstance(seed, int):
-            raise ValueError(f"seed must be an int, got {seed!r}")
+        self.isometric_length = a["isometric_length"]
         self.seed = seed
         self.n_sub = max(1, math.ceil(self.Ts / P.dt_max - 1e-9))
         self.dt = self.Ts / self.n_sub
@@ -212,6 +207,48 @@ class VirtualRig:
             lag = (P.fd_tau, P.fd_q_min, P.fd_q_max, P.fd_noise, self.Ts)
             self.flowmeter_in, self.flowmeter_out = LagFlowmeter(*lag), LagFlowmeter(*lag)
         self.reset(seed)
+
+    @staticmethod
+    def check_arguments(load_kg: float = 0.0, Ts: float = 0.1, valves: str = "proportional",
+                        supply_pressure: float = 0.27, seed: int = 0, *, mode: str = "valve",
+                        isometric_length: float | None = None, flowmeters: str = "fig6.12",
+                        params: RigParameters | None = None, physics: str = "auto"
+                        ) -> dict[str, Any]:
+        """Check the arguments of ``VirtualRig(...)`` without building a rig (cheap).
+
+        The ranges: ``load_kg`` within 0 .. the muscle's blocking force at the supply pressure
+        (:meth:`RigParameters.blocking_load`, ~38.6 kg for the shipped rig at 0.27 MPa),
+        ``Ts`` within :data:`TS_RANGE` (1 ms .. 1 s), ``supply_pressure`` in (0, 1] MPa. A
+        value that fits the range in grams or milliseconds says so. Returns the checked
+        ``load_kg``, ``Ts``, ``supply_pressure`` (floats), ``isometric_length`` and
+        ``params`` (the shipped parameters when None).
+        """
+        if physics not in PHYSICS:
+            raise ValueError(f"physics must be one of {PHYSICS}, got {physics!r}")
+        if valves not in VALVES:
+            raise ValueError(f"valves must be one of {VALVES}, got {valves!r}")
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if flowmeters not in FLOWMETERS:
+            raise ValueError(f"flowmeters must be one of {FLOWMETERS}, got {flowmeters!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise ValueError(f"seed must be an int, got {seed!r}")
+        if params is None:
+            params = RigParameters.load()
+        if not isinstance(params, RigParameters):
+            raise ValueError(f"params must be a RigParameters, got {type(params).__name__}")
+        P = params
+        ps = finite_float("supply_pressure", supply_pressure, "MPa", lo=0.0, hi=1.0,
+                          lo_open=True)
+        lo, hi = TS_RANGE
+        period = within("Ts", Ts, "s", lo, hi, f"the rig integrates {P.dt_max * 1e3:g} ms "
+                        "substeps", slip="milliseconds")
+        load = _checked_load(load_kg, P, ps)
+        if isometric_length is not None:
+            isometric_length = finite_float(
+                "isometric_length", isometric_length, "mm", lo=P.L0 - P.l_max, hi=P.L0 - P.l_min)
+        return {"load_kg": load, "Ts": period, "supply_pressure": ps,
+                "isometric_length": isometric_length, "params": P}
 
     def _load_terms(self) -> None:
         """Set the weights, masses and hanger terms of the current load (for ``_advance``)."""
@@ -418,9 +455,10 @@ class VirtualRig:
         Raises
         ------
         ValueError
-            ``load_kg`` not finite or negative.
+            ``load_kg`` not finite, negative or beyond what the muscle lifts (see
+            :meth:`check_arguments`).
         """
-        self.load_kg = finite_float("load_kg", load_kg, "kg", lo=0.0)
+        self.load_kg = _checked_load(load_kg, self.params, self.supply_pressure)
         if self._mL == 0.0:  # the unloaded hanger moves with the muscle end, unstretched
             self._y, self._vy = self._l, self._v
         self._load_terms()
