@@ -23,6 +23,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ._validate import finite_float, positive_int
+
 __all__ = ["KINDS", "NOMINAL_Y_OP", "THESIS", "ControllerConfig", "nominal", "resolve",
            "suggestions"]
 
@@ -146,10 +148,91 @@ class ControllerConfig:
                "mrac": c.MRAC, "predictive-onoff": c.PredictiveOnOff}[self.kind]
         return cls(model, **kw)
 
+    def check(self) -> None:
+        """Check the settings' types and ranges and the model, building nothing (cheap).
+
+        Horizons are integers >= 1 (``Hu <= Hp``), weights numbers >= 0 (or one per step),
+        bounds finite with ``u_min < u_max``, the solver a known name, flags booleans; the
+        model a catalogue entry sampled at this configuration's ``Ts``. ``ValueError`` naming
+        the setting. The constructor (:meth:`build`) checks the rest.
+        """
+        from ._validate import input_bounds
+
+        kw = self.settings
+        for key, value in kw.items():
+            rule = _SETTING_CHECKS.get(key)
+            if rule is not None and not (value is None and key in _OPTIONAL):
+                rule(key, value)
+        if isinstance(kw.get("Hu"), int) and isinstance(kw.get("Hp"), int):
+            positive_int("Hu", kw["Hu"], maximum=kw["Hp"])
+        if self.kind in ("mpc", "ampc", "one-point", "pi", "mrac"):
+            input_bounds(kw.get("u_min", -10.0), kw.get("u_max", 10.0))
+        if self.model is not None and KINDS[self.kind][1]:
+            from . import catalog
+
+            Ts = catalog.entry(self.model).Ts
+            if abs(float(Ts) - self.Ts) > 1e-12 * self.Ts:
+                raise ValueError(f"{self.name}: Ts = {self.Ts:g} s but model {self.model!r} "
+                                 f"has Ts = {Ts:g} s")
+
     def as_dict(self) -> dict[str, Any]:
         """Plain data (JSON-able) of this configuration."""
         return {"name": self.name, "kind": self.kind, "Ts": self.Ts, "model": self.model,
                 "valves": self.valves, **self.settings}
+
+
+def _weights(name: str, value: Any) -> None:
+    from .qp.condensing import weights
+
+    if isinstance(value, (str, bytes, bool)) or (
+            isinstance(value, (list, tuple)) and any(isinstance(v, (str, bytes, bool))
+                                                     for v in value)):
+        raise ValueError(f"{name} must be a weight >= 0 or a list of them (one per step), "
+                         f"got {value!r}")
+    try:
+        weights(name, value, max(1, len(value)) if isinstance(value, (list, tuple)) else 1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a weight >= 0 or a list of them (one per step), "
+                         f"got {value!r}") from None
+
+
+def _flag(name: str, value: Any) -> None:
+    if not isinstance(value, bool):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+
+
+def _text(name: str, value: Any) -> None:
+    if not isinstance(value, str):
+        raise ValueError(f"{name} must be a name (a string), got {value!r}")
+
+
+def _solver(name: str, value: Any) -> None:
+    from .qp.backend import parse_solver
+
+    parse_solver(value)
+
+
+def _real(unit: str, lo: float = -math.inf) -> Any:
+    def rule(name: str, value: Any) -> None:
+        if isinstance(value, (bool, str, bytes)):
+            raise ValueError(f"{name} must be a real number [{unit}], got {value!r}")
+        finite_float(name, value, unit, lo=lo)
+    return rule
+
+
+#: cheap checks (types, ranges) of the settings every kind shares, by name
+_SETTING_CHECKS: dict[str, Any] = {
+    "Hp": positive_int, "Hu": positive_int, "horizon": positive_int,
+    "Q": _weights, "R": _weights,
+    "kp": _real("V/mm", 0.0), "ki": _real("V/(mm s)", 0.0), "Tref": _real("s", 0.0),
+    "u_min": _real("V"), "u_max": _real("V"), "du_min": _real("V"), "du_max": _real("V"),
+    "y_min": _real("mm"), "y_max": _real("mm"),
+    "switch_penalty": _real("-", 0.0), "supply_penalty": _real("-", 0.0),
+    "constrained": _flag, "three_state": _flag, "disturbance": _flag, "adapt": _flag,
+    "solver": _solver, "method": _text, "keep": _text, "anti_windup": _text,
+}
+#: settings for which None means "the default" (or "none")
+_OPTIONAL = frozenset({"Hu", "du_min", "du_max", "y_min", "y_max"})
 
 
 def _thesis() -> dict[str, ControllerConfig]:

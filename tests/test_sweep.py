@@ -282,8 +282,8 @@ def _captured(monkeypatch):
 
     seen = []
 
-    def fake(configs, **kw):
-        seen.extend(configs)
+    def fake(configs, **kw):        # what would run: the configurations normalised
+        seen.extend(sweep.normalize(c) for c in configs)
         return [{"index": i, "status": "ok", "duration": c.get("duration")}
                 for i, c in enumerate(configs)]
     monkeypatch.setattr(sc, "run_sweep", fake)

@@ -1,7 +1,9 @@
 """Parameter sweeps: a grid of closed-loop configurations run in parallel (SPEC section 9).
 
-* :mod:`~.config` -- configurations as plain data: :func:`grid`, :func:`normalize`,
-  :func:`build`, the axis :data:`ALIASES` and thesis defaults.
+* :mod:`~.config` -- configurations as plain data: :func:`normalize`, :func:`build`, the
+  axis :data:`ALIASES` and thesis defaults; :mod:`~.grid` -- :class:`Grid` (points made on
+  demand), :func:`grid`, :func:`parse_grid`, the size limit :data:`MAX_RUNS`;
+  :mod:`~.checks` -- the cheap checks before a sweep runs.
 * :mod:`~.executors` -- :func:`run_one`, :func:`run_sweep`: serial, persistent local worker
   processes or a Dask cluster; per-configuration timeout, retry of a dead worker's work,
   rows kept as they finish.
@@ -12,6 +14,7 @@ Each configuration carries its seed, and a result depends on the configuration o
 the worker that ran it; only the timing columns (:data:`TIMING_COLUMNS`) vary between runs.
 """
 
+from .checks import check
 from .cli import DEFAULT_GRID, add_arguments, main, run_from_args
 from .config import (
     ALIASES,
@@ -21,14 +24,14 @@ from .config import (
     build,
     default_config,
     flatten,
-    grid,
     normalize,
-    parse_grid,
 )
-from .executors import DEFAULT_TIMEOUT, run_one, run_sweep
+from .executors import DEFAULT_TIMEOUT, resumed_rows, run_one, run_sweep
+from .grid import MAX_RUNS, Grid, grid, parse_grid
 from .tidy import read_csv, read_partial, to_csv_text, write_csv
 
-__all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "DEFAULT_GRID", "DEFAULT_TIMEOUT", "METRIC_COLUMNS",
-           "TIMING_COLUMNS", "add_arguments", "build", "default_config", "flatten", "grid",
-           "main", "normalize", "parse_grid", "read_csv", "read_partial", "run_from_args",
-           "run_one", "run_sweep", "to_csv_text", "write_csv"]
+__all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "DEFAULT_GRID", "DEFAULT_TIMEOUT", "MAX_RUNS",
+           "METRIC_COLUMNS", "TIMING_COLUMNS", "Grid", "add_arguments", "build", "check",
+           "default_config", "flatten", "grid", "main", "normalize", "parse_grid", "read_csv",
+           "read_partial", "resumed_rows", "run_from_args", "run_one", "run_sweep",
+           "to_csv_text", "write_csv"]

@@ -4,21 +4,19 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from .._validate import long_duration
 from ..configs import suggestions as controller_suggestions
-from .config import (
-    ALIASES,
-    check,
-    default_config,
-    default_skip,
-    grid,
-    parse_grid,
-)
-from .executors import DEFAULT_TIMEOUT, run_sweep
-from .tidy import cell, columns
+from ..exceptions import MpcMuscleWarning
+from .checks import Checker
+from .config import ALIASES, default_config
+from .executors import DEFAULT_TIMEOUT, resumed_rows, run_sweep
+from .grid import MAX_RUNS, Grid, parse_grid
+from .tidy import PARTIAL_SUFFIX, cell, columns
 
 __all__ = ["DEFAULT_GRID", "add_arguments", "main", "run_from_args"]
 
@@ -34,8 +32,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "such as controller.du_max; a one-value axis sets a parameter "
                         "(controller=ampc); controller takes the configuration names of "
                         "compare and simulate (PI, MPC, AMPC, MPC-1pt, OnOff-pred ...) or a "
-                        "kind (pi, mpc ...); every configuration is checked before any runs, "
-                        "and a bad value is a usage error (exit 2)")
+                        "kind (pi, mpc ...); every configuration is checked (types and "
+                        "ranges, nothing built) before any runs, and a bad value is a usage "
+                        "error (exit 2); each is built and run in a worker, under --timeout")
     parser.add_argument("--duration", type=float, default=30.0,
                         help="simulated time per configuration [s] (default 30)")
     parser.add_argument("--seed", type=int, default=None,
@@ -57,6 +56,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="wall-time limit of one configuration [s] (default "
                         f"{DEFAULT_TIMEOUT:g}); a configuration past it is stopped and "
                         "recorded as an error")
+    parser.add_argument("--max-runs", type=int, default=MAX_RUNS, metavar="N",
+                        help=f"refuse a grid of more than N configurations (default "
+                        f"{MAX_RUNS:,}; 0: no limit)")
+    parser.add_argument("--resume", metavar="PATH", default=None,
+                        help="finish an interrupted sweep: keep the rows of its partial file "
+                        "PATH (OUT.partial.jsonl), run the configurations missing from it and "
+                        "write the CSV (default --out: OUT); give the interrupted sweep's "
+                        "--grid and options")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -113,25 +120,19 @@ def _summary(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(text)
 
 
-def _point(axes: Mapping[str, Sequence[Any]], i: int) -> str:
-    """Return ``Hp=x, R=0.1``: the axis values of grid point ``i`` (last axis fastest)."""
-    out = []
-    for name, vals in reversed(list(axes.items())):
-        i, j = divmod(i, len(vals))
-        out.append(f"{name}={cell(vals[j])}")
-    return ", ".join(reversed(out))
-
-
-def _checked(configs: Sequence[dict[str, Any]], axes: Mapping[str, Sequence[Any]]) -> None:
-    """Check every configuration (:func:`~.config.check`) before any runs.
+def _checked(configs: Grid) -> None:
+    """Check every configuration (:class:`~.checks.Checker`, building nothing) before any runs.
 
     ``ValueError`` (a usage error) naming each distinct problem, the grid point of its first
-    configuration and how many more have it; nothing has run then.
+    configuration and how many more have it; nothing has run then. Warns once per distinct
+    duration above an hour of simulated time (milliseconds?).
     """
     bad: dict[str, list[int]] = {}
+    checker = Checker()
+    long: dict[str, None] = {}
     for i, c in enumerate(configs):
         try:
-            check(c)
+            cfg = checker(c)
         except ValueError as exc:
             msg = " ".join(str(exc).split()) or type(exc).__name__
             name = (c.get("controller") or {}).get("kind")
@@ -139,41 +140,67 @@ def _checked(configs: Sequence[dict[str, Any]], axes: Mapping[str, Sequence[Any]
             if near:  # the suggestion instead of the list of every name
                 msg = f"unknown controller {name!r}; did you mean {' or '.join(near[:2])}?"
             bad.setdefault(msg, []).append(i)
+            continue
+        text = long_duration(float(cfg["duration"]), float(cfg["plant"].get("Ts") or 0.1))
+        if text:
+            long.setdefault(text)
     if bad:
-        parts = [f"{_point(axes, idx[0]) or f'#{idx[0]}'}"
+        parts = [f"{configs.point(idx[0]) or f'#{idx[0]}'}"
                  f"{f' (and {len(idx) - 1} more)' if len(idx) > 1 else ''}: {msg}"
                  for msg, idx in bad.items()]
         raise ValueError(f"bad sweep value, nothing was run: {'; '.join(parts)}")
+    for text in long:
+        warnings.warn(text, MpcMuscleWarning, stacklevel=2)
+
+
+def _grid_of(args: argparse.Namespace) -> Grid:
+    """Return the sweep's grid from the options: ``--grid`` axes over the defaults and options.
+
+    Without ``--skip`` (or a ``skip`` axis) the metrics window is each point's default,
+    ``min(5, duration / 2)`` (``skip = None``, :func:`~.config.normalize`).
+    """
+    axes = parse_grid(args.grid if args.grid else DEFAULT_GRID)
+    base = default_config()
+    base.update(duration=float(args.duration), seed=1 if args.seed is None else int(args.seed),
+                skip=None if args.skip is None else float(args.skip))
+    return Grid(base, **axes)
 
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Run ``mpc-muscle sweep`` from parsed :func:`add_arguments` options.
 
     Returns 0 when every configuration ran, 1 when any failed (the CSV is written either way).
-    Every configuration is checked first: a bad value raises ``ValueError`` (one line for the
-    CLI, exit 2) before any runs. Seed and metrics window default to those of ``compare`` and
-    ``simulate``: seed 1, ``skip = min(5, duration / 2)`` [s] of each configuration.
+    Every configuration is checked first, cheaply (nothing is built: :mod:`~.checks`): a bad
+    value raises ``ValueError`` (one line for the CLI, exit 2) before any runs, and so does a
+    grid of more than ``--max-runs`` points. Seed and metrics window default to those of
+    ``compare`` and ``simulate``: seed 1, ``skip = min(5, duration / 2)`` [s] of each
+    configuration. ``--resume PATH`` keeps the rows of an interrupted sweep's partial file
+    (the same options) and runs the rest.
 
     Prints a line with the duration, metrics window and seed, one line per configuration (the
     controller, load, varying parameters, status, mean / max / RMS error) and the failures.
     """
-    axes = parse_grid(args.grid if args.grid else DEFAULT_GRID)
-    base = default_config()
-    base.update(duration=float(args.duration), seed=1 if args.seed is None else int(args.seed))
-    if args.skip is not None:
-        base["skip"] = float(args.skip)
-    configs = grid(base, **axes)
-    for c in configs:
-        d = c.get("duration")
-        if "skip" not in c and isinstance(d, (int, float)) and not isinstance(d, bool):
-            c["skip"] = default_skip(d)
-    _checked(configs, axes)
+    configs = _grid_of(args)
+    max_runs = getattr(args, "max_runs", MAX_RUNS) or None
+    if max_runs is not None and len(configs) > max_runs:
+        raise ValueError(f"the grid has {len(configs):,} configurations, more than the limit "
+                         f"of {max_runs:,}: give --max-runs {len(configs)} (or 0: no limit) "
+                         f"to run it")
+    _checked(configs)
+    resume = getattr(args, "resume", None)
     out = _out_path(args.out) if args.out else None
+    n_prior = 0
+    if resume:
+        n_prior = len(resumed_rows(resume, configs))   # checked before anything runs
+        if out is None and str(resume).endswith(PARTIAL_SUFFIX):
+            out = Path(str(resume)[: -len(PARTIAL_SUFFIX)])
     rows = run_sweep(configs, jobs=args.jobs, dask=args.dask, progress=not args.no_progress,
-                     out=out, timeout=getattr(args, "timeout", DEFAULT_TIMEOUT))
+                     out=out, timeout=getattr(args, "timeout", DEFAULT_TIMEOUT),
+                     resume=resume, max_runs=max_runs)
     print(_summary(rows))
     n_bad = sum(r["status"] != "ok" for r in rows)
-    print(f"{len(rows)} configurations, {n_bad} failed; "
+    resumed = f" ({len(rows) - n_prior} run, {n_prior} resumed)" if resume else ""
+    print(f"{len(rows)} configurations, {n_bad} failed{resumed}; "
           + (f"wrote {out}" if out else "no CSV written (--out FILE.csv or DIR writes one)"))
     return 1 if n_bad else 0
 

@@ -7,27 +7,26 @@ A configuration is plain data (so it pickles and is rebuilt in any worker)::
      "reference": {"kind": "sine", "frequency": 0.2},
      "duration": 30.0, "seed": 0, "skip": 0.0}
 
-:func:`grid` builds the cartesian product of a few axes over a base configuration,
 :func:`normalize` fills in the thesis defaults and checks the keys, :func:`build` makes the
-plant, controller and reference of one configuration.
+plant, controller and reference of one configuration, :func:`config_row` is its columns in the
+tidy CSV. Grids of configurations: :mod:`~.grid`; the cheap checks before a sweep runs:
+:mod:`~.checks`.
 """
 
 from __future__ import annotations
 
 import copy
-import itertools
 import json
-import math
 import re
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 from ..references import REFERENCE_KINDS, thesis_offset
 
-__all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "METRIC_COLUMNS", "SECTIONS", "TIMING_COLUMNS",
-           "TOP_LEVEL", "build", "check", "default_config",
-           "default_skip", "flatten", "grid", "normalize", "parse_grid", "parse_literal"]
+__all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "METRIC_COLUMNS", "RESULT_COLUMNS", "SECTIONS",
+           "TIMING_COLUMNS", "TOP_LEVEL", "build", "build_reference", "config_row",
+           "default_config", "default_skip", "flatten", "normalize", "parse_literal"]
 
 #: columns that measure time on the machine and so differ between otherwise identical runs
 TIMING_COLUMNS = ("wall_time", "step_time_median", "step_time_p99")
@@ -35,6 +34,9 @@ TIMING_COLUMNS = ("wall_time", "step_time_median", "step_time_p99")
 #: metric columns, in the order of :meth:`~mpc_muscle.sim.Run.metrics`
 METRIC_COLUMNS = ("mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
                   "step_time_median", "step_time_p99", "fallbacks")
+
+#: columns of a row that are results, not the configuration
+RESULT_COLUMNS = ("index", "status", *METRIC_COLUMNS, "wall_time", "error")
 
 SECTIONS = ("controller", "plant", "reference")
 TOP_LEVEL = ("duration", "seed", "skip", "label")
@@ -105,79 +107,12 @@ def default_config() -> dict[str, Any]:
             "reference": {"kind": "sine"}, "duration": 30.0, "seed": 0}
 
 
-def _axis_path(name: str) -> tuple[str | None, str]:
-    if name in ALIASES:
-        return ALIASES[name]
-    if "." in name:
-        section, key = name.split(".", 1)
-        if section in SECTIONS and key:
-            return section, key
-    raise ValueError(f"unknown sweep axis {name!r}: use one of {sorted(ALIASES)} or a dotted "
-                     f"path such as 'controller.du_max', 'plant.noise_std', "
-                     f"'reference.amplitude'")
-
-
-def grid(base: Mapping[str, Any] | None = None, **axes: Any) -> list[dict[str, Any]]:
-    """Cartesian product of ``axes`` over ``base``: one configuration per grid point.
-
-    Parameters
-    ----------
-    base : dict, optional
-        Configuration every point starts from (default :func:`default_config`).
-    **axes : sequence or scalar
-        Axis name -> values. Names are the short aliases of :data:`ALIASES` (``Hp``, ``R``,
-        ``load`` [kg], ``frequency`` [Hz], ``controller`` (kind), ``seed`` ...) or dotted
-        paths (``controller.du_max``). A scalar (or a string) is a one-value axis.
-
-    Returns
-    -------
-    list of dict
-        ``prod(len(values))`` configurations; the last axis varies fastest. A kind axis
-        (``controller``, ``plant``, ``reference``) starts its section afresh, so parameters of
-        the base's kind do not leak into another kind.
-
-    Examples
-    --------
-    >>> len(grid(Hp=[4, 5, 6], R=[0.01, 0.1, 1.0], load=[0.0, 3.5]))
-    18
-    """
-    base_cfg = default_config() if base is None else copy.deepcopy(dict(base))
-    names = list(axes)
-    paths = {name: _axis_path(name) for name in names}
-    # kinds are applied first at every point so that they start their section afresh
-    apply_order = sorted(range(len(names)), key=lambda i: paths[names[i]][1] != "kind")
-    values = []
-    for n in names:
-        v = axes[n]
-        if isinstance(v, (str, bytes)) or not isinstance(v, Iterable):
-            v = [v]
-        v = list(v)
-        if not v:
-            raise ValueError(f"sweep axis {n!r} has no values")
-        values.append(v)
-    out = []
-    for point in itertools.product(*values):
-        cfg = copy.deepcopy(base_cfg)
-        for i in apply_order:
-            section, key = paths[names[i]]
-            v = copy.deepcopy(point[i])
-            if section is None:
-                cfg[key] = v
-                continue
-            sec = dict(cfg.get(section) or {})
-            if key == "kind" and sec.get("kind") != v:
-                sec = {}
-            sec[key] = v
-            cfg[section] = sec
-        out.append(cfg)
-    return out
-
-
 def normalize(config: Mapping[str, Any]) -> dict[str, Any]:
     """Return a complete copy of ``config``: kinds and thesis defaults filled in, keys checked.
 
     The sine offset ``None`` becomes 95 mm without load and 75 mm under load; the rig's valves
-    default to ``"onoff"`` for the On/Off controllers, else ``"proportional"``.
+    default to ``"onoff"`` for the On/Off controllers, else ``"proportional"``; ``skip``
+    (default 0) ``None`` becomes :func:`default_skip` of the duration.
     """
     if not isinstance(config, Mapping):
         raise ValueError(f"a configuration must be a dict, got {type(config).__name__}")
@@ -215,6 +150,10 @@ def normalize(config: Mapping[str, Any]) -> dict[str, Any]:
     cfg["duration"] = config.get("duration", 30.0)
     cfg["seed"] = config.get("seed", 0)
     cfg["skip"] = config.get("skip", 0.0)
+    if cfg["skip"] is None:          # the default window of compare and simulate
+        d = cfg["duration"]
+        cfg["skip"] = (default_skip(d) if isinstance(d, (int, float)) and not isinstance(d, bool)
+                       else 0.0)
     if "label" in config:
         cfg["label"] = config["label"]
     seed = cfg["seed"]
@@ -229,52 +168,6 @@ def default_skip(duration: float) -> float:
     The window of ``mpc-muscle compare`` and ``simulate``, so that a sweep's numbers are theirs.
     """
     return min(5.0, float(duration) / 2.0)
-
-
-def _number(cfg: Mapping[str, Any], key: str) -> float:
-    v = cfg[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ValueError(f"{key} must be a finite number [s], got {v!r}")
-    return float(v)
-
-
-def check(config: Mapping[str, Any]) -> dict[str, Any]:
-    """Return ``normalize(config)`` once its plant and controller build; ``ValueError`` if not.
-
-    What a sweep checks of every configuration before it runs any: the keys and settings,
-    ``duration`` > 0 and 0 <= ``skip`` < ``duration`` [s], the plant and the controller built
-    (e.g. ``Hp='x'`` fails here), the controller's period equal to the plant's, the reference
-    built (a CSV reference: its file present, not read). Only the simulation (and reading a
-    CSV reference) is left to the run.
-    """
-    from pathlib import Path
-
-    cfg = normalize(config)
-    duration, skip = _number(cfg, "duration"), _number(cfg, "skip")
-    if not duration > 0:
-        raise ValueError(f"duration must be > 0 s, got {duration:g}")
-    if not 0 <= skip < duration:
-        raise ValueError(f"skip must be >= 0 s and below the duration {duration:g} s, "
-                         f"got {skip:g}")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # unstable catalogue models warn on load
-            plant = _build_plant(cfg["plant"], cfg["seed"])
-            controller = _build_controller(cfg["controller"], float(plant.Ts))
-    except Exception as exc:  # e.g. a TypeError of a setting of the wrong type: a bad value
-        if isinstance(exc, ValueError):
-            raise
-        raise ValueError(f"{type(exc).__name__}: {exc}") from None
-    Ts, cts = float(plant.Ts), getattr(controller, "Ts", None)
-    if cts is not None and abs(float(cts) - Ts) > 1e-12 * Ts:
-        raise ValueError(f"controller {cfg['controller']['name']} runs at Ts = {float(cts):g} s "
-                         f"but the plant at Ts = {Ts:g} s")
-    ref = cfg["reference"]
-    if ref["kind"] != "csv":
-        _build_reference(ref)
-    elif not Path(str(ref.get("path", ""))).exists():  # not read here: it may be a FIFO
-        raise ValueError(f"reference.path: no such file {str(ref.get('path', ''))!r}")
-    return cfg
 
 
 def _model(name: Any) -> Any:
@@ -306,7 +199,8 @@ def _build_controller(c: dict[str, Any], Ts: float) -> Any:
     return conf.build()
 
 
-def _build_reference(r: dict[str, Any]) -> Any:
+def build_reference(r: dict[str, Any]) -> Any:
+    """Return the reference of a normalised reference section (``kind`` and its keywords)."""
     from ..references import make_reference
 
     return make_reference(r["kind"], **{k: v for k, v in r.items() if k != "kind"})
@@ -328,7 +222,7 @@ def build(config: Mapping[str, Any]) -> tuple[Any, Any, Any, float, int]:
     cfg = normalize(config)
     plant = _build_plant(cfg["plant"], cfg["seed"])
     controller = _build_controller(cfg["controller"], float(plant.Ts))
-    reference = _build_reference(cfg["reference"])
+    reference = build_reference(cfg["reference"])
     return plant, controller, reference, float(cfg["duration"]), int(cfg["seed"])
 
 
@@ -348,23 +242,19 @@ def flatten(cfg: Mapping[str, Any]) -> dict[str, Any]:
     return row
 
 
+def config_row(config: Any) -> dict[str, Any]:
+    """Return the configuration columns of ``config``'s row: :func:`flatten` of it normalised.
+
+    A configuration that does not normalise is flattened as given (a non-dict: its ``repr``
+    under ``config``), so that its error row still says what it was.
+    """
+    try:
+        return flatten(normalize(config))
+    except Exception:  # its error is the row's; here only its columns
+        return flatten(config) if isinstance(config, Mapping) else {"config": repr(config)}
+
+
 _INT = re.compile(r"[+-]?\d+")
-
-
-def _split_top(s: str) -> list[str]:
-    parts, depth, cur = [], 0, ""
-    for ch in s:
-        if ch in "[(":
-            depth += 1
-        elif ch in "])":
-            depth -= 1
-        if ch == "," and depth == 0:
-            parts.append(cur)
-            cur = ""
-        else:
-            cur += ch
-    parts.append(cur)
-    return [p.strip() for p in parts]
 
 
 def parse_literal(s: str, containers: str = "[", strict: bool = True) -> Any:
@@ -389,32 +279,3 @@ def parse_literal(s: str, containers: str = "[", strict: bool = True) -> Any:
                 raise ValueError(f"bad list value {s!r} (write it as JSON, e.g. "
                                  "[1,1,2])") from None
     return s
-
-
-def _value(s: str) -> Any:
-    low = s.lower()
-    if low in ("none", "null"):
-        return None
-    if low in ("true", "false"):
-        return low == "true"
-    return parse_literal(s)
-
-
-def parse_grid(specs: Sequence[str]) -> dict[str, list[Any]]:
-    """``["Hp=4,5,6", "R=0.01,0.1"]`` -> ``{"Hp": [4, 5, 6], "R": [0.01, 0.1]}``.
-
-    Values are ints, floats, ``true``/``false``, ``none``, JSON lists (``Q=[1,1,2],[1,1,1]``)
-    or strings; the names are checked against :data:`ALIASES` / dotted paths.
-    """
-    axes: dict[str, list[Any]] = {}
-    for spec in specs:
-        name, sep, vals = spec.partition("=")
-        name = name.strip()
-        if not sep or not name or not vals.strip():
-            raise ValueError(f"bad --grid item {spec!r}: write NAME=V1,V2,... "
-                             f"(e.g. Hp=4,5,6)")
-        _axis_path(name)
-        if name in axes:
-            raise ValueError(f"--grid axis {name!r} given twice")
-        axes[name] = [_value(v) for v in _split_top(vals)]
-    return axes

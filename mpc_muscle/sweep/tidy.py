@@ -19,7 +19,8 @@ from typing import Any
 from .._io import atomic_write_text
 from .config import METRIC_COLUMNS, SECTIONS, TOP_LEVEL, parse_literal
 
-__all__ = ["PartialRows", "cell", "columns", "read_csv", "read_partial", "to_csv_text", "write_csv"]
+__all__ = ["PARTIAL_SUFFIX", "PartialRows", "cell", "columns", "read_csv", "read_partial",
+           "to_csv_text", "write_csv"]
 
 
 def columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
@@ -89,20 +90,30 @@ def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
         return [{k: _parse(v) for k, v in zip(head, line)} for line in reader if line]
 
 
-class PartialRows:
-    """Append finished rows to ``<out>.partial.jsonl`` as they come (one flushed line each)."""
+#: the partial file of a sweep writing ``out`` is ``<out>.partial.jsonl``
+PARTIAL_SUFFIX = ".partial.jsonl"
 
-    def __init__(self, out: str | os.PathLike[str] | None) -> None:
-        self.path = None if out is None else Path(str(out) + ".partial.jsonl")
+
+class PartialRows:
+    """Append finished rows to ``<out>.partial.jsonl`` as they come (one flushed line each).
+
+    ``prior`` rows (those of a resumed sweep) are the file's first lines, written atomically
+    before any new row (so a half-written line the killed sweep left is gone).
+    """
+
+    def __init__(self, out: str | os.PathLike[str] | None,
+                 prior: Sequence[Mapping[str, Any]] = ()) -> None:
+        self.path = None if out is None else Path(str(out) + PARTIAL_SUFFIX)
         self._fh: Any = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "w", encoding="utf-8")  # noqa: SIM115
+            atomic_write_text(self.path, "".join(_line(r) for r in prior))
+            self._fh = open(self.path, "a", encoding="utf-8")  # noqa: SIM115
 
     def add(self, row: Mapping[str, Any]) -> None:
         """Record one finished row."""
         if self._fh is not None:
-            self._fh.write(json.dumps(row, default=_jsonable) + "\n")
+            self._fh.write(_line(row))
             self._fh.flush()
 
     def close(self, remove: bool) -> None:
@@ -115,6 +126,10 @@ class PartialRows:
                     self.path.unlink()
                 except OSError:
                     pass
+
+
+def _line(row: Mapping[str, Any]) -> str:
+    return json.dumps(row, default=_jsonable) + "\n"
 
 
 def _jsonable(v: Any) -> Any:
@@ -131,7 +146,9 @@ def read_partial(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
             line = line.strip()
             if line:
                 try:
-                    rows.append(json.loads(line))
+                    row = json.loads(line)
                 except ValueError:   # the line being written when the sweep was killed
                     break
+                if isinstance(row, dict):
+                    rows.append(row)
     return rows
