@@ -7,6 +7,7 @@ sees at once which argument is wrong.
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -80,6 +81,40 @@ def long_duration(duration: float, Ts: float) -> str | None:
     steps = int(round(duration / Ts))
     return (f"duration {duration:g} s is more than an hour of simulated time ({steps:,} steps "
             f"at Ts = {Ts:g} s) - milliseconds?")
+
+
+#: the characters of a name that becomes a file name: ASCII letters and digits, then also
+#: ``_``, ``-`` and ``.``; no separators (a name never leaves its folder), no spaces
+_FILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+#: the longest name [characters] (with a suffix such as ``-compare.png`` well within the
+#: 255 bytes of a file name)
+FILE_NAME_MAX = 100
+#: names Windows reserves for devices, in any case and with any suffix
+_RESERVED = frozenset({"con", "prn", "aux", "nul", *(f"com{i}" for i in range(1, 10)),
+                       *(f"lpt{i}" for i in range(1, 10))})
+
+
+def file_name(name: Any, what: str = "name") -> str:
+    """Return ``name`` if it is safe as the stem of the files a command writes in its folder.
+
+    The one rule of every verb that writes files named after the user (``identify --name``,
+    ``simulate --name``, ``export --name`` under its C identifier rule): ASCII letters,
+    digits, ``_``, ``-`` and ``.``, starting with a letter or digit, not ending with ``.``,
+    at most :data:`FILE_NAME_MAX` characters, not a device name (``CON``, ``NUL`` ...). So a
+    name never leaves the output folder (``../../x``, ``/x``), never hides (``.x``) and
+    reads back from every file format (a non-ASCII name broke the catalogue's TOML).
+    ``ValueError`` naming ``what`` otherwise.
+    """
+    ok = (isinstance(name, str) and len(name) <= FILE_NAME_MAX
+          and _FILE_NAME.fullmatch(name) is not None and not name.endswith(".")
+          and name.split(".", 1)[0].lower() not in _RESERVED)
+    if not ok:
+        shown = repr(name) if not isinstance(name, str) or len(name) <= 60 else \
+            repr(name[:60]) + f"... ({len(name)} characters)"
+        raise ValueError(f"{what} must be a file name of ASCII letters, digits, '_', '-' and "
+                         f"'.', starting with a letter or digit, at most {FILE_NAME_MAX} "
+                         f"characters (no folders: give those with --out), got {shown}")
+    return name
 
 
 def input_bounds(u_min: Any, u_max: Any, unit: str = "V") -> tuple[float, float]:

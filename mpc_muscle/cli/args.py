@@ -8,9 +8,9 @@ import sys
 from collections.abc import Callable
 from typing import Any, NoReturn, TypeVar
 
-from . import commands, export_cmd, runs
+from . import commands, export_cmd, runs, thesis_cmd
 
-__all__ = ["EPILOG", "CliParser", "build_parser", "controller_name"]
+__all__ = ["EPILOG", "CliParser", "build_parser", "controller_name", "file_stem"]
 
 #: the exit status, in every ``--help``
 EPILOG = """\
@@ -70,6 +70,20 @@ def _positive_int(text: str) -> int:
     return _checked_arg(text, int, "an integer", lambda v: v >= 1, "must be >= 1")
 
 
+def file_stem(text: str) -> str:
+    """Return ``text`` if it is a safe name for the files a verb writes (``--name``).
+
+    :func:`mpc_muscle._validate.file_name`, the one rule of every verb that writes files
+    named after the user; ``ArgumentTypeError`` (exit 2) naming the rule otherwise.
+    """
+    from .._validate import file_name
+
+    try:
+        return file_name(text, "--name")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("--name ")) from None
+
+
 def controller_name(text: str) -> str:
     """Return the configuration name ``text`` means: a THESIS name in any case, or a kind.
 
@@ -127,7 +141,9 @@ def _add_models_identify(sub: Any) -> None:
     i.add_argument("--Ts", type=float, help="sampling period [s] if there is no time column")
     i.add_argument("--k", type=int, default=5, help="k of the k-step fit (default 5)")
     i.add_argument("--remove-mean", action="store_true", help="remove the data means")
-    i.add_argument("--name", default="identified", help="model name (default 'identified')")
+    i.add_argument("--name", type=file_stem, default="identified",
+                   help="model name, also the stem of the TOML and PNG in --out: ASCII letters, "
+                   "digits, _ - . (default 'identified')")
     i.add_argument("--out", default=".", help="output folder for the TOML and PNG")
     _add_quiet(i)
     i.set_defaults(func=commands.cmd_identify)
@@ -174,7 +190,8 @@ def _add_simulate(sub: Any) -> None:
     s.add_argument("--seed", type=int, help="rig noise seed (default 1)")
     s.add_argument("--skip", type=float, help="start-up left out of the metrics [s]")
     s.add_argument("--out", help="write the run (CSV + JSON) and its figure here")
-    s.add_argument("--name", help="file stem of the run")
+    s.add_argument("--name", type=file_stem, help="file stem of the run in --out (ASCII "
+                   "letters, digits, _ - .)")
     s.add_argument("--json", action="store_true", help="print the metrics as JSON")
     s.set_defaults(func=runs.cmd_simulate)
 
@@ -234,8 +251,9 @@ def _add_export_and_sweep(sub: Any) -> None:
     e.add_argument("config", type=controller_name, metavar="NAME",
                    help=f"configuration as in compare: {_names_help()}")
     e.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    e.add_argument("--name", dest="prefix", metavar="PREFIX",
-                   help="C prefix of every symbol (default: the class name in lower case)")
+    e.add_argument("--name", dest="prefix", metavar="PREFIX", type=file_stem,
+                   help="C prefix of every symbol and stem of the files (a C identifier; "
+                   "default: the class name in lower case)")
     e.add_argument("--compile", action="store_true", help="compile it with the system C "
                    "compiler ($CC, cc, gcc, clang) and report the state size too")
     e.set_defaults(func=export_cmd.cmd_export)
@@ -253,8 +271,8 @@ def build_parser() -> argparse.ArgumentParser:
     """Build the ``mpc-muscle`` argument parser with its verbs.
 
     Verbs: ``models``, ``identify``, ``compare``, ``simulate``, ``study``, ``campaign``,
-    ``calibrate``, ``export`` and ``sweep``; each sets ``func``, the ``cmd_*`` function that
-    runs it. Usage errors print one line on stderr and exit with status 2.
+    ``calibrate``, ``export``, ``sweep`` and ``thesis``; each sets ``func``, the ``cmd_*``
+    function that runs it. Usage errors print one line on stderr and exit with status 2.
     """
     from .. import __version__
 
@@ -271,4 +289,5 @@ def build_parser() -> argparse.ArgumentParser:
     _add_study_and_campaign(sub)
     _add_calibrate(sub)
     _add_export_and_sweep(sub)
+    thesis_cmd.add_thesis(sub, _sub)
     return p

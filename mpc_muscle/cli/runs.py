@@ -175,6 +175,7 @@ def _print_metrics(m: dict[str, float]) -> None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run one configuration from flags or a TOML file (flags given explicitly win)."""
+    from .._validate import file_name
     from ..experiments import configuration, file_key, run_configuration
     from ..plotting import plot_tracking
     from ..references import THESIS_AMPLITUDE, THESIS_FREQUENCY, shaped_reference, thesis_offset
@@ -198,6 +199,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     ref = shaped_reference(kind, off, amp, freq)
     seed = int(opts.get("seed", 1))
     skip = float(opts.get("skip", min(5.0, duration / 2)))
+    out = opts.get("out")   # the files' stem checked before the run (the one name rule)
+    stem = None if not out else Path(str(out)) / file_name(
+        str(opts.get("name", f"{c.name}_load{file_key(load)}")), "name")
     with reported_warnings():
         warn_long(duration, c.Ts)
         for text, category in reference_checks(ref, kind, freq, c.Ts, duration, load,
@@ -205,10 +209,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             warnings.warn(text, category, stacklevel=1)
         run = run_configuration(c, load, duration, reference=ref, seed=seed)
     m = run.metrics(skip=skip)
-    out = opts.get("out")
     files: list[Path] = []
-    if out:
-        stem = Path(str(out)) / str(opts.get("name", f"{c.name}_load{file_key(load)}"))
+    if stem is not None:
         files.extend(run.save(stem))
         files.extend(plot_tracking({c.name: run}, stem, title=f"{c.label}, load {load:g} kg"))
     if args.json:
