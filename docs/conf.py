@@ -10,8 +10,9 @@ from ``examples/`` go to ``docs/tutorials`` (generated at every build, git-ignor
 the doctrees under ``docs/_build``. The API
 reference is built from each module's ``__all__`` by the ``public-api`` directive defined below,
 so a name added to ``__all__`` appears without editing these pages (summary tables of the
-docstrings' first paragraphs, then autodoc entries rendered by numpydoc). No network access: no
-intersphinx, no remote fonts or scripts, no binder links.
+docstrings' first paragraphs, then autodoc entries rendered by numpydoc). ``findings.md`` is
+generated from the thesis scorecard (``_findings`` below: no number on it is typed by hand).
+No network access: no intersphinx, no remote fonts or scripts, no binder links.
 """
 
 from __future__ import annotations
@@ -129,7 +130,7 @@ API_MODULES = ("mpc_muscle", "mpc_muscle.catalog", "mpc_muscle.ident", "mpc_musc
                "mpc_muscle.rig", "mpc_muscle.controllers", "mpc_muscle.realtime",
                "mpc_muscle.sweep", "mpc_muscle.campaign", "mpc_muscle.codegen",
                "mpc_muscle.plotting", "mpc_muscle.experiments", "mpc_muscle.configs",
-               "mpc_muscle.references", "mpc_muscle.muscle")
+               "mpc_muscle.references", "mpc_muscle.muscle", "mpc_muscle.thesis")
 
 _SHORT_VALUE = 80
 
@@ -323,8 +324,24 @@ def _setup_excludes(app: Any, config: Any) -> None:
             config.exclude_patterns.append(rel.as_posix())
 
 
+def _findings(app: Any, config: Any) -> None:
+    """Generate ``findings.md`` from the thesis scorecard (cached in ``findings.json``).
+
+    :func:`mpc_muscle.thesis.findings.ensure_page`: the page is rendered from the stored
+    scorecard when its key (rig, version, catalogue, scorecard sources) still matches, else the
+    full scorecard runs first (a few minutes) and both files are rewritten.
+    """
+    from sphinx.util import logging
+
+    from mpc_muscle.thesis.findings import ensure_page
+
+    page, fresh = ensure_page(Path(app.srcdir))
+    if fresh:
+        logging.getLogger(__name__).info(f"findings: ran the thesis scorecard for {page.name}")
+
+
 def setup(app: Any) -> dict[str, Any]:
-    """Register the ``public-api`` directive and the exclusion of the output folder."""
+    """Register the ``public-api`` directive, the exclusion of the output folder, findings."""
     from docutils import nodes
     from docutils.statemachine import StringList
     from sphinx.util.docutils import SphinxDirective
@@ -347,6 +364,7 @@ def setup(app: Any) -> dict[str, Any]:
 
     app.add_directive("public-api", PublicAPI)
     app.connect("config-inited", _setup_excludes)
+    app.connect("config-inited", _findings)
     app.connect("missing-reference", _resolve_alias)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
 

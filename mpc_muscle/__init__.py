@@ -115,15 +115,16 @@ __all__ = [
     "simulate",
     "sweep",
     "muscle",
+    "thesis",
 ]
 
 
 def __getattr__(name: str) -> object:
-    """Import ``mm.plotting`` and ``mm.codegen`` on first use.
+    """Import ``mm.plotting``, ``mm.codegen`` and ``mm.thesis`` on first use.
 
-    So ``import mpc_muscle`` loads neither matplotlib nor the code generator.
+    So ``import mpc_muscle`` loads neither matplotlib, the code generator nor the scorecard.
     """
-    if name in ("plotting", "codegen"):
+    if name in ("plotting", "codegen", "thesis"):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

@@ -23,7 +23,7 @@ LAYERS = {
     "catalog": 2, "ident": 2, "estimation": 2, "rig": 2,
     "controllers": 3, "realtime": 3,
     "references": 2, "sim": 4, "configs": 4, "experiments": 4, "plotting": 4, "sweep": 4,
-    "campaign": 4, "codegen": 4, "report": 4, "run_views": 4, "cli": 5, "__init__": 5, "__main__": 5,
+    "campaign": 4, "codegen": 4, "report": 4, "run_views": 4, "thesis": 4, "cli": 5, "__init__": 5, "__main__": 5,
 }
 #: imports allowed against the layering, with the reason
 EXCEPTIONS = {

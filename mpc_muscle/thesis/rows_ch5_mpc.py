@@ -1,0 +1,248 @@
+"""Scorecard rows of sections 5.6-5.8: multi-point MPC, AMPC, the model study, On/Off control."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..configs import nominal
+from ..controllers import MPC
+from ..dynamics import HysteresisARX
+from ..ident import compare
+from ..references import Sine
+from ..rig import ModelPlant
+from ..sim import simulate
+from .card import Measured, Row, above, below, between, time_constant
+from .context import Context
+from .protocols import error_ratio, label, mean_error, metrics
+from .registry import register
+from .twin_models import record, twin
+
+__all__: list[str] = []
+
+POINTS = "studies/coincident_points.py"
+AMPC = "studies/mpc_vs_ampc_load.py"
+FREQ = "studies/reference_frequency.py"
+MODELS = "studies/model_comparison.py"
+ONOFF = "studies/onoff_table_5_4.py"
+SAMPLING = "studies/sampling_time.py"
+#: Table 5.4: (mean abs error [mm], max abs error [mm], total "On" time [s])
+T54 = {"relay": (3.305, 10.75, 10.0), "pred": (1.589, 7.088, 6.4)}
+RUN = "runs of the context's length (30 s, quick 20 s), seed 1, mean abs error of the true " \
+      "displacement after 5 s"
+SINE = "thesis sine 0.2 Hz, 25 mm about 95 mm (75 mm under 3.5 kg, 5.6.4)"
+VALIDATION = ("validation record: the identification protocol (twin_models) with seed 2; fit = "
+              "100 (1 - |y - yhat| / |y - mean y|) (MATLAB compare)")
+
+
+def _fit(name: str, horizon: int) -> Any:
+    def measure(ctx: Context) -> Measured:
+        Ts, valves = (0.1, "onoff") if name == "twin-g4" else (0.1, "proportional")
+        d = record(ctx, Ts, valves, seed=ctx.seed + 1)
+        own = record(ctx, Ts, valves)
+        m = twin(ctx, name)
+        return Measured(compare(m, d["u"], d["l"], horizon),
+                        {"on the identification record [%]":
+                         round(compare(m, own["u"], own["l"], horizon), 2)})
+    return measure
+
+
+def _frequency_ratio(ctx: Context) -> Measured:
+    e3 = mean_error(ctx, "AMPC", 3.5, frequency=0.3)
+    e5 = mean_error(ctx, "AMPC", 3.5, frequency=0.5)
+    return Measured(e5 / e3, {"0.3 Hz [mm]": round(e3, 3), "0.5 Hz [mm]": round(e5, 3)})
+
+
+def _points(ctx: Context) -> Measured:
+    a, b = mean_error(ctx, "MPC-1pt G3 Hp5", 0.0), mean_error(ctx, "MPC", 0.0)
+    a1 = mean_error(ctx, "MPC-1pt G3 Hp5", 0.0, frequency=0.1)
+    b1 = mean_error(ctx, "MPC", 0.0, frequency=0.1)
+    return Measured(a / b, {"one point Hp 5, 0.2 Hz [mm]": round(a, 3),
+                            "five points, 0.2 Hz [mm]": round(b, 3),
+                            "ratio at 0.1 Hz (Fig. 5.25)": round(a1 / b1, 3),
+                            "one point Hp 4, 0.2 Hz [mm]":
+                                round(mean_error(ctx, "MPC-1pt G3 Hp4", 0.0), 3)})
+
+
+def _hp(ctx: Context) -> Measured:
+    a, b = mean_error(ctx, "MPC", 0.0), mean_error(ctx, "MPC Hp4", 0.0)
+    a1, b1 = (mean_error(ctx, "MPC", 0.0, frequency=0.1),
+              mean_error(ctx, "MPC Hp4", 0.0, frequency=0.1))
+    return Measured(a / b, {"Hp 5 [mm]": round(a, 3), "Hp 4 [mm]": round(b, 3),
+                            "ratio at 0.1 Hz": round(a1 / b1, 3)})
+
+
+def _best_under_load(ctx: Context) -> Measured:
+    a = mean_error(ctx, "AMPC", 3.5)
+    others = {n: mean_error(ctx, n, 3.5) for n in ("PI", "MPC", "MPC-1pt twin-g2")}
+    best = min(others, key=lambda k: others[k])
+    return Measured(a / others[best], {"AMPC [mm]": round(a, 3),
+                                       **{f"{k} [mm]": round(v, 3) for k, v in others.items()},
+                                       "best other": best,
+                                       "AMPC with the project's RLS (forgetting 0.98) [mm]":
+                                           round(mean_error(ctx, "AMPC forgetting", 3.5), 3)})
+
+
+# --- section 5.7: the thesis's own models against each other (independent of the rig) --------
+def _model_plant_run(alpha: float, frequency: float, duration: float) -> Any:
+    g1 = nominal("thesis-g1")
+    bw = nominal("thesis-g1-bw").boucwen
+    plant = ModelPlant(HysteresisARX(g1, bw, alpha=alpha), y0=95.0, u_min=0.0, u_max=0.3)
+    ctrl = MPC(g1, Hp=5, Hu=5, Q=1.0, R=0.1, u_min=0.0, u_max=0.3)
+    return simulate(plant, ctrl, Sine(95.0, 25.0, frequency), duration)
+
+
+def _model_error(ctx: Context, alpha: float, frequency: float) -> float:
+    run = ctx.memo(("5.7", alpha, frequency, ctx.duration),
+                   lambda: _model_plant_run(alpha, frequency, ctx.duration))
+    return float(run.metrics(skip=ctx.skip)["mean_abs_error"])
+
+
+def _one_step_fit(alpha: float, duration: float) -> float:
+    g1 = nominal("thesis-g1")
+    bw = nominal("thesis-g1-bw").boucwen
+    t = np.arange(int(round(duration / 0.1))) * 0.1
+    p = 0.09 + 0.05 * np.sin(2 * math.pi * 0.2 * t)
+    y = np.asarray(HysteresisARX(g1, bw, alpha=alpha).simulate(p), dtype=float)
+    return compare(g1, p, y, 1)
+
+
+def _alpha_fit(ctx: Context) -> Measured:
+    f1, f935 = _one_step_fit(1.0, ctx.duration), _one_step_fit(0.935, ctx.duration)
+    return Measured(f935 / f1, {"one-step fit, alpha 1 [%]": round(f1, 2),
+                                "one-step fit, alpha 0.935 [%]": round(f935, 2)})
+
+
+def _frequency_over_alpha(ctx: Context) -> Measured:
+    e_a1 = _model_error(ctx, 1.0, 0.2)
+    e_02 = _model_error(ctx, 0.935, 0.2)
+    e_05 = _model_error(ctx, 0.935, 0.5)
+    d_alpha, d_freq = abs(e_02 - e_a1), abs(e_05 - e_02)
+    return Measured(d_freq / d_alpha if d_alpha > 0 else math.inf,
+                    {"alpha 1, 0.2 Hz [mm]": round(e_a1, 3), "alpha 0.935, 0.2 Hz [mm]":
+                     round(e_02, 3), "alpha 0.935, 0.5 Hz [mm]": round(e_05, 3)})
+
+
+def _g4_tau(ctx: Context) -> Measured:
+    m = twin(ctx, "twin-g4")
+    return Measured(time_constant(float(m.theta[0]), 0.1),
+                    {"pole": round(float(m.theta[0]), 5), "b1 [mm/V]": round(float(m.theta[1]), 4),
+                     "y_op [mm]": round(m.y_op, 2)})
+
+
+def _onoff(name: str, key: str) -> Any:
+    def measure(ctx: Context) -> Measured:
+        m = metrics(ctx, name)
+        return Measured(m["mean_abs_error"], {"max abs error [mm]": round(m["max_abs_error"], 3),
+                                              "thesis max [mm]": T54[key][1],
+                                              "Supply time [s]": round(m["supply_time"], 2),
+                                              "switches": m["switches"]})
+    return measure
+
+
+def _onoff_ratio(metric: str) -> Any:
+    def measure(ctx: Context) -> Measured:
+        a, b = metrics(ctx, "OnOff twin-g4-bw"), metrics(ctx, "relay")
+        return Measured(float(a[metric]) / float(b[metric]),
+                        {f"predictive {metric}": round(float(a[metric]), 3),
+                         f"relay {metric}": round(float(b[metric]), 3),
+                         "window [s]": f"{ctx.skip:g} .. {ctx.duration:g}"})
+    return measure
+
+
+def _bw_better(ctx: Context) -> Measured:
+    a, b = mean_error(ctx, "OnOff twin-g4-bw"), mean_error(ctx, "OnOff twin-g4")
+    printed = mean_error(ctx, "OnOff thesis-g4")
+    return Measured(a / b, {"twin-g4-bw [mm]": round(a, 3), "twin-g4 [mm]": round(b, 3),
+                            "printed G4 about 95 mm [mm]": round(printed, 3)})
+
+
+_G4_POLE, _G4_B = 0.9276, 0.3019
+
+register(
+    __name__,
+    Row("5.6.2-g3-one-step-fit", "5.6.2", "one-step-ahead fit of twin-g3", "%",
+        "> 95 %", _fit("twin-g3", 1), f"twin-g3 (twin_models); {VALIDATION}", SAMPLING,
+        kind="finding", claim=above(95.0, "> 95 %"), group="ident"),
+    Row("5.6.5-five-step-fit", "5.6.5", "five-step-ahead fit of twin-g3", "%", "< 80 %",
+        _fit("twin-g3", 5),
+        f"twin-g3; {VALIDATION} (the thesis cites Eq. 5.36, the nominal model's form; at Ts "
+        "0.1 s that is G3)", SAMPLING, kind="finding", claim=below(80.0, "< 80 %"),
+        group="ident"),
+    Row("fig5.25-one-point-fails", "Figs. 5.25-5.30, 5.6.3",
+        "one-point MPC (Hp 5) / five-point MPC error at Ts 0.1 s, no load", "-",
+        "> 1.5: one point fails at a coarse Ts and a long horizon", _points,
+        f"{label('MPC-1pt G3 Hp5')} against {label('MPC')}; {SINE}; {RUN}; 0.1 Hz in detail",
+        POINTS, kind="finding", claim=above(1.5), group="mpc"),
+    Row("fig5.29-multipoint-hp-insensitive", "Figs. 5.27-5.30, 5.6.5",
+        "multi-point MPC error Hp 5 / Hp 4, no load", "-",
+        "within x1.5: not degraded from Hp 4 to 5", _hp,
+        f"{label('MPC')} against {label('MPC Hp4')}; {SINE}; {RUN}", POINTS,
+        kind="finding", claim=between(1 / 1.5, 1.5, "within 0.67 .. 1.5"), group="mpc"),
+    Row("5.6.5-mpc-fails-under-load", "5.6.5", "multi-point MPC error 3.5 kg / no load", "-",
+        "> 1.5: 'MPC cannot work well' under load", error_ratio(("MPC", 3.5), ("MPC", 0.0)),
+        f"{label('MPC')} (no-load model under load); {SINE}; {RUN}", AMPC, kind="finding",
+        claim=above(1.5), group="mpc"),
+    Row("5.6.5-ampc-best-under-load", "5.6.5, Figs. 5.31-5.36",
+        "AMPC error / the best of PI, MPC, one-point MPC at 3.5 kg", "-",
+        "< 1: AMPC compensates the load, the others do not", _best_under_load,
+        f"{label('AMPC')} against {label('PI')}, {label('MPC')} and "
+        f"{label('MPC-1pt twin-g2')}; sine 75 +- 25 mm, 0.2 Hz; {RUN}; the project's AMPC "
+        "(forgetting RLS) in detail", AMPC, kind="finding", claim=below(1.0), group="mpc"),
+    Row("fig5.38-ampc-0.5hz", "Figs. 5.37-5.38, 5.6.5", "AMPC error at 0.5 Hz / at 0.3 Hz, 3.5 kg",
+        "-", "> 2: AMPC 'cannot control' at 0.5 Hz",
+        _frequency_ratio,
+        f"{label('AMPC')}; sine 75 +- 25 mm at 0.3 and 0.5 Hz, 3.5 kg; {RUN}", FREQ,
+        kind="finding", claim=above(2.0), group="mpc"),
+    Row("5.7-alpha-insensitive", "5.7, Figs. 5.44-5.47",
+        "one-step fit of G1 on the alpha 0.935 model / on the alpha 1 model", "-",
+        "within x1.5: the one-step estimation is almost the same", _alpha_fit,
+        "the thesis's own models, independent of the rig: plant = printed G1 + Table 4.2 "
+        "Bouc-Wen with alpha 0.935 or 1, input p = 0.09 + 0.05 sin(2 pi 0.2 t) MPa, Ts 0.1 s; "
+        "one-step fit of the printed G1 (the thesis gives plots)", MODELS, kind="finding",
+        claim=between(1 / 1.5, 1.5, "within 0.67 .. 1.5"), group="models"),
+    Row("5.7-frequency-over-alpha", "5.7, Figs. 5.47-5.51",
+        "MPC error change 0.2 -> 0.5 Hz / change alpha 1 -> 0.935", "-",
+        "> 1: 'effect of reference frequency is greater than the effect of alpha'",
+        _frequency_over_alpha,
+        "the thesis's own models, independent of the rig: MPC (printed G1, Hp Hu 5, Q 1, R 0.1, "
+        "0 .. 0.3 MPa) on the model plant printed G1 + Table 4.2 Bouc-Wen; sine 95 +- 25 mm; "
+        f"{RUN}", MODELS, kind="finding", claim=above(1.0), group="models"),
+    Row("eq5.55-g4-time-constant", "Eq. 5.55", "G4's time constant -Ts / ln(pole)", "s",
+        time_constant(_G4_POLE, 0.1), _g4_tau, "twin-g4 (twin_models: On/Off valves, PRBS "
+        "+-10 V = Supply / Discharge, 12 s bit, 40 bits, Ts 0.1 s, ARX(1,1,1) detrended)",
+        ONOFF, group="ident"),
+    Row("eq5.55-g4-dc-gain", "Eq. 5.55", "G4's DC gain", "mm/V", _G4_B / (1.0 - _G4_POLE),
+        lambda ctx: float(twin(ctx, "twin-g4").dc_gain), "twin-g4 as eq5.55-g4-time-constant",
+        ONOFF, group="ident"),
+    Row("fig5.53-g4-fit", "Fig. 5.53, 5.8.1", "one-step-ahead fit of twin-g4", "%", "> 99 %",
+        _fit("twin-g4", 1), f"twin-g4; {VALIDATION} (On/Off valves)", ONOFF, kind="finding",
+        claim=above(99.0, "> 99 %"), group="ident"),
+    Row("table5.4-relay", "Table 5.4, 5.8.3", "relay On/Off mean abs error", "mm",
+        T54["relay"][0], _onoff("relay", "relay"),
+        f"{label('relay')} (the thesis gives no thresholds: assumption); On/Off valves; "
+        f"{SINE} (Table 5.4 states no reference: assumption); {RUN}", ONOFF, group="onoff"),
+    Row("table5.4-pred", "Table 5.4, 5.8.2", "predictive On/Off mean abs error", "mm",
+        T54["pred"][0], _onoff("OnOff twin-g4-bw", "pred"),
+        f"{label('OnOff twin-g4-bw')} (the thesis's 'proposed ctrl.' used the Bouc-Wen model, "
+        f"Eq. 5.58); {SINE}; {RUN}", ONOFF, group="onoff"),
+    Row("table5.4-on-time", "Table 5.4, 5.8.3", "predictive / relay Supply ('On') time", "-",
+        T54["pred"][2] / T54["relay"][2], _onoff_ratio("supply_time"),
+        "table5.4-pred's and table5.4-relay's runs; Supply time in the metrics window; the "
+        "thesis's run length is not stated, so the ratio is compared (absolute seconds in "
+        "detail)", ONOFF, claim=below(1.0), group="onoff"),
+    Row("table5.4-improvement", "Table 5.4, 5.8.3", "predictive / relay mean abs error", "-",
+        T54["pred"][0] / T54["relay"][0], _onoff_ratio("mean_abs_error"),
+        "table5.4-pred / table5.4-relay", ONOFF, claim=below(1.0), group="onoff"),
+    Row("5.8.3-fewer-switches", "5.8.3", "predictive / relay valve switches", "-",
+        "< 1: undesirable switching is reduced", _onoff_ratio("switches"),
+        "table5.4-pred's and table5.4-relay's runs; valve-mode changes in the metrics window",
+        ONOFF, kind="finding", claim=below(1.0), group="onoff"),
+    Row("5.8.3-bw-model-better", "5.8.3, Fig. 5.57",
+        "predictive On/Off error with twin-g4-bw / with twin-g4", "-",
+        "< 1: the Bouc-Wen hybrid improves the prediction", _bw_better,
+        f"{label('OnOff twin-g4-bw')} against {label('OnOff twin-g4')}; {SINE}; {RUN}; the "
+        "printed G4 in detail", ONOFF, kind="finding", claim=below(1.0), group="onoff"),
+)
