@@ -117,6 +117,26 @@ def file_name(name: Any, what: str = "name") -> str:
     return name
 
 
+def close_names(name: str, names: list[str], n: int = 3) -> list[str]:
+    """Return up to ``n`` of ``names`` close to the unknown ``name`` (for "did you mean").
+
+    :class:`difflib.SequenceMatcher` ratio >= 0.6, in any case, against each whole name and
+    against its first ``len(name)`` characters (``tabel_5_2`` -> ``table_5_2_pi_vs_mpc``);
+    the closest first.
+    """
+    import difflib
+
+    key = name.lower()
+    scored = []
+    for cand in names:
+        low = cand.lower()
+        score = max(difflib.SequenceMatcher(None, key, low).ratio(),
+                    difflib.SequenceMatcher(None, key, low[:len(key)]).ratio())
+        if score >= 0.6:
+            scored.append((-score, cand))
+    return [c for _, c in sorted(scored)[:n]]
+
+
 def input_bounds(u_min: Any, u_max: Any, unit: str = "V") -> tuple[float, float]:
     """Return finite command bounds ``(u_min, u_max)`` with ``u_min < u_max`` [unit]."""
     lo = finite_float("u_min", u_min, unit)

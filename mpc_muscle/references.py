@@ -314,8 +314,14 @@ def as_reference(reference: Any, Ts: float | None = None) -> Reference:
     if isinstance(reference, (list, tuple, np.ndarray)) and Ts is not None:
         r = finite_array("reference", reference, "mm", min_len=1)
         return Samples(tuple(np.arange(r.size) * float(Ts)), tuple(r), source="array")
-    raise ValueError("reference must be a Reference, a number [mm], a callable r(t) [mm] or "
-                     "an array of samples r(k) [mm]")
+    raise ValueError(f"reference must be a Reference, a number [mm], a callable r(t) [mm] or "
+                     f"an array of samples r(k) [mm], got {_shown(reference)}")
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)``, cut to 60 characters (a message shows what it refused)."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 @dataclass(frozen=True)
@@ -324,8 +330,16 @@ class _Callable(Reference):
 
     def __call__(self, t: ArrayLike) -> Array:
         tt = np.asarray(t, dtype=float)
-        out = np.asarray(self.fn(tt), dtype=float)
-        return np.broadcast_to(out, tt.shape).copy()
+        got = self.fn(tt)
+        try:
+            out = np.asarray(got, dtype=float)
+            if np.asarray(got).dtype.kind not in "iuf":
+                raise TypeError
+            return np.broadcast_to(out, tt.shape).copy()
+        except (TypeError, ValueError):
+            raise ValueError(f"reference r(t) {getattr(self.fn, '__name__', '')} must return "
+                             f"real numbers [mm] (one value, or one per time t [s]), got "
+                             f"{_shown(got)}") from None
 
     def config(self) -> dict[str, Any]:
         return {"type": "callable", "name": getattr(self.fn, "__name__", repr(self.fn))}

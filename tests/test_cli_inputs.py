@@ -33,3 +33,17 @@ def test_simulate_warns_on_more_than_an_hour_of_simulated_time(monkeypatch, caps
     with pytest.raises(Stop):
         cli.main(["simulate", "--duration", "3600"])
     assert "more than an hour" not in capsys.readouterr().err
+
+
+def test_an_unknown_study_gets_a_did_you_mean(capsys):
+    # `mpc-muscle study tabel_5_2` printed the list of every study, no suggestion
+    assert cli.main(["study", "tabel_5_2"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mpc-muscle: error: unknown study 'tabel_5_2'; did you mean "
+                          "table_5_2_pi_vs_mpc?"), err
+    assert err.count("\n") == 1
+    assert cli.main(["study", "estimaton"]) == 2
+    assert "did you mean estimation?" in capsys.readouterr().err
+    assert cli.main(["study", "zzzz"]) == 2           # nothing close: the list, no guess
+    err = capsys.readouterr().err
+    assert "did you mean" not in err and "choose from" in err and "estimation" in err

@@ -151,7 +151,12 @@ def cmd_study(args: argparse.Namespace) -> int:
         return 0
     names = study_names()
     if args.name not in names:
-        raise ValueError(f"unknown study {args.name!r}; choose from {', '.join(names)}")
+        from .._validate import close_names
+
+        near = close_names(args.name, names)
+        hint = (f"did you mean {' or '.join(near[:2])}? (mpc-muscle study --list)" if near
+                else f"choose from {', '.join(names)}")
+        raise ValueError(f"unknown study {args.name!r}; {hint}")
     path = studies_dir() / f"{args.name}.py"
     spec = importlib.util.spec_from_file_location(f"mpc_muscle_study_{args.name}", path)
     if spec is None or spec.loader is None:
