@@ -224,11 +224,21 @@ def committed_csv(csv_path: Path, digest: str | None) -> bytes | None:
     saved before digests), else the staged CSV of a save killed after its commit point. Call
     it under ``folder_lock(folder, exclusive=False)`` with the JSON read in the same hold.
     """
-    raw = read_regular(csv_path)
-    if digest is None or sha256_hex(raw) == digest:
-        return raw
+    if digest is None:                      # a pair saved before digests
+        return read_regular(csv_path)
+    missing = False
+    try:
+        raw = read_regular(csv_path)
+        if sha256_hex(raw) == digest:
+            return raw
+    except FileNotFoundError:               # a first save killed after its commit point?
+        missing = True
     try:
         staged = read_regular(_staged(csv_path, digest))
+    except FileNotFoundError:
+        if missing:
+            raise FileNotFoundError(f"no such file: {str(csv_path)!r}") from None
+        return None
     except (OSError, ValueError):
         return None
     return staged if sha256_hex(staged) == digest else None
@@ -257,6 +267,17 @@ def read_regular(path: str | os.PathLike[str], limit: int | None = None) -> byte
     if limit is not None and len(data) > limit:
         raise ValueError(f"grew above the limit of {limit} bytes while it was read")
     return data
+
+
+def regular_size(path: str | os.PathLike[str]) -> int:
+    """Return the size [bytes] of ``path`` if it is a regular file (symlinks followed).
+
+    Raises ``OSError`` (``FileNotFoundError``) or ``ValueError`` as :func:`read_regular`.
+    """
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"is not a regular file (a {_kind(st.st_mode)})")
+    return st.st_size
 
 
 def _kind(mode: int) -> str:

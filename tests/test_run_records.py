@@ -181,14 +181,17 @@ def test_old_saved_runs_still_load(tmp_path, runs):
     assert read_log(csv_p).t.size == a.t.size
 
 
-def test_a_crash_between_commit_and_rename_loads_the_new_run(tmp_path, runs, monkeypatch):
+@pytest.mark.parametrize("first", [False, True], ids=["over-a-run", "first-save"])
+def test_a_crash_between_commit_and_rename_loads_the_new_run(tmp_path, runs, monkeypatch,
+                                                             first):
     # the JSON's rename is the commit point: a crash right after it (the CSV not yet moved
     # to its public name) loads as the new run, for Run.load and read_log alike
     from mpc_muscle import _io
 
     a, b, _ = runs
     path = tmp_path / "trial"
-    a.save(path)
+    if not first:
+        a.save(path)
     real = os.replace
     committed = []
 

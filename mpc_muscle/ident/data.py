@@ -6,7 +6,10 @@ layer never imports the simulation) exactly as its saved CSV holds them.
 :func:`read_csv_table` reads the columns of a text log: the delimiter is detected (tab,
 ``;``, ``,``, ``|``, else whitespace; a decimal comma with ``;`` or tab), units come from the
 header (``t [ms];u [V];l [mm]``), lines starting with ``#`` or ``%`` are comments, and the rig
-settings come from the run's ``.json`` beside the CSV when there is one. :func:`load_csv` gives
+settings come from the run's ``.json`` beside the CSV when there is one (the CSV read is the
+one that JSON commits, see :func:`mpc_muscle._io.save_pair`). The text may be UTF-8, Latin-1,
+UTF-16 or UTF-32 (Excel's "Unicode text"); only regular files are read (a FIFO or a device is
+refused, never waited on), in time and memory linear in the file's size. :func:`load_csv` gives
 the input / output pair for identification; both go through
 :meth:`~mpc_muscle.ident.logs.LogTable.to_log`, so units, gaps and NaN are handled as for every
 log (:mod:`mpc_muscle.ident.logs`).
@@ -16,10 +19,11 @@ from __future__ import annotations
 
 import csv
 import functools
+import itertools
 import json
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,7 +33,7 @@ from numpy.typing import NDArray
 
 from .._io import committed_csv, folder_lock, read_regular
 from ..exceptions import IdentificationError
-from .logs import ALIASES, CHANNELS, LogTable, read_table, split_header
+from .logs import ALIASES, CHANNELS, LogTable, file_error, read_table, split_header
 
 __all__ = ["INPUT_NAMES", "OUTPUT_NAMES", "TIME_NAMES", "IdentData", "load_csv",
            "read_csv_table", "run_meta", "run_table"]
@@ -44,6 +48,7 @@ _RUN_META = ("load_kg", "valves", "supply_pressure", "mode", "flowmeters")
 _DELIMITERS = ("\t", ";", ",", "|")
 _DECIMAL_COMMA = re.compile(r"^\s*[+-]?\d*,\d+(?:[eE][+-]?\d+)?\s*$")
 _PROBE = 6  # lines (header and data) the delimiter must split alike
+_BLOCK = 4096  # rows converted to floats at a time
 
 Array = NDArray[np.float64]
 
@@ -81,19 +86,34 @@ def _split_ws(line: str) -> list[str]:
 
 
 def _split_csv(line: str, delimiter: str) -> list[str]:
+    if '"' not in line:   # what csv.reader gives without quotes, several times faster
+        cells = line.split(delimiter)
+        return [c.lstrip(" ") for c in cells] if " " in line else cells
     return next(csv.reader([line], delimiter=delimiter, skipinitialspace=True))
 
 
-def _splitter(p: Path, probe: list[str]) -> Callable[[str], list[str]]:
+def _splitter(p: Path, probe: list[tuple[int, str]]) -> Callable[[str], list[str]]:
     """Return a splitter for the first delimiter that splits ``probe`` into equal rows > 1."""
+    lines = [s for _, s in probe]
     for d in _DELIMITERS:
-        counts = {len(r) for r in csv.reader(probe, delimiter=d, skipinitialspace=True)}
+        counts = {len(_split(p, no, s, functools.partial(_split_csv, delimiter=d)))
+                  for no, s in probe}
         if len(counts) == 1 and counts.pop() > 1:
             return functools.partial(_split_csv, delimiter=d)
-    if len({len(_split_ws(s)) for s in probe}) == 1 and len(_split_ws(probe[0])) > 1:
+    if len({len(_split_ws(s)) for s in lines}) == 1 and len(_split_ws(lines[0])) > 1:
         return _split_ws
     raise IdentificationError(f"log {str(p)!r}: cannot detect the delimiter (tried tab ; , | "
                               "and whitespace on the first lines)")
+
+
+def _split(p: Path, no: int, line: str, split: Callable[[str], list[str]]) -> list[str]:
+    """``split(line)``; a ``csv.Error`` (a quoted field above csv's limit) names file and line."""
+    try:
+        return split(line)
+    except csv.Error as exc:
+        raise IdentificationError(f"log {str(p)!r}: line {no}: cannot split its fields ({exc}; "
+                                  f"csv reads fields of up to {csv.field_size_limit()} "
+                                  "characters)") from None
 
 
 def _is_numeric(cells: list[str]) -> bool:
@@ -104,24 +124,71 @@ def _is_numeric(cells: list[str]) -> bool:
     return True
 
 
-def _lines(raw: bytes) -> tuple[list[tuple[int, str]], str | None]:
-    """Return ``(data and header lines with their numbers, last comment line)``."""
+#: byte-order marks and the codec that reads them (UTF-32 before UTF-16: FF FE 00 00)
+_BOMS = ((b"\xff\xfe\x00\x00", "utf-32"), (b"\x00\x00\xfe\xff", "utf-32"),
+         (b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"))
+
+
+def _decode(p: Path, raw: bytes) -> str:
+    """Return the text of a log file.
+
+    UTF-8, UTF-16 / UTF-32 (by their BOM, or UTF-16 by its NUL bytes), else Latin-1; a file
+    with other NUL bytes is refused as not text.
+    """
+    enc = next((e for bom, e in _BOMS if raw.startswith(bom)), None)
+    head = raw[:4096]
+    if enc is None and b"\x00" in head:
+        half = max(len(head) // 2, 1)
+        odd, even = head[1::2].count(0) / half, head[0::2].count(0) / half
+        if odd > 0.3 and even < 0.02:           # ASCII in UTF-16: every second byte is 0
+            enc = "utf-16-le"
+        elif even > 0.3 and odd < 0.02:
+            enc = "utf-16-be"
+        else:
+            raise IdentificationError(f"log {str(p)!r}: is not a text log (NUL bytes: binary "
+                                      "data, e.g. an image or a spreadsheet)")
     try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    lines: list[tuple[int, str]] = []
+        return raw.decode(enc or "utf-8")
+    except UnicodeDecodeError as exc:
+        if enc is not None:
+            raise IdentificationError(f"log {str(p)!r}: is not valid {enc} text ({exc})") \
+                from None
+        return raw.decode("latin-1")
+
+
+def _numbered(text: str) -> Iterator[tuple[int, str]]:
+    """Yield ``(line number, line)`` of ``text`` one at a time (no list of every line)."""
+    sep = "\n" if "\n" in text or "\r" not in text else "\r"   # old Mac files: CR only
+    pos, no, n = 0, 0, len(text)
+    while pos < n:
+        end = text.find(sep, pos)
+        end = n if end < 0 else end
+        no += 1
+        yield no, text[pos:end].rstrip("\r")
+        pos = end + 1
+
+
+def _content(text: str) -> tuple[list[tuple[int, str]], str | None, Iterator[tuple[int, str]]]:
+    """Return the first content lines, the comment line before them and the rest (lazily).
+
+    Content lines are those neither blank nor comments (``#``, ``%``); the first
+    ``_PROBE + 1`` are returned as a list, the others come from the iterator.
+    """
+    lines = _numbered(text)
+    rest = ((no, s) for no, s in lines if (st := s.lstrip()) and st[0] not in "#%")
+    head: list[tuple[int, str]] = []
     comment: str | None = None
-    for i, line in enumerate(text.splitlines(), start=1):
-        s = line.strip()
-        if not s:
+    for no, line in lines:
+        st = line.strip()
+        if not st:
             continue
-        if s.startswith(("#", "%")):
-            if not lines:
-                comment = s.lstrip("#% ")
+        if st.startswith(("#", "%")):
+            comment = st.lstrip("#% ") if not head else comment
             continue
-        lines.append((i, line))
-    return lines, comment
+        head.append((no, line))
+        if len(head) > _PROBE:
+            break
+    return head, comment, rest
 
 
 def _parse(cells: list[str]) -> tuple[Array, int | None]:
@@ -139,6 +206,45 @@ def _parse(cells: list[str]) -> tuple[Array, int | None]:
             except ValueError:
                 first = k if first is None else first
     return out, first
+
+
+class _Columns:
+    """The numeric columns of a text log, filled a block of rows at a time.
+
+    Memory: one float per cell (the strings of at most ``_BLOCK`` rows alive at once) and a
+    line number per row; no list of every line or cell.
+    """
+
+    def __init__(self, n_cols: int, capacity: int, comma: bool) -> None:
+        self.comma = comma                              # decimal comma: 0,01 -> 0.01
+        self.values = np.empty((n_cols, capacity))
+        self.lines = np.empty(capacity, dtype=np.int64)
+        self.n = 0
+        self.bad: dict[int, tuple[int, str]] = {}      # column -> (row, cell) first non-number
+        self.filled = np.zeros(n_cols, dtype=bool)     # column has a non-blank cell
+        self.block: list[list[str]] = []
+
+    def add(self, no: int, cells: list[str]) -> None:
+        self.lines[self.n + len(self.block)] = no
+        self.block.append(cells)
+        if len(self.block) == _BLOCK:
+            self.flush()
+
+    def flush(self) -> None:
+        rows, k0 = self.block, self.n
+        k1 = k0 + len(rows)
+        for j in range(self.values.shape[0]):
+            if j in self.bad:                 # not numeric: its values are never used
+                self.values[j, k0:k1] = np.nan
+                continue
+            col = [r[j].replace(",", ".") for r in rows] if self.comma else [r[j] for r in rows]
+            self.values[j, k0:k1], bad = _parse(col)
+            if bad is not None:
+                self.bad[j] = (k0 + bad, rows[bad][j])
+            if not self.filled[j]:
+                self.filled[j] = any(c.strip() for c in col)
+        self.n = k1
+        self.block = []
 
 
 def _read_with_meta(p: Path) -> tuple[bytes, dict[str, object], float | None]:
@@ -164,10 +270,8 @@ def _read_with_meta(p: Path) -> tuple[bytes, dict[str, object], float | None]:
             raw = committed_csv(p, digest if isinstance(digest, str) else None)
     except IdentificationError:
         raise
-    except FileNotFoundError:
-        raise IdentificationError(f"log {str(p)!r}: no such file") from None
-    except (OSError, ValueError) as exc:
-        raise IdentificationError(f"log {str(p)!r}: cannot be read: {exc}") from None
+    except (OSError, ValueError) as exc:        # missing, unreadable, not a regular file
+        raise file_error(p, exc) from None
     if raw is None:
         raise IdentificationError(f"log {str(p)!r} is not the CSV {j.name} was written with "
                                   f"(run {meta.get('run_id', '?')}): files of different runs "
@@ -210,46 +314,64 @@ def run_table(run: Any) -> LogTable:
 def read_csv_table(path: str | os.PathLike[str]) -> LogTable:
     """Read the columns of a delimited text log (module docstring).
 
+    Time and memory are linear in the file's size: one float per cell and a line number per
+    row are kept, never every line or cell as a string.
+
     Raises
     ------
     IdentificationError
-        No such file, no header, an undetectable delimiter, rows of unequal length, duplicate
-        column names (the message names the file and the line).
+        No such file, not a regular file, not text, no header, an undetectable delimiter, a
+        field csv cannot split, rows of unequal length, duplicate column names (the message
+        names the file and the line).
     """
     p = Path(path)
-    if not p.is_file():
-        raise IdentificationError(f"log {str(p)!r}: no such file")
     raw, meta, Ts = _read_with_meta(p)
-    lines, comment = _lines(raw)
-    if not lines:
+    text = _decode(p, raw)
+    del raw                                      # the text is all that is needed now
+    head, comment, rest = _content(text)
+    if not head:
         raise IdentificationError(f"log {str(p)!r}: no data")
-    split = _splitter(p, [s for _, s in lines[:_PROBE]])
-    rows = [split(s) for _, s in lines]
-    if _is_numeric(rows[0]) and comment is not None and len(split(comment)) == len(rows[0]):
-        rows, lines = [split(comment), *rows], [(0, comment), *lines]  # '# t [s],u [V]' header
-    header, body = rows[0], rows[1:]
-    if _is_numeric(header):
-        raise IdentificationError(f"log {str(p)!r}: line {lines[0][0]} holds no column names "
-                                  "(needs a header such as 't [s],u [V],l [mm]')")
-    for (no, _), r in zip(lines[1:], body):
-        if len(r) != len(header):
-            raise IdentificationError(f"log {str(p)!r}: line {no} has {len(r)} fields, the "
-                                      f"header {len(header)}")
-    comma = any(_DECIMAL_COMMA.match(c) for r in body[:_PROBE] for c in r)  # 0,01;1,5
-    table = LogTable(str(p), {}, {}, lines=np.array([no for no, _ in lines[1:]], dtype=np.int64))
+    split = _splitter(p, head[:_PROBE])
+    first = _split(p, head[0][0], head[0][1], split)
+    if _is_numeric(first) and comment is not None and len(split(comment)) == len(first):
+        header, body_head = split(comment), head           # '# t [s],u [V]' header
+    else:
+        header, body_head = first, head[1:]
+        if _is_numeric(header):
+            raise IdentificationError(f"log {str(p)!r}: line {head[0][0]} holds no column names "
+                                      "(needs a header such as 't [s],u [V],l [mm]')")
+    probe = [_split(p, no, s, split) for no, s in body_head[:_PROBE]]
+    comma = any(_DECIMAL_COMMA.match(c) for r in probe for c in r)  # 0,01;1,5
+    # rows <= lines, and each row holds at least len(header) characters
+    cap = min(text.count("\n") + text.count("\r") + 1, len(text) // len(header) + 1)
+    cols, width, no = _Columns(len(header), cap, comma), len(header), 0
+    try:
+        for no, line in itertools.chain(body_head, rest):
+            r = split(line)
+            if len(r) != width:
+                raise IdentificationError(f"log {str(p)!r}: line {no} has {len(r)} fields, "
+                                          f"the header {width}")
+            cols.add(no, r)
+    except csv.Error:
+        _split(p, no, line, split)            # raises, naming the line
+    cols.flush()
+    del text
+    table = LogTable(str(p), {}, {}, lines=cols.lines[:cols.n])
+    seen: set[str] = set()                      # names and headers, lower case: O(1) lookups
     for j, h in enumerate(header):
         name, unit = split_header(h)
-        cells = [r[j].replace(",", ".") if comma else r[j] for r in body]
         if not name:
-            if not any(c.strip() for c in cells):
+            if not cols.filled[j]:
                 continue  # a trailing delimiter
             name = f"column{j + 1}"
-        if table.find(name) is not None:
+        if name.lower() in seen:
             raise IdentificationError(f"log {str(p)!r}: duplicate column {name!r}")
+        seen.update((name.lower(), h.strip().lower()))
         table.headers[name], table.units[name] = h.strip(), unit
-        table.values[name], bad = _parse(cells)
-        if bad is not None:
-            table.unusable[name] = f"is not numeric ({table.where(bad)}: {body[bad][j]!r})"
+        table.values[name] = cols.values[j, :cols.n]
+        if j in cols.bad:
+            k, cell = cols.bad[j]
+            table.unusable[name] = f"is not numeric ({table.where(k)}: {cell!r})"
     table.meta, table.Ts = meta, Ts
     return table
 
@@ -304,7 +426,7 @@ def load_csv(path: str | os.PathLike[str], *, input: str | None = None,
         time stamps (the message names the log and the column).
     """
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise IdentificationError(f"path: no such file {str(p)!r}")
     table = read_table(p)
     iu = _pick(table, input, INPUT_NAMES, "input")

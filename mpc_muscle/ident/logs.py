@@ -118,6 +118,19 @@ def _uniform_tolerance(t: Array, Ts: float) -> float:
     return 1e-6 * Ts + 16.0 * float(np.finfo(float).eps) * float(np.max(np.abs(t), initial=0.0))
 
 
+def file_error(p: Path, exc: OSError | ValueError) -> IdentificationError:
+    """Return the error for a log file that cannot be read, naming the file and the reason."""
+    reason = ("no such file" if isinstance(exc, FileNotFoundError) else
+              f"cannot be read ({exc})" if isinstance(exc, OSError) else str(exc))
+    return IdentificationError(f"log {str(p)!r}: {reason}")
+
+
+def _some(items: list[str], n: int = 12) -> str:
+    """``items`` for a message: the first ``n`` and how many more."""
+    more = f" and {len(items) - n} more" if len(items) > n else ""
+    return f"{items[:n]}{more}"
+
+
 def _first_nonfinite(a: Array) -> int | None:
     """Index of the first NaN / inf of a channel that holds values; None if finite or empty."""
     bad = ~np.isfinite(a)
@@ -406,6 +419,10 @@ class LogTable:
                 raise self._err(f"column {self.headers[name]!r} is empty or not finite at "
                                 f"{self.where(k)} (t = {t[k]:g} s): {a[k]!r}")
             chans[ch], chan_units[ch] = a, unit
+        if not chans and channels is None:    # nothing asked for and nothing found
+            raise self._err(f"no channel: no column with values is named like one "
+                            f"({', '.join(a[0] for a in list(ALIASES.values())[1:])} ...) in "
+                            f"{_some(list(self.headers.values()))}; name them with channels=")
         return Log(t=t, Ts=Ts_, channels=chans, units=chan_units, meta=dict(self.meta),
                    source=self.source,
                    columns={k: v for k, v in columns.items() if k == "t" or k in chans})
@@ -427,7 +444,8 @@ def read_table(source: str | os.PathLike[str]) -> LogTable:
         return read_mat_table(p)
     if p.suffix == ".json":
         p = p.with_suffix(".csv")
-    elif not p.exists() and p.with_name(p.name + ".csv").is_file():
+    elif not p.exists() and (p.with_name(p.name + ".csv").is_file()
+                             or p.with_name(p.name + ".json").is_file()):
         p = p.with_name(p.name + ".csv")      # a run's stem, as Run.save takes it
     return read_csv_table(p)
 
