@@ -5,7 +5,9 @@ Linux the kernel sends the child a signal when its parent dies (``prctl(PR_SET_P
 through :mod:`ctypes`, race-free against a parent that died before the call); elsewhere a
 daemon thread polls ``os.getppid()`` and ends the process once the parent is gone. Either way
 a child never outlives its parent by more than the poll period, whatever it is doing (a
-blocked read of a FIFO included, on Linux).
+blocked read of a FIFO included, on Linux). Linux counts the *thread* that started the child as
+its parent: start children from a thread that outlives them (a sweep starts its workers from
+the thread that runs it).
 """
 
 from __future__ import annotations
