@@ -19,7 +19,7 @@ import dataclasses
 import math
 import re
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -148,13 +148,14 @@ class ControllerConfig:
                "mrac": c.MRAC, "predictive-onoff": c.PredictiveOnOff}[self.kind]
         return cls(model, **kw)
 
-    def check(self) -> None:
+    def check(self, model_Ts: Callable[[str], float] | None = None) -> None:
         """Check the settings' types and ranges and the model, building nothing (cheap).
 
         Horizons are integers >= 1 (``Hu <= Hp``), weights numbers >= 0 (or one per step),
         bounds finite with ``u_min < u_max``, the solver a known name, flags booleans; the
-        model a catalogue entry sampled at this configuration's ``Ts``. ``ValueError`` naming
-        the setting. The constructor (:meth:`build`) checks the rest.
+        model a catalogue entry sampled at this configuration's ``Ts`` (``model_Ts(name)``
+        [s], default: the catalogue entry's). ``ValueError`` naming the setting. The
+        constructor (:meth:`build`) checks the rest.
         """
         from ._validate import input_bounds
 
@@ -170,7 +171,7 @@ class ControllerConfig:
         if self.model is not None and KINDS[self.kind][1]:
             from . import catalog
 
-            Ts = catalog.entry(self.model).Ts
+            Ts = catalog.entry(self.model).Ts if model_Ts is None else model_Ts(self.model)
             if abs(float(Ts) - self.Ts) > 1e-12 * self.Ts:
                 raise ValueError(f"{self.name}: Ts = {self.Ts:g} s but model {self.model!r} "
                                  f"has Ts = {Ts:g} s")

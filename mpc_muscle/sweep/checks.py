@@ -38,7 +38,6 @@ def _times(cfg: Mapping[str, Any]) -> None:
 
 def _plant(p: Mapping[str, Any]) -> float:
     """Check a plant section's keywords; return its sampling period [s]."""
-    from .. import catalog
     from ..rig import VirtualRig
 
     kw = {k: v for k, v in p.items() if k != "kind"}
@@ -48,15 +47,22 @@ def _plant(p: Mapping[str, Any]) -> float:
     if not isinstance(name, str):
         raise ValueError(f"model must be a catalogue name (see `mpc-muscle models`), got "
                          f"{name!r}")
+    return _model_Ts(name)
+
+
+def _model_Ts(name: str) -> float:
+    """Return the sampling period [s] of catalogue model ``name``."""
+    from .. import catalog
+
     return float(catalog.entry(name).Ts)
 
 
-def _controller(c: Mapping[str, Any], Ts: float) -> None:
+def _controller(c: Mapping[str, Any], Ts: float, model_Ts: Any = _model_Ts) -> None:
     """Check a controller section against the plant's period ``Ts`` [s]."""
     from ..configs import resolve
 
     conf = resolve(c["name"], **{k: v for k, v in c.items() if k not in ("kind", "name")})
-    conf.check()
+    conf.check(model_Ts)
     if conf.kind not in ("pi", "relay") and abs(conf.Ts - Ts) > 1e-12 * Ts:
         raise ValueError(f"controller {conf.name} runs at Ts = {conf.Ts:g} s but the plant at "
                          f"Ts = {Ts:g} s")
@@ -117,12 +123,15 @@ class Checker:
             raise ValueError(value)
         return value
 
+    def _model_Ts(self, name: str) -> float:
+        return float(self._once("model", name, _model_Ts, name))
+
     def __call__(self, config: Mapping[str, Any]) -> dict[str, Any]:
         """Check one configuration (see :func:`check`); return it normalised."""
         cfg = _guarded(normalize, config)
         _times(cfg)
         Ts = self._once("plant", _key(cfg["plant"]), _plant, cfg["plant"])
         self._once("controller", f"{Ts!r} {_key(cfg['controller'])}", _controller,
-                   cfg["controller"], Ts)
+                   cfg["controller"], Ts, self._model_Ts)
         self._once("reference", _key(cfg["reference"]), _reference, cfg["reference"])
         return cfg
