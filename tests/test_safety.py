@@ -601,3 +601,39 @@ def test_adaptive_mpc_spike_moves_neither_the_estimate_nor_the_valve_to_its_limi
     (a, ta), (b, tb) = run(0.0), run(40.0)
     assert np.abs(b[100:110]).max() < 9.0                       # no swing to the bounds
     assert np.abs(a - b).max() < 3.0 and np.abs(ta - tb).max() < 0.05
+
+
+_DISK_FULL = """
+import json, resource, sys
+import mpc_muscle as mm
+from mpc_muscle.realtime import RealtimeLoop, RigIO, SimulatedClock
+
+resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+clock = SimulatedClock()
+io = RigIO(mm.VirtualRig(Ts=0.01), clock, seed=1)
+run = RealtimeLoop(io, mm.PI(kp=0.65, ki=12.12, Ts=0.01), 90.0, clock=clock,
+                   log=sys.argv[1]).run(200)
+print(json.dumps({"periods": int(run.k.size), "faults": run.fault_counts(),
+                  "log_error": run.log_error, "lost": run.log_lines_lost,
+                  "command": float(io.command), "state": run.state[-1]}))
+"""
+
+
+def test_a_full_disk_under_the_log_is_a_fault_and_the_record_is_returned(tmp_path):
+    # issue 23 item 6: the loop ran every period and ended at 0 V, then run() raised
+    # "OSError: File too large" from log.close(): the run record was lost. RLIMIT_FSIZE is
+    # the full disk here (4 KiB: some 15 lines), in a process of its own.
+    import json
+    import subprocess
+    import sys
+
+    log = tmp_path / "run.jsonl"
+    out = subprocess.run([sys.executable, "-c", _DISK_FULL, str(log)], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(out.stdout)
+    assert res["periods"] == 200 and res["state"] == "run"         # the record, all of it
+    assert res["faults"] == {"log_error": 1}                        # one fault, no exception
+    assert "File too large" in res["log_error"] and res["lost"] > 150
+    assert res["command"] == 0.0                                    # and the valves closed
+    assert log.stat().st_size <= 4096

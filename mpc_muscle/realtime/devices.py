@@ -3,7 +3,10 @@
 Protocol (duck-typed, :class:`IODevice`): ``read() -> Measurement | None``, ``write(command)``,
 ``safe_state()`` (both valves closed: 0 V / ``ValveMode.KEEP``; must never fail); optional
 ``start(t0)`` (called once with the loop's time origin), ``close()``, ``y_range`` and
-``end_stops`` [mm].
+``end_stops`` [mm], and ``sample_time_origin`` (the clock time [s] at which a measurement's
+``t`` is 0, or None when its stamps are on another time base): with it the loop refuses a
+sample taken before the period it is read in (a ``"stale"`` fault). A device that knows it has
+no fresh sample raises :class:`StaleMeasurement` from ``read()``.
 
 Threading contract: the loop serialises every call to the device under one lock, which its
 watchdog thread takes too, so a device never sees two calls at once and needs no locking of
@@ -28,10 +31,17 @@ from ..rig.measurement import Measurement
 from ..valve_mode import ValveMode
 from .clocks import MonotonicClock
 
-__all__ = ["DEFAULT_Y_RANGE", "IODevice", "RigIO"]
+__all__ = ["DEFAULT_Y_RANGE", "CommandHold", "IODevice", "RigIO", "StaleMeasurement"]
 
 #: default plausible displacement range [mm] (the Table 6.2 muscle moves in about -15 .. 189 mm)
 DEFAULT_Y_RANGE = (-50.0, 250.0)
+
+
+class StaleMeasurement(OSError):
+    """The device has no sample younger than one period (a late reply, a stalled device).
+
+    The loop records it as a ``"stale"`` fault, never as a measurement.
+    """
 
 
 @runtime_checkable
@@ -55,6 +65,54 @@ class IODevice(Protocol):
     def safe_state(self) -> None:
         """Close both valves (0 V / ``ValveMode.KEEP``); must never fail."""
         ...
+
+
+class CommandHold:
+    """The device-side deadline: the command each plant period runs with.
+
+    A command held for period ``k`` is valid for ``deadline_periods`` periods, counting ``k``
+    (None: until the next one); a period after that with no new command runs in the safe
+    state (``expired`` counts those periods).
+
+    Parameters
+    ----------
+    safe : float or ValveMode
+        The safe command (0 V / ``ValveMode.KEEP``).
+    deadline_periods : int or None
+        Periods a command stays valid.
+    """
+
+    def __init__(self, safe: Any, deadline_periods: int | None) -> None:
+        self.safe = safe
+        self.deadline_periods = deadline_periods
+        self.expired = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Hold the safe state (``expired`` keeps counting)."""
+        self.command: Any = self.safe
+        self._valid_until: int | None = None   # last period the held command may act on
+        self._lapsed = False                   # the command expired, none since
+
+    def hold(self, command: Any, k: int) -> None:
+        """Hold ``command`` (voltage [V] or ``ValveMode``), the command for period ``k``."""
+        self.command = command
+        self._valid_until = (None if self.deadline_periods is None
+                             else k + self.deadline_periods - 1)
+        self._lapsed = False
+
+    def late(self, k: int, j: int) -> bool:
+        """Whether a command for period ``k`` arriving in period ``j`` is past its validity."""
+        return self.deadline_periods is not None and k + self.deadline_periods - 1 < j
+
+    def step(self, j: int) -> Any:
+        """Return the command plant period ``j`` runs with (the safe one once it expired)."""
+        if self._valid_until is not None and j > self._valid_until:
+            self.command = self.safe                 # the device's own deadline
+            self._valid_until = None
+            self._lapsed = True
+        self.expired += self._lapsed
+        return self.command
 
 
 class RigIO:
@@ -114,17 +172,13 @@ class RigIO:
             self.y_range = DEFAULT_Y_RANGE
             self.end_stops = None
         self._lock = threading.RLock()
-        self._command: Any = self.safe_command
+        self._hold = CommandHold(self.safe_command, self.deadline_periods)
         self._t0: float | None = None
         self._j = 0
         self._last: Measurement | None = None
-        self._valid_until: int | None = None   # last period the held command may act on
-        self._lapsed = False                   # the command expired, no write since
         #: number of writes and safe-state commands (diagnostics)
         self.writes = 0
         self.safe_writes = 0
-        #: periods the device ran in the safe state because the command had expired
-        self.expired_periods = 0
         #: the command each plant period actually ran with (diagnostics), in order
         self.applied: list[Any] = []
 
@@ -133,9 +187,7 @@ class RigIO:
         with self._lock:
             self._t0 = float(t0)
             self._j = 0
-            self._command = self.safe_command
-            self._valid_until = None
-            self._lapsed = False
+            self._hold.reset()
             self.applied = []
             self._last = (self.plant.reset(self.seed) if self.seed is not None
                           else self.plant.reset())
@@ -147,12 +199,7 @@ class RigIO:
         # 1e-9 of a period guards the boundary against rounding of t0 + k Ts
         j = math.floor((self.clock.now() - self._t0) / self.Ts + 1e-9)
         while self._j < j:
-            cmd = self._command
-            if self._valid_until is not None and self._j > self._valid_until:
-                cmd = self._command = self.safe_command       # the device's own deadline
-                self._valid_until = None
-                self._lapsed = True
-            self.expired_periods += self._lapsed
+            cmd = self._hold.step(self._j)
             self.applied.append(cmd)
             self._last = self.plant.step(cmd)
             self._j += 1
@@ -167,25 +214,30 @@ class RigIO:
         """Hold ``command`` (voltage [V] or ``ValveMode``) from now on."""
         with self._lock:
             self._catch_up()
-            self._command = command
-            if self.deadline_periods is not None:
-                self._valid_until = self._j + self.deadline_periods - 1
-            self._lapsed = False
+            self._hold.hold(command, self._j)
             self.writes += 1
 
     def safe_state(self) -> None:
         """Close both valves (0 V / ``ValveMode.KEEP``) from now on."""
         with self._lock:
             self._catch_up()
-            self._command = self.safe_command
-            self._valid_until = None
-            self._lapsed = False
+            self._hold.reset()
             self.safe_writes += 1
+
+    @property
+    def sample_time_origin(self) -> float | None:
+        """Clock time [s] of the plant's sample 0 (``t = 0``), None before :meth:`start`."""
+        return self._t0
 
     @property
     def command(self) -> Any:
         """The command currently held."""
-        return self._command
+        return self._hold.command
+
+    @property
+    def expired_periods(self) -> int:
+        """Periods the device ran in the safe state because the command had expired."""
+        return self._hold.expired
 
     @property
     def period(self) -> int:

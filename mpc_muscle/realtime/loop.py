@@ -31,24 +31,25 @@ import math
 import threading
 from typing import Any
 
-import numpy as np
-from numpy.typing import NDArray
-
 from .._validate import finite_float, positive_float, positive_int
 from ..controllers.base import preview_length
 from .clocks import MonotonicClock
-from .devices import DEFAULT_Y_RANGE
+from .devices import DEFAULT_Y_RANGE, StaleMeasurement
 from .monitors import (
     MeasurementCheck,
     SaturationMonitor,
     command_value,
+    control_step,
     default_stuck_samples,
     motion_arx,
+    preview,
+    sample_period,
 )
 from .record import FAULT_KINDS, FaultEvent, LoopState, PeriodRecord, RealtimeRun, RunLog
+from .signals import LoopInterrupted, StopSignals
 
-__all__ = ["FAULT_KINDS", "ON_FAULT", "FaultEvent", "RealtimeLoop", "RealtimeRun",
-           "run_realtime"]
+__all__ = ["FAULT_KINDS", "ON_FAULT", "FaultEvent", "LoopInterrupted", "RealtimeLoop",
+           "RealtimeRun", "run_realtime"]
 
 ON_FAULT = ("hold-last", "retry", "stop")
 #: default saturation monitor: timeout [s] and error growth [mm]
@@ -174,6 +175,7 @@ class RealtimeLoop:
         self._lock = threading.Lock()     # serialises every device call (watchdog included)
         self._pending: int | None = None
         self._wd_fired = -1
+        self._stops = StopSignals()       # installed by run()
 
     # -- device calls, serialised with the watchdog ------------------------------------------
     def _io(self, name: str, *args: Any) -> Any:
@@ -198,23 +200,33 @@ class RealtimeLoop:
                 except Exception:  # pragma: no cover - reported by the loop's own call
                     pass
 
-    def _emit(self, st: LoopState | None, log: RunLog, rec: dict[str, Any]) -> None:
+    def _emit(self, st: LoopState, log: RunLog, rec: dict[str, Any]) -> None:
         """Append one log line; a failing log is a fault, never an exception.
 
         A full disk must not stop the control of the rig.
         """
         err = log.write(rec)
-        if err and st is not None:
-            st.faults.append(FaultEvent(int(rec.get("k", st.k)), "log_error", f"log: {err}"))
-            if self.on_fault == "stop" and not st.stopped:
-                st.stopped, st.stop_reason = True, "log_error"
+        if err:
+            self._log_failed(st, int(rec.get("k", st.k)), err)
+
+    def _log_failed(self, st: LoopState, k: int, err: str) -> None:
+        """Record the log's failure in period ``k`` (a fault, and the record's ``log_error``)."""
+        st.faults.append(FaultEvent(k, "log_error", f"log: {err}"))
+        st.log_error = st.log_error or err
+        if self.on_fault == "stop" and not st.stopped:
+            st.stopped, st.stop_reason = True, "log_error"
 
     # -- the loop ------------------------------------------------------------------------------
     def run(self, n_steps: int | None = None, duration: float | None = None) -> RealtimeRun:
         """Run ``n_steps`` periods (or ``round(duration / Ts)``) and return the record.
 
         The run always ends with ``io.safe_state()`` and a summary line in the log, also on
-        ``KeyboardInterrupt`` or an error in the loop itself (which is then re-raised).
+        ``KeyboardInterrupt`` or an error in the loop itself (which is then re-raised). A
+        failing log never raises (``log_error`` faults, :attr:`RealtimeRun.log_error`).
+        SIGTERM and SIGINT (where their handlers are Python's defaults, in the main thread)
+        end the run at the next period boundary in the same way, then raise
+        :class:`~.signals.LoopInterrupted` (a ``KeyboardInterrupt``) holding the record; a
+        second signal raises it at once (module :mod:`~.signals`).
         """
         if (n_steps is None) == (duration is None):
             raise ValueError("give exactly one of n_steps and duration")
@@ -225,19 +237,41 @@ class RealtimeLoop:
         n = max(n, 1)
         log = RunLog(self.log, self.fsync)
         st = LoopState(n, self.clock.now() + min(self.Ts, 0.002))
+        stops = self._stops = StopSignals().install()
         try:
             self._begin(st, log)
-            while st.k < st.n and not st.stopped:
+            while st.k < st.n and not st.stopped and not stops.received:
                 self._period(st, log)
-            return st.to_run(self.Ts)
+        except KeyboardInterrupt as exc:
+            if not st.stopped:
+                st.stopped, st.stop_reason = True, getattr(exc, "signal", "") or "interrupted"
+            raise
         finally:
+            if stops.received and not st.stopped:
+                st.stopped, st.stop_reason = True, stops.received
+            stops.closing = True
             try:
-                self._safe()
-                self.clock.disarm()
-                if not st.summary_written:
-                    self._summary(st, log)
+                self._finish(st, log)
             finally:
-                log.close()
+                stops.restore()
+        run = st.to_run(self.Ts)
+        if stops.received:
+            raise LoopInterrupted(stops.received, run)
+        return run
+
+    def _finish(self, st: LoopState, log: RunLog) -> None:
+        """Safe state, summary line, log closed (its failure recorded, never raised)."""
+        try:
+            self._safe()
+            self.clock.disarm()
+            if not st.summary_written:
+                st.summary_written = True
+                self._emit(st, log, st.summary_line(self.Ts))
+        finally:
+            err = log.close()
+            if err:
+                self._log_failed(st, max(st.k - 1, 0), err)
+            st.log_lines_lost = log.lost
 
     def _begin(self, st: LoopState, log: RunLog) -> None:
         st.config = {"Ts": self.Ts, "n_steps": st.n, "on_fault": self.on_fault,
@@ -268,6 +302,8 @@ class RealtimeLoop:
         """One period: wake (accounting for periods slept through), sense, control, act, log."""
         clock, Ts = self.clock, self.Ts
         clock.sleep_until(st.t0 + st.k * Ts)
+        if self._stops.received:
+            return                        # a stop signal: the run ends at this boundary
         wake = clock.now()
         behind = math.floor((wake - st.t0) / Ts + 1e-9)
         if behind > st.k:
@@ -308,16 +344,10 @@ class RealtimeLoop:
 
     def _sense(self, st: LoopState, p: PeriodRecord) -> None:
         """Read and check the measurement (with one re-read under ``"retry"``)."""
-        m, kind, detail = self._read()
-        y = math.nan
-        if not kind:
-            y, kind, detail = self._check.check(m, p.k)
+        m, y, kind, detail = self._sample(st, p.k)
         if kind and self.on_fault == "retry" and self.clock.now() < p.write_by:
             self._safe()
-            m2, kind2, detail2 = self._read()
-            y2 = math.nan
-            if not kind2:
-                y2, kind2, detail2 = self._check.check(m2, p.k)
+            m2, y2, kind2, detail2 = self._sample(st, p.k)
             if not kind2:
                 st.faults.append(FaultEvent(p.k, kind, detail, 0, retried=True))
                 m, y, kind, detail, p.retried = m2, y2, "", "", True
@@ -326,11 +356,16 @@ class RealtimeLoop:
         if kind and not p.kind:
             p.kind, p.detail = kind, detail
 
-    def _read(self) -> tuple[Any, str, str]:
+    def _sample(self, st: LoopState, k: int) -> tuple[Any, float, str, str]:
+        """Read and check period ``k``'s sample: ``(m, y [mm], fault kind, detail)``."""
         try:
-            return self._io("read"), "", ""
+            m = self._io("read")
+        except StaleMeasurement as exc:
+            return None, math.nan, "stale", f"{type(exc).__name__}: {exc}"
         except Exception as exc:
-            return None, "read_error", f"{type(exc).__name__}: {exc}"
+            return None, math.nan, "read_error", f"{type(exc).__name__}: {exc}"
+        origin = getattr(self.io, "sample_time_origin", None)
+        return (m, *self._check.check(m, k, sample_period(origin, m, st.t0, self.Ts)))
 
     def _decide(self, st: LoopState, p: PeriodRecord) -> None:
         """Fault bookkeeping and recovery; the controller's command when not faulted."""
@@ -370,15 +405,15 @@ class RealtimeLoop:
 
     def _command(self, st: LoopState, p: PeriodRecord) -> tuple[str, str]:
         """Preview, controller (once more on "retry"), saturation: set p.u; (kind, detail)."""
-        r, kind, detail = self._preview(p.k)
+        r, kind, detail = preview(self.reference, p.k, self.preview, self.Ts)
         if kind:
             return kind, detail
-        u, kind, detail = self._control(p.y, r)
+        u, kind, detail = control_step(self.controller, p.y, r, self.u_min, self.u_max)
         if kind and self.on_fault == "retry" and self.clock.now() < p.write_by:
             self._safe()
             try:
                 self.controller.reset()
-                u2, kind2, _ = self._control(p.y, r)
+                u2, kind2, _ = control_step(self.controller, p.y, r, self.u_min, self.u_max)
             except Exception:
                 u2, kind2 = None, "controller_exception"
             if not kind2:
@@ -393,31 +428,6 @@ class RealtimeLoop:
                     kind, detail = "saturated", msg
         st.r_now = float(r[0])
         return kind, detail
-
-    def _preview(self, k: int) -> tuple[Any, str, str]:
-        try:
-            r = np.asarray(self.reference((k + 1 + np.arange(self.preview)) * self.Ts),
-                           dtype=float)
-            if r.shape != (self.preview,) or not np.all(np.isfinite(r)):
-                return None, "reference_error", f"reference gave {r!r}, not {self.preview} " \
-                                                "finite values [mm]"
-        except Exception as exc:
-            return None, "reference_error", f"{type(exc).__name__}: {exc}"
-        return r, "", ""
-
-    def _control(self, y: float, prev: NDArray[np.float64]) -> tuple[Any, str, str]:
-        """Call the controller: ``(command, fault kind, detail)``."""
-        try:
-            u = self.controller.step(y, prev)
-        except Exception as exc:  # any controller failure must end in the safe state
-            return None, "controller_exception", f"{type(exc).__name__}: {exc}"
-        info = getattr(self.controller, "info", None)
-        if info is not None and getattr(info, "fallback", False):
-            return u, "solver_fallback", f"controller status {getattr(info, 'status', '?')}"
-        cv = command_value(u, self.u_min, self.u_max)
-        if isinstance(cv, str):
-            return u, "bad_command", cv
-        return u, "", ""
 
     def _act(self, st: LoopState, p: PeriodRecord) -> None:
         """Write the command or the safe state (unless the watchdog already did)."""
@@ -468,10 +478,6 @@ class RealtimeLoop:
         info = getattr(self.controller, "info", None)
         status = getattr(info, "status", "") if p.state != "recover" else ""
         self._emit(st, log, st.executed(p, self.Ts, done, v, mode, status))
-
-    def _summary(self, st: LoopState, log: RunLog) -> None:
-        st.summary_written = True
-        self._emit(None, log, st.summary_line(self.Ts))
 
 
 def run_realtime(plant: Any, controller: Any, reference: Any, n_steps: int, *,

@@ -1,7 +1,8 @@
 """Plausibility checks of the real-time loop: measurements, frozen sensors, saturated commands.
 
-* :class:`MeasurementCheck` -- missing / non-finite / out-of-range / stale (repeated sample
-  time) / jump (faster than ``max_rate``) / stuck (a frozen value with fresh time stamps).
+* :class:`MeasurementCheck` -- missing / stale (taken before the period it is read in, or a
+  repeated sample time) / non-finite / out-of-range / jump (faster than ``max_rate``) / stuck
+  (a frozen value with fresh time stamps).
   Stuck: the reading is bit-identical for ``stuck_samples`` periods while the valves were
   driven (``|u| >= stuck_command``, beyond the 0.3 V dead band) in at least half of them (an
   On/Off controller alternates Supply / Keep), away from the end stops, and
@@ -24,8 +25,8 @@ import numpy as np
 
 from ..metrics import valve_mode_of
 
-__all__ = ["MeasurementCheck", "SaturationMonitor", "command_value", "default_stuck_samples",
-           "motion_arx"]
+__all__ = ["MeasurementCheck", "SaturationMonitor", "command_value", "control_step",
+           "default_stuck_samples", "motion_arx", "preview", "sample_period"]
 
 #: motion per volt-second when the controller has no model [mm / (V s)]: the rig contracts at
 #: about 90 mm/s at 10 V (10 V step, no load)
@@ -49,6 +50,58 @@ def command_value(u: Any, u_min: float, u_max: float) -> tuple[float, str] | str
     if not u_min <= v <= u_max:
         return f"command {v:g} V outside [{u_min:g}, {u_max:g}] V"
     return v, valve_mode_of(v).name
+
+
+def preview(reference: Any, k: int, H: int, Ts: float) -> tuple[Any, str, str]:
+    """``(r, fault kind, detail)``: the preview ``r(t_{k+1}) .. r(t_{k+H})`` [mm], shape ``(H,)``.
+
+    Any exception of the reference, or anything but ``H`` finite values, is a
+    ``"reference_error"`` (``r`` None).
+    """
+    try:
+        r = np.asarray(reference((k + 1 + np.arange(H)) * Ts), dtype=float)
+        if r.shape != (H,) or not np.all(np.isfinite(r)):
+            return None, "reference_error", f"reference gave {r!r}, not {H} finite values [mm]"
+    except Exception as exc:
+        return None, "reference_error", f"{type(exc).__name__}: {exc}"
+    return r, "", ""
+
+
+def control_step(controller: Any, y: float, r: Any, u_min: float, u_max: float
+                 ) -> tuple[Any, str, str]:
+    """Call ``controller.step(y, r)``: ``(command, fault kind, detail)``, kind '' if good.
+
+    An exception, ``info.fallback`` or a command that is not a finite voltage within
+    ``[u_min, u_max]`` [V] (or a ``ValveMode``) is a fault.
+    """
+    try:
+        u = controller.step(y, r)
+    except Exception as exc:  # any controller failure must end in the safe state
+        return None, "controller_exception", f"{type(exc).__name__}: {exc}"
+    info = getattr(controller, "info", None)
+    if info is not None and getattr(info, "fallback", False):
+        return u, "solver_fallback", f"controller status {getattr(info, 'status', '?')}"
+    cv = command_value(u, u_min, u_max)
+    if isinstance(cv, str):
+        return u, "bad_command", cv
+    return u, "", ""
+
+
+def sample_period(origin: Any, m: Any, t0: float, Ts: float) -> int | None:
+    """Return the loop period a sample was taken in, or None when unknown.
+
+    ``origin``: the device's ``sample_time_origin`` (clock time [s] of ``m.t = 0``); ``t0``
+    the loop's start [s]; ``Ts`` [s].
+    """
+    t = getattr(m, "t", None)
+    if origin is None or t is None:
+        return None
+    try:
+        x = (float(origin) + float(t) - t0) / Ts
+    except (TypeError, ValueError):
+        return None
+    # 1e-6 of a period: the stamp k Ts of period k must not round to k - 1
+    return math.floor(x + 1e-6) if math.isfinite(x) else None
 
 
 def default_stuck_samples(Ts: float) -> int:
@@ -120,14 +173,21 @@ class MeasurementCheck:
         """Record the voltage applied in the period just finished [V]."""
         self._applied.append(v)
 
-    def check(self, m: Any, k: int) -> tuple[float, str, str]:
-        """``(y, fault kind, detail)`` for the measurement of period ``k``; kind '' if good."""
+    def check(self, m: Any, k: int, sample_k: int | None = None) -> tuple[float, str, str]:
+        """``(y, fault kind, detail)`` for the measurement of period ``k``; kind '' if good.
+
+        ``sample_k``: the period the sample was taken in, if known; an earlier one than ``k``
+        makes it ``"stale"`` (older than one period), whatever its value.
+        """
         from ..controllers.base import measurement_value
 
         if m is None:
             return math.nan, "missing", "read() returned None"
         y_raw = getattr(m, "displacement", m)
         y = measurement_value(y_raw)
+        if sample_k is not None and sample_k < k:
+            return y, "stale", (f"sample of period {sample_k} read in period {k}: "
+                                f"{k - sample_k} period(s) old")
         if not math.isfinite(y):
             return y, "nonfinite", f"displacement {y_raw!r} [mm] is not a finite number"
         lo, hi = self.y_range

@@ -89,13 +89,19 @@ class RealtimeRun:
     Ts : float
         Period [s].
     stopped : bool
-        ``on_fault="stop"`` ended the run; ``stop_reason`` holds the fault kind.
+        ``on_fault="stop"`` ended the run (``stop_reason`` holds the fault kind), or a signal
+        did (``"SIGTERM"``, ``"SIGINT"``) or an interrupt (``"interrupted"``).
     skipped : int
         Periods slept through (each also an overrun fault).
     recoveries : list of (int, int)
         ``(k_first_good, k_resumed)`` for each recovery.
     config : dict
         Loop settings.
+    log_error : str
+        The log's first failure ('' when it wrote everything): a ``log_error`` fault too.
+    log_lines_lost : int
+        Log lines not written after that failure (the log stops at its first failure, so
+        it never holds a torn line followed by more; this record has every period).
     """
 
     k: NDArray[np.int64]
@@ -114,6 +120,8 @@ class RealtimeRun:
     skipped: int = 0
     recoveries: list[tuple[int, int]] = field(default_factory=list)
     config: dict[str, Any] = field(default_factory=dict)
+    log_error: str = ""
+    log_lines_lost: int = 0
 
     @property
     def overruns(self) -> int:
@@ -209,6 +217,7 @@ class RunRecorder:
         self.recoveries: list[tuple[int, int]] = []
         self.stopped, self.stop_reason, self.skipped = False, "", 0
         self.config: dict[str, Any] = {}     # the loop's settings, set when the run starts
+        self.log_error, self.log_lines_lost = "", 0
 
     def append(self, k: int, late: float, comp: float, y: float, v: float, mode: str,
                state: str, reason: str) -> None:
@@ -254,7 +263,8 @@ class RunRecorder:
             measured=np.array(self.meas), command=np.array(self.cmds), mode=self.modes,
             state=self.states, reason=self.reasons, faults=self.faults, Ts=Ts,
             stopped=self.stopped, stop_reason=self.stop_reason, skipped=self.skipped,
-            recoveries=self.recoveries, config=dict(self.config))
+            recoveries=self.recoveries, config=dict(self.config), log_error=self.log_error,
+            log_lines_lost=self.log_lines_lost)
 
     def summary_line(self, Ts: float) -> dict[str, Any]:
         """Return the log's closing record: the stop, fault counts by kind, deadline statistics."""
@@ -291,6 +301,10 @@ def step_line(k: int, t: float, lateness: float, compute: float, y: float | None
 class RunLog:
     """The JSON-lines log of a run: ``"start"``, one ``"step"`` per period, ``"summary"``.
 
+    A failing log never raises: :meth:`write` and :meth:`close` return the error. The log
+    stops at its first failure (``error``; later lines are counted in ``lost``), so a full
+    disk leaves the lines before it intact and no torn line with more after it.
+
     Parameters
     ----------
     log : str, path, text file or None
@@ -305,10 +319,17 @@ class RunLog:
         self._fh: IO[str] | None = (open(log, "w", encoding="utf-8", buffering=1)  # noqa: SIM115
                                     if self._own else log)
         self._fsync = fsync
+        #: the first failure ('' while the log writes)
+        self.error = ""
+        #: lines not written since then
+        self.lost = 0
 
     def write(self, rec: dict[str, Any]) -> str:
-        """Append one line and flush it; '' or the error (a failing log never raises)."""
+        """Append one line and flush it; '' or the error (only the first failure is returned)."""
         if self._fh is None:
+            return ""
+        if self.error:
+            self.lost += 1
             return ""
         try:
             self._fh.write(json.dumps(rec, allow_nan=True, default=str) + "\n")
@@ -316,10 +337,22 @@ class RunLog:
             if self._fsync:
                 os.fsync(self._fh.fileno())
         except Exception as exc:
-            return f"{type(exc).__name__}: {exc}"
+            self.error = f"{type(exc).__name__}: {exc}"
+            self.lost += 1
+            return self.error
         return ""
 
-    def close(self) -> None:
-        """Close the file if this log opened it."""
-        if self._own and self._fh is not None:
-            self._fh.close()
+    def close(self) -> str:
+        """Close the file if this log opened it; '' or the error (it never raises)."""
+        fh, self._fh = self._fh, None
+        if not self._own or fh is None:
+            return ""
+        try:
+            fh.close()      # the file is closed even when its last flush fails
+        except Exception as exc:
+            err = f"{type(exc).__name__}: {exc}"
+            if self.error:
+                return ""   # the failure already reported (the data it could not write)
+            self.error = err
+            return err
+        return ""
