@@ -7,7 +7,9 @@ precision name every tied controller; Supply time and switches ranked only among
 whose mean |e| is within :data:`ERROR_FACTOR` of the load's best), the warnings the runs
 raised, a tracking-error panel per controller, a valve-mode strip per On/Off controller, the
 tracking overview, the settings (each configuration's parameters, duration, seed, loads) and
-the package versions. Figures are
+the package versions. A metric without a value (NaN: the run faulted, no step was timed, no
+valve mode was recorded) is shown as "n/a" with a numbered note giving the reason, and is never
+ranked. Figures are
 embedded as base64 PNG and the CSS is inline; a Content-Security-Policy forbids any network
 access, and the page holds no script. The page records the SHA-256 of the ``compare.csv`` and
 ``compare.json`` it was written with (``<meta name="mpc-muscle:...">``), which
@@ -23,13 +25,17 @@ import hashlib
 import html
 import io
 import json
+import math
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from .run_views import describe_reference
 from .sim import versions
+from .valve_mode import ValveMode
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -37,7 +43,7 @@ if TYPE_CHECKING:
     from .configs import ControllerConfig
     from .sim import Run
 
-__all__ = ["COLUMNS", "ERROR_FACTOR", "REPORT_NAME", "VALVE_METRICS", "best_per_load",
+__all__ = ["COLUMNS", "ERROR_FACTOR", "NA", "REPORT_NAME", "VALVE_METRICS", "best_per_load",
            "build_report", "check_report", "figure_data_uri", "settings_summary", "sha256_text"]
 
 REPORT_NAME = "report.html"
@@ -67,6 +73,9 @@ COLUMNS: tuple[tuple[str, str, str, float, str, str], ...] = (
 VALVE_METRICS = ("supply_time", "switches")
 #: ... small error: mean |e| at most this factor times the best mean |e| of the load
 ERROR_FACTOR = 2.0
+#: what the report shows for a metric without a value (NaN / inf)
+NA = "n/a"
+_ERROR_METRICS = ("mean_abs_error", "max_abs_error", "rms_error")
 
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:1.5em auto;
@@ -110,8 +119,47 @@ def _key(load: float) -> str:
     return f"{float(load):g}"
 
 
+def _finite(value: Any) -> bool:
+    try:
+        return math.isfinite(float(value))
+    except (TypeError, ValueError):
+        return False
+
+
 def _fmt(value: Any, scale: float, fmt: str) -> str:
+    if not _finite(value):
+        return NA
     return format(int(value), "d") if fmt == "d" else format(float(value) * scale, fmt)
+
+
+def _na_reason(key: str, header: str, run: Run | None, skip: float) -> str:
+    """Why metric ``key`` of ``run`` has no value (over t >= ``skip`` [s]), for a note."""
+    if run is None:
+        return f"{header}: no run was recorded"
+    sel = np.asarray(run.t) >= skip
+    if key in _ERROR_METRICS:
+        for what, a in (("true displacement", run.true), ("reference", run.reference)):
+            bad = sel & ~np.isfinite(np.asarray(a, dtype=float))
+            if bad.any():
+                return (f"the run faulted: its {what} is not finite from "
+                        f"t = {float(run.t[int(np.argmax(bad))]):g} s")
+    if key.startswith("step_time"):
+        bad = sel & ~np.isfinite(np.asarray(run.step_time, dtype=float))
+        if bad.any():
+            return ("no step time was recorded (the controller's steps were not timed)"
+                    if bad[sel].all() else "no step time was recorded from "
+                    f"t = {float(run.t[int(np.argmax(bad))]):g} s")
+    if key in VALVE_METRICS and not any(_is_mode(m) for m in run.mode):
+        return "no valve mode was recorded, so there are no valve switches to count"
+    return f"{header} is undefined for this run"
+
+
+def _is_mode(m: Any) -> bool:
+    try:
+        ValveMode.coerce(m)
+    except ValueError:
+        return False
+    return True
 
 
 def best_per_load(rows: Sequence[Mapping[str, Any]]
@@ -122,16 +170,22 @@ def best_per_load(rows: Sequence[Mapping[str, Any]]
     shows them (the column's unit and precision), so values equal at that precision are ties,
     and ties name every controller; the value is the lowest unrounded one. The
     :data:`VALVE_METRICS` (Supply time, switches) rank only the controllers whose mean |e| is
-    at most :data:`ERROR_FACTOR` times the load's best mean |e|.
+    at most :data:`ERROR_FACTOR` times the load's best mean |e|. Values that are not finite
+    (shown as :data:`NA`) are never ranked; a metric no controller has a value for gives
+    ``([], nan)``.
     """
     out: dict[str, dict[str, tuple[list[str], float]]] = {}
     for load in dict.fromkeys(_key(r["load_kg"]) for r in rows):
         sel = [r for r in rows if _key(r["load_kg"]) == load]
-        good = min(float(r["mean_abs_error"]) for r in sel) * ERROR_FACTOR
+        errors = [float(r["mean_abs_error"]) for r in sel if _finite(r["mean_abs_error"])]
+        good = min(errors) * ERROR_FACTOR if errors else math.nan
         out[load] = {}
         for key, _, _, scale, fmt, _ in COLUMNS:
-            pool = [r for r in sel if key not in VALVE_METRICS
-                    or float(r["mean_abs_error"]) <= good]
+            pool = [r for r in sel if _finite(r[key]) and (
+                key not in VALVE_METRICS or float(r["mean_abs_error"]) <= good)]
+            if not pool:
+                out[load][key] = ([], math.nan)
+                continue
             shown = [float(_fmt(r[key], scale, fmt)) for r in pool]
             tied = [r for r, v in zip(pool, shown) if v == min(shown)]
             out[load][key] = ([str(r["controller"]) for r in tied],
@@ -139,8 +193,10 @@ def best_per_load(rows: Sequence[Mapping[str, Any]]
     return out
 
 
-def _results_table(rows: Sequence[Mapping[str, Any]]) -> str:
+def _results_table(rows: Sequence[Mapping[str, Any]],
+                   runs: Mapping[tuple[str, float], Run], skip: float) -> str:
     best = best_per_load(rows)
+    notes: dict[str, int] = {}                 # reason -> note number, in order of use
     head = ['<th class="name">controller</th>', "<th>load [kg]</th>", "<th>Ts [s]</th>"]
     head += [f"<th>{_e(h)} [{_e(u)}]</th>" for _, h, u, *_ in COLUMNS]
     body, last = [], None
@@ -148,14 +204,26 @@ def _results_table(rows: Sequence[Mapping[str, Any]]) -> str:
         load = _key(r["load_kg"])
         cells = [f'<td class="name" title="{_e(r.get("label", ""))}">{_e(r["controller"])}</td>',
                  f"<td>{_e(load)}</td>", f"<td>{float(r['Ts']):g}</td>"]
-        for key, _, _, scale, fmt, _ in COLUMNS:
+        for key, h, _, scale, fmt, _ in COLUMNS:
+            if not _finite(r[key]):
+                why = _na_reason(key, h, runs.get((str(r["controller"]), float(r["load_kg"]))),
+                                 skip)
+                i = notes.setdefault(why, len(notes) + 1)
+                cells.append(f'<td class="na">{NA}<sup><a href="#na-{i}">{i}</a></sup></td>')
+                continue
             cls = ' class="best"' if str(r["controller"]) in best[load][key][0] else ""
             cells.append(f"<td{cls}>{_fmt(r[key], scale, fmt)}</td>")
         start = ' class="load-start"' if last is not None and load != last else ""
         last = load
         body.append(f"<tr{start}>{''.join(cells)}</tr>")
-    return (f'<table id="results-table"><thead><tr>{"".join(head)}</tr></thead>'
-            f"<tbody>{''.join(body)}</tbody></table>")
+    out = (f'<table id="results-table"><thead><tr>{"".join(head)}</tr></thead>'
+           f"<tbody>{''.join(body)}</tbody></table>")
+    if notes:
+        out += (f'<p class="meta">{NA}: the metric has no value for that run, for the reason '
+                'in its note; such values are never ranked.</p><ol id="na-notes" class="meta">'
+                + "".join(f'<li id="na-{i}">{_e(why)}</li>' for why, i in notes.items())
+                + "</ol>")
+    return out
 
 
 def _definitions(skip: float) -> str:
@@ -181,14 +249,20 @@ def _best_table(rows: Sequence[Mapping[str, Any]]) -> str:
     loads = list(best)
     head = '<th class="name">metric</th>' + "".join(f"<th>load {_e(x)} kg</th>" for x in loads)
     body = []
-    pools = "; ".join(f"load {x} kg: " + ", ".join(
+    pools = "; ".join(f"load {x} kg: " + (", ".join(
         str(r["controller"]) for r in rows if _key(r["load_kg"]) == x
+        and _finite(r["mean_abs_error"])
         and float(r["mean_abs_error"]) <= ERROR_FACTOR * best[x]["mean_abs_error"][1])
-        for x in loads)
+        or "none") for x in loads)
     for key, h, u, scale, fmt, _ in COLUMNS:
         unit = "" if u == "-" else f" {u}"
+        none = (f"{NA} (no controller has a value" + (
+            f" among those within {ERROR_FACTOR:g}x of the best mean |e|)"
+            if key in VALVE_METRICS else ")"))
         cells = "".join(f'<td class="name">{_e(", ".join(best[x][key][0]))} '
-                        f"({_fmt(best[x][key][1], scale, fmt)}{_e(unit)})</td>" for x in loads)
+                        f"({_fmt(best[x][key][1], scale, fmt)}{_e(unit)})</td>"
+                        if best[x][key][0] else f'<td class="name">{_e(none)}</td>'
+                        for x in loads)
         head_unit = "" if u == "-" else f" [{u}]"
         body.append(f'<tr><td class="name">{_e(h + head_unit)}</td>{cells}</tr>')
     return (f'<table id="best-table"><thead><tr>{head}</tr></thead>'
@@ -336,7 +410,7 @@ def build_report(rows: Sequence[Mapping[str, Any]], runs: Mapping[tuple[str, flo
     none = '<p class="meta">Figures skipped (compare with figures=False / --no-figures).</p>'
     sections = [
         ("read-first-note", "Read this first", _read_first(configs)),
-        ("results", "Results", _results_table(rows) + "<h3>Column definitions</h3>"
+        ("results", "Results", _results_table(rows, runs, skip) + "<h3>Column definitions</h3>"
          + _definitions(skip)),
         ("best", "Best controller per load and metric", _best_table(rows)),
         ("warnings", f"Warnings ({len(warnings)})", _warnings_table(warnings)),

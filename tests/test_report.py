@@ -297,3 +297,93 @@ def test_report_context_note_configurations_and_versions(compared):
     vers = dict(_page(out).tables["versions"])
     assert {"daqp", "h5py", "matplotlib", "numba"} <= set(vers)
     assert "command [V] of the proportional controllers only" in text
+
+
+# -- NaN metrics (issue 23 item 13) -------------------------------------------------------------
+def _hand_run(n=40, Ts=0.1, faulted_from=None, timed=True, modes="KEEP", offset=0.0):
+    from mpc_muscle.sim import Run
+
+    t = np.arange(n) * Ts
+    true = 30.0 + offset + np.sin(t)
+    if faulted_from is not None:
+        true[t >= faulted_from] = np.nan
+    return Run(t=t, reference=np.full(n, 30.0), measured=true.copy(), true=true,
+               estimate=np.full(n, np.nan), command=np.zeros(n), mode=[modes] * n,
+               step_time=np.full(n, 1e-5 if timed else np.nan), status=["ok"] * n,
+               fallback=np.zeros(n, dtype=bool), iterations=np.zeros(n, dtype=np.int64),
+               config={"Ts": Ts, "duration": n * Ts, "reference": {"type": "Constant"}})
+
+
+def _rows_of(runs, skip):
+    rows = []
+    for (name, load), run in runs.items():
+        m = run.metrics(skip=skip)
+        rows.append({"controller": name, "label": name, "load_kg": load, "Ts": run.Ts,
+                     **{k: m[k] for k, *_ in rp.COLUMNS}})
+    return rows
+
+
+def test_nan_metrics_are_shown_as_na_with_the_reason_and_never_crowned():
+    # fc3f2d4: "ValueError: min() arg is an empty sequence" / "cannot convert float NaN to
+    # integer", so compare wrote nothing
+    from mpc_muscle.configs import resolve
+
+    runs = {("PI", 0.0): _hand_run(faulted_from=1.2),           # the run faulted at 1.2 s
+            ("MPC", 0.0): _hand_run(),
+            ("AMPC", 0.0): _hand_run(timed=False, offset=0.3)}  # no step times recorded
+    rows = _rows_of(runs, skip=0.5)
+    rows[2]["switches"] = float("nan")                          # a row read back as NaN
+    assert np.isnan(rows[0]["mean_abs_error"]) and np.isnan(rows[2]["step_time_median"])
+    best = rp.best_per_load(rows)["0"]
+    assert best["mean_abs_error"][0] == ["MPC"]                 # n/a is never the best
+    assert best["step_time_median"][0] == ["PI", "MPC"]
+    assert best["switches"][0] == ["MPC"]
+    text = rp.build_report(rows, runs, [resolve(n) for n in ("PI", "MPC", "AMPC")],
+                           settings={}, loads=[0.0], skip=0.5, figures=False)
+    page = _Page()
+    page.feed(text)
+    table = {r[0]: r[3:] for r in page.tables["results-table"][1:]}
+    assert table["PI"][:3] == ["n/a1"] * 3 and table["MPC"][0] != "n/a"
+    assert table["AMPC"][4:] == ["n/a2", "n/a3", "n/a3"], table["AMPC"]
+    notes = re.search(r'<ol id="na-notes".*?</ol>', text, re.S).group(0)
+    assert "the run faulted" in notes and "t = 1.2 s" in notes
+    assert "no step time" in notes and "switches" in notes
+    cells = [c for t in page.tables.values() for r in t for c in r]
+    assert not [c for c in cells if re.search(r"\bnan\b|\binf\b", c, re.I)], cells
+    best_cells = {r[0]: r[1] for r in page.tables["best-table"][1:]}
+    assert best_cells["mean |e| [mm]"].startswith("MPC (")
+
+
+def test_all_na_metric_renders_and_ranks_nothing():
+    from mpc_muscle.configs import resolve
+
+    runs = {("PI", 3.5): _hand_run(faulted_from=0.0), ("MPC", 3.5): _hand_run(faulted_from=0.0)}
+    rows = _rows_of(runs, skip=0.0)
+    best = rp.best_per_load(rows)["3.5"]
+    assert best["mean_abs_error"][0] == [] and best["supply_time"][0] == []
+    text = rp.build_report(rows, runs, [resolve("PI"), resolve("MPC")], settings={},
+                           loads=[3.5], skip=0.0, figures=False)
+    page = _Page()
+    page.feed(text)
+    best_cells = {r[0]: r[1] for r in page.tables["best-table"][1:]}
+    assert best_cells["mean |e| [mm]"].startswith("n/a")
+    assert "no controller" in best_cells["mean |e| [mm]"]
+
+
+def test_compare_with_a_faulted_run_still_writes_every_output(tmp_path, monkeypatch):
+    import mpc_muscle.experiments as ex
+
+    real = ex.run_configuration
+
+    def faulting(config, load_kg=0.0, duration=30.0, **kw):
+        run = real(config, load_kg, duration, **kw)
+        if getattr(config, "name", config) == "PI":
+            run.true[run.t >= 1.5] = np.nan                     # the rig faulted at 1.5 s
+        return run
+
+    monkeypatch.setattr(ex, "run_configuration", faulting)
+    res = compare(3.0, tmp_path, loads=(0.0,), controllers=["PI", "MPC"], figures=False)
+    assert tmp_path / "report.html" in res.files
+    assert rp.check_report(tmp_path) == {"compare.csv": True, "compare.json": True}
+    text = (tmp_path / "report.html").read_text(encoding="utf-8")
+    assert "n/a" in text and "the run faulted" in text and "t = 1.5 s" in text
