@@ -36,7 +36,14 @@ def _worker_main(conn: Any, parent: int) -> None:  # pragma: no cover - runs in 
 
     die_with_parent(parent)                          # first: a dead sweep takes its workers
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # the parent handles Ctrl-C
-    from .. import controllers, rig, sim  # noqa: F401 - imported before, not in, a timeout
+    import warnings
+
+    from .. import controllers, sim  # noqa: F401 - imported before, not in, a timeout
+    from ..rig.physics import compiled_advance
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # no numba: the rows say nothing of it either
+        compiled_advance()       # the rig's kernel loaded (~2 s) before the first timeout runs
     while True:
         try:
             batch = conn.recv()
