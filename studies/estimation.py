@@ -15,7 +15,11 @@ contraction / extension give the accumulated error (mean error of the last 20 s 
 20 s after the start-up). The sensorless PI (Fig. 6.11): constant 100 mm, supply-only PI on the
 calibrated method II estimate, steady-state error of the true displacement. Every loop is
 ``mm.simulate`` (``estimator=`` for the sensorless one), recorded up to and including the sample
-at t = duration. A PNG of estimate vs truth is written to OUT.
+at t = duration. A PNG of estimate vs truth is written to OUT. Beside the compensated pair of
+lag meters runs the thesis's own method II (6.3.1, ``mm.thesis.single_meter_method_ii``: ONE
+inlet FD-M10AY, no lag compensation, no outlet meter), which sees only the contraction. First
+the scorecard rows of chapter 6 (``mm.thesis``: method II on a contraction step as Figs.
+6.6-6.9, Fig. 6.11, the displacement-volume loop of Fig. 6.14, modified method II under load).
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ from mpc_muscle.estimation import (
 )
 from mpc_muscle.plotting import save_figure
 
+ROWS = ("fig6.8-method-II", "fig6.9-method-II-no-load", "fig6.11-method-II-control",
+        "fig6.14-volume-single-valued", "fig6.16-modified-II-load")
 TS = 0.01
 KP, KI = 4.0, 4.0
 LOADS = (0.0, 3.5)
@@ -69,8 +75,11 @@ def calibrated_estimators(load: float, flowmeters: str = "fig6.12") -> dict[str,
     cal = tracking_run(load, 20.0, flowmeters, seed=7)
     flex = FlexCalibration.from_displacement([m.flex for m in cal.measurements],
                                              cal.measured)
+    single = ({"II (thesis: one inlet meter)": mm.thesis.single_meter_method_ii(
+        float(cal.measured[0]))} if flowmeters == "fd-m10ay" else {})
     return {
-        "II (thesis)": FlowDisplacementEstimator(**kw),
+        **single,
+        "II (pair, uncalibrated)": FlowDisplacementEstimator(**kw),
         "II (calibrated)": FlowDisplacementEstimator.calibrate(cal.measurements,
                                                                cal.measured, **kw),
         "modified II": ModifiedFlowEstimator.calibrate(cal.measurements, cal.measured, **kw),
@@ -125,13 +134,15 @@ def sensorless(duration: float = 20.0) -> dict[tuple[float, float], tuple[float,
 def main(duration: float = 60.0, out: str | Path = "out/estimation",
          drift: float | None = None) -> dict[str, Any]:
     """Run the comparison, print the table, save ``estimation.png`` in ``out``; return results."""
+    card = mm.thesis.scorecard(rows=ROWS, context=mm.thesis.study_context(duration))
+    print(card.table())
     drift = duration if drift is None else drift
     rows, keep = error_table(duration, drift)
     ss = sensorless(min(20.0, max(duration, 12.0)))
-    print(f"{'meters':9s} {'method':24s} {'load':>5s} {'mean':>6s} {'max':>6s} {'drift':>6s}"
+    print(f"\n{'meters':9s} {'method':28s} {'load':>5s} {'mean':>6s} {'max':>6s} {'drift':>6s}"
           "  [mm], window t >= 5 s")
     for r in rows:
-        print(f"{r['meters']:9s} {r['method']:24s} {r['load']:5.1f} {r['mean']:6.2f} "
+        print(f"{r['meters']:9s} {r['method']:28s} {r['load']:5.1f} {r['mean']:6.2f} "
               f"{r['max']:6.2f} {r['drift']:+6.2f}")
     print(f"drift = mean error of the last 20 s - first 20 s over {max(duration, drift):g} s")
     for (load, ref), (e, share) in ss.items():
@@ -151,7 +162,7 @@ def main(duration: float = 60.0, out: str | Path = "out/estimation",
         ax.legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("time t [s]")
     path = save_figure(fig, Path(out) / "estimation.png")
-    return {"rows": rows, "sensorless": ss, "figure": path}
+    return {"rows": rows, "sensorless": ss, "figure": path, "scorecard": card.rows}
 
 
 if __name__ == "__main__":

@@ -1,10 +1,12 @@
-"""Hysteresis loops of the no-load and loaded models vs the rig at 0, 3.5, 7 kg.
+"""Hysteresis loops of the rig and of the models at 0, 3.5, 7 kg (Fig. 4.8-4.12).
 
-Fig. 4.9-4.12. Run: ``python studies/hysteresis_loops.py [--duration S] [--out DIR]``.
-The rig holds a 5 s
-staircase of pressures 0 .. 0.25 .. 0 MPa (``mode="pressure"``, Ts 0.1 s); the identified model
-G1 (Eq. 4.17), G1 + Bouc-Wen with Table 4.2 (no load) and with Table 4.3 (3.5 kg) are driven by
-the same pressures. Table: loop area [mm MPa], maximum displacement [mm], RMS model error [mm].
+Run: ``python studies/hysteresis_loops.py [--duration S] [--out DIR]``. The scorecard rows of
+Figs. 4.8-4.12 (``mm.thesis``), then from the same runs: the rig holds the 5 s staircase of
+pressures 0 .. 0.25 .. 0 MPa (pressure mode, Ts 0.1 s); G1 identified on the rig with the
+thesis's protocol (``mm.thesis.twin_models.g1``), G1 + Bouc-Wen fitted at 0 and 3.5 kg, and
+the thesis's printed models (G1, Eq. 4.17; Table 4.2; Table 4.3) are driven by the same
+pressures. Table: loop area [mm MPa], maximum displacement [mm], RMS model error [mm].
+``duration`` does not apply: the staircase is the thesis's.
 """
 
 from __future__ import annotations
@@ -18,16 +20,9 @@ import numpy as np
 import mpc_muscle as mm
 from mpc_muscle import plotting
 
-LEVELS = (0.0, 0.05, 0.10, 0.15, 0.20, 0.25, 0.20, 0.15, 0.10, 0.05)
+ROWS = ("fig4.8-loop-width", "fig4.8-loops-repeat", "fig4.9-linear-overshoots",
+        "fig4.10-no-load-model-degrades", "fig4.11-refit-better", "fig4.12-refit-robust-7kg")
 LOADS = (0.0, 3.5, 7.0)
-TS = 0.1
-
-
-def pressures(duration: float, hold: float = 5.0) -> np.ndarray:
-    """Staircase p(k) [MPa], ``hold`` s per level, repeated over ``duration`` s."""
-    n = int(round(duration / TS))
-    k = np.arange(n)
-    return np.array(LEVELS)[(k * TS // hold).astype(int) % len(LEVELS)]
 
 
 def loop_area(p: np.ndarray, l: np.ndarray) -> float:
@@ -35,38 +30,44 @@ def loop_area(p: np.ndarray, l: np.ndarray) -> float:
     return float(abs(np.sum(p[:-1] * l[1:] - p[1:] * l[:-1])) / 2.0)
 
 
-def main(duration: float = 100.0, out: str | Path = "out/hysteresis_loops") -> dict[str, Any]:
-    """Print the loop table and write one loop figure per load."""
-    p = pressures(duration, hold=min(5.0, duration / (2 * len(LEVELS))))
-    models = {"G1 (Eq. 4.17)": mm.catalog.load("thesis-g1"),
-              "G1+BW, Table 4.2": mm.catalog.load("thesis-g1-bw"),
-              "G1+BW, Table 4.3 (3.5 kg)": mm.catalog.load("thesis-g1-bw-load")}
+def main(duration: float | None = None, out: str | Path = "out/hysteresis_loops"
+         ) -> dict[str, Any]:
+    """Print the scorecard rows and the loop table; write one loop figure per load."""
+    ctx = mm.thesis.study_context(duration)
+    card = mm.thesis.scorecard(rows=ROWS, context=ctx)
+    print(card.table())
+    g1 = mm.thesis.twin_models.g1(ctx)
+    models = {"G1 (rig)": lambda p, y0: g1.simulate(p, y0=y0, u0=float(p[0])),
+              "G1+BW fit 0 kg": mm.thesis.hysteresis_fit(ctx, 0.0).model.simulate,
+              "G1+BW fit 3.5 kg": mm.thesis.hysteresis_fit(ctx, 3.5).model.simulate}
+    for name, label in (("thesis-g1", "G1 (Eq. 4.17)"), ("thesis-g1-bw", "G1+BW, Table 4.2"),
+                        ("thesis-g1-bw-load", "G1+BW, Table 4.3")):
+        models[label] = mm.catalog.load(name).simulate
     rows = []
     for load in LOADS:
-        rig = mm.VirtualRig(load_kg=load, Ts=TS, mode="pressure", seed=1)
-        rig.reset(1)
-        l_rig = np.array([rig.step(float(v)).displacement for v in p])
-        l0 = l_rig[0]
+        d = mm.thesis.staircase(ctx, load, 1)
+        p, l_rig = d["p"], d["l"]
         loops = {f"rig, {load:g} kg": (p, l_rig)}
         rows.append({"load": load, "source": "rig", "area": loop_area(p, l_rig),
                      "max": float(l_rig.max()), "rms": 0.0})
-        for name, m in models.items():
-            y = np.asarray(m.simulate(p, y0=l0), dtype=float)
+        for name, sim in models.items():
+            y = np.asarray(sim(p, y0=float(l_rig[0])), dtype=float)
             loops[name] = (p, y)
             rows.append({"load": load, "source": name, "area": loop_area(p, y),
                          "max": float(y.max()), "rms": float(np.sqrt(np.mean((y - l_rig) ** 2)))})
         plotting.plot_hysteresis(loops, Path(out) / f"hysteresis_load{load:g}".replace(".", "p"),
                                  title=f"displacement - pressure, staircase, load {load:g} kg")
-    print(f"{'load':>5} {'source':<26} {'area [mm MPa]':>13} {'max [mm]':>9} {'RMS err [mm]':>12}")
+    print(f"\n{'load':>5} {'source':<20} {'area [mm MPa]':>13} {'max [mm]':>9} "
+          f"{'RMS err [mm]':>12}")
     for r in rows:
-        print(f"{r['load']:>5g} {r['source']:<26} {r['area']:>13.3f} {r['max']:>9.1f} "
+        print(f"{r['load']:>5g} {r['source']:<20} {r['area']:>13.3f} {r['max']:>9.1f} "
               f"{r['rms']:>12.1f}")
-    return {"rows": rows}
+    return {"rows": rows, "scorecard": card.rows}
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=100.0)
+    ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--out", default="out/hysteresis_loops")
     a = ap.parse_args()
     main(a.duration, a.out)

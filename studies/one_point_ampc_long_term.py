@@ -1,15 +1,18 @@
 """One-point AMPC (G2 + RLS) on a slowly drifting rig under 3.5 kg, long term (Fig. 5.20-5.24).
 
-Run: ``python studies/one_point_ampc_long_term.py [--duration S] [--out DIR]``. The AMPC of
-section 5.5: one coincident point at Hp = 4 (Table 5.1, Ts 0.01 s; as the QP MPC with Hu = 1,
-Q = (0, 0, 0, 1), R = 0, which is Eq. 5.13 with the +/- 10 V bounds), G2 (Eq. 5.1, about
-95 mm) as theta(0), RLS with P(0) = 1e3 I (thesis zeta) and forgetting 0.998 (a 5 s memory at
-Ts 0.01 s). The rig is time varying: the hanging load creeps from 3.5 to 4.5 kg over the run
-(``VirtualRig.set_load`` every sample), a stand-in for the slow changes of rubber tube and
-sleeve the thesis names (section 5.5.4). Thesis sine under load (75 +/- 25 mm, 0.2 Hz). Table,
-for the first and the last 30 s: tracking error, the one-step-ahead prediction of the running
-estimate (theta(k-1) phi(k), Fig. 5.23 / 5.24) against the potentiometer as fit [%] and mean
-abs error [mm], the mean estimates (Fig. 5.22), and the fixed-model one-point MPC for contrast.
+Run: ``python studies/one_point_ampc_long_term.py [--duration S] [--out DIR]``. The scorecard
+row of Fig. 5.20 (``mm.thesis``), then the AMPC of section 5.5 over ``duration`` s: one
+coincident point at Hp = 4 (Table 5.1, Ts 0.01 s; as the QP MPC with Hu = 1, Q = (0, 0, 0, 1),
+R = 0, which is Eq. 5.13 with the +/- 10 V bounds), twin-g2 (G2 identified on the rig with the
+thesis's protocol; the printed G2 is unstable) as theta(0), the thesis's estimator: RLS with a
+rectangular window (5.5.2; 5 s = 500 samples, the thesis gives no length) and P(0) = 1e3 I
+(``mm.thesis.thesis_rls``). The rig is time varying: the hanging load creeps from 3.5 to
+4.5 kg over the run (``VirtualRig.set_load`` every sample), a stand-in for the slow changes
+of rubber tube and sleeve the thesis names (section 5.5.4). Thesis sine under load (75 +/- 25
+mm, 0.2 Hz). Table, for the first and the last 30 s: tracking error, the one-step-ahead
+prediction of the running estimate (theta(k-1) phi(k), Fig. 5.23 / 5.24) against the
+potentiometer as fit [%] and mean abs error [mm], the mean estimates (Fig. 5.22), and the
+fixed-model one-point MPC for contrast.
 """
 
 from __future__ import annotations
@@ -22,14 +25,15 @@ from typing import Any
 import numpy as np
 
 import mpc_muscle as mm
-from mpc_muscle import configs, plotting
-from mpc_muscle import experiments as ex
+from mpc_muscle import plotting
 from mpc_muscle.ident import fit_percent, regressors
+from mpc_muscle.references import thesis_sine
 
 TS = 0.01
 HP = 4
 LOAD_START, LOAD_END = 3.5, 4.5   # [kg]
 WINDOW = 30.0                     # [s] (Fig. 5.23, 5.24)
+ROWS = ("fig5.20-ampc-compensates-load",)
 THETA_NAMES = ("theta1 (a1) [-]", "theta2 (a2) [-]", "theta3 (b1) [mm/V]", "theta4 (b2) [mm/V]")
 
 
@@ -69,15 +73,11 @@ class CreepingLoadRig:
         return float(self.rig.load_kg)
 
 
-def one_point_ampc() -> mm.AdaptiveMPC:
-    """Adaptive one-coincident-point MPC of section 5.5 (G2 initial, Hp 4, Ts 0.01 s)."""
-    g2 = configs.nominal("thesis-g2")
-    b1 = float(g2.theta[g2.na])
-    rls = mm.RLS(g2.theta, P0=1e3, forgetting=0.998, sign_index=g2.na, min_abs=0.1 * abs(b1),
-                 innovation_gate=mm.InnovationGate(k=6.0, floor=2.0))
+def one_point_ampc(g2: Any) -> mm.AdaptiveMPC:
+    """Adaptive one-coincident-point MPC of section 5.5 (``g2`` initial, Hp 4, window RLS)."""
     Q = np.zeros(HP)
     Q[-1] = 1.0
-    return mm.AdaptiveMPC(g2, Hp=HP, Hu=1, Q=Q, R=0.0, rls=rls)
+    return mm.AdaptiveMPC(g2, Hp=HP, Hu=1, Q=Q, R=0.0, rls=mm.thesis.thesis_rls(g2))
 
 
 def one_step_ahead(run: Any, model: Any) -> np.ndarray:
@@ -92,21 +92,24 @@ def one_step_ahead(run: Any, model: Any) -> np.ndarray:
 
 
 def main(duration: float = 300.0, out: str | Path = "out/ampc_long_term") -> dict[str, Any]:
-    """Print first / last window table and write tracking, estimate and one-step figures."""
+    """Print the scorecard row, the first / last window table; write the figures."""
+    ctx = mm.thesis.study_context(duration)
+    card = mm.thesis.scorecard(rows=ROWS, context=ctx)
+    print(card.table())
     out = Path(out)
     win = min(WINDOW, duration / 3)
-    ref = ex.thesis_sine(LOAD_START)
+    ref = thesis_sine(LOAD_START)
+    g2 = mm.thesis.twin(ctx, "twin-g2")
     runs = {}
-    for name, ctrl in (("AMPC one point", one_point_ampc()),
-                       ("MPC one point", configs.resolve("MPC-1pt").build())):
+    for name, ctrl in (("AMPC one point", one_point_ampc(g2)),
+                       ("MPC one point", mm.OneCoincidentMPC(g2, Hp=HP))):
         plant = CreepingLoadRig(LOAD_START, LOAD_END, duration)
         runs[name] = mm.simulate(plant, ctrl, ref, duration, seed=1)
     ampc = runs["AMPC one point"]
-    g2 = configs.nominal("thesis-g2")
     yhat = one_step_ahead(ampc, g2)
     yhat_fixed = g2.predict_one_step(ampc.command, ampc.measured)
     t = ampc.t
-    skip = min(ex.SKIP, duration / 6)
+    skip = min(mm.thesis.SKIP, duration / 6)
     windows = {"first": (t >= skip) & (t < skip + win), "last": t >= t[-1] - win}
     rows: list[dict[str, Any]] = []
     for wname, sel in windows.items():
@@ -130,7 +133,7 @@ def main(duration: float = 300.0, out: str | Path = "out/ampc_long_term") -> dic
                               out / f"ampc_one_step_{wname}.png",
                               title=f"one-step-ahead estimation, {wname} {win:g} s "
                               f"(Fig. {'5.23' if wname == 'first' else '5.24'})")
-    print(f"{'controller':<15} {'window':<6} {'|r-l|':>7} {'fit1 %':>7} {'|e1|':>6} "
+    print(f"\n{'controller':<15} {'window':<6} {'|r-l|':>7} {'fit1 %':>7} {'|e1|':>6} "
           f"{'G2 fit1':>8}  {'mean theta (a1, a2, b1, b2)':<32} | thesis")
     thesis = {"first": "- (Fig. 5.23: one-step estimate follows l)",
               "last": "- (Fig. 5.24: 'almost same' as first; theta changed, Fig. 5.22)"}
@@ -146,10 +149,10 @@ def main(duration: float = 300.0, out: str | Path = "out/ampc_long_term") -> dic
     th1 = np.asarray(rows[2]["theta"])
     print(f"[mm]; windows of {win:g} s; load {LOAD_START:g} -> {LOAD_END:g} kg over {duration:g} "
           f"s; |theta change| last - first = {np.round(np.abs(th1 - th0), 4).tolist()}; "
-          f"G2 fit1: the fixed nominal model's one-step fit in the same window")
+          f"G2 fit1: the fixed twin-g2's one-step fit in the same window")
     if math.isnan(float(rows[0]["fit1"])):
         print("(window too short for a one-step fit)")
-    return {"rows": rows}
+    return {"rows": rows, "scorecard": card.rows}
 
 
 if __name__ == "__main__":

@@ -1,9 +1,12 @@
 """Table 5.4 on the virtual rig: conventional vs predictive On/Off control (section 5.8).
 
-Run: ``python studies/onoff_table_5_4.py [--duration S] [--out DIR]``. On/Off valves, Ts 0.1 s,
-thesis sine; relays with thresholds r -/+ 1, 2, 3 mm (two-state) and a three-state relay;
-predictive On/Off with P = 4 (81 sequences) and G4 or G4 + Bouc-Wen (Table 5.3), Keep held or
-predicted as u = 0; nominal models about 95 mm and as printed.
+Run: ``python studies/onoff_table_5_4.py [--duration S] [--out DIR]``. The scorecard rows of
+G4 (Eq. 5.55, Fig. 5.53), Table 5.4 and section 5.8.3 (``mm.thesis``: the predictive On/Off
+with ``twin-g4-bw``, G4 + Bouc-Wen identified on the rig with the thesis's protocol, as the
+thesis's "proposed ctrl." used Eq. 5.58), then from the same runs: relays with thresholds
+r -/+ 1, 2, 3 mm and a three-state relay; predictive On/Off (P = 4, Keep holds) with twin-g4,
+twin-g4-bw and the printed G4 about 95 mm; On/Off valves, Ts 0.1 s, thesis sine, no load and
+3.5 kg.
 """
 
 from __future__ import annotations
@@ -13,61 +16,46 @@ from pathlib import Path
 from typing import Any
 
 import mpc_muscle as mm
-from mpc_muscle import experiments as ex
 from mpc_muscle import plotting
 
-THESIS = {"relay": (3.305, 10.75, 10.0), "predictive": (1.589, 7.088, 6.4)}
+ROWS = ("eq5.55-g4-time-constant", "eq5.55-g4-dc-gain", "fig5.53-g4-fit", "table5.4-relay",
+        "table5.4-pred", "table5.4-on-time", "table5.4-improvement", "5.8.3-fewer-switches",
+        "5.8.3-bw-model-better")
+CONTROLLERS = ("relay 1 mm", "relay", "relay 3 mm", "relay 3-state", "OnOff twin-g4",
+               "OnOff twin-g4-bw", "OnOff thesis-g4")
 
 
-def _cases(y_op: float) -> dict[str, Any]:
-    g4 = ex.nominal("thesis-g4", y_op)
-    g4bw = ex.nominal("thesis-g4-bw", y_op)
-    return {
-        "relay +/-1 mm": lambda: mm.RelayOnOff(band=1.0),
-        "relay +/-2 mm": lambda: mm.RelayOnOff(band=2.0),
-        "relay +/-3 mm": lambda: mm.RelayOnOff(band=3.0),
-        "relay 3-state +/-1 mm": lambda: mm.RelayOnOff(band=1.0, three_state=True),
-        "predictive G4": lambda: mm.PredictiveOnOff(g4, horizon=4, method="bnb"),
-        "predictive G4 Keep=0V": lambda: mm.PredictiveOnOff(g4, horizon=4, keep="zero-input"),
-        "predictive G4+BW": lambda: mm.PredictiveOnOff(g4bw, horizon=4, method="bnb"),
-    }
-
-
-def main(duration: float = 30.0, out: str | Path = "out/onoff_table_5_4") -> dict[str, Any]:
-    """Print mean / max abs error [mm], Supply time [s], switches; write the figures."""
+def main(duration: float | None = None, out: str | Path = "out/onoff_table_5_4"
+         ) -> dict[str, Any]:
+    """Print the scorecard rows; mean / max abs error [mm], Supply time [s], switches."""
+    ctx = mm.thesis.study_context(duration)
+    card = mm.thesis.scorecard(rows=ROWS, context=ctx)
+    print(card.table())
     rows = []
-    skip = min(ex.SKIP, duration / 2)
-    for y_op, tag in ((ex.NOMINAL_Y_OP, "about 95 mm"), (0.0, "as printed")):
-        for load in (0.0, 3.5):
-            runs = {}
-            for name, build in _cases(y_op).items():
-                if y_op == 0.0 and name.startswith("relay"):
-                    continue
-                rig = mm.VirtualRig(load_kg=load, Ts=0.1, valves="onoff", seed=1)
-                run = mm.simulate(rig, build(), ex.thesis_sine(load), duration, seed=1)
-                runs[name] = run
-                m = run.metrics(skip=skip)
-                rows.append({"controller": name, "models": tag, "load": load,
-                             "mean": m["mean_abs_error"], "max": m["max_abs_error"],
-                             "supply": m["supply_time"], "switches": m["switches"]})
-            if y_op != 0.0:
-                sel = {k: runs[k] for k in ("relay +/-2 mm", "predictive G4", "predictive G4+BW")}
-                plotting.plot_tracking(sel, Path(out) / f"onoff_load{ex.file_key(load)}",
-                                       title=f"conventional vs predictive On/Off, load {load:g} kg",
-                                       t_max=min(duration, 20.0))
-    print(f"window t >= {skip:g} s of {duration:g} s; thesis: relay 3.305 / 10.75 mm, 10 s On; "
-          "predictive 1.589 / 7.088 mm, 6.4 s On")
-    print(f"{'controller':<22} {'nominal model':<14} {'load':>5} {'mean':>6} {'max':>6} "
-          f"{'Supply':>6} {'switch':>6}")
+    for load in (0.0, 3.5):
+        runs = {n: mm.thesis.closed_loop(ctx, n, load) for n in CONTROLLERS}
+        for name, run in runs.items():
+            m = run.metrics(skip=ctx.skip)
+            rows.append({"controller": name, "load": load, "mean": m["mean_abs_error"],
+                         "max": m["max_abs_error"], "supply": m["supply_time"],
+                         "switches": m["switches"]})
+        sel = {k: runs[k] for k in ("relay", "OnOff twin-g4", "OnOff twin-g4-bw")}
+        plotting.plot_tracking(sel, Path(out) / f"onoff_load{load:g}".replace(".", "p"),
+                               title=f"conventional vs predictive On/Off, load {load:g} kg",
+                               t_max=min(ctx.duration, 20.0))
+    print(f"\n{'controller':<18} {'load':>5} {'mean':>6} {'max':>6} {'Supply':>6} {'switch':>6}"
+          f"  ({ctx.describe()})")
     for r in rows:
-        print(f"{r['controller']:<22} {r['models']:<14} {r['load']:>5g} {r['mean']:>6.2f} "
-              f"{r['max']:>6.2f} {r['supply']:>6.1f} {r['switches']:>6d}")
-    return {"rows": rows}
+        print(f"{r['controller']:<18} {r['load']:>5g} {r['mean']:>6.2f} {r['max']:>6.2f} "
+              f"{r['supply']:>6.1f} {r['switches']:>6d}")
+    for name in CONTROLLERS:
+        print(f"  {name}: {mm.thesis.label(name)}")
+    return {"rows": rows, "scorecard": card.rows}
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--out", default="out/onoff_table_5_4")
     a = ap.parse_args()
     main(a.duration, a.out)

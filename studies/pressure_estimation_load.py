@@ -7,7 +7,8 @@ loop under 3.5 kg. Compared: the measured muscle pressure (Fig. 6.10) and the di
 would give. A pressure-to-displacement model (ARX 1/1/1 from pressure, the structure of G1,
 Eq. 4.17, at the run's Ts) is fitted on the no-load run and run free on the pressure of every
 run; method II (flowmeters FM1 / FM2, Eq. 6.1-6.3), calibrated on the same no-load run, for
-contrast. Errors against the true displacement after the start-up [mm].
+contrast. Errors against the true displacement after the start-up [mm]. First the scorecard
+row of Fig. 6.10 (``mm.thesis``), measured on the same closed-loop runs.
 """
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ import numpy as np
 
 import mpc_muscle as mm
 from mpc_muscle import configs, plotting
-from mpc_muscle import experiments as ex
 from mpc_muscle.estimation import FlowDisplacementEstimator, estimate_series
 from mpc_muscle.ident import fit_arx, predict
+from mpc_muscle.references import Sine
 
+ROWS = ("fig6.10-pressure-same-under-load",)
 CONTROLLER = configs.THESIS["PI"]
 LOAD = 3.5
 THESIS = {"dp": "almost the same with and without load (Fig. 6.10)",
@@ -50,20 +52,23 @@ class Replay:
         return u
 
 
-def main(duration: float = 40.0, out: str | Path = "out/pressure_estimation") -> dict[str, Any]:
-    """Print pressure and estimation errors per run; write the pressure and estimate figures."""
-    ref = ex.thesis_sine(LOAD)
-    skip = min(ex.SKIP, duration / 2)
+def main(duration: float | None = None, out: str | Path = "out/pressure_estimation"
+         ) -> dict[str, Any]:
+    """Print the scorecard row, pressure and estimation errors per run; write the figures."""
+    ctx = mm.thesis.study_context(duration)
+    card = mm.thesis.scorecard(rows=ROWS, context=ctx)
+    print(card.table())
+    ref = Sine(75.0, 25.0, 0.2)
+    skip = ctx.skip
     Ts = CONTROLLER.Ts
-
-    def run_on(load: float, ctrl: Any) -> Any:
-        rig = mm.VirtualRig(load_kg=load, Ts=Ts, seed=1)
-        return mm.simulate(rig, ctrl, ref, duration, seed=1, keep_measurements=True)
-
-    runs = {"0 kg, closed loop": run_on(0.0, CONTROLLER.build()),
-            f"{LOAD:g} kg, closed loop": run_on(LOAD, CONTROLLER.build())}
+    runs = {f"{load:g} kg, closed loop": mm.thesis.closed_loop(ctx, "PI", load, reference=ref,
+                                                               keep=True)
+            for load in (0.0, LOAD)}
     base = runs["0 kg, closed loop"]
-    runs[f"{LOAD:g} kg, 0 kg commands"] = run_on(LOAD, Replay(base.command, Ts))
+    rig = ctx.rig(load_kg=LOAD, Ts=Ts)
+    runs[f"{LOAD:g} kg, 0 kg commands"] = mm.simulate(rig, Replay(base.command, Ts), ref,
+                                                      ctx.duration, seed=ctx.seed,
+                                                      keep_measurements=True)
     g1p = fit_arx(base.pressure, base.measured, na=1, nb=1, nk=1, Ts=Ts, input_unit="MPa",
                   name="pressure -> l, no load").model
     flow = FlowDisplacementEstimator.calibrate(base.measurements, base.measured)
@@ -89,7 +94,7 @@ def main(duration: float = 40.0, out: str | Path = "out/pressure_estimation") ->
         stem = name.replace(" ", "_").replace(",", "").replace(".", "p")
         plotting.plot_compare(run.t, run.true, estimates[name], out / f"estimate_{stem}.png",
                               title=f"displacement estimates, {name}")
-    print(f"{'run':<22} {'p mean':>7} {'|dp|':>7} {'|dl|':>6} {'p-est':>7} {'bias':>7} "
+    print(f"\n{'run':<22} {'p mean':>7} {'|dp|':>7} {'|dl|':>6} {'p-est':>7} {'bias':>7} "
           f"{'flow-est':>8} {'bias':>7}  | thesis")
     for i, r in enumerate(rows):
         th = "- (reference run)" if i == 0 else "p almost the same (Fig. 6.10); p-est fails"
@@ -101,12 +106,12 @@ def main(duration: float = 40.0, out: str | Path = "out/pressure_estimation") ->
           "II, both calibrated without load")
     print(f"thesis: pressure {THESIS['dp']}; {THESIS['pressure']} (section 6.3.2); flowmeters "
           f"{THESIS['flow']}")
-    return {"rows": rows}
+    return {"rows": rows, "scorecard": card.rows}
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=40.0)
+    ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--out", default="out/pressure_estimation")
     a = ap.parse_args()
     main(a.duration, a.out)

@@ -7,7 +7,8 @@ design) on a G3-structure ARX (na 2, nb 1, nk 1) identified on the rig at that T
 valve PRBS +/- 10 V with 0.25 s bits (Eq. 4.16), in deviations about the data mean. Table: mean
 / max abs error [mm], median controller step time [ms], and the identified model's one-step and
 5-step fit [%] on the second half of the PRBS record (thesis at 0.1 s: > 95 % one step,
-< 80 % five steps, section 5.6.3).
+< 80 % five steps, section 5.6.3). First the scorecard rows these figures stand beside
+(``mm.thesis``: the thesis's identification protocol at Ts 0.1 s, a 12 s bit).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from mpc_muscle import configs, plotting
 from mpc_muscle import experiments as ex
 from mpc_muscle.ident import compare, fit_arx, prbs
 
+ROWS = ("fig5.3-pi-ts0.1", "5.6.2-g3-one-step-fit", "5.6.5-five-step-fit")
 TS_LIST = (0.01, 0.02, 0.05, 0.1, 0.2)
 PRBS_RECORD = 60.0   # [s]
 BIT = 0.25           # PRBS bit period [s] (Eq. 4.16: T_r / 7)
@@ -48,7 +50,9 @@ def identify(Ts: float, record: float, seed: int = 1) -> tuple[Any, float, float
 
 
 def main(duration: float = 30.0, out: str | Path = "out/sampling_time") -> dict[str, Any]:
-    """Print the Ts table (thesis | project) and write one tracking figure per controller."""
+    """Print the scorecard rows and the Ts table; write one tracking figure per controller."""
+    card = mm.thesis.scorecard(rows=ROWS, context=mm.thesis.study_context(duration))
+    print(card.table())
     rows: list[dict[str, Any]] = []
     skip = min(ex.SKIP, duration / 2)
     record = min(PRBS_RECORD, max(10.0, 2 * duration))
@@ -71,7 +75,7 @@ def main(duration: float = 30.0, out: str | Path = "out/sampling_time") -> dict[
     for name, runs in figs.items():
         plotting.plot_tracking(runs, Path(out) / f"sampling_time_{name}", t_max=20.0,
                                title=f"{name} at several sampling periods, no load")
-    print(f"{'controller':<10} {'Ts':>5} {'mean':>7} {'max':>7} {'step':>7} {'fit1 %':>7} "
+    print(f"\n{'controller':<10} {'Ts':>5} {'mean':>7} {'max':>7} {'step':>7} {'fit1 %':>7} "
           f"{'fit5 %':>7}  | thesis mean / max [mm]")
     for r in rows:
         print(f"{r['controller']:<10} {r['Ts']:>5g} {r['mean']:>7.2f} {r['max']:>7.2f} "
@@ -79,7 +83,7 @@ def main(duration: float = 30.0, out: str | Path = "out/sampling_time") -> dict[
     print(f"Ts [s], errors [mm], step: median step time [ms]; fits of the ARX identified at Ts "
           f"(PRBS {record:g} s, bits {BIT:g} s), validation half; thesis at Ts 0.1 s: one-step "
           "> 95 %, 5-step < 80 %")
-    return {"rows": rows}
+    return {"rows": rows, "scorecard": card.rows}
 
 
 if __name__ == "__main__":

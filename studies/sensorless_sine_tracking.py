@@ -1,6 +1,7 @@
 """Sensorless PI sine tracking closed on the flowmeter estimate, and its drift (Fig. 6.17, 6.18).
 
-Run: ``python studies/sensorless_sine_tracking.py [--duration S] [--out DIR]``. The thesis PI
+Run: ``python studies/sensorless_sine_tracking.py [--duration S] [--out DIR]``. The scorecard
+rows of Figs. 6.17-6.18 (``mm.thesis``), then the long run: the thesis PI
 (Kp 0.65, Ki 12.12, Ts 0.01 s) follows 50 + 50 sin(2 pi 0.25 t + 3/4 pi) mm (section 6.4.3)
 without and with 3.5 kg, fed back the displacement estimated from the two pulse flowmeters
 FM1 / FM2 (Fig. 6.12): modified method II (Eq. 6.5, the thesis's choice) and method II
@@ -13,7 +14,6 @@ slope of a straight line through the estimation error [mm/min].
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 from typing import Any
 
@@ -23,10 +23,12 @@ import mpc_muscle as mm
 from mpc_muscle import configs, plotting
 from mpc_muscle.estimation import FlowDisplacementEstimator, ModifiedFlowEstimator
 
+ROWS = ("fig6.17-sensorless", "fig6.18-sensorless-load")
 LOADS = (0.0, 3.5)
+PULSE = (1.12, 2.78)   # FM1 (Table 6.3), FM2 (assumed) [mL/pulse], as the scorecard
 CONTROLLER = configs.THESIS["PI"]
 #: section 6.4.3 reference [mm]: amplitude 50 mm, 0.25 Hz, offset 50 mm, phase 3/4 pi
-SINE = mm.references.Sine(offset=50.0, amplitude=50.0, frequency=0.25, phase=0.75 * math.pi)
+SINE = mm.thesis.SINE_6_4_3
 ESTIMATORS = {"modified II (Eq. 6.5)": ModifiedFlowEstimator,
               "II (Eq. 6.1-6.3)": FlowDisplacementEstimator}
 CALIBRATION = 20.0   # [s]
@@ -40,11 +42,13 @@ def calibrated(name: str, load: float, duration: float = CALIBRATION, seed: int 
     """Estimator ``name`` calibrated on a PI run on the potentiometer (readings of FM1 / FM2)."""
     rig = mm.VirtualRig(load_kg=load, Ts=CONTROLLER.Ts, seed=seed)
     cal = mm.simulate(rig, CONTROLLER.build(), SINE, duration, keep_measurements=True)
-    return ESTIMATORS[name].calibrate(cal.measurements, cal.measured)
+    return ESTIMATORS[name].calibrate(cal.measurements, cal.measured, pulse_ml=PULSE)
 
 
 def main(duration: float = 300.0, out: str | Path = "out/sensorless_sine") -> dict[str, Any]:
-    """Print the sensorless tracking table; write the tracking and estimate-error figures."""
+    """Print the scorecard rows and the sensorless table; write the figures."""
+    card = mm.thesis.scorecard(rows=ROWS, context=mm.thesis.study_context(duration))
+    print(card.table())
     rows: list[dict[str, Any]] = []
     skip = min(SKIP, duration / 4)
     win = min(WINDOW, duration / 4)
@@ -78,7 +82,7 @@ def main(duration: float = 300.0, out: str | Path = "out/sensorless_sine") -> di
         plotting.plot_compare(first_run.t, first_run.true, est, Path(str(stem) + "_estimate.png"),
                               title=f"estimates vs true displacement (black, first run) over "
                               f"{duration:g} s, load {load:g} kg")
-    print(f"{'estimator fed back':<22} {'load':>5} {'|r-l|':>7} {'max':>7} {'|est-l|':>8} "
+    print(f"\n{'estimator fed back':<22} {'load':>5} {'|r-l|':>7} {'max':>7} {'|est-l|':>8} "
           f"{'max':>7} {'drift':>7} {'slope':>7}  | thesis")
     for r in rows:
         print(f"{r['estimator']:<22} {r['load']:>5g} {r['track_mean']:>7.2f} "
@@ -89,7 +93,7 @@ def main(duration: float = 300.0, out: str | Path = "out/sensorless_sine") -> di
           f"({duration * SINE.frequency:.0f} cycles), slope [mm/min]")
     print("thesis on the drift (section 6.3.3): repeated operation should accumulate error; "
           "not measured there")
-    return {"rows": rows}
+    return {"rows": rows, "scorecard": card.rows}
 
 
 if __name__ == "__main__":

@@ -6,7 +6,9 @@ s, at most 5 s) under 0, 5 and 10 kg (section 4.3); its contraction rate (Eq. 3.
 the end of each hold is compared with the static equilibria ``F(L, p) = m g`` of the ideal
 model (Eq. 4.8) and of the thick-wall model (Eq. 4.15, wall t_k = 1 mm assumed: the thesis gives
 no value) for the rig's muscle (Table 6.2). The thesis found both models off in all cases,
-since they leave out friction and the rubber (section 4.3.1); Eq. 3.3: 0.25 at 0.26 MPa, no load.
+since they leave out friction and the rubber (section 4.3.1). First the scorecard rows of
+chapter 3 and Figs. 4.2-4.3 (``mm.thesis``: Eq. 3.3's contraction, the load effect, the
+isometric forces of Figs. 3.4-3.10).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ import mpc_muscle as mm
 from mpc_muscle import plotting
 from mpc_muscle.muscle import equilibrium_contraction_rate
 
+ROWS = ("eq3.3-contraction", "fig4.2-load-less-contraction", "fig3.10-force-vs-contraction",
+        "fig3.4-force-delay")
 LOADS = (0.0, 5.0, 10.0)
 PRESSURES = tuple(round(0.05 * i, 2) for i in range(7))   # [MPa]
 T_K = 1.0                                                  # [mm], assumed
@@ -41,7 +45,9 @@ def rig_curve(load: float, hold: float, pressures: tuple[float, ...] = PRESSURES
 
 
 def main(duration: float = 35.0, out: str | Path = "out/static_model") -> dict[str, Any]:
-    """Print rig vs model contraction rates per load and pressure; write one figure per load."""
+    """Print the scorecard rows, rig vs model contraction rates; write one figure per load."""
+    card = mm.thesis.scorecard(rows=ROWS, context=mm.thesis.study_context(duration))
+    print(card.table())
     hold = min(5.0, duration / len(PRESSURES))
     geo = mm.VirtualRig(Ts=TS).geometry
     thick = dataclasses.replace(geo, t_k=T_K)
@@ -60,8 +66,7 @@ def main(duration: float = 35.0, out: str | Path = "out/static_model") -> dict[s
              f"Eq. 4.15 (t_k {T_K:g} mm)": (p, eta_thick)},
             Path(out) / f"contraction_load{load:g}", y_label="contraction rate (L0 - L) / L0 [-]",
             title=f"static models vs rig, load {load:g} kg (Fig. {fig})")
-    eq33 = float(rig_curve(0.0, hold, (0.26,))[0])
-    print(f"{'load':>5} {'p':>5} {'rig':>7} {'Eq.4.8':>7} {'Eq.4.15':>7}  | thesis")
+    print(f"\n{'load':>5} {'p':>5} {'rig':>7} {'Eq.4.8':>7} {'Eq.4.15':>7}  | thesis")
     for r in rows:
         th = {5.0: "- (Fig. 4.2: models off)", 10.0: "- (Fig. 4.3: models off)"}.get(
             r["load"], "-")
@@ -73,11 +78,8 @@ def main(duration: float = 35.0, out: str | Path = "out/static_model") -> dict[s
         d415 = np.mean([r["eq415"] - r["rig"] for r in sel])
         print(f"load {load:g} kg: mean (model - rig) over p > 0: Eq. 4.8 {d48:+.3f}, "
               f"Eq. 4.15 {d415:+.3f}  | both disagree in all cases (section 4.3.1)")
-    print(f"no load, 0.26 MPa held: rig {eq33:.3f}  | thesis 0.25 (Eq. 3.3)")
     print(f"contraction rate [-], p [MPa], load [kg]; hold {hold:g} s per level")
-    rows.append({"load": 0.0, "p": 0.26, "rig": eq33, "eq48": float("nan"),
-                 "eq415": float("nan")})
-    return {"rows": rows}
+    return {"rows": rows, "scorecard": card.rows}
 
 
 if __name__ == "__main__":

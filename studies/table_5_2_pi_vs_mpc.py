@@ -1,9 +1,12 @@
 """Table 5.2 on the virtual rig: PI vs MPC with and without 3.5 kg.
 
-Run: ``python studies/table_5_2_pi_vs_mpc.py [--duration S] [--out DIR]``. PI (Kp 0.65, Ki
-12.12, Ts 0.01 s; retuned 1.363 / 0.431 under load), the one-coincident-point MPC of Table 5.1
-(G2, Hp 4, Ts 0.01 s) and the multiple-point MPC of section 5.6 (G3, Hp = Hu = 5, Q 1, R 0.1,
-Ts 0.1 s), thesis sine, nominal models about 95 mm and, for comparison, as printed (y_op = 0).
+Run: ``python studies/table_5_2_pi_vs_mpc.py [--duration S] [--out DIR]``. The Table 5.2 rows
+of the thesis scorecard (``mm.thesis``: PI Kp 0.65, Ki 12.12, Ts 0.01 s; the one-coincident-
+point MPC of Table 5.1, Hp 4, Ts 0.01 s, on ``twin-g2``, G2 identified on the rig with the
+thesis's protocol since the printed G2 is unstable), then beside them from the same runs: the
+retuned PI (1.363 / 0.431), the one-point MPC on the printed G2, and the multiple-point MPC of
+section 5.6 (G3 about 95 mm, Hp = Hu = 5, Q 1, R 0.1, Ts 0.1 s). Thesis sine 0.2 Hz, 25 mm about
+95 mm (75 mm under load).
 """
 
 from __future__ import annotations
@@ -12,46 +15,39 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from mpc_muscle import experiments as ex
+import mpc_muscle as mm
 from mpc_muscle import plotting
 
-THESIS = {("PI", 0.0): (1.588, 4.370), ("MPC", 0.0): (1.176, 3.973),
-          ("PI", 3.5): (3.389, 8.097), ("MPC", 3.5): (9.223, 22.488)}
-CONTROLLERS = ("PI", "PI-retuned", "MPC-1pt", "MPC")
+ROWS = ("table5.2-pi", "table5.2-pi-load", "table5.2-pi-degradation", "table5.2-mpc",
+        "table5.2-mpc-load", "table5.2-mpc-degradation", "table5.2-mpc-vs-pi")
+CONTROLLERS = ("PI", "PI-retuned", "MPC-1pt twin-g2", "MPC-1pt thesis-g2", "MPC")
 
 
-def main(duration: float = 30.0, out: str | Path = "out/table_5_2") -> dict[str, Any]:
-    """Print the table (mean / max abs error [mm]) and write ``table_5_2`` figures to ``out``."""
+def main(duration: float | None = None, out: str | Path = "out/table_5_2") -> dict[str, Any]:
+    """Print the scorecard rows and the table (mean / max abs error [mm]); write figures."""
+    ctx = mm.thesis.study_context(duration)
+    card = mm.thesis.scorecard(rows=ROWS, context=ctx)
+    print(card.table())
     rows = []
-    skip = min(ex.SKIP, duration / 2)
-    for y_op, tag in ((ex.NOMINAL_Y_OP, "about 95 mm"), (0.0, "as printed")):
-        for load in (0.0, 3.5):
-            runs = {}
-            for name in CONTROLLERS:
-                if y_op == 0.0 and name.startswith("PI"):
-                    continue
-                run = ex.run_configuration(name, load, duration, y_op=y_op)
-                runs[name] = run
-                m = run.metrics(skip=skip)
-                rows.append({"controller": name, "models": tag, "load": load,
-                             "mean": m["mean_abs_error"], "max": m["max_abs_error"]})
-            if y_op != 0.0:
-                plotting.plot_tracking(runs, Path(out) / f"table_5_2_load{ex.file_key(load)}",
-                                       title=f"PI vs MPC, load {load:g} kg", t_max=20.0)
-    print(f"{'controller':<12} {'nominal model':<14} {'load':>5} {'mean':>7} {'max':>7}   "
-          "thesis mean / max [mm]")
+    for load in (0.0, 3.5):
+        runs = {name: mm.thesis.closed_loop(ctx, name, load) for name in CONTROLLERS}
+        for name, run in runs.items():
+            m = run.metrics(skip=ctx.skip)
+            rows.append({"controller": name, "load": load, "mean": m["mean_abs_error"],
+                         "max": m["max_abs_error"]})
+        plotting.plot_tracking(runs, Path(out) / f"table_5_2_load{str(load).replace('.', 'p')}",
+                               title=f"PI vs MPC, load {load:g} kg", t_max=20.0)
+    print(f"\n{'controller':<20} {'load':>5} {'mean':>7} {'max':>7}  [mm]  ({ctx.describe()})")
     for r in rows:
-        key = ("MPC" if r["controller"].startswith("MPC") else r["controller"], r["load"])
-        th = THESIS.get(key) if r["controller"] in ("PI", "MPC-1pt") else None
-        ref = f"{th[0]:.3f} / {th[1]:.3f}" if th else ""
-        print(f"{r['controller']:<12} {r['models']:<14} {r['load']:>5g} {r['mean']:>7.2f} "
-              f"{r['max']:>7.2f}   {ref}")
-    return {"rows": rows}
+        print(f"{r['controller']:<20} {r['load']:>5g} {r['mean']:>7.2f} {r['max']:>7.2f}")
+    for name in CONTROLLERS:
+        print(f"  {name}: {mm.thesis.label(name)}")
+    return {"rows": rows, "scorecard": card.rows}
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--out", default="out/table_5_2")
     a = ap.parse_args()
     main(a.duration, a.out)

@@ -32,6 +32,41 @@ def test_study_main_runs(name, tmp_path, capsys):
     assert list(tmp_path.rglob("*.png")), "a study writes figures"
 
 
+def _listed_rows(path: Path) -> set[str]:
+    """The ``ROWS`` tuple a study script shows through the thesis scorecard (ast, no import)."""
+    import ast
+
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "ROWS"
+                                                for t in node.targets):
+            return set(ast.literal_eval(node.value))
+    return set()
+
+
+def test_every_scorecard_row_is_shown_by_its_study():
+    """Each row names a study, and that study shows it through mm.thesis (issue 24)."""
+    import mpc_muscle as mm
+
+    for r in mm.thesis.rows():
+        path = STUDIES.parent / r.study
+        assert path.is_file(), f"{r.id}: no study {r.study}"
+        assert r.id in _listed_rows(path), f"{r.study} does not show {r.id} (ROWS)"
+    ids = {r.id for r in mm.thesis.rows()}
+    for path in STUDIES.glob("*.py"):
+        assert _listed_rows(path) <= ids, f"{path.name} lists rows the scorecard lacks"
+
+
+def test_a_study_returns_the_scorecard_numbers(tmp_path, capsys):
+    """The numbers a study shows for its rows are the scorecard's (one measurement)."""
+    import mpc_muscle as mm
+
+    res = _load("pi_ts_and_load").main(duration=2.0, out=tmp_path)
+    capsys.readouterr()
+    card = mm.thesis.scorecard(rows=[r["id"] for r in res["scorecard"]],
+                               context=mm.thesis.study_context(2.0))
+    assert res["scorecard"] == card.rows
+
+
 def test_every_study_script_is_smoke_tested():
     scripts = {p.stem for p in STUDIES.glob("*.py")} - {"estimation"}
     assert scripts == set(NAMES)

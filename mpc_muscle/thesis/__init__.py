@@ -22,21 +22,39 @@ from __future__ import annotations
 from typing import Any
 
 from .card import VERDICTS, Claim, Measured, Row, verdict
-from .context import Context, params_digest
-from .protocols import RLS_WINDOW, single_meter_method_ii, thesis_rls
+from .context import DURATION, SKIP, Context, params_digest, study_context
+from .protocols import (
+    CONTROLLERS,
+    RLS_WINDOW,
+    SINE_6_4_3,
+    closed_loop,
+    hysteresis_fit,
+    label,
+    model_one_step,
+    model_plant_loop,
+    oscillation_index,
+    single_meter_method_ii,
+    staircase,
+    thesis_rls,
+    valve_step,
+)
 from .registry import row, rows
 from .render import HEADLINES
 from .scorecard import Scorecard, evaluate, measure, scorecard
 
-__all__ = ["HEADLINES", "RLS_WINDOW", "VERDICTS", "Claim", "Context", "Measured", "Row",
-           "Scorecard", "evaluate", "measure", "params_digest", "row", "rows", "scorecard",
-           "single_meter_method_ii", "thesis_rls", "twin_models", "verdict"]
+__all__ = ["CONTROLLERS", "DURATION", "HEADLINES", "RLS_WINDOW", "SINE_6_4_3", "SKIP",
+           "VERDICTS", "Claim", "Context", "Measured", "Row", "Scorecard", "closed_loop",
+           "evaluate", "hysteresis_fit", "label", "measure", "model_one_step",
+           "model_plant_loop", "oscillation_index", "params_digest", "row", "rows",
+           "scorecard", "single_meter_method_ii", "staircase", "study_context", "thesis_rls",
+           "twin", "twin_models", "valve_step", "verdict"]
 
 
 def __getattr__(name: str) -> Any:
-    """Import ``twin_models`` on first use (``python -m`` then runs it once)."""
-    if name == "twin_models":
+    """Import ``twin_models`` (and ``twin``) on first use (``python -m`` then runs it once)."""
+    if name in ("twin_models", "twin"):
         import importlib
 
-        return importlib.import_module(f".{name}", __name__)
+        mod = importlib.import_module(".twin_models", __name__)
+        return mod if name == "twin_models" else mod.twin
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -34,7 +34,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .context import Context
 
 __all__ = ["KINDS", "RATIO_BAND", "VERDICTS", "Claim", "Measured", "Row", "above",
-           "above_row", "below", "between", "same_sign", "time_constant", "verdict"]
+           "above_row", "below", "between", "safe_ratio", "same_sign", "time_constant", "verdict"]
 
 #: the verdict words (SPEC section 13)
 VERDICTS = ("reproduced", "direction", "not reproduced", "conflicting")
@@ -89,6 +89,13 @@ def same_sign(thesis: float) -> Claim:
 def above_row(row_id: str, text: str) -> Claim:
     """Claim ``value >`` the project's value of row ``row_id`` (measured in the same context)."""
     return Claim(text, lambda v, ctx: v > ctx.value(row_id))
+
+
+def safe_ratio(a: float, b: float) -> float:
+    """Return ``a / b``, NaN when ``b`` is 0 or either is not finite (a short run's rows)."""
+    if b == 0.0 or not (math.isfinite(a) and math.isfinite(b)):
+        return math.nan
+    return a / b
 
 
 def time_constant(pole: float, Ts: float) -> float:

@@ -20,7 +20,8 @@ from .._validate import positive_float
 from ..rig import RigParameters, VirtualRig
 from .card import Measured
 
-__all__ = ["DURATION", "QUICK_DURATION", "SEED", "SKIP", "Context", "params_digest"]
+__all__ = ["DURATION", "QUICK_DURATION", "SEED", "SKIP", "Context", "params_digest",
+           "study_context"]
 
 #: closed-loop run length [s] of the full protocol (Table 5.2, 5.4 style runs)
 DURATION = 30.0
@@ -122,3 +123,15 @@ class Context:
         """Return one line: the protocol, the run length, the seed."""
         return (f"{'quick' if self.quick else 'full'} protocol, runs {self.duration:g} s "
                 f"(metrics after {self.skip:g} s), seed {self.seed}")
+
+
+def study_context(duration: float | None = None) -> Context:
+    """Return the context a study measures its rows in: the full protocol, the shipped rig.
+
+    A ``duration`` [s] shorter than :data:`DURATION` (a smoke test) shortens the rows' runs
+    too; a longer one is the study's own business (its extra experiments), the rows keep the
+    scorecard's protocol, so a study and the scorecard give the same numbers.
+    """
+    if duration is None or float(duration) >= DURATION:
+        return Context(quick=False)
+    return Context(quick=False, duration=duration)

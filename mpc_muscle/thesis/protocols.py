@@ -28,12 +28,13 @@ from ..configs import RELAY_BAND, THESIS, nominal
 from ..estimation import RLS, FlowDisplacementEstimator
 from ..references import Sine, thesis_sine
 from ..sim import Run, simulate
-from .card import Measured
+from .card import Measured, safe_ratio
 from .context import Context
 
 __all__ = ["CONTROLLERS", "DELAY", "LEVELS", "RLS_WINDOW", "STAIR_HOLD", "closed_loop",
-           "error_ratio", "label", "open_loop", "single_meter_method_ii", "staircase",
-           "thesis_rls", "valve_step"]
+           "error_ratio", "hysteresis_fit", "label", "mean_error_of", "model_one_step",
+           "model_plant_loop", "open_loop", "oscillation_index", "single_meter_method_ii",
+           "staircase", "thesis_rls", "valve_step"]
 
 Array = NDArray[np.float64]
 
@@ -125,6 +126,9 @@ CONTROLLERS: dict[str, tuple[Callable[[Context], Any], float, str, str]] = {
                         "printed G2 is unstable), Hp 4, Ts 0.01 s (Table 5.1)"),
     "MPC-1pt thesis-g2": (_one_point("thesis-g2", 4), 0.01, "proportional",
                           "one-point MPC, printed G2 (unstable), Hp 4, Ts 0.01 s"),
+    "MPC-1pt thesis-g2-signfix": (_one_point("thesis-g2-signfix", 4), 0.01, "proportional",
+                                  "one-point MPC, sign-corrected G2 (a hypothesis about a "
+                                  "printing error), Hp 4, Ts 0.01 s"),
     "AMPC-1pt twin-g2": (_one_point_ampc("twin-g2"), 0.01, "proportional",
                          "one-point AMPC (section 5.5): twin-g2 initial, rectangular-window "
                          "RLS, P0 1e3, Hp 4, Ts 0.01 s"),
@@ -145,6 +149,12 @@ CONTROLLERS: dict[str, tuple[Callable[[Context], Any], float, str, str]] = {
                         THESIS["AMPC"].label + " (the project's RLS: forgetting 0.98, gate)"),
     "relay": (lambda ctx: ctl.RelayOnOff(band=RELAY_BAND, Ts=0.1), 0.1, "onoff",
               THESIS["OnOff-relay"].label),
+    "relay 1 mm": (lambda ctx: ctl.RelayOnOff(band=1.0, Ts=0.1), 0.1, "onoff",
+                   "On/Off relay, thresholds r -/+ 1 mm, Ts 0.1 s"),
+    "relay 3 mm": (lambda ctx: ctl.RelayOnOff(band=3.0, Ts=0.1), 0.1, "onoff",
+                   "On/Off relay, thresholds r -/+ 3 mm, Ts 0.1 s"),
+    "relay 3-state": (lambda ctx: ctl.RelayOnOff(band=1.0, three_state=True, Ts=0.1), 0.1,
+                      "onoff", "three-state relay (Keep within r -/+ 1 mm), Ts 0.1 s"),
     "OnOff twin-g4-bw": (_predictive("twin-g4-bw"), 0.1, "onoff",
                          "predictive On/Off, twin-g4-bw, P 4, Keep holds, Ts 0.1 s"),
     "OnOff twin-g4": (_predictive("twin-g4"), 0.1, "onoff",
@@ -207,6 +217,64 @@ def mean_error(ctx: Context, name: str, load: float = 0.0, **kwargs: Any) -> flo
     return float(run.metrics(skip=ctx.skip)["mean_abs_error"])
 
 
+def mean_error_of(run: Run, ctx: Context) -> float:
+    """Return the mean abs error [mm] of ``run`` after the context's start-up skip."""
+    return float(run.metrics(skip=ctx.skip)["mean_abs_error"])
+
+
+def model_plant_loop(ctx: Context, alpha: float, frequency: float) -> Run:
+    """Return section 5.7's simulation: MPC on G1 against G1 + Table 4.2 Bouc-Wen (cached).
+
+    The thesis's own models, independent of the rig: plant ``HysteresisARX(printed G1, Table
+    4.2, alpha)`` as a :class:`~mpc_muscle.rig.ModelPlant` (pressure 0 .. 0.3 MPa, from 95 mm),
+    MPC on the printed G1 (Hp = Hu = 5, Q 1, R 0.1), sine 95 +- 25 mm at ``frequency`` [Hz],
+    the context's run length.
+    """
+    def run() -> Run:
+        from ..dynamics import HysteresisARX
+        from ..rig import ModelPlant
+
+        g1 = nominal("thesis-g1")
+        bw = nominal("thesis-g1-bw").boucwen
+        plant = ModelPlant(HysteresisARX(g1, bw, alpha=alpha), y0=95.0, u_min=0.0, u_max=0.3)
+        ctrl = ctl.MPC(g1, Hp=5, Hu=5, Q=1.0, R=0.1, u_min=0.0, u_max=0.3)
+        return simulate(plant, ctrl, Sine(95.0, 25.0, frequency), ctx.duration)
+    return ctx.memo(("5.7", float(alpha), float(frequency), ctx.duration), run)
+
+
+def model_one_step(ctx: Context, alpha: float) -> dict[str, Any]:
+    """Return the one-step estimation of printed G1 on G1 + Table 4.2 Bouc-Wen (Fig. 5.44).
+
+    Input ``p = 0.09 + 0.05 sin(2 pi 0.2 t)`` MPa over the context's run length, Ts 0.1 s:
+    ``t``, ``p``, the model plant's ``y``, G1's one-step ``yhat`` and the ``fit`` [%].
+    """
+    def run() -> dict[str, Any]:
+        from ..dynamics import HysteresisARX
+        from ..ident import compare, predict
+
+        g1 = nominal("thesis-g1")
+        bw = nominal("thesis-g1-bw").boucwen
+        t = np.arange(int(round(ctx.duration / 0.1))) * 0.1
+        p = 0.09 + 0.05 * np.sin(2 * math.pi * 0.2 * t)
+        y = np.asarray(HysteresisARX(g1, bw, alpha=alpha).simulate(p), dtype=float)
+        return {"t": t, "p": p, "y": y, "yhat": predict(g1, p, y, 1),
+                "fit": compare(g1, p, y, 1)}
+    return ctx.memo(("5.7 one-step", float(alpha), ctx.duration), run)
+
+
+#: cut-off of the oscillation index [Hz]: 10x the 0.1 Hz reference of Figs. 5.4-5.5
+OSCILLATION_CUTOFF = 1.0
+
+
+def oscillation_index(t: np.ndarray, e: np.ndarray, cutoff: float = OSCILLATION_CUTOFF) -> float:
+    """RMS [mm] of the part of the error ``e(t)`` above ``cutoff`` [Hz] (FFT, uniform ``t``)."""
+    e = np.asarray(e, dtype=float) - float(np.mean(e))
+    E = np.fft.rfft(e)
+    f = np.fft.rfftfreq(e.size, float(t[1] - t[0]))
+    E[f < cutoff] = 0.0
+    return float(np.sqrt(np.mean(np.fft.irfft(E, e.size) ** 2)))
+
+
 def label(name: str) -> str:
     """Return the description of controller ``name`` of :data:`CONTROLLERS`."""
     return CONTROLLERS[name][3]
@@ -218,7 +286,7 @@ def error_ratio(num: tuple[str, float], den: tuple[str, float], **kwargs: Any
     def measure(ctx: Context) -> Measured:
         a = mean_error(ctx, num[0], num[1], **kwargs)
         b = mean_error(ctx, den[0], den[1], **kwargs)
-        return Measured(a / b, {f"{num[0]}, {num[1]:g} kg [mm]": round(a, 3),
+        return Measured(safe_ratio(a, b), {f"{num[0]}, {num[1]:g} kg [mm]": round(a, 3),
                                 f"{den[0]}, {den[1]:g} kg [mm]": round(b, 3)})
     return measure
 
@@ -281,6 +349,26 @@ def staircase(ctx: Context, load: float = 0.0, cycles: int = 1) -> dict[str, Arr
         y, p = open_loop(ctx.rig(load_kg=load, Ts=0.1, mode="pressure"), p_cmd)
         return {"p_cmd": p_cmd, "p": p, "l": y}
     return ctx.memo(("staircase", float(load), int(cycles)), run)
+
+
+def hysteresis_fit(ctx: Context, load: float) -> Any:
+    """Return G1 + Bouc-Wen fitted on the staircase at ``load`` [kg] (the twin's G1 held).
+
+    :func:`mpc_muscle.ident.fit_hysteresis_arx` (n = 1, class I, output error) on the
+    measured pressure and displacement of :func:`staircase` (one cycle), G1 of
+    :func:`~mpc_muscle.thesis.twin_models.g1`; a :class:`~mpc_muscle.ident.BoucWenFit`.
+    """
+    def make() -> Any:
+        import warnings
+
+        from ..ident import fit_hysteresis_arx
+        from .twin_models import g1
+
+        d = staircase(ctx, load, 1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return fit_hysteresis_arx(d["p"], d["l"], g1(ctx), y0=float(d["l"][0]))
+    return ctx.memo(("bw-fit", float(load)), make)
 
 
 def level_ends(x: Array, cycles: int, hold: float = STAIR_HOLD, Ts: float = 0.1) -> Array:

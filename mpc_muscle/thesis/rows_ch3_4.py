@@ -3,17 +3,16 @@
 from __future__ import annotations
 
 import math
-import warnings
 from typing import Any
 
 import numpy as np
 
-from ..ident import fit_hysteresis_arx
-from .card import Claim, Measured, Row, above, below, time_constant
+from .card import Claim, Measured, Row, above, below, safe_ratio, time_constant
 from .context import Context
 from .protocols import (
     LEVELS,
     STAIR_HOLD,
+    hysteresis_fit,
     level_ends,
     loop_width,
     staircase,
@@ -83,7 +82,7 @@ def _isometric(ctx: Context, length: float) -> dict[str, Any]:
 def _force_ratio(ctx: Context) -> Measured:
     forces = [float(np.mean(_isometric(ctx, L)["force"][-100:])) for L in ISOMETRIC]
     decreasing = all(b < a for a, b in zip(forces, forces[1:]))
-    return Measured(forces[-1] / forces[0], {"lengths [mm]": list(ISOMETRIC),
+    return Measured(safe_ratio(forces[-1], forces[0]), {"lengths [mm]": list(ISOMETRIC),
                                              "force [N]": [round(v, 2) for v in forces],
                                              "decreasing": decreasing})
 
@@ -132,19 +131,9 @@ def _rms(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 
-def _bw_fit(ctx: Context, load: float) -> Any:
-    """G1 + Bouc-Wen fitted on the staircase at ``load`` [kg], G1 (the twin's) held."""
-    def make() -> Any:
-        d = _stair(ctx, load)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return fit_hysteresis_arx(d["p"], d["l"], g1(ctx), y0=float(d["l"][0]))
-    return ctx.memo(("bw-fit", float(load)), make)
-
-
 def _bw_error(ctx: Context, fit_load: float, on_load: float) -> float:
     d = _stair(ctx, on_load)
-    y = _bw_fit(ctx, fit_load).model.simulate(d["p"], y0=float(d["l"][0]))
+    y = hysteresis_fit(ctx, fit_load).model.simulate(d["p"], y0=float(d["l"][0]))
     return _rms(y, d["l"])
 
 
@@ -152,7 +141,8 @@ def _loop_width(ctx: Context) -> Measured:
     d = _stair(ctx, 0.0)
     width = loop_width(level_ends(d["l"], 1)[0])
     span = float(np.ptp(d["l"]))
-    return Measured(width / span, {"width [mm]": round(width, 2), "range [mm]": round(span, 2),
+    return Measured(safe_ratio(width, span), {"width [mm]": round(width, 2),
+                                              "range [mm]": round(span, 2),
                                    "Table 4.2 model's width [mm]":
                                        round(_thesis_loop_width(), 2)})
 
@@ -171,7 +161,8 @@ def _repeat(ctx: Context) -> Measured:
     ends = level_ends(d["l"], cycles)
     diff = float(np.max(np.abs(np.diff(ends[1:], axis=0))))
     span = float(np.ptp(d["l"]))
-    return Measured(diff / span, {"cycles": cycles, "largest difference [mm]": round(diff, 3),
+    return Measured(safe_ratio(diff, span), {"cycles": cycles,
+                                             "largest difference [mm]": round(diff, 3),
                                   "range [mm]": round(span, 2),
                                   "loop width per cycle [mm]":
                                       [round(loop_width(e), 2) for e in ends]})
@@ -180,15 +171,15 @@ def _repeat(ctx: Context) -> Measured:
 def _overshoot(ctx: Context) -> Measured:
     d = _stair(ctx, 0.0)
     y_lin = g1(ctx).simulate(d["p"], y0=float(d["l"][0]), u0=float(d["p"][0]))
-    y_bw = _bw_fit(ctx, 0.0).model.simulate(d["p"], y0=float(d["l"][0]))
+    y_bw = hysteresis_fit(ctx, 0.0).model.simulate(d["p"], y0=float(d["l"][0]))
     top = float(d["l"].max())
-    return Measured(float(np.max(y_lin)) / top,
+    return Measured(safe_ratio(float(np.max(y_lin)), top),
                     {"G1 max [mm]": round(float(np.max(y_lin)), 1), "rig max [mm]": round(top, 1),
                      "G1 + BW fit max / rig max": round(float(np.max(y_bw)) / top, 3)})
 
 
 def _weight(ctx: Context, load: float) -> Measured:
-    f = _bw_fit(ctx, load)
+    f = hysteresis_fit(ctx, load)
     return Measured(1.0 - f.params["alpha"],
                     {**{k: round(v, 5) for k, v in f.params.items()},
                      "fit [%]": round(f.fit_percent, 2), "class": f.bibo_class})
@@ -196,12 +187,13 @@ def _weight(ctx: Context, load: float) -> Measured:
 
 def _degrades(ctx: Context) -> Measured:
     e0, e35 = _bw_error(ctx, 0.0, 0.0), _bw_error(ctx, 0.0, 3.5)
-    return Measured(e35 / e0, {"RMS 0 kg [mm]": round(e0, 2), "RMS 3.5 kg [mm]": round(e35, 2)})
+    return Measured(safe_ratio(e35, e0), {"RMS 0 kg [mm]": round(e0, 2),
+                                          "RMS 3.5 kg [mm]": round(e35, 2)})
 
 
 def _refit(ctx: Context, on_load: float) -> Measured:
     e_re, e_nl = _bw_error(ctx, 3.5, on_load), _bw_error(ctx, 0.0, on_load)
-    return Measured(e_re / e_nl, {"RMS 3.5 kg refit [mm]": round(e_re, 2),
+    return Measured(safe_ratio(e_re, e_nl), {"RMS 3.5 kg refit [mm]": round(e_re, 2),
                                   "RMS no-load model [mm]": round(e_nl, 2)})
 
 

@@ -2,21 +2,20 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
-import numpy as np
-
-from ..configs import nominal
-from ..controllers import MPC
-from ..dynamics import HysteresisARX
 from ..ident import compare
-from ..references import Sine
-from ..rig import ModelPlant
-from ..sim import simulate
-from .card import Measured, Row, above, below, between, time_constant
+from .card import Measured, Row, above, below, between, safe_ratio, time_constant
 from .context import Context
-from .protocols import error_ratio, label, mean_error, metrics
+from .protocols import (
+    error_ratio,
+    label,
+    mean_error,
+    mean_error_of,
+    metrics,
+    model_one_step,
+    model_plant_loop,
+)
 from .registry import register
 from .twin_models import record, twin
 
@@ -52,14 +51,14 @@ def _fit(name: str, horizon: int) -> Any:
 def _frequency_ratio(ctx: Context) -> Measured:
     e3 = mean_error(ctx, "AMPC", 3.5, frequency=0.3)
     e5 = mean_error(ctx, "AMPC", 3.5, frequency=0.5)
-    return Measured(e5 / e3, {"0.3 Hz [mm]": round(e3, 3), "0.5 Hz [mm]": round(e5, 3)})
+    return Measured(safe_ratio(e5, e3), {"0.3 Hz [mm]": round(e3, 3), "0.5 Hz [mm]": round(e5, 3)})
 
 
 def _points(ctx: Context) -> Measured:
     a, b = mean_error(ctx, "MPC-1pt G3 Hp5", 0.0), mean_error(ctx, "MPC", 0.0)
     a1 = mean_error(ctx, "MPC-1pt G3 Hp5", 0.0, frequency=0.1)
     b1 = mean_error(ctx, "MPC", 0.0, frequency=0.1)
-    return Measured(a / b, {"one point Hp 5, 0.2 Hz [mm]": round(a, 3),
+    return Measured(safe_ratio(a, b), {"one point Hp 5, 0.2 Hz [mm]": round(a, 3),
                             "five points, 0.2 Hz [mm]": round(b, 3),
                             "ratio at 0.1 Hz (Fig. 5.25)": round(a1 / b1, 3),
                             "one point Hp 4, 0.2 Hz [mm]":
@@ -70,7 +69,7 @@ def _hp(ctx: Context) -> Measured:
     a, b = mean_error(ctx, "MPC", 0.0), mean_error(ctx, "MPC Hp4", 0.0)
     a1, b1 = (mean_error(ctx, "MPC", 0.0, frequency=0.1),
               mean_error(ctx, "MPC Hp4", 0.0, frequency=0.1))
-    return Measured(a / b, {"Hp 5 [mm]": round(a, 3), "Hp 4 [mm]": round(b, 3),
+    return Measured(safe_ratio(a, b), {"Hp 5 [mm]": round(a, 3), "Hp 4 [mm]": round(b, 3),
                             "ratio at 0.1 Hz": round(a1 / b1, 3)})
 
 
@@ -85,42 +84,18 @@ def _best_under_load(ctx: Context) -> Measured:
                                            round(mean_error(ctx, "AMPC forgetting", 3.5), 3)})
 
 
-# --- section 5.7: the thesis's own models against each other (independent of the rig) --------
-def _model_plant_run(alpha: float, frequency: float, duration: float) -> Any:
-    g1 = nominal("thesis-g1")
-    bw = nominal("thesis-g1-bw").boucwen
-    plant = ModelPlant(HysteresisARX(g1, bw, alpha=alpha), y0=95.0, u_min=0.0, u_max=0.3)
-    ctrl = MPC(g1, Hp=5, Hu=5, Q=1.0, R=0.1, u_min=0.0, u_max=0.3)
-    return simulate(plant, ctrl, Sine(95.0, 25.0, frequency), duration)
-
-
-def _model_error(ctx: Context, alpha: float, frequency: float) -> float:
-    run = ctx.memo(("5.7", alpha, frequency, ctx.duration),
-                   lambda: _model_plant_run(alpha, frequency, ctx.duration))
-    return float(run.metrics(skip=ctx.skip)["mean_abs_error"])
-
-
-def _one_step_fit(alpha: float, duration: float) -> float:
-    g1 = nominal("thesis-g1")
-    bw = nominal("thesis-g1-bw").boucwen
-    t = np.arange(int(round(duration / 0.1))) * 0.1
-    p = 0.09 + 0.05 * np.sin(2 * math.pi * 0.2 * t)
-    y = np.asarray(HysteresisARX(g1, bw, alpha=alpha).simulate(p), dtype=float)
-    return compare(g1, p, y, 1)
-
-
 def _alpha_fit(ctx: Context) -> Measured:
-    f1, f935 = _one_step_fit(1.0, ctx.duration), _one_step_fit(0.935, ctx.duration)
-    return Measured(f935 / f1, {"one-step fit, alpha 1 [%]": round(f1, 2),
+    f1 = model_one_step(ctx, 1.0)["fit"]
+    f935 = model_one_step(ctx, 0.935)["fit"]
+    return Measured(safe_ratio(f935, f1), {"one-step fit, alpha 1 [%]": round(f1, 2),
                                 "one-step fit, alpha 0.935 [%]": round(f935, 2)})
 
 
 def _frequency_over_alpha(ctx: Context) -> Measured:
-    e_a1 = _model_error(ctx, 1.0, 0.2)
-    e_02 = _model_error(ctx, 0.935, 0.2)
-    e_05 = _model_error(ctx, 0.935, 0.5)
+    e_a1, e_02, e_05 = (mean_error_of(model_plant_loop(ctx, a, f), ctx)
+                        for a, f in ((1.0, 0.2), (0.935, 0.2), (0.935, 0.5)))
     d_alpha, d_freq = abs(e_02 - e_a1), abs(e_05 - e_02)
-    return Measured(d_freq / d_alpha if d_alpha > 0 else math.inf,
+    return Measured(safe_ratio(d_freq, d_alpha),
                     {"alpha 1, 0.2 Hz [mm]": round(e_a1, 3), "alpha 0.935, 0.2 Hz [mm]":
                      round(e_02, 3), "alpha 0.935, 0.5 Hz [mm]": round(e_05, 3)})
 
@@ -145,7 +120,7 @@ def _onoff(name: str, key: str) -> Any:
 def _onoff_ratio(metric: str) -> Any:
     def measure(ctx: Context) -> Measured:
         a, b = metrics(ctx, "OnOff twin-g4-bw"), metrics(ctx, "relay")
-        return Measured(float(a[metric]) / float(b[metric]),
+        return Measured(safe_ratio(float(a[metric]), float(b[metric])),
                         {f"predictive {metric}": round(float(a[metric]), 3),
                          f"relay {metric}": round(float(b[metric]), 3),
                          "window [s]": f"{ctx.skip:g} .. {ctx.duration:g}"})
@@ -155,7 +130,7 @@ def _onoff_ratio(metric: str) -> Any:
 def _bw_better(ctx: Context) -> Measured:
     a, b = mean_error(ctx, "OnOff twin-g4-bw"), mean_error(ctx, "OnOff twin-g4")
     printed = mean_error(ctx, "OnOff thesis-g4")
-    return Measured(a / b, {"twin-g4-bw [mm]": round(a, 3), "twin-g4 [mm]": round(b, 3),
+    return Measured(safe_ratio(a, b), {"twin-g4-bw [mm]": round(a, 3), "twin-g4 [mm]": round(b, 3),
                             "printed G4 about 95 mm [mm]": round(printed, 3)})
 
 

@@ -7,20 +7,22 @@ from collections.abc import Callable
 import numpy as np
 
 from ..references import Sine
-from .card import Measured, Row, above, above_row, below, between
+from .card import Measured, Row, above, above_row, below, between, safe_ratio
 from .context import Context
 from .protocols import (
+    OSCILLATION_CUTOFF,
     closed_loop,
     crossing_speed,
     error_ratio,
     label,
     mean_error,
     metrics,
+    oscillation_index,
     valve_step,
 )
 from .registry import register
 
-__all__ = ["oscillation_index"]
+__all__: list[str] = []
 
 TABLE_5_2 = "studies/table_5_2_pi_vs_mpc.py"
 PI_STUDY = "studies/pi_ts_and_load.py"
@@ -34,8 +36,6 @@ SINE = ("thesis sine 0.2 Hz, 25 mm about 95 mm (75 mm under 3.5 kg: section 5.6.
         "states no offset under load: assumption)")
 RUN = "runs of the context's length (30 s, quick 20 s), seed 1, mean abs error of the true " \
       "displacement after 5 s"
-#: cut-off of the oscillation index [Hz]: 10x the 0.1 Hz reference of Figs. 5.4-5.5
-OSCILLATION_CUTOFF = 1.0
 
 
 Measure = Callable[[Context], Measured]
@@ -54,17 +54,8 @@ def _speeds(ctx: Context) -> Measured:
     down = valve_step(ctx, -10.0, duration=5.0, start=(10.0, 10.0))
     vc = crossing_speed(up["t"], up["l"], up["v"], 75.0)
     ve = crossing_speed(down["t"], down["l"], down["v"], 75.0)
-    return Measured(vc / ve, {"contraction at 75 mm [mm/s]": round(vc, 2),
+    return Measured(safe_ratio(vc, ve), {"contraction at 75 mm [mm/s]": round(vc, 2),
                               "extension at 75 mm [mm/s]": round(ve, 2)})
-
-
-def oscillation_index(t: np.ndarray, e: np.ndarray, cutoff: float = OSCILLATION_CUTOFF) -> float:
-    """RMS [mm] of the part of the error ``e(t)`` above ``cutoff`` [Hz] (FFT, uniform ``t``)."""
-    e = np.asarray(e, dtype=float) - float(np.mean(e))
-    E = np.fft.rfft(e)
-    f = np.fft.rfftfreq(e.size, float(t[1] - t[0]))
-    E[f < cutoff] = 0.0
-    return float(np.sqrt(np.mean(np.fft.irfft(E, e.size) ** 2)))
 
 
 def _oscillation(ctx: Context) -> Measured:
@@ -73,7 +64,7 @@ def _oscillation(ctx: Context) -> Measured:
         run = closed_loop(ctx, "PI", load, frequency=0.1)
         sel = run.t >= ctx.skip
         out.append(oscillation_index(run.t[sel], run.error[sel]))
-    return Measured(out[1] / out[0], {"index 0 kg [mm]": round(out[0], 4),
+    return Measured(safe_ratio(out[1], out[0]), {"index 0 kg [mm]": round(out[0], 4),
                                       "index 3.5 kg [mm]": round(out[1], 4)})
 
 
@@ -84,8 +75,10 @@ def _mrac_ranges(ctx: Context) -> Measured:
         if run.theta is None:
             raise RuntimeError("the MRAC run recorded no parameter estimates")
         ranges.append(np.ptp(run.theta[run.t >= ctx.skip], axis=0))
-    r = ranges[1] / ranges[0]
-    return Measured(float(np.exp(np.mean(np.log(r)))),
+    with np.errstate(divide="ignore", invalid="ignore"):   # a short run: no fluctuation
+        r = ranges[1] / ranges[0]
+        mean = float(np.exp(np.mean(np.log(r))))
+    return Measured(mean,
                     {"range ratio per parameter (a1, a2, b1, b2)": [round(float(x), 3)
                                                                    for x in r]})
 

@@ -23,7 +23,7 @@ from ..estimation import (
 )
 from ..references import Sine
 from ..sim import simulate
-from .card import Measured, Row, below, between
+from .card import Measured, Row, below, between, safe_ratio
 from .context import Context
 from .protocols import DELAY, SINE_6_4_3, closed_loop, single_meter_method_ii
 from .registry import register
@@ -81,12 +81,12 @@ def _method_ii(load: float) -> Any:
         span = float(l[-1] - l[0])
         pair = FlowDisplacementEstimator(meter="lag", tau=DELAY, use_outlet=True, l_init=l0)
         e_pair = estimate_series(pair, d["m"])
-        return Measured(float(np.sqrt(np.mean((est - delayed) ** 2))) / span,
+        return Measured(safe_ratio(float(np.sqrt(np.mean((est - delayed) ** 2))), span),
                         {"contraction in 0 .. 2.5 s [mm]": round(span, 2),
-                         "RMS vs undelayed / contraction": round(float(np.sqrt(np.mean(
-                             (est - l) ** 2))) / span, 4),
-                         "compensated pair, RMS vs undelayed / contraction": round(float(
-                             np.sqrt(np.mean((e_pair - l) ** 2))) / span, 4),
+                         "RMS vs undelayed / contraction": round(safe_ratio(
+                             float(np.sqrt(np.mean((est - l) ** 2))), span), 4),
+                         "compensated pair, RMS vs undelayed / contraction": round(safe_ratio(
+                             float(np.sqrt(np.mean((e_pair - l) ** 2))), span), 4),
                          "time [s]": round(float(t[-1]), 2)})
     return measure
 
@@ -100,7 +100,9 @@ def _sensorless_constant(ctx: Context) -> Measured:
     r = ctx.memo(("fig6.11",), run)
     last = r.t >= r.t[-1] - 1.0
     true, est = float(np.mean(r.true[last])), float(np.mean(_signal(r, "estimate")[last]))
-    return Measured(true / est, {"true [mm]": round(true, 2), "estimate [mm]": round(est, 2)})
+    return Measured(safe_ratio(true, est), {"true [mm]": round(true, 2),
+                                            "estimate [mm]": round(est, 2),
+                                            "reference [mm]": 100.0})
 
 
 def _pressure_same(ctx: Context) -> Measured:
@@ -109,7 +111,7 @@ def _pressure_same(ctx: Context) -> Measured:
     sel = a.t >= ctx.skip
     dp = float(np.mean(np.abs(_signal(b, "pressure")[sel] - _signal(a, "pressure")[sel])))
     p0 = float(np.mean(_signal(a, "pressure")[sel]))
-    return Measured(dp / p0, {"mean pressure 0 kg [MPa]": round(p0, 4),
+    return Measured(safe_ratio(dp, p0), {"mean pressure 0 kg [MPa]": round(p0, 4),
                               "mean pressure 3.5 kg [MPa]": round(float(np.mean(
                                   _signal(b, "pressure")[sel])), 4)})
 
@@ -139,7 +141,7 @@ def _single_valued(ctx: Context) -> Measured:
     v = np.gradient(r.true, r.t)
     g_v = loop_gap(vol[sel], r.measured[sel], v[sel])
     g_p = loop_gap(_signal(r, "pressure")[sel], r.measured[sel], v[sel])
-    return Measured(g_v / g_p, {"gap vs volume [mm]": round(g_v, 3),
+    return Measured(safe_ratio(g_v, g_p), {"gap vs volume [mm]": round(g_v, 3),
                                 "gap vs pressure [mm]": round(g_p, 3)})
 
 
@@ -157,7 +159,7 @@ def _modified_error(ctx: Context) -> Measured:
     sel = r.t >= ctx.skip
     e = estimate_series(est, _readings(r)) - r.true
     span = float(np.ptp(r.true[sel]))
-    return Measured(float(np.mean(np.abs(e[sel]))) / span,
+    return Measured(safe_ratio(float(np.mean(np.abs(e[sel]))), span),
                     {"mean abs estimate error [mm]": round(float(np.mean(np.abs(e[sel]))), 3),
                      "displacement range [mm]": round(span, 2),
                      "coefficients (d1, d2, d3)": [round(c, 5) for c in est.coefficients]})
@@ -172,7 +174,7 @@ def _sensorless(load: float) -> Any:
         a = on_est.metrics(ctx.skip)["mean_abs_error"]
         b = on_pot.metrics(ctx.skip)["mean_abs_error"]
         sel = on_est.t >= ctx.skip
-        return Measured(a / b, {"on the estimate [mm]": round(a, 3),
+        return Measured(safe_ratio(a, b), {"on the estimate [mm]": round(a, 3),
                                 "on the potentiometer [mm]": round(b, 3),
                                 "estimate error [mm]": round(float(np.mean(np.abs(
                                     _signal(on_est, "estimate")[sel] - on_est.true[sel]))), 3)})

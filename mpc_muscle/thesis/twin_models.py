@@ -71,20 +71,20 @@ def _r(x: float) -> float:
 
 
 def record(ctx: Context, Ts: float, valves: str, seed: int | None = None,
-           bits: int = BITS) -> dict[str, Array]:
+           bits: int = BITS, bit: float = BIT) -> dict[str, Array]:
     """Return the identification record: PRBS ``u`` [V], measured ``l`` [mm], ``p`` [MPa].
 
-    ``bits`` bits of :data:`BIT` s at ``Ts``, levels +-10 V, from rest, no load; ``seed``
-    (default the context's) seeds the PRBS and the sensor noise.
+    ``bits`` bits of ``bit`` s (default :data:`BIT`) at ``Ts``, levels +-10 V, from rest, no
+    load; ``seed`` (default the context's) seeds the PRBS and the sensor noise.
     """
     sd = ctx.seed if seed is None else int(seed)
 
     def run() -> dict[str, Array]:
-        bp = int(round(BIT / Ts))
+        bp = max(1, int(round(bit / Ts)))
         u = prbs(bits * bp, bit_period=bp, levels=(-10.0, 10.0), seed=sd)
         y, p = open_loop(ctx.rig(Ts=Ts, valves=valves, seed=sd), u)
         return {"u": u, "l": y, "p": p}
-    return ctx.memo(("prbs", Ts, valves, sd, bits), run)
+    return ctx.memo(("prbs", Ts, valves, sd, bits, float(bit)), run)
 
 
 def _rounded_arx(model: ARX, name: str) -> ARX:
