@@ -111,6 +111,26 @@ def preview_length(controller: Any) -> int:
     return 1
 
 
+def _reference_array(r: Any) -> NDArray[np.float64]:
+    """Return ``r`` as a flat float array; ``ValueError`` naming ``r`` unless real numbers.
+
+    Text (``"x"``, also ``"95"``), bytes, booleans, complex numbers, ``None``, dicts and
+    ragged lists are refused with what was given, not converted.
+    """
+    try:
+        raw = np.asarray(r)
+        kind = raw.dtype.kind
+        ok = kind in "iuf" or (kind == "O" and all(
+            isinstance(v, numbers.Real) and not isinstance(v, bool) for v in raw.ravel()))
+        if ok:
+            return np.atleast_1d(raw.astype(float)).ravel()
+    except (TypeError, ValueError, OverflowError):
+        pass
+    shown = repr(r) if len(repr(r)) <= 60 else repr(r)[:57] + "..."
+    raise ValueError(f"r must be a real number [mm] or a sequence of them (the preview "
+                     f"r(k+1) .. r(k+H)), got {shown}")
+
+
 def reference_preview(r: ArrayLike | float, H: int) -> NDArray[np.float64]:
     """Return the preview ``r(k+1) .. r(k+H)`` as an array of length ``H`` [mm].
 
@@ -118,7 +138,7 @@ def reference_preview(r: ArrayLike | float, H: int) -> NDArray[np.float64]:
     longer one is truncated. Non-finite entries raise ``ValueError`` (a reference is the
     user's input, not a measurement).
     """
-    a = np.atleast_1d(np.asarray(r, dtype=float)).ravel()
+    a = _reference_array(r)
     if a.size == 0:
         raise ValueError("r must contain at least one reference value [mm]")
     if not np.all(np.isfinite(a)):
@@ -139,7 +159,8 @@ def reference_first(r: ArrayLike | float) -> float:
     tr = type(r)
     if tr is float:
         v = r
-    elif tr is np.ndarray and r.ndim == 1 and r.shape[0] > 0:  # type: ignore[union-attr]
+    elif (tr is np.ndarray and r.ndim == 1 and r.shape[0] > 0  # type: ignore[union-attr]
+          and r.dtype.kind == "f"):  # type: ignore[union-attr]
         v = float(r[0])  # type: ignore[index, arg-type]
     else:
         return float(reference_preview(r, 1)[0])
@@ -160,7 +181,8 @@ def reference_into(out: NDArray[np.float64], r: ArrayLike | float) -> None:
         if not math.isfinite(r):  # type: ignore[arg-type]
             reference_preview(r, H)  # raises, naming r
         out[:] = r
-    elif tr is np.ndarray and r.ndim == 1 and r.shape[0] >= H:  # type: ignore[union-attr]
+    elif (tr is np.ndarray and r.ndim == 1 and r.shape[0] >= H  # type: ignore[union-attr]
+          and r.dtype.kind == "f"):  # type: ignore[union-attr]
         out[:] = r[:H]  # type: ignore[index]
         if not math.isfinite(out.sum()):
             reference_preview(r, H)
