@@ -7,7 +7,13 @@ import json
 import pytest
 
 from mpc_muscle import cli
-from mpc_muscle.campaign import CONTROLLERS, INJECTED_KINDS, run_campaign, zero_excitation_rls
+from mpc_muscle.campaign import (
+    CONTROLLERS,
+    INJECTED_KINDS,
+    run_campaign,
+    served,
+    zero_excitation_rls,
+)
 from mpc_muscle.campaign.inject import MUST_DETECT
 
 
@@ -35,13 +41,38 @@ def test_every_kind_is_injected_and_counted_injected_and_detected(campaign_figur
     # definition)
     f = campaign_figures
     inj, det = f["faults_injected"], f["faults_detected"]
-    assert set(INJECTED_KINDS) | {"solver_failure"} <= set(inj)
-    for kind in sorted(MUST_DETECT) + ["solver_failure", "frozen"]:
+    assert set(INJECTED_KINDS) | {"solver_failure", "log_full"} <= set(inj)
+    for kind in sorted(MUST_DETECT) + ["solver_failure", "frozen", "log_full"]:
         assert det[kind] == inj[kind] > 0, kind
     assert 0 < det["spike_in_range"] <= inj["spike_in_range"]   # some are absorbed, harmless
     assert f["unplanned_faults"] == 0
     assert f["frozen_undetected_driven_periods"] == 0
     assert f["frozen_detection_s_max"] <= 1.0
+
+
+def test_late_samples_and_full_disks_are_injected_and_detected(campaign_figures):
+    # issue 23 item 17: a late reply (the sample of three periods ago with its own stamp) is a
+    # "stale" fault in its period, never a measurement; a full disk under the log is one
+    # log_error fault and the run returns its whole record. Before the loop's fixes:
+    # late_sample 0 of 18 detected; 2,740 log_error faults (one per line), 2,144 unplanned.
+    f = campaign_figures
+    assert f["faults_detected"]["late_sample"] == f["faults_injected"]["late_sample"] > 0
+    assert f["loop_faults"]["log_error"] == f["faults_injected"]["log_full"] > 0
+    assert f["log_failures_with_complete_record"] == f["faults_injected"]["log_full"]
+    assert f["log_failures_record_lost"] == 0
+
+
+@pytest.mark.skipif(not served.available(), reason="needs SIGSTOP")
+def test_a_stopped_rig_server_is_injected_and_detected():
+    # issue 23 item 17: the server process stopped (SIGSTOP) twice for 8 periods: each stop is
+    # detected as "stale", no controlled period used an old sample, the plant was not driven
+    # while the loop had no fresh sample, the late replies were discarded, and report() is
+    # the server's report
+    r = served.served_stall(300)
+    assert r["faults_injected"] == {"server_stop": 2} == r["faults_detected"]
+    assert r["controlled_on_old_samples"] == 0
+    assert r["plant_driven_without_fresh_sample"] == 0 and r["plant_driven_while_stopped"] == 0
+    assert r["late_replies_discarded"] >= 1 and r["report_is_a_report"] and r["recovered"]
 
 
 def test_zero_excitation_rls_bounded():
@@ -56,6 +87,8 @@ def test_cli_campaign_json(capsys):
     assert fig["commands_out_of_bounds"] == 0 and fig["commands_nonfinite"] == 0
     assert fig["wall_clock"]["Ts"] == 0.01
     assert "jitter_max_s" in fig["wall_clock"]
+    if served.available():       # the served run's stops counted with the rest, per kind
+        assert fig["faults_injected"]["server_stop"] == fig["faults_detected"]["server_stop"] == 2
 
 
 def test_cli_campaign_bad_steps(capsys):

@@ -17,7 +17,11 @@
   DAQP completion disabled, against a rectangle reference that saturates the input;
 * zero-excitation RLS: AMPC fed a constant measurement for ``rls_steps`` (default 1e5) steps;
 
-and once in real wall-clock time at Ts = 0.01 s (PI) for the deadline figures of this machine.
+and once in real wall-clock time at Ts = 0.01 s (PI) for the deadline figures of this machine,
+and once more in real time against the rig served from its own process
+(:mod:`~mpc_muscle.campaign.served`), which is stopped with SIGSTOP mid-run (``server_stop``:
+late replies, late writes). Every simulated-time run's log also fills the disk once
+(``log_full``): a ``log_error`` fault, the run goes on and returns its whole record.
 
 Each injected kind is counted as injected and as detected separately (a detection is a loop
 fault of the matching kind in the window, or the controller's own outlier test for an in-range
@@ -45,15 +49,18 @@ from ..experiments import thesis_sine
 from ..realtime import MonotonicClock, RealtimeLoop, RigIO, SimulatedClock
 from ..references import Rectangle
 from ..rig import VirtualRig
+from . import served
 from .inject import (
     INJECTED_KINDS,
     AdaptiveMPCNoExact,
     FaultyController,
     FaultyIO,
     FaultyReference,
+    FullDisk,
     MPCNoExact,
     RecordingPlant,
     fault_schedule,
+    log_failure_period,
     windows,
 )
 from .score import ScenarioResult, score
@@ -99,6 +106,7 @@ class CampaignResult:
     scenarios: list[ScenarioResult] = field(default_factory=list)
     rls: dict[str, Any] = field(default_factory=dict)
     wall: dict[str, Any] = field(default_factory=dict)
+    served: dict[str, Any] = field(default_factory=dict)
     wall_time: float = 0.0
 
     def figures(self) -> dict[str, Any]:
@@ -106,14 +114,17 @@ class CampaignResult:
         inj: dict[str, int] = {}
         det: dict[str, int] = {}
         loop: dict[str, int] = {}
-        for s in self.scenarios:
-            for src, dst in ((s.injected, inj), (s.detected, det), (s.faults, loop)):
+        counts = [(s.injected, s.detected, s.faults) for s in self.scenarios]
+        if self.served:
+            counts.append((self.served["faults_injected"], self.served["faults_detected"], {}))
+        for triple in counts:
+            for src, dst in zip(triple, (inj, det, loop)):
                 for k, v in src.items():
                     dst[k] = dst.get(k, 0) + v
         sts = [x for s in self.scenarios for x in s.steps_to_safe]
         rec = [(x, s.Ts) for s in self.scenarios for x in s.recovery_steps]
         steps = sum(s.steps for s in self.scenarios) + self.rls.get("steps", 0) \
-            + self.wall.get("steps", 0)
+            + self.wall.get("steps", 0) + self.served.get("steps", 0)
         return {
             "steps_run": int(steps),
             "loop_steps_simulated_time": int(sum(s.steps for s in self.scenarios)),
@@ -143,9 +154,14 @@ class CampaignResult:
             "recovery_steps_mean": float(np.mean([x for x, _ in rec])) if rec else 0.0,
             "recovery_time_max_s": float(max((x * ts for x, ts in rec), default=0.0)),
             "stop_policy_ok": all(s.stop_ok for s in self.scenarios if s.scenario == "stop"),
+            "log_failures_with_complete_record": int(sum(
+                1 for s in self.scenarios if s.log_error and s.complete)),
+            "log_failures_record_lost": int(sum(
+                1 for s in self.scenarios if s.log_error and not s.complete)),
             "load_step_kg": [0.0, LOAD_STEP_KG],
             "rls": self.rls,
             "wall_clock": self.wall,
+            "served": self.served,
             "campaign_wall_time_s": self.wall_time,
         }
 
@@ -159,14 +175,15 @@ def _scenario(name: str, label: str, Ts: float, valves: str, ctrl: Any, steps: i
         plant.load_schedule = {steps // 2: LOAD_STEP_KG}
     io = FaultyIO(RigIO(plant, clock, seed=seed), schedule)
     fc = FaultyController(ctrl, schedule, io, clock)
+    fail_at = log_failure_period(steps, schedule)
     loop = RealtimeLoop(io, fc, FaultyReference(reference, io, schedule), clock=clock,
-                        on_fault=on_fault)
+                        on_fault=on_fault, log=FullDisk(io, fail_at))
     try:
         run = loop.run(steps)
     finally:
         clock.close()
     return score(name, label, Ts, run, plant, schedule, on_fault, fc,
-                 getattr(ctrl, "injected_failures", 0))
+                 getattr(ctrl, "injected_failures", 0), log_fail_at=fail_at, steps=steps)
 
 
 def zero_excitation_rls(steps: int = 100_000, y: float = 95.0) -> dict[str, Any]:
@@ -253,12 +270,15 @@ def _scenario_task(task: tuple[str, str, int, int]) -> ScenarioResult:
 def run_campaign(steps: int = DEFAULT_STEPS, *, rls_steps: int = 100_000, wall_steps: int = 1000,
                  controllers: list[str] | None = None, policies: tuple[str, ...] =
                  ("hold-last", "retry", "stop"), seed: int = 1,
-                 progress: bool = False, jobs: int | None = None) -> CampaignResult:
+                 progress: bool = False, jobs: int | None = None,
+                 served_steps: int | None = None) -> CampaignResult:
     """Run the whole campaign (module docstring); ``steps`` periods per scenario (>= 100).
 
     ``jobs`` worker processes (default: the number of cores; 1 runs in this process) run the
     simulated-time scenarios and the RLS test; every scenario is deterministic, so the figures
-    do not depend on ``jobs``. The wall-clock section runs afterwards, alone.
+    do not depend on ``jobs``. The wall-clock sections run afterwards, alone: ``wall_steps``
+    periods in process, ``served_steps`` (default ``wall_steps``; 0 skips; at least 60
+    otherwise) against the rig server stopped mid-run (POSIX only).
     """
     n = positive_int("steps", steps, minimum=100)
     n_jobs = positive_int("jobs", (os.cpu_count() or 1) if jobs is None else jobs)
@@ -270,7 +290,10 @@ def run_campaign(steps: int = DEFAULT_STEPS, *, rls_steps: int = 100_000, wall_s
     res = CampaignResult()
     tasks = [(name, pol, n, seed) for name in names for pol in policies]
     tasks += [(name, "solver-failure", n, seed) for name in names if name in SOLVER_FAILURE]
-    bar = _bar(len(tasks) + bool(rls_steps) + bool(wall_steps), progress)
+    n_served = wall_steps if served_steps is None else served_steps
+    if n_served:
+        n_served = max(n_served, 60)      # room for the two stops
+    bar = _bar(len(tasks) + bool(rls_steps) + bool(wall_steps) + bool(n_served), progress)
     if n_jobs == 1:
         for task in tasks:
             res.scenarios.append(_scenario_task(task))
@@ -296,6 +319,9 @@ def run_campaign(steps: int = DEFAULT_STEPS, *, rls_steps: int = 100_000, wall_s
     if wall_steps:
         res.wall = wall_clock(wall_steps, seed=seed)
         bar.update(1)
+    if n_served and served.available():
+        res.served = served.served_stall(n_served, seed=seed)
+        bar.update(1)
     bar.close()
     res.wall_time = time.perf_counter() - t_start
     return res
@@ -311,6 +337,7 @@ def format_figures(fig: dict[str, Any]) -> str:
     """Return the figures as a text report."""
     w = fig["wall_clock"]
     r = fig["rls"]
+    sv = fig.get("served", {})
     lines = [
         f"fault-injection campaign: {fig['scenarios']} scenarios, controllers "
         f"{', '.join(fig['controllers'])}",
@@ -334,6 +361,8 @@ def format_figures(fig: dict[str, Any]) -> str:
         f"recovery after the fault clears    max {fig['recovery_steps_max']} steps "
         f"({fig['recovery_time_max_s']:.3f} s), mean {fig['recovery_steps_mean']:.2f} steps",
         f"stop policy ends in safe state     {'yes' if fig['stop_policy_ok'] else 'NO'}",
+        f"log disk full: record returned     {fig['log_failures_with_complete_record']} runs "
+        f"(lost: {fig['log_failures_record_lost']})",
         f"load step                          {fig['load_step_kg'][0]:g} -> "
         f"{fig['load_step_kg'][1]:g} kg at mid-run",
     ]
@@ -350,5 +379,14 @@ def format_figures(fig: dict[str, Any]) -> str:
             f"{w['jitter_max_s'] * 1e3:.3f} ms (std {w['jitter_std_s'] * 1e3:.3f} ms), "
             f"lateness p99 {w['lateness_p99_s'] * 1e3:.3f} ms, compute median "
             f"{w['compute_median_s'] * 1e6:.0f} us")
+    if sv:
+        lines.append(
+            f"served rig stopped {sv['faults_injected']['server_stop']} x {sv['stop_periods']} "
+            f"periods: detected {sv['faults_detected']['server_stop']}, controlled on old "
+            f"samples {sv['controlled_on_old_samples']}, plant driven without a fresh sample "
+            f"{sv['plant_driven_without_fresh_sample']}, late replies discarded "
+            f"{sv['late_replies_discarded']}, late writes dropped {sv['late_writes_dropped']}, "
+            f"|r - y| {sv['tracking_error_before_mm']:.2f} mm before, "
+            f"{sv['tracking_error_after_mm']:.2f} mm after")
     lines.append(f"campaign wall time                 {fig['campaign_wall_time_s']:.1f} s")
     return "\n".join(lines)

@@ -5,12 +5,18 @@ and is detected by the loop faults of :data:`DETECTED_BY` -- or, for ``spike_in_
 controller's own innovation test (``info.extra["outlier"]``). Kinds in :data:`MUST_DETECT`
 must put the rig in the safe state; the others (an in-range spike, a frozen value while the
 valves are idle) may pass undetected when they are harmless, and are counted both ways.
+``late_sample`` is a late reply: the sample of :data:`LATE_PERIODS` periods ago with its own
+time stamp (the loop must call it ``"stale"``). Besides the schedule, each run's log fills the
+disk once (:class:`FullDisk`, kind :data:`LOG_FULL`: a ``log_error`` fault, the run goes on
+and returns its whole record).
 """
 
 from __future__ import annotations
 
+import errno
 import math
 import time
+from collections import deque
 from dataclasses import replace
 from typing import Any, cast
 
@@ -23,19 +29,21 @@ from ..realtime import RigIO, SimulatedClock
 from ..rig import Measurement, VirtualRig
 from ..valve_mode import ValveMode
 
-__all__ = ["DETECTED_BY", "INJECTED_KINDS", "MUST_DETECT", "FaultyController", "FaultyIO",
-           "FaultyReference", "RecordingPlant", "exact_disabled", "fault_schedule", "windows"]
+__all__ = ["DETECTED_BY", "INJECTED_KINDS", "LOG_FULL", "MUST_DETECT", "FaultyController",
+           "FaultyIO", "FaultyReference", "FullDisk", "RecordingPlant", "exact_disabled",
+           "fault_schedule", "log_failure_period", "windows"]
 
 #: injected kinds: measurement side, device and reference, controller side, process
-INJECTED_KINDS = ("nan", "inf", "-inf", "missing", "spike", "jump", "stuck", "spike_in_range",
-                  "frozen", "read_error", "write_error", "reference_error", "exception",
-                  "nan_command", "bound_command", "overrun", "stall", "gil_hold")
+INJECTED_KINDS = ("nan", "inf", "-inf", "missing", "spike", "jump", "stuck", "late_sample",
+                  "spike_in_range", "frozen", "read_error", "write_error", "reference_error",
+                  "exception", "nan_command", "bound_command", "overrun", "stall", "gil_hold")
 #: loop fault kinds that count as detecting each injected kind
 DETECTED_BY: dict[str, frozenset[str]] = {
     "nan": frozenset({"nonfinite"}), "inf": frozenset({"nonfinite"}),
     "-inf": frozenset({"nonfinite"}), "missing": frozenset({"missing"}),
     "spike": frozenset({"out_of_range"}), "jump": frozenset({"jump"}),
-    "stuck": frozenset({"stale"}), "spike_in_range": frozenset({"jump"}),
+    "stuck": frozenset({"stale"}), "late_sample": frozenset({"stale"}),
+    "spike_in_range": frozenset({"jump"}),
     "frozen": frozenset({"stuck"}), "read_error": frozenset({"read_error"}),
     "write_error": frozenset({"write_error"}), "reference_error": frozenset({"reference_error"}),
     "exception": frozenset({"controller_exception"}),
@@ -52,6 +60,10 @@ SPIKE_IN_RANGE = 35.0
 STALL = 0.15
 #: controller computation of an "overrun" / GIL hold [periods]
 OVERRUN_PERIODS = 1.5
+#: age of a "late_sample" [periods]
+LATE_PERIODS = 3
+#: the log's disk fills up (once per run, at :func:`log_failure_period`)
+LOG_FULL = "log_full"
 
 
 def exact_disabled(cls: type) -> type:
@@ -156,6 +168,12 @@ class FaultyIO:
         self._last: Any = None
         self._frozen: float | None = None
         self._sign = 1.0
+        self._history: deque[Any] = deque(maxlen=LATE_PERIODS + 1)   # the last reads
+
+    @property
+    def sample_time_origin(self) -> float | None:
+        """The wrapped device's: clock time [s] of ``measurement.t = 0``."""
+        return self.io.sample_time_origin
 
     def period(self) -> int:
         """Return the index of the current period on the clock, ``floor((now - t0) / Ts)``."""
@@ -175,6 +193,9 @@ class FaultyIO:
         # RigIO.read() starts the device if it has not been, so it returns a Measurement
         m = cast(Measurement, self.io.read())
         kind = self.schedule.get(self.period(), "")
+        self._history.append(m)
+        if kind == "late_sample":
+            return self._history[0]                 # a late reply: then's sample and stamp
         if kind != "stuck":
             self._last = m
         if kind != "frozen":
@@ -211,6 +232,28 @@ class FaultyIO:
     def safe_state(self) -> None:
         """Command the safe state (0 V / ``ValveMode.KEEP``) on the wrapped device."""
         self.io.safe_state()
+
+
+class FullDisk:
+    """A log file whose disk is full from period ``fail_at`` on (``OSError`` ENOSPC).
+
+    Lines before that are counted (``lines``) and dropped; the period is the device's
+    (``io.period()``).
+    """
+
+    def __init__(self, io: FaultyIO, fail_at: int | None) -> None:
+        self.io, self.fail_at = io, fail_at
+        self.lines = 0
+
+    def write(self, text: str) -> int:
+        """Take one log line; ``OSError`` (no space left) from period ``fail_at`` on."""
+        if self.fail_at is not None and self.io.period() >= self.fail_at:
+            raise OSError(errno.ENOSPC, "No space left on device (injected)")
+        self.lines += 1
+        return len(text)
+
+    def flush(self) -> None:
+        """Nothing to flush (the lines are not kept)."""
 
 
 class FaultyReference:
@@ -305,6 +348,18 @@ def fault_schedule(steps: int, Ts: float, kinds: tuple[str, ...] = INJECTED_KIND
         j += n + sp
         i += 1
     return out
+
+
+def log_failure_period(steps: int, schedule: dict[int, str], margin: int = 8) -> int | None:
+    """Return the period, near 80 % of the run, at which the log's disk fills up.
+
+    The first from there with no scheduled fault within ``margin`` periods (its log_error
+    fault stays apart from the others); None when there is none.
+    """
+    for j in range(int(0.8 * steps), steps - margin):
+        if not any(d in schedule for d in range(j - margin, j + margin + 1)):
+            return j
+    return None
 
 
 def windows(schedule: dict[int, str]) -> list[tuple[int, int, str]]:

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..realtime import RealtimeRun
-from .inject import DETECTED_BY, MUST_DETECT, FaultyController, RecordingPlant, windows
+from .inject import DETECTED_BY, LOG_FULL, MUST_DETECT, FaultyController, RecordingPlant, windows
 
 __all__ = ["ScenarioResult", "score"]
 
@@ -26,7 +26,9 @@ class ScenarioResult:
     when a loop fault of the matching kind, or the controller's own outlier test, falls in
     it); ``faults`` counts the loop's fault records by their kind. ``steps_to_safe`` and
     ``plant_unsafe`` cover the kinds that must be detected; ``frozen_driven`` counts periods
-    the valves were driven during undetected frozen readings.
+    the valves were driven during undetected frozen readings. ``complete``: the record holds
+    every period it ran (all ``steps`` unless the policy stopped it), also after a log failure
+    (``log_error``, ``log_lines_lost``).
     """
 
     controller: str
@@ -47,6 +49,9 @@ class ScenarioResult:
     frozen_latency: list[int]
     unplanned_faults: int
     deadline: dict[str, float]
+    complete: bool = True
+    log_error: str = ""
+    log_lines_lost: int = 0
 
 
 def _detected(kind: str, first: int, last: int, fault_k: dict[int, set[str]],
@@ -145,10 +150,26 @@ def _score_solver(tally: _Tally, run: RealtimeRun, plant: RecordingPlant,
     tally.recovery.extend(b - a + 1 for a, b in run.recoveries)
 
 
+def _score_log(tally: _Tally, run: RealtimeRun, fail_at: int | None, last_k: int) -> None:
+    """Add the log's full disk from period ``fail_at`` (detected: a log_error fault then)."""
+    if fail_at is None or fail_at > last_k:
+        return
+    tally.injected[LOG_FULL] = 1
+    window = range(fail_at, fail_at + _GRACE + 1)
+    if any(f.kind == "log_error" and f.k in window for f in run.faults):
+        tally.detected[LOG_FULL] = 1
+    tally.explained.update(window)
+
+
 def score(name: str, label: str, Ts: float, run: RealtimeRun, plant: RecordingPlant,
           schedule: dict[int, str], on_fault: str, ctrl: FaultyController | Any = None,
-          solver_injected: int = 0) -> ScenarioResult:
-    """Score one run (see :class:`ScenarioResult`)."""
+          solver_injected: int = 0, log_fail_at: int | None = None,
+          steps: int | None = None) -> ScenarioResult:
+    """Score one run (see :class:`ScenarioResult`).
+
+    ``log_fail_at``: the period the log's disk filled up in (None: it did not); ``steps``:
+    the periods asked for (default: those run).
+    """
     executed = {int(k): i for i, k in enumerate(run.k)}
     last_k = int(run.k[-1]) if run.k.size else -1
     fault_k = _fault_periods(run)
@@ -165,6 +186,7 @@ def score(name: str, label: str, Ts: float, run: RealtimeRun, plant: RecordingPl
     # solver failures: injected = OSQP failures with the exact completion disabled
     if solver_injected:
         _score_solver(tally, run, plant, solver_injected)
+    _score_log(tally, run, log_fail_at, last_k)
     stop_ok = True
     rec = tally.recovery
     if on_fault == "stop":
@@ -178,4 +200,6 @@ def score(name: str, label: str, Ts: float, run: RealtimeRun, plant: RecordingPl
         nonfinite=plant.nonfinite, steps_to_safe=tally.steps_to_safe, plant_unsafe=tally.unsafe,
         recovery_steps=rec, stopped=run.stopped, stop_ok=stop_ok,
         frozen_driven=tally.frozen_driven, frozen_latency=tally.frozen_latency,
-        unplanned_faults=unplanned, deadline=run.deadline_stats())
+        unplanned_faults=unplanned, deadline=run.deadline_stats(),
+        complete=run.stopped or steps is None or run.k.size == steps, log_error=run.log_error,
+        log_lines_lost=run.log_lines_lost)
