@@ -105,6 +105,8 @@ def test_every_row_measures_a_finite_value_with_the_spec_keys(quick_card):
         assert r["project"] is not None and math.isfinite(r["project"]), r["id"]
         if r["verdict"] not in ("reproduced", "conflicting"):
             assert r["cause"], r["id"]
+        else:
+            assert "cause" not in r, r["id"]
         if r["kind"] == "conflicting":
             assert len(r["citations"]) == 2 and r["side"] in [c["passage"]
                                                             for c in r["citations"]]
@@ -227,3 +229,28 @@ def test_single_meter_method_ii_sees_only_the_inflow_and_lags():
     assert one[-1] > two[-1] + 10.0                 # the pair follows the extension
     # uncompensated: at the end of the contraction the single meter lags the pair
     assert one[k_peak] < two[k_peak] - 1.0
+
+
+def test_probes_measure_one_change_at_a_time():
+    """A row not reproduced carries its probes' values and verdicts as the cause (item 5)."""
+    from mpc_muscle.thesis.scorecard import probe_cause
+
+    P = mm.RigParameters.load()
+    r = mm.thesis.Row(
+        "x-settling", "Fig. 4.4", "settling", "s", 1.0,
+        lambda ctx: mm.thesis.valve_step(ctx, 10.0, duration=1.0)["l"][-1],
+        protocol="p", study="studies/x.py",
+        probes=(mm.thesis.Probe("supply x2", rig=lambda Q: dataclasses.replace(
+                    Q, supply_area=2.0 * Q.supply_area)),
+                mm.thesis.Probe("constant", measure=lambda ctx: 1.2)))
+    full = mm.thesis.Context(quick=False)
+    m = mm.thesis.Measured(float(r.measure(full)))
+    cause = probe_cause(r, m, full)
+    fast = mm.thesis.Context(dataclasses.replace(P, supply_area=2.0 * P.supply_area),
+                             quick=False)
+    assert cause.startswith("one change at a time, measured: supply x2: ")
+    assert f"{float(r.measure(fast)):.4g} s" in cause
+    assert "constant: 1.2 s (reproduced, ratio 1.2)" in cause
+    assert "full scorecard" in probe_cause(r, m, mm.thesis.Context(quick=True))
+    with pytest.raises(ValueError, match="exactly one of rig= and measure="):
+        mm.thesis.Probe("both", rig=lambda Q: Q, measure=lambda ctx: 1.0)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .card import VERDICTS, Claim, Measured, Row, verdict
+from .card import VERDICTS, Claim, Measured, Probe, Row, verdict
 from .context import DURATION, SKIP, Context, params_digest, study_context
 from .protocols import (
     CONTROLLERS,
@@ -43,7 +43,7 @@ from .render import HEADLINES
 from .scorecard import Scorecard, evaluate, measure, scorecard
 
 __all__ = ["CONTROLLERS", "DURATION", "HEADLINES", "RLS_WINDOW", "SINE_6_4_3", "SKIP",
-           "VERDICTS", "Claim", "Context", "Measured", "Row", "Scorecard", "closed_loop",
+           "VERDICTS", "Claim", "Context", "Measured", "Probe", "Row", "Scorecard", "closed_loop",
            "evaluate", "hysteresis_fit", "label", "measure", "model_one_step",
            "model_plant_loop", "oscillation_index", "params_digest", "row", "rows",
            "scorecard", "single_meter_method_ii", "staircase", "study_context", "thesis_rls",

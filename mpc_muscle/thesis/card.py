@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # pragma: no cover
     from .context import Context
 
-__all__ = ["KINDS", "RATIO_BAND", "VERDICTS", "Claim", "Measured", "Row", "above",
+__all__ = ["KINDS", "RATIO_BAND", "VERDICTS", "Claim", "Measured", "Probe", "Row", "above",
            "above_row", "below", "between", "safe_ratio", "same_sign", "time_constant", "verdict"]
 
 #: the verdict words (SPEC section 13)
@@ -115,6 +115,31 @@ class Measured:
 
 
 @dataclass(frozen=True)
+class Probe:
+    """One change at a time, to measure why a row is not reproduced (issue 24, item 5).
+
+    Either ``rig`` (a rig parameter changed: ``rig(params) -> params``; the row is measured
+    again on that rig, in a context of its own) or ``measure`` (one protocol assumption
+    changed: ``measure(ctx) -> value`` of the row's quantity, in the row's context).
+
+    Attributes
+    ----------
+    text : str
+        The change in words, e.g. ``"supply orifice x2"``.
+    rig : callable, optional
+    measure : callable, optional
+    """
+
+    text: str
+    rig: Callable[[Any], Any] | None = field(default=None, compare=False)
+    measure: Callable[[Any], float | Measured] | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        if (self.rig is None) == (self.measure is None):
+            raise ValueError(f"probe {self.text!r}: give exactly one of rig= and measure=")
+
+
+@dataclass(frozen=True)
 class Row:
     """One thesis experiment of the scorecard (module docstring).
 
@@ -156,6 +181,7 @@ class Row:
     claim: Claim | None = None
     citations: tuple[tuple[str, float], ...] = ()
     group: str = "misc"
+    probes: tuple[Probe, ...] = ()
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -183,11 +209,18 @@ class Row:
         c = self.effective_claim
         return c.text if c is not None else ""
 
-    def judge(self, m: Measured, ctx: Any = None) -> dict[str, Any]:
-        """Return the scorecard entry (SPEC section 13 keys and extras) of measurement ``m``."""
+    def verdict_of(self, value: float, ctx: Any = None) -> tuple[float | None, str]:
+        """Return ``(ratio, verdict)`` of a project value of this row (:func:`verdict`)."""
         c = self.effective_claim
-        holds = c.holds(m.value, ctx) if c is not None else True
-        ratio, word = verdict(self.kind, self.thesis, m.value, holds)
+        holds = c.holds(value, ctx) if c is not None else True
+        return verdict(self.kind, self.thesis, value, holds)
+
+    def judge(self, m: Measured, ctx: Any = None, cause: str = "") -> dict[str, Any]:
+        """Return the scorecard entry (SPEC section 13 keys and extras) of measurement ``m``.
+
+        ``cause``: the measured cause (probes) of a row not reproduced, else ``m.cause``.
+        """
+        ratio, word = self.verdict_of(m.value, ctx)
         out: dict[str, Any] = {
             "id": self.id, "source": self.source, "quantity": self.quantity,
             "unit": self.unit, "thesis": self.thesis, "project": _json_float(m.value),
@@ -198,7 +231,7 @@ class Row:
             out["citations"] = [{"passage": p, "value": v} for p, v in self.citations]
             out["side"] = nearest_citation(self.citations, m.value)
         if word != "reproduced" and word != "conflicting":
-            out["cause"] = m.cause or "not analysed yet"
+            out["cause"] = cause or m.cause or "not analysed yet"
         return out
 
 

@@ -16,8 +16,9 @@ one-point law never divides by about zero. No innovation gate (the thesis has no
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
@@ -33,8 +34,8 @@ from .context import Context
 
 __all__ = ["CONTROLLERS", "DELAY", "LEVELS", "RLS_WINDOW", "STAIR_HOLD", "closed_loop",
            "error_ratio", "hysteresis_fit", "label", "mean_error_of", "model_one_step",
-           "model_plant_loop", "open_loop", "oscillation_index", "single_meter_method_ii",
-           "staircase", "thesis_rls", "valve_step"]
+           "model_plant_loop", "open_loop", "oscillation_index", "quiet_solver", "scaled",
+           "single_meter_method_ii", "staircase", "thesis_rls", "valve_step"]
 
 Array = NDArray[np.float64]
 
@@ -275,6 +276,14 @@ def oscillation_index(t: np.ndarray, e: np.ndarray, cutoff: float = OSCILLATION_
     return float(np.sqrt(np.mean(np.fft.irfft(E, e.size) ** 2)))
 
 
+def scaled(**factors: float) -> Callable[[Any], Any]:
+    """Return a rig probe: the named :class:`~mpc_muscle.rig.RigParameters` fields x factor."""
+    import dataclasses
+
+    return lambda P: dataclasses.replace(
+        P, **{k: float(getattr(P, k)) * f for k, f in factors.items()})
+
+
 def label(name: str) -> str:
     """Return the description of controller ``name`` of :data:`CONTROLLERS`."""
     return CONTROLLERS[name][3]
@@ -351,6 +360,34 @@ def staircase(ctx: Context, load: float = 0.0, cycles: int = 1) -> dict[str, Arr
     return ctx.memo(("staircase", float(load), int(cycles)), run)
 
 
+@contextlib.contextmanager
+def quiet_solver() -> Iterator[None]:
+    """Silence IPOPT / CasADi's own C-level stderr lines during a Bouc-Wen fit.
+
+    A line search that meets a NaN prints ``NaN detected`` for every trial point (hundreds of
+    lines) although IPOPT handles it; Python warnings and exceptions are not affected.
+    """
+    import os
+    import sys
+
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stderr (captured): nothing to do
+        yield
+        return
+    sys.stderr.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            try:
+                yield
+            finally:
+                os.dup2(saved, fd)
+    finally:
+        os.close(saved)
+
+
 def hysteresis_fit(ctx: Context, load: float) -> Any:
     """Return G1 + Bouc-Wen fitted on the staircase at ``load`` [kg] (the twin's G1 held).
 
@@ -365,7 +402,7 @@ def hysteresis_fit(ctx: Context, load: float) -> Any:
         from .twin_models import g1
 
         d = staircase(ctx, load, 1)
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), quiet_solver():
             warnings.simplefilter("ignore")
             return fit_hysteresis_arx(d["p"], d["l"], g1(ctx), y0=float(d["l"][0]))
     return ctx.memo(("bw-fit", float(load)), make)

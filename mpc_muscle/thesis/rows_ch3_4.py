@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .card import Claim, Measured, Row, above, below, safe_ratio, time_constant
+from .card import Claim, Measured, Probe, Row, above, below, safe_ratio, time_constant
 from .context import Context
 from .protocols import (
     LEVELS,
@@ -15,6 +15,7 @@ from .protocols import (
     hysteresis_fit,
     level_ends,
     loop_width,
+    scaled,
     staircase,
     staircase_input,
     valve_step,
@@ -197,6 +198,22 @@ def _refit(ctx: Context, on_load: float) -> Measured:
                                   "RMS no-load model [mm]": round(e_nl, 2)})
 
 
+def _g1_tau_with(bit: float = 12.0, amplitude: float = 10.0) -> Any:
+    """Return a protocol probe: G1's time constant [s] with another PRBS bit / amplitude."""
+    return lambda ctx: time_constant(float(g1(ctx, bit, amplitude).theta[0]), 0.1)
+
+
+def _overshoot_with(bit: float) -> Any:
+    def measure(ctx: Context) -> float:
+        d = _stair(ctx, 0.0)
+        y = g1(ctx, bit).simulate(d["p"], y0=float(d["l"][0]), u0=float(d["p"][0]))
+        return safe_ratio(float(np.max(y)), float(d["l"].max()))
+    return measure
+
+
+_FRICTION = (Probe("rig friction (Bouc-Wen f0, f1) x2", rig=scaled(friction_f0=2.0,
+                                                                   friction_f1=2.0)),
+             Probe("rig friction / 2", rig=scaled(friction_f0=0.5, friction_f1=0.5)))
 _TABLE_4_2_ALPHA = 0.9350
 _TABLE_4_3_ALPHA = 0.980
 _G1_POLE, _G1_B = 0.9356, 67.22
@@ -236,13 +253,18 @@ register(
         _settling,
         "10 V valve step from rest, no load, Ts 0.01 s, 15 s; settling = last time outside "
         "5 % of the final change of the true displacement (95 % settling; the thesis names no "
-        "band: assumption); 10-90 % rise and 63 % time in detail", IDENT, group="step"),
+        "band: assumption); 10-90 % rise and 63 % time in detail", IDENT, group="step",
+        probes=(Probe("supply orifice x2", rig=scaled(supply_area=2.0)),
+                Probe("circuit compliance / 2", rig=scaled(compliance=0.5)),
+                Probe("proportional valve lag / 2", rig=scaled(tau_proportional=0.5)))),
     Row("eq4.17-g1-time-constant", "Eq. 4.17, 4.4.2", "G1's time constant -Ts / ln(pole)", "s",
         time_constant(_G1_POLE, 0.1), _g1_tau,
         "G1 = ARX(1,1,1) measured pressure [MPa] -> displacement [mm], least squares on "
         "detrended data, Ts 0.1 s, from the valve PRBS +-10 V with a 12 s bit, 40 bits, seed 1, "
         "no load (the thesis drove the valve and took the pressure as G1's input, 4.4.2)",
-        IDENT, group="ident"),
+        IDENT, group="ident",
+        probes=(Probe("PRBS bit 1.2 s instead of 12 s", measure=_g1_tau_with(bit=1.2)),
+                Probe("PRBS +-7 V instead of +-10 V", measure=_g1_tau_with(amplitude=7.0)))),
     Row("eq4.17-g1-dc-gain", "Eq. 4.17 vs Eq. 3.3 / Fig. 3.13", "G1's DC gain", "mm/MPa",
         _G1_B / (1.0 - _G1_POLE), _g1_dc,
         "G1 as eq4.17-g1-time-constant; its DC gain. The thesis contradicts itself: Eq. 4.17's "
@@ -270,16 +292,18 @@ register(
         "> 1: the linear model's maximum exceeds the measured one", _overshoot,
         STAIR_TEXT + ", no load; G1 of eq4.17 driven by the measured pressure from the "
         "measured start; the G1 + Bouc-Wen fit's ratio in detail (thesis: almost the same as "
-        "measured)", LOOPS, kind="finding", claim=above(1.0), group="stair"),
+        "measured)", LOOPS, kind="finding", claim=above(1.0), group="stair",
+        probes=(Probe("G1 from a 1.2 s PRBS bit", measure=_overshoot_with(1.2)),)),
     Row("table4.2-hysteretic-weight", "Table 4.2, 4.6", "hysteretic weight 1 - alpha, no load",
         "-", 1.0 - _TABLE_4_2_ALPHA, lambda ctx: _weight(ctx, 0.0),
         STAIR_TEXT + ", no load; G1 of eq4.17 held, Bouc-Wen (n = 1, class I) fitted by output "
-        "error (the thesis tuned Table 4.2 by trial and error)", IDENT, group="stair"),
+        "error (the thesis tuned Table 4.2 by trial and error)", IDENT, group="stair",
+        probes=_FRICTION),
     Row("table4.3-hysteretic-weight-load", "Table 4.3, 4.6.2",
         "hysteretic weight 1 - alpha refitted at 3.5 kg", "-", 1.0 - _TABLE_4_3_ALPHA,
         lambda ctx: _weight(ctx, 3.5),
         STAIR_TEXT + ", 3.5 kg; the no-load G1 held, Bouc-Wen refitted (as table4.2)", IDENT,
-        group="stair"),
+        group="stair", probes=_FRICTION),
     Row("fig4.10-no-load-model-degrades", "Fig. 4.10, 4.6.2",
         "RMS error of the no-load G1 + BW at 3.5 kg / at 0 kg", "-",
         "> 1: the no-load model is worse under load", _degrades,

@@ -5,9 +5,10 @@ from __future__ import annotations
 from typing import Any
 
 from ..ident import compare
-from .card import Measured, Row, above, below, between, safe_ratio, time_constant
+from .card import Measured, Probe, Row, above, below, between, safe_ratio, time_constant
 from .context import Context
 from .protocols import (
+    closed_loop,
     error_ratio,
     label,
     mean_error,
@@ -17,7 +18,7 @@ from .protocols import (
     model_plant_loop,
 )
 from .registry import register
-from .twin_models import record, twin
+from .twin_models import fit_on, record, twin
 
 __all__: list[str] = []
 
@@ -73,8 +74,23 @@ def _hp(ctx: Context) -> Measured:
                             "ratio at 0.1 Hz": round(a1 / b1, 3)})
 
 
-def _best_under_load(ctx: Context) -> Measured:
-    a = mean_error(ctx, "AMPC", 3.5)
+def _five_step_on_sine(ctx: Context) -> float:
+    """Return twin-g3's five-step fit [%] on the PI's closed-loop run at Ts 0.1 s, no load."""
+    run = closed_loop(ctx, "PI Ts 0.1", 0.0)
+    return compare(twin(ctx, "twin-g3"), run.command, run.measured, 5)
+
+
+def _g4_fit_with_bit(ctx: Context) -> float:
+    d = record(ctx, 0.1, "onoff", seed=ctx.seed + 1, bit=1.2)
+    return compare(fit_on(ctx, "twin-g4", 1.2), d["u"], d["l"], 1)
+
+
+def _best_with(ampc: str) -> Any:
+    return lambda ctx: _best_under_load(ctx, ampc).value
+
+
+def _best_under_load(ctx: Context, ampc: str = "AMPC") -> Measured:
+    a = mean_error(ctx, ampc, 3.5)
     others = {n: mean_error(ctx, n, 3.5) for n in ("PI", "MPC", "MPC-1pt twin-g2")}
     best = min(others, key=lambda k: others[k])
     return Measured(a / others[best], {"AMPC [mm]": round(a, 3),
@@ -91,13 +107,13 @@ def _alpha_fit(ctx: Context) -> Measured:
                                 "one-step fit, alpha 0.935 [%]": round(f935, 2)})
 
 
-def _frequency_over_alpha(ctx: Context) -> Measured:
+def _frequency_over_alpha(ctx: Context, frequency: float = 0.5) -> Measured:
     e_a1, e_02, e_05 = (mean_error_of(model_plant_loop(ctx, a, f), ctx)
-                        for a, f in ((1.0, 0.2), (0.935, 0.2), (0.935, 0.5)))
+                        for a, f in ((1.0, 0.2), (0.935, 0.2), (0.935, frequency)))
     d_alpha, d_freq = abs(e_02 - e_a1), abs(e_05 - e_02)
     return Measured(safe_ratio(d_freq, d_alpha),
                     {"alpha 1, 0.2 Hz [mm]": round(e_a1, 3), "alpha 0.935, 0.2 Hz [mm]":
-                     round(e_02, 3), "alpha 0.935, 0.5 Hz [mm]": round(e_05, 3)})
+                     round(e_02, 3), f"alpha 0.935, {frequency:g} Hz [mm]": round(e_05, 3)})
 
 
 def _g4_tau(ctx: Context) -> Measured:
@@ -145,7 +161,9 @@ register(
         _fit("twin-g3", 5),
         f"twin-g3; {VALIDATION} (the thesis cites Eq. 5.36, the nominal model's form; at Ts "
         "0.1 s that is G3)", SAMPLING, kind="finding", claim=below(80.0, "< 80 %"),
-        group="ident"),
+        group="ident",
+        probes=(Probe("scored on a PI closed-loop run (thesis sine) instead of the PRBS",
+                      measure=_five_step_on_sine),)),
     Row("fig5.25-one-point-fails", "Figs. 5.25-5.30, 5.6.3",
         "one-point MPC (Hp 5) / five-point MPC error at Ts 0.1 s, no load", "-",
         "> 1.5: one point fails at a coarse Ts and a long horizon", _points,
@@ -159,13 +177,17 @@ register(
     Row("5.6.5-mpc-fails-under-load", "5.6.5", "multi-point MPC error 3.5 kg / no load", "-",
         "> 1.5: 'MPC cannot work well' under load", error_ratio(("MPC", 3.5), ("MPC", 0.0)),
         f"{label('MPC')} (no-load model under load); {SINE}; {RUN}", AMPC, kind="finding",
-        claim=above(1.5), group="mpc"),
+        claim=above(1.5), group="mpc",
+        probes=(Probe("7 kg instead of 3.5 kg", measure=lambda ctx: safe_ratio(
+            mean_error(ctx, "MPC", 7.0), mean_error(ctx, "MPC", 0.0))),)),
     Row("5.6.5-ampc-best-under-load", "5.6.5, Figs. 5.31-5.36",
         "AMPC error / the best of PI, MPC, one-point MPC at 3.5 kg", "-",
         "< 1: AMPC compensates the load, the others do not", _best_under_load,
         f"{label('AMPC')} against {label('PI')}, {label('MPC')} and "
         f"{label('MPC-1pt twin-g2')}; sine 75 +- 25 mm, 0.2 Hz; {RUN}; the project's AMPC "
-        "(forgetting RLS) in detail", AMPC, kind="finding", claim=below(1.0), group="mpc"),
+        "(forgetting RLS) in detail", AMPC, kind="finding", claim=below(1.0), group="mpc",
+        probes=(Probe("the project's RLS (forgetting 0.98, gate) in the AMPC",
+                      measure=_best_with("AMPC forgetting")),)),
     Row("fig5.38-ampc-0.5hz", "Figs. 5.37-5.38, 5.6.5", "AMPC error at 0.5 Hz / at 0.3 Hz, 3.5 kg",
         "-", "> 2: AMPC 'cannot control' at 0.5 Hz",
         _frequency_ratio,
@@ -184,17 +206,22 @@ register(
         _frequency_over_alpha,
         "the thesis's own models, independent of the rig: MPC (printed G1, Hp Hu 5, Q 1, R 0.1, "
         "0 .. 0.3 MPa) on the model plant printed G1 + Table 4.2 Bouc-Wen; sine 95 +- 25 mm; "
-        f"{RUN}", MODELS, kind="finding", claim=above(1.0), group="models"),
+        f"{RUN}", MODELS, kind="finding", claim=above(1.0), group="models",
+        probes=(Probe("0.001 Hz instead of 0.5 Hz (Fig. 5.50)",
+                      measure=lambda ctx: _frequency_over_alpha(ctx, 0.001).value),)),
     Row("eq5.55-g4-time-constant", "Eq. 5.55", "G4's time constant -Ts / ln(pole)", "s",
         time_constant(_G4_POLE, 0.1), _g4_tau, "twin-g4 (twin_models: On/Off valves, PRBS "
         "+-10 V = Supply / Discharge, 12 s bit, 40 bits, Ts 0.1 s, ARX(1,1,1) detrended)",
         ONOFF, group="ident"),
     Row("eq5.55-g4-dc-gain", "Eq. 5.55", "G4's DC gain", "mm/V", _G4_B / (1.0 - _G4_POLE),
         lambda ctx: float(twin(ctx, "twin-g4").dc_gain), "twin-g4 as eq5.55-g4-time-constant",
-        ONOFF, group="ident"),
+        ONOFF, group="ident",
+        probes=(Probe("PRBS bit 1.2 s instead of 12 s", measure=lambda ctx: float(
+            fit_on(ctx, "twin-g4", 1.2).dc_gain)),)),
     Row("fig5.53-g4-fit", "Fig. 5.53, 5.8.1", "one-step-ahead fit of twin-g4", "%", "> 99 %",
         _fit("twin-g4", 1), f"twin-g4; {VALIDATION} (On/Off valves)", ONOFF, kind="finding",
-        claim=above(99.0, "> 99 %"), group="ident"),
+        claim=above(99.0, "> 99 %"), group="ident",
+        probes=(Probe("PRBS bit 1.2 s instead of 12 s", measure=_g4_fit_with_bit),)),
     Row("table5.4-relay", "Table 5.4, 5.8.3", "relay On/Off mean abs error", "mm",
         T54["relay"][0], _onoff("relay", "relay"),
         f"{label('relay')} (the thesis gives no thresholds: assumption); On/Off valves; "
@@ -214,7 +241,10 @@ register(
     Row("5.8.3-fewer-switches", "5.8.3", "predictive / relay valve switches", "-",
         "< 1: undesirable switching is reduced", _onoff_ratio("switches"),
         "table5.4-pred's and table5.4-relay's runs; valve-mode changes in the metrics window",
-        ONOFF, kind="finding", claim=below(1.0), group="onoff"),
+        ONOFF, kind="finding", claim=below(1.0), group="onoff",
+        probes=(Probe("relay thresholds -/+ 1 mm instead of 2 mm", measure=lambda ctx: safe_ratio(
+            float(metrics(ctx, "OnOff twin-g4-bw")["switches"]),
+            float(metrics(ctx, "relay 1 mm")["switches"]))),)),
     Row("5.8.3-bw-model-better", "5.8.3, Fig. 5.57",
         "predictive On/Off error with twin-g4-bw / with twin-g4", "-",
         "< 1: the Bouc-Wen hybrid improves the prediction", _bw_better,

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from ..references import Sine
-from .card import Measured, Row, above, above_row, below, between, safe_ratio
+from .card import Measured, Probe, Row, above, above_row, below, between, safe_ratio
 from .context import Context
 from .protocols import (
     OSCILLATION_CUTOFF,
@@ -18,6 +20,7 @@ from .protocols import (
     mean_error,
     metrics,
     oscillation_index,
+    scaled,
     valve_step,
 )
 from .registry import register
@@ -83,8 +86,8 @@ def _mrac_ranges(ctx: Context) -> Measured:
                                                                    for x in r]})
 
 
-def _saturation(ctx: Context) -> Measured:
-    run = closed_loop(ctx, "MPC-1pt twin-g2", 3.5, reference=Sine(80.0, 20.0, 0.2))
+def _saturation(ctx: Context, name: str = "MPC-1pt twin-g2") -> Measured:
+    run = closed_loop(ctx, name, 3.5, reference=Sine(80.0, 20.0, 0.2))
     u = np.asarray(run.command)[run.t >= ctx.skip]
     frac = float(np.mean(np.abs(u) >= 10.0 * (1.0 - 1e-9)))
     return Measured(frac, {"largest |u| [V]": round(float(np.max(np.abs(u))), 3),
@@ -102,6 +105,24 @@ def _mpc1(load: float) -> Measure:
     return measure
 
 
+def _printed_g2(load: float | None) -> Measure:
+    """Return a protocol probe: the one-point MPC on the printed G2 (error, or 3.5 / 0 kg)."""
+    def measure(ctx: Context) -> float:
+        if load is not None:
+            return mean_error(ctx, "MPC-1pt thesis-g2", load)
+        return safe_ratio(mean_error(ctx, "MPC-1pt thesis-g2", 3.5),
+                          mean_error(ctx, "MPC-1pt thesis-g2", 0.0))
+    return measure  # type: ignore[return-value]
+
+
+def _equal_orifices(P: Any) -> Any:
+    return dataclasses.replace(P, discharge_area=P.supply_area)
+
+
+_PI_PROBES = (Probe("potentiometer noise x10", rig=scaled(pot_noise=10.0)),
+              Probe("valve dead band x3", rig=scaled(dead_band=3.0)),
+              Probe("rig friction x3", rig=scaled(friction_f0=3.0, friction_f1=3.0)))
+
 register(
     __name__,
     Row("5.2.1-contraction-faster", "5.2.1, 5.6.5",
@@ -109,31 +130,36 @@ register(
         "> 1: extension is slower than contraction", _speeds,
         "no load, Ts 0.01 s; contraction: +10 V step from rest, true speed as the displacement "
         "passes 75 mm; extension: -10 V after 10 s at +10 V, speed passing 75 mm", PI_STUDY,
-        kind="finding", claim=above(1.0), group="step"),
+        kind="finding", claim=above(1.0), group="step",
+        probes=(Probe("discharge orifice = supply orifice", rig=_equal_orifices),
+                Probe("discharge orifice / 2", rig=scaled(discharge_area=0.5)))),
     Row("table5.2-pi", "Table 5.2, 5.2.1", "PI mean abs error, no load", "mm", T52["PI"][0],
         _err("PI", 0.0), f"{label('PI')}; {SINE}; {RUN}; max in detail (thesis "
-        f"{T52['PI'][1]} mm)", TABLE_5_2, group="pi"),
+        f"{T52['PI'][1]} mm)", TABLE_5_2, group="pi", probes=_PI_PROBES),
     Row("table5.2-pi-load", "Table 5.2", "PI mean abs error, 3.5 kg", "mm", T52["PI load"][0],
         _err("PI", 3.5), f"{label('PI')}; {SINE}; {RUN}; max in detail (thesis "
-        f"{T52['PI load'][1]} mm)", TABLE_5_2, group="pi"),
+        f"{T52['PI load'][1]} mm)", TABLE_5_2, group="pi", probes=_PI_PROBES),
     Row("table5.2-pi-degradation", "Table 5.2, 5.2.2", "PI error 3.5 kg / no load", "-",
         T52["PI load"][0] / T52["PI"][0], error_ratio(("PI", 3.5), ("PI", 0.0)),
         "table5.2-pi-load / table5.2-pi; claim > 1", TABLE_5_2, claim=above(1.0), group="pi"),
     Row("table5.2-mpc", "Table 5.2, Table 5.1", "one-point MPC mean abs error, no load", "mm",
         T52["MPC"][0], _mpc1(0.0),
         f"{label('MPC-1pt twin-g2')}; {SINE}; {RUN}; the printed G2 run in detail",
-        TABLE_5_2, group="mpc1"),
+        TABLE_5_2, group="mpc1",
+        probes=(Probe("the printed G2 instead of twin-g2", measure=_printed_g2(0.0)),)),
     Row("table5.2-mpc-load", "Table 5.2, 5.4.2", "one-point MPC mean abs error, 3.5 kg", "mm",
         T52["MPC load"][0], _mpc1(3.5),
         f"{label('MPC-1pt twin-g2')}, the no-load model under load (the thesis changed "
-        f"nothing, 5.4.2); {SINE}; {RUN}", TABLE_5_2, group="mpc1"),
+        f"nothing, 5.4.2); {SINE}; {RUN}", TABLE_5_2, group="mpc1",
+        probes=(Probe("the printed G2 instead of twin-g2", measure=_printed_g2(3.5)),)),
     Row("table5.2-mpc-degradation", "Table 5.2, 5.4.3", "one-point MPC error 3.5 kg / no load",
         "-", T52["MPC load"][0] / T52["MPC"][0],
         error_ratio(("MPC-1pt twin-g2", 3.5), ("MPC-1pt twin-g2", 0.0)),
         "table5.2-mpc-load / table5.2-mpc; claim: above PI's ratio (finding (b): the MPC "
         "degrades far more than PI)", TABLE_5_2,
         claim=above_row("table5.2-pi-degradation", "> PI's degradation (table5.2-pi-"
-                        "degradation)"), group="mpc1"),
+                        "degradation)"), group="mpc1",
+        probes=(Probe("the printed G2 instead of twin-g2", measure=_printed_g2(None)),)),
     Row("table5.2-mpc-vs-pi", "Table 5.2, 5.4.3", "one-point MPC / PI error, no load", "-",
         T52["MPC"][0] / T52["PI"][0], error_ratio(("MPC-1pt twin-g2", 0.0), ("PI", 0.0)),
         "table5.2-mpc / table5.2-pi; claim: 'almost same' (within x1.5)", TABLE_5_2,
@@ -147,13 +173,17 @@ register(
         "> 1.5: the PI oscillates about the reference under load", _oscillation,
         f"{label('PI')}; thesis sine at 0.1 Hz (as Figs. 5.4-5.5), 95 / 75 mm; {RUN}; index "
         f"= RMS of the tracking error above {OSCILLATION_CUTOFF:g} Hz (FFT; assumption: the "
-        "thesis shows plots)", PI_STUDY, kind="finding", claim=above(1.5), group="pi"),
+        "thesis shows plots)", PI_STUDY, kind="finding", claim=above(1.5), group="pi",
+        probes=(Probe("hanger 10x softer (load sways more)", rig=scaled(hanger_stiffness=0.1)),
+                Probe("muscle damping / 5", rig=scaled(damping=0.2)))),
     Row("fig5.5-retuned-pi-better", "Fig. 5.5, 5.4.3",
         "retuned PI / original PI error, 3.5 kg, 0.1 Hz", "-",
         "< 1: the retuned gains track better under load",
         error_ratio(("PI-retuned", 3.5), ("PI", 3.5), frequency=0.1),
         f"PI 1.363 / 0.431 against 0.65 / 12.12, Ts 0.01 s; sine 75 +- 25 mm at 0.1 Hz; {RUN}",
-        PI_STUDY, kind="finding", claim=below(1.0), group="pi"),
+        PI_STUDY, kind="finding", claim=below(1.0), group="pi",
+        probes=(Probe("at 0.2 Hz (Table 5.2's sine)", measure=lambda ctx: safe_ratio(
+            mean_error(ctx, "PI-retuned", 3.5), mean_error(ctx, "PI", 3.5))),)),
     Row("5.3.4-mrac-vs-pi", "5.3.4, Fig. 5.7", "MRAC / PI error, no load", "-",
         "> 1: MRAC's performance is 'not so high'", error_ratio(("MRAC", 0.0), ("PI", 0.0)),
         f"{label('MRAC')} against {label('PI')}; {SINE}; {RUN}", MRAC_STUDY, kind="finding",
@@ -168,7 +198,9 @@ register(
         "one-point MPC at 3.5 kg, sine 80 +- 20 mm: share of samples at +-10 V", "-",
         "> 0.01: the valve input saturates", _saturation,
         f"{label('MPC-1pt twin-g2')}, 3.5 kg, sine 80 + 20 sin(2 pi 0.2 t) mm; {RUN}",
-        SAT_STUDY, kind="finding", claim=above(0.01), group="mpc1"),
+        SAT_STUDY, kind="finding", claim=above(0.01), group="mpc1",
+        probes=(Probe("the printed G2 instead of twin-g2",
+                      measure=lambda ctx: _saturation(ctx, "MPC-1pt thesis-g2")),)),
     Row("fig5.20-ampc-compensates-load", "5.5.3-5.5.4, Fig. 5.20",
         "one-point AMPC / one-point MPC error, 3.5 kg", "-",
         "< 1: RLS compensates the load", error_ratio(("AMPC-1pt twin-g2", 3.5),

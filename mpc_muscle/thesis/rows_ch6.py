@@ -23,7 +23,7 @@ from ..estimation import (
 )
 from ..references import Sine
 from ..sim import simulate
-from .card import Measured, Row, below, between, safe_ratio
+from .card import Measured, Probe, Row, below, between, safe_ratio
 from .context import Context
 from .protocols import DELAY, SINE_6_4_3, closed_loop, single_meter_method_ii
 from .registry import register
@@ -91,13 +91,15 @@ def _method_ii(load: float) -> Any:
     return measure
 
 
-def _sensorless_constant(ctx: Context) -> Measured:
+def _sensorless_constant(ctx: Context, pair: bool = False) -> Measured:
     def run() -> Any:
         rig = ctx.rig(Ts=0.01, flowmeters="fd-m10ay")
         l0 = float(rig.reset().displacement)
+        est = (FlowDisplacementEstimator(meter="lag", tau=DELAY, l_init=l0) if pair else
+               single_meter_method_ii(l0))
         return simulate(rig, PI(0.65, 12.12, Ts=0.01, u_min=0.0), 100.0, 20.0, seed=ctx.seed,
-                        estimator=single_meter_method_ii(l0))
-    r = ctx.memo(("fig6.11",), run)
+                        estimator=est)
+    r = ctx.memo(("fig6.11", pair), run)
     last = r.t >= r.t[-1] - 1.0
     true, est = float(np.mean(r.true[last])), float(np.mean(_signal(r, "estimate")[last]))
     return Measured(safe_ratio(true, est), {"true [mm]": round(true, 2),
@@ -111,9 +113,13 @@ def _pressure_same(ctx: Context) -> Measured:
     sel = a.t >= ctx.skip
     dp = float(np.mean(np.abs(_signal(b, "pressure")[sel] - _signal(a, "pressure")[sel])))
     p0 = float(np.mean(_signal(a, "pressure")[sel]))
+    p1 = float(np.mean(_signal(b, "pressure")[sel]))
+    dl = float(np.mean(np.abs(b.true[sel] - a.true[sel])))
     return Measured(safe_ratio(dp, p0), {"mean pressure 0 kg [MPa]": round(p0, 4),
-                              "mean pressure 3.5 kg [MPa]": round(float(np.mean(
-                                  _signal(b, "pressure")[sel])), 4)})
+                                         "mean pressure 3.5 kg [MPa]": round(p1, 4)},
+                    cause=f"to follow the same displacement (mean |difference| {dl:.2f} mm) "
+                    f"the rig's muscle holds {p1 - p0:+.3f} MPa more on average under 3.5 kg: "
+                    "its pressure carries the load (statics, Eq. 4.8)")
 
 
 def loop_gap(x: np.ndarray, l: np.ndarray, v: np.ndarray, bins: int = 10) -> float:
@@ -210,7 +216,9 @@ register(
         "thesis PI (0.65, 12.12, Ts 0.01 s), supply only (u >= 0: one-direction meter), fed "
         "back the single-meter method II estimate (fig6.8-method-II's estimator), constant "
         "100 mm, no load, 20 s; last 1 s; claim 0.9 .. 1 (assumption for 'little bit')", EST,
-        kind="finding", claim=between(0.9, 1.0, "0.9 .. 1"), group="method-II"),
+        kind="finding", claim=between(0.9, 1.0, "0.9 .. 1"), group="method-II",
+        probes=(Probe("the compensated pair (two FD-M10AY, lag inverted) fed back",
+                      measure=lambda ctx: _sensorless_constant(ctx, pair=True).value),)),
     Row("fig6.14-volume-single-valued", "Fig. 6.14, 6.4",
         "displacement-volume loop gap / displacement-pressure loop gap", "-",
         "< 0.2: no hysteresis in displacement - volume", _single_valued,

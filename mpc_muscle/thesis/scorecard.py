@@ -19,11 +19,11 @@ from typing import Any
 
 from .._validate import positive_int
 from ..rig import RigParameters
-from .card import VERDICTS, Measured
+from .card import VERDICTS, Measured, Row
 from .context import SEED, Context, params_digest
 from .registry import row, rows
 
-__all__ = ["SCHEMA", "Scorecard", "evaluate", "measure", "scorecard"]
+__all__ = ["SCHEMA", "Scorecard", "evaluate", "measure", "probe_cause", "scorecard"]
 
 #: version of the JSON layout
 SCHEMA = 1
@@ -119,11 +119,54 @@ def _version() -> str:
     return __version__
 
 
+def probe_cause(r: Row, m: Measured, ctx: Context) -> str:
+    """Return the measured cause of row ``r`` not being reproduced: its probes, one by one.
+
+    Each :class:`~.card.Probe` changes one thing (a rig parameter: the row measured again on
+    that rig; or a protocol assumption: measured in ``ctx``) and reports the row's value and
+    verdict with the change. Only the full protocol runs them (the quick one says so).
+    """
+    from .render import fmt
+
+    if not r.probes:
+        return m.cause
+    if ctx.quick:
+        return m.cause or "probes run in the full scorecard (mpc-muscle thesis)"
+    parts = []
+    for p in r.probes:
+        if p.rig is not None:
+            try:
+                changed = p.rig(ctx.params if ctx.params is not None else RigParameters.load())
+            except (TypeError, ValueError, AttributeError) as exc:
+                parts.append(f"{p.text}: not applicable to this rig ({exc})")
+                continue
+            vctx = Context(changed, quick=ctx.quick, seed=ctx.seed,
+                           duration=ctx.duration if ctx.duration_override else None)
+            out = r.measure(vctx)
+        else:
+            vctx = ctx
+            out = p.measure(ctx)  # type: ignore[misc]
+        v = float(out.value if isinstance(out, Measured) else out)
+        ratio, word = r.verdict_of(v, vctx)
+        unit = "" if r.unit == "-" else f" {r.unit}"
+        extra = f", ratio {fmt(ratio)}" if ratio is not None else ""
+        parts.append(f"{p.text}: {fmt(v, 4)}{unit} ({word}{extra})")
+    head = f"{m.cause}. " if m.cause else ""
+    return head + "one change at a time, measured: " + "; ".join(parts)
+
+
 def _measure_ids(ids: Sequence[str], params: RigParameters | None, quick: bool, seed: int,
-                 duration: float | None) -> list[tuple[str, Measured]]:
-    """Measure ``ids`` in one fresh context (the body of a worker task)."""
+                 duration: float | None) -> list[tuple[str, Measured, str]]:
+    """Measure ``ids`` in one fresh context, with the causes (the body of a worker task)."""
     ctx = Context(params, quick=quick, seed=seed, duration=duration)
-    return [(i, ctx.measured(i)) for i in ids]
+    return [(i, ctx.measured(i), _cause(i, ctx)) for i in ids]
+
+
+def _cause(row_id: str, ctx: Context) -> str:
+    """Return the measured cause of row ``row_id`` in ``ctx`` unless it is reproduced."""
+    r, m = row(row_id), ctx.measured(row_id)
+    _, word = r.verdict_of(m.value, ctx)
+    return "" if word in ("reproduced", "conflicting") else probe_cause(r, m, ctx)
 
 
 def _die_with_parent(parent: int) -> None:  # pragma: no cover - runs in a worker
@@ -140,8 +183,8 @@ def _die_with_parent(parent: int) -> None:  # pragma: no cover - runs in a worke
         die_with_parent(parent)
 
 
-def _parallel(groups: list[list[str]], ctx: Context, jobs: int) -> None:
-    """Measure each group in a worker process; store the results in ``ctx``."""
+def _parallel(groups: list[list[str]], ctx: Context, jobs: int, causes: dict[str, str]) -> None:
+    """Measure each group in a worker process; store the results in ``ctx`` and ``causes``."""
     import concurrent.futures as cf
     import multiprocessing
 
@@ -151,8 +194,9 @@ def _parallel(groups: list[list[str]], ctx: Context, jobs: int) -> None:
                                ctx.duration if ctx.duration_override else None)
                    for g in groups]
         for f in cf.as_completed(futures):
-            for rid, m in f.result():
+            for rid, m, cause in f.result():
                 ctx.store(rid, m)
+                causes[rid] = cause
 
 
 def _groups(ids: Sequence[str], jobs: int) -> list[list[str]]:
@@ -196,11 +240,13 @@ def scorecard(quick: bool = False, params: RigParameters | None = None,
     ids = [r.id for r in _all_rows()] if rows is None else [row(i).id for i in rows]
     jobs = positive_int("jobs", jobs)
     ctx = Context(params, quick=quick) if context is None else context
+    causes: dict[str, str] = {}
     if jobs > 1 and len(ids) > 1:
-        _parallel(_groups(ids, jobs), ctx, jobs)
+        _parallel(_groups(ids, jobs), ctx, jobs, causes)
     out = []
     for i in ids:
-        out.append(row(i).judge(ctx.measured(i), ctx))
+        cause = causes[i] if i in causes else _cause(i, ctx)
+        out.append(row(i).judge(ctx.measured(i), ctx, cause))
         if progress is not None:
             progress(i)
     return Scorecard(out, quick=ctx.quick, rig=ctx.digest, version=_version(),

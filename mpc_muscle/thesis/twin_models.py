@@ -39,10 +39,10 @@ from ..dynamics import ARX, BoucWen, HysteresisARX
 from ..ident import fit_arx, fit_hysteresis_arx, prbs
 from ..ident.export import model_to_toml
 from .context import SEED, Context
-from .protocols import open_loop
+from .protocols import open_loop, quiet_solver
 
-__all__ = ["BIT", "BITS", "DIGITS", "FILE", "NAMES", "SPECS", "g1", "record", "regenerate",
-           "twin", "twin_toml"]
+__all__ = ["BIT", "BITS", "DIGITS", "FILE", "NAMES", "SPECS", "fit_on", "g1", "record",
+           "regenerate", "twin", "twin_toml"]
 
 Array = NDArray[np.float64]
 
@@ -71,20 +71,21 @@ def _r(x: float) -> float:
 
 
 def record(ctx: Context, Ts: float, valves: str, seed: int | None = None,
-           bits: int = BITS, bit: float = BIT) -> dict[str, Array]:
+           bits: int = BITS, bit: float = BIT, amplitude: float = 10.0) -> dict[str, Array]:
     """Return the identification record: PRBS ``u`` [V], measured ``l`` [mm], ``p`` [MPa].
 
-    ``bits`` bits of ``bit`` s (default :data:`BIT`) at ``Ts``, levels +-10 V, from rest, no
-    load; ``seed`` (default the context's) seeds the PRBS and the sensor noise.
+    ``bits`` bits of ``bit`` s (default :data:`BIT`) at ``Ts``, levels +-``amplitude`` V
+    (default 10), from rest, no load; ``seed`` (default the context's) seeds the PRBS and the
+    sensor noise.
     """
     sd = ctx.seed if seed is None else int(seed)
 
     def run() -> dict[str, Array]:
         bp = max(1, int(round(bit / Ts)))
-        u = prbs(bits * bp, bit_period=bp, levels=(-10.0, 10.0), seed=sd)
+        u = prbs(bits * bp, bit_period=bp, levels=(-amplitude, amplitude), seed=sd)
         y, p = open_loop(ctx.rig(Ts=Ts, valves=valves, seed=sd), u)
         return {"u": u, "l": y, "p": p}
-    return ctx.memo(("prbs", Ts, valves, sd, bits, float(bit)), run)
+    return ctx.memo(("prbs", Ts, valves, sd, bits, float(bit), float(amplitude)), run)
 
 
 def _rounded_arx(model: ARX, name: str) -> ARX:
@@ -101,7 +102,7 @@ def _fit(ctx: Context, name: str) -> ARX | HysteresisARX:
         base = _fit_or_load(ctx, name.removesuffix("-bw"))
         if not isinstance(base, ARX):  # pragma: no cover - SPECS pairs each hybrid with an ARX
             raise TypeError(f"{name}: the linear part must be an ARX model")
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), quiet_solver():
             warnings.simplefilter("ignore")
             fit = fit_hysteresis_arx(d["u"], d["l"], base, y0=float(d["l"][0]))
         q = {k: _r(v) for k, v in fit.params.items()}
@@ -148,14 +149,26 @@ def twin(ctx: Context, name: str) -> Any:
     return _fit_or_load(ctx, name)
 
 
-def g1(ctx: Context) -> ARX:
-    """G1 (pressure [MPa] -> l [mm], ARX(1,1,1), Eq. 4.17) on the twin-g3 record (detrended)."""
+def g1(ctx: Context, bit: float = BIT, amplitude: float = 10.0) -> ARX:
+    """G1 (pressure [MPa] -> l [mm], ARX(1,1,1), Eq. 4.17) on the twin-g3 record (detrended).
+
+    ``bit`` [s] and ``amplitude`` [V] change the record's PRBS (the protocol's: 12 s, 10 V).
+    """
     def make() -> ARX:
-        d = record(ctx, 0.1, "proportional")
+        d = record(ctx, 0.1, "proportional", bit=bit, amplitude=amplitude)
         m = fit_arx(d["p"], d["l"], 1, 1, 1, 0.1, remove_mean=True, input_unit="MPa",
                     name="twin G1").model
         return _rounded_arx(m, "twin-g1")
-    return ctx.memo(("g1",), make)
+    return ctx.memo(("g1", float(bit), float(amplitude)), make)
+
+
+def fit_on(ctx: Context, name: str, bit: float) -> ARX:
+    """Linear twin model ``name`` identified with another PRBS bit [s] (a probe; not cached)."""
+    Ts, valves, (na, nb, nk), hybrid, _ = SPECS[name]
+    if hybrid:
+        raise ValueError(f"name must be a linear twin model, got {name!r}")
+    d = record(ctx, Ts, valves, bit=bit)
+    return fit_arx(d["u"], d["l"], na, nb, nk, Ts, remove_mean=True, name=name).model
 
 
 def _entry(ctx: Context, name: str) -> str:
