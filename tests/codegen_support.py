@@ -65,3 +65,159 @@ def lockstep(py, c, n=10_000, load_kg=0.0, seed=0, valves="proportional", previe
             each(py, c)
         m = rig.step(a)
     return upy, uc, spy, sc
+
+
+#: references the exported C must refuse (safe command, STATUS_FALLBACK, state unchanged)
+BAD_REFERENCES = (math.nan, math.inf, -math.inf, 1e300, -1e300, 1e154, 2e6)
+
+#: every exportable kind, as built by :func:`exportable_kinds` (name -> factory)
+def exportable_kinds():
+    """``{label: factory}`` of one controller of every exportable kind and variant."""
+    g4 = mm.catalog.load("thesis-g4")
+    g3 = mm.catalog.load("thesis-g3")
+    bw = mm.catalog.load("thesis-g4-bw")
+    conf = mm.configs.resolve
+    return {
+        "PI": lambda: conf("PI").build(),
+        "PI-backcalc": lambda: mm.PI(0.65, 12.12, 0.1, anti_windup="backcalc"),
+        "MRAC": lambda: conf("MRAC").build(),
+        "MPC-box": lambda: conf("MPC", solver="active-set").build(),
+        "MPC-rate": lambda: conf("MPC", solver="daqp", du_min=-0.3, du_max=0.3).build(),
+        "MPC-soft": lambda: conf("MPC", solver="daqp", y_max=100.0, soft_weight=1e3).build(),
+        "MPC-unconstrained": lambda: conf("MPC", constrained=False).build(),
+        "MPC-1pt": lambda: conf("MPC-1pt").build(),
+        "AMPC": lambda: conf("AMPC", solver="active-set").build(),
+        "relay": lambda: conf("OnOff-relay").build(),
+        "relay-3": lambda: mm.RelayOnOff(band=2.0, three_state=True, Ts=0.1),
+        "G4-auto": lambda: conf("OnOff-pred").build(),
+        "G4-bnb-8": lambda: mm.PredictiveOnOff(g4, 8, method="bnb", switch_penalty=1.0),
+        "G4-enum-7": lambda: mm.PredictiveOnOff(g4, 7, method="enumerate"),
+        "G3-bnb": lambda: mm.PredictiveOnOff(g3, 5, method="bnb"),
+        "G3-enum": lambda: mm.PredictiveOnOff(g3, 4, method="enumerate"),
+        "BW-enum": lambda: conf("OnOff-pred-BW").build(),
+        "BW-bnb": lambda: mm.PredictiveOnOff(bw, 4, method="bnb", switch_penalty=2.0),
+    }
+
+
+class RawC:
+    """``NAME_step`` of a compiled export called with exactly the given numbers (ctypes).
+
+    No validation on the Python side: the C contract of the header applies. Its own state,
+    initialised by ``NAME_init``; ``step(y, r)`` returns ``(value, status name)``.
+    """
+
+    def __init__(self, compiled_ctrl):
+        import ctypes
+
+        n = compiled_ctrl.export.name
+        self._ct = ctypes
+        self._lib = ctypes.CDLL(str(compiled_ctrl.library))
+        self._step = getattr(self._lib, f"{n}_step")
+        self._step.restype = ctypes.c_double
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._step.argtypes = [ctypes.c_void_p, ctypes.c_double, dp,
+                               ctypes.POINTER(ctypes.c_int)]
+        getattr(self._lib, f"{n}_init").argtypes = [ctypes.c_void_p]
+        self._reset = getattr(self._lib, f"{n}_reset")
+        self._reset.argtypes = [ctypes.c_void_p]
+        self._state = ctypes.create_string_buffer(max(compiled_ctrl.state_bytes, 1))
+        getattr(self._lib, f"{n}_init")(self._state)
+        self.preview = compiled_ctrl.preview
+        self._r = (ctypes.c_double * self.preview)()
+        self._status = ctypes.c_int(-1)
+
+    def step(self, y, r):
+        from mpc_muscle.codegen.cwriter import STATUS_CODES
+
+        r = np.broadcast_to(np.asarray(r, dtype=float), (self.preview,))
+        for i, v in enumerate(r):
+            self._r[i] = float(v)
+        u = self._step(self._state, float(y), self._r, self._ct.byref(self._status))
+        return u, STATUS_CODES.get(self._status.value, f"code {self._status.value}")
+
+    def reset(self):
+        self._reset(self._state)
+
+    def state(self):
+        """The C state's bytes (to compare before and after a step)."""
+        return bytes(self._state.raw)
+
+
+_DRIVER = r"""/* sanitizer driver: one step per input line "y r_1 .. r_H" (strtod: nan, inf), a line
+ * "reset" resets; prints "value status" per step as hexadecimal doubles */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "@P@.h"
+
+int main(int argc, char **argv)
+{
+    char line[16384], *p, *end;
+    double y, r[@P@_PREVIEW], u;
+    int i, status;
+    @P@_state s;
+    FILE *f = argc > 1 ? fopen(argv[1], "r") : stdin;
+    if (!f) return 2;
+    @P@_init(&s);
+    while (fgets(line, sizeof line, f)) {
+        if (strncmp(line, "reset", 5) == 0) { @P@_reset(&s); continue; }
+        p = line;
+        y = strtod(p, &end); p = end;
+        for (i = 0; i < @P@_PREVIEW; ++i) { r[i] = strtod(p, &end); p = end; }
+        status = -1;
+        u = @P@_step(&s, y, r, &status);
+        printf("%a %d\n", u, status);
+    }
+    return 0;
+}
+"""
+
+#: flags of the sanitizer build: a report aborts the run (exit status != 0)
+SANITIZE = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer",
+            "-g", "-O1")
+
+
+def sanitized_run(export, rows, tmp_path):
+    """Build ``export``'s controller with a standalone driver under ASan + UBSan and run it.
+
+    ``rows``: a list of ``(y, r preview)`` or the string ``"reset"``. Returns the
+    ``(value, status)`` per step; a sanitizer report (or any failure) raises AssertionError
+    with the report.
+    """
+    import os
+    import subprocess
+
+    from mpc_muscle.codegen import CFLAGS, find_compiler
+
+    d = tmp_path / f"asan_{export.name}"
+    d.mkdir(exist_ok=True)
+    drv = d / "driver.c"
+    drv.write_text(_DRIVER.replace("@P@", export.name))
+    exe = d / "driver"
+    flags = [f for f in CFLAGS if f != "-O2"]
+    cmd = [find_compiler(), *flags, *SANITIZE, f"-I{export.directory}", "-o", str(exe),
+           str(export.sources[0]), str(drv), "-lm"]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    assert res.returncode == 0 and not res.stderr.strip(), res.stderr
+    inp = d / "input.txt"
+    with inp.open("w") as f:
+        for row in rows:
+            if isinstance(row, str):
+                f.write(row + "\n")
+                continue
+            y, r = row
+            r = np.broadcast_to(np.asarray(r, dtype=float), (export.preview,))
+            f.write(" ".join(repr(float(v)) for v in (y, *r)) + "\n")
+    env = dict(os.environ, ASAN_OPTIONS="detect_leaks=0:abort_on_error=0:exitcode=99",
+               UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=98")
+    res = subprocess.run([str(exe), str(inp)], capture_output=True, text=True, env=env,
+                         timeout=600)
+    assert res.returncode == 0 and not res.stderr.strip(), (
+        f"{export.name}: sanitizer report (exit {res.returncode}):\n{res.stderr[-4000:]}")
+    from mpc_muscle.codegen.cwriter import STATUS_CODES
+
+    out = []
+    for ln in res.stdout.splitlines():
+        v, s = ln.split()
+        out.append((float.fromhex(v), STATUS_CODES[int(s)]))
+    return out

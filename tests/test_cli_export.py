@@ -68,3 +68,21 @@ def test_failed_compilation_exits_1_and_no_compiler_exits_2(tmp_path, monkeypatc
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))  # no cc, gcc, clang: ValueError
     assert main(["export", "PI", "--out", str(tmp_path), "--compile"]) == 2
     assert "no C compiler found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("config, name", [("AMPC", "mpc"), ("MRAC", "gate"),
+                                          ("OnOff-pred", "update")])
+def test_a_clashing_name_exits_2_before_writing(tmp_path, capsys, config, name):
+    out = tmp_path / "out"
+    assert main(["export", config, "--out", str(out), "--name", name, "--compile"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mpc-muscle: error: name {name!r} clashes with") and not out.exists()
+
+
+def test_a_compiler_that_writes_nothing_exits_1(tmp_path, monkeypatch, capsys):
+    true = shutil.which("true")
+    if true is None:
+        pytest.skip("no `true` program")
+    monkeypatch.setenv("CC", true)
+    assert main(["export", "PI", "--out", str(tmp_path), "--compile"]) == 1
+    assert "produced no library" in capsys.readouterr().err

@@ -1,10 +1,11 @@
 """A compiled exported controller behind the Python controller interface (ctypes).
 
 ``CompiledController.step(y, r)`` validates ``r`` like the Python controllers (ValueError for a
-non-finite reference), turns any unusable measurement into NaN (the C code's bad-measurement
-rule then applies), calls ``NAME_step`` and returns its command; ``info.status`` comes from
-the C status code. So a compiled controller runs in :func:`~mpc_muscle.sim.simulate` and the
-real-time loop in place of the Python one.
+reference that is not finite or beyond +-1e6 mm, naming ``r``), turns any unusable
+measurement into NaN (the C code's bad-measurement rule then applies), calls ``NAME_step``
+and returns its command; ``info.status`` comes from the C status code. So a compiled
+controller runs in :func:`~mpc_muscle.sim.simulate` and the real-time loop in place of the
+Python one.
 """
 
 from __future__ import annotations
@@ -16,7 +17,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..controllers.base import Controller, StepInfo, measurement_value, reference_into
+from ..controllers.base import (
+    MAX_REFERENCE,
+    Controller,
+    StepInfo,
+    measurement_value,
+    reference_into,
+)
 from ..valve_mode import ValveMode
 from .cwriter import MODE_CODES, STATUS_CODES
 
@@ -104,8 +111,9 @@ class CompiledController(Controller):
         y = np.ascontiguousarray(ys, dtype=float).ravel()
         r = np.ascontiguousarray(np.broadcast_to(np.asarray(rs, dtype=float),
                                                  (y.size, self._r.size)))
-        if not (np.all(np.isfinite(r)) and y.size > 0):
-            raise ValueError("rs must be finite references [mm] and ys non-empty")
+        if not (np.all(np.abs(r) <= MAX_REFERENCE) and y.size > 0):
+            raise ValueError(f"rs must be finite references [mm] within +-{MAX_REFERENCE:g} mm "
+                             f"and ys non-empty")
         us = np.empty(y.size)
         ns = np.empty(y.size)
         self._bench_fn(self._sp, y.ctypes.data_as(_DP), r.ctypes.data_as(_DP), y.size,

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from .._io import atomic_write_text
-from .cwriter import c_ident, header_text
+from .cwriter import c_ident, header_text, identifiers, step_source
 from .generated import Generated, emitter_for
 
 __all__ = ["CFLAGS", "Export", "export", "find_compiler"]
@@ -138,6 +138,11 @@ class Export:
             tmp.unlink(missing_ok=True)
             raise CompileError(f"compiling {self.name} failed ({' '.join(cmd)}):\n"
                               f"{res.stderr}{res.stdout}")
+        if not tmp.is_file() or tmp.stat().st_size == 0:
+            tmp.unlink(missing_ok=True)
+            raise CompileError(f"compiling {self.name}: the compiler {cc} exited 0 but "
+                               f"produced no library ({tmp.name} missing or empty; command "
+                               f"{' '.join(cmd)}); is it a C compiler?")
         os.replace(tmp, lib)
         return CompiledController(self, lib)
 
@@ -176,17 +181,53 @@ def export(controller: Any, directory: str | os.PathLike[str], name: str | None 
     emit = emitter_for(controller)
     prefix = c_ident(name if name is not None else type(controller).__name__.lower())
     gen: Generated = emit(controller)
+    if "step_core(" not in gen.source or "@P@_step(" in gen.source:
+        raise AssertionError(f"emitter of {type(controller).__name__}: the source must define "
+                             f"step_core, not @P@_step")  # pragma: no cover (emitter bug)
+    _refuse_clashes(prefix, (_header(gen, controller, _MARK), _source(gen, _MARK),
+                             _BENCH.replace("@P@", _MARK)))
     d = Path(directory).resolve()   # the compiler runs in it: relative paths must not break
     d.mkdir(parents=True, exist_ok=True)
     h = d / f"{prefix}.h"
     c = d / f"{prefix}.c"
     b = d / f"{prefix}_bench.c"
-    atomic_write_text(h, header_text(
-        prefix, gen.state_fields.replace("@P@", prefix), gen.preview, gen.doc,
-        output=gen.output, Ts=float(controller.Ts),
-        u_min=float(getattr(controller, "u_min", -10.0)),
-        u_max=float(getattr(controller, "u_max", 10.0))))
-    atomic_write_text(c, gen.source.replace("@P@", prefix))
+    atomic_write_text(h, _header(gen, controller, prefix))
+    atomic_write_text(c, _source(gen, prefix))
     atomic_write_text(b, _BENCH.replace("@P@", prefix))
     return Export(prefix, d, h, (c, b), gen.table_bytes, gen.preview, gen.output, gen.solver,
                   controller)
+
+
+#: stands for the prefix while the clash check reads the generated text (a C identifier)
+_MARK = "zqxPFXzqx"
+
+
+def _header(gen: Generated, controller: Any, prefix: str) -> str:
+    return header_text(prefix, gen.state_fields.replace("@P@", prefix), gen.preview, gen.doc,
+                       output=gen.output, Ts=float(controller.Ts),
+                       u_min=float(getattr(controller, "u_min", -10.0)),
+                       u_max=float(getattr(controller, "u_max", 10.0)))
+
+
+def _source(gen: Generated, prefix: str) -> str:
+    return (gen.source + step_source(gen.output, gen.safe)).replace("@P@", prefix)
+
+
+def _refuse_clashes(prefix: str, texts: tuple[str, ...]) -> None:
+    """ValueError when a symbol made from ``prefix`` is also a helper the emitter wrote.
+
+    The texts are generated with :data:`_MARK` for the prefix; every identifier containing it
+    becomes one of the export's own symbols (``NAME_step``, ``NAME_state``, ``NAME_H`` ...),
+    every other identifier is the emitter's (static helpers, macros, CasADi's functions, libm
+    and the system headers' names used) -- the two sets must not meet, or the sources (which
+    are compiled together) do not compile.
+    """
+    up = _MARK.upper()
+    words = set().union(*(identifiers(t) for t in texts))
+    fixed = {w for w in words if _MARK not in w and up not in w}
+    own = {w.replace(_MARK, prefix).replace(up, prefix.upper()) for w in words - fixed}
+    clash = sorted(own & fixed)
+    if clash:
+        raise ValueError(f"name {prefix!r} clashes with the generated helper"
+                         f"{'s' if len(clash) > 1 else ''} {', '.join(clash)} of this "
+                         f"controller's C (the export would not compile): choose another name")

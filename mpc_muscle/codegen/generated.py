@@ -16,7 +16,10 @@ class Generated:
     Attributes
     ----------
     source : str
-        The ``.c`` text (``@P@`` stands for the name prefix); it includes ``"@P@.h"``.
+        The ``.c`` text (``@P@`` stands for the name prefix); it includes ``"@P@.h"`` and
+        defines ``static double step_core(@P@_state *s, double y, const double *r, int
+        *status)``, which the exporter's ``@P@_step`` calls once the reference passed the
+        header's rule (:func:`~mpc_muscle.codegen.cwriter.step_source`).
     state_fields : str
         The body of ``struct @P@_state`` (one member per line, fixed-size arrays).
     preview : int
@@ -29,6 +32,9 @@ class Generated:
         One line for the header.
     solver : str
         How the step is computed (e.g. ``"exact box active set"``), for the docs and notes.
+    safe : str
+        C expression of the last command [V] in the state ``s`` (no side effects): the safe
+        command of a refused reference (voltage output; On/Off controllers return Keep).
     """
 
     source: str
@@ -38,6 +44,7 @@ class Generated:
     output: str = "voltage"
     doc: str = ""
     solver: str = ""
+    safe: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
 
 

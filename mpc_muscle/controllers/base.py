@@ -111,6 +111,18 @@ def preview_length(controller: Any) -> int:
     return 1
 
 
+#: Largest reference magnitude accepted [mm] (a kilometre, as :data:`MAX_MEASUREMENT`): a
+#: reference beyond it is refused like a non-finite one (the exported C the same way).
+MAX_REFERENCE = 1e6
+
+
+def _refuse_reference(a: NDArray[np.float64]) -> None:
+    """Raise the ValueError for the first reference value outside +-MAX_REFERENCE (or NaN)."""
+    i = int(np.flatnonzero(~(np.abs(a) <= MAX_REFERENCE))[0])
+    raise ValueError(f"r must contain only finite reference values [mm] within "
+                     f"+-{MAX_REFERENCE:g} mm, got {float(a[i])!r} at index {i}")
+
+
 def _reference_array(r: Any) -> NDArray[np.float64]:
     """Return ``r`` as a flat float array; ``ValueError`` naming ``r`` unless real numbers.
 
@@ -135,14 +147,15 @@ def reference_preview(r: ArrayLike | float, H: int) -> NDArray[np.float64]:
     """Return the preview ``r(k+1) .. r(k+H)`` as an array of length ``H`` [mm].
 
     A scalar is a constant reference; a shorter preview is extended with its last value; a
-    longer one is truncated. Non-finite entries raise ``ValueError`` (a reference is the
-    user's input, not a measurement).
+    longer one is truncated. Entries that are not finite or beyond :data:`MAX_REFERENCE`
+    (1e6 mm) raise ``ValueError`` naming ``r`` (a reference is the user's input, not a
+    measurement).
     """
     a = _reference_array(r)
     if a.size == 0:
         raise ValueError("r must contain at least one reference value [mm]")
-    if not np.all(np.isfinite(a)):
-        raise ValueError("r must contain only finite reference values [mm]")
+    if not np.all(np.abs(a) <= MAX_REFERENCE):
+        _refuse_reference(a)
     if a.size >= H:
         return a[:H]
     out = np.empty(H)
@@ -164,7 +177,7 @@ def reference_first(r: ArrayLike | float) -> float:
         v = float(r[0])  # type: ignore[index, arg-type]
     else:
         return float(reference_preview(r, 1)[0])
-    if not math.isfinite(v):  # type: ignore[arg-type]
+    if not -MAX_REFERENCE <= v <= MAX_REFERENCE:  # type: ignore[operator]  # NaN fails too
         reference_preview(r, 1)  # raises, naming r
     return v  # type: ignore[return-value]
 
@@ -178,13 +191,15 @@ def reference_into(out: NDArray[np.float64], r: ArrayLike | float) -> None:
     H = out.shape[0]
     tr = type(r)
     if tr is float or tr is int:
-        if not math.isfinite(r):  # type: ignore[arg-type]
+        if not -MAX_REFERENCE <= r <= MAX_REFERENCE:  # type: ignore[operator]
             reference_preview(r, H)  # raises, naming r
         out[:] = r
     elif (tr is np.ndarray and r.ndim == 1 and r.shape[0] >= H  # type: ignore[union-attr]
           and r.dtype.kind == "f"):  # type: ignore[union-attr]
         out[:] = r[:H]  # type: ignore[index]
-        if not math.isfinite(out.sum()):
+        v = out.tolist()      # Python floats: faster than numpy's reductions on a few values
+        # the range of min and max; a NaN the sum catches (min / max may skip it)
+        if not (-MAX_REFERENCE <= min(v) and max(v) <= MAX_REFERENCE and math.isfinite(sum(v))):
             reference_preview(r, H)
     else:
         out[:] = reference_preview(r, H)

@@ -22,7 +22,14 @@ from numpy.typing import ArrayLike
 from .._validate import finite_float, model_input_bounds, positive_float, positive_int
 from ..dynamics.arx import ARXHistory
 from ..qp.condensing import output_prediction_matrices
-from .base import Controller, StepInfo, measurement_value, model_matrices, reference_preview
+from .base import (
+    MAX_REFERENCE,
+    Controller,
+    StepInfo,
+    measurement_value,
+    model_matrices,
+    reference_preview,
+)
 
 
 class OneCoincidentMPC(Controller):
@@ -92,8 +99,8 @@ class OneCoincidentMPC(Controller):
         tr = type(r)
         if tr is float or tr is int:
             s_first = s_end = float(r)  # type: ignore[arg-type]
-            if not math.isfinite(s_end):
-                reference_preview(r, Hp)
+            if not -MAX_REFERENCE <= s_end <= MAX_REFERENCE:
+                reference_preview(r, Hp)  # raises, naming r
         else:
             rp = reference_preview(r, Hp)
             s_first, s_end = float(rp[0]), float(rp[-1])

@@ -164,7 +164,7 @@ static int mpc_prelude(@P@_state *s, double y, const double *r, const double *a0
 
 #: the MPC step (MPC.step): the prelude, then ``solve`` (defined by the variant)
 _STEP = MPC_PRELUDE + """
-double @P@_step(@P@_state *s, double y, const double *r, int *status)
+static double step_core(@P@_state *s, double y, const double *r, int *status)
 {
     double u_prev = 0.0, u;
     if (mpc_prelude(s, y, r, A0, B0, &u_prev)) {
@@ -341,11 +341,11 @@ void @P@_init(@P@_state *s) {{ @P@_reset(s); }}
 {C_HELPERS}{history_source(ctrl.na, ctrl.nx - ctrl.na, ctrl.u_op)}{qp}{solve}{_STEP}"""
     return Generated(src, fields, preview=ctrl.Hp, table_bytes=nbytes,
                      doc=f"MPC Hp {ctrl.Hp} Hu {ctrl.Hu} ({kind}, thesis 5.6)", solver=solver,
-                     extra={"kind": kind})
+                     safe="s->u_last", extra={"kind": kind})
 
 
 _ONE_POINT = """
-double @P@_step(@P@_state *s, double y, const double *r, int *status)
+static double step_core(@P@_state *s, double y, const double *r, int *status)
 {
     double *z = s->z;
     double s_first = r[0], s_end = r[HP - 1], u_prev, yd = 0.0, s_k, u;
@@ -436,4 +436,4 @@ void @P@_init(@P@_state *s) {{ @P@_reset(s); }}
               "    int have_s;\n    int started;\n")
     return Generated(src, fields, preview=ctrl.Hp, table_bytes=nbytes,
                      doc=f"MPC one coincident point Hp {ctrl.Hp} (thesis 5.4)",
-                     solver="closed form (Eq. 5.13)")
+                     solver="closed form (Eq. 5.13)", safe="s->u_last")

@@ -300,7 +300,7 @@ static double mpc_step(@P@_state *s, double y, const double *r, int *status)
     return u;
 }
 
-double @P@_step(@P@_state *s, double y, const double *r, int *status)
+static double step_core(@P@_state *s, double y, const double *r, int *status)
 {
     double phi[NTH], th[NTH], yk, u, y_meas = y;
     int good = y >= -YMAX && y <= YMAX, started = s->hx_started, i;
@@ -450,4 +450,4 @@ void @P@_init(@P@_state *s) {{ @P@_reset(s); }}
     return Generated(src, fields, preview=ctrl.Hp, table_bytes=nbytes,
                      doc=f"adaptive MPC Hp {ctrl.Hp} Hu {ctrl.Hu} (RLS, thesis 5.5)",
                      solver="RLS + CasADi rebuild + exact box active set",
-                     extra={"casadi": cs.name})
+                     safe="s->u_last", extra={"casadi": cs.name})

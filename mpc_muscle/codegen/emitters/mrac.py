@@ -151,7 +151,7 @@ void @P@_reset(@P@_state *s)
 
 void @P@_init(@P@_state *s) {{ @P@_reset(s); }}
 
-double @P@_step(@P@_state *s, double y, const double *r, int *status)
+static double step_core(@P@_state *s, double y, const double *r, int *status)
 {{
     double phi[NTH], cand[NTH], gain[NTH], yk, e, pp, den, a_k, l_star, rest, r2, b1, target;
     double u_dev, u, u_sat, t;
@@ -236,4 +236,4 @@ double @P@_step(@P@_state *s, double y, const double *r, int *status)
               + (gate_fields("gate") if gate is not None else ""))
     return Generated(src, fields, preview=1, table_bytes=8 * nth,
                      doc="MRAC, projection algorithm (thesis 5.3)",
-                     solver="closed form (Eq. 5.8, 5.9)")
+                     solver="closed form (Eq. 5.8, 5.9)", safe="s->cmd")

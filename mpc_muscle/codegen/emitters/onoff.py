@@ -35,7 +35,7 @@ void @P@_reset(@P@_state *s) {{ s->prev = @P@_MODE_KEEP; s->started = 0; }}
 
 void @P@_init(@P@_state *s) {{ @P@_reset(s); }}
 
-double @P@_step(@P@_state *s, double y, const double *r, int *status)
+static double step_core(@P@_state *s, double y, const double *r, int *status)
 {{
     int mode;
     double ref = r[0];

@@ -384,7 +384,7 @@ void @P@_reset(@P@_state *s)
 
 void @P@_init(@P@_state *s) {{ @P@_reset(s); }}
 
-double @P@_step(@P@_state *s, double y, const double *r, int *status)
+static double step_core(@P@_state *s, double y, const double *r, int *status)
 {{
     double rd[PH], xn[NX], J;
     long code;

@@ -34,7 +34,7 @@ void @P@_init(@P@_state *s) {{ @P@_reset(s); }}
 
 static double clip(double u) {{ return u < UMIN ? UMIN : (u > UMAX ? UMAX : u); }}
 
-double @P@_step(@P@_state *s, double y, const double *r, int *status)
+static double step_core(@P@_state *s, double y, const double *r, int *status)
 {{
     double e, integral, u, u_sat;
     int saturated;
@@ -65,4 +65,4 @@ double @P@_step(@P@_state *s, double y, const double *r, int *status)
     fields = ("    double integral;  /* Ts * sum e [mm s] */\n"
               "    double u;         /* last command [V] */\n")
     return Generated(src, fields, preview=1, table_bytes=0, doc="PI controller (thesis 5.2)",
-                     solver="closed form")
+                     solver="closed form", safe="s->u")
