@@ -214,3 +214,47 @@ def test_generated_sources_have_no_allocation_or_io(tmp_path):
         c = e.compile()
         us, ns = c.bench(np.full(200, 40.0), np.full((200, e.preview), 50.0))
         assert set(np.unique(us)) <= {-1.0, 0.0, 1.0} and np.all(ns >= 0)
+
+
+def _same_steps(py, c, ys, rs):
+    """Step Python and C on the same inputs; the differing steps (mode, status, cost)."""
+    diff = []
+    for k, (y, r) in enumerate(zip(ys, rs)):
+        a, b = py.step(y, r), c.step(y, r)
+        jp, jc = py.info.extra["cost"], c_cost(c)
+        same_cost = (math.isnan(jp) and math.isnan(jc)) or jp == pytest.approx(jc, rel=1e-12)
+        if a is not b or py.info.status != c.info.status or not same_cost:
+            diff.append((k, a.value, b.value, py.info.status, c.info.status, jp, jc))
+    return diff
+
+
+@needs_cc
+@pytest.mark.parametrize("method", ["enumerate", "bnb"])
+def test_hybrid_on_random_measurements_c_equals_python_and_w_is_bounded(tmp_path, method):
+    # issue 23 item 4: w diverged (-3.5e42 after 60 steps), costs NaN, Python Supply, C Keep
+    py = mm.PredictiveOnOff(BW, 4, method=method)
+    c = compiled(mm.PredictiveOnOff(BW, 4, method=method), tmp_path)
+    ys = np.random.default_rng(1).uniform(-20.0, 160.0, 400)
+    diff = _same_steps(py, c, ys, [np.full(4, 50.0)] * ys.size)
+    assert not diff, f"{len(diff)} of {ys.size} steps differ: {diff[:3]}"
+    w_c = ctypes.c_double.from_buffer(c._state, 8 + 8 + 8 + 8).value   # x[1] (offset 32)
+    assert abs(w_c) <= BW.boucwen.bibo_bound() and w_c == py.state[-1]
+
+
+@needs_cc
+@pytest.mark.parametrize("kind", ["G4-4", "G4-bnb-8", "G4-auto-12", "G3-5", "BW-4", "BW-bnb"])
+def test_extreme_admissible_inputs_c_equals_python(tmp_path, kind):
+    # issue 23 item 3: references and displacements at +-1e6 mm, the extremes still accepted
+    model, P, method = {"G4-4": (G4, 4, "enumerate"), "G4-bnb-8": (G4, 8, "bnb"),
+                        "G4-auto-12": (G4, 12, "auto"), "G3-5": (G3, 5, "bnb"),
+                        "BW-4": (BW, 4, "enumerate"), "BW-bnb": (BW, 4, "bnb")}[kind]
+    py = mm.PredictiveOnOff(model, P, method=method, switch_penalty=1.0)
+    c = compiled(mm.PredictiveOnOff(model, P, method=method, switch_penalty=1.0), tmp_path)
+    rng = np.random.default_rng(3)
+    ys, rs = [], []
+    for k in range(120):
+        s = 1.0 if (k // 5) % 2 else -1.0
+        ys.append(s * 1e6 if k % 3 else rng.uniform(-1e6, 1e6))
+        rs.append(np.full(P, -s * 1e6) if k % 2 else rng.choice([-1e6, 1e6], P))
+    diff = _same_steps(py, c, ys, rs)
+    assert not diff, f"{len(diff)} of {len(ys)} steps differ: {diff[:3]}"

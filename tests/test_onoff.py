@@ -34,6 +34,7 @@ RTOL = RTOL_ONOFF_METHODS
 def brute_cost(a, b, alpha, bw, l0, w0, seq, r, keep, prev, sw, sup):
     """Cost of one sequence, Eq. 5.56/5.57 written out in scalars (no library code)."""
     A, beta, gamma = bw
+    W = A / (beta + gamma) if beta + gamma > 0 else math.inf   # |w| bound (class I, n = 1)
     l, w, J, pm = l0, w0, 0.0, prev
     for m, rj in zip(seq, r):
         if m is K and keep == "hold":
@@ -41,7 +42,7 @@ def brute_cost(a, b, alpha, bw, l0, w0, seq, r, keep, prev, sw, sup):
         else:
             ln = a * (alpha * l + (1 - alpha) * w) + b * m.voltage
         dl = ln - l
-        w = w + A * dl - beta * abs(dl) * w - gamma * dl * abs(w)
+        w = min(max(w + A * dl - beta * abs(dl) * w - gamma * dl * abs(w), -W), W)
         l = ln
         J += (rj - l) ** 2 + sw * (m is not pm) + sup * (m is S)
         pm = m
@@ -344,7 +345,10 @@ def test_random_measurements_never_break_it(ys, method, hybrid):
         assert isinstance(m, ValveMode)
         assert isinstance(relay.step(y, 20.0), ValveMode)
         if math.isfinite(y) and abs(y) <= 1e6:
-            assert c.info.status == "ok" and np.isfinite(c.info.extra["cost"])
+            if c.info.status == "fallback":     # a jump that would drive w past its bound
+                assert hybrid and m is K and "hysteresis" in c.info.extra["fault"]
+            else:
+                assert c.info.status == "ok" and np.isfinite(c.info.extra["cost"])
         else:
             assert m is K and c.info.fallback and c.info.status == "bad_measurement"
 

@@ -31,7 +31,8 @@ def reference_costs(theta, na, nb, nk, bw, l_hist, u_hist, w0, r, keep, prev, sw
     """Cost of every mode sequence, from the ARX difference equation written out.
 
     ``l_hist = [l(k), l(k-1), ..]`` (at least na), ``u_hist = [u(k-1), u(k-2), ..]`` (at least
-    nk + nb - 1) [mm, V, deviations]; ``bw = (alpha, A, beta, gamma)`` or None (plain ARX).
+    nk + nb - 1) [mm, V, deviations]; ``bw = (alpha, A, beta, gamma, W)`` or None (plain
+    ARX), W the bound of |w| of the Bouc-Wen class (the predictions keep w within it).
     Keep = hold: l(k+1) = l(k), w unchanged, u(k) = 0 V recorded.
     """
     a, b = theta[:na], theta[na:]
@@ -57,9 +58,10 @@ def reference_costs(theta, na, nb, nk, bw, l_hist, u_hist, w0, r, keep, prev, sw
                     alpha = bw[0]
                     ln += a[0] * (1.0 - alpha) * (w - ls[0])
             if bw is not None and not (m == 0 and keep == "hold"):
-                _, A, beta, gamma = bw
+                _, A, beta, gamma, W = bw
                 dl = ln - ls[0]
                 w = w + A * dl - beta * abs(dl) * w - gamma * dl * abs(w)
+                w = min(max(w, -W), W)
             ls.insert(0, ln)
             J += (r[j] - ln) ** 2 + sw * (m != pm) + sup * (m == 1)
             pm = m
@@ -92,11 +94,13 @@ def _case(rng, na, nb, nk, hybrid):
     l_hist = list(rng.uniform(0, 40, na))
     u_hist = list(rng.choice([-10.0, 0.0, 10.0], nk + nb))
     w0 = float(rng.uniform(-30, 30)) if hybrid else 0.0
-    x = list(l_hist) + u_hist[: arx.n_past_u] + ([w0] if hybrid else [])
     bw = None
     if hybrid:
         bwm = model.boucwen
-        bw = (model.alpha, bwm.A_bw, bwm.beta, bwm.gamma)
+        W = bwm.A_bw / (bwm.beta + bwm.gamma)            # class I, n = 1: A / (beta + gamma)
+        w0 = min(max(w0, -0.9 * W), 0.9 * W)              # a state w(0) = 0 can reach
+        bw = (model.alpha, bwm.A_bw, bwm.beta, bwm.gamma, W)
+    x = list(l_hist) + u_hist[: arx.n_past_u] + ([w0] if hybrid else [])
     return model, arx, l_hist, u_hist, w0, np.array(x), bw
 
 

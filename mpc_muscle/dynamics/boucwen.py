@@ -154,9 +154,47 @@ class BoucWen(DiscreteModel):
 
     @property
     def w_bound(self) -> float:
-        """Upper bound of |w| for class I with n = 1 and w(0) = 0: ``A / (beta + gamma)``."""
+        """Upper bound of |w| for class I with n = 1 and w(0) = 0: ``A / (beta + gamma)``.
+
+        :meth:`bibo_bound` gives the bound of every class and exponent.
+        """
         s = self.beta + self.gamma
         return self.A_bw / s if s > 0 else math.inf
+
+    def bibo_bound(self, w0: float = 0.0) -> float:
+        """Bound of ``|w|`` along every displacement history from ``w(0) = w0``, by class [mm].
+
+        The Table 4.1 classes are those of Ikhouane, Manosa and Rodellar's BIBO analysis of the
+        Wen form (``dw/dl`` of Eq. 4.21 has its equilibria where ``A = (beta +- gamma) |w|^n``):
+
+        * class I (``A > 0, beta + gamma > 0, beta - gamma >= 0``) and class II (``A > 0,
+          beta - gamma < 0, beta >= 0``): ``max(|w0|, z0)``, ``z0 = (A / (beta + gamma))^(1/n)``
+          (class II only from ``|w0| <= (A / (gamma - beta))^(1/n)``, else ``inf``);
+        * class III (``A < 0, beta - gamma > 0, beta + gamma >= 0``): ``max(|w0|, z1)``,
+          ``z1 = (-A / (beta - gamma))^(1/n)``;
+        * class IV (``A = 0``): ``|w0|``;
+        * class V, and the printed form (no such result): ``inf``.
+
+        For the thesis' Table 4.2 (``A = 1, beta = 0.004, gamma = -0.0002, n = 1``) it is
+        ``1 / 0.0038 = 263.2`` mm. The bound holds for the continuous model (Eq. 4.21); the
+        forward difference of Eq. 4.24 can leave it for a large ``|dl|`` (more than about
+        ``2 / (beta - gamma)`` in one sample), which is why the predictive On/Off controller
+        keeps its estimate of w within it and reports a measured history that would not.
+        """
+        a = abs(finite_float("w0", w0, "mm"))
+        A, b, g, n = self.A_bw, self.beta, self.gamma, self.n
+        cls = self.bibo_class
+        if self.form != "wen" or cls == "V":
+            return math.inf
+        if cls == "I":
+            return max(a, (A / (b + g)) ** (1.0 / n))
+        if cls == "II":
+            if a > (A / (g - b)) ** (1.0 / n):
+                return math.inf
+            return max(a, (A / (b + g)) ** (1.0 / n))
+        if cls == "III":
+            return max(a, (-A / (b - g)) ** (1.0 / n))
+        return a
 
     def increment(self, w: float, dl: float) -> float:
         """``w(k+1) - w(k)`` for ``dl = l(k+1) - l(k)`` (Eq. 4.24)."""

@@ -44,6 +44,7 @@ def hybrid_source(ctrl: PredictiveOnOff) -> tuple[str, int]:
 {c_array("double", "UDEV", udev)}
 {gate_c("jump", ctrl._jump_gate)}
 #define SZ_ARG {max(cs.sz_arg, 3)}
+#define WMAX {d(float(ctrl.state_bound[-1]))}  /* Bouc-Wen bound of |w| (BoucWen.bibo_bound) [mm] */
 #define SZ_W {max(cs.sz_w, 1)}
 #define SZ_IW {max(cs.sz_iw, 1)}
 
@@ -58,6 +59,7 @@ static void child(const double *x, int m, double *xn)
     arg[0] = x; arg[1] = &u; arg[2] = PARAMS;
     res[0] = xn;
     {step_name}(arg, res, iw, w, 0);
+    xn[1] = xn[1] < -WMAX ? -WMAX : (xn[1] > WMAX ? WMAX : xn[1]);   /* w within its bound */
 }}
 
 /* BoucWen.increment (Eq. 4.24) */
@@ -70,18 +72,22 @@ static double bw_increment(double w, double dl)
 
 static void update_state(@P@_state *s, double ly)
 {{
-    double dl, xn[NX];
+    double dl, w;
     if (!s->started) {{ s->x[0] = ly; s->x[1] = 0.0; s->started = 1; return; }}
     dl = ly - s->x[0];
     s->outlier = 0;
     if (!jump_accept(s, dl)) {{                /* a jump: the model's prediction stands in */
-        child(s->x, s->prev, xn);
-        s->x[0] = xn[0]; s->x[1] = xn[1];
+        stand_in(s);
         s->outlier = 1;
         return;
     }}
     s->x[0] = ly;
-    s->x[1] = s->x[1] + bw_increment(s->x[1], dl);
+    w = s->x[1] + bw_increment(s->x[1], dl);
+    if (!(w >= -WMAX && w <= WMAX)) {{         /* beyond the model's bound: a fault */
+        s->fault = 1;
+        w = w > 0.0 ? WMAX : -WMAX;
+    }}
+    s->x[1] = w;
 }}
 
 static void dfs(const double *r, int j, const double *x, double g, int last, long code,
@@ -122,7 +128,7 @@ static double search_bnb(@P@_state *s, const double *r, int prev, long *code)
 {{
     double best = HUGE_VAL, J, xa[NX], xb[NX];
     volatile double two = 2.0;
-    long bcode = -1, nodes = 0, c;
+    long bcode = 0, nodes = 0, c;             /* all Keep until a finite cost */
     int m, j, k, mm, pm;
     if (s->have_seq) {{
         for (m = 0; m < 3; ++m) {{

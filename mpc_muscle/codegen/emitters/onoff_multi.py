@@ -207,7 +207,7 @@ static double search_bnb(@P@_state *s, const double *r, int prev, long *code)
     const blk_t *t0 = &BLK[BNB_BL[0]];
     double inc_J = HUGE_VAL, J, xa[2], xb[2], xe[2], gc, bg = HUGE_VAL, bx[2] = {{0.0, 0.0}};
     volatile double two = 2.0;
-    long inc_code = -1, c, sidx, bs = 0, nodes = 1;
+    long inc_code = 0, c, sidx, bs = 0, nodes = 1;    /* all Keep until a finite cost */
     int m, j, mm, pm, b;
     if (s->have_seq) {{                          /* warm start: SequenceSearch._eval_seqs */
         for (m = 0; m < 3; ++m) {{

@@ -216,7 +216,7 @@ static double search_bnb(@P@_state *s, const double *r, int prev, long *code)
     double cl[PH][3], cg[PH][3], cb[PH][3], inc_J = HUGE_VAL, J, l, e, best, a, lm, gm, lo, hi;
     double nlo, nhi, b, rj, lcur, gcur, slack;
     int order[PH][3], pos[PH], last[PH + 1], d, m, mm, j, i, k, side, pj, bm, unique, attained;
-    long ccode[PH + 1], inc_code = -1, c, nodes = 1;
+    long ccode[PH + 1], inc_code = 0, c, nodes = 1;   /* all Keep until a finite cost */
     int expand;
     if (s->have_seq) {{
         for (m = 0; m < 3; ++m) {{
@@ -359,12 +359,38 @@ def emit_predictive_onoff(ctrl: PredictiveOnOff) -> Generated:
 #define HOLD {int(ctrl.keep == "hold")}
 #define METHOD {method}
 #define NODES_ALL {nodes_all}L
+#define NA_OUT {arx.na}
+#define LMAX {d(float(ctrl.state_bound[0]))}
 
 {c_array("double", "PEN", pen_tab)}
 static const int MODE_CODE[3] = {{0, 1, -1}};
 
 static int isfinite_(double v) {{ return v - v == 0.0; }}
+static void stand_in(@P@_state *s);
 {body}
+/* PredictiveOnOff._stand_in: the prediction for the applied mode replaces a lost or refused
+ * sample, its displacements kept within +-LMAX */
+static void stand_in(@P@_state *s)
+{{
+    double xn[NX];
+    int j;
+    child(s->x, s->prev, xn);
+    for (j = 0; j < NX; ++j) s->x[j] = xn[j];
+    for (j = 0; j < NA_OUT; ++j) {{
+        s->x[j] = s->x[j] < -LMAX ? -LMAX : (s->x[j] > LMAX ? LMAX : s->x[j]);
+    }}
+}}
+
+/* a fault of the state estimate or the search: Keep, flagged (PredictiveOnOff._fallback) */
+static double fallback(@P@_state *s, double J, int *status)
+{{
+    s->prev = 0;
+    s->have_seq = 0;
+    s->cost = J;
+    s->nodes = 0;
+    *status = @P@_STATUS_FALLBACK;
+    return (double)MODE_CODE[0];
+}}
 size_t @P@_table_bytes(void) {{ return {tbytes}; }}
 
 void @P@_reset(@P@_state *s)
@@ -379,6 +405,7 @@ void @P@_reset(@P@_state *s)
     s->prev = 0;
     s->have_seq = 0;
     s->outlier = 0;
+    s->fault = 0;
 {"    jump_reset(s);" if hybrid else ""}
 }}
 
@@ -386,15 +413,11 @@ void @P@_init(@P@_state *s) {{ @P@_reset(s); }}
 
 static double step_core(@P@_state *s, double y, const double *r, int *status)
 {{
-    double rd[PH], xn[NX], J;
+    double rd[PH], J;
     long code;
     int j, bnb;
-    (void)isfinite_;
     if (!(y >= -YMAX && y <= YMAX)) {{      /* lost sample: Keep, the prediction stands in */
-        if (s->started) {{
-            child(s->x, s->prev, xn);
-            for (j = 0; j < NX; ++j) s->x[j] = xn[j];
-        }}
+        if (s->started) stand_in(s);
         s->prev = 0;
         s->have_seq = 0;
         s->cost = HUGE_VAL - HUGE_VAL;
@@ -402,10 +425,13 @@ static double step_core(@P@_state *s, double y, const double *r, int *status)
         *status = @P@_STATUS_BAD_MEASUREMENT;
         return (double)MODE_CODE[0];
     }}
+    s->fault = 0;
     update_state(s, y - Y_OP);
+    if (s->fault) return fallback(s, HUGE_VAL - HUGE_VAL, status);
     for (j = 0; j < PH; ++j) rd[j] = r[j] - Y_OP;
     bnb = use_bnb(s, rd);
     J = bnb ? search_bnb(s, rd, s->prev, &code) : search_enum(s, rd, s->prev, &code);
+    if (!isfinite_(J)) return fallback(s, J, status);   /* impossible within the bounds */
     for (j = PH - 1; j >= 0; --j) {{ s->seq[j] = (int)(code % 3); code /= 3; }}
     s->have_seq = 1;
     s->prev = s->seq[0];
@@ -424,6 +450,7 @@ static double step_core(@P@_state *s, double y, const double *r, int *status)
               f"    int seq[{P}];     /* best sequence of the last step */\n"
               "    int have_seq;\n"
               "    int outlier;\n"
+              "    int fault;       /* the w estimate left its bound this step */\n"
               + (gate_fields("jump") if hybrid else ""))
     solver = ("depth-first exhaustive search (CasADi mode step)" if hybrid else
               "enumeration (Python's tables) / branch-and-bound (bnb_kernel), as Python")

@@ -34,7 +34,8 @@ def bnb_first_order(l0: float, r: Array, p: Array, q: Array, prev: int,  # noqa:
     """Return ``(cost [mm^2], code, nodes)`` of the optimal sequence from displacement ``l0``.
 
     ``r`` (P,) references in deviations [mm]; ``pen[prev, m]`` the penalty of mode ``m`` after
-    ``prev`` (used when ``use_pen``); ``inc_J, inc_code`` a known sequence (``inf, -1`` if none).
+    ``prev`` (used when ``use_pen``); ``inc_J, inc_code`` a known sequence (``inf, 0``, all Keep,
+    if none: the code returned is then always a valid sequence).
     """
     P = r.shape[0]
     cl = np.zeros((P, 3))      # children of the node at each depth: displacement
@@ -156,4 +157,4 @@ def compiled_bnb() -> Callable[..., Any] | None:
     """
     one = np.ones(3)
     return numba_jit(bnb_first_order, (0.0, np.zeros(2), one, np.zeros(3), 2, np.zeros((3, 3)),
-                                       False, np.inf, -1, 1e-10))
+                                       False, np.inf, 0, 1e-10))

@@ -28,8 +28,9 @@ def sequence_cost(model: ARX | HysteresisARX, x: Sequence[float], modes: Sequenc
 
     ``J = sum_{i=1..P} (r(k+i) - lhat(k+i))^2 + switch_penalty * (mode changes, the first one
     from ``prev``) + supply_penalty * (Supply steps)``, with ``lhat`` the model's own step
-    (:meth:`~mpc_muscle.dynamics.discrete.DiscreteModel.step_numpy`) and Keep = hold
-    ``l(k+1) = l(k)`` (and w unchanged) unless ``keep="zero-input"``. This is the cost
+    (:meth:`~mpc_muscle.dynamics.discrete.DiscreteModel.step_numpy`, the hybrid's w kept within
+    ``model.boucwen.bibo_bound()``) and Keep = hold ``l(k+1) = l(k)`` (and w unchanged) unless
+    ``keep="zero-input"``. This is the cost
     :class:`~.predictive.PredictiveOnOff` minimises, written without its vectorised search.
 
     Parameters
@@ -59,6 +60,8 @@ def sequence_cost(model: ARX | HysteresisARX, x: Sequence[float], modes: Sequenc
     seq = [ValveMode.coerce(m) for m in modes]
     rr = reference_preview(r, len(seq))
     xs = np.array(x, dtype=float)
+    # the hybrid's w stays within its Bouc-Wen bound, as in the predictions of the search
+    W = model.boucwen.bibo_bound() if isinstance(model, HysteresisARX) else None
     J = 0.0
     p = ValveMode.coerce(prev)
     for m, rj in zip(seq, rr):
@@ -67,6 +70,8 @@ def sequence_cost(model: ARX | HysteresisARX, x: Sequence[float], modes: Sequenc
             xn[0] = xs[0]
             if isinstance(model, HysteresisARX):
                 xn[-1] = xs[-1]
+        elif W is not None:
+            xn[-1] = min(max(float(xn[-1]), -W), W)
         xs = xn
         J += (rj - (xs[0] + model.y_op)) ** 2
         J += switch_penalty * (m is not p) + supply_penalty * (m is ValveMode.SUPPLY)

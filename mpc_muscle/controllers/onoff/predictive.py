@@ -22,13 +22,20 @@ from ...dynamics.arx import ARX, ARXHistory
 from ...dynamics.hybrid import HysteresisARX
 from ...estimation.outliers import InnovationGate
 from ...valve_mode import ValveMode
-from ..base import Controller, StepInfo, measurement_value, reference_preview
+from ..base import (
+    MAX_MEASUREMENT,
+    MAX_REFERENCE,
+    Controller,
+    StepInfo,
+    measurement_value,
+    reference_preview,
+)
 from .modes import I_KEEP, KEEP_MODELS, MODE_ORDER
 from .predictors import HybridPredictor, LinearPredictor, ModePredictor
 from .search import SequenceSearch, decode
 
-__all__ = ["AUTO_BNB_FROM", "AUTO_ENUMERATE_UP_TO", "MAX_HORIZON", "MAX_HORIZON_HYBRID",
-           "MAX_HORIZON_LINEAR", "METHODS", "PredictiveOnOff"]
+__all__ = ["AUTO_BNB_FROM", "AUTO_ENUMERATE_UP_TO", "COST_LIMIT", "MAX_HORIZON",
+           "MAX_HORIZON_HYBRID", "MAX_HORIZON_LINEAR", "METHODS", "PredictiveOnOff"]
 
 _K = I_KEEP
 METHODS = ("auto", "enumerate", "bnb")
@@ -47,6 +54,8 @@ AUTO_ENUMERATE_UP_TO = 7
 #: ... and from this on branch-and-bound always; in between (first-order models) branch-and-bound
 #: only when the reference is out of reach at the root (then it resolves in one node).
 AUTO_BNB_FROM = 11
+#: Largest cost bound accepted when the controller is built [mm^2]: every cost stays finite
+COST_LIMIT = 1e300
 
 
 class PredictiveOnOff(Controller):
@@ -102,6 +111,23 @@ class PredictiveOnOff(Controller):
     beyond 1e6 mm) returns ``KEEP``
     (safe state) with ``info.status = "bad_measurement"`` and ``info.fallback = True``. Ties:
     see :mod:`mpc_muscle.controllers.onoff`.
+
+    Bounds (finite costs by construction): references and measurements lie within 1e6 mm
+    (refused / bad otherwise), a predicted stand-in for a lost or refused sample is kept in
+    that range, and the hybrid's w within its Bouc-Wen bound ``W =
+    model.boucwen.bibo_bound()`` (Table 4.1; a model without one is refused). Interval
+    propagation of that state box over the horizon bounds every prediction by ``L`` mm, so
+    every cost is at most :attr:`cost_bound` ``= P (R + L)^2 + P (switch_penalty +
+    supply_penalty)``, ``R = 1e6 + |y_op|``; a model for which that exceeds
+    :data:`COST_LIMIT` is refused. A measurement that would drive the estimate of w beyond
+    ``W`` (the forward difference of Eq. 4.24 diverges for jumps of more than ~2 / (beta -
+    gamma) mm per sample) is a fault: w stays at the bound, the step returns ``KEEP`` with
+    ``info.status = "fallback"`` and ``info.extra["fault"]`` says why.
+
+    Attributes
+    ----------
+    cost_bound : float
+        Largest cost any admissible state and reference can give [mm^2] (see Bounds).
     """
 
     def __init__(self, model: ARX | HysteresisARX, horizon: int = 4, keep: str = "hold",
@@ -134,6 +160,9 @@ class PredictiveOnOff(Controller):
         self.nx = model.nx
         self._searcher = SequenceSearch(self._pred, self.horizon, self.switch_penalty,
                                         self.supply_penalty)
+        self._box = self._state_box(model)
+        self._l_max = float(self._box[0])
+        self.cost_bound = self._checked_cost_bound(self._pred, self._box, "horizon")
         #: jump test of the measured change that drives the hybrid's w (Eq. 5.58): 3 sigma of
         #: recent |dl|, at least 12 mm (rig: mean |dl| 3.4 mm, max 9.3 mm at Ts = 0.1 s)
         self._jump_gate = InnovationGate(k=3.0, floor=12.0, persist=2)
@@ -141,6 +170,68 @@ class PredictiveOnOff(Controller):
         self._x: NDArray[np.float64] = np.zeros(self.nx)
         self._hist = ARXHistory(self._arx, out=self._x[: self._arx.nx])
         self.reset()
+
+    def _state_box(self, model: ARX | HysteresisARX) -> NDArray[np.float64]:
+        """Bound of each model-state entry [mm, V]: the admissible states the search sees."""
+        arx = self._arx
+        l_max = MAX_MEASUREMENT + abs(arx.y_op)
+        u_max = max(abs(m.voltage - arx.u_op) for m in MODE_ORDER)
+        box = [l_max] * arx.na + [u_max] * (arx.nx - arx.na)
+        if isinstance(model, HysteresisARX):
+            W = model.boucwen.bibo_bound()
+            if not math.isfinite(W):
+                raise ValueError(f"model: the Bouc-Wen hysteresis {model.boucwen!r} has no "
+                                 f"bound on w (Table 4.1 class V or the printed form): its "
+                                 f"estimate could grow without limit; use a class I-IV Wen-form "
+                                 f"model")
+            box.append(W)
+        return np.array(box)
+
+    def _checked_cost_bound(self, pred: ModePredictor, box: NDArray[np.float64],
+                            what: str) -> float:
+        """:attr:`cost_bound` for states within ``box``; ValueError (naming ``what``) > limit."""
+        L = pred.prediction_bound(box, self.horizon)
+        R = MAX_REFERENCE + abs(self._arx.y_op)
+        e = R + L                        # a product (inf on overflow), not ** (raises)
+        bound = self.horizon * (e * e + self.switch_penalty + self.supply_penalty)
+        if not bound <= COST_LIMIT:
+            raise ValueError(f"{what}: the predictions of this model over P = {self.horizon} "
+                             f"can reach {L:.3g} mm from states within +-{box.tolist()} [mm, V], "
+                             f"so costs could overflow (bound {bound:.3g} mm^2 > "
+                             f"{COST_LIMIT:g}); shorten the horizon or check the model")
+        return float(bound)
+
+    def _search_from(self, w0: float) -> tuple[NDArray[np.float64], SequenceSearch]:
+        """State box and search for a hybrid state with ``|w0|`` beyond the bound from 0.
+
+        The bound of w from ``w(0) = w0`` is ``BoucWen.bibo_bound(w0)`` (``max(|w0|, z0)``);
+        the predictions keep w within it. Not finite: the state is refused by the caller.
+        """
+        model = self.model
+        assert isinstance(model, HysteresisARX)
+        W = model.boucwen.bibo_bound(w0) if math.isfinite(w0) else math.inf
+        if not math.isfinite(W):
+            return self._box, self._searcher
+        pred = HybridPredictor(model, self.keep, w_max=W)
+        box = self._box.copy()
+        box[-1] = W
+        self._checked_cost_bound(pred, box, "x")
+        return box, SequenceSearch(pred, self.horizon, self.switch_penalty,
+                                   self.supply_penalty)
+
+    @property
+    def state_bound(self) -> NDArray[np.float64]:
+        """Bound of each state entry the search sees [mm, V] (a copy; see Bounds above).
+
+        Displacements ``1e6 + |y_op|`` mm, past inputs the largest valve voltage deviation,
+        the hybrid's w its Bouc-Wen bound.
+        """
+        return self._box.copy()
+
+    @property
+    def state(self) -> NDArray[np.float64]:
+        """Copy of the model state ``[ARX state, (w)]`` in deviations [mm, V] (hybrid: w last)."""
+        return self._x.copy()
 
     @property
     def predictor(self) -> ModePredictor:
@@ -174,11 +265,13 @@ class PredictiveOnOff(Controller):
         return "bnb" if comp is not None and comp[0] >= 0 else "enumerate"
 
     def _search(self, x: NDArray[np.float64], r: NDArray[np.float64], prev: int,
-                warm: list[list[int]] | None = None) -> tuple[float, int, int]:
+                warm: list[list[int]] | None = None,
+                searcher: SequenceSearch | None = None) -> tuple[float, int, int]:
+        s = self._searcher if searcher is None else searcher
         self._used = self._method_for(x, r)
         if self._used == "enumerate":
-            return self._searcher.solve_enumerate(x, r, prev)
-        return self._searcher.solve_bnb(x, r, prev, warm)
+            return s.solve_enumerate(x, r, prev)
+        return s.solve_bnb(x, r, prev, warm)
 
     # -- state -----------------------------------------------------------------------------
     def reset(self) -> None:
@@ -188,6 +281,7 @@ class PredictiveOnOff(Controller):
         """
         self._hist.reset()
         self._outlier = False
+        self._fault = ""
         self._jump_gate.reset()
         # mode applied from k-1 to k, entered into the input history at the next sample;
         # "past inputs are 0": the valves were closed
@@ -203,6 +297,7 @@ class PredictiveOnOff(Controller):
         arx = self._arx
         ly = y - arx.y_op
         x = self._x
+        self._fault = ""
         if not self._hist.started:
             self._hist.start(ly)
             if self._hybrid:
@@ -215,14 +310,22 @@ class PredictiveOnOff(Controller):
             # spike would drive w far off (+20 mm: w -158 -> -1573, then Keep forever), so
             # the model's own prediction from x(k-1) for the applied mode stands in for the
             # measurement
-            x[:] = self._pred.children(x.reshape(1, -1))[0, self._prev]
+            self._stand_in()
             self._outlier = True
             return
         self._hist.push(ly, self._applied_voltage())
         model = self.model
         if isinstance(model, HysteresisARX):
-            # Eq. 5.58, from measurements
-            x[-1] = x[-1] + model.boucwen.increment(float(x[-1]), dl)
+            # Eq. 5.58, from measurements; beyond the model's own bound W the forward
+            # difference diverges (|w| x 2.4 per sample for the catalogue's thesis-g4-bw at
+            # |dl| = 20 mm): w stays at the bound and the step is a fault
+            W = float(self._box[-1])
+            w = float(x[-1]) + model.boucwen.increment(float(x[-1]), dl)
+            if not -W <= w <= W:
+                self._fault = (f"hysteresis estimate left the Bouc-Wen bound |w| <= {W:.6g} mm "
+                               f"(w = {w:.6g} mm after dl = {dl:.6g} mm): held at the bound")
+                w = W if w > 0 else -W
+            x[-1] = w
 
     def _applied_voltage(self) -> float:
         """Return the mode applied from k-1 to k as an input deviation ``u(k-1) - u_op`` [V]."""
@@ -235,8 +338,20 @@ class PredictiveOnOff(Controller):
         outputs, inputs and w advance together; before the first measurement nothing changes.
         """
         if self._hist.started:
-            self._x[:] = self._pred.children(self._x.reshape(1, -1))[0, self._prev]
+            self._stand_in()
         self._prev = _K
+
+    def _stand_in(self) -> None:
+        """Replace the state at k by the model's prediction from x(k-1) for the applied mode.
+
+        Its displacements are kept within the measurable range (+-1e6 mm about the operating
+        point), the admissible box of :attr:`cost_bound`.
+        """
+        x = self._x
+        x[:] = self._pred.children(x.reshape(1, -1))[0, self._prev]
+        na, lm = self._arx.na, self._l_max
+        for i in range(na):
+            x[i] = -lm if x[i] < -lm else (lm if x[i] > lm else x[i])
 
     # -- step ------------------------------------------------------------------------------
     def step(self, y: float, r: ArrayLike | float) -> ValveMode:
@@ -254,11 +369,16 @@ class PredictiveOnOff(Controller):
                                         "cost": math.nan, "nodes": 0, "sequence": ()})
             return ValveMode.KEEP
         self._update_state(yv)
+        if self._fault:
+            return self._fallback(t0, math.nan)
         rd = ref - self._arx.y_op
         warm = None
         if self._seq is not None:
             warm = [self._seq[1:] + [m] for m in range(3)]
         J, code, nodes = self._search(self._x, rd, self._prev, warm)
+        if not math.isfinite(J):             # impossible within the bounds (class docs)
+            self._fault = f"non-finite optimal cost {J!r}"
+            return self._fallback(t0, J)
         seq = decode(code, P)
         self._seq = seq
         mode = MODE_ORDER[seq[0]]
@@ -270,6 +390,17 @@ class PredictiveOnOff(Controller):
                                     "sequence": tuple(MODE_ORDER[i] for i in seq)})
         return mode
 
+    def _fallback(self, t0: float, J: float) -> ValveMode:
+        """Return Keep for a fault of the estimate or search (``self._fault``), "fallback"."""
+        self._prev = _K
+        self._seq = None
+        self.info = StepInfo(status="fallback", fallback=True,
+                             solve_time=time.perf_counter() - t0,
+                             extra={"mode": ValveMode.KEEP, "voltage": 0.0, "cost": J,
+                                    "nodes": 0, "sequence": (), "fault": self._fault,
+                                    "outlier": self._outlier})
+        return ValveMode.KEEP
+
     def solve(self, x: ArrayLike, r: ArrayLike, prev: ValveMode = ValveMode.KEEP
               ) -> tuple[tuple[ValveMode, ...], float, int]:
         """Optimal sequence for a given model state, without changing the controller.
@@ -278,7 +409,9 @@ class PredictiveOnOff(Controller):
         ----------
         x : array_like, shape ``(nx,)``
             Model state in deviation variables (``[l(k) - y_op, ..]``, plus ``w`` for the
-            hybrid) [mm, V].
+            hybrid) [mm, V], within :attr:`state_bound` (ValueError otherwise); a hybrid's w
+            beyond its bound from 0 is predicted within ``BoucWen.bibo_bound(w)``, if the
+            costs stay finite.
         r : array_like, shape ``(P,)``
             Reference r(k+1) .. r(k+P) [mm].
         prev : ValveMode
@@ -294,7 +427,15 @@ class PredictiveOnOff(Controller):
             Tree nodes evaluated.
         """
         X = np.asarray(x, dtype=float).reshape(self.nx)
+        box, searcher = self._box, self._searcher
+        if self._hybrid and not abs(X[-1]) <= box[-1]:
+            box, searcher = self._search_from(float(X[-1]))   # w(0) = X[-1], not 0
+        if not np.all(np.abs(X) <= box):
+            raise ValueError(f"x must be a model state within +-{box.tolist()} [mm, V] "
+                             f"(displacements within 1e6 mm of the operating point, past "
+                             f"inputs within the valve voltages, w finite and within its "
+                             f"Bouc-Wen bound), got {X.tolist()}")
         rd = reference_preview(r, self.horizon) - self._arx.y_op
         p = MODE_ORDER.index(ValveMode.coerce(prev))
-        J, code, nodes = self._search(X, rd, p)
+        J, code, nodes = self._search(X, rd, p, searcher=searcher)
         return tuple(MODE_ORDER[i] for i in decode(code, self.horizon)), J, nodes

@@ -85,6 +85,10 @@ class ModePredictor(Protocol):
         """Lower bound of ``sum_j (r_j - l_j)^2`` over every continuation, shape ``(n,)``."""
         ...
 
+    def prediction_bound(self, box: NDArray[np.float64], P: int) -> float:
+        """Bound of ``|l_j|`` [mm], ``j <= P``, over all sequences from states ``|x| <= box``."""
+        ...
+
 
 class LinearPredictor:
     """ARX model with the three modes as affine maps ``x' = F_m x + g_m`` (deviation state).
@@ -213,6 +217,16 @@ class LinearPredictor:
     def reach_bound(self, X: NDArray[np.float64], r: NDArray[np.float64]) -> NDArray[np.float64]:
         """Lower bound of ``sum_j (r_j - l_j)^2`` over every continuation, shape ``(n,)``."""
         return self.reach(X, r)[0]
+
+    def prediction_bound(self, box: NDArray[np.float64], P: int) -> float:
+        """Bound of ``|l_j|`` [mm], ``j <= P``: ``b' = max_m (|F_m| b + |g_m|)`` from ``box``."""
+        b = np.asarray(box, dtype=float)
+        Fa, ga = np.abs(self._F), np.abs(self._g)
+        top = float(b[0])
+        for _ in range(P):
+            b = np.max(np.einsum("mij,j->mi", Fa, b) + ga, axis=0)
+            top = max(top, float(b[0]))
+        return top
 
     def reach(self, X: NDArray[np.float64], r: NDArray[np.float64]
               ) -> tuple[NDArray[np.float64], NDArray[np.int64] | None]:
@@ -347,6 +361,8 @@ class HybridPredictor:
         Nominal hybrid, input the valve voltage [V], output the displacement [mm].
     keep : {"hold", "zero-input"}
         Prediction of Keep.
+    w_max : float, optional
+        Bound of the predicted |w| [mm]; default ``model.boucwen.bibo_bound()``.
 
     Attributes
     ----------
@@ -359,9 +375,13 @@ class HybridPredictor:
     #: no closed-form scalar maps
     first_order_maps = None
 
-    def __init__(self, model: HysteresisARX, keep: str) -> None:
+    def __init__(self, model: HysteresisARX, keep: str, w_max: float | None = None) -> None:
         arx = model.arx
         self.nx = model.nx
+        #: bound of |w| [mm], by default the Bouc-Wen model's from w(0) = 0 (its Table 4.1
+        #: class, ``BoucWen.bibo_bound``): every predicted w is kept within it (the forward
+        #: difference could leave it)
+        self.w_max = model.boucwen.bibo_bound() if w_max is None else float(w_max)
         self.hold = keep == "hold"
         self.A = np.asarray(arx.A, dtype=float)
         self.B = np.asarray(arx.B, dtype=float)[:, 0]
@@ -399,13 +419,29 @@ class HybridPredictor:
             l_next = xn[:, 0] + self.c * (w - xa[:, 0])
             xn[:, 0] = l_next
             out[:, i, :-1] = xn
-            out[:, i, -1] = w + increment(w, l_next - xa[:, 0], A_, beta, gamma, nn, form,
-                                          np.abs)
+            out[:, i, -1] = np.clip(w + increment(w, l_next - xa[:, 0], A_, beta, gamma, nn,
+                                                  form, np.abs), -self.w_max, self.w_max)
         return out
 
     def tables(self, L: int) -> None:
         """No affine tables (the hybrid is not affine)."""
         return None
+
+    def prediction_bound(self, box: NDArray[np.float64], P: int) -> float:
+        """Bound of ``|l_j|`` [mm], ``j <= P``, from states ``|x| <= box`` (``|w| <= w_max``).
+
+        ``|l'| <= (|A| b)_0 + |B_0| |u| + |c| (w_max + |l|)``, the rest by ``|A| b + |B| |u|``.
+        """
+        b = np.asarray(box, dtype=float)[:-1]
+        Aa, Ba, ua = np.abs(self.A), np.abs(self.B), float(np.max(np.abs(self.u)))
+        top = float(b[0])
+        for _ in range(P):
+            bn = Aa @ b + Ba * ua
+            bn[0] += abs(self.c) * (self.w_max + b[0])
+            bn[0] = max(bn[0], b[0])          # Keep = hold (conservative otherwise)
+            b = bn
+            top = max(top, float(b[0]))
+        return top
 
     def reach(self, X: NDArray[np.float64], r: NDArray[np.float64]
               ) -> tuple[NDArray[np.float64], None]:
@@ -456,7 +492,8 @@ class HybridPredictor:
             Dl = np.stack([dlo, np.clip(0.0, dlo, dhi), dhi], 1)[:, None, :]
             Fw = W + A_ * Dl - beta * np.abs(Dl) * W - gamma * Dl * np.abs(W)
             Fw = Fw.reshape(n, 9)
-            wlo, whi = Fw.min(1), Fw.max(1)
+            wlo = np.clip(Fw.min(1), -self.w_max, self.w_max)    # as children: w clipped
+            whi = np.clip(Fw.max(1), -self.w_max, self.w_max)
             llo, lhi = nlo, nhi
             d = np.maximum(r[j] - lhi, 0.0) + np.maximum(llo - r[j], 0.0)
             total += d * d

@@ -272,7 +272,8 @@ class SequenceSearch:
         (:meth:`ModePredictor.reach`) exceeds the incumbent (by more than a 1e-10 relative
         slack for rounding); a node whose bound is attained (all remaining references outside
         the reachable interval on one side) is resolved without expansion. Penalties are
-        bounded below by 0. The incumbent comes from the warm-start sequences (the previous
+        bounded below by 0. The incumbent starts as the all-Keep sequence (code 0) at an
+        infinite cost, then comes from the warm-start sequences (the previous
         step's best sequence shifted, with each final mode) or, without them, a greedy dive
         (best-bound child, block by block). The result is exact: only nodes whose every
         completion costs more than an available sequence are discarded.
@@ -283,7 +284,9 @@ class SequenceSearch:
         g = np.zeros(1)
         last = np.array([prev])
         code = np.zeros(1, dtype=np.int64)
-        inc_J, inc_code = math.inf, -1
+        # the incumbent is a valid sequence from the start (all Keep, code 0, at an unknown
+        # cost): any finite cost replaces it, so no index is ever -1
+        inc_J, inc_code = math.inf, 0
         if warm:
             for seq, J in zip(warm, self._eval_seqs(x, warm, r, prev)):
                 c = encode(seq)
