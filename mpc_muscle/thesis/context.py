@@ -51,7 +51,8 @@ class Context:
         The rig (None: ``models/virtual-rig.toml``).
     quick : bool
         Quick protocol: closed-loop runs of :data:`QUICK_DURATION` instead of
-        :data:`DURATION`, fewer hysteresis cycles; identification is the same in both.
+        :data:`DURATION`, 3 hysteresis cycles instead of 5, the Bouc-Wen fits from one
+        start instead of 3, no probes; the identification protocol is the same in both.
     seed : int
         Seed of the rig noise and of the PRBS inputs.
     duration : float, optional

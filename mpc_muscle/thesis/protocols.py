@@ -393,7 +393,8 @@ def hysteresis_fit(ctx: Context, load: float) -> Any:
 
     :func:`mpc_muscle.ident.fit_hysteresis_arx` (n = 1, class I, output error) on the
     measured pressure and displacement of :func:`staircase` (one cycle), G1 of
-    :func:`~mpc_muscle.thesis.twin_models.g1`; a :class:`~mpc_muscle.ident.BoucWenFit`.
+    :func:`~mpc_muscle.thesis.twin_models.g1`; a :class:`~mpc_muscle.ident.BoucWenFit`. IPOPT
+    from the best 3 points of a coarse grid (the quick protocol: from the best one).
     """
     def make() -> Any:
         import warnings
@@ -404,7 +405,8 @@ def hysteresis_fit(ctx: Context, load: float) -> Any:
         d = staircase(ctx, load, 1)
         with warnings.catch_warnings(), quiet_solver():
             warnings.simplefilter("ignore")
-            return fit_hysteresis_arx(d["p"], d["l"], g1(ctx), y0=float(d["l"][0]))
+            return fit_hysteresis_arx(d["p"], d["l"], g1(ctx), y0=float(d["l"][0]),
+                                      n_grid_starts=1 if ctx.quick else 3)
     return ctx.memo(("bw-fit", float(load)), make)
 
 

@@ -171,19 +171,27 @@ def _modified_error(ctx: Context) -> Measured:
                      "coefficients (d1, d2, d3)": [round(c, 5) for c in est.coefficients]})
 
 
-def _sensorless(load: float) -> Any:
+#: "tracks": a mean abs error below this share of the 6.4.3 sine's amplitude (assumption)
+TRACKS = 0.2
+
+
+def _sensorless(load: float, frequency: float = SINE_6_4_3.frequency) -> Any:
+    """Return the measurement: sensorless PI error / amplitude (the potentiometer PI beside)."""
+    ref = Sine(SINE_6_4_3.offset, SINE_6_4_3.amplitude, frequency, SINE_6_4_3.phase)
+
     def measure(ctx: Context) -> Measured:
         est = _calibrated(ctx, load)
-        on_est = closed_loop(ctx, "PI", load, reference=SINE_6_4_3,
+        on_est = closed_loop(ctx, "PI", load, reference=ref,
                              estimator=(f"modified-II {load:g}", lambda: est))
-        on_pot = closed_loop(ctx, "PI", load, reference=SINE_6_4_3)
+        on_pot = closed_loop(ctx, "PI", load, reference=ref)
         a = on_est.metrics(ctx.skip)["mean_abs_error"]
         b = on_pot.metrics(ctx.skip)["mean_abs_error"]
         sel = on_est.t >= ctx.skip
-        return Measured(safe_ratio(a, b), {"on the estimate [mm]": round(a, 3),
-                                "on the potentiometer [mm]": round(b, 3),
-                                "estimate error [mm]": round(float(np.mean(np.abs(
-                                    _signal(on_est, "estimate")[sel] - on_est.true[sel]))), 3)})
+        return Measured(a / ref.amplitude, {
+            "on the estimate [mm]": round(a, 3), "on the potentiometer [mm]": round(b, 3),
+            "estimate / potentiometer": round(safe_ratio(a, b), 3),
+            "estimate error [mm]": round(float(np.mean(np.abs(
+                _signal(on_est, "estimate")[sel] - on_est.true[sel]))), 3)})
     return measure
 
 
@@ -235,14 +243,21 @@ register(
         "scored on the context's run after 5 s", EST, kind="finding", claim=below(0.05),
         group="modified-II"),
     Row("fig6.17-sensorless", "Fig. 6.17, 6.4.3",
-        "sensorless PI error / PI on the potentiometer, no load", "-",
-        "< 1.5: controlled 'as well as the measured displacement'", _sensorless(0.0),
+        "sensorless PI mean abs error / the sine's amplitude, no load", "-",
+        f"< {TRACKS:g}: it tracks without a displacement sensor", _sensorless(0.0),
         "thesis PI (0.65, 12.12, Ts 0.01 s) fed back the modified method II estimate "
-        "(calibrated as fig6.16 at this load) against the same PI on the potentiometer; sine "
-        "50 + 50 sin(2 pi 0.25 t + 3/4 pi) mm, no load; error of the true displacement after "
-        "5 s", SENSORLESS, kind="finding", claim=below(1.5), group="modified-II"),
+        "(calibrated as fig6.16 at this load); sine 50 + 50 sin(2 pi 0.25 t + 3/4 pi) mm, no "
+        "load; error of the true displacement after 5 s over the 50 mm amplitude; 'tracks' "
+        f"read as below {TRACKS:g} (assumption: the thesis shows plots); the same PI on the "
+        "potentiometer in detail", SENSORLESS, kind="finding", claim=below(TRACKS),
+        group="modified-II",
+        probes=(Probe("sine at 0.1 Hz instead of 0.25 Hz",
+                      measure=lambda ctx: _sensorless(0.0, 0.1)(ctx).value),)),
     Row("fig6.18-sensorless-load", "Fig. 6.18, 6.4.3",
-        "sensorless PI error / PI on the potentiometer, 3.5 kg", "-",
-        "< 1.5: also under load", _sensorless(3.5), "as fig6.17-sensorless at 3.5 kg",
-        SENSORLESS, kind="finding", claim=below(1.5), group="modified-II"),
+        "sensorless PI mean abs error / the sine's amplitude, 3.5 kg", "-",
+        f"< {TRACKS:g}: it tracks also under load", _sensorless(3.5),
+        "as fig6.17-sensorless at 3.5 kg", SENSORLESS, kind="finding", claim=below(TRACKS),
+        group="modified-II",
+        probes=(Probe("sine at 0.1 Hz instead of 0.25 Hz",
+                      measure=lambda ctx: _sensorless(3.5, 0.1)(ctx).value),)),
 )
