@@ -7,6 +7,7 @@ sees at once which argument is wrong.
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -40,6 +41,100 @@ def finite_float(name: str, value: Any, unit: str = "-", *, lo: float = -math.in
         raise ValueError(f"{name} must be finite and in {lb}{lo:g}, {hi:g}{rb} [{unit}], "
                          f"got {value!r}")
     return x
+
+
+def within(name: str, value: Any, unit: str, lo: float, hi: float, why: str, *,
+           slip: str | None = None) -> float:
+    """Return ``value`` as a float in [lo, hi] [unit]; ``ValueError`` stating the range and why.
+
+    The message reads ``"{name} [{unit}] must be within {lo} .. {hi} {unit} ({why}): got
+    {value}"``;
+    with ``slip`` (e.g. ``"grams"``), a value above the range that would fit it read in
+    thousandths of ``unit`` adds ``" - grams?"``: the likely unit slip.
+    """
+    try:
+        x = float(value)
+    except (TypeError, ValueError, OverflowError):
+        x = math.nan
+    if isinstance(value, bool) or not math.isfinite(x) or not lo <= x <= hi:
+        shown = f"{x:g}" if math.isfinite(x) and not isinstance(value, bool) else repr(value)
+        hint = (f" - {slip}?" if slip and math.isfinite(x) and x > hi
+                and lo <= x / 1000.0 <= hi else "")
+        raise ValueError(f"{name} [{unit}] must be within {lo:.4g} .. {hi:.4g} {unit} ({why}): got "
+                         f"{shown}{hint}")
+    return x
+
+
+#: simulated time above which the command line warns [s]: more than an hour of simulated time
+#: is most often a duration meant in milliseconds
+LONG_DURATION = 3600.0
+
+
+def long_duration(duration: float, Ts: float) -> str | None:
+    """Return the warning for a ``duration`` [s] above :data:`LONG_DURATION` at ``Ts`` [s].
+
+    None when it is an hour or less. The text names the duration, the number of steps it
+    takes at ``Ts`` and the likely slip (milliseconds).
+    """
+    if not duration > LONG_DURATION:
+        return None
+    steps = int(round(duration / Ts))
+    return (f"duration {duration:g} s is more than an hour of simulated time ({steps:,} steps "
+            f"at Ts = {Ts:g} s) - milliseconds?")
+
+
+#: the characters of a name that becomes a file name: ASCII letters and digits, then also
+#: ``_``, ``-`` and ``.``; no separators (a name never leaves its folder), no spaces
+_FILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+#: the longest name [characters] (with a suffix such as ``-compare.png`` well within the
+#: 255 bytes of a file name)
+FILE_NAME_MAX = 100
+#: names Windows reserves for devices, in any case and with any suffix
+_RESERVED = frozenset({"con", "prn", "aux", "nul", *(f"com{i}" for i in range(1, 10)),
+                       *(f"lpt{i}" for i in range(1, 10))})
+
+
+def file_name(name: Any, what: str = "name") -> str:
+    """Return ``name`` if it is safe as the stem of the files a command writes in its folder.
+
+    The one rule of every verb that writes files named after the user (``identify --name``,
+    ``simulate --name``, ``export --name`` under its C identifier rule): ASCII letters,
+    digits, ``_``, ``-`` and ``.``, starting with a letter or digit, not ending with ``.``,
+    at most :data:`FILE_NAME_MAX` characters, not a device name (``CON``, ``NUL`` ...). So a
+    name never leaves the output folder (``../../x``, ``/x``), never hides (``.x``) and
+    reads back from every file format (a non-ASCII name broke the catalogue's TOML).
+    ``ValueError`` naming ``what`` otherwise.
+    """
+    ok = (isinstance(name, str) and len(name) <= FILE_NAME_MAX
+          and _FILE_NAME.fullmatch(name) is not None and not name.endswith(".")
+          and name.split(".", 1)[0].lower() not in _RESERVED)
+    if not ok:
+        shown = repr(name) if not isinstance(name, str) or len(name) <= 60 else \
+            repr(name[:60]) + f"... ({len(name)} characters)"
+        raise ValueError(f"{what} must be a file name of ASCII letters, digits, '_', '-' and "
+                         f"'.', starting with a letter or digit, at most {FILE_NAME_MAX} "
+                         f"characters (no folders: give those with --out), got {shown}")
+    return name
+
+
+def close_names(name: str, names: list[str], n: int = 3) -> list[str]:
+    """Return up to ``n`` of ``names`` close to the unknown ``name`` (for "did you mean").
+
+    :class:`difflib.SequenceMatcher` ratio >= 0.6, in any case, against each whole name and
+    against its first ``len(name)`` characters (``tabel_5_2`` -> ``table_5_2_pi_vs_mpc``);
+    the closest first.
+    """
+    import difflib
+
+    key = name.lower()
+    scored = []
+    for cand in names:
+        low = cand.lower()
+        score = max(difflib.SequenceMatcher(None, key, low).ratio(),
+                    difflib.SequenceMatcher(None, key, low[:len(key)]).ratio())
+        if score >= 0.6:
+            scored.append((-score, cand))
+    return [c for _, c in sorted(scored)[:n]]
 
 
 def input_bounds(u_min: Any, u_max: Any, unit: str = "V") -> tuple[float, float]:
