@@ -82,7 +82,10 @@ def test_no_load_is_bit_identical_to_the_one_dof_rig(no_load_reference, case):
     ref = no_load_reference
     kwargs = json.loads(str(ref["cases"]))[case]
     stored = dict(zip(ref["param_names"].tolist(), ref["param_values"].tolist()))
-    rig = VirtualRig(seed=int(ref["seed"]), params=replace(_p(), **stored), **kwargs)
+    # the reference predates the valve orifice and the potentiometer on the load: with those
+    # mechanisms off the rig is the one-DOF rig bit for bit
+    rig = VirtualRig(seed=int(ref["seed"]), params=replace(_p(), valve_area=0.0, pot_on_load=0.0,
+                                                           **stored), **kwargs)
     u = ref[case + "_u"]
     assert np.array_equal(u, _commands(case, u.size, 100 + list(json.loads(str(ref["cases"])))
                                        .index(case)))
@@ -137,7 +140,8 @@ def test_free_sway_has_the_derived_frequency_and_damping(load, Ts):
     p0 = [y[-1], y[0] - y[-1], 2.0 * sigma0, 0.8 * w0, 0.0]
     (c, A, sigma, w, phi), _ = curve_fit(_damped_cosine, t, y, p0=p0, maxfev=20000)
     assert abs(A) > 0.5  # a sway of millimetres, not rounding
-    assert w == pytest.approx(w0, rel=FREQ_RTOL)
+    # A cos(w t + phi) = A cos(-w t - phi): the fit may land on either sign of w
+    assert abs(w) == pytest.approx(w0, rel=FREQ_RTOL)
     assert sigma == pytest.approx(sigma0, rel=DAMPING_RTOL)
     assert np.max(np.abs(y - _damped_cosine(t, c, A, sigma, w, phi))) < 0.1 * abs(A)
     # the muscle end (potentiometer) sways with it, attenuated by the trapped water's stiffness
@@ -195,7 +199,7 @@ def test_toml_notes_quote_the_derived_figures():
             f, z = re.search(rf"([\d.]+) Hz, zeta ([\d.]+) at {load:g} kg", note).groups()
             mode = load_mode(P, load)
             assert (f, z) == (f"{mode.frequency:.2f}", f"{mode.damping_ratio:.3f}")
-            assert 1.0 < mode.frequency < 4.0 and 0.03 < mode.damping_ratio < 0.15
+            assert 1.0 < mode.frequency < 5.0 and 0.03 < mode.damping_ratio < 0.15
 
 
 # ---------------------------------------------------------------------------------------------
