@@ -25,7 +25,7 @@ from ..references import Sine
 from ..sim import simulate
 from .card import Measured, Probe, Row, below, between, safe_ratio
 from .context import Context
-from .protocols import DELAY, SINE_6_4_3, closed_loop, single_meter_method_ii
+from .protocols import DELAY, SINE_6_4_3, closed_loop, scaled, single_meter_method_ii
 from .registry import register
 
 __all__ = ["loop_gap"]
@@ -107,19 +107,31 @@ def _sensorless_constant(ctx: Context, pair: bool = False) -> Measured:
                                             "reference [mm]": 100.0})
 
 
+def _step_pressure(ctx: Context, load: float) -> tuple[np.ndarray, np.ndarray]:
+    """Measured pressure [MPa] and true displacement [mm] of the method II step at ``load``."""
+    d = _step(ctx, load)
+    return np.array([m.pressure for m in d["m"]]), d["l"]
+
+
 def _pressure_same(ctx: Context) -> Measured:
+    p0, l0 = _step_pressure(ctx, 0.0)
+    p1, l1 = _step_pressure(ctx, 3.5)
+    dp = float(np.mean(np.abs(p1 - p0)))
+    return Measured(safe_ratio(dp, float(np.mean(p0))),
+                    {"mean pressure 0 kg [MPa]": round(float(np.mean(p0)), 4),
+                     "mean pressure 3.5 kg [MPa]": round(float(np.mean(p1)), 4),
+                     "mean |displacement difference| [mm]":
+                         round(float(np.mean(np.abs(l1 - l0))), 2),
+                     "closed loop on one sine, |dp| / p": round(_pressure_closed_loop(ctx), 4)})
+
+
+def _pressure_closed_loop(ctx: Context) -> float:
+    """Return mean |p(3.5 kg) - p(0 kg)| / mean p(0 kg) when the PI makes both follow one sine."""
     a = closed_loop(ctx, "PI", 0.0, reference=SINE_75)
     b = closed_loop(ctx, "PI", 3.5, reference=SINE_75)
     sel = a.t >= ctx.skip
-    dp = float(np.mean(np.abs(_signal(b, "pressure")[sel] - _signal(a, "pressure")[sel])))
-    p0 = float(np.mean(_signal(a, "pressure")[sel]))
-    p1 = float(np.mean(_signal(b, "pressure")[sel]))
-    dl = float(np.mean(np.abs(b.true[sel] - a.true[sel])))
-    return Measured(safe_ratio(dp, p0), {"mean pressure 0 kg [MPa]": round(p0, 4),
-                                         "mean pressure 3.5 kg [MPa]": round(p1, 4)},
-                    cause=f"to follow the same displacement (mean |difference| {dl:.2f} mm) "
-                    f"the rig's muscle holds {p1 - p0:+.3f} MPa more on average under 3.5 kg: "
-                    "its pressure carries the load (statics, Eq. 4.8)")
+    pa, pb = _signal(a, "pressure")[sel], _signal(b, "pressure")[sel]
+    return safe_ratio(float(np.mean(np.abs(pb - pa))), float(np.mean(pa)))
 
 
 def loop_gap(x: np.ndarray, l: np.ndarray, v: np.ndarray, bins: int = 10) -> float:
@@ -212,11 +224,17 @@ register(
         "as fig6.8-method-II without load", EST, kind="finding", claim=below(0.1),
         group="method-II"),
     Row("fig6.10-pressure-same-under-load", "Fig. 6.10, 6.3.2",
-        "mean |pressure at 3.5 kg - at 0 kg| / mean pressure, same reference", "-",
-        "< 0.1: the pressure is 'almost same' with and without load", _pressure_same,
-        "thesis PI (0.65, 12.12, Ts 0.01 s) on the potentiometer, sine 75 +- 25 mm at 0.2 Hz at "
-        "both loads (reachable with and without load), measured muscle pressure after 5 s",
-        PRESSURE, kind="finding", claim=below(0.1), group="pressure"),
+        "mean |pressure at 3.5 kg - at 0 kg| / mean pressure, same valve step", "-",
+        "< 0.1: the pressure is 'almost same' with and without load (so it cannot tell the "
+        "displacement under load)", _pressure_same,
+        "the method II experiments (Figs. 6.6-6.7, which Fig. 6.10 compares: assumption): 10 V "
+        "valve step from rest, Ts 0.01 s, 0 .. 2.5 s, at 0 and 3.5 kg; measured muscle "
+        "pressure; the displacement difference, and the pressure difference when a PI makes "
+        "both loads follow one sine (75 +- 25 mm, 0.2 Hz), in detail", PRESSURE,
+        kind="finding", claim=below(0.1), group="method-II",
+        probes=(Probe("supply orifice / 2", rig=scaled(supply_area=0.5)),
+                Probe("circuit compliance x4", rig=scaled(compliance=4.0)),
+                Probe("rubber stiffness x3", rig=scaled(k_contract=3.0)))),
     Row("fig6.11-method-II-control", "Fig. 6.11, 6.3.3",
         "sensorless PI at 100 mm: true / estimated steady displacement", "-",
         "a little below 1: the true displacement is 'little bit smaller' than the estimate",
