@@ -1,8 +1,14 @@
-"""What the thesis publishes about its rig, as weighted targets for the virtual rig.
+"""Published responses of the thesis's rig as weighted targets: the physical-only version.
 
-The thesis gives no rig parameters; it gives responses. Each target here runs the experiment
-the thesis ran on the virtual rig with candidate :class:`RigParameters` and compares the
-outcome with the published number:
+This is the layer-2 calibration: rig experiments only, no scorecard. Its identification
+targets use short PRBS bits (:data:`BIT_PERIODS`: 0.1-1 s at Ts 0.1 s), which the thesis does
+not prescribe (section 4.4.1 chooses a 12 s bit), and the identified DC gain depends on the
+bit. The default rig is calibrated with :func:`mpc_muscle.thesis.calibrate_twin` instead: the
+scorecard's own rows with the thesis's protocol (the step, G1 / G3 / G4 from a 12 s bit, the
+contraction rate, the hysteresis loop, contraction faster than extension, the fixed PI and
+relay errors), with a report of the rows that pull against each other. The thesis gives no
+rig parameters; it gives responses. Each target here runs an experiment on the virtual rig
+with candidate :class:`RigParameters` and compares the outcome with the published number:
 
 * ``g3``: a +-10 V PRBS at Ts = 0.1 s (bit periods :data:`BIT_PERIODS` samples), an
   ARX(2,2,1) fitted about the mean (the thesis's detrended identification, Eq. 5.49); its
@@ -17,11 +23,11 @@ outcome with the published number:
   of 0.01.
 
 :func:`thesis_residuals` returns them weighted (:data:`DEFAULT_WEIGHTS`);
-:func:`thesis_report` the raw figures. G3's time constant (2.4 s, pole 0.959 at 0.1 s) and
-the 1.83 s settling cannot both hold on one muscle with one valve: a valve that fills the
-muscle in 1.83 s from rest moves it ~3x faster about 95 mm than G3 predicts. The weights say
-which wins (the identification models: they are what the controllers were designed on);
-``docs/findings.md`` gives by how much the other is missed.
+:func:`thesis_report` the raw figures. With these short bits G3's time constant (2.4 s, pole
+0.959 at 0.1 s) and the 1.83 s settling pull against each other; the weights say which wins
+(the identification models: they are what the controllers were designed on).
+:func:`mpc_muscle.thesis.tension_report` measures which targets pull against each other
+with the thesis's protocol.
 """
 
 from __future__ import annotations
@@ -225,6 +231,8 @@ def calibrate_to_thesis(parameters: Sequence[str] = ("supply_area", "discharge_a
                         max_evaluations: int = 60, span: float = 3.0) -> ThesisCalibration:
     """Fit rig parameters to the thesis's published responses (:func:`thesis_residuals`).
 
+    The physical-only fit of layer 2 (short PRBS bits, module docstring); the default rig is
+    calibrated against the whole scorecard with :func:`mpc_muscle.thesis.calibrate_twin`.
     Nelder-Mead on the weighted sum of squares in ``log(value)`` within ``value / span ..
     value * span`` of the prior: the identification targets refit an ARX model to a saturating
     random walk, which is piecewise smooth in the parameters, so a derivative-free search is

@@ -12,6 +12,9 @@ assumption where the thesis is silent written in the row), the ratio and a verdi
 >>> card.rows[0]["verdict"], card.counts()["reproduced"]                  # doctest: +SKIP
 
 ``mpc-muscle thesis [--quick] [--json]`` prints it; ``docs/findings.md`` is generated from it.
+:func:`calibrate_twin` fits the rig to the rows that are physical responses (the controller
+rows then follow as a prediction) and reports which rows pull against each other
+(``python -m mpc_muscle.thesis.calibrate``).
 For a calibration, :func:`measure` and :func:`evaluate` give the project values of some rows on
 a candidate :class:`~mpc_muscle.rig.RigParameters`, sharing their runs. The models the rows
 identify on the rig are the catalogue's ``twin-...`` entries (:mod:`.twin_models`).
@@ -19,7 +22,7 @@ identify on the rig are the catalogue's ``twin-...`` entries (:mod:`.twin_models
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .card import VERDICTS, Claim, Measured, Probe, Row, verdict
 from .context import DURATION, SKIP, Context, params_digest, study_context
@@ -42,19 +45,32 @@ from .registry import row, rows
 from .render import HEADLINES
 from .scorecard import Scorecard, evaluate, measure, scorecard
 
-__all__ = ["CONTROLLERS", "DURATION", "HEADLINES", "RLS_WINDOW", "SINE_6_4_3", "SKIP",
-           "VERDICTS", "Claim", "Context", "Measured", "Probe", "Row", "Scorecard", "closed_loop",
-           "evaluate", "hysteresis_fit", "label", "measure", "model_one_step",
+if TYPE_CHECKING:  # pragma: no cover - imported on first use (_LAZY)
+    from .calibrate import TwinCalibration, calibrate_twin, tension_report
+    from .calibration_targets import DEFAULT_FREE, DEFAULT_TARGETS, Free, Target
+
+__all__ = ["CONTROLLERS", "DEFAULT_FREE", "DEFAULT_TARGETS", "DURATION", "HEADLINES",
+           "RLS_WINDOW", "SINE_6_4_3", "SKIP", "VERDICTS", "Claim", "Context", "Free", "Measured",
+           "Probe", "Row", "Scorecard", "Target", "TwinCalibration", "calibrate_twin",
+           "closed_loop", "evaluate", "hysteresis_fit", "label", "measure", "model_one_step",
            "model_plant_loop", "oscillation_index", "params_digest", "row", "rows",
-           "scorecard", "single_meter_method_ii", "staircase", "study_context", "thesis_rls",
-           "twin", "twin_models", "valve_step", "verdict"]
+           "scorecard", "single_meter_method_ii", "staircase", "study_context", "tension_report",
+           "thesis_rls", "twin", "twin_models", "valve_step", "verdict"]
+
+
+#: names imported on first use, by module (``python -m`` then runs the module once)
+_LAZY = {"calibrate": ("TwinCalibration", "calibrate_twin", "tension_report"),
+         "calibration_targets": ("DEFAULT_FREE", "DEFAULT_TARGETS", "Free", "Target")}
 
 
 def __getattr__(name: str) -> Any:
-    """Import ``twin_models`` (and ``twin``) on first use (``python -m`` then runs it once)."""
-    if name in ("twin_models", "twin"):
-        import importlib
+    """Import ``twin_models`` (and ``twin``) and the calibration on first use."""
+    import importlib
 
+    if name in ("twin_models", "twin"):
         mod = importlib.import_module(".twin_models", __name__)
         return mod if name == "twin_models" else mod.twin
+    for module, names in _LAZY.items():
+        if name in names:
+            return getattr(importlib.import_module(f".{module}", __name__), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
