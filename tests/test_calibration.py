@@ -144,9 +144,11 @@ def test_parameter_without_effect_is_reported_not_invented(log_no_load, idle):
 
 
 def test_collinear_parameters_keep_one_at_the_prior():
-    """cd and the two areas act only as the products cd * area: one is reported."""
-    start = perturbed(["supply_area", "discharge_area", "cd"])
-    cal = calibrate(rig_log(200), ["supply_area", "discharge_area", "cd"], x0=start)
+    """cd and the three areas (two lines, the valve orifice) act only as the products cd * area:
+    one is reported."""
+    names = ["supply_area", "discharge_area", "valve_area", "cd"]
+    start = perturbed(names)
+    cal = calibrate(rig_log(200), names, x0=start)
     (name, reason), = cal.non_identifiable.items()
     assert "collinear" in reason
     assert cal.parameters[name] == start[name]

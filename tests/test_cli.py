@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+import mpc_muscle as mm
 from mpc_muscle.cli import main
 
 
@@ -237,7 +238,12 @@ def test_simulate_warns_outside_the_rigs_reach_and_above_nyquist(capsys):
     assert main(["simulate", "--controller", "PI", "--duration", "0.5", "--offset", "150",
                  "--amplitude", "20", "--frequency", "60"]) == 0
     err = capsys.readouterr().err
-    assert "ReachWarning: reference 131 .. 169 mm leaves the rig's reach -0.32 .. 144.6 mm" in err
+    # the reach is the rig's static displacement at 0 MPa and at its supply pressure
+    from mpc_muscle.rig.load import static_displacement
+    P = mm.rig.RigParameters.load()
+    lo, hi = static_displacement(P, 0.0, 0.0), static_displacement(P, 0.0, 0.27)
+    assert (f"ReachWarning: reference 131 .. 169 mm leaves the rig's reach {lo:.4g} .. "
+            f"{hi:.4g} mm") in err
     assert "Nyquist frequency 50 Hz of Ts = 0.01 s" in err
     assert all(ln.startswith("mpc-muscle: warning:") for ln in err.splitlines())
     assert main(["simulate", "--controller", "MPC", "--duration", "0.5", "--load", "3.5",

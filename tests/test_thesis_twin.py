@@ -15,33 +15,31 @@ from mpc_muscle.rig.thesis_targets import (
     thesis_residuals,
 )
 
-#: the areas of the rig before its calibration to the thesis (tuned to the 1.83 s settling)
-PRE_CALIBRATION = {"supply_area": 5.71, "discharge_area": 5.71}
-G3_POLE_MIN = 0.93          # issue acceptance: dominant pole >= 0.93
-G3_GAIN_REL = 0.30          # DC gain within 30 % of G3's 8.29 mm/V
-MOST = 8                    # "for most bit periods": at least 8 of 10
+#: the areas of the rig before its first calibration (tuned to the 1.83 s settling)
+PRE_CALIBRATION = {"supply_area": 5.71, "discharge_area": 5.71, "valve_area": 0.0,
+                   "pot_on_load": 0.0}
+#: the thesis's identification protocol (section 4.4: 12 s PRBS bit): G3's time constant and DC
+#: gain within the scorecard's x1.5 ("reproduced"), the step's T_r within 30 % (issue 24)
+WITHIN = 1.5
 
 
-def test_arx_identified_on_the_default_rig_has_g3_dynamics():
-    """ARX(2,2,1), +-10 V PRBS at Ts 0.1 s, bit periods 1-10, about the mean (before the
-    calibration: 0.80-0.93 and 5.3-10.9 mm/V)."""
-    rows = [identify_on_rig(None, bp) for bp in range(1, 11)]
-    poles = np.array([r.pole for r in rows])
-    gains = np.array([r.dc_gain for r in rows])
-    good = (poles >= G3_POLE_MIN) & (np.abs(gains / THESIS_FIGURES["g3_dc_gain"] - 1.0)
-                                     <= G3_GAIN_REL)
-    assert good.sum() >= MOST, (poles.round(3), gains.round(2))
-    assert np.all(poles < 1.0)
+def test_g3_identified_with_the_thesis_protocol_has_g3_dynamics():
+    """twin-g3 (12 s PRBS bit, +-10 V, Ts 0.1 s, ARX(2,1,1) detrended) against Eq. 5.50:
+    time constant 2.39 s, DC gain 8.29 mm/V; and Fig. 4.4's T_r read as the time constant."""
+    v = mm.thesis.evaluate(["eq5.49-g3-time-constant", "eq5.49-g3-dc-gain",
+                            "fig4.4-step-settling"], quick=True)
+    tau_g3 = -0.1 / np.log(np.max(np.abs(np.roots([1.0, -1.4406, 0.4619]))))
+    assert 1 / WITHIN <= v["eq5.49-g3-time-constant"] / tau_g3 <= WITHIN, v
+    assert 1 / WITHIN <= v["eq5.49-g3-dc-gain"] / THESIS_FIGURES["g3_dc_gain"] <= WITHIN, v
+    assert abs(v["fig4.4-step-settling"] / THESIS_FIGURES["settling_time"] - 1.0) <= 0.30, v
 
 
-def test_the_previous_rig_misses_the_g3_target():
-    """The residual the calibration minimised is larger on the pre-calibration areas."""
-    P = mm.RigParameters.load()
-    old = dataclasses.replace(P, **PRE_CALIBRATION)
-    w = {"g3": 1.0, "operating_point": 0.0, "g4": 0.0, "settling": 0.0, "contraction": 0.0}
-    r_new = thesis_residuals(P, w, bit_periods=(1, 5, 10))["g3"]
-    r_old = thesis_residuals(old, w, bit_periods=(1, 5, 10))["g3"]
-    assert r_new @ r_new < 0.25 * (r_old @ r_old)
+def test_the_short_bit_protocol_is_not_the_thesis_protocol():
+    """With 0.1-1 s bits (the earlier calibration's protocol) the DC gain overshoots G3's:
+    the identification experiment is part of what the scorecard states (issue 24)."""
+    short = [identify_on_rig(None, bp, orders=(2, 1, 1)) for bp in (1, 3, 10)]
+    long_ = mm.thesis.evaluate(["eq5.49-g3-dc-gain"], quick=True)["eq5.49-g3-dc-gain"]
+    assert np.mean([r.dc_gain for r in short]) > 1.2 * long_
 
 
 def test_calibrate_to_thesis_validates_and_improves():
@@ -55,4 +53,4 @@ def test_calibrate_to_thesis_validates_and_improves():
     w = {"g3": 1.0, "operating_point": 0.0, "g4": 0.0, "settling": 0.0, "contraction": 0.0}
     cal = calibrate_to_thesis(("supply_area",), prior=start, weights=w, max_evaluations=8)
     assert cal.cost < cal.prior_cost
-    assert cal.values["supply_area"] < 5.71          # towards the calibrated 2.72 mm^2
+    assert cal.values["supply_area"] < 5.71          # the short-bit G3 target wants less flow

@@ -63,7 +63,7 @@ from .inject import (
     log_failure_period,
     windows,
 )
-from .score import ScenarioResult, score
+from .score import LOAD_STEP_WINDOW_S, ScenarioResult, score
 
 __all__ = ["CONTROLLERS", "DEFAULT_STEPS", "INJECTED_KINDS", "SOLVER_FAILURE", "CampaignResult",
            "format_figures", "run_campaign", "wall_clock", "zero_excitation_rls"]
@@ -137,6 +137,7 @@ class CampaignResult:
             "faults_detected": {k: det.get(k, 0) for k in sorted(inj)},
             "loop_faults": dict(sorted(loop.items())),
             "unplanned_faults": int(sum(s.unplanned_faults for s in self.scenarios)),
+            "load_step_faults": int(sum(s.load_step_faults for s in self.scenarios)),
             "frozen_undetected_driven_periods": int(sum(s.frozen_driven
                                                         for s in self.scenarios)),
             "frozen_detection_s_max": float(max((x * s.Ts for s in self.scenarios
@@ -351,6 +352,8 @@ def format_figures(fig: dict[str, Any]) -> str:
         + ", ".join(f"{k} {v}" for k, v in fig["faults_detected"].items()),
         f"unplanned faults                   {fig['unplanned_faults']} (not explained by an "
         "injection)",
+        f"faults after the load step         {fig['load_step_faults']} (within "
+        f"{LOAD_STEP_WINDOW_S:g} s of the {LOAD_STEP_KG:g} kg step: the load drops and sways)",
         f"frozen sensor detected after       at most {fig['frozen_detection_s_max']:.2f} s; "
         f"undetected while driven: {fig['frozen_undetected_driven_periods']} periods",
         f"commands outside bounds            {fig['commands_out_of_bounds']}",

@@ -52,6 +52,7 @@ class ScenarioResult:
     complete: bool = True
     log_error: str = ""
     log_lines_lost: int = 0
+    load_step_faults: int = 0
 
 
 def _detected(kind: str, first: int, last: int, fault_k: dict[int, set[str]],
@@ -161,6 +162,11 @@ def _score_log(tally: _Tally, run: RealtimeRun, fail_at: int | None, last_k: int
     tally.explained.update(window)
 
 
+#: seconds after a scheduled load step in which a controller's fault is the load's doing (the
+#: hanging load drops and sways on its hanger, and the potentiometer on it reads the sway)
+LOAD_STEP_WINDOW_S = 5.0
+
+
 def score(name: str, label: str, Ts: float, run: RealtimeRun, plant: RecordingPlant,
           schedule: dict[int, str], on_fault: str, ctrl: FaultyController | Any = None,
           solver_injected: int = 0, log_fail_at: int | None = None,
@@ -168,7 +174,9 @@ def score(name: str, label: str, Ts: float, run: RealtimeRun, plant: RecordingPl
     """Score one run (see :class:`ScenarioResult`).
 
     ``log_fail_at``: the period the log's disk filled up in (None: it did not); ``steps``:
-    the periods asked for (default: those run).
+    the periods asked for (default: those run). A fault within :data:`LOAD_STEP_WINDOW_S` of
+    one of the plant's scheduled load steps (``plant.load_schedule``) is explained by it, and
+    counted in ``load_step_faults``.
     """
     executed = {int(k): i for i, k in enumerate(run.k)}
     last_k = int(run.k[-1]) if run.k.size else -1
@@ -187,6 +195,11 @@ def score(name: str, label: str, Ts: float, run: RealtimeRun, plant: RecordingPl
     if solver_injected:
         _score_solver(tally, run, plant, solver_injected)
     _score_log(tally, run, log_fail_at, last_k)
+    n_ls = int(round(LOAD_STEP_WINDOW_S / Ts))
+    load_window = {k for k0 in getattr(plant, "load_schedule", {}) for k in range(k0, k0 + n_ls)}
+    load_step_faults = sum(1 for f in run.faults
+                           if f.k in load_window and f.k not in tally.explained)
+    tally.explained.update(load_window)
     stop_ok = True
     rec = tally.recovery
     if on_fault == "stop":
@@ -202,4 +215,4 @@ def score(name: str, label: str, Ts: float, run: RealtimeRun, plant: RecordingPl
         frozen_driven=tally.frozen_driven, frozen_latency=tally.frozen_latency,
         unplanned_faults=unplanned, deadline=run.deadline_stats(),
         complete=run.stopped or steps is None or run.k.size == steps, log_error=run.log_error,
-        log_lines_lost=run.log_lines_lost)
+        log_lines_lost=run.log_lines_lost, load_step_faults=load_step_faults)

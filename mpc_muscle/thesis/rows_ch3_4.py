@@ -106,9 +106,9 @@ def _settling(ctx: Context) -> Measured:
 
     def first(frac: float) -> float:
         return float(t[int(np.argmax((y - y0) >= frac * dy))])
-    return Measured(t95, {"10-90 % rise [s]": round(first(0.9) - first(0.1), 3),
-                          "63 % time [s]": round(first(0.632), 3),
-                          "final displacement [mm]": round(yf, 2)})
+    return Measured(first(0.632), {"95 % settling [s]": round(t95, 3),
+                                   "10-90 % rise [s]": round(first(0.9) - first(0.1), 3),
+                                   "final displacement [mm]": round(yf, 2)})
 
 
 def _g1_tau(ctx: Context) -> Measured:
@@ -249,11 +249,15 @@ register(
         "true tension; delay = first time the force passes 10 % of its rise (the thesis gives "
         "no definition: assumption)", STATIC, kind="finding", claim=below(1.0, "< 1 s"),
         group="isometric"),
-    Row("fig4.4-step-settling", "Fig. 4.4, 4.4.1", "settling time of a 10 V step", "s", 1.83,
-        _settling,
-        "10 V valve step from rest, no load, Ts 0.01 s, 15 s; settling = last time outside "
-        "5 % of the final change of the true displacement (95 % settling; the thesis names no "
-        "band: assumption); 10-90 % rise and 63 % time in detail", IDENT, group="step",
+    Row("fig4.4-step-settling", "Fig. 4.4, 4.4.1", "T_r of a 10 V step, read as its time "
+        "constant (63 %)", "s", 1.83, _settling,
+        "10 V valve step from rest, no load, Ts 0.01 s, 15 s; T_r = first time the true "
+        "displacement passes 63.2 % of its final change. The thesis names no definition; it "
+        "calls T_r a settling time, writes it with the rise-time symbol and uses it to choose "
+        "a sampling period (Eq. 4.16). Read as a 95 % settling time it conflicts with G3's "
+        "2.4 s time constant (Eq. 5.50) on the same muscle and valves; read as the time "
+        "constant both hold (assumption). The 95 % settling and 10-90 % rise in the detail",
+        IDENT, group="step",
         probes=(Probe("supply orifice x2", rig=scaled(supply_area=2.0)),
                 Probe("circuit compliance / 2", rig=scaled(compliance=0.5)),
                 Probe("proportional valve lag / 2", rig=scaled(tau_proportional=0.5)))),

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
+from ..configs import nominal
 from ..ident import compare
 from .card import Measured, Probe, Row, above, below, between, safe_ratio, time_constant
 from .context import Context
@@ -80,6 +83,43 @@ def _five_step_on_sine(ctx: Context) -> float:
     return compare(twin(ctx, "twin-g3"), run.command, run.measured, 5)
 
 
+def _fig5_25_run(ctx: Context) -> Any:
+    return closed_loop(ctx, "MPC-1pt G3 Hp5", 0.0, frequency=0.1)
+
+
+def _k_step_on_fig5_25(ctx: Context) -> Measured:
+    """Five-step fit [%] of the experiment's nominal model on its own closed-loop record."""
+    run = _fig5_25_run(ctx)
+    sel = run.t >= ctx.skip
+    u, y = run.command[sel], run.measured[sel]
+    g3 = nominal("thesis-g3")
+    return Measured(compare(g3, u, y, 5), {
+        "one-step fit, same record [%]": round(compare(g3, u, y, 1), 2),
+        "twin-g3 five-step fit, same record [%]": round(compare(twin(ctx, "twin-g3"), u, y, 5),
+                                                        2)})
+
+
+def _valve_actuations(run: Any, skip: float) -> int:
+    """PV1 and PV2 openings and closings (valve actuations) in the metrics window."""
+    m = [str(x).lower() for x, t in zip(run.mode, run.t) if t >= skip]
+    n = 0
+    for tag in ("supply", "discharge"):
+        on = np.array([x.endswith(tag) for x in m])
+        n += int(np.sum(on[1:] != on[:-1]))
+    return n
+
+
+def _fewer_switches(ctx: Context) -> Measured:
+    a = _valve_actuations(closed_loop(ctx, "OnOff twin-g4-bw", 0.0), ctx.skip)
+    b = _valve_actuations(closed_loop(ctx, "relay", 0.0), ctx.skip)
+    ma, mb = metrics(ctx, "OnOff twin-g4-bw"), metrics(ctx, "relay")
+    return Measured(safe_ratio(float(a), float(b)), {
+        "predictive valve actuations": a, "relay valve actuations": b,
+        "valve-mode changes predictive / relay": round(safe_ratio(float(ma["switches"]),
+                                                                  float(mb["switches"])), 3),
+        "window [s]": f"{ctx.skip:g} .. {ctx.duration:g}"})
+
+
 def _g4_fit_with_bit(ctx: Context) -> float:
     d = record(ctx, 0.1, "onoff", seed=ctx.seed + 1, bit=1.2)
     return compare(fit_on(ctx, "twin-g4", 1.2), d["u"], d["l"], 1)
@@ -114,6 +154,22 @@ def _frequency_over_alpha(ctx: Context, frequency: float = 0.5) -> Measured:
     return Measured(safe_ratio(d_freq, d_alpha),
                     {"alpha 1, 0.2 Hz [mm]": round(e_a1, 3), "alpha 0.935, 0.2 Hz [mm]":
                      round(e_02, 3), f"alpha 0.935, {frequency:g} Hz [mm]": round(e_05, 3)})
+
+
+#: G3 (Eq. 5.49 / 5.50): 0.1766 z / (z^2 - 1.4406 z + 0.4619), Ts 0.1 s
+_G3_DEN = (1.0, -1.4406, 0.4619)
+_G3_B = 0.1766
+_G3_POLE = max(abs(complex(r)) for r in np.roots(_G3_DEN))
+_G3_DC = _G3_B / (_G3_DEN[0] + _G3_DEN[1] + _G3_DEN[2])
+
+
+def _g3_tau(ctx: Context) -> Measured:
+    m = twin(ctx, "twin-g3")
+    pole = float(np.max(np.abs(m.poles)))
+    return Measured(time_constant(pole, 0.1),
+                    {"dominant pole": round(pole, 5),
+                     "theta": [round(float(t), 5) for t in m.theta],
+                     "y_op [mm]": round(m.y_op, 2), "thesis pole": round(_G3_POLE, 5)})
 
 
 def _g4_tau(ctx: Context) -> Measured:
@@ -157,13 +213,19 @@ register(
     Row("5.6.2-g3-one-step-fit", "5.6.2", "one-step-ahead fit of twin-g3", "%",
         "> 95 %", _fit("twin-g3", 1), f"twin-g3 (twin_models); {VALIDATION}", SAMPLING,
         kind="finding", claim=above(95.0, "> 95 %"), group="ident"),
-    Row("5.6.5-five-step-fit", "5.6.5", "five-step-ahead fit of twin-g3", "%", "< 80 %",
-        _fit("twin-g3", 5),
-        f"twin-g3; {VALIDATION} (the thesis cites Eq. 5.36, the nominal model's form; at Ts "
-        "0.1 s that is G3)", SAMPLING, kind="finding", claim=below(80.0, "< 80 %"),
-        group="ident",
-        probes=(Probe("scored on a PI closed-loop run (thesis sine) instead of the PRBS",
-                      measure=_five_step_on_sine),)),
+    Row("5.6.5-five-step-fit", "5.6.5, Fig. 5.43",
+        "five-step-ahead fit of the nominal model on the one-point experiment", "%", "< 80 %",
+        _k_step_on_fig5_25,
+        "the experiment 5.6.5 discusses (Figs. 5.25 and its magnified view 5.43): the one-point "
+        "MPC with the printed G3 (Hp 5, Ts 0.1 s), thesis sine at 0.1 Hz, no load; the nominal "
+        "model's (printed G3: the thesis cites Eq. 5.36, the nominal model's form) five-step "
+        "prediction scored on that closed-loop record after the start-up (MATLAB compare); "
+        "one-step and twin-g3 in detail", SAMPLING, kind="finding",
+        claim=below(80.0, "< 80 %"), group="ident",
+        probes=(Probe("twin-g3 on its identification PRBS record instead",
+                      measure=lambda ctx: _fit("twin-g3", 5)(ctx).value),
+                Probe("twin-g3 on a PI closed-loop run (thesis sine)",
+                      measure=_five_step_on_sine))),
     Row("fig5.25-one-point-fails", "Figs. 5.25-5.30, 5.6.3",
         "one-point MPC (Hp 5) / five-point MPC error at Ts 0.1 s, no load", "-",
         "> 1.5: one point fails at a coarse Ts and a long horizon", _points,
@@ -209,6 +271,14 @@ register(
         f"{RUN}", MODELS, kind="finding", claim=above(1.0), group="models",
         probes=(Probe("0.001 Hz instead of 0.5 Hz (Fig. 5.50)",
                       measure=lambda ctx: _frequency_over_alpha(ctx, 0.001).value),)),
+    Row("eq5.49-g3-time-constant", "Eq. 5.49-5.50, 5.6.2", "G3's dominant time constant "
+        "-Ts / ln(pole)", "s", time_constant(_G3_POLE, 0.1), _g3_tau,
+        "twin-g3 (twin_models: proportional valves, PRBS +-10 V (the valve's full range; the "
+        "thesis gives no amplitude: assumption), 12 s bit (4.4.1), 40 bits, Ts 0.1 s, "
+        "ARX(2,1,1) as printed, least squares on detrended data)", SAMPLING, group="ident"),
+    Row("eq5.49-g3-dc-gain", "Eq. 5.49-5.50", "G3's DC gain", "mm/V", _G3_DC,
+        lambda ctx: float(twin(ctx, "twin-g3").dc_gain), "twin-g3 as eq5.49-g3-time-constant",
+        SAMPLING, group="ident"),
     Row("eq5.55-g4-time-constant", "Eq. 5.55", "G4's time constant -Ts / ln(pole)", "s",
         time_constant(_G4_POLE, 0.1), _g4_tau, "twin-g4 (twin_models: On/Off valves, PRBS "
         "+-10 V = Supply / Discharge, 12 s bit, 40 bits, Ts 0.1 s, ARX(1,1,1) detrended)",
@@ -238,9 +308,12 @@ register(
     Row("table5.4-improvement", "Table 5.4, 5.8.3", "predictive / relay mean abs error", "-",
         T54["pred"][0] / T54["relay"][0], _onoff_ratio("mean_abs_error"),
         "table5.4-pred / table5.4-relay", ONOFF, claim=below(1.0), group="onoff"),
-    Row("5.8.3-fewer-switches", "5.8.3", "predictive / relay valve switches", "-",
-        "< 1: undesirable switching is reduced", _onoff_ratio("switches"),
-        "table5.4-pred's and table5.4-relay's runs; valve-mode changes in the metrics window",
+    Row("5.8.3-fewer-switches", "5.8.3", "predictive / relay valve actuations", "-",
+        "< 1: undesirable switching is reduced", _fewer_switches,
+        "table5.4-pred's and table5.4-relay's runs; switching read as the valves' actuations "
+        "(each opening or closing of PV1 or PV2 in the metrics window: 5.8.3 speaks of the "
+        "'input signal for the valve' turned On and Off; Supply -> Discharge moves both valves, "
+        "Supply -> Keep one); the valve-mode changes in detail",
         ONOFF, kind="finding", claim=below(1.0), group="onoff",
         probes=(Probe("relay thresholds -/+ 1 mm instead of 2 mm", measure=lambda ctx: safe_ratio(
             float(metrics(ctx, "OnOff twin-g4-bw")["switches"]),

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..references import Sine
-from .card import Measured, Probe, Row, above, above_row, below, between, safe_ratio
+from .card import Measured, Probe, Row, above, above_row, below, safe_ratio
 from .context import Context
 from .protocols import (
     OSCILLATION_CUTOFF,
@@ -35,8 +35,14 @@ AMPC1_STUDY = "studies/one_point_ampc_long_term.py"
 #: Table 5.2 (mean / max abs error [mm])
 T52 = {"PI": (1.588, 4.370), "MPC": (1.176, 3.973), "PI load": (3.389, 8.097),
        "MPC load": (9.223, 22.488)}
-SINE = ("thesis sine 0.2 Hz, 25 mm about 95 mm (75 mm under 3.5 kg: section 5.6.4; Table 5.2 "
-        "states no offset under load: assumption)")
+SINE = ("thesis sine 0.2 Hz, 25 mm about 95 mm, under 3.5 kg too (5.4.2: the loaded MPC "
+        "runs 'the sinusoidal wave same as previous experiment' with 'all experimental conditions"
+        " ... not changed'; Fig. 5.4 changes only the frequency; the 75 mm offset is section "
+        "5.6.4's, for the AMPC)")
+#: Table 5.2's reference, with and without load (see SINE)
+T52_SINE = Sine(95.0, 25.0, 0.2)
+#: Figs. 5.4-5.5: the same sine at 0.1 Hz
+FIG54_SINE = Sine(95.0, 25.0, 0.1)
 RUN = "runs of the context's length (30 s, quick 20 s), seed 1, mean abs error of the true " \
       "displacement after 5 s"
 
@@ -64,7 +70,7 @@ def _speeds(ctx: Context) -> Measured:
 def _oscillation(ctx: Context) -> Measured:
     out = []
     for load in (0.0, 3.5):
-        run = closed_loop(ctx, "PI", load, frequency=0.1)
+        run = closed_loop(ctx, "PI", load, reference=FIG54_SINE)
         sel = run.t >= ctx.skip
         out.append(oscillation_index(run.t[sel], run.error[sel]))
     return Measured(safe_ratio(out[1], out[0]), {"index 0 kg [mm]": round(out[0], 4),
@@ -97,8 +103,8 @@ def _saturation(ctx: Context, name: str = "MPC-1pt twin-g2") -> Measured:
 
 def _mpc1(load: float) -> Measure:
     def measure(ctx: Context) -> Measured:
-        m = metrics(ctx, "MPC-1pt twin-g2", load)
-        printed = mean_error(ctx, "MPC-1pt thesis-g2", load)
+        m = metrics(ctx, "MPC-1pt twin-g2", load, reference=T52_SINE)
+        printed = mean_error(ctx, "MPC-1pt thesis-g2", load, reference=T52_SINE)
         return Measured(m["mean_abs_error"],
                         {"max abs error [mm]": round(m["max_abs_error"], 3),
                          "with the printed G2 (unstable) [mm]": round(printed, 3)})
@@ -109,9 +115,9 @@ def _printed_g2(load: float | None) -> Measure:
     """Return a protocol probe: the one-point MPC on the printed G2 (error, or 3.5 / 0 kg)."""
     def measure(ctx: Context) -> float:
         if load is not None:
-            return mean_error(ctx, "MPC-1pt thesis-g2", load)
-        return safe_ratio(mean_error(ctx, "MPC-1pt thesis-g2", 3.5),
-                          mean_error(ctx, "MPC-1pt thesis-g2", 0.0))
+            return mean_error(ctx, "MPC-1pt thesis-g2", load, reference=T52_SINE)
+        return safe_ratio(mean_error(ctx, "MPC-1pt thesis-g2", 3.5, reference=T52_SINE),
+                          mean_error(ctx, "MPC-1pt thesis-g2", 0.0, reference=T52_SINE))
     return measure  # type: ignore[return-value]
 
 
@@ -134,13 +140,15 @@ register(
         probes=(Probe("discharge orifice = supply orifice", rig=_equal_orifices),
                 Probe("discharge orifice / 2", rig=scaled(discharge_area=0.5)))),
     Row("table5.2-pi", "Table 5.2, 5.2.1", "PI mean abs error, no load", "mm", T52["PI"][0],
-        _err("PI", 0.0), f"{label('PI')}; {SINE}; {RUN}; max in detail (thesis "
+        _err("PI", 0.0, reference=T52_SINE),
+        f"{label('PI')}; {SINE}; {RUN}; max in detail (thesis "
         f"{T52['PI'][1]} mm)", TABLE_5_2, group="pi", probes=_PI_PROBES),
     Row("table5.2-pi-load", "Table 5.2", "PI mean abs error, 3.5 kg", "mm", T52["PI load"][0],
-        _err("PI", 3.5), f"{label('PI')}; {SINE}; {RUN}; max in detail (thesis "
+        _err("PI", 3.5, reference=T52_SINE),
+        f"{label('PI')}; {SINE}; {RUN}; max in detail (thesis "
         f"{T52['PI load'][1]} mm)", TABLE_5_2, group="pi", probes=_PI_PROBES),
     Row("table5.2-pi-degradation", "Table 5.2, 5.2.2", "PI error 3.5 kg / no load", "-",
-        T52["PI load"][0] / T52["PI"][0], error_ratio(("PI", 3.5), ("PI", 0.0)),
+        T52["PI load"][0] / T52["PI"][0], error_ratio(("PI", 3.5), ("PI", 0.0), reference=T52_SINE),
         "table5.2-pi-load / table5.2-pi; claim > 1", TABLE_5_2, claim=above(1.0), group="pi"),
     Row("table5.2-mpc", "Table 5.2, Table 5.1", "one-point MPC mean abs error, no load", "mm",
         T52["MPC"][0], _mpc1(0.0),
@@ -154,16 +162,17 @@ register(
         probes=(Probe("the printed G2 instead of twin-g2", measure=_printed_g2(3.5)),)),
     Row("table5.2-mpc-degradation", "Table 5.2, 5.4.3", "one-point MPC error 3.5 kg / no load",
         "-", T52["MPC load"][0] / T52["MPC"][0],
-        error_ratio(("MPC-1pt twin-g2", 3.5), ("MPC-1pt twin-g2", 0.0)),
+        error_ratio(("MPC-1pt twin-g2", 3.5), ("MPC-1pt twin-g2", 0.0), reference=T52_SINE),
         "table5.2-mpc-load / table5.2-mpc; claim: above PI's ratio (finding (b): the MPC "
         "degrades far more than PI)", TABLE_5_2,
         claim=above_row("table5.2-pi-degradation", "> PI's degradation (table5.2-pi-"
                         "degradation)"), group="mpc1",
         probes=(Probe("the printed G2 instead of twin-g2", measure=_printed_g2(None)),)),
     Row("table5.2-mpc-vs-pi", "Table 5.2, 5.4.3", "one-point MPC / PI error, no load", "-",
-        T52["MPC"][0] / T52["PI"][0], error_ratio(("MPC-1pt twin-g2", 0.0), ("PI", 0.0)),
-        "table5.2-mpc / table5.2-pi; claim: 'almost same' (within x1.5)", TABLE_5_2,
-        claim=between(1 / 1.5, 1.5, "within 0.67 .. 1.5 ('almost same')"), group="mpc1"),
+        T52["MPC"][0] / T52["PI"][0],
+        error_ratio(("MPC-1pt twin-g2", 0.0), ("PI", 0.0), reference=T52_SINE),
+        "table5.2-mpc / table5.2-pi against the thesis's own ratio of its numbers (0.74: 'almost "
+        "same control performance'), by the numeric rule", TABLE_5_2, group="mpc1"),
     Row("fig5.3-pi-ts0.1", "Fig. 5.3, 5.2.1", "PI error at Ts 0.1 s / at Ts 0.01 s, no load",
         "-", "> 1: at Ts 0.1 s the PI 'cannot track'", error_ratio(("PI Ts 0.1", 0.0), ("PI", 0.0)),
         f"PI Kp 0.65, Ki 12.12 at both Ts; {SINE}; {RUN}", PI_STUDY, kind="finding",
@@ -171,7 +180,8 @@ register(
     Row("fig5.4-pi-oscillates-load", "Figs. 5.4, 5.5, 5.2.2",
         "PI oscillation index at 3.5 kg / no load, 0.1 Hz", "-",
         "> 1.5: the PI oscillates about the reference under load", _oscillation,
-        f"{label('PI')}; thesis sine at 0.1 Hz (as Figs. 5.4-5.5), 95 / 75 mm; {RUN}; index "
+        f"{label('PI')}; thesis sine at 0.1 Hz (as Figs. 5.4-5.5), 95 mm with and without load; "
+        f"{RUN}; index "
         f"= RMS of the tracking error above {OSCILLATION_CUTOFF:g} Hz (FFT; assumption: the "
         "thesis shows plots)", PI_STUDY, kind="finding", claim=above(1.5), group="pi",
         probes=(Probe("hanger 10x softer (load sways more)", rig=scaled(hanger_stiffness=0.1)),
@@ -179,11 +189,13 @@ register(
     Row("fig5.5-retuned-pi-better", "Fig. 5.5, 5.4.3",
         "retuned PI / original PI error, 3.5 kg, 0.1 Hz", "-",
         "< 1: the retuned gains track better under load",
-        error_ratio(("PI-retuned", 3.5), ("PI", 3.5), frequency=0.1),
-        f"PI 1.363 / 0.431 against 0.65 / 12.12, Ts 0.01 s; sine 75 +- 25 mm at 0.1 Hz; {RUN}",
+        error_ratio(("PI-retuned", 3.5), ("PI", 3.5), reference=FIG54_SINE),
+        f"PI 1.363 / 0.431 against 0.65 / 12.12, Ts 0.01 s; sine 95 +- 25 mm at 0.1 Hz (Fig. "
+        f"5.4 changes only the frequency); {RUN}",
         PI_STUDY, kind="finding", claim=below(1.0), group="pi",
         probes=(Probe("at 0.2 Hz (Table 5.2's sine)", measure=lambda ctx: safe_ratio(
-            mean_error(ctx, "PI-retuned", 3.5), mean_error(ctx, "PI", 3.5))),)),
+            mean_error(ctx, "PI-retuned", 3.5, reference=T52_SINE),
+            mean_error(ctx, "PI", 3.5, reference=T52_SINE))),)),
     Row("5.3.4-mrac-vs-pi", "5.3.4, Fig. 5.7", "MRAC / PI error, no load", "-",
         "> 1: MRAC's performance is 'not so high'", error_ratio(("MRAC", 0.0), ("PI", 0.0)),
         f"{label('MRAC')} against {label('PI')}; {SINE}; {RUN}", MRAC_STUDY, kind="finding",
@@ -204,7 +216,7 @@ register(
     Row("fig5.20-ampc-compensates-load", "5.5.3-5.5.4, Fig. 5.20",
         "one-point AMPC / one-point MPC error, 3.5 kg", "-",
         "< 1: RLS compensates the load", error_ratio(("AMPC-1pt twin-g2", 3.5),
-                                                ("MPC-1pt twin-g2", 3.5)),
+                                                ("MPC-1pt twin-g2", 3.5), reference=T52_SINE),
         f"{label('AMPC-1pt twin-g2')} (rectangular window of 5 s = 500 samples: the thesis "
         f"gives no length) against {label('MPC-1pt twin-g2')}; {SINE}; {RUN}", AMPC1_STUDY,
         kind="finding", claim=below(1.0), group="mpc1"),

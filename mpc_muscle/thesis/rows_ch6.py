@@ -183,8 +183,9 @@ def _modified_error(ctx: Context) -> Measured:
                      "coefficients (d1, d2, d3)": [round(c, 5) for c in est.coefficients]})
 
 
-#: "tracks": a mean abs error below this share of the 6.4.3 sine's amplitude (assumption)
-TRACKS = 0.2
+#: "as with the sensor": the sensorless PI's error at most this multiple of the same PI's on the
+#: potentiometer (assumption: the thesis shows plots and says the results "seem to be same")
+TRACKS = 1.5
 
 
 def _sensorless(load: float, frequency: float = SINE_6_4_3.frequency) -> Any:
@@ -199,9 +200,9 @@ def _sensorless(load: float, frequency: float = SINE_6_4_3.frequency) -> Any:
         a = on_est.metrics(ctx.skip)["mean_abs_error"]
         b = on_pot.metrics(ctx.skip)["mean_abs_error"]
         sel = on_est.t >= ctx.skip
-        return Measured(a / ref.amplitude, {
+        return Measured(safe_ratio(a, b), {
             "on the estimate [mm]": round(a, 3), "on the potentiometer [mm]": round(b, 3),
-            "estimate / potentiometer": round(safe_ratio(a, b), 3),
+            "error on the estimate / amplitude": round(a / ref.amplitude, 3),
             "estimate error [mm]": round(float(np.mean(np.abs(
                 _signal(on_est, "estimate")[sel] - on_est.true[sel]))), 3)})
     return measure
@@ -261,13 +262,16 @@ register(
         "scored on the context's run after 5 s", EST, kind="finding", claim=below(0.05),
         group="modified-II"),
     Row("fig6.17-sensorless", "Fig. 6.17, 6.4.3",
-        "sensorless PI mean abs error / the sine's amplitude, no load", "-",
-        f"< {TRACKS:g}: it tracks without a displacement sensor", _sensorless(0.0),
+        "sensorless PI error / the same PI's on the potentiometer, no load", "-",
+        f"< {TRACKS:g}: controlled without a displacement sensor as with it", _sensorless(0.0),
         "thesis PI (0.65, 12.12, Ts 0.01 s) fed back the modified method II estimate "
-        "(calibrated as fig6.16 at this load); sine 50 + 50 sin(2 pi 0.25 t + 3/4 pi) mm, no "
-        "load; error of the true displacement after 5 s over the 50 mm amplitude; 'tracks' "
-        f"read as below {TRACKS:g} (assumption: the thesis shows plots); the same PI on the "
-        "potentiometer in detail", SENSORLESS, kind="finding", claim=below(TRACKS),
+        "(calibrated as fig6.16 at this load) against the same PI on the potentiometer; sine "
+        "50 + 50 sin(2 pi 0.25 t + 3/4 pi) mm, no load; mean abs error of the true "
+        "displacement after 5 s. 6.4.3: the results 'seem to be same as the previous "
+        "experiment' (the sensor-based Fig. 6.16, whose error to the reference 'is not caused "
+        f"by the estimation'): read as a ratio below {TRACKS:g} (assumption); the error over "
+        "the 50 mm amplitude in detail (neither loop follows this fast sine closely on the "
+        "rig)", SENSORLESS, kind="finding", claim=below(TRACKS),
         group="modified-II",
         probes=(Probe("sine at 0.1 Hz instead of 0.25 Hz",
                       measure=lambda ctx: _sensorless(0.0, 0.1)(ctx).value),)),
