@@ -245,8 +245,11 @@ def _thesis() -> dict[str, ControllerConfig]:
           label="PI retuned for 3.5 kg, Kp 1.363, Ki 0.431, Ts 0.01 s", source="5.2, Fig. 5.5"),
         C("MRAC", "mrac", 0.01, (), "thesis-g2",
           label="MRAC projection algorithm, G2 initial, Ts 0.01 s", source="5.3"),
-        C("MPC-1pt", "one-point", 0.01, (("Hp", 4),), "thesis-g2",
-          label="MPC one coincident point, G2, Hp 4, Ts 0.01 s", source="5.4, Table 5.1, 5.2"),
+        # the printed G2 is unstable (a pole at 1.31): the one-point MPC predicts with G2
+        # identified on the twin by the thesis's procedure (mpc_muscle.thesis.twin_models)
+        C("MPC-1pt", "one-point", 0.01, (("Hp", 4),), "twin-g2",
+          label="MPC one coincident point, G2 identified on the twin (twin-g2), Hp 4, Ts 0.01 s",
+          source="5.4, Table 5.1, 5.2"),
         # Hu None: the control horizon follows Hp (all points coincident, section 5.6)
         C("MPC", "mpc", 0.1, (("Hp", 5), ("Hu", None), ("Q", 1.0), ("R", 0.1)), "thesis-g3",
           label="MPC 5 coincident points, G3, Hp Hu 5, Q 1, R 0.1, Ts 0.1 s", source="5.6"),
@@ -259,9 +262,12 @@ def _thesis() -> dict[str, ControllerConfig]:
         C("OnOff-pred", "predictive-onoff", 0.1, (("horizon", 4), ("method", "bnb")),
           "thesis-g4", label="predictive On/Off, G4, P 4, Keep holds, Ts 0.1 s",
           source="5.8, Table 5.4"),
+        # the Bouc-Wen hybrid identified on the twin by the thesis's procedure: Table 5.3's
+        # printed parameters make the forward difference of Eq. 4.24 diverge for the
+        # one-sample changes the rig's muscle makes (> 12 mm at Ts 0.1 s)
         C("OnOff-pred-BW", "predictive-onoff", 0.1, (("horizon", 4), ("method", "bnb")),
-          "thesis-g4-bw", label="predictive On/Off, G4 + Bouc-Wen, P 4, Ts 0.1 s",
-          source="5.8, Eq. 5.58, Table 5.3"),
+          "twin-g4-bw", label="predictive On/Off, G4 + Bouc-Wen identified on the twin "
+          "(twin-g4-bw), P 4, Ts 0.1 s", source="5.8, Eq. 5.58, Table 5.3"),
     )
     return {c.name: c for c in confs}
 

@@ -344,6 +344,13 @@ def _read_first(configs: Sequence[ControllerConfig]) -> str:
                      f"{slow / min(c.Ts for c in fast):.3g}x the rate of the others ({rest}, "
                      f"Ts = {slow:g} s), as in the thesis: a faster loop tracks a sine more "
                      "closely and counts its switches and step times over more samples.")
+    twin = [c.name for c in configs if str(c.model).startswith("twin-")]
+    if twin:
+        notes.append(f"{', '.join(twin)} predict{'s' if len(twin) == 1 else ''} with models "
+                     "identified on this rig by the thesis's procedure (twin-g2, twin-g4-bw: "
+                     "the printed G2 is unstable, and Table 5.3's Bouc-Wen parameters make "
+                     "the hysteresis update diverge for the rig's one-sample moves); the "
+                     "others use the printed models.")
     g2 = [c.name for c in configs if c.model == "thesis-g2"]
     if g2:
         notes.append(f"{', '.join(g2)} predicts with the thesis's G2 as printed (Eq. 5.1), "

@@ -144,7 +144,8 @@ def _hybrid_step(arx: ARX, form: str, eps: float, n_fixed: float | None) -> ca.F
 
 
 def _hybrid_nlp(d: _HybridData, class_I: bool, eps_class: float,
-                n_max: float) -> tuple[dict[str, Any], NDArray[np.float64], _Bounds]:
+                n_max: float, max_increment: float | None = None
+                ) -> tuple[dict[str, Any], NDArray[np.float64], _Bounds]:
     """Single-shooting NLP in the scaled ``qs = q / s``: ``(nlp, s, bounds)``.
 
     Scaling: ``alpha``, ``A`` order one; ``beta``, ``gamma`` in units of ``1 / y_dev_max^n``.
@@ -170,6 +171,13 @@ def _hybrid_nlp(d: _HybridData, class_I: bool, eps_class: float,
         g += [qs[2] + qs[3], qs[2] - qs[3]]  # beta + gamma >= eps, beta - gamma >= 0 (scaled)
         lbg += [eps_class, 0.0]
         ubg += [math.inf, math.inf]
+    if max_increment is not None:
+        # the forward difference of Eq. 4.24 (n = 1) keeps w within its bound for every
+        # one-sample change up to max_increment: (beta +- gamma) * max_increment <= 1
+        lim = 1.0 / (float(s[2]) * max_increment)
+        g += [qs[2] + qs[3], qs[2] - qs[3]]
+        lbg += [-math.inf, -math.inf]
+        ubg += [lim, lim]
     lbw = [0.0, eps_class if class_I else -math.inf, -math.inf, -math.inf]
     ubw = [1.0, math.inf, math.inf, math.inf]
     if d.fit_n:
@@ -288,7 +296,8 @@ def fit_hysteresis_arx(u: ArrayLike, y: ArrayLike, arx: ARX, *, n: float = 1.0,
                        eps_class: float = 1e-9,
                        n_max: float = 5.0, n_grid_starts: int = 3, tol: float = 1e-12,
                        max_iter: int = 500, print_level: int = 0,
-                       ipopt_options: Mapping[str, Any] | None = None) -> BoucWenFit:
+                       ipopt_options: Mapping[str, Any] | None = None,
+                       max_increment: float | None = None) -> BoucWenFit:
     """Fit the Bouc-Wen part of the hysteresis-ARX hybrid (Eq. 4.25, 5.56) by output error.
 
     Solves, with the ARX coefficients ``theta`` of ``arx`` held fixed, ::
@@ -343,6 +352,12 @@ def fit_hysteresis_arx(u: ArrayLike, y: ArrayLike, arx: ARX, *, n: float = 1.0,
         IPOPT options.
     ipopt_options : mapping, optional
         Further IPOPT options.
+    max_increment : float, optional
+        The largest one-sample change of the output the model must handle [output unit]
+        (``n = 1``). The forward difference of Eq. 4.24 then keeps ``w`` within its Table 4.1
+        bound ``A / (beta + gamma)`` for every step up to it: ``(beta + gamma) m <= 1`` and
+        ``(beta - gamma) m <= 1`` (beyond ``(beta - gamma) m = 2`` the update diverges: a model
+        that does is of no use to a predictor at this sampling period). Default: no limit.
 
     Returns
     -------
@@ -356,7 +371,12 @@ def fit_hysteresis_arx(u: ArrayLike, y: ArrayLike, arx: ARX, *, n: float = 1.0,
     """
     t_start = time.perf_counter()
     d = _check_hybrid(u, y, arx, n, fit_n, form, smooth_eps, y0, w0)
-    nlp, s, bounds = _hybrid_nlp(d, class_I, eps_class, n_max)
+    if max_increment is not None:
+        max_increment = positive_float("max_increment", max_increment, "output unit")
+        if fit_n or d.n != 1.0:
+            raise ValueError("max_increment applies to n = 1 (the thesis's hybrid), got "
+                             f"n = {n!r}{' fitted' if fit_n else ''}")
+    nlp, s, bounds = _hybrid_nlp(d, class_I, eps_class, n_max, max_increment)
     opts = nlpsol_options(tol, max_iter, print_level, ipopt_options)
     starts = _starting_points(d, x0, grid, class_I, n_grid_starts)
     f, qopt, stats, st = _best_solve(nlp, s, bounds, starts, opts, d.n_free)

@@ -88,6 +88,21 @@ def record(ctx: Context, Ts: float, valves: str, seed: int | None = None,
     return ctx.memo(("prbs", Ts, valves, sd, bits, float(bit), float(amplitude)), run)
 
 
+#: margin on the record's largest one-sample change for the hybrid's w update (a closed loop
+#: moves no faster than the PRBS's full-opening strokes; noise and the load's sway add a little)
+INCREMENT_MARGIN = 1.5
+
+
+def max_increment(l: Array) -> float:
+    """Return the one-sample change [mm] the hybrid's w update must stay bounded for.
+
+    ``INCREMENT_MARGIN`` times the record's largest ``|l(k+1) - l(k)|``
+    (:func:`mpc_muscle.ident.fit_hysteresis_arx`'s ``max_increment``): the forward difference
+    of Eq. 4.24 then keeps w within its bound for every step the muscle makes.
+    """
+    return INCREMENT_MARGIN * float(np.max(np.abs(np.diff(np.asarray(l, dtype=float)))))
+
+
 def _rounded_arx(model: ARX, name: str) -> ARX:
     return ARX.from_theta([_r(v) for v in model.theta], model.na, model.nb, model.nk,
                           model.Ts, y_op=_r(model.y_op), u_op=_r(model.u_op),
@@ -104,7 +119,8 @@ def _fit(ctx: Context, name: str) -> ARX | HysteresisARX:
             raise TypeError(f"{name}: the linear part must be an ARX model")
         with warnings.catch_warnings(), quiet_solver():
             warnings.simplefilter("ignore")
-            fit = fit_hysteresis_arx(d["u"], d["l"], base, y0=float(d["l"][0]))
+            fit = fit_hysteresis_arx(d["u"], d["l"], base, y0=float(d["l"][0]),
+                                     max_increment=max_increment(d["l"]))
         q = {k: _r(v) for k, v in fit.params.items()}
         bw = BoucWen(A=q["A"], beta=q["beta"], gamma=q["gamma"], n=1.0, Ts=Ts,
                      allow_class_v=True)
@@ -181,7 +197,9 @@ def _entry(ctx: Context, name: str) -> str:
     protocol = (f"{valve_text}, PRBS +-10 V, bit {BIT:g} s ({bit} samples), {BITS} bits, "
                 f"seed {ctx.seed}, Ts {Ts:g} s, no load, from rest; ARX{orders} least squares "
                 "on detrended data" + ("; Bouc-Wen (n = 1, class I) by output error on the "
-                                       "same record, ARX part held" if hybrid else ""))
+                                       "same record, ARX part held, its w update bounded for "
+                                       f"one-sample changes up to {INCREMENT_MARGIN:g} x the "
+                                       "record's largest" if hybrid else ""))
     text = model_to_toml(arx, name=name, source=source, load_kg=0.0,
                          notes=f"identified on the virtual rig: {protocol}",
                          provenance="means of the identification record (detrended fit)")
