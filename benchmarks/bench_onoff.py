@@ -8,7 +8,11 @@ number of tree nodes evaluated per step.
 Targets (issue 4): P = 4 median <= 20 us; P = 10 median <= 200 us and p99 <= 1 ms with the
 faster exact method; P = 12 median <= 1 ms.
 
-Run: ``python benchmarks/bench_onoff.py [--steps N] [--horizons 4 6 ..] [--hybrid]``
+``--hybrid`` adds the G4 + Bouc-Wen nominal model (P <= 8), ``--g3`` the second-order G3 model
+(P <= 10; no pruning bound, so branch-and-bound visits most of the tree): the searches by blocks
+of affine tables, whose products are written out in a fixed order (``mpc_muscle._ordered``).
+
+Run: ``python benchmarks/bench_onoff.py [--steps N] [--horizons 4 6 ..] [--hybrid] [--g3]``
 """
 
 from __future__ import annotations
@@ -51,14 +55,20 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--horizons", type=int, nargs="+", default=[4, 6, 8, 10, 12])
     ap.add_argument("--hybrid", action="store_true",
                     help="also time the G4 + Bouc-Wen nominal model (P <= 8)")
+    ap.add_argument("--g3", action="store_true",
+                    help="also time the second-order G3 nominal model (P <= 10)")
+    ap.add_argument("--only", action="store_true",
+                    help="time only the models asked for with --hybrid / --g3 (not G4)")
     args = ap.parse_args(argv)
-    models = ["thesis-g4"] + (["thesis-g4-bw"] if args.hybrid else [])
+    models = ([] if args.only else ["thesis-g4"]) + (["thesis-g4-bw"] if args.hybrid else []) \
+        + (["thesis-g3"] if args.g3 else [])
+    top = {"thesis-g4": 99, "thesis-g4-bw": 8, "thesis-g3": 10}
     print(f"{'model':13s} {'reference':9s} {'P':>3s} {'method':9s} {'median us':>10s} "
           f"{'p99 us':>9s} {'max us':>9s} {'nodes':>9s} {'MAE mm':>8s}")
     for model_name in models:
         for name, (off, amp) in SINES.items():
             for P in args.horizons:
-                if model_name != "thesis-g4" and P > 8:
+                if P > top[model_name]:
                     continue
                 for method in ("enumerate", "bnb"):
                     t, n, mae = run(model_name, P, method, off, amp, args.steps)
