@@ -3,6 +3,10 @@
 C and Python step in lockstep on the virtual rig with On/Off valves (tests/codegen_support.py):
 the modes must be identical at every step, and for the predictive controller the optimal
 costs equal to the bit (the C state exposes them: ``cost`` at offset 0, ``nodes`` at 8).
+Equal to the bit by construction, on any numpy / BLAS / CPU that rounds doubles to nearest:
+Python's search writes every product and sum it shares with the C in a stated order
+(:mod:`mpc_muscle._ordered`: no BLAS, no einsum, no fused multiply-add) and the C repeats those
+operations compiled with ``-ffp-contract=off`` (issue 26 item 1).
 """
 
 from __future__ import annotations
@@ -51,12 +55,12 @@ def assert_same(out):
     assert out["st_py"] == out["st_c"]
     if out["J_py"]:
         jp, jc = np.array(out["J_py"]), np.array(out["J_c"])
-        assert np.array_equal(np.isnan(jp), np.isnan(jc))
-        ok = ~np.isnan(jp)
-        # equal here to the last bit (the C copies numpy's summation order and this BLAS's
-        # fused multiply-adds); asserted to 1e-12 so that another BLAS build's last-bit
-        # rounding is no failure -- the modes above are the requirement
-        np.testing.assert_allclose(jc[ok], jp[ok], rtol=1e-12, atol=0)
+        # the same IEEE double operations in the same order: equal to the bit (NaN where
+        # Python's is NaN: a lost sample)
+        ne = ~((jp == jc) | (np.isnan(jp) & np.isnan(jc)))
+        assert not ne.any(), (f"costs differ at {int(ne.sum())} of {jp.size} steps, first "
+                              f"{np.flatnonzero(ne)[:5].tolist()}, max relative "
+                              f"{np.nanmax(np.abs(jc - jp)[ne] / np.abs(jp[ne])):.3g}")
     assert len(set(modes_py)) >= (3 if out["J_py"] else 2), "too few modes used"
 
 
@@ -126,7 +130,7 @@ def test_boucwen_jump_gate_and_state_estimate_match(tmp_path):
         assert a is b
         assert py.info.status == c.info.status
         if py.info.status == "ok":
-            assert c_cost(c) == pytest.approx(py.info.extra["cost"], rel=1e-12)
+            assert c_cost(c) == py.info.extra["cost"]
     assert py._jump_gate.rejected > 0
 
 
@@ -184,16 +188,24 @@ def test_predictive_second_order_arx_in_c_equals_python(tmp_path, kw):
 
 
 @needs_cc
-def test_predictive_second_order_long_horizon_same_modes(tmp_path):
-    # P = 12: Python's last block has thousands of rows, and OpenBLAS's threaded product then
-    # rounds a few columns without fused multiply-adds: costs agree to ~1e-16 relative only
+@pytest.mark.parametrize("seed, load_kg", [(0, 1.0), (2, 0.0), (0, 3.5)])
+def test_predictive_second_order_on_other_trajectories(tmp_path, seed, load_kg):
+    # issue 26 item 1: when the C copied one OpenBLAS's products, other trajectories of the
+    # same controller parted by 3.4e-12 (seed 0, 1 kg), 2.8e-11 (seed 2, 0 kg) and 1.0e-11
+    # (seed 0, 3.5 kg) relative, beyond the 1e-12 the test then allowed
+    py, c = mm.PredictiveOnOff(G3, 4), compiled(mm.PredictiveOnOff(G3, 4), tmp_path)
+    out = lockstep_costs(py, c, n=700, seed=seed, bad_every=43, load_kg=load_kg)
+    assert_same(out)
+
+
+@needs_cc
+def test_predictive_second_order_long_horizon_in_c_equals_python(tmp_path):
+    # P = 12: Python's last block has thousands of rows (OpenBLAS threaded that product and
+    # rounded some columns without fused multiply-adds): bit-equal all the same
     kw = dict(horizon=12, method="bnb")
     py, c = mm.PredictiveOnOff(G3, **kw), compiled(mm.PredictiveOnOff(G3, **kw), tmp_path)
     out = lockstep_costs(py, c, n=100, seed=2, bad_every=43, load_kg=1.0)
-    assert out["mode_py"] == out["mode_c"] and out["st_py"] == out["st_c"]
-    jp, jc = np.array(out["J_py"]), np.array(out["J_c"])
-    ok = ~np.isnan(jp)
-    assert np.allclose(jp[ok], jc[ok], rtol=1e-13, atol=0)
+    assert_same(out)
 
 
 def test_unsupported_models_are_refused_with_the_reason(tmp_path):
@@ -222,7 +234,7 @@ def _same_steps(py, c, ys, rs):
     for k, (y, r) in enumerate(zip(ys, rs)):
         a, b = py.step(y, r), c.step(y, r)
         jp, jc = py.info.extra["cost"], c_cost(c)
-        same_cost = (math.isnan(jp) and math.isnan(jc)) or jp == pytest.approx(jc, rel=1e-12)
+        same_cost = (math.isnan(jp) and math.isnan(jc)) or jp == jc
         if a is not b or py.info.status != c.info.status or not same_cost:
             diff.append((k, a.value, b.value, py.info.status, c.info.status, jp, jc))
     return diff

@@ -4,9 +4,11 @@ The mode step is the model's CasADi Function (:func:`~mpc_muscle.codegen.casadi_
 the same operations in the same order as ``HybridPredictor.children``); Keep = hold keeps l
 and w. The measured w follows Eq. 5.58 behind the jump gate of ``PredictiveOnOff`` (an
 :class:`~mpc_muscle.estimation.outliers.InnovationGate`, :func:`.mrac.gate_c`). Both methods
-walk the tree depth first (see :mod:`.onoff_predictive`); branch-and-bound adds Python's
-warm-start sequences, whose costs Python sums with ``(r - l) ** 2``, i.e. libm's ``pow``
-(which differs from ``e * e`` in the last bit now and then), so C calls ``pow`` as well.
+walk the tree depth first (see :mod:`.onoff_predictive`) with Python's per-level cost ``(g +
+e e) + penalty``; branch-and-bound adds Python's warm-start sequences, whose costs Python sums
+as ``e = r - l; J += e e`` (``SequenceSearch._eval_seqs``; no ``** 2``, whose libm ``pow`` or
+numpy's square is a library's choice). Plain IEEE operations in Python's order, built with
+``-ffp-contract=off``: the costs are Python's to the bit.
 """
 
 from __future__ import annotations
@@ -123,11 +125,10 @@ static double search_enum(@P@_state *s, const double *r, int prev, long *code)
 }}
 
 /* Python's branch-and-bound returns the best of the warm-start sequences (costs as
- * SequenceSearch._eval_seqs: (r - l)**2 is numpy's pow) and of the tree (the walk above) */
+ * SequenceSearch._eval_seqs: e = r - l, J += e * e) and of the tree (the walk above) */
 static double search_bnb(@P@_state *s, const double *r, int prev, long *code)
 {{
-    double best = HUGE_VAL, J, xa[NX], xb[NX];
-    volatile double two = 2.0;
+    double best = HUGE_VAL, J, e, xa[NX], xb[NX];
     long bcode = 0, nodes = 0, c;             /* all Keep until a finite cost */
     int m, j, k, mm, pm;
     if (s->have_seq) {{
@@ -138,7 +139,8 @@ static double search_bnb(@P@_state *s, const double *r, int prev, long *code)
                 mm = j + 1 < PH ? s->seq[j + 1] : m;
                 child(xa, mm, xb);
                 for (k = 0; k < NX; ++k) xa[k] = xb[k];
-                J += pow(r[j] - xa[0], two);   /* libm's pow, not folded to a square */
+                e = r[j] - xa[0];
+                J += e * e;
                 if (USE_PEN) J += PEN[pm * 3 + mm];
                 pm = mm;
                 c = 3 * c + mm;

@@ -1,17 +1,17 @@
 """Predictive On/Off control with a two-state ARX model (e.g. thesis-g3) as C.
 
 Python searches a multi-state linear model by blocks of levels with affine tables
-(``SequenceSearch._expand``): ``lhat = X @ Yf + y0``, ``x_end = X @ Ef + e0``, the squared errors
-summed by ``einsum``. The C walk evaluates every continuation of a block with the very same
-tables and the arithmetic numpy's BLAS uses for these products, as measured on the machine
-the tests run on (OpenBLAS, Haswell kernels, fused multiply-adds): for several rows (``dgemm``)
-``fma(x1, Y1, x0 Y0)``; for one row (``dgemv``) ``fma(x0, Y0, x1 Y1)`` on the columns of full
-blocks of four and the former on the rest. Which product Python ran depends on how many nodes
-survive at a block boundary, so branch-and-bound counts them first (one pruned walk per
-boundary, with Python's incumbent and slack), then walks to the leaves; enumeration has one
-row at the root and several after it. The warm start and a lost sample use the one-step maps
-``x' = F_m x + g_m`` as ``einsum`` does (no fused operation) and ``(r - l) ** 2`` (libm pow).
-Another BLAS may round differently in the last bit (then costs differ by an ulp).
+(``SequenceSearch._expand``). Every product and sum there is written in a stated order
+(:mod:`mpc_muscle._ordered`, numpy elementwise operations, no BLAS / ``einsum``): a prediction
+``lhat = (x_0 Y_0 + x_1 Y_1) + y_0`` and end state ``(x_0 E_0 + x_1 E_1) + e_0``
+(``affine_rows``), a cost ``g + ((e_1^2 + e_2^2) + ...)`` with the squares of the block added
+left to right (``sum_squares``), then ``+ penalty``. The C walk evaluates every continuation of
+a block with the very same tables (exact hex literals) and those operations in that order,
+compiled with ``-ffp-contract=off`` (no fused multiply-add), so its costs are Python's to the
+bit on any numpy, BLAS, thread count or CPU that rounds doubles to nearest. Branch-and-bound
+prunes at the block boundaries with Python's incumbent and slack; enumeration is the same walk
+without the boundary test. The warm start and a lost sample use the one-step maps ``x' = (F_m0
+x_0 + F_m1 x_1) + g_m`` (``LinearPredictor.children``) and ``e = r - l; J += e e``.
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ static const int BNB_BL[{len(bb)}] = {{{", ".join(map(str, bb))}}};
 #define N_BNB {len(bb)}
 #define THR(J) ((J) + {c_double(PRUNE_RTOL)} * (1.0 + fabs(J)))
 
-/* one-step map of mode m, as einsum("mij,nj->nmi", F, X) + g */
+/* one-step map of mode m: LinearPredictor.children, (F_m0 x0 + F_m1 x1) + g_m */
 static void child(const double *x, int m, double *xn)
 {{
     xn[0] = (FM[m * 4 + 0] * x[0] + FM[m * 4 + 1] * x[1]) + GM[m * 2 + 0];
@@ -98,29 +98,21 @@ static void update_state(@P@_state *s, double ly)
     s->outlier = 0;
 {push}}}
 
-/* X @ Y for one state row, as numpy's BLAS rounds it (module docs) */
-static double mm2(const double *x, const double *a, const double *b, long ncol, long col,
-                  int gemv)
-{{
-    if (gemv && col < (ncol / 4) * 4) return fma(x[0], a[col], x[1] * b[col]);
-    return fma(x[1], b[col], x[0] * a[col]);
-}}
-
-/* SequenceSearch._expand: cost and end state of continuation s of block t */
-static double blk_eval(const blk_t *t, const double *x, double g, int last, long s, int gemv,
+/* SequenceSearch._expand: cost and end state of continuation s of block t (affine_rows,
+ * sum_squares: one rounded operation at a time, in Python's order) */
+static double blk_eval(const blk_t *t, const double *x, double g, int last, long s,
                        const double *r, double *xe)
 {{
-    long nc = t->N * t->L, col, c, div;
-    double ev = 0.0, od = 0.0, e, lh, gc, pen;
+    long col, c, div;
+    double ss = 0.0, e, lh, gc, pen;
     int l, m, pm;
     for (l = 0; l < t->L; ++l) {{
         col = s * t->L + l;
-        lh = mm2(x, t->yfa, t->yfb, nc, col, gemv) + t->y0[col];
+        lh = (x[0] * t->yfa[col] + x[1] * t->yfb[col]) + t->y0[col];
         e = r[l] - lh;
-        if (l % 2 == 0) ev = l == 0 ? e * e : ev + e * e;
-        else od = l == 1 ? e * e : od + e * e;
+        ss = l == 0 ? e * e : ss + e * e;
     }}
-    gc = g + (t->L > 1 ? ev + od : ev);
+    gc = g + ss;
     if (USE_PEN) {{
         c = s; div = t->N / 3; pen = 0.0; pm = last;
         for (l = 0; l < t->L; ++l) {{
@@ -130,31 +122,30 @@ static double blk_eval(const blk_t *t, const double *x, double g, int last, long
         }}
         gc += pen;
     }}
-    xe[0] = mm2(x, t->efa, t->efb, t->N * 2, s * 2, gemv) + t->e0[s * 2];
-    xe[1] = mm2(x, t->efa, t->efb, t->N * 2, s * 2 + 1, gemv) + t->e0[s * 2 + 1];
+    xe[0] = (x[0] * t->efa[s * 2] + x[1] * t->efb[s * 2]) + t->e0[s * 2];
+    xe[1] = (x[0] * t->efa[s * 2 + 1] + x[1] * t->efb[s * 2 + 1]) + t->e0[s * 2 + 1];
     return gc;
 }}
 
 typedef struct {{
     const double *r;
     const int *bl;
-    int nbl, target, gemv[PH + 1];
+    int nbl;
     double thr, best;
-    long bcode, count, nodes;
+    long bcode, nodes;
 }} walk_t;
 
-/* depth first over the blocks; target < nbl: count the boundary's survivors, else leaves */
+/* depth first over the blocks to the leaves, in lexicographic order */
 static void walk(walk_t *w, int b, int depth, const double *x, double g, int last, long code)
 {{
     const blk_t *t;
     double xe[2], gc;
     long sidx;
     if (b > 0 && g > w->thr) return;             /* pruned by Python at this boundary */
-    if (b == w->target) {{ w->count += 1; return; }}
     if (g > w->best) return;                     /* cannot hold the minimum leaf */
     t = &BLK[w->bl[b]];
     for (sidx = 0; sidx < t->N; ++sidx) {{
-        gc = blk_eval(t, x, g, last, sidx, w->gemv[b], w->r + depth, xe);
+        gc = blk_eval(t, x, g, last, sidx, w->r + depth, xe);
         w->nodes += 1;
         if (b + 1 == w->nbl) {{
             if (gc < w->best || (gc == w->best && code * t->N + sidx < w->bcode)) {{
@@ -169,17 +160,15 @@ static void walk(walk_t *w, int b, int depth, const double *x, double g, int las
 static double search_enum(@P@_state *s, const double *r, int prev, long *code)
 {{
     walk_t w;
-    int b;
-    w.r = r; w.bl = ENUM_BL; w.nbl = N_ENUM; w.target = -1; w.thr = HUGE_VAL;
-    w.best = HUGE_VAL; w.bcode = 0; w.count = 0; w.nodes = 0;
-    for (b = 0; b <= PH; ++b) w.gemv[b] = b == 0;   /* one row at the root only */
+    w.r = r; w.bl = ENUM_BL; w.nbl = N_ENUM; w.thr = HUGE_VAL;
+    w.best = HUGE_VAL; w.bcode = 0; w.nodes = 0;
     walk(&w, 0, 0, s->x, 0.0, prev, 0);
     s->nodes = w.nodes;
     *code = w.bcode;
     return w.best;
 }}
 
-/* greedy dive of SequenceSearch._dive from the first best node after block 0 (one row) */
+/* greedy dive of SequenceSearch._dive from the first best node after block 0 */
 static void dive(const double *r, const double *x0, double g0, int last0, long code0,
                  double *J, long *code, long *nodes)
 {{
@@ -191,7 +180,7 @@ static void dive(const double *r, const double *x0, double g0, int last0, long c
         const blk_t *t = &BLK[BNB_BL[b]];
         bg = HUGE_VAL; bs = 0; xb[0] = xb[1] = 0.0;
         for (sidx = 0; sidx < t->N; ++sidx) {{
-            gc = blk_eval(t, x, g, last, sidx, 1, r + depth, xe);
+            gc = blk_eval(t, x, g, last, sidx, r + depth, xe);
             if (gc < bg) {{ bg = gc; bs = sidx; xb[0] = xe[0]; xb[1] = xe[1]; }}
         }}
         *nodes += t->N;
@@ -205,10 +194,10 @@ static double search_bnb(@P@_state *s, const double *r, int prev, long *code)
 {{
     walk_t w;
     const blk_t *t0 = &BLK[BNB_BL[0]];
-    double inc_J = HUGE_VAL, J, xa[2], xb[2], xe[2], gc, bg = HUGE_VAL, bx[2] = {{0.0, 0.0}};
-    volatile double two = 2.0;
+    double inc_J = HUGE_VAL, J, e, xa[2], xb[2], xe[2], gc, bg = HUGE_VAL;
+    double bx[2] = {{0.0, 0.0}};
     long inc_code = 0, c, sidx, bs = 0, nodes = 1;    /* all Keep until a finite cost */
-    int m, j, mm, pm, b;
+    int m, j, mm, pm;
     if (s->have_seq) {{                          /* warm start: SequenceSearch._eval_seqs */
         for (m = 0; m < 3; ++m) {{
             xa[0] = s->x[0]; xa[1] = s->x[1]; J = 0.0; pm = prev; c = 0;
@@ -216,7 +205,8 @@ static double search_bnb(@P@_state *s, const double *r, int prev, long *code)
                 mm = j + 1 < PH ? s->seq[j + 1] : m;
                 child(xa, mm, xb);
                 xa[0] = xb[0]; xa[1] = xb[1];
-                J += pow(r[j] - xa[0], two);
+                e = r[j] - xa[0];
+                J += e * e;
                 if (USE_PEN) J += PEN[pm * 3 + mm];
                 pm = mm; c = 3 * c + mm;
             }}
@@ -224,20 +214,14 @@ static double search_bnb(@P@_state *s, const double *r, int prev, long *code)
         }}
     }} else if (N_BNB > 1) {{                     /* no warm start: dive after block 0 */
         for (sidx = 0; sidx < t0->N; ++sidx) {{
-            gc = blk_eval(t0, s->x, 0.0, prev, sidx, 1, r, xe);
+            gc = blk_eval(t0, s->x, 0.0, prev, sidx, r, xe);
             if (gc < bg) {{ bg = gc; bs = sidx; bx[0] = xe[0]; bx[1] = xe[1]; }}
         }}
         dive(r, bx, bg, (int)(bs % 3), bs, &J, &c, &nodes);
         if (J < inc_J || (J == inc_J && c < inc_code)) {{ inc_J = J; inc_code = c; }}
     }}
     w.r = r; w.bl = BNB_BL; w.nbl = N_BNB; w.thr = THR(inc_J); w.nodes = 0;
-    w.gemv[0] = 1;
-    for (b = 1; b < N_BNB; ++b) {{               /* survivors per boundary: BLAS call kind */
-        w.target = b; w.count = 0; w.best = HUGE_VAL; w.bcode = 0;
-        walk(&w, 0, 0, s->x, 0.0, prev, 0);
-        w.gemv[b] = w.count == 1;
-    }}
-    w.target = -1; w.best = HUGE_VAL; w.bcode = 0;
+    w.best = HUGE_VAL; w.bcode = 0;
     walk(&w, 0, 0, s->x, 0.0, prev, 0);
     if (w.best < inc_J || (w.best == inc_J && w.bcode < inc_code)) {{
         inc_J = w.best; inc_code = w.bcode;

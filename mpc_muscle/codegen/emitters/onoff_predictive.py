@@ -5,12 +5,16 @@ measurement rule (Keep, the model's own prediction stands in for the lost sample
 Bouc-Wen state estimate w with its jump gate (Eq. 5.58), and the search Python runs for the
 model and ``method`` -- with the same arithmetic, so that the optimal costs are equal to the
 bit and the modes identical (ties: the lexicographically first sequence, Keep < Supply <
-Discharge):
+Discharge). Python writes every operation the C repeats in a stated order
+(:mod:`mpc_muscle._ordered`: numpy elementwise operations and scalar Python, never BLAS,
+``einsum``, ``np.sum`` or ``** 2``) and the C repeats it as plain IEEE operations compiled with
+``-ffp-contract=off``, so the equality holds by construction on any numpy, BLAS, thread count
+or CPU that rounds doubles to nearest -- not only on the machine that wrote the emitter:
 
 * first-order ARX, enumeration: the affine tables of the first ``min(P, 6)`` levels are
   Python's own (``LinearPredictor.tables``, exact hex literals); their squared errors are
-  summed as numpy's ``einsum`` does (two interleaved partial sums); deeper levels are a
-  depth-first walk with the same additions, in lexicographic order, O(P) memory;
+  added left to right along the horizon (``sum_squares``); deeper levels are a depth-first
+  walk with the same additions, in lexicographic order, O(P) memory;
 * first-order ARX, branch-and-bound: ``bnb_kernel.bnb_first_order`` line by line, after the
   warm start from the previous best sequence (``SequenceSearch._eval_seqs``);
 * ``method="auto"``: the same choice as ``PredictiveOnOff._method_for`` (the reachable-interval
@@ -75,8 +79,8 @@ def _refuse(ctrl: PredictiveOnOff) -> None:
     elif ctrl.nx > 2:
         raise ValueError(f"controller: PredictiveOnOff with a {ctrl.nx}-state ARX model cannot "
                          f"be exported (first- and second-order ARX, e.g. thesis-g4 and "
-                         f"thesis-g3, and the Bouc-Wen hybrid thesis-g4-bw): the BLAS products "
-                         f"of more than two states are not mirrored")
+                         f"thesis-g3, and the Bouc-Wen hybrid thesis-g4-bw): the C search is "
+                         f"written for one and two states")
     elif ctrl.nx == 2:
         pass
     else:
@@ -179,15 +183,12 @@ static double search_enum(@P@_state *s, const double *r, int prev, long *code)
 {{
     long i, bcode = 0;
     int j, m;
-    double best = HUGE_VAL, x0 = s->x[0], e, ev, od, g, pen;
+    double best = HUGE_VAL, x0 = s->x[0], e, g = 0.0, pen;
     for (i = 0; i < N0; ++i) {{
-        ev = 0.0; od = 0.0;                        /* numpy einsum: two partial sums */
-        for (j = 0; j < L0; ++j) {{
+        for (j = 0; j < L0; ++j) {{                /* sum_squares: left to right */
             e = r[j] - (YF[i * L0 + j] * x0 + Y0[i * L0 + j]);
-            if (j % 2 == 0) ev = j == 0 ? e * e : ev + e * e;
-            else od = j == 1 ? e * e : od + e * e;
+            g = j == 0 ? e * e : g + e * e;
         }}
-        g = L0 > 1 ? ev + od : ev;
         if (USE_PEN) {{
             long c = i, div = N0 / 3;
             int pm = prev;

@@ -3,12 +3,19 @@
 For a model ``l' = p_m l + q_m`` per mode ``m`` (mode order :data:`~.modes.MODE_ORDER`) with
 increasing maps (``p_m >= 0``), :func:`bnb_first_order` finds the mode sequence of minimum
 ``sum_j (r_j - l_j)^2 + penalties``, the lexicographically first among equal costs, exactly as
-:meth:`~.search.ExactSearch.solve_bnb` does with vectorised blocks: a node is pruned when its
+:meth:`~.search.SequenceSearch.solve_bnb` does with vectorised blocks: a node is pruned when its
 cost so far plus the reachable-interval bound of the rest (the displacements reachable after
 ``j`` more steps lie in ``[lo_j, hi_j]``, the iterated pointwise min / max of the maps) exceeds
 the incumbent by more than ``rtol (1 + |J|)``. Children are visited best bound first; ties are
 resolved by the sequence code, so the visiting order does not change the answer. The numpy
 search stays the reference (tests/test_onoff_reference.py checks both against brute force).
+
+Scalar IEEE operations in the order written (``lm = p_m l + q_m``: a rounded product, then a
+rounded sum; ``J += e * e`` along the path, as the warm start's ``SequenceSearch._eval_seqs``),
+compiled without fast-math (numba fuses nothing): no library chooses an order, and the
+exported C is this function line by line (``-ffp-contract=off``), so its costs are equal to the
+bit. (The vectorised numpy search predicts from composed affine tables instead, so its costs
+can differ from this kernel's in the last bits; both are exact searches of the same cost.)
 """
 
 from __future__ import annotations

@@ -13,6 +13,13 @@ A sequence of mode indices (:data:`~.modes.MODE_ORDER`) is identified by its cod
 number with the first step most significant (:func:`encode`, :func:`decode`), so the
 lexicographic order ``KEEP < SUPPLY < DISCHARGE`` is the order of the codes and ties go to the
 smallest code.
+
+Arithmetic in a stated order (the exported C repeats it to the bit, :mod:`mpc_muscle.codegen`):
+a prediction from the affine tables is ``((x_0 Y_0 + x_1 Y_1) + ...) + y_0``
+(:func:`~mpc_muscle._ordered.affine_rows`), a cost ``g + sum_j e_j^2`` with the squares added
+left to right along the horizon (:func:`~mpc_muscle._ordered.sum_squares`), then ``+ penalty``;
+every operation is one rounded IEEE multiply or add (numpy elementwise, never BLAS, ``einsum``
+or ``np.sum``), so no numpy build, BLAS kernel or thread count changes a cost.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._ordered import affine_rows, sum_squares
 from .bnb_kernel import compiled_bnb
 from .modes import I_SUPPLY
 from .predictors import ModePredictor
@@ -116,21 +124,31 @@ class SequenceSearch:
 
     def _expand(self, X: NDArray[np.float64], g: NDArray[np.float64],
                 last: NDArray[np.intp], code: NDArray[np.int64], r: NDArray[np.float64],
-                L: int) -> tuple[NDArray[Any], ...]:
-        """All 3^L continuations of each node: states, costs, last modes, codes."""
+                L: int, final: bool = False) -> tuple[NDArray[Any], ...]:
+        """All 3^L continuations of each node: states, costs, last modes, codes.
+
+        ``final``: the block ends at the horizon, so (with affine tables) the end states and
+        last modes are not computed (returned empty).
+        """
         n = X.shape[0]
         nx = self.nx
         tab = self._pred.tables(L)
         if tab is not None:
             Yf, y0, Ef, e0 = tab
             N = 3 ** L
-            lhat = (X @ Yf + y0).reshape(n, N, L)
+            if L == 1:
+                # the outputs are the end states' first entries (the same table entries,
+                # Yf[:, m] = Ef[:, m nx], and the same operations)
+                Xc = affine_rows(X, Ef, e0).reshape(n * N, nx)
+                lhat = Xc[:, 0].reshape(n, N, 1)
+            else:
+                Xc = np.empty((0, nx)) if final else affine_rows(X, Ef, e0).reshape(n * N, nx)
+                lhat = affine_rows(X, Yf, y0).reshape(n, N, L)
             e = r - lhat
-            gc = g[:, None] + np.einsum("nsl,nsl->ns", e, e)
+            gc = g[:, None] + sum_squares(e)
             if self._pen is not None:
                 gc += self._pen_table(L)[last]
-            Xc = (X @ Ef + e0).reshape(n * N, nx)
-            lastc = np.tile(np.arange(N) % 3, n)
+            lastc = np.empty(0, dtype=np.intp) if final else np.tile(np.arange(N) % 3, n)
             codec = (code[:, None] * N + np.arange(N)).ravel()
             return Xc, gc.ravel(), lastc, codec
         for j in range(L):
@@ -157,7 +175,7 @@ class SequenceSearch:
             N = 3 ** L0
             lhat = (Yf[0] * x[0] + y0).reshape(N, L0)
             e = r[:L0] - lhat
-            g = np.einsum("ij,ij->i", e, e)
+            g = sum_squares(e)
             if self._pen is not None:
                 g += self._pen_table(L0)[prev]
             if L0 < P:
@@ -195,7 +213,8 @@ class SequenceSearch:
         code = np.zeros(1, dtype=np.int64)
         depth = 0
         for L in self._enum_blocks:
-            X, g, last, code = self._expand(X, g, last, code, r[depth:depth + L], L)
+            X, g, last, code = self._expand(X, g, last, code, r[depth:depth + L], L,
+                                            depth + L == P)
             depth += L
         i = int(np.argmin(g))
         return float(g[i]), int(code[i]), nodes
@@ -228,18 +247,22 @@ class SequenceSearch:
                     pm = m
                 out.append(J)
             return out
-        for seq in seqs:
-            X = x.reshape(1, self.nx)
-            J = 0.0
-            pm = prev
-            for m, rj in zip(seq, r):
-                X = self._pred.children(X)[:, m, :]
-                J += float((rj - X[0, 0]) ** 2)
+        # all sequences at once, one row each (the same operations per row as one by one)
+        S = len(seqs)
+        rows = np.arange(S)
+        modes = np.array(seqs, dtype=np.intp).reshape(S, -1)
+        X = np.repeat(x.reshape(1, self.nx), S, axis=0)
+        Js = [0.0] * S
+        pms = [prev] * S
+        for j, rj in enumerate(r.tolist()):
+            X = self._pred.children(X)[rows, modes[:, j], :]
+            for i, (l, m) in enumerate(zip(X[:, 0].tolist(), modes[:, j].tolist())):
+                e = rj - l
+                Js[i] += e * e
                 if pen is not None:
-                    J += pen[pm, m]
-                pm = m
-            out.append(J)
-        return out
+                    Js[i] += float(pen[pms[i], m])
+                pms[i] = m
+        return Js
 
     def _dive(self, X: NDArray[np.float64], g: NDArray[np.float64], last: NDArray[np.intp],
               code: NDArray[np.int64], r: NDArray[np.float64], depth: int,
@@ -248,7 +271,8 @@ class SequenceSearch:
         nodes = 0
         P = self.horizon
         for L in self._blocks[bi:]:
-            X, g, last, code = self._expand(X, g, last, code, r[depth:depth + L], L)
+            X, g, last, code = self._expand(X, g, last, code, r[depth:depth + L], L,
+                                            depth + L == P)
             nodes += g.size
             depth += L
             if depth == P:
@@ -341,7 +365,8 @@ class SequenceSearch:
                 X, g, last, code = X[keep], g[keep], last[keep], code[keep]
             if g.size == 0:
                 break
-            X, g, last, code = self._expand(X, g, last, code, r[depth:depth + L], L)
+            X, g, last, code = self._expand(X, g, last, code, r[depth:depth + L], L,
+                                            depth + L == P)
             nodes += g.size
             depth += L
             if depth == P:
