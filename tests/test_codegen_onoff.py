@@ -177,6 +177,7 @@ def test_horizon_beyond_the_export_limit_is_refused(tmp_path):
     dict(horizon=4, method="bnb"),
     dict(horizon=6, method="enumerate", switch_penalty=2.0),
     dict(horizon=7, method="enumerate"),
+    dict(horizon=9, method="enumerate", switch_penalty=1.0),   # three one-level blocks
     dict(horizon=8),
     dict(horizon=9, method="bnb", supply_penalty=1.0),
     dict(horizon=5, method="bnb", keep="zero-input"),
