@@ -151,3 +151,35 @@ def test_the_searches_return_a_valid_sequence_even_when_every_cost_is_infinite(m
     for J, code, _ in (s.solve_enumerate(x, r, 0), s.solve_bnb(x, r, 0)):
         assert 0 <= code < 3 ** 5, code
     assert s.solve_enumerate(x, r, 0)[1] == s.solve_bnb(x, r, 0)[1] == 0    # all Keep
+
+
+def test_one_overshoot_of_the_w_bound_is_clipped_three_in_a_row_are_a_fault():
+    # a single large step overshoots the forward difference's bound: w is held at the bound
+    # (the model's own invariant) and the step goes on; held there W_PERSIST samples in a row,
+    # the estimate is diverging: a fault
+    from mpc_muscle.controllers.onoff.predictive import W_PERSIST
+
+    ctrl = PredictiveOnOff(BW, 4)
+    W = BW.boucwen.bibo_bound()
+    ctrl.step(50.0, 50.0)
+    # drive the estimate to its bound with steps below the jump gate, then overshoot once
+    ys, y, k = [], 50.0, 0
+    while True:
+        y += 15.0 if k % 2 == 0 else -15.0
+        k += 1
+        ctrl.step(y, 50.0)
+        if ctrl.info.extra.get("w_clipped") or ctrl.info.status == "fallback":
+            break
+        assert k < 400
+    assert abs(ctrl.state[-1]) <= W
+    steps = [(ctrl.info.status, ctrl.info.extra.get("fault", ""))]
+    for _ in range(W_PERSIST + 2):
+        y += 15.0 if k % 2 == 0 else -15.0
+        k += 1
+        ctrl.step(y, 50.0)
+        steps.append((ctrl.info.status, ctrl.info.extra.get("fault", "")))
+        assert abs(ctrl.state[-1]) <= W
+    assert steps[0][0] == "ok"                       # the first overshoot is clipped
+    faults = [f for st, f in steps if st == "fallback"]
+    assert faults and all(f"{W_PERSIST} samples in a row" in f or "samples in a row" in f
+                          for f in faults)           # held at the bound: a fault

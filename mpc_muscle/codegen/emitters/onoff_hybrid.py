@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...controllers.onoff.modes import MODE_ORDER
-from ...controllers.onoff.predictive import PredictiveOnOff
+from ...controllers.onoff.predictive import W_PERSIST, PredictiveOnOff
 from ...dynamics.hybrid import HysteresisARX
 from ..casadi_c import casadi_source
 from ..cwriter import c_array, c_double
@@ -47,6 +47,7 @@ def hybrid_source(ctrl: PredictiveOnOff) -> tuple[str, int]:
 {gate_c("jump", ctrl._jump_gate)}
 #define SZ_ARG {max(cs.sz_arg, 3)}
 #define WMAX {d(float(ctrl.state_bound[-1]))}  /* Bouc-Wen bound of |w| (BoucWen.bibo_bound) [mm] */
+#define W_PERSIST {W_PERSIST}  /* samples in a row at the bound that make a fault */
 #define SZ_W {max(cs.sz_w, 1)}
 #define SZ_IW {max(cs.sz_iw, 1)}
 
@@ -85,9 +86,12 @@ static void update_state(@P@_state *s, double ly)
     }}
     s->x[0] = ly;
     w = s->x[1] + bw_increment(s->x[1], dl);
-    if (!(w >= -WMAX && w <= WMAX)) {{         /* beyond the model's bound: a fault */
-        s->fault = 1;
+    if (!(w >= -WMAX && w <= WMAX)) {{         /* beyond the model's bound: held at it */
+        s->wclip += 1;
+        if (s->wclip >= W_PERSIST) s->fault = 1;   /* held there: a diverging estimate */
         w = w > 0.0 ? WMAX : -WMAX;
+    }} else {{
+        s->wclip = 0;
     }}
     s->x[1] = w;
 }}

@@ -407,6 +407,7 @@ void @P@_reset(@P@_state *s)
     s->have_seq = 0;
     s->outlier = 0;
     s->fault = 0;
+    s->wclip = 0;
 {"    jump_reset(s);" if hybrid else ""}
 }}
 
@@ -451,7 +452,8 @@ static double step_core(@P@_state *s, double y, const double *r, int *status)
               f"    int seq[{P}];     /* best sequence of the last step */\n"
               "    int have_seq;\n"
               "    int outlier;\n"
-              "    int fault;       /* the w estimate left its bound this step */\n"
+              "    int fault;       /* the w estimate is held at its bound: a fault */\n"
+              "    int wclip;       /* samples in a row with w held at its bound */\n"
               + (gate_fields("jump") if hybrid else ""))
     solver = ("depth-first exhaustive search (CasADi mode step)" if hybrid else
               "enumeration (Python's tables) / branch-and-bound (bnb_kernel), as Python")

@@ -35,7 +35,7 @@ from .predictors import HybridPredictor, LinearPredictor, ModePredictor
 from .search import SequenceSearch, decode
 
 __all__ = ["AUTO_BNB_FROM", "AUTO_ENUMERATE_UP_TO", "COST_LIMIT", "MAX_HORIZON",
-           "MAX_HORIZON_HYBRID", "MAX_HORIZON_LINEAR", "METHODS", "PredictiveOnOff"]
+           "MAX_HORIZON_HYBRID", "MAX_HORIZON_LINEAR", "METHODS", "W_PERSIST", "PredictiveOnOff"]
 
 _K = I_KEEP
 METHODS = ("auto", "enumerate", "bnb")
@@ -56,6 +56,9 @@ AUTO_ENUMERATE_UP_TO = 7
 AUTO_BNB_FROM = 11
 #: Largest cost bound accepted when the controller is built [mm^2]: every cost stays finite
 COST_LIMIT = 1e300
+#: Samples in a row with the hybrid's w estimate held at its Bouc-Wen bound that make a
+#: diverging estimator, a fault (one overshoot, a single large step, is clipped and goes on)
+W_PERSIST = 3
 
 
 class PredictiveOnOff(Controller):
@@ -120,9 +123,11 @@ class PredictiveOnOff(Controller):
     every cost is at most :attr:`cost_bound` ``= P (R + L)^2 + P (switch_penalty +
     supply_penalty)``, ``R = 1e6 + |y_op|``; a model for which that exceeds
     :data:`COST_LIMIT` is refused. A measurement that would drive the estimate of w beyond
-    ``W`` (the forward difference of Eq. 4.24 diverges for jumps of more than ~2 / (beta -
-    gamma) mm per sample) is a fault: w stays at the bound, the step returns ``KEEP`` with
-    ``info.status = "fallback"`` and ``info.extra["fault"]`` says why.
+    ``W`` (the forward difference of Eq. 4.24 overshoots for jumps of more than ~1 / (beta -
+    gamma) mm per sample and diverges beyond ~2 / (beta - gamma)) leaves w at the bound, the
+    model's own invariant (``info.extra["w_clipped"]``); w held there on
+    :data:`W_PERSIST` samples in a row is a diverging estimator, a fault: the step returns
+    ``KEEP`` with ``info.status = "fallback"`` and ``info.extra["fault"]`` says why.
 
     Attributes
     ----------
@@ -282,6 +287,7 @@ class PredictiveOnOff(Controller):
         self._hist.reset()
         self._outlier = False
         self._fault = ""
+        self._w_clipped = 0   # samples in a row with w at its bound
         self._jump_gate.reset()
         # mode applied from k-1 to k, entered into the input history at the next sample;
         # "past inputs are 0": the valves were closed
@@ -317,14 +323,20 @@ class PredictiveOnOff(Controller):
         model = self.model
         if isinstance(model, HysteresisARX):
             # Eq. 5.58, from measurements; beyond the model's own bound W the forward
-            # difference diverges (|w| x 2.4 per sample for the catalogue's thesis-g4-bw at
-            # |dl| = 20 mm): w stays at the bound and the step is a fault
+            # difference overshoots (and diverges: |w| x 2.4 per sample for the catalogue's
+            # thesis-g4-bw at |dl| = 20 mm): w stays at the bound, and held there on
+            # W_PERSIST samples in a row it is a fault
             W = float(self._box[-1])
             w = float(x[-1]) + model.boucwen.increment(float(x[-1]), dl)
             if not -W <= w <= W:
-                self._fault = (f"hysteresis estimate left the Bouc-Wen bound |w| <= {W:.6g} mm "
-                               f"(w = {w:.6g} mm after dl = {dl:.6g} mm): held at the bound")
+                self._w_clipped += 1
+                if self._w_clipped >= W_PERSIST:
+                    self._fault = (f"hysteresis estimate beyond the Bouc-Wen bound |w| <= "
+                                   f"{W:.6g} mm on {self._w_clipped} samples in a row (w = "
+                                   f"{w:.6g} mm after dl = {dl:.6g} mm): held at the bound")
                 w = W if w > 0 else -W
+            else:
+                self._w_clipped = 0
             x[-1] = w
 
     def _applied_voltage(self) -> float:
@@ -387,6 +399,7 @@ class PredictiveOnOff(Controller):
                              extra={"mode": mode, "voltage": mode.voltage, "cost": J,
                                     "nodes": nodes, "method": self._used,
                                     "outlier": self._outlier,
+                                    "w_clipped": self._w_clipped > 0,
                                     "sequence": tuple(MODE_ORDER[i] for i in seq)})
         return mode
 
