@@ -208,7 +208,11 @@ def test_y_op_argument_overrides_the_recorded_operating_point():
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UnstableModelWarning)
                 model = conf.build().model
-            assert getattr(model, "arx", model).y_op == 95.0, conf.name
+            # the printed models about the thesis's 95 mm; the twin's about the mean of their
+            # identification record (their entries record it)
+            want = (95.0 if conf.model.startswith("thesis-") else
+                    getattr(mm.catalog.load(conf.model), "arx", mm.catalog.load(conf.model)).y_op)
+            assert getattr(model, "arx", model).y_op == want, conf.name
     assert mm.catalog.load("thesis-g3", y_op=50.0).reach(-10, 10) == pytest.approx(
         (50 - 82.91, 50 + 82.91), abs=0.01)
 

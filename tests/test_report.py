@@ -19,6 +19,7 @@ from html.parser import HTMLParser
 import numpy as np
 import pytest
 
+import mpc_muscle as mm
 from mpc_muscle import report as rp
 from mpc_muscle.experiments import CONFIGURATIONS, compare
 from mpc_muscle.sim import versions
@@ -263,9 +264,9 @@ def test_best_table_rule_units_and_green_cells(compared):
 
 def test_report_lists_the_runs_warnings_and_comparison_returns_them(compared):
     out, res = compared
-    assert any(w.startswith("OnOff-pred-BW, load 3.5 kg: ReachWarning: reference")
-               and "model thesis-g4-bw " in w for w in res.warnings), res.warnings
-    assert len(res.warnings) == len(res.warning_records) >= 2
+    assert any(w.startswith("OnOff-pred, load 3.5 kg: ReachWarning: reference")
+               and "model thesis-g4 " in w for w in res.warnings), res.warnings
+    assert len(res.warnings) == len(res.warning_records) >= 1
     rows = _page(out).tables["warnings-table"]
     assert rows[0] == ["configuration", "load [kg]", "warning"]
     assert ["OnOff-pred", "3.5"] in [r[:2] for r in rows[1:]]
@@ -276,7 +277,10 @@ def test_report_lists_the_runs_warnings_and_comparison_returns_them(compared):
 def test_compare_emits_each_warning_once_at_its_caller():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        res = compare(4.0, None, loads=(3.5,), controllers=["OnOff-pred-BW"])
+        # the printed Table 5.3 hybrid (the configuration predicts with the twin's): its reach
+        # about 95 mm misses the loaded sine
+        bw = mm.configs.resolve("OnOff-pred-BW", model="thesis-g4-bw")
+        res = compare(4.0, None, loads=(3.5,), controllers=[bw])
     reach = [w for w in caught if "leaves the reach" in str(w.message)]
     assert len(reach) == 1 and reach[0].filename == __file__, [
         (w.filename, str(w.message)) for w in caught]
@@ -289,7 +293,8 @@ def test_report_context_note_configurations_and_versions(compared):
     text = (out / "report.html").read_text(encoding="utf-8")
     note = re.search(r'<ul id="read-first">(.*?)</ul>', text, re.S).group(1)
     assert "PI, PI-retuned, MPC-1pt are sampled at Ts = 0.01 s, 10x the rate" in note
-    assert "G2 as printed" in note and "unstable" in note and "docs/findings.md" in note
+    assert "MPC-1pt, OnOff-pred-BW predict with models identified on this rig" in note
+    assert "unstable" in note and "docs/findings.md" in note
     assert text.index('id="read-first"') < text.index('id="results-table"')
     conf = _page(out).tables["configurations"]
     mpc = next(r for r in conf if r[0] == "MPC")

@@ -209,4 +209,5 @@ def test_reach_warning_names_the_catalogue_entry():
     from mpc_muscle.exceptions import ReachWarning
 
     with pytest.warns(ReachWarning, match=r"controller's model thesis-g4-bw \(y_op = 95 mm"):
-        mm.experiments.run_configuration("OnOff-pred-BW", 3.5, 4.0)
+        mm.experiments.run_configuration(
+            mm.configs.resolve("OnOff-pred-BW", model="thesis-g4-bw"), 3.5, 4.0)

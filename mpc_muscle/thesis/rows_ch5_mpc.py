@@ -91,6 +91,8 @@ def _k_step_on_fig5_25(ctx: Context) -> Measured:
     """Five-step fit [%] of the experiment's nominal model on its own closed-loop record."""
     run = _fig5_25_run(ctx)
     sel = run.t >= ctx.skip
+    if int(np.sum(sel)) < 50:   # a short study run: the whole record
+        sel = np.ones_like(sel)
     u, y = run.command[sel], run.measured[sel]
     g3 = nominal("thesis-g3")
     return Measured(compare(g3, u, y, 5), {
