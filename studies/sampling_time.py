@@ -25,8 +25,8 @@ from mpc_muscle import configs, plotting
 from mpc_muscle import experiments as ex
 from mpc_muscle.ident import compare, fit_arx, prbs
 
-ROWS = ("fig5.3-pi-ts0.1", "5.6.2-g3-one-step-fit", "5.6.5-five-step-fit", "eq5.49-g3-time-constant",
-        "eq5.49-g3-dc-gain")
+ROWS = ("fig5.3-pi-ts0.1", "5.6.2-g3-one-step-fit", "5.6.5-five-step-fit",
+        "eq5.49-g3-time-constant", "eq5.49-g3-dc-gain")
 TS_LIST = (0.01, 0.02, 0.05, 0.1, 0.2)
 PRBS_RECORD = 60.0   # [s]
 BIT = 0.25           # PRBS bit period [s] (Eq. 4.16: T_r / 7)

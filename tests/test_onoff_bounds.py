@@ -163,7 +163,7 @@ def test_one_overshoot_of_the_w_bound_is_clipped_three_in_a_row_are_a_fault():
     W = BW.boucwen.bibo_bound()
     ctrl.step(50.0, 50.0)
     # drive the estimate to its bound with steps below the jump gate, then overshoot once
-    ys, y, k = [], 50.0, 0
+    y, k = 50.0, 0
     while True:
         y += 15.0 if k % 2 == 0 else -15.0
         k += 1
