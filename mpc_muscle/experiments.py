@@ -203,7 +203,8 @@ def _run_recording(c: ControllerConfig, load: float, duration: float, seed: int,
 
     The warnings are caught while the run lasts (each distinct one recorded as
     ``(configuration, load [kg], "<Category>: <message>")``) and emitted again afterwards for
-    the caller of :func:`compare`, so the filters in force there apply as usual.
+    the caller of :func:`compare` as ``"<configuration>, load <kg> kg: <message>"``, so the
+    filters in force there apply as usual.
     """
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -213,7 +214,8 @@ def _run_recording(c: ControllerConfig, load: float, duration: float, seed: int,
         seen.setdefault(f"{w.category.__name__}: {w.message}", (str(w.message), w.category))
     for text, (message, category) in seen.items():
         records.append((c.name, load, text))
-        warnings.warn(message, category, stacklevel=3)   # at the caller of compare
+        # at the caller of compare, naming the run it came from
+        warnings.warn(f"{c.name}, load {load:g} kg: {message}", category, stacklevel=3)
     return run
 
 

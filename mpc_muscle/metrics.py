@@ -1,7 +1,9 @@
 """Run and fit metrics, one home for each: valve metrics (Table 5.4) and the fit % of a model.
 
-* :data:`VALVE_DEAD_BAND` and :func:`valve_mode_of` -- a proportional command beyond +-0.3 V
-  opens PV1 (Supply) or PV2 (Discharge), otherwise both valves stay closed (Keep).
+* :data:`VALVE_DEAD_BAND` and :func:`valve_mode_of` -- a proportional command beyond the
+  valves' dead band (+-0.3 V when the plant does not say; ``simulate`` passes the plant's own,
+  e.g. the virtual rig's ``dead_band``) opens PV1 (Supply) or PV2 (Discharge), otherwise both
+  valves stay closed (Keep).
 * :func:`supply_time`, :func:`switches` -- the Table 5.4 metrics of a mode sequence: total
   Supply ("On") time [s] and number of valve switchings.
 * :func:`fit_percent` -- the NRMSE fit of MATLAB ``compare``,
@@ -25,25 +27,27 @@ from .valve_mode import ValveMode
 
 __all__ = ["VALVE_DEAD_BAND", "fit_percent", "supply_time", "switches", "valve_mode_of"]
 
-#: A command beyond this magnitude opens a valve (the proportional valves' dead band) [V].
+#: A command beyond this magnitude opens a valve when the plant states no dead band [V].
 VALVE_DEAD_BAND = 0.3
 
 
-def valve_mode_of(command: Any) -> ValveMode:
+def valve_mode_of(command: Any, dead_band: float = VALVE_DEAD_BAND) -> ValveMode:
     """Valve mode of a command: a :class:`ValveMode` itself, else by the dead band.
 
     Parameters
     ----------
     command : ValveMode or float
-        A mode, or a proportional-valve command [V]: above ``+VALVE_DEAD_BAND`` Supply, below
-        ``-VALVE_DEAD_BAND`` Discharge, otherwise Keep.
+        A mode, or a proportional-valve command [V]: above ``+dead_band`` Supply, below
+        ``-dead_band`` Discharge, otherwise Keep.
+    dead_band : float
+        The valves' dead band [V], ``>= 0`` (default :data:`VALVE_DEAD_BAND`).
     """
     if isinstance(command, ValveMode):
         return command
     v = float(command)
-    if v > VALVE_DEAD_BAND:
+    if v > dead_band:
         return ValveMode.SUPPLY
-    if v < -VALVE_DEAD_BAND:
+    if v < -dead_band:
         return ValveMode.DISCHARGE
     return ValveMode.KEEP
 

@@ -359,6 +359,11 @@ def _read_first(configs: Sequence[ControllerConfig]) -> str:
                      "point within the horizon. Its large error is what that printed model "
                      "gives on the rig, not a tuning fault (the sign-corrected hypothesis "
                      "thesis-g2-signfix does no better).")
+    notes.append("Under a load every controller here tracks the sine about 75 mm (section "
+                 "5.6.4's reference for the loaded AMPC). The thesis scorecard's Table 5.2 "
+                 "rows run Table 5.2's own protocol, the 95 mm sine with the load too "
+                 "(5.4.2: 'all experimental conditions not changed'), so their loaded errors "
+                 "differ from this table's.")
     notes.append("What these numbers mean and how they compare with the thesis's Tables 5.2 "
                  "and 5.4 is written up in docs/findings.md of the mpc-muscle source (the "
                  "departures from the thesis are listed in docs/thesis-deviations.md). The rig "

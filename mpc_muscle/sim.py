@@ -46,7 +46,8 @@ if TYPE_CHECKING:
 Array = NDArray[np.float64]
 
 #: voltage beyond which a proportional command counts as Supply / Discharge for the valve
-#: metrics (the rig's dead band; the one definition is :data:`mpc_muscle.metrics.VALVE_DEAD_BAND`)
+#: metrics when the plant states no dead band (:data:`mpc_muscle.metrics.VALVE_DEAD_BAND`;
+#: ``simulate`` uses the virtual rig's own ``dead_band``)
 MODE_THRESHOLD_V = VALVE_DEAD_BAND
 
 #: start-up from rest [s] left out of the metrics of a comparison (``Run.startup_skip``)
@@ -246,7 +247,10 @@ class Run:
         """
         csv_p, json_p = _pair_paths(path)
         with _io.folder_lock(json_p.parent, exclusive=False):
-            meta = json.loads(json_p.read_text())
+            try:      # a regular file of at most 64 MiB (a FIFO must not hang the load)
+                meta = json.loads(_io.read_regular(json_p, 64 << 20).decode("utf-8"))
+            except ValueError as exc:
+                raise ValueError(f"{json_p}: {exc}") from None
             digest = meta.get("csv_sha256")
             raw = _io.committed_csv(csv_p, digest if isinstance(digest, str) else None)
         if raw is None:
@@ -449,6 +453,10 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     measured, true, cmd, st, pres = (np.empty(n) for _ in range(5))
     est, fb, its = np.full(n, np.nan), np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64)
     modes: list[str] = []
+    # the valve metrics count a proportional command as Supply / Discharge beyond the plant's
+    # own dead band (the virtual rig's valves state it; else metrics.VALVE_DEAD_BAND)
+    db = getattr(getattr(plant, "valves", None), "dead_band", None)
+    dead_band = float(db) if isinstance(db, (int, float)) else VALVE_DEAD_BAND
     status: list[str] = []
     est_status: list[str] = []
     thetas: list[Any] = []
@@ -475,7 +483,7 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
         status.append(stat)
         thetas.append(th)
         cmd[k] = float(getattr(u, "voltage", u))
-        modes.append(valve_mode_of(u).name)
+        modes.append(valve_mode_of(u, dead_band).name)
         meas = plant.step(u)
     theta = _stack_thetas(thetas)
     cfg = {"Ts": Ts, "duration": dur, "seed": seed, "preview": H,

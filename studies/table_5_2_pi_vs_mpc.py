@@ -29,15 +29,19 @@ def main(duration: float | None = None, out: str | Path = "out/table_5_2") -> di
     card = mm.thesis.scorecard(rows=ROWS, context=ctx)
     print(card.table())
     rows = []
+    # Table 5.2's reference, with the load too (as the scorecard's rows: 5.4.2 changed nothing)
+    ref = mm.references.Sine(offset=95.0, amplitude=25.0, frequency=0.2)
     for load in (0.0, 3.5):
-        runs = {name: mm.thesis.closed_loop(ctx, name, load) for name in CONTROLLERS}
+        runs = {name: mm.thesis.closed_loop(ctx, name, load, reference=ref)
+                for name in CONTROLLERS}
         for name, run in runs.items():
             m = run.metrics(skip=ctx.skip)
             rows.append({"controller": name, "load": load, "mean": m["mean_abs_error"],
                          "max": m["max_abs_error"]})
         plotting.plot_tracking(runs, Path(out) / f"table_5_2_load{str(load).replace('.', 'p')}",
                                title=f"PI vs MPC, load {load:g} kg", t_max=20.0)
-    print(f"\n{'controller':<20} {'load':>5} {'mean':>7} {'max':>7}  [mm]  ({ctx.describe()})")
+    print(f"\n{'controller':<20} {'load':>5} {'mean':>7} {'max':>7}  [mm]  (sine 95 +- 25 mm, "
+          f"0.2 Hz, with and without load; {ctx.describe()})")
     for r in rows:
         print(f"{r['controller']:<20} {r['load']:>5g} {r['mean']:>7.2f} {r['max']:>7.2f}")
     for name in CONTROLLERS:

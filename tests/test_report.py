@@ -284,8 +284,10 @@ def test_compare_emits_each_warning_once_at_its_caller():
     reach = [w for w in caught if "leaves the reach" in str(w.message)]
     assert len(reach) == 1 and reach[0].filename == __file__, [
         (w.filename, str(w.message)) for w in caught]
-    assert "model thesis-g4-bw " in str(reach[0].message)
-    assert res.warnings == [f"OnOff-pred-BW, load 3.5 kg: ReachWarning: {reach[0].message}"]
+    said = str(reach[0].message)
+    assert said.startswith("OnOff-pred-BW, load 3.5 kg: ") and "model thesis-g4-bw " in said
+    assert res.warnings == [said.replace("OnOff-pred-BW, load 3.5 kg: ",
+                                         "OnOff-pred-BW, load 3.5 kg: ReachWarning: ", 1)]
 
 
 def test_report_context_note_configurations_and_versions(compared):

@@ -212,3 +212,15 @@ def test_a_crash_between_commit_and_rename_loads_the_new_run(tmp_path, runs, mon
     a.save(path)
     assert _state(path) == "a"
     assert sorted(f.name for f in tmp_path.iterdir()) == ["trial.csv", "trial.json"]
+
+
+def test_loading_a_run_whose_json_is_a_fifo_is_refused_not_hung(tmp_path):
+    import os
+
+    import mpc_muscle as mm
+
+    stem = tmp_path / "x"
+    os.mkfifo(stem.with_suffix(".json"))
+    (stem.with_suffix(".csv")).write_text("t [s]\n0\n", encoding="utf-8")
+    with pytest.raises(ValueError, match="not a regular file"):
+        mm.sim.Run.load(stem)

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import pytest
 
 from mpc_muscle import cli, sweep
-from mpc_muscle.sweep import MAX_RUNS, Grid, grid, read_csv, run_sweep
+from mpc_muscle.sweep import MAX_RUNS, Grid, grid, read_csv, read_partial, run_sweep
 
 BASE = {**sweep.default_config(), "duration": 1.0}
 
@@ -123,8 +123,14 @@ def test_run_sweep_reads_the_configurations_as_it_runs_them(tmp_path):
     lazy = _Lazy()
     out = tmp_path / "s.csv"
     t0 = time.perf_counter()
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt) as info:
         run_sweep(lazy, jobs=1, progress=False, out=out, max_runs=None)
     assert time.perf_counter() - t0 < 30
     assert lazy.read == [0, 1, 2, 3]
-    assert [r["index"] for r in read_csv(out)] == [0, 1, 2]   # what was done is kept
+    # what was done is kept in the partial file, and the message says how to finish; no CSV
+    # of three rows that would read as the whole sweep
+    partial = out.parent / (out.name + ".partial.jsonl")
+    assert [r["index"] for r in read_partial(partial)] == [0, 1, 2]
+    assert not out.exists()
+    msg = str(info.value)
+    assert "3 of 1000000 configurations done" in msg and "--resume" in msg and str(partial) in msg

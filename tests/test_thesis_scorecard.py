@@ -180,6 +180,16 @@ def test_regeneration_reproduces_the_shipped_twin_file():
     assert mm.thesis.twin_models.twin_toml() == shipped
 
 
+def test_the_committed_findings_were_made_from_this_tree():
+    # every source file of the package, the catalogue and the rig parameters are in the key:
+    # a change to any of them without `mpc-muscle thesis --findings docs` fails here (the docs
+    # build would rerun the scorecard; the committed page would be stale)
+    stored = json.loads((ROOT / "docs" / "findings.json").read_text(encoding="utf-8"))
+    meta = stored.get("meta", stored)
+    assert meta.get("source_key") == mm.thesis.findings.cache_key(versions=False), (
+        "docs/findings.md is stale: run `mpc-muscle thesis --findings docs`")
+
+
 def test_the_findings_page_is_the_render_of_its_scorecard():
     docs = ROOT / "docs"
     card = Scorecard.from_json((docs / "findings.json").read_text(encoding="utf-8"))

@@ -61,8 +61,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # as the Python docs advise (SIGPIPE note)
         return 1
-    except KeyboardInterrupt:
-        sys.stderr.write("mpc-muscle: interrupted\n")
+    except KeyboardInterrupt as exc:
+        said = str(exc)   # e.g. a sweep: what was done and how to finish it
+        sys.stderr.write(f"mpc-muscle: interrupted{': ' + said if said else ''}\n")
         return 130
     except np.linalg.LinAlgError as exc:  # a ValueError, but numerical: the run failed
         return _error(exc, 1)

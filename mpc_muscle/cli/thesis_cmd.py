@@ -38,8 +38,10 @@ def add_thesis(sub: Any, make: Any) -> None:
     p.add_argument("--jobs", type=_jobs, default=1,
                    help="worker processes (default 1: in this process)")
     p.add_argument("--regenerate-models", action="store_true",
-                   help="identify the twin models on the shipped rig and rewrite "
-                   "models/twin.toml (nothing else runs)")
+                   help="identify the twin models on the shipped rig and rewrite twin.toml "
+                   "in the catalogue folder the package reads (models/ in a source checkout "
+                   "or an editable install; inside site-packages for an installed package, "
+                   "where a reinstall replaces it); nothing else runs")
     p.add_argument("--findings", metavar="DOCS",
                    help="rewrite DOCS/findings.md and DOCS/findings.json from a fresh full "
                    "scorecard (nothing else runs)")

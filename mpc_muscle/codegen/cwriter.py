@@ -118,7 +118,13 @@ def header_text(prefix: str, state_fields: str, preview: int, doc: str, *,
  *           the state is left as it was (the next step is as if this one had not happened);
  *   status  (must not be NULL) receives one of the {prefix}_STATUS_* codes below;
  *   returns {ret}.
+ * A status other than OK means the command is the controller's own fallback (the last
+ * command held, or Keep), not the rig's safe state: a caller that must stop acts on the
+ * status (the real-time loop commands 0 V / Keep on any fault).
  * Do not compile with -ffast-math: the bad-input tests rely on IEEE NaN comparisons.
+ * Compile with -ffp-contract=off (gcc's default outside ISO mode contracts a * b + c into
+ * fused multiply-adds): the Python controllers' arithmetic is mirrored operation for
+ * operation, and bit-equality (MRAC, predictive On/Off) needs every product rounded.
  */
 #ifndef {g}
 #define {g}

@@ -26,12 +26,13 @@ from .config import (
     flatten,
     normalize,
 )
-from .executors import DEFAULT_TIMEOUT, resumed_rows, run_one, run_sweep
+from .executors import DEFAULT_TIMEOUT, SweepInterrupted, resumed_rows, run_one, run_sweep
 from .grid import MAX_RUNS, Grid, grid, parse_grid
 from .tidy import read_csv, read_partial, to_csv_text, write_csv
 
 __all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "DEFAULT_GRID", "DEFAULT_TIMEOUT", "MAX_RUNS",
-           "METRIC_COLUMNS", "TIMING_COLUMNS", "Grid", "add_arguments", "build", "check",
+           "METRIC_COLUMNS", "TIMING_COLUMNS", "Grid", "SweepInterrupted", "add_arguments", "build",
+           "check",
            "default_config", "flatten", "grid", "main", "normalize", "parse_grid", "read_csv",
            "read_partial", "resumed_rows", "run_from_args", "run_one", "run_sweep",
            "to_csv_text", "write_csv"]

@@ -10,7 +10,8 @@
   running is retried once on a fresh worker, the others it held are handed to other workers;
   and the workers die with the sweep's process (:mod:`~.pool`);
 * each finished row is appended to ``<out>.partial.jsonl`` at once, and the tidy CSV is
-  written (atomically) at the end -- also when the sweep is interrupted, with the rows done;
+  written (atomically) when the sweep has finished; an interrupted sweep (Ctrl-C) writes no
+  CSV and raises :class:`SweepInterrupted` naming its partial file;
   a sweep whose process was killed is finished by ``run_sweep(..., resume=partial file)``,
   which runs only the configurations missing from it;
 * the configurations are taken as they are needed (a :class:`~.grid.Grid` of 10^6 points is
@@ -33,7 +34,15 @@ from .pool import WorkerPool
 from .rows import config_key, error_row, one_line, row_key, run_one
 from .tidy import PARTIAL_SUFFIX, PartialRows, read_partial, write_csv
 
-__all__ = ["DEFAULT_TIMEOUT", "resumed_rows", "run_one", "run_sweep"]
+__all__ = ["DEFAULT_TIMEOUT", "SweepInterrupted", "resumed_rows", "run_one", "run_sweep"]
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """A sweep stopped by Ctrl-C (or SIGINT): its message says what was done and how to finish.
+
+    The finished rows are in the partial file; the CSV is written only by a finished sweep (a
+    CSV of some rows would read as the whole sweep).
+    """
 
 #: default limit of one configuration's wall time [s]
 DEFAULT_TIMEOUT = 300.0
@@ -117,10 +126,14 @@ def resumed_rows(path: str | os.PathLike[str], configs: Sequence[Any]) -> dict[i
         if i in rows:
             continue
         if row_key(row) != config_key(configs[i]):
-            raise ValueError(f"resume: {p}: the row of configuration {i} was made of another "
-                             f"configuration ({row_key(row)}) than this sweep's "
-                             f"({config_key(configs[i])}): give the configurations (the "
-                             f"--grid and options) of the interrupted sweep")
+            import json
+
+            was, now = json.loads(row_key(row)), json.loads(config_key(configs[i]))
+            diff = ", ".join(f"{k}: {was.get(k)!r} there, {now.get(k)!r} here"
+                             for k in sorted(set(was) | set(now)) if was.get(k) != now.get(k))
+            raise ValueError(f"resume: {p}: the row of configuration {i} was made with other "
+                             f"settings ({diff}): give the configurations (the --grid and "
+                             f"options) of the interrupted sweep")
         rows[i] = row
     return rows
 
@@ -216,12 +229,19 @@ def run_sweep(configs: Iterable[Mapping[str, Any]], *, jobs: int | None = None,
         else:
             WorkerPool(min(nj, n_todo), timeout).run(seq, todo, n_todo, done, batch)
         finished = True
+    except KeyboardInterrupt:
+        done_n = sum(r is not None for r in rows)
+        where = (f"their rows are in {str(partial_path(out))!r}; finish the sweep with the same "
+                 f"--grid and options and --resume {str(partial_path(out))!r} (run_sweep(..., "
+                 "resume=...))" if out is not None else "no partial file (no out=)")
+        raise SweepInterrupted(f"sweep interrupted: {done_n} of {n} configurations done; "
+                               f"{where}") from None
     finally:
         bar.close()
         out_rows = [r for r in rows if r is not None] if not finished else [
             r if r is not None else {"index": i, **error_row(seq[i], "sweep: no result")}
             for i, r in enumerate(rows)]
-        if out is not None and out_rows:
+        if out is not None and out_rows and finished:
             write_csv(out, out_rows)
         partial.close(remove=finished)
     return out_rows

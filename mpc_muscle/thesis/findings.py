@@ -1,11 +1,12 @@
 """docs/findings.md from the scorecard, regenerated when what it depends on changes.
 
 The page is :meth:`Scorecard.markdown` of the full scorecard on the shipped rig; beside it,
-``docs/findings.json`` holds that scorecard and the key it was made under:
-:func:`cache_key`, a digest of the rig parameters, the package version, the catalogue files
-and this package's sources. The docs build (``docs/conf.py``) calls :func:`ensure_page`: the
-page is rendered from the JSON when the key matches, else the scorecard runs again (a few
-minutes) and both files are rewritten. ``mpc-muscle thesis --findings`` forces it.
+``docs/findings.json`` holds that scorecard and the key it was made under: :func:`cache_key`,
+a digest of the rig parameters, the package version, the catalogue files, every source file of
+the package and the numpy / scipy versions. The docs build (``docs/conf.py``) calls
+:func:`ensure_page`: the page is rendered from the JSON when the key matches, else the
+scorecard runs again (a few minutes) and both files are rewritten. ``mpc-muscle thesis
+--findings`` forces it.
 """
 
 from __future__ import annotations
@@ -25,18 +26,30 @@ __all__ = ["PAGE", "cache_key", "ensure_page"]
 PAGE = ("findings.md", "findings.json")
 
 
-def cache_key() -> str:
-    """Digest of what the page depends on (module docstring)."""
+def cache_key(versions: bool = True) -> str:
+    """Digest of what the page depends on (module docstring).
+
+    ``versions=False`` leaves the numerical libraries' versions out: the part of the key a
+    commit decides (tests/test_thesis_scorecard.py holds the committed page to it).
+    """
+    import numpy
+    import scipy
+
     from .. import __version__
 
     h = hashlib.sha256()
     h.update(params_digest(None).encode())
     h.update(__version__.encode())
-    folders = [p for p in (package_models_dir(), Path(__file__).resolve().parent) if p]
-    for folder, pattern in zip(folders, ("*.toml", "*.py")):
-        for f in sorted(folder.glob(pattern)):
-            h.update(f.name.encode())
-            h.update(f.read_bytes())
+    # every source of the package (the rig's physics, the controllers, the identification ...
+    # all shape the numbers), the catalogue, and the numerical libraries' versions
+    package = Path(__file__).resolve().parents[1]
+    files = [*sorted(package.rglob("*.py")), *sorted((package_models_dir() or package)
+                                                     .glob("*.toml"))]
+    for f in files:
+        h.update(str(f.relative_to(f.parents[1])).encode())
+        h.update(f.read_bytes())
+    if versions:
+        h.update(f"numpy {numpy.__version__} scipy {scipy.__version__}".encode())
     return h.hexdigest()[:16]
 
 
@@ -67,6 +80,7 @@ def ensure_page(docs: str | Path, *, force: bool = False, jobs: int = 1) -> tupl
     if card is None:
         card = scorecard(quick=False, jobs=jobs)
         card.meta["key"] = key
+        card.meta["source_key"] = cache_key(versions=False)
         card.wall_time = 0.0     # the file is reproducible: no run-to-run numbers
         atomic_write_text(data, card.to_json() + "\n")
     text = card.markdown()

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # pragma: no cover
     from .scorecard import Scorecard
 
-__all__ = ["HEADLINES", "findings_page", "fmt", "headline_rows", "text_table"]
+__all__ = ["HEADLINES", "VERDICT_KEY", "findings_page", "fmt", "headline_rows", "text_table"]
 
 #: the five headline findings of chapter 5 and the rows that state them (issue 24)
 HEADLINES: tuple[tuple[str, str, tuple[str, ...]], ...] = (
@@ -48,19 +48,35 @@ def _thesis_text(r: dict[str, Any]) -> str:
     return fmt(r["thesis"], 4) if isinstance(r["thesis"], (int, float)) else str(r["thesis"])
 
 
+#: what the verdict words mean (the CLI and the findings page print it)
+VERDICT_KEY = ("reproduced: the thesis's stated direction holds and the value is within x1.5 of "
+               "the thesis's; direction: the direction holds (for a plain number: its sign) "
+               "but the value is more than x1.5 off; not reproduced: the stated direction "
+               "fails; conflicting: the thesis contradicts itself (both passages cited). "
+               "* marks a row the default rig was calibrated to (a fit, not a prediction).")
+
+
+def _star(r: dict[str, Any]) -> str:
+    return "*" if r.get("calibrated") else ""
+
+
 def text_table(card: Scorecard) -> str:
-    """Return the CLI table: id, thesis, project, ratio, verdict; then the counts."""
-    w = max([len(r["id"]) for r in card.rows] + [2])
+    """Return the CLI table: id, thesis, project, ratio, verdict; then the counts and the key."""
+    w = max([len(r["id"]) + 1 for r in card.rows] + [2])
     head = f"{'id':<{w}}  {'thesis':>10}  {'project':>10}  {'unit':<7} {'ratio':>7}  verdict"
     lines = [head, "-" * len(head)]
     for r in card.rows:
         th = _thesis_text(r) if r["kind"] != "finding" else r["claim"]
         th = th if len(th) <= 10 else th[:9] + "~"
-        lines.append(f"{r['id']:<{w}}  {th:>10}  {fmt(r['project'], 4):>10}  {r['unit']:<7} "
-                     f"{fmt(r['ratio']):>7}  {r['verdict']}")
-    c = card.counts()
+        lines.append(f"{r['id'] + _star(r):<{w}}  {th:>10}  {fmt(r['project'], 4):>10}  "
+                     f"{r['unit']:<7} {fmt(r['ratio']):>7}  {r['verdict']}")
+    c, p = card.counts(), card.counts(predicted_only=True)
+    n_pred = sum(p.values())
     lines.append("")
     lines.append(", ".join(f"{k} {v}" for k, v in c.items()) + f"  ({len(card.rows)} rows)")
+    lines.append("without the rows the rig was calibrated to: "
+                 + ", ".join(f"{k} {v}" for k, v in p.items()) + f"  ({n_pred} rows)")
+    lines.append(VERDICT_KEY)
     return "\n".join(lines)
 
 
@@ -91,18 +107,21 @@ def findings_page(card: Scorecard) -> str:
         "Every number on this page is measured by `mpc-muscle thesis"
         + (" --quick" if card.quick else "") + "` (`mm.thesis.scorecard()`): one row per "
         "numbered experiment of thesis chapters 3-6, run on the default virtual rig with the "
-        "thesis's protocol, the assumptions written in each row. Verdicts: *reproduced* (the "
-        "thesis's direction and within x1.5 of its value), *direction* (the direction only), "
-        "*not reproduced*, *conflicting* (the thesis contradicts itself; both passages cited).",
+        "thesis's protocol, the assumptions written in each row. " + VERDICT_KEY.replace(
+            "* marks", "A star (\\*) marks"),
+        "",
+        "The default rig (`models/virtual-rig.toml`) is calibrated to the rows marked \\* "
+        "(`mpc_muscle.thesis.calibrate_twin`: the physical responses and the fixed PI / relay "
+        "errors, which need no model); every other row is a prediction of the calibrated rig.",
         "",
         f"Rig `{card.rig}`, mpc_muscle {card.version}, "
         + str(card.meta.get("protocol", "quick protocol" if card.quick else "full protocol"))
         + ".",
         "",
-        "| verdict | rows |",
-        "| --- | --- |",
-        *[f"| {k} | {v} |" for k, v in c.items()],
-        f"| all | {len(card.rows)} |",
+        "| verdict | rows | of them predicted (not calibrated to) |",
+        "| --- | --- | --- |",
+        *[f"| {k} | {v} | {card.counts(predicted_only=True)[k]} |" for k, v in c.items()],
+        f"| all | {len(card.rows)} | {sum(card.counts(predicted_only=True).values())} |",
         "",
         "## Headline findings (a)-(e)",
         "",
@@ -118,7 +137,8 @@ def findings_page(card: Scorecard) -> str:
               "| id | source | quantity | thesis | project | unit | ratio | verdict |",
               "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in card.rows:
-        lines.append(f"| `{r['id']}` | {_cell(r['source'])} | {_cell(r['quantity'])} | "
+        mark = " \\*" if r.get("calibrated") else ""
+        lines.append(f"| `{r['id']}`{mark} | {_cell(r['source'])} | {_cell(r['quantity'])} | "
                      f"{_cell(_thesis_text(r))} | {fmt(r['project'], 4)} | {_cell(r['unit'])} "
                      f"| {fmt(r['ratio'])} | {r['verdict']} |")
     conflicting = [r for r in card.rows if r["verdict"] == "conflicting"]

@@ -125,6 +125,11 @@ def _equal_orifices(P: Any) -> Any:
     return dataclasses.replace(P, discharge_area=P.supply_area)
 
 
+#: MRAC's one-step law crosses the valves' dead band in one sample where the PI's integrator
+#: takes ~0.4 s at each reversal of the sine: the probes change the dead band and the sensor
+_MRAC_PROBES = (Probe("valve dead band / 4", rig=scaled(dead_band=0.25)),
+                Probe("potentiometer noise x10", rig=scaled(pot_noise=10.0)))
+
 _PI_PROBES = (Probe("potentiometer noise x10", rig=scaled(pot_noise=10.0)),
               Probe("valve dead band x3", rig=scaled(dead_band=3.0)),
               Probe("rig friction x3", rig=scaled(friction_f0=3.0, friction_f1=3.0)))
@@ -199,13 +204,13 @@ register(
     Row("5.3.4-mrac-vs-pi", "5.3.4, Fig. 5.7", "MRAC / PI error, no load", "-",
         "> 1: MRAC's performance is 'not so high'", error_ratio(("MRAC", 0.0), ("PI", 0.0)),
         f"{label('MRAC')} against {label('PI')}; {SINE}; {RUN}", MRAC_STUDY, kind="finding",
-        claim=above(1.0), group="mrac"),
+        claim=above(1.0), group="mrac", probes=_MRAC_PROBES),
     Row("fig5.10-mrac-ranges-smaller", "Figs. 5.8, 5.10, 5.3.4",
         "range of the MRAC estimates at 3.5 kg / no load", "-",
         "< 1: the estimates fluctuate less under load", _mrac_ranges,
         f"{label('MRAC')}; {SINE}; {RUN}; range = max - min of each estimate after 5 s; the "
         "geometric mean of the four parameters' ratios", MRAC_STUDY, kind="finding",
-        claim=below(1.0), group="mrac"),
+        claim=below(1.0), group="mrac", probes=_MRAC_PROBES),
     Row("fig5.16-saturation", "Figs. 5.16-5.17, 5.4.3",
         "one-point MPC at 3.5 kg, sine 80 +- 20 mm: share of samples at +-10 V", "-",
         "> 0.01: the valve input saturates", _saturation,

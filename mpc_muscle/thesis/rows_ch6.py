@@ -188,6 +188,26 @@ def _modified_error(ctx: Context) -> Measured:
 TRACKS = 1.5
 
 
+#: "follows": the potentiometer PI's mean abs error below this share of the 6.4.3 amplitude
+FOLLOWS = 0.2
+
+
+def _follows(load: float, frequency: float = SINE_6_4_3.frequency) -> Any:
+    """Return the measurement: the potentiometer PI's error / the 6.4.3 sine's amplitude."""
+    ref = Sine(SINE_6_4_3.offset, SINE_6_4_3.amplitude, frequency, SINE_6_4_3.phase)
+
+    def measure(ctx: Context) -> Measured:
+        run = closed_loop(ctx, "PI", load, reference=ref)
+        m = run.metrics(ctx.skip)
+        sel = run.t >= ctx.skip
+        return Measured(m["mean_abs_error"] / ref.amplitude, {
+            "mean abs error [mm]": round(m["mean_abs_error"], 3),
+            "lowest displacement reached [mm]": round(float(np.min(run.true[sel])), 2),
+            "reference range [mm]": f"{ref.offset - ref.amplitude:g} .. "
+                                    f"{ref.offset + ref.amplitude:g}"})
+    return measure
+
+
 def _sensorless(load: float, frequency: float = SINE_6_4_3.frequency) -> Any:
     """Return the measurement: sensorless PI error / amplitude (the potentiometer PI beside)."""
     ref = Sine(SINE_6_4_3.offset, SINE_6_4_3.amplitude, frequency, SINE_6_4_3.phase)
@@ -276,10 +296,22 @@ register(
         probes=(Probe("sine at 0.1 Hz instead of 0.25 Hz",
                       measure=lambda ctx: _sensorless(0.0, 0.1)(ctx).value),)),
     Row("fig6.18-sensorless-load", "Fig. 6.18, 6.4.3",
-        "sensorless PI mean abs error / the sine's amplitude, 3.5 kg", "-",
-        f"< {TRACKS:g}: it tracks also under load", _sensorless(3.5),
-        "as fig6.17-sensorless at 3.5 kg", SENSORLESS, kind="finding", claim=below(TRACKS),
-        group="modified-II",
+        "sensorless PI error / the same PI's on the potentiometer, 3.5 kg", "-",
+        f"< {TRACKS:g}: controlled without a displacement sensor, also under load",
+        _sensorless(3.5), "as fig6.17-sensorless at 3.5 kg", SENSORLESS, kind="finding",
+        claim=below(TRACKS), group="modified-II",
         probes=(Probe("sine at 0.1 Hz instead of 0.25 Hz",
                       measure=lambda ctx: _sensorless(3.5, 0.1)(ctx).value),)),
+    Row("6.4.3-pi-follows-the-sine", "Figs. 6.16-6.18, 6.4.3",
+        "the thesis PI on the potentiometer: mean abs error / the 6.4.3 sine's amplitude, no "
+        "load", "-", f"< {FOLLOWS:g}: the loop follows the sine the chapter 6 experiments run",
+        _follows(0.0),
+        "thesis PI (0.65, 12.12, Ts 0.01 s) on the potentiometer; sine 50 + 50 sin(2 pi 0.25 t "
+        "+ 3/4 pi) mm, no load; mean abs error of the true displacement after 5 s over the 50 "
+        f"mm amplitude; 'follows' read as below {FOLLOWS:g} (assumption: Figs. 6.16-6.18 show "
+        "the displacement near the reference, with 'some error' in Fig. 6.16)", SENSORLESS,
+        kind="finding", claim=below(FOLLOWS), group="modified-II",
+        probes=(Probe("sine at 0.1 Hz instead of 0.25 Hz",
+                      measure=lambda ctx: _follows(0.0, 0.1)(ctx).value),
+                Probe("muscle damping / 2 (faster extension)", rig=scaled(damping=0.5)))),
 )

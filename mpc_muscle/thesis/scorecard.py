@@ -59,11 +59,15 @@ class Scorecard:
     seed: int = SEED
     meta: dict[str, Any] = field(default_factory=dict)
 
-    def counts(self) -> dict[str, int]:
-        """Rows per verdict: ``{"reproduced": n, "direction": n, "not reproduced": n, ...}``."""
+    def counts(self, predicted_only: bool = False) -> dict[str, int]:
+        """Rows per verdict: ``{"reproduced": n, "direction": n, "not reproduced": n, ...}``.
+
+        ``predicted_only``: leave out the rows the rig was calibrated to (``calibrated``).
+        """
         out = {v: 0 for v in VERDICTS}
         for r in self.rows:
-            out[r["verdict"]] += 1
+            if not (predicted_only and r.get("calibrated")):
+                out[r["verdict"]] += 1
         return out
 
     def row(self, row_id: str) -> dict[str, Any]:
@@ -244,9 +248,13 @@ def scorecard(quick: bool = False, params: RigParameters | None = None,
     if jobs > 1 and len(ids) > 1:
         _parallel(_groups(ids, jobs), ctx, jobs, causes)
     out = []
+    targets = calibration_target_ids()
     for i in ids:
         cause = causes[i] if i in causes else _cause(i, ctx)
-        out.append(row(i).judge(ctx.measured(i), ctx, cause))
+        entry = row(i).judge(ctx.measured(i), ctx, cause)
+        # the default rig was calibrated to this row: it is a fit, not a prediction
+        entry["calibrated"] = i in targets
+        out.append(entry)
         if progress is not None:
             progress(i)
     return Scorecard(out, quick=ctx.quick, rig=ctx.digest, version=_version(),
@@ -256,6 +264,17 @@ def scorecard(quick: bool = False, params: RigParameters | None = None,
 
 def _all_rows() -> list[Any]:
     return rows()
+
+
+def calibration_target_ids() -> frozenset[str]:
+    """Return the ids of the rows the default rig is calibrated to.
+
+    :data:`~.calibration_targets.DEFAULT_TARGETS` of :func:`~.calibrate.calibrate_twin`: those
+    rows are reproduced by fitting, not predicted.
+    """
+    from .calibration_targets import DEFAULT_TARGETS
+
+    return frozenset(t.row for t in DEFAULT_TARGETS)
 
 
 def measure(row_id: str, params: RigParameters | None = None, quick: bool = True) -> float:
