@@ -23,7 +23,7 @@ import mpc_muscle as mm
 from mpc_muscle import configs, plotting
 from mpc_muscle.estimation import FlowDisplacementEstimator, ModifiedFlowEstimator
 
-ROWS = ("fig6.17-sensorless", "fig6.18-sensorless-load")
+ROWS = ("fig6.17-sensorless", "fig6.18-sensorless-load", "6.4.3-pi-follows-the-sine")
 LOADS = (0.0, 3.5)
 PULSE = (1.12, 2.78)   # FM1 (Table 6.3), FM2 (assumed) [mL/pulse], as the scorecard
 CONTROLLER = configs.THESIS["PI"]
