@@ -241,6 +241,11 @@ def _thesis() -> dict[str, ControllerConfig]:
     confs = (
         C("PI", "pi", 0.01, (("kp", 0.65), ("ki", 12.12)),
           label="PI, Kp 0.65, Ki 12.12, Ts 0.01 s", source="5.2, Table 5.2"),
+        # the same PI at the model-based controllers' 0.1 s: the thesis ran it to compare
+        # with MRAC and MPC (5.2.1: at 0.1 s it 'cannot make the muscle displacement track')
+        C("PI-Ts0.1", "pi", 0.1, (("kp", 0.65), ("ki", 12.12)),
+          label="PI, Kp 0.65, Ki 12.12, Ts 0.1 s (the rate of MPC, AMPC and On/Off)",
+          source="5.2.1, Fig. 5.3"),
         C("PI-retuned", "pi", 0.01, (("kp", 1.363), ("ki", 0.431)),
           label="PI retuned for 3.5 kg, Kp 1.363, Ki 0.431, Ts 0.01 s", source="5.2, Fig. 5.5"),
         C("MRAC", "mrac", 0.01, (), "thesis-g2",
