@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import math
 import re
-from typing import Any
+from collections.abc import Iterable
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
+
+T = TypeVar("T")
 
 
 def finite_float(name: str, value: Any, unit: str = "-", *, lo: float = -math.inf,
@@ -135,6 +138,38 @@ def close_names(name: str, names: list[str], n: int = 3) -> list[str]:
         if score >= 0.6:
             scored.append((-score, cand))
     return [c for _, c in sorted(scored)[:n]]
+
+
+def one_of(name: str, value: Any, choices: Iterable[T], *,
+           error: type[ValueError] = ValueError) -> T:
+    """Return ``value`` if it is one of ``choices``; else ``error`` naming them all.
+
+    The one "must be one of" check of the package: the message reads ``"{name} must be one
+    of 'a', 'b', 'c', got 'x'"``, with ``"; did you mean 'b'?"`` for a string close to one of
+    string ``choices`` (:func:`close_names`). ``error`` is a ``ValueError`` subclass where the
+    caller's family wants its own (e.g. ``IdentificationError``).
+
+    Parameters
+    ----------
+    name : str
+        Parameter name used in the message (e.g. ``"method"``, ``"plant kind"``).
+    value : Any
+        Value to check (compared with ``==``).
+    choices : iterable
+        The allowed values, in the order the message lists them.
+    """
+    options = tuple(choices)
+    try:
+        for c in options:
+            if isinstance(c, bool) is isinstance(value, bool) and bool(c == value):
+                return c                  # True is not 1 here
+    except (TypeError, ValueError):       # e.g. an array compared with a name
+        pass
+    near = (close_names(value, [c for c in options if isinstance(c, str)], 1)
+            if isinstance(value, str) else [])
+    hint = f"; did you mean {near[0]!r}?" if near else ""
+    raise error(f"{name} must be one of {', '.join(repr(c) for c in options)}, got "
+                f"{value!r}{hint}")
 
 
 def input_bounds(u_min: Any, u_max: Any, unit: str = "V") -> tuple[float, float]:

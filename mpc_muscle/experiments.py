@@ -32,6 +32,7 @@ from typing import Any
 
 from ._io import atomic_write_text
 from .configs import NOMINAL_Y_OP, RELAY_BAND, THESIS, ControllerConfig, nominal, resolve
+from .metrics import metric, metric_keys
 from .references import (
     THESIS_AMPLITUDE,
     THESIS_FREQUENCY,
@@ -52,8 +53,9 @@ __all__ = ["CONFIGURATIONS", "METRIC_KEYS", "NOMINAL_Y_OP", "RELAY_BAND", "SKIP"
 THESIS_OFFSET = {0.0: THESIS_OFFSET_NO_LOAD, 3.5: THESIS_OFFSET_LOADED}
 #: seconds left out of the metrics at the start (the start-up from rest at 0 mm)
 SKIP = STARTUP_SKIP
-METRIC_KEYS = ("mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
-               "step_time_median", "step_time_p99")
+#: the metrics of the compare tables (Tables 5.2 + 5.4 and the machine's step times; not the
+#: solver diagnostics), from the one table :data:`mpc_muscle.metrics.METRICS`
+METRIC_KEYS = metric_keys("error", "valve", "timing")
 
 
 #: the configurations ``compare`` runs (every thesis configuration of :mod:`~mpc_muscle.configs`
@@ -145,12 +147,12 @@ def tidy_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     """Rows as CSV text with units in the header."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["controller", "label", "load [kg]", "Ts [s]", "mean_abs_error [mm]",
-                "max_abs_error [mm]", "rms_error [mm]", "supply_time [s]", "switches",
-                "step_time_median [s]", "step_time_p99 [s]"])
+    shown = [metric(k) for k in METRIC_KEYS]
+    w.writerow(["controller", "label", "load [kg]", "Ts [s]"]
+               + [f"{m.key} [{m.unit}]" if m.unit else m.key for m in shown])
     for r in rows:
         w.writerow([r["controller"], r["label"], r["load_kg"], r["Ts"]]
-                   + [repr(float(r[k])) if k != "switches" else int(r[k]) for k in METRIC_KEYS])
+                   + [int(r[m.key]) if m.fmt == "d" else repr(float(r[m.key])) for m in shown])
     return buf.getvalue()
 
 

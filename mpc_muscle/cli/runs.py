@@ -11,6 +11,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from ..metrics import METRICS, metric_keys
 from . import progress
 from .commands import existing_file
 
@@ -21,13 +22,9 @@ __all__ = ["METRIC_UNITS", "SIM_KEYS", "aliased", "cmd_compare", "cmd_simulate",
 SIM_KEYS = {"controller": str, "load": float, "duration": float, "reference": str,
             "offset": float, "amplitude": float, "frequency": float, "seed": int,
             "skip": float, "out": str, "name": str}
-#: unit of each metric of :meth:`mpc_muscle.sim.Run.metrics` as ``simulate`` prints it
-#: (name, scale, unit)
-METRIC_UNITS = {"mean_abs_error": ("mean |e|", 1.0, "mm"), "max_abs_error": ("max |e|", 1.0, "mm"),
-                "rms_error": ("RMS e", 1.0, "mm"), "supply_time": ("Supply time", 1.0, "s"),
-                "switches": ("switches", 1.0, ""),
-                "step_time_median": ("step time median", 1e3, "ms"),
-                "step_time_p99": ("step time p99", 1e3, "ms"), "fallbacks": ("fallbacks", 1.0, "")}
+#: label, scale and shown unit of each metric of :meth:`mpc_muscle.sim.Run.metrics` as
+#: ``simulate`` prints it (from the one table, :data:`mpc_muscle.metrics.METRICS`)
+METRIC_UNITS = {m.key: (m.label, m.scale, m.shown_unit) for m in METRICS}
 
 
 @contextmanager
@@ -165,10 +162,13 @@ def reference_checks(ref: Any, kind: str, frequency: float, Ts: float, duration:
     return out
 
 
+_TIMING = metric_keys("timing")
+
+
 def _print_metrics(m: dict[str, float]) -> None:
     for k, v in m.items():
         label, scale, unit = METRIC_UNITS.get(k, (k, 1.0, ""))
-        digits = 3 if k.startswith("step_time") else 6  # a machine's timing: 3 figures
+        digits = 3 if k in _TIMING else 6  # a machine's timing: 3 figures
         value = f"{v * scale:.{digits}g}" if isinstance(v, float) else f"{v}"
         print(f"  {label:<18} {value:>10} {unit}".rstrip())
 

@@ -12,6 +12,7 @@ from typing import Any
 from .._validate import long_duration
 from ..configs import suggestions as controller_suggestions
 from ..exceptions import MpcMuscleWarning
+from ..metrics import metric, metric_keys
 from .checks import Checker
 from .config import ALIASES, default_config
 from .executors import DEFAULT_TIMEOUT, resumed_rows, run_sweep
@@ -74,8 +75,8 @@ def _out_path(out: str) -> Path:
 
 #: columns every row of the printed table shows, whatever varies
 _SHOWN = {"controller.name": "controller", "plant.load_kg": "load [kg]"}
-_METRICS = {"mean_abs_error": "mean|e| [mm]", "max_abs_error": "max|e| [mm]",
-            "rms_error": "rms [mm]"}
+#: ... and the tracking errors (:data:`mpc_muscle.metrics.METRICS`)
+_METRICS = {k: metric(k).header for k in metric_keys("error")}
 
 
 def _shown(r: Mapping[str, Any], c: str) -> str:

@@ -22,6 +22,7 @@ import warnings
 from collections.abc import Mapping
 from typing import Any
 
+from ..metrics import metric_keys
 from ..references import REFERENCE_KINDS, thesis_offset
 
 __all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "METRIC_COLUMNS", "RESULT_COLUMNS", "SECTIONS",
@@ -29,11 +30,11 @@ __all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "METRIC_COLUMNS", "RESULT_COLUMNS",
            "default_config", "default_skip", "flatten", "normalize", "parse_literal"]
 
 #: columns that measure time on the machine and so differ between otherwise identical runs
-TIMING_COLUMNS = ("wall_time", "step_time_median", "step_time_p99")
+TIMING_COLUMNS = ("wall_time", *metric_keys("timing"))
 
-#: metric columns, in the order of :meth:`~mpc_muscle.sim.Run.metrics`
-METRIC_COLUMNS = ("mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
-                  "step_time_median", "step_time_p99", "fallbacks")
+#: metric columns, in the order of :meth:`~mpc_muscle.sim.Run.metrics` (the one table,
+#: :data:`mpc_muscle.metrics.METRICS`)
+METRIC_COLUMNS = metric_keys()
 
 #: columns of a row that are results, not the configuration
 RESULT_COLUMNS = ("index", "status", *METRIC_COLUMNS, "wall_time", "error")
