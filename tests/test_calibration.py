@@ -298,3 +298,28 @@ def test_cli_calibrate_bad_input_exits_2(tmp_path, capsys, log_no_load, which, p
     assert code == 2
     assert match in capsys.readouterr().err
     assert not (tmp_path / "cal").exists()
+
+
+@pytest.mark.parametrize("names", [["k_contract", "friction_f1"], ["onoff_area"]])
+def test_each_candidate_replays_each_log_once(monkeypatch, names):
+    """Issue 25.8: the cost was ``residual(z) @ residual(z)`` and the result replayed the prior and
+    the calibrated rig again; every parameter vector must replay each log exactly once, and
+    ``nfev`` count those replays (``onoff_area`` has no effect: the fit-nothing path)."""
+    import mpc_muscle.rig.calibration as calibration_module
+    import mpc_muscle.rig.simulation_error as simulation_error
+
+    logs = [rig_log(100, source="a"), rig_log(100, load_kg=3.5, seed=2, source="b")]
+    seen: dict[tuple[str, str], int] = {}
+    real = simulation_error.simulate_log
+
+    def counting(log, params, settings=None, rig=None):
+        key = (log.source, repr(params))
+        seen[key] = seen.get(key, 0) + 1
+        return real(log, params, settings, rig)
+
+    monkeypatch.setattr(simulation_error, "simulate_log", counting)
+    monkeypatch.setattr(calibration_module, "simulate_log", counting)
+    cal = calibrate(logs, names)
+    replayed_twice = {k: n for k, n in seen.items() if n > 1}
+    assert not replayed_twice, f"{len(replayed_twice)} candidates replayed more than once"
+    assert sum(seen.values()) == len(logs) * cal.nfev

@@ -351,6 +351,7 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
     n = len(names)
     z = np.zeros(n)
     J0 = prob.jacobian(z, range(n))
+    prior_pred = prob.predictions(z)  # held: the prior's fit without replaying it again
     reasons: dict[str, str] = {}
     active = []
     for c in range(n):
@@ -360,7 +361,7 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
             active.append(c)
     solver = "trf" if method == "auto" else method
     se_all = np.full(n, np.nan)
-    cost = 0.5 * float(prob.residual(z) @ prob.residual(z))
+    cost = prob.cost(z)
     converged = True
     while active:
         res = _solve(prob, z, active, solver, max_nfev or 50 * n)
@@ -376,9 +377,9 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
         active.remove(worst[0])
         z[worst[0]] = 0.0  # back to the prior: not identifiable values are not invented
     if not active:
-        cost = 0.5 * float(prob.residual(z) @ prob.residual(z))
+        cost = prob.cost(z)
     return _result(prob, z, se_all, reasons, cost, f"scipy least_squares {solver}",
-                   converged, 0 if rig is None else rig.seed)
+                   converged, 0 if rig is None else rig.seed, prior_pred)
 
 
 def _solve(prob: SimulationError, z: Array, active: list[int], solver: str,
@@ -398,16 +399,16 @@ def _solve(prob: SimulationError, z: Array, active: list[int], solver: str,
 
 
 def _result(prob: SimulationError, z: Array, se_z: Array, reasons: dict[str, str], cost: float,
-            method: str, converged: bool, seed: int) -> Calibration:
+            method: str, converged: bool, seed: int,
+            prior_pred: list[dict[str, Array]]) -> Calibration:
     x = prob.to_x(z)
     se_x = np.where(prob.log_scale, x * se_z, prob.scale * se_z)
     params = prob.params(z)
     fits: list[dict[str, float]] = []
     prior_fits: list[dict[str, float]] = []
-    for log, s, chans in zip(prob.logs, prob.settings, prob.channels):
-        for p, out in ((params, fits), (prob.prior, prior_fits)):
-            pred = simulate_log(log, p, s)
-            out.append({ch: fit_percent(log.channels[ch], pred[ch]) for ch, _ in chans})
+    for log, chans, pred, pred0 in zip(prob.logs, prob.channels, prob.predictions(z), prior_pred):
+        for p, out in ((pred, fits), (pred0, prior_fits)):
+            out.append({ch: fit_percent(log.channels[ch], p[ch]) for ch, _ in chans})
     mean_fit = {ch: float(np.mean([f[ch] for f in fits if ch in f]))
                 for ch in FIT_CHANNELS if any(ch in f for f in fits)}
     return Calibration(

@@ -35,6 +35,8 @@ FD_STEP = 1e-2
 _NOISELESS = {"pot_noise": 0.0, "pot_resolution": 0.0, "pressure_noise": 0.0,
               "pressure_resolution": 0.0}
 _MIN_SAMPLES_PER_PARAMETER = 10
+#: Replays :meth:`SimulationError.predictions` keeps (a Jacobian of 15 parameters and more).
+_CACHE_ENTRIES = 32
 
 
 @dataclass(frozen=True)
@@ -263,7 +265,7 @@ class SimulationError:
                 i += len(log)
         self.m = i
         self.nfev = 0
-        self._cache: dict[bytes, Array] = {}
+        self._cache: dict[bytes, list[dict[str, Array]]] = {}
 
     def to_z(self, x: Array) -> Array:
         """Return the scaled parameters of values ``x``, shape ``(n,)``."""
@@ -280,23 +282,38 @@ class SimulationError:
         values = dict(zip(self.names, (float(v) for v in self.to_x(z))))
         return checked_parameters(self.prior, values, f"candidate {values} (narrow the bounds)")
 
-    def residual(self, z: Array) -> Array:
-        """Return the scaled residuals at ``z``, shape ``(m,)`` (one replay of every log)."""
+    def predictions(self, z: Array) -> list[dict[str, Array]]:
+        """Return each log's noise-free replay at ``z`` (:func:`simulate_log`), in log order.
+
+        A candidate is replayed once: the last :data:`_CACHE_ENTRIES` are kept (least recently
+        used dropped), enough for a Jacobian and the diagnosis at the optimum; ``nfev`` counts
+        the replays of all logs. The arrays are shared: do not modify them.
+        """
         key = z.tobytes()
-        if key in self._cache:
-            return self._cache[key].copy()  # callers (scipy) may modify it in place
-        params = self.params(z)
-        self.nfev += 1
-        parts = []
-        for log, s, chans in zip(self.logs, self.settings, self.channels):
-            pred = simulate_log(log, params, s)
-            for ch, w in chans:
-                parts.append(w * (pred[ch] - log.channels[ch]))
-        r = np.concatenate(parts)
-        if len(self._cache) > 8:
-            self._cache.clear()
-        self._cache[key] = r
-        return r
+        hit = self._cache.pop(key, None)
+        if hit is None:
+            params = self.params(z)
+            self.nfev += 1
+            hit = [simulate_log(log, params, s) for log, s in zip(self.logs, self.settings)]
+            if len(self._cache) >= _CACHE_ENTRIES:
+                self._cache.pop(next(iter(self._cache)))
+        self._cache[key] = hit
+        return hit
+
+    def residual(self, z: Array) -> Array:
+        """Return the scaled residuals at ``z``, shape ``(m,)`` (a new array).
+
+        Every log is replayed the first time ``z`` is seen (:meth:`predictions`).
+        """
+        parts = [w * (pred[ch] - log.channels[ch])
+                 for log, pred, chans in zip(self.logs, self.predictions(z), self.channels)
+                 for ch, w in chans]
+        return np.concatenate(parts)
+
+    def cost(self, z: Array) -> float:
+        """Return half the sum of the squared scaled residuals at ``z`` [-]."""
+        r = self.residual(z)
+        return 0.5 * float(r @ r)
 
     def jacobian(self, z: Array, cols: Sequence[int]) -> Array:
         """Central differences in ``z`` (one-sided at a bound), columns ``cols``.
