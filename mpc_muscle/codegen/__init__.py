@@ -8,13 +8,11 @@ controller is computed and why.
 """
 
 from .export import CFLAGS, Export, export, find_compiler
+from .generated import exportable_classes
 
 __all__ = ["CFLAGS", "Export", "export", "exportable", "find_compiler"]
 
 
 def exportable() -> list[str]:
     """Class names of the controllers :func:`export` accepts."""
-    from . import emitters  # noqa: F401
-    from .generated import EMITTERS
-
-    return sorted(EMITTERS)
+    return exportable_classes()

@@ -19,41 +19,15 @@ from pathlib import Path
 from typing import Any
 
 from .._io import atomic_write_text
-from .cwriter import c_ident, header_text, identifiers, step_source
-from .generated import Generated, emitter_for
+from . import emitters  # noqa: F401  (registers every emitter with generated.emit)
+from .cwriter import c_ident, identifiers
+from .generated import Generated, emit
+from .templating import render
 
 __all__ = ["CFLAGS", "Export", "export", "find_compiler"]
 
 #: flags every generated controller compiles warning-free with (issue "code generation")
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-ffp-contract=off")
-
-_BENCH = """/* @P@_bench.c: timing harness of @P@_step (not part of the controller) */
-#define _POSIX_C_SOURCE 199309L
-#include <time.h>
-#include "@P@.h"
-
-/* Run n steps on the measurements ys[n] and the previews rs[n * @P@_PREVIEW]; write the
- * commands to us[n] and the time of each call [ns] to ns[n]. Returns the number of steps. */
-int @P@_bench(@P@_state *s, const double *ys, const double *rs, int n, double *us,
-              double *ns);
-int @P@_bench(@P@_state *s, const double *ys, const double *rs, int n, double *us,
-              double *ns)
-{
-    int k, status = 0;
-    struct timespec a, b;
-    for (k = 0; k < n; ++k) {
-        clock_gettime(CLOCK_MONOTONIC, &a);
-        us[k] = @P@_step(s, ys[k], rs + (size_t)k * @P@_PREVIEW, &status);
-        clock_gettime(CLOCK_MONOTONIC, &b);
-        ns[k] = (double)(b.tv_sec - a.tv_sec) * 1e9 + (double)(b.tv_nsec - a.tv_nsec);
-    }
-    return n;
-}
-
-size_t @P@_state_bytes(void);
-size_t @P@_state_bytes(void) { return sizeof(@P@_state); }
-"""
-
 
 def find_compiler(compiler: str | None = None) -> str:
     """Path of the C compiler: ``compiler``, else ``$CC``, else ``cc``, ``gcc``, ``clang``.
@@ -178,22 +152,20 @@ def export(controller: Any, directory: str | os.PathLike[str], name: str | None 
         A controller kind or setting that cannot be exported (named with the reason), a
         horizon whose tables would exceed the emitter's stated size, a bad ``name``.
     """
-    emit = emitter_for(controller)
-    prefix = c_ident(name if name is not None else type(controller).__name__.lower())
     gen: Generated = emit(controller)
-    if "step_core(" not in gen.source or "@P@_step(" in gen.source:
+    prefix = c_ident(name if name is not None else type(controller).__name__.lower())
+    marked = _files(gen, controller, _MARK)
+    if "step_core(" not in marked[1] or marked[1].count(f"{_MARK}_step(") != 1:
         raise AssertionError(f"emitter of {type(controller).__name__}: the source must define "
-                             f"step_core, not @P@_step")  # pragma: no cover (emitter bug)
-    _refuse_clashes(prefix, (_header(gen, controller, _MARK), _source(gen, _MARK),
-                             _BENCH.replace("@P@", _MARK)))
+                             f"step_core, not NAME_step")  # pragma: no cover (emitter bug)
+    _refuse_clashes(prefix, marked)
     d = Path(directory).resolve()   # the compiler runs in it: relative paths must not break
     d.mkdir(parents=True, exist_ok=True)
     h = d / f"{prefix}.h"
     c = d / f"{prefix}.c"
     b = d / f"{prefix}_bench.c"
-    atomic_write_text(h, _header(gen, controller, prefix))
-    atomic_write_text(c, _source(gen, prefix))
-    atomic_write_text(b, _BENCH.replace("@P@", prefix))
+    for path, text in zip((h, c, b), _files(gen, controller, prefix), strict=True):
+        atomic_write_text(path, text)
     return Export(prefix, d, h, (c, b), gen.table_bytes, gen.preview, gen.output, gen.solver,
                   controller)
 
@@ -202,15 +174,16 @@ def export(controller: Any, directory: str | os.PathLike[str], name: str | None 
 _MARK = "zqxPFXzqx"
 
 
-def _header(gen: Generated, controller: Any, prefix: str) -> str:
-    return header_text(prefix, gen.state_fields.replace("@P@", prefix), gen.preview, gen.doc,
-                       output=gen.output, Ts=float(controller.Ts),
-                       u_min=float(getattr(controller, "u_min", -10.0)),
-                       u_max=float(getattr(controller, "u_max", 10.0)))
-
-
-def _source(gen: Generated, prefix: str) -> str:
-    return (gen.source + step_source(gen.output, gen.safe)).replace("@P@", prefix)
+def _files(gen: Generated, controller: Any, prefix: str) -> tuple[str, str, str]:
+    """Return the texts of ``NAME.h``, ``NAME.c`` and ``NAME_bench.c`` for ``prefix``."""
+    source, state = gen.render(prefix)
+    header = render("header.h.jinja", {
+        "P": prefix, "doc": gen.doc, "state": state, "preview": gen.preview,
+        "output": gen.output, "Ts": float(controller.Ts),
+        "u_min": float(getattr(controller, "u_min", -10.0)),
+        "u_max": float(getattr(controller, "u_max", 10.0))})
+    step = render("step.c.jinja", {"P": prefix, "output": gen.output, "safe": gen.safe})
+    return header, source + step, render("bench.c.jinja", {"P": prefix})
 
 
 def _refuse_clashes(prefix: str, texts: tuple[str, ...]) -> None:

@@ -1,12 +1,22 @@
-"""What an emitter hands the exporter: the C text of one controller and its facts."""
+"""What an emitter hands the exporter (:class:`Generated`), and the registry of emitters.
+
+The registry is :func:`emit`, a :func:`functools.singledispatch` function: an emitter module
+registers its function for a controller class (``@emit.register(PI)``), and the exporter
+calls ``emit(controller)``, which dispatches on the class (the most derived registered class
+wins, as for any singledispatch function). :mod:`.export` imports
+:mod:`.emitters`, which registers them all.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import functools
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["EMITTERS", "Generated", "emitter_for", "register"]
+from .templating import render
+
+__all__ = ["Generated", "emit", "exportable_classes", "register"]
 
 
 @dataclass(frozen=True)
@@ -15,13 +25,15 @@ class Generated:
 
     Attributes
     ----------
-    source : str
-        The ``.c`` text (``@P@`` stands for the name prefix); it includes ``"@P@.h"`` and
-        defines ``static double step_core(@P@_state *s, double y, const double *r, int
-        *status)``, which the exporter's ``@P@_step`` calls once the reference passed the
-        header's rule (:func:`~mpc_muscle.codegen.cwriter.step_source`).
-    state_fields : str
-        The body of ``struct @P@_state`` (one member per line, fixed-size arrays).
+    template : str
+        Stem of the controller's templates under ``codegen/templates/``: ``STEM.c.jinja`` is
+        the source, ``STEM.h.jinja`` the body of ``struct NAME_state`` (one member per line,
+        fixed-size arrays). Both are rendered with :attr:`context` and ``P``, the prefix. The
+        source includes ``"{{ P }}.h"`` and defines ``static double step_core({{ P }}_state
+        *s, double y, const double *r, int *status)``, which the exporter's ``NAME_step``
+        calls once the reference passed the header's rule (``step.c.jinja``).
+    context : mapping
+        The templates' variables (numbers, arrays, flags; no C text).
     preview : int
         Reference preview length ``step`` reads [samples].
     table_bytes : int
@@ -35,39 +47,63 @@ class Generated:
     safe : str
         C expression of the last command [V] in the state ``s`` (no side effects): the safe
         command of a refused reference (voltage output; On/Off controllers return Keep).
+    source, state_fields : str
+        Pre-template emitters only: the ``.c`` text and the struct body as strings, ``@P@``
+        standing for the prefix (used when :attr:`template` is empty).
     """
 
-    source: str
-    state_fields: str
-    preview: int
-    table_bytes: int
+    source: str = ""
+    state_fields: str = ""
+    preview: int = 1
+    table_bytes: int = 0
     output: str = "voltage"
     doc: str = ""
     solver: str = ""
     safe: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    template: str = ""
+    context: Mapping[str, Any] = field(default_factory=dict)
+
+    def render(self, prefix: str) -> tuple[str, str]:
+        """``(source, state struct body)`` with ``prefix`` for the symbols' prefix."""
+        if self.template:
+            ctx = {**self.context, "P": prefix}
+            return (render(f"{self.template}.c.jinja", ctx),
+                    render(f"{self.template}.h.jinja", ctx))
+        return self.source.replace("@P@", prefix), self.state_fields.replace("@P@", prefix)
 
 
-#: controller class name -> emitter(controller) -> Generated
-EMITTERS: dict[str, Callable[[Any], Generated]] = {}
+@functools.singledispatch
+def emit(controller: Any) -> Generated:
+    """Return ``controller`` as C (:class:`Generated`); ValueError for a kind without emitter."""
+    fn = _by_name(controller)
+    if fn is None:
+        raise ValueError(f"controller: {type(controller).__name__} cannot be exported to C; "
+                         f"exportable: {', '.join(exportable_classes())}")
+    return fn(controller)
+
+
+#: pre-singledispatch registrations by class name (emitters not yet moved to emit.register)
+_BY_NAME: dict[str, Callable[[Any], Generated]] = {}
 
 
 def register(*class_names: str) -> Callable[[Callable[[Any], Generated]],
                                             Callable[[Any], Generated]]:
-    """Register the decorated function as the emitter of these controller classes."""
+    """Register the decorated function for these class names (old style: use emit.register)."""
     def deco(fn: Callable[[Any], Generated]) -> Callable[[Any], Generated]:
         for n in class_names:
-            EMITTERS[n] = fn
+            _BY_NAME[n] = fn
         return fn
     return deco
 
 
-def emitter_for(controller: Any) -> Callable[[Any], Generated]:
-    """Return the emitter of ``controller``'s class (most derived first), else ValueError."""
-    from . import emitters  # noqa: F401  (registers every emitter)
-
+def _by_name(controller: Any) -> Callable[[Any], Generated] | None:
     for cls in type(controller).__mro__:
-        if cls.__name__ in EMITTERS and cls.__module__.startswith("mpc_muscle."):
-            return EMITTERS[cls.__name__]
-    raise ValueError(f"controller: {type(controller).__name__} cannot be exported to C; "
-                     f"exportable: {', '.join(sorted(EMITTERS))}")
+        if cls.__name__ in _BY_NAME and cls.__module__.startswith("mpc_muscle."):
+            return _BY_NAME[cls.__name__]
+    return None
+
+
+def exportable_classes() -> list[str]:
+    """Names of the controller classes with a registered emitter, sorted."""
+    return sorted({c.__name__ for c in emit.registry if c is not object} | set(_BY_NAME))

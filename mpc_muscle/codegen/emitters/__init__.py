@@ -1,3 +1,7 @@
-"""The emitters, one module per controller family; importing this package registers them."""
+"""The emitters, one module per controller family; importing this package registers them.
 
-from . import mpc, mpc_adaptive, mrac, onoff, pi  # noqa: F401
+Each registers its function with :func:`~mpc_muscle.codegen.generated.emit`
+(``@emit.register(ControllerClass)``) and renders its C from ``codegen/templates/``.
+"""
+
+from . import mpc, mpc_adaptive, mrac, onoff, onoff_predictive, pi  # noqa: F401

@@ -17,7 +17,7 @@ from ...controllers.base import MAX_MEASUREMENT
 from ...controllers.mrac import MRAC
 from ...estimation.outliers import InnovationGate
 from ..cwriter import c_array, c_double
-from ..generated import Generated, register
+from ..generated import Generated, emit
 
 __all__ = ["emit_mrac", "gate_c", "gate_fields"]
 
@@ -79,7 +79,7 @@ static int {name}_accept(@P@_state *s, double e)
 """
 
 
-@register("MRAC")
+@emit.register(MRAC)
 def emit_mrac(ctrl: MRAC) -> Generated:
     """C of an :class:`~mpc_muscle.controllers.mrac.MRAC` (tables: theta(0))."""
     d = c_double

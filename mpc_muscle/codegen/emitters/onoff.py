@@ -8,13 +8,13 @@ from __future__ import annotations
 from ...controllers.base import MAX_MEASUREMENT
 from ...controllers.onoff.relays import RelayOnOff
 from ..cwriter import c_double
-from ..generated import Generated, register
+from ..generated import Generated, emit
 from . import onoff_predictive  # noqa: F401  (registers PredictiveOnOff)
 
 __all__ = ["emit_relay"]
 
 
-@register("RelayOnOff")
+@emit.register(RelayOnOff)
 def emit_relay(ctrl: RelayOnOff) -> Generated:
     """C of a :class:`~mpc_muscle.controllers.onoff.relays.RelayOnOff` (no tables)."""
     d = c_double

@@ -49,7 +49,7 @@ from ...controllers.onoff.predictive import (
 from ...controllers.onoff.predictors import LinearPredictor
 from ...dynamics.hybrid import HysteresisARX
 from ..cwriter import c_array, c_double
-from ..generated import Generated, register
+from ..generated import Generated, emit
 from .mrac import gate_fields
 from .onoff_hybrid import hybrid_source
 from .onoff_multi import multi_source
@@ -321,7 +321,7 @@ static int use_bnb(const @P@_state *s, const double *r)
     return src, nbytes
 
 
-@register("PredictiveOnOff")
+@emit.register(PredictiveOnOff)
 def emit_predictive_onoff(ctrl: PredictiveOnOff) -> Generated:
     """C of a :class:`~mpc_muscle.controllers.onoff.predictive.PredictiveOnOff` (module docs)."""
     _refuse(ctrl)
