@@ -2,22 +2,41 @@
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomli_w
 
 from .._io import atomic_write_text
 from ..dynamics.arx import ARX
 
+__all__ = ["model_to_toml", "toml_value", "write_model_toml"]
 
-def _toml_value(v: object) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(float(v)) if isinstance(v, float) else str(v)
+
+def _plain(v: Any) -> Any:
+    """``v`` with numpy scalars and arrays as the Python values tomli-w writes."""
+    if isinstance(v, np.ndarray):
+        return [_plain(x) for x in v.tolist()]
+    if isinstance(v, np.generic):
+        return v.item()
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return json.dumps(str(v))  # a TOML basic string is JSON-compatible for our content
+        return [_plain(x) for x in v]
+    return v
+
+
+def toml_value(v: Any) -> str:
+    """``v`` as a TOML value on one line, written by tomli-w.
+
+    Numpy scalars become the Python value (``np.int64(2)`` -> ``2``, ``np.bool_(True)`` ->
+    ``true``, ``np.float32(0.5)`` -> ``0.5``), numpy arrays and sequences one-line arrays;
+    strings are escaped as TOML basic strings. ``TypeError`` for a value TOML cannot hold.
+    """
+    v = _plain(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    return tomli_w.dumps({"v": v}).removeprefix("v = ").rstrip("\n")
 
 
 def model_to_toml(model: ARX, *, name: str, source: str, input_name: str = "u",
@@ -30,32 +49,32 @@ def model_to_toml(model: ARX, *, name: str, source: str, input_name: str = "u",
     """
     lines = [
         "[[model]]",
-        f"name = {_toml_value(name)}",
-        f"source = {_toml_value(source)}",
-        f"Ts = {_toml_value(float(model.Ts))}",
-        f"input = {{ name = {_toml_value(input_name)}, unit = {_toml_value(model.input_unit)} }}",
-        f"output = {{ name = {_toml_value(output_name)}, "
-        f"unit = {_toml_value(model.output_unit)} }}",
-        f"theta = {_toml_value([float(x) for x in model.theta])}",
+        f"name = {toml_value(name)}",
+        f"source = {toml_value(source)}",
+        f"Ts = {toml_value(float(model.Ts))}",
+        f"input = {{ name = {toml_value(input_name)}, unit = {toml_value(model.input_unit)} }}",
+        f"output = {{ name = {toml_value(output_name)}, "
+        f"unit = {toml_value(model.output_unit)} }}",
+        f"theta = {toml_value([float(x) for x in model.theta])}",
         f"na = {model.na}",
         f"nb = {model.nb}",
         f"nk = {model.nk}",
-        f"load_kg = {_toml_value(float(load_kg))}",
-        f"stable = {_toml_value(model.is_stable)}",
+        f"load_kg = {toml_value(float(load_kg))}",
+        f"stable = {toml_value(model.is_stable)}",
     ]
     if model.is_stable:
-        lines.append(f"dc_gain = {_toml_value(float(model.dc_gain))}")
+        lines.append(f"dc_gain = {toml_value(float(model.dc_gain))}")
     if notes:
-        lines.append(f"notes = {_toml_value(notes)}")
+        lines.append(f"notes = {toml_value(notes)}")
     if provenance is None:
         provenance = ("means of the identification data (fitted about the mean)"
                       if model.y_op or model.u_op else
                       "identification data not detrended: y_op = u_op = 0")
     # a sub-table: must come after the entry's own keys
     lines.append("[model.operating_point]")
-    lines.append(f"y_op = {_toml_value(float(model.y_op))}")
-    lines.append(f"u_op = {_toml_value(float(model.u_op))}")
-    lines.append(f"provenance = {_toml_value(provenance)}")
+    lines.append(f"y_op = {toml_value(float(model.y_op))}")
+    lines.append(f"u_op = {toml_value(float(model.u_op))}")
+    lines.append(f"provenance = {toml_value(provenance)}")
     return "\n".join(lines) + "\n"
 
 
