@@ -158,7 +158,7 @@ def tidy_csv(rows: Sequence[Mapping[str, Any]]) -> str:
 
 def _write_outputs(res: Comparison, outp: Path, confs: Sequence[ControllerConfig],
                    loads: Sequence[float], *, figures: bool, report: bool,
-                   settings: Mapping[str, Any]) -> None:
+                   settings: Mapping[str, Any], error_scale: str = "load") -> None:
     """Write the tables, runs, figures and report of ``res`` to ``outp`` as one unit.
 
     Everything is computed in memory first; each file is written atomically; the report,
@@ -174,7 +174,7 @@ def _write_outputs(res: Comparison, outp: Path, confs: Sequence[ControllerConfig
             res.rows, res.runs, confs, loads=loads, skip=float(settings["skip"]),
             settings=rp.settings_summary(float(settings["duration"]), int(settings["seed"]),
                                          loads, float(settings["skip"]), settings["y_op"]),
-            figures=figures, warnings=res.warning_records,
+            figures=figures, warnings=res.warning_records, error_scale=error_scale,
             files=["runs/<controller>_load<kg>.csv + .json"]
             + ([f"compare_{g}_load{file_key(x)}.png + .pdf" for x in loads
                 for g in ("proportional", "onoff") if any(c.valves == g for c in confs)]
@@ -224,7 +224,7 @@ def _run_recording(c: ControllerConfig, load: float, duration: float, seed: int,
 def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
             loads: Sequence[float] = (0.0, 3.5), controllers: Sequence[str] | None = None, *,
             seed: int = 1, skip: float = SKIP, y_op: float | None = None,
-            figures: bool = True, report: bool = True,
+            figures: bool = True, report: bool = True, error_scale: str = "load",
             progress: Callable[[str, float], None] | None = None) -> Comparison:
     """Run the thesis controllers on the rig for each load (Tables 5.2 + 5.4).
 
@@ -252,6 +252,9 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
         Write ``report.html``: built before any file is written (a failing report writes
         nothing), written last with the SHA-256 of ``compare.csv`` and ``compare.json``
         (:func:`mpc_muscle.report.check_report`).
+    error_scale : str
+        Scale of the report's error panels: ``"load"`` (default) one scale for the panels of
+        a load, ``"all"`` one for every load, ``"panel"`` each its own.
     progress : callable, optional
         Called as ``progress(name, load_kg)`` after each run (e.g. to tick a progress bar).
     """
@@ -260,6 +263,11 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
     confs = [resolve(n) for n in names]
     if not loads:
         raise ValueError("loads must name at least one load [kg]")
+    from .report_figures import ERROR_SCALES
+
+    if error_scale not in ERROR_SCALES:
+        raise ValueError(f"error_scale must be one of {', '.join(ERROR_SCALES)}, "
+                         f"got {error_scale!r}")
     sk = min(float(skip), float(duration) / 2.0)
     rows: list[dict[str, Any]] = []
     runs: dict[tuple[str, float], Run] = {}
@@ -278,6 +286,7 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
                      warning_records=records)
     if out is not None:
         _write_outputs(res, Path(out), confs, loads, figures=figures, report=report,
-                       settings={"duration": duration, "seed": seed, "skip": sk, "y_op": y_op})
+                       settings={"duration": duration, "seed": seed, "skip": sk, "y_op": y_op},
+                       error_scale=error_scale)
     res.wall_time = time.perf_counter() - t0
     return res

@@ -19,11 +19,9 @@ a run interrupted before it leaves a report that is refused against the new tabl
 
 from __future__ import annotations
 
-import base64
 import datetime as _dt
 import hashlib
 import html
-import io
 import json
 import math
 import re
@@ -33,18 +31,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .report_figures import ERROR_SCALES, figure_data_uri, figures_html
+from .report_notes import read_first, warning_expectation, warnings_table, warnings_title
 from .run_views import describe_reference
 from .sim import versions
 from .valve_mode import ValveMode
 
 if TYPE_CHECKING:
-    from matplotlib.figure import Figure
-
     from .configs import ControllerConfig
     from .sim import Run
 
-__all__ = ["COLUMNS", "ERROR_FACTOR", "NA", "REPORT_NAME", "VALVE_METRICS", "best_per_load",
-           "build_report", "check_report", "figure_data_uri", "settings_summary", "sha256_text"]
+__all__ = ["COLUMNS", "ERROR_FACTOR", "ERROR_SCALES", "NA", "REPORT_NAME", "VALVE_METRICS",
+           "best_per_group", "best_per_load", "build_report", "check_report", "figure_data_uri",
+           "settings_summary", "sha256_text", "warning_expectation"]
 
 REPORT_NAME = "report.html"
 #: files of a compare folder whose digest the report records
@@ -85,8 +84,12 @@ margin-top:1.6em}h3{font-size:1.02em}
 table{border-collapse:collapse;margin:.6em 0;font-size:.88em}
 th,td{border:1px solid #ccc;padding:.25em .55em;text-align:right;vertical-align:top}
 th{background:#f0f0f0}td.name,th.name{text-align:left}
-td.best{background:#d9f2d9;font-weight:bold}
-tr.load-start td{border-top:2px solid #888}
+td.best{background:#d9f2d9;font-weight:bold}tr.unexpected td{background:#fdecea}
+td.warning{overflow-wrap:anywhere;font-size:.92em}
+tbody.load-start tr.group th{border-top:3px solid #888}
+tr.group th{background:#e8eef7;font-weight:normal;font-style:italic}
+caption{caption-side:top;text-align:left;font-size:.92em;padding:.3em 0}
+td.ts{font-weight:bold}tr.ts-fast td.ts{color:#8a4b00}
 .meta{color:#555;font-size:.9em}dl{font-size:.88em}dt{font-weight:bold;margin-top:.3em}
 dd{margin-left:1.5em}figure{margin:1em 0}figure img{max-width:100%;height:auto;
 border:1px solid #eee}figcaption{font-size:.85em;color:#444}
@@ -97,18 +100,6 @@ code{font-size:.9em;background:#f6f6f6;padding:0 .2em}nav a{margin-right:1em}
 def sha256_text(text: str) -> str:
     """Return the SHA-256 (hex) of ``text`` encoded as UTF-8, as the files are written."""
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
-
-
-def figure_data_uri(fig: Figure, dpi: int = 100) -> str:
-    """Return ``fig`` rendered as PNG (Agg, whatever the backend) in a ``data:`` URI.
-
-    A figure with a layout engine (the plotting module's own) is drawn once, as laid out;
-    others are cropped to their content (``bbox_inches="tight"``, a second draw).
-    """
-    buf = io.BytesIO()
-    tight = None if fig.get_layout_engine() is not None else "tight"
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches=tight)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
 def _e(x: Any) -> str:
@@ -162,6 +153,27 @@ def _is_mode(m: Any) -> bool:
     return True
 
 
+def _ts(row: Mapping[str, Any]) -> str:
+    return f"{float(row['Ts']):g}"
+
+
+def _ranked(sel: Sequence[Mapping[str, Any]]) -> dict[str, tuple[list[str], float]]:
+    """Return the best (lowest) controllers and value of each metric among ``sel``."""
+    errors = [float(r["mean_abs_error"]) for r in sel if _finite(r["mean_abs_error"])]
+    good = min(errors) * ERROR_FACTOR if errors else math.nan
+    out: dict[str, tuple[list[str], float]] = {}
+    for key, _, _, scale, fmt, _ in COLUMNS:
+        pool = [r for r in sel if _finite(r[key]) and (
+            key not in VALVE_METRICS or float(r["mean_abs_error"]) <= good)]
+        if not pool:
+            out[key] = ([], math.nan)
+            continue
+        shown = [float(_fmt(r[key], scale, fmt)) for r in pool]
+        tied = [r for r, v in zip(pool, shown) if v == min(shown)]
+        out[key] = ([str(r["controller"]) for r in tied], min(float(r[key]) for r in tied))
+    return out
+
+
 def best_per_load(rows: Sequence[Mapping[str, Any]]
                   ) -> dict[str, dict[str, tuple[list[str], float]]]:
     """Return ``{load [kg] as str: {metric: ([best controllers], value)}}`` (lowest wins).
@@ -170,54 +182,96 @@ def best_per_load(rows: Sequence[Mapping[str, Any]]
     shows them (the column's unit and precision), so values equal at that precision are ties,
     and ties name every controller; the value is the lowest unrounded one. The
     :data:`VALVE_METRICS` (Supply time, switches) rank only the controllers whose mean |e| is
-    at most :data:`ERROR_FACTOR` times the load's best mean |e|. Values that are not finite
+    at most :data:`ERROR_FACTOR` times the pool's best mean |e|. Values that are not finite
     (shown as :data:`NA`) are never ranked; a metric no controller has a value for gives
-    ``([], nan)``.
+    ``([], nan)``. Every sampling period in one pool: the report ranks by
+    :func:`best_per_group`.
     """
-    out: dict[str, dict[str, tuple[list[str], float]]] = {}
-    for load in dict.fromkeys(_key(r["load_kg"]) for r in rows):
-        sel = [r for r in rows if _key(r["load_kg"]) == load]
-        errors = [float(r["mean_abs_error"]) for r in sel if _finite(r["mean_abs_error"])]
-        good = min(errors) * ERROR_FACTOR if errors else math.nan
-        out[load] = {}
-        for key, _, _, scale, fmt, _ in COLUMNS:
-            pool = [r for r in sel if _finite(r[key]) and (
-                key not in VALVE_METRICS or float(r["mean_abs_error"]) <= good)]
-            if not pool:
-                out[load][key] = ([], math.nan)
-                continue
-            shown = [float(_fmt(r[key], scale, fmt)) for r in pool]
-            tied = [r for r, v in zip(pool, shown) if v == min(shown)]
-            out[load][key] = ([str(r["controller"]) for r in tied],
-                              min(float(r[key]) for r in tied))
-    return out
+    return {load: _ranked([r for r in rows if _key(r["load_kg"]) == load])
+            for load in dict.fromkeys(_key(r["load_kg"]) for r in rows)}
+
+
+def _groups(rows: Sequence[Mapping[str, Any]]) -> list[tuple[str, str]]:
+    """``(load, Ts)`` keys in table order: loads as given, the slower Ts first within each."""
+    keys = list(dict.fromkeys((_key(r["load_kg"]), _ts(r)) for r in rows))
+    loads = list(dict.fromkeys(k[0] for k in keys))
+    return sorted(keys, key=lambda k: (loads.index(k[0]), -float(k[1])))
+
+
+def best_per_group(rows: Sequence[Mapping[str, Any]]
+                   ) -> dict[tuple[str, str], dict[str, tuple[list[str], float]]]:
+    """Return ``{(load [kg], Ts [s]) as str: {metric: ([best controllers], value)}}``.
+
+    As :func:`best_per_load`, with one pool per load and sampling period: a loop sampled 10x
+    faster tracks a sine more closely and counts over 10x the samples, so it is ranked only
+    against loops of its own Ts (the report's green cells and best table).
+    """
+    return {g: _ranked([r for r in rows if (_key(r["load_kg"]), _ts(r)) == g])
+            for g in _groups(rows)}
+
+
+def _group_note(rows: Sequence[Mapping[str, Any]], group: tuple[str, str]) -> str:
+    """Return the header of one ``(load, Ts)`` group of the results table."""
+    load, ts = group
+    names = [str(r["controller"]) for r in rows if (_key(r["load_kg"]), _ts(r)) == group]
+    rates = sorted({_ts(r) for r in rows}, key=float)
+    text = f"load {load} kg, Ts = {ts} s: {', '.join(names)}"
+    if len(rates) > 1:
+        slow = rates[-1]
+        if ts == slow:
+            text += ", the slowest rate here: ranked against each other"
+        else:
+            slow_names = {str(r["controller"]) for r in rows
+                          if (_key(r["load_kg"]), _ts(r)) == (load, slow)}
+            pi = sorted(n for n in slow_names if n.startswith("PI"))
+            text += (f": sampled {float(slow) / float(ts):.3g}x faster than the Ts = {slow} s "
+                     "rows (as in the thesis), and a faster loop tracks more closely, so they "
+                     "are ranked only against each other"
+                     + (f"; {', '.join(pi)} is the PI at {slow} s (Fig. 5.3)" if pi else ""))
+    return text
 
 
 def _results_table(rows: Sequence[Mapping[str, Any]],
                    runs: Mapping[tuple[str, float], Run], skip: float) -> str:
-    best = best_per_load(rows)
+    best = best_per_group(rows)
     notes: dict[str, int] = {}                 # reason -> note number, in order of use
     head = ['<th class="name">controller</th>', "<th>load [kg]</th>", "<th>Ts [s]</th>"]
     head += [f"<th>{_e(h)} [{_e(u)}]</th>" for _, h, u, *_ in COLUMNS]
-    body, last = [], None
-    for r in rows:
-        load = _key(r["load_kg"])
-        cells = [f'<td class="name" title="{_e(r.get("label", ""))}">{_e(r["controller"])}</td>',
-                 f"<td>{_e(load)}</td>", f"<td>{float(r['Ts']):g}</td>"]
-        for key, h, _, scale, fmt, _ in COLUMNS:
-            if not _finite(r[key]):
-                why = _na_reason(key, h, runs.get((str(r["controller"]), float(r["load_kg"]))),
-                                 skip)
-                i = notes.setdefault(why, len(notes) + 1)
-                cells.append(f'<td class="na">{NA}<sup><a href="#na-{i}">{i}</a></sup></td>')
+    bodies: list[str] = []
+    last = None
+    for group in best:
+        fast = float(group[1]) < max(float(_ts(r)) for r in rows)
+        tr = f'<tr class="ts-{"fast" if fast else "slow"}">'
+        body = [f'<tr class="group"><th class="name" colspan="{len(head)}">'
+                f"{_e(_group_note(rows, group))}</th></tr>"]
+        for r in rows:
+            if (_key(r["load_kg"]), _ts(r)) != group:
                 continue
-            cls = ' class="best"' if str(r["controller"]) in best[load][key][0] else ""
-            cells.append(f"<td{cls}>{_fmt(r[key], scale, fmt)}</td>")
-        start = ' class="load-start"' if last is not None and load != last else ""
-        last = load
-        body.append(f"<tr{start}>{''.join(cells)}</tr>")
-    out = (f'<table id="results-table"><thead><tr>{"".join(head)}</tr></thead>'
-           f"<tbody>{''.join(body)}</tbody></table>")
+            cells = [f'<td class="name" title="{_e(r.get("label", ""))}">'
+                     f'{_e(r["controller"])}</td>', f"<td>{_e(group[0])}</td>",
+                     f'<td class="ts">{_e(group[1])}</td>']
+            for key, h, _, scale, fmt, _ in COLUMNS:
+                if not _finite(r[key]):
+                    why = _na_reason(key, h, runs.get((str(r["controller"]),
+                                                       float(r["load_kg"]))), skip)
+                    i = notes.setdefault(why, len(notes) + 1)
+                    cells.append(f'<td class="na">{NA}<sup><a href="#na-{i}">{i}</a></sup>'
+                                 "</td>")
+                    continue
+                cls = ' class="best"' if str(r["controller"]) in best[group][key][0] else ""
+                cells.append(f"<td{cls}>{_fmt(r[key], scale, fmt)}</td>")
+            body.append(tr + "".join(cells) + "</tr>")
+        start = ' class="load-start"' if bodies and group[0] != last else ""
+        last = group[0]
+        bodies.append(f"<tbody{start}>{''.join(body)}</tbody>")
+    caption = ("Rows grouped by load and sampling period Ts (a header above each group); "
+               "green: the best value of its column within its group."
+               + (" Loops of different Ts are not ranked against each other: a loop sampled "
+                  "faster tracks the sine more closely, counts its switches and step times "
+                  "over more samples."
+                  if len({_ts(r) for r in rows}) > 1 else ""))
+    out = (f'<table id="results-table"><caption>{_e(caption)}</caption><thead><tr>'
+           f'{"".join(head)}</tr></thead>{"".join(bodies)}</table>')
     if notes:
         out += (f'<p class="meta">{NA}: the metric has no value for that run, for the reason '
                 'in its note; such values are never ranked.</p><ol id="na-notes" class="meta">'
@@ -226,87 +280,57 @@ def _results_table(rows: Sequence[Mapping[str, Any]],
     return out
 
 
-def _definitions(skip: float) -> str:
+def _definitions(skip: float, configs: Sequence[ControllerConfig]) -> str:
+    rates: dict[str, list[str]] = {}
+    for c in configs:
+        rates.setdefault(f"{c.Ts:g}", []).append(c.name)
     items = [("controller", "configuration name; its settings are listed under Settings"),
              ("load [kg]", "mass hanging from the muscle"),
-             ("Ts [s]", "sampling period of controller and rig: PI, PI-retuned and the "
-              "one-point MPC run at 0.01 s, the others at 0.1 s (as in the thesis)")]
+             ("Ts [s]", "sampling period of controller and rig, as in the thesis: "
+              + "; ".join(f"{ts} s for {', '.join(n)}" for ts, n in
+                          sorted(rates.items(), key=lambda kv: float(kv[0])))
+              + " (rows are grouped and ranked by it)")]
     items += [(f"{h} [{u}]", d) for _, h, u, _, _, d in COLUMNS]
     items.append(("skip", f"metrics leave out the start-up from rest, t < {skip:g} s"))
     dl = "".join(f"<dt>{_e(k)}</dt><dd>{_e(v)}</dd>" for k, v in items)
     return (f'<dl id="definitions">{dl}</dl><p class="meta">A green cell is the best (lowest) '
-            "value of its column for that load at the precision shown (equal values are all "
-            f"green); {_VALVE_RULE}</p>")
+            "value of its column for that load and Ts at the precision shown (equal values "
+            f"are all green); {_VALVE_RULE}</p>")
 
 
 _VALVE_RULE = ("Supply time and switches are ranked only among the controllers whose mean |e| "
-               f"is within {ERROR_FACTOR:g}x of the load's best mean |e| (a controller that "
+               f"is within {ERROR_FACTOR:g}x of the group's best mean |e| (a controller that "
                "saves water or switches by not tracking is not crowned).")
 
 
 def _best_table(rows: Sequence[Mapping[str, Any]]) -> str:
-    best = best_per_load(rows)
-    loads = list(best)
-    head = '<th class="name">metric</th>' + "".join(f"<th>load {_e(x)} kg</th>" for x in loads)
+    best = best_per_group(rows)
+    groups = list(best)
+    head = '<th class="name">metric</th>' + "".join(f"<th>load {_e(x)} kg, Ts {_e(t)} s</th>"
+                                                    for x, t in groups)
     body = []
-    pools = "; ".join(f"load {x} kg: " + (", ".join(
-        str(r["controller"]) for r in rows if _key(r["load_kg"]) == x
+    pools = "; ".join(f"load {x} kg, Ts {t} s: " + (", ".join(
+        str(r["controller"]) for r in rows if (_key(r["load_kg"]), _ts(r)) == (x, t)
         and _finite(r["mean_abs_error"])
-        and float(r["mean_abs_error"]) <= ERROR_FACTOR * best[x]["mean_abs_error"][1])
-        or "none") for x in loads)
+        and float(r["mean_abs_error"]) <= ERROR_FACTOR * best[(x, t)]["mean_abs_error"][1])
+        or "none") for x, t in groups)
     for key, h, u, scale, fmt, _ in COLUMNS:
         unit = "" if u == "-" else f" {u}"
         none = (f"{NA} (no controller has a value" + (
             f" among those within {ERROR_FACTOR:g}x of the best mean |e|)"
             if key in VALVE_METRICS else ")"))
-        cells = "".join(f'<td class="name">{_e(", ".join(best[x][key][0]))} '
-                        f"({_fmt(best[x][key][1], scale, fmt)}{_e(unit)})</td>"
-                        if best[x][key][0] else f'<td class="name">{_e(none)}</td>'
-                        for x in loads)
+        cells = "".join(f'<td class="name">{_e(", ".join(best[g][key][0]))} '
+                        f"({_fmt(best[g][key][1], scale, fmt)}{_e(unit)})</td>"
+                        if best[g][key][0] else f'<td class="name">{_e(none)}</td>'
+                        for g in groups)
         head_unit = "" if u == "-" else f" [{u}]"
         body.append(f'<tr><td class="name">{_e(h + head_unit)}</td>{cells}</tr>')
     return (f'<table id="best-table"><thead><tr>{head}</tr></thead>'
             f"<tbody>{''.join(body)}</tbody></table><p class=\"meta\">The lowest value of "
-            "each metric per load, compared at the precision shown: equal values are ties and "
-            f"name every tied controller. {_e(_VALVE_RULE)} Ranked for Supply time and switches: "
-            f"{_e(pools)}. Step times depend on the machine.</p>")
-
-
-def _figure(fig: Figure, alt: str, caption: str) -> str:
-    return (f'<figure><img src="{figure_data_uri(fig)}" alt="{_e(alt)}">'
-            f"<figcaption>{_e(caption)}</figcaption></figure>")
-
-
-def _figures(runs: Mapping[tuple[str, float], Run], configs: Sequence[ControllerConfig],
-             loads: Sequence[float], skip: float) -> dict[str, str]:
-    """HTML of the error panels, valve-mode strips and tracking overviews, per section."""
-    from .plotting import plot_errors, plot_tracking, plot_valve_modes
-
-    out = {"errors": "", "modes": "", "tracking": ""}
-    for load in loads:
-        sel = {c.name: runs[(c.name, float(load))] for c in configs}
-        ref = describe_reference(next(iter(sel.values())).config.get("reference"))
-        where = f"load {load:g} kg, {ref}"
-        out["errors"] += _figure(
-            plot_errors(sel, skip=skip, title=f"tracking error e = r - l, {where}"),
-            f"tracking error per controller, load {load:g} kg",
-            f"Tracking error e = r - l [mm] of each controller, {where}. Each panel has its "
-            "own scale; the grey band is +-1 mm; shaded: start-up, not in the metrics.")
-        onoff = {c.name: sel[c.name] for c in configs if c.valves == "onoff"}
-        if onoff:
-            out["modes"] += _figure(
-                plot_valve_modes(onoff, title=f"valve modes, {where}"),
-                f"valve modes of the On/Off controllers, load {load:g} kg",
-                f"Valve mode of each On/Off controller against time, {where}: Supply (PV1 "
-                "open), Keep (both closed), Discharge (PV2 open).")
-        prop = [c.name for c in configs if c.valves != "onoff"]
-        out["tracking"] += _figure(
-            plot_tracking(sel, title=f"load {load:g} kg", commands=prop),
-            f"tracking overview, load {load:g} kg",
-            f"Reference and true displacement [mm] of every controller (top), {where}; "
-            "command [V] of the proportional controllers only (bottom; the On/Off "
-            "controllers' +-10 V commands are their valve modes, shown in the strips above).")
-    return out
+            "each metric per load and sampling period (a controller is ranked only against "
+            "those sampled at its own Ts), compared at the precision shown: equal values are "
+            f"ties and name every tied controller. {_e(_VALVE_RULE)} Ranked for Supply time "
+            f"and switches: {_e(pools)}. Step times depend on the machine.</p>")
 
 
 def _kv_table(pairs: Sequence[tuple[str, Any]], table_id: str) -> str:
@@ -331,58 +355,6 @@ def _configs_table(configs: Sequence[ControllerConfig]) -> str:
             f"<tbody>{''.join(body)}</tbody></table>")
 
 
-def _read_first(configs: Sequence[ControllerConfig]) -> str:
-    """Return the note above the results: sampling periods, the printed G2, the findings."""
-    notes = []
-    slow = max(c.Ts for c in configs)
-    fast = [c for c in configs if c.Ts < slow]
-    if fast:
-        rest = ", ".join(c.name for c in configs if c.Ts == slow)
-        notes.append(f"{', '.join(c.name for c in fast)} "
-                     f"{'is' if len(fast) == 1 else 'are'} sampled at Ts = "
-                     f"{', '.join(sorted({f'{c.Ts:g}' for c in fast}))} s, "
-                     f"{slow / min(c.Ts for c in fast):.3g}x the rate of the others ({rest}, "
-                     f"Ts = {slow:g} s), as in the thesis: a faster loop tracks a sine more "
-                     "closely and counts its switches and step times over more samples.")
-    twin = [c.name for c in configs if str(c.model).startswith("twin-")]
-    if twin:
-        notes.append(f"{', '.join(twin)} predict{'s' if len(twin) == 1 else ''} with models "
-                     "identified on this rig by the thesis's procedure (twin-g2, twin-g4-bw: "
-                     "the printed G2 is unstable, and Table 5.3's Bouc-Wen parameters make "
-                     "the hysteresis update diverge for the rig's one-sample moves); the "
-                     "others use the printed models.")
-    g2 = [c.name for c in configs if c.model == "thesis-g2"]
-    if g2:
-        notes.append(f"{', '.join(g2)} predicts with the thesis's G2 as printed (Eq. 5.1), "
-                     "which is unstable: a pole at 1.31, outside the unit circle, so "
-                     "its prediction runs away from any displacement away from the operating "
-                     "point within the horizon. Its large error is what that printed model "
-                     "gives on the rig, not a tuning fault (the sign-corrected hypothesis "
-                     "thesis-g2-signfix does no better).")
-    notes.append("Under a load every controller here tracks the sine about 75 mm (section "
-                 "5.6.4's reference for the loaded AMPC). The thesis scorecard's Table 5.2 "
-                 "rows run Table 5.2's own protocol, the 95 mm sine with the load too "
-                 "(5.4.2: 'all experimental conditions not changed'), so their loaded errors "
-                 "differ from this table's.")
-    notes.append("What these numbers mean and how they compare with the thesis's Tables 5.2 "
-                 "and 5.4 is written up in docs/findings.md of the mpc-muscle source (the "
-                 "departures from the thesis are listed in docs/thesis-deviations.md). The rig "
-                 "is a simulation (VirtualRig), not the laboratory rig.")
-    return '<ul id="read-first">' + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>"
-
-
-def _warnings_table(records: Sequence[tuple[str, float, str]]) -> str:
-    if not records:
-        return '<p class="meta">The runs raised no warnings.</p>'
-    head = "".join(f'<th class="name">{h}</th>' for h in ("configuration", "load [kg]",
-                                                          "warning"))
-    body = "".join(f'<tr><td class="name">{_e(n)}</td><td>{_e(_key(x))}</td>'
-                   f'<td class="name">{_e(w)}</td></tr>' for n, x, w in records)
-    return (f'<table id="warnings-table"><thead><tr>{head}</tr></thead><tbody>{body}</tbody>'
-            "</table><p class=\"meta\">Each warning once per configuration and load, as "
-            "Python emitted it while that run was set up or ran.</p>")
-
-
 def _settings(runs: Mapping[tuple[str, float], Run], settings: Mapping[str, Any],
               loads: Sequence[float]) -> list[tuple[str, Any]]:
     pairs: list[tuple[str, Any]] = [(k, v) for k, v in settings.items()]
@@ -397,7 +369,8 @@ def build_report(rows: Sequence[Mapping[str, Any]], runs: Mapping[tuple[str, flo
                  configs: Sequence[ControllerConfig], *, settings: Mapping[str, Any],
                  loads: Sequence[float], skip: float, figures: bool = True,
                  digests: Mapping[str, str] | None = None, files: Sequence[str] = (),
-                 warnings: Sequence[tuple[str, float, str]] = ()) -> str:
+                 warnings: Sequence[tuple[str, float, str]] = (),
+                 error_scale: str = "load") -> str:
     """Return the compare report as one self-contained HTML page (text).
 
     Parameters
@@ -412,20 +385,27 @@ def build_report(rows: Sequence[Mapping[str, Any]], runs: Mapping[tuple[str, flo
     digests : ``{file name: SHA-256}`` of the outputs written with the report.
     files : names of the other outputs, listed at the end.
     warnings : the warnings the runs raised, as ``(configuration, load [kg], text)``
-        (``Comparison.warning_records``), listed in a section of their own.
+        (``Comparison.warning_records``), listed in a section of their own, each with
+        whether it is expected (:func:`warning_expectation`).
+    error_scale : the error panels' scale, one of :data:`ERROR_SCALES`: ``"load"`` (default)
+        one scale for the panels of a load, ``"all"`` one for every load, ``"panel"`` each
+        its own.
     """
+    if error_scale not in ERROR_SCALES:
+        raise ValueError(f"error_scale must be one of {', '.join(ERROR_SCALES)}, "
+                         f"got {error_scale!r}")
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
     vers = versions()
     metas = "".join(f'<meta name="mpc-muscle:{_e(k)}-sha256" content="{_e(v)}">'
                     for k, v in (digests or {}).items())
-    figs = _figures(runs, configs, loads, skip) if figures else None
+    figs = figures_html(runs, configs, loads, skip, error_scale) if figures else None
     none = '<p class="meta">Figures skipped (compare with figures=False / --no-figures).</p>'
     sections = [
-        ("read-first-note", "Read this first", _read_first(configs)),
+        ("read-first-note", "Read this first", read_first(configs)),
         ("results", "Results", _results_table(rows, runs, skip) + "<h3>Column definitions</h3>"
-         + _definitions(skip)),
+         + _definitions(skip, configs)),
         ("best", "Best controller per load and metric", _best_table(rows)),
-        ("warnings", f"Warnings ({len(warnings)})", _warnings_table(warnings)),
+        ("warnings", warnings_title(warnings), warnings_table(warnings)),
         ("errors", "Tracking error per controller", figs["errors"] if figs else none),
         ("modes", "Valve modes of the On/Off controllers",
          (figs["modes"] or '<p class="meta">No On/Off controller was run.</p>') if figs

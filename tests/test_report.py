@@ -73,6 +73,11 @@ def _page(out):
     return p
 
 
+def _data(table):
+    """The rows of a table without its group headers (one cell spanning the row)."""
+    return [r for r in table if len(r) > 1]
+
+
 def test_report_is_self_contained(compared):
     out, res = compared
     assert out / "report.html" in res.files and res.files[-1] == out / "report.html"
@@ -95,13 +100,13 @@ def test_report_is_self_contained(compared):
 def test_report_holds_the_table_best_figures_settings_and_versions(compared):
     out, res = compared
     page = _page(out)
-    head, *rows = page.tables["results-table"]
+    head, *rows = _data(page.tables["results-table"])
     assert head[:3] == ["controller", "load [kg]", "Ts [s]"]
     assert all(re.search(r"\[(mm|s|ms|-)\]$", h) for h in head[3:]), head
     assert len(rows) == 2 * len(CONFIGURATIONS)
     ts = {r[0]: float(r[2]) for r in rows}
     assert ts["PI"] == ts["MPC-1pt"] == ts["PI-retuned"] == 0.01
-    assert ts["MPC"] == ts["AMPC"] == ts["OnOff-pred"] == 0.1
+    assert ts["MPC"] == ts["AMPC"] == ts["OnOff-pred"] == ts["PI-Ts0.1"] == 0.1
     mean_ampc = float(next(r for r in rows if r[0] == "AMPC" and r[1] == "0")[3])
     assert mean_ampc == pytest.approx(res.to_dict()["AMPC"]["0"]["mean_abs_error"], abs=5e-3)
     text = (out / "report.html").read_text(encoding="utf-8")
@@ -109,12 +114,14 @@ def test_report_holds_the_table_best_figures_settings_and_versions(compared):
     for h in head:                                   # every column is defined
         assert f"<dt>{escape(h)}</dt>" in defs, h
     best = page.tables["best-table"]
-    assert best[0] == ["metric", "load 0 kg", "load 3.5 kg"] and len(best) == 1 + 7
-    for load in ("0", "3.5"):                        # best = lowest, from the rows
-        lowest = min((r for r in res.rows if f"{r['load_kg']:g}" == load),
-                     key=lambda r: r["rms_error"])
-        col = best[0].index(f"load {load} kg")
-        assert best[3][col].startswith(lowest["controller"])
+    assert best[0] == ["metric", "load 0 kg, Ts 0.1 s", "load 0 kg, Ts 0.01 s",
+                       "load 3.5 kg, Ts 0.1 s", "load 3.5 kg, Ts 0.01 s"] and len(best) == 1 + 7
+    for load in ("0", "3.5"):                        # best = lowest of its load and Ts
+        for Ts in ("0.1", "0.01"):
+            lowest = min((r for r in res.rows if f"{r['load_kg']:g}" == load
+                          and f"{r['Ts']:g}" == Ts), key=lambda r: r["rms_error"])
+            col = best[0].index(f"load {load} kg, Ts {Ts} s")
+            assert best[3][col].startswith(lowest["controller"])
     # an error panel figure per load, a valve-mode strip per load, tracking overview per load
     alts = [a["alt"] for t, a in page.tags if t == "img"]
     for load in ("0", "3.5"):
@@ -152,7 +159,7 @@ def test_report_without_figures_still_has_tables(tmp_path):
     res = compare(1.0, tmp_path, loads=(0.0,), controllers=["PI", "OnOff-relay"],
                   figures=False)
     page = _page(tmp_path)
-    assert not [t for t, _ in page.tags if t == "img"] and len(page.tables["results-table"]) == 3
+    assert not [t for t, _ in page.tags if t == "img"] and len(_data(page.tables["results-table"])) == 3
     assert not list(tmp_path.glob("*.png")) and tmp_path / "report.html" in res.files
     assert compare(1.0, tmp_path / "no", loads=(0.0,), controllers=["PI"],
                    report=False).files and not (tmp_path / "no" / "report.html").exists()
@@ -183,7 +190,13 @@ _CHECK = """<script>window.addEventListener('load', function () {
   document.body.setAttribute('data-check', JSON.stringify({images: imgs.length,
     broken: bad.map(function (i) { return i.alt; }),
     data: imgs.every(function (i) { return i.src.indexOf('data:image/png;base64,') === 0; }),
-    rows: document.querySelectorAll('#results-table tbody tr').length,
+    rows: document.querySelectorAll('#results-table tbody tr:not(.group)').length,
+    groups: document.querySelectorAll('#results-table tr.group').length,
+    caption: document.querySelector('#results-table caption').textContent,
+    wrapped: Array.prototype.slice.call(document.querySelectorAll('#warnings-table td'))
+      .every(function (c) { return c.scrollWidth <= c.clientWidth + 1; }),
+    overflow: document.querySelector('#warnings-table').getBoundingClientRect().right
+      - document.documentElement.clientWidth,
     width: imgs.map(function (i) { return i.naturalWidth; })}));
 });</script>"""
 
@@ -196,8 +209,8 @@ def test_report_renders_in_headless_chromium(compared, tmp_path):
     probe.write_text(text.replace("default-src 'none';", "default-src 'none'; script-src "
                                   "'unsafe-inline';").replace("</body>", _CHECK + "</body>"),
                      encoding="utf-8")
-    res = _browser(exe, tmp_path, "--virtual-time-budget=10000", "--dump-dom",
-                   probe.as_uri())
+    res = _browser(exe, tmp_path, "--virtual-time-budget=10000", "--window-size=1400,3000",
+                   "--dump-dom", probe.as_uri())
     assert res.returncode == 0, res.stderr[-2000:]
     assert 'id="results-table"' in res.stdout and "Column definitions" in res.stdout
     m = re.search(r"data-check=\"([^\"]*)\"", res.stdout)
@@ -205,6 +218,10 @@ def test_report_renders_in_headless_chromium(compared, tmp_path):
     check = json.loads(m.group(1).replace("&quot;", '"'))
     assert check["images"] >= 6 and check["broken"] == [] and check["data"], check
     assert check["rows"] == 2 * len(CONFIGURATIONS) and min(check["width"]) > 100
+    # a header row per load and Ts, the reason in the table's caption; the long warnings
+    # wrap inside their cells and the table ends inside the window
+    assert check["groups"] == 4 and "not ranked against each other" in check["caption"]
+    assert check["wrapped"] and check["overflow"] <= 0, check
     # the page itself (policy intact, no script): a screenshot that is not blank
     shot = tmp_path / "report.png"
     res = _browser(exe, tmp_path, f"--screenshot={shot}", "--window-size=1400,3000",
@@ -252,14 +269,16 @@ def test_best_table_rule_units_and_green_cells(compared):
     assert "switches" in best and "switches [-]" not in best
     assert not any(c.endswith(" -)") for c in best["switches"]), best["switches"]
     text = (out / "report.html").read_text(encoding="utf-8")
-    assert "within 2x of the load&#x27;s best mean |e|" in text
+    assert "within 2x of the group&#x27;s best mean |e|" in text
     for load in (0.0, 3.5):
-        sel = [r for r in res.rows if r["load_kg"] == load]
-        good = 2 * min(r["mean_abs_error"] for r in sel)
-        crowned = rp.best_per_load(sel)[f"{load:g}"]["switches"][0]
-        assert all(r["mean_abs_error"] <= good for r in sel if r["controller"] in crowned)
-        pool = ", ".join(r["controller"] for r in sel if r["mean_abs_error"] <= good)
-        assert f"load {load:g} kg: {pool}" in text.split("Ranked for Supply time")[1][:300]
+        for Ts in (0.1, 0.01):
+            sel = [r for r in res.rows if r["load_kg"] == load and r["Ts"] == Ts]
+            good = 2 * min(r["mean_abs_error"] for r in sel)
+            crowned = rp.best_per_group(sel)[(f"{load:g}", f"{Ts:g}")]["switches"][0]
+            assert all(r["mean_abs_error"] <= good for r in sel if r["controller"] in crowned)
+            pool = ", ".join(r["controller"] for r in sel if r["mean_abs_error"] <= good)
+            assert f"load {load:g} kg, Ts {Ts:g} s: {pool}" in text.split(
+                "Ranked for Supply time")[1][:600]
 
 
 def test_report_lists_the_runs_warnings_and_comparison_returns_them(compared):
@@ -268,9 +287,9 @@ def test_report_lists_the_runs_warnings_and_comparison_returns_them(compared):
                and "model thesis-g4 " in w for w in res.warnings), res.warnings
     assert len(res.warnings) == len(res.warning_records) >= 1
     rows = _page(out).tables["warnings-table"]
-    assert rows[0] == ["configuration", "load [kg]", "warning"]
+    assert rows[0] == ["configuration", "load [kg]", "expected?", "warning"]
     assert ["OnOff-pred", "3.5"] in [r[:2] for r in rows[1:]]
-    assert all(r[2].startswith("ReachWarning: reference ") for r in rows[1:])
+    assert all(r[3].startswith("ReachWarning: reference ") for r in rows[1:])
     assert 'href="#warnings"' in (out / "report.html").read_text(encoding="utf-8")
 
 
@@ -303,7 +322,8 @@ def test_report_context_note_configurations_and_versions(compared):
     assert "Hu = Hp" in mpc[5] and "None" not in mpc[5]
     vers = dict(_page(out).tables["versions"])
     assert {"daqp", "h5py", "matplotlib", "numba"} <= set(vers)
-    assert "command [V] of the proportional controllers only" in text
+    assert "the command [V] of a proportional controller or the valve mode of an On/Off one" \
+        in text
 
 
 # -- NaN metrics (issue 23 item 13) -------------------------------------------------------------
@@ -349,7 +369,7 @@ def test_nan_metrics_are_shown_as_na_with_the_reason_and_never_crowned():
                            settings={}, loads=[0.0], skip=0.5, figures=False)
     page = _Page()
     page.feed(text)
-    table = {r[0]: r[3:] for r in page.tables["results-table"][1:]}
+    table = {r[0]: r[3:] for r in _data(page.tables["results-table"])[1:]}
     assert table["PI"][:3] == ["n/a1"] * 3 and table["MPC"][0] != "n/a"
     assert table["AMPC"][4:] == ["n/a2", "n/a3", "n/a3"], table["AMPC"]
     notes = re.search(r'<ol id="na-notes".*?</ol>', text, re.S).group(0)
@@ -394,3 +414,128 @@ def test_compare_with_a_faulted_run_still_writes_every_output(tmp_path, monkeypa
     assert rp.check_report(tmp_path) == {"compare.csv": True, "compare.json": True}
     text = (tmp_path / "report.html").read_text(encoding="utf-8")
     assert "n/a" in text and "the run faulted" in text and "t = 1.5 s" in text
+
+
+# -- a fair read: the PI at 0.1 s, rows by Ts, warnings judged, error scales ------------------
+def test_report_groups_rows_by_ts_with_the_pi_at_the_slow_rate_and_says_why(compared):
+    # before (ad5e47c): no PI at Ts 0.1 s in compare; one block of rows per load, green cells
+    # ranked across Ts 0.01 s and 0.1 s, the reason only in "Read this first"
+    out, res = compared
+    assert "PI-Ts0.1" in res.to_dict() and set(res.to_dict()["PI-Ts0.1"]) == {"0", "3.5"}
+    text = (out / "report.html").read_text(encoding="utf-8")
+    table = re.search(r'<table id="results-table">(.*?)</table>', text, re.S).group(1)
+    caption = re.search(r"<caption>(.*?)</caption>", table, re.S).group(1)
+    assert "not ranked against each other" in caption and "faster" in caption
+    groups = re.findall(r"<tbody[^>]*>(.*?)</tbody>", table, re.S)
+    assert len(groups) == 4                          # (0 kg, 0.1 s), (0, 0.01), (3.5, ...)
+    page = _Page()
+    page.feed(f"<table id='t'>{table}</table>")
+    heads = [r[0] for r in page.tables["t"] if len(r) == 1]
+    assert [h.split(":")[0] for h in heads] == ["load 0 kg, Ts = 0.1 s", "load 0 kg, Ts = 0.01 s",
+                                               "load 3.5 kg, Ts = 0.1 s",
+                                               "load 3.5 kg, Ts = 0.01 s"]
+    assert "ranked only against each other" in heads[1] and "PI-Ts0.1 is the PI at 0.1 s" in \
+        heads[1]
+    for body in groups:                              # one Ts per group, marked in the row
+        gp = _Page()
+        gp.feed(f"<table id='g'>{body}</table>")
+        head, *rows = gp.tables["g"]
+        ts = head[0].split("Ts = ")[1].split(" s")[0]
+        assert rows and {r[2] for r in rows} == {ts}
+        cls = "ts-fast" if ts == "0.01" else "ts-slow"
+        assert body.count(f'<tr class="{cls}">') == len(rows)
+        # green: the lowest mean |e| of this group, whatever the other Ts rows did
+        cells = re.findall(r"<tr class=\"ts-\w+\">(.*?)</tr>", body, re.S)
+        green = [re.search(r'title="[^"]*">([^<]+)</td>', c).group(1) for c in cells
+                 if re.findall(r"<td[^>]*>", c)[3] == '<td class="best">']
+        assert green == [min(rows, key=lambda r: float(r[3]))[0]]
+    note = re.search(r'<ul id="read-first">(.*?)</ul>', text, re.S).group(1)
+    assert "PI-Ts0.1 is the same PI at Ts = 0.1 s" in note and "Fig. 5.3" in note
+
+
+def test_best_per_group_ranks_each_sampling_period_apart():
+    rows = [_row("PI", 0.0, 1.0, 3.0, 5, 1e-6), _row("MPC", 0.0, 1.5, 2.0, 4, 2e-5),
+            _row("PI-Ts0.1", 0.0, 4.0, 2.5, 6, 1e-6)]
+    rows[0]["Ts"] = 0.01
+    assert rp.best_per_load(rows)["0"]["mean_abs_error"][0] == ["PI"]     # one pool
+    best = rp.best_per_group(rows)
+    assert list(best) == [("0", "0.1"), ("0", "0.01")]                     # slower first
+    assert best[("0", "0.1")]["mean_abs_error"] == (["MPC"], 1.5)
+    assert best[("0", "0.01")]["mean_abs_error"] == (["PI"], 1.0)
+    # valves among 2x the group's best mean |e| (3 mm): PI-Ts0.1 (4 mm) is not crowned
+    assert best[("0", "0.1")]["supply_time"] == (["MPC"], 2.0)
+
+
+def test_each_warning_says_whether_it_is_expected(compared):
+    # before: the section said "Warnings (1)" and listed the text alone
+    out, res = compared
+    text = (out / "report.html").read_text(encoding="utf-8")
+    n_ok = sum(rp.warning_expectation(*w)[0] for w in res.warning_records)
+    assert f"<h2>Warnings ({len(res.warning_records)}, {n_ok} expected)</h2>" in text
+    rows = _page(out).tables["warnings-table"][1:]
+    assert rows
+    for name, load, verdict, warning in rows:
+        if warning.startswith("ReachWarning") and load != "0":
+            assert verdict.startswith("expected: under ") and "identified without load" in \
+                verdict, verdict
+        else:
+            assert verdict.startswith("NOT expected: ")
+    ok, why = rp.warning_expectation("MPC", 0.0, "ReachWarning: reference 1 .. 2 mm leaves")
+    assert not ok and "without load" in why
+    ok, why = rp.warning_expectation("MPC", 3.5, "RuntimeWarning: overflow in exp")
+    assert not ok and "read the message" in why
+    assert rp.warning_expectation("OnOff-pred", 3.5, "ReachWarning: reference ...")[0]
+
+
+def test_error_panels_share_a_scale_within_a_load_by_default(compared):
+    from mpc_muscle import report_figures as rf
+
+    _, res = compared
+    lims = rf.error_limits(res.runs, skip=3.0)                     # default "load"
+    for load in (0.0, 3.5):
+        own = {n: max(1.2, 1.1 * float(np.nanmax(np.abs(r.error[r.t >= 3.0]))))
+               for (n, ld), r in res.runs.items() if ld == load}     # plot_errors' own
+        assert {lims[(n, load)] for n in own} == {max(own.values())}
+        assert len(set(own.values())) > 1                          # the panels differ alone
+    assert lims[("PI", 0.0)] != lims[("PI", 3.5)]
+    assert len(set(rf.error_limits(res.runs, 3.0, "all").values())) == 1
+    assert set(rf.error_limits(res.runs, 3.0, "panel").values()) == {None}
+    sel = {n: r for (n, ld), r in res.runs.items() if ld == 0.0}
+    fig = rf.error_panels(sel, 3.0, [lims[(n, 0.0)] for n in sel])
+    assert {ax.get_ylim() for ax in fig.axes} == {(-lims[("PI", 0.0)], lims[("PI", 0.0)])}
+    own = rf.error_panels(sel, 3.0, [None] * len(sel))
+    assert len({ax.get_ylim() for ax in own.axes}) > 1
+    with pytest.raises(ValueError, match="error_scale must be one of load, all, panel"):
+        rf.error_limits(res.runs, 3.0, "shared")
+    with pytest.raises(ValueError, match="error_scale"):
+        compare(1.0, None, loads=(0.0,), controllers=["PI"], error_scale="none")
+
+
+def test_report_error_scale_option_is_stated_in_the_caption(compared, tmp_path):
+    out, res = compared
+    text = (out / "report.html").read_text(encoding="utf-8")
+    assert text.count("all panels of this load share one scale") == 2
+    runs = {k: v for k, v in res.runs.items() if k[0] in ("PI", "MPC")}
+    rows = [r for r in res.rows if r["controller"] in ("PI", "MPC")]
+    page = rp.build_report(rows, runs, [mm.configs.resolve("PI"), mm.configs.resolve("MPC")],
+                           settings={}, loads=[0.0, 3.5], skip=3.0, error_scale="panel")
+    assert "each panel has its own scale" in page and "share one scale" not in page
+    with pytest.raises(ValueError, match="error_scale"):
+        rp.build_report(rows, runs, [], settings={}, loads=[0.0], skip=3.0, error_scale="x")
+
+
+def test_tracking_overview_is_small_multiples(compared):
+    # before: one axes with every controller's displacement on it (9 lines and a legend)
+    from mpc_muscle import report_figures as rf
+
+    out, res = compared
+    sel = {n: r for (n, ld), r in res.runs.items() if ld == 0.0}
+    fig = rf.plot_small_multiples(sel, commands=["PI", "MPC"])
+    tops = [ax for ax in fig.axes if ax.get_title(loc="left")]
+    assert [ax.get_title(loc="left") for ax in tops] == [f"{n} (Ts {r.Ts:g} s)"
+                                                         for n, r in sel.items()]
+    assert all(len(ax.lines) == 2 for ax in tops)                  # reference + displacement
+    assert len(fig.axes) == 2 * len(sel)                           # a command / mode strip each
+    assert len({ax.get_ylim() for ax in tops}) == 1                # shared axes
+    text = (out / "report.html").read_text(encoding="utf-8")
+    assert text.count("one cell each on shared axes") == 2
