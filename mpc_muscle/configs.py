@@ -23,7 +23,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from ._validate import finite_float, positive_int
+from ._validate import finite_float, one_of, positive_int
 
 __all__ = ["KINDS", "NOMINAL_Y_OP", "THESIS", "ControllerConfig", "nominal", "resolve",
            "suggestions"]
@@ -98,8 +98,7 @@ class ControllerConfig:
     source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ValueError(f"kind must be one of {sorted(KINDS)}, got {self.kind!r}")
+        one_of("kind", self.kind, sorted(KINDS))
         allowed, needs_model, valves = KINDS[self.kind]
         if not (isinstance(self.Ts, (int, float)) and math.isfinite(self.Ts) and self.Ts > 0):
             raise ValueError(f"Ts must be a number > 0 [s], got {self.Ts!r}")
@@ -113,8 +112,7 @@ class ControllerConfig:
                              f"got {self.model!r}")
         object.__setattr__(self, "params", tuple(sorted(params.items())))
         object.__setattr__(self, "valves", self.valves or valves)
-        if self.valves not in ("proportional", "onoff"):
-            raise ValueError(f"valves must be 'proportional' or 'onoff', got {self.valves!r}")
+        one_of("valves", self.valves, ("proportional", "onoff"))
         if not self.label:
             object.__setattr__(self, "label", self.name)
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 import enum
 from typing import Any
 
+from ._validate import one_of
+
 
 class ValveMode(enum.Enum):
     """Valve mode of the On/Off pair (Table 5.5).
@@ -59,9 +61,8 @@ class ValveMode(enum.Enum):
             return value
         if isinstance(value, str):
             m = _BY_NAME.get(value) or _BY_NAME.get(value.strip().lower())
-            if m is None:
-                raise ValueError(f"mode must be one of 'supply', 'discharge', 'keep', got "
-                                 f"{value!r}")
+            if m is None:       # one_of raises: the name is none of the three
+                m = _BY_NAME[one_of("mode", value, ("supply", "discharge", "keep"))]
             return m
         try:
             v = float(value)

@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import finite_array, finite_float
+from .._validate import finite_array, finite_float, one_of
 from ..exceptions import HysteresisClassWarning, ModelError
 from .discrete import DiscreteModel
 
@@ -121,8 +121,7 @@ class BoucWen(DiscreteModel):
         self.beta = finite_float("beta", beta, "1/mm^n")
         self.gamma = finite_float("gamma", gamma, "1/mm^n")
         self.n = finite_float("n", n, "-", lo=1.0)
-        if form not in FORMS:
-            raise ValueError(f"form must be one of {FORMS}, got {form!r}")
+        one_of("form", form, FORMS)
         self.form = form
         self.Ts = finite_float("Ts", Ts, "s", lo=0.0, lo_open=True) if Ts is not None else None
         self.name = name

@@ -35,7 +35,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import finite_array, finite_float, positive_float, positive_int
+from .._validate import finite_array, finite_float, one_of, positive_float, positive_int
 from .discrete import DiscreteModel
 from .oscillator_parameters import (
     PARAM_NAMES,
@@ -337,10 +337,8 @@ class BoucWenOscillator(DiscreteModel):
         uu = finite_array("u", u, "N", min_len=2)
         fs = positive_float("fs_data", fs_data, "Hz")
         r = positive_int("upsample", upsample)
-        if interp not in INTERP_METHODS:
-            raise ValueError(f"interp must be one of {INTERP_METHODS}, got {interp!r}")
-        if backend not in ("casadi", "numpy"):
-            raise ValueError(f"backend must be 'casadi' or 'numpy', got {backend!r}")
+        one_of("interp", interp, INTERP_METHODS)
+        one_of("backend", backend, ("casadi", "numpy"))
         n_warm = positive_int("warmup_periods", warmup_periods, minimum=0)
         if n_warm > 0 and not periodic:
             raise ValueError("warmup_periods > 0 needs periodic=True (the record is repeated)")

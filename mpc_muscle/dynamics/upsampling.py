@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import finite_array, positive_int
+from .._validate import finite_array, one_of, positive_int
 
 __all__ = ["INTERP_METHODS", "half_step_samples", "upsample_input"]
 
@@ -45,8 +45,7 @@ def upsample_input(u: ArrayLike, factor: int, interp: str = "fft", *,
     """
     x = finite_array("u", u, "N", min_len=2)
     r = positive_int("factor", factor)
-    if interp not in INTERP_METHODS:
-        raise ValueError(f"interp must be one of {INTERP_METHODS}, got {interp!r}")
+    one_of("interp", interp, INTERP_METHODS)
     N = x.size
     n_out = r * N if periodic else r * (N - 1) + 1
     if interp == "zoh":

@@ -32,7 +32,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from .._validate import finite_float
+from .._validate import finite_float, one_of
 
 __all__ = ["METERS", "NetVolume"]
 
@@ -70,8 +70,7 @@ class NetVolume:
 
     def __init__(self, meter: str = "pulse", *, tau: float = 0.5, lag_compensation: bool = True,
                  use_outlet: bool = True, pulse_ml: tuple[float, float] | None = None) -> None:
-        if meter not in METERS:
-            raise ValueError(f"meter must be one of {METERS}, got {meter!r}")
+        one_of("meter", meter, METERS)
         self.meter = meter
         self.tau = finite_float("tau", tau, "s", lo=0.0, lo_open=True)
         self.lag_compensation = bool(lag_compensation)

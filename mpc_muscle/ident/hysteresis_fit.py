@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import finite_float, positive_float, positive_int
+from .._validate import finite_float, one_of, positive_float, positive_int
 from ..dynamics.arx import ARX
 from ..dynamics.boucwen import FORMS, BoucWen, bibo_class, increment
 from ..dynamics.hybrid import HysteresisARX
@@ -106,8 +106,7 @@ def _check_hybrid(u: ArrayLike, y: ArrayLike, arx: ARX, n: float, fit_n: bool, f
                   smooth_eps: float, y0: float | None, w0: float) -> _HybridData:
     if not isinstance(arx, ARX):
         raise IdentificationError(f"arx must be an ARX model, got {type(arx).__name__}")
-    if form not in FORMS:
-        raise IdentificationError(f"form must be one of {FORMS}, got {form!r}")
+    one_of("form", form, FORMS, error=IdentificationError)
     n_free = 5 if fit_n else 4
     min_len = max(SAMPLES_PER_PARAM * n_free, arx.na + arx.nb + arx.nk + 2)
     ua, ya = check_pair(u, y, arx.input_unit, arx.output_unit, min_len)

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import positive_float, positive_int
+from .._validate import one_of, positive_float, positive_int
 from ..dynamics.oscillator import BoucWenOscillator, OscillatorParameters
 from ..dynamics.upsampling import INTERP_METHODS, half_step_samples
 from ..exceptions import IdentificationError
@@ -286,8 +286,7 @@ def fit_boucwen_oscillator(u: ArrayLike, y: ArrayLike, fs: float = 750.0, *,
     ua, ya = check_pair(u, y, "N", "m", SAMPLES_PER_PARAM * _N_FREE)
     fs_ = positive_float("fs", fs, "Hz")
     r = positive_int("upsample", upsample)
-    if interp not in INTERP_METHODS:
-        raise IdentificationError(f"interp must be one of {INTERP_METHODS}, got {interp!r}")
+    one_of("interp", interp, INTERP_METHODS, error=IdentificationError)
     P0 = _as_oscillator_params(p0)
     periodic = period is not None
     uf, yf = _period_average(ua, ya, period, skip_periods) if period is not None else (ua, ya)

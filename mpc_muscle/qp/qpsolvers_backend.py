@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._validate import one_of
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 
@@ -37,10 +38,7 @@ class QpsolversBackend:
     """
 
     def __init__(self, problem: QPProblem, solver: str, **options: Any) -> None:
-        names = available_solvers()
-        if solver not in names:
-            raise ValueError(f"solver must be one of the installed qpsolvers solvers {names}, "
-                             f"got {solver!r}")
+        one_of("solver", solver, available_solvers())   # the installed qpsolvers solvers
         self.name = f"qpsolvers:{solver}"
         self.solver = solver
         self.options = options

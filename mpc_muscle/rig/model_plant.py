@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import finite_float, input_bounds
+from .._validate import finite_float, input_bounds, one_of
 from ..dynamics.arx import ARX
 from ..dynamics.hybrid import HysteresisARX
 from ..exceptions import ModelError
@@ -74,8 +74,7 @@ class ModelPlant:
         self.y0 = arx.y_op if y0 is None else finite_float("y0", y0, "mm")
         self.noise_std = finite_float("noise_std", noise_std, "mm", lo=0.0)
         self.u_min, self.u_max = input_bounds(u_min, u_max)
-        if keep not in KEEP_MODELS:
-            raise ValueError(f"keep must be one of {KEEP_MODELS}, got {keep!r}")
+        one_of("keep", keep, KEEP_MODELS)
         self.keep = keep
         self.seed = seed
         self.reset(seed)

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import finite_float, within
+from .._validate import finite_float, one_of, within
 from ..muscle import G, volume_and_area, volume_ml
 from . import physics as _ph
 from .load import hanger_coefficient, rest_displacement, rubber_force
@@ -227,14 +227,10 @@ class VirtualRig:
         ``load_kg``, ``Ts``, ``supply_pressure`` (floats), ``isometric_length`` and
         ``params`` (the shipped parameters when None).
         """
-        if physics not in PHYSICS:
-            raise ValueError(f"physics must be one of {PHYSICS}, got {physics!r}")
-        if valves not in VALVES:
-            raise ValueError(f"valves must be one of {VALVES}, got {valves!r}")
-        if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if flowmeters not in FLOWMETERS:
-            raise ValueError(f"flowmeters must be one of {FLOWMETERS}, got {flowmeters!r}")
+        one_of("physics", physics, PHYSICS)
+        one_of("valves", valves, VALVES)
+        one_of("mode", mode, MODES)
+        one_of("flowmeters", flowmeters, FLOWMETERS)
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise ValueError(f"seed must be an int, got {seed!r}")
         if params is None:

@@ -22,6 +22,7 @@ import warnings
 from collections.abc import Mapping
 from typing import Any
 
+from .._validate import one_of
 from ..metrics import metric_keys
 from ..references import REFERENCE_KINDS, thesis_offset
 
@@ -138,8 +139,7 @@ def normalize(config: Mapping[str, Any]) -> dict[str, Any]:
         if not isinstance(sec, Mapping):
             raise ValueError(f"{section} must be a dict with a 'kind', got {sec!r}")
         kind = sec.get("kind", default_kind)
-        if kind not in table:
-            raise ValueError(f"{section} kind must be one of {sorted(table)}, got {kind!r}")
+        one_of(f"{section} kind", kind, sorted(table))
         cfg[section] = {"kind": kind, **table[kind],
                         **{k: copy.deepcopy(v) for k, v in sec.items() if k != "kind"}}
     plant, ref = cfg["plant"], cfg["reference"]

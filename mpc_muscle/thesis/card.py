@@ -30,6 +30,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from .._validate import one_of
+
 if TYPE_CHECKING:  # pragma: no cover
     from .context import Context
 
@@ -184,8 +186,7 @@ class Row:
     probes: tuple[Probe, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ValueError(f"{self.id}: kind must be one of {KINDS}, got {self.kind!r}")
+        one_of(f"{self.id}: kind", self.kind, KINDS)
         numeric = isinstance(self.thesis, (int, float)) and not isinstance(self.thesis, bool)
         if self.kind in ("number", "conflicting") and not numeric:
             raise ValueError(f"{self.id}: a {self.kind} row needs a numeric thesis value, "
@@ -267,8 +268,7 @@ def verdict(kind: str, thesis: float | str, project: float, claim_holds: bool
     claim_holds : bool
         Whether the row's claim holds (numeric rows: "same sign" unless they have one).
     """
-    if kind not in KINDS:
-        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    one_of("kind", kind, KINDS)
     if kind == "finding":
         return None, "reproduced" if claim_holds and math.isfinite(project) else "not reproduced"
     th = float(thesis)  # type: ignore[arg-type]

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._io import atomic_write_text
+from .._validate import one_of
 from ..catalog import package_models_dir
 from ..dynamics import ARX, BoucWen, HysteresisARX
 from ..ident import fit_arx, fit_hysteresis_arx, prbs
@@ -160,8 +161,7 @@ def twin(ctx: Context, name: str) -> Any:
     On the shipped rig with the default seed, the catalogue entry (``models/twin.toml``) when
     it records this rig's digest; otherwise a fresh identification (module docstring).
     """
-    if name not in SPECS:
-        raise ValueError(f"name must be one of {', '.join(NAMES)}, got {name!r}")
+    one_of("name", name, NAMES)
     return _fit_or_load(ctx, name)
 
 
