@@ -1,8 +1,9 @@
 """Clocks for the real-time loop: the wall clock with a watchdog thread, and a simulated clock.
 
-Both offer ``now()``, ``sleep_until(t)``, ``arm(t, fn)`` / ``disarm()`` (call ``fn`` at time
-``t`` unless disarmed) and ``close()``. :class:`SimulatedClock` moves only when told to, so a
-run in simulated time is fast and deterministic; ``advance(dt)`` stands for computation time
+Both offer (the :class:`Clock` protocol) ``now()``, ``sleep_until(t)``, ``arm(t, fn)`` /
+``disarm()`` (call ``fn`` at time ``t`` unless disarmed) and ``close()``.
+:class:`SimulatedClock` moves only when told to, so a run in simulated time is fast and
+deterministic; ``advance(dt)`` stands for computation time
 and ``stall(dt)`` for the whole process stopping (the watchdog cannot fire during a stall).
 """
 
@@ -11,10 +12,36 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from typing import Protocol, runtime_checkable
 
 from .._validate import finite_float
 
-__all__ = ["MonotonicClock", "SimulatedClock"]
+__all__ = ["Clock", "MonotonicClock", "SimulatedClock"]
+
+
+@runtime_checkable
+class Clock(Protocol):
+    """What the loop needs of a clock (both clocks here; times in seconds)."""
+
+    def now(self) -> float:
+        """Return the current time [s]."""
+        ...
+
+    def sleep_until(self, t: float) -> None:
+        """Return at time ``t`` [s] (at once if it has passed)."""
+        ...
+
+    def arm(self, t: float, fn: Callable[[], None]) -> None:
+        """Call ``fn()`` at time ``t`` [s] unless :meth:`disarm` comes first."""
+        ...
+
+    def disarm(self) -> None:
+        """Cancel the armed call, if any."""
+        ...
+
+    def close(self) -> None:
+        """Release the clock's resources (its watchdog thread)."""
+        ...
 
 
 class MonotonicClock:

@@ -18,7 +18,10 @@ summary line is always written (as far as the log still can be). All device call
 with the watchdog thread, which on a real clock commands the safe state at the write deadline; a
 device with its own deadline (:mod:`~.devices`) covers what a stalled interpreter cannot.
 
-Fault policy (``on_fault``), each commanding the safe state in the fault's period:
+Settings are one frozen :class:`~.config.LoopConfig`, validated once (the keywords of
+:class:`RealtimeLoop` build it); every fault goes through one transition (``_fault``).
+Fault policy (:class:`~.config.FaultPolicy`, ``on_fault``), each commanding the safe state in
+the fault's period:
 ``"hold-last"`` (default: safe state while the fault lasts and during recovery; the controller
 is not called), ``"retry"`` (re-read / reset and call the controller once more within the
 period), ``"stop"`` (end the run). Recovery: ``recover_after`` consecutive good measurements,
@@ -27,35 +30,34 @@ then the controller is reset (``reset_on_recover``) and its command written agai
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
+from collections.abc import Callable
 from typing import Any
 
-from .._validate import finite_float, positive_float, positive_int
-from ..controllers.base import preview_length
-from .clocks import MonotonicClock
-from .devices import DEFAULT_Y_RANGE, StaleMeasurement
-from .monitors import (
-    MeasurementCheck,
-    SaturationMonitor,
-    command_value,
-    control_step,
-    default_stuck_samples,
-    motion_arx,
-    preview,
-    sample_period,
+from .._validate import finite_float, positive_int
+from .clocks import Clock, MonotonicClock
+from .config import (
+    ON_FAULT,
+    SATURATION_MARGIN,
+    SATURATION_TIMEOUT,
+    FaultPolicy,
+    LoopConfig,
+    LoopController,
 )
+from .devices import IODevice, StaleMeasurement
+from .monitors import command_value, control_step, motion_arx, preview, sample_period
 from .record import FAULT_KINDS, FaultEvent, LoopState, PeriodRecord, RealtimeRun, RunLog
 from .signals import LoopInterrupted, StopSignals
 
-__all__ = ["FAULT_KINDS", "ON_FAULT", "FaultEvent", "LoopInterrupted", "RealtimeLoop",
-           "RealtimeRun", "run_realtime"]
+__all__ = ["FAULT_KINDS", "ON_FAULT", "SATURATION_MARGIN", "SATURATION_TIMEOUT", "FaultEvent",
+           "FaultPolicy", "LoopConfig", "LoopInterrupted", "RealtimeLoop", "RealtimeRun",
+           "run_realtime"]
 
-ON_FAULT = ("hold-last", "retry", "stop")
-#: default saturation monitor: timeout [s] and error growth [mm]
-SATURATION_TIMEOUT = 3.0
-SATURATION_MARGIN = 10.0
 _WATCHDOG_FIRED = "watchdog commanded the safe state"
+#: an attempt: (value, fault kind, detail), kind '' when it succeeded
+_Attempt = tuple[Any, str, str]
 
 
 class RealtimeLoop:
@@ -65,59 +67,36 @@ class RealtimeLoop:
     ----------
     io : IODevice
         ``read()``, ``write(command)``, ``safe_state()``; optional ``start(t0)``, ``y_range``,
-        ``end_stops``.
-    controller : Controller
+        ``end_stops``, ``Ts``, ``clock``.
+    controller : LoopController
         ``step(y, r) -> u``, ``reset()``, ``info``; its ``Ts``, if any, must equal ``Ts``.
     reference : Reference, float or callable
         r(t) [mm]; the controller gets the preview ``r(t_{k+1}) .. r(t_{k+H})``.
-    Ts : float, optional
-        Period [s] (default: ``io.Ts`` or ``controller.Ts``).
-    clock : MonotonicClock or SimulatedClock, optional
-        Default ``io.clock`` if present, else a new :class:`MonotonicClock`.
-    on_fault : {"hold-last", "retry", "stop"}
-        Fault policy (module docs).
-    recover_after : int
-        Consecutive good measurements that clear a fault (``>= 1``).
-    reset_on_recover : bool
-        Reset the controller when it resumes after a fault.
-    budget : float
-        Write deadline as a fraction of the period, in (0, 1].
-    y_range : (float, float), optional
-        Plausible displacement [mm] (default ``io.y_range`` or (-50, 250)).
-    max_rate : float or None
-        Largest plausible speed [mm/s] (default 500; the rig peaks near 160 mm/s); a faster
-        change is a ``"jump"`` fault. None disables it.
-    stuck_samples : int, "auto" or None
-        Bit-identical readings while the valves are driven that make a ``"stuck"`` sensor
-        (``"auto"``, default: 0.5 s worth, at least 8; None disables the test). See
-        :class:`~.monitors.MeasurementCheck`.
-    stuck_command : float
-        Command magnitude that counts as driving the valves [V] (default 1).
-    stuck_motion : float
-        Motion the controller's model must predict for a stuck verdict [mm] (default 1).
-    saturation_timeout : float or None
-        Saturated time after which a growing error is a ``"saturated"`` fault [s] (default 3;
-        None disables it).
-    saturation_margin : float
-        Growth of ``|r - y|`` over that time that makes the fault [mm] (default 10).
-    preview : int, optional
-        Preview length H (default the controller's ``Hp`` / ``horizon``, else 1).
+    clock : Clock, optional
+        :class:`MonotonicClock` or :class:`~.clocks.SimulatedClock`; default ``io.clock`` if
+        present, else a new :class:`MonotonicClock`.
     log : str, path or text file, optional
         JSON-lines log: ``"start"``, one ``"step"`` per period, ``"summary"`` (always).
-    fsync : bool
-        Also ``os.fsync`` every line.
-    watchdog : bool
-        Arm the clock's watchdog for each period.
+    config : LoopConfig, optional
+        All settings at once (then no other keyword); its ``Ts`` must equal ``controller.Ts``.
+    **settings
+        Otherwise the settings one by one, validated by :meth:`LoopConfig.resolve` (which fills
+        the defaults from ``io`` and ``controller``): ``Ts`` [s] (default ``io.Ts`` or
+        ``controller.Ts``); the :class:`FaultPolicy` ``on_fault`` ({"hold-last", "retry",
+        "stop"}), ``recover_after``, ``reset_on_recover``; and the :class:`LoopConfig` fields
+        ``budget``, ``y_range`` [mm], ``max_rate`` [mm/s], ``stuck_samples``,
+        ``stuck_command`` [V], ``stuck_motion`` [mm], ``saturation_timeout`` [s],
+        ``saturation_margin`` [mm], ``preview``, ``fsync``, ``watchdog``.
+
+    Attributes
+    ----------
+    config : LoopConfig
+        The validated settings (``config.policy`` the fault policy); ``Ts`` is ``config.Ts``.
     """
 
-    def __init__(self, io: Any, controller: Any, reference: Any, *, Ts: float | None = None,
-                 clock: Any = None, on_fault: str = "hold-last", recover_after: int = 3,
-                 reset_on_recover: bool = True, budget: float = 1.0,
-                 y_range: tuple[float, float] | None = None, max_rate: float | None = 500.0,
-                 stuck_samples: int | str | None = "auto", stuck_command: float = 1.0,
-                 stuck_motion: float = 1.0, saturation_timeout: float | None = SATURATION_TIMEOUT,
-                 saturation_margin: float = SATURATION_MARGIN, preview: int | None = None,
-                 log: Any = None, fsync: bool = False, watchdog: bool = True) -> None:
+    def __init__(self, io: IODevice, controller: LoopController, reference: Any, *,
+                 clock: Clock | None = None, log: Any = None, config: LoopConfig | None = None,
+                 **settings: Any) -> None:
         from ..references import as_reference
 
         for name in ("read", "write", "safe_state"):
@@ -127,51 +106,22 @@ class RealtimeLoop:
         if not (callable(getattr(controller, "step", None))
                 and callable(getattr(controller, "reset", None))):
             raise ValueError("controller must have step(y, r) and reset()")
+        if config is None:
+            config = LoopConfig.resolve(io, controller, **settings)
+        elif settings:
+            raise ValueError(f"config: give a LoopConfig or the settings {sorted(settings)} "
+                             "as keywords, not both")
+        else:
+            config.check_controller(controller)
         self.io = io
         self.controller = controller
-        for source in (io, controller):    # default Ts: io.Ts, else controller.Ts
-            Ts = getattr(source, "Ts", None) if Ts is None else Ts
-        self.Ts = positive_float("Ts", Ts, "s")
-        cts = getattr(controller, "Ts", None)
-        if cts is not None and not math.isclose(float(cts), self.Ts, rel_tol=1e-9):
-            raise ValueError(f"Ts: the loop runs at {self.Ts:g} s but controller.Ts = "
-                             f"{float(cts):g} s")
+        self.config = config
+        self.policy = config.policy
+        self.Ts = config.Ts
         self.reference = as_reference(reference)
         clk = clock if clock is not None else getattr(io, "clock", None)
-        self.clock: Any = clk if clk is not None else MonotonicClock()
-        if on_fault not in ON_FAULT:
-            raise ValueError(f"on_fault must be one of {ON_FAULT}, got {on_fault!r}")
-        self.on_fault = on_fault
-        self.recover_after = positive_int("recover_after", recover_after)
-        self.reset_on_recover = bool(reset_on_recover)
-        self.budget = finite_float("budget", budget, "-", lo=0.0, hi=1.0, lo_open=True)
-        yr = y_range if y_range is not None else getattr(io, "y_range", DEFAULT_Y_RANGE)
-        try:
-            lo, hi = (float(v) for v in yr)
-        except (TypeError, ValueError):
-            raise ValueError(f"y_range must be (low, high) [mm], got {yr!r}") from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ValueError(f"y_range must be finite with low < high [mm], got {yr!r}")
-        self.y_range = (lo, hi)
-        self.max_rate = None if max_rate is None else positive_float("max_rate", max_rate,
-                                                                     "mm/s")
-        self.stuck_samples: int | None = None
-        if stuck_samples == "auto":
-            self.stuck_samples = default_stuck_samples(self.Ts)
-        elif stuck_samples is not None:
-            self.stuck_samples = positive_int("stuck_samples", stuck_samples, minimum=2)
-        self.stuck_command = finite_float("stuck_command", stuck_command, "V", lo=0.0)
-        self.stuck_motion = finite_float("stuck_motion", stuck_motion, "mm", lo=0.0)
-        self.saturation_timeout = (None if saturation_timeout is None else
-                                   positive_float("saturation_timeout", saturation_timeout, "s"))
-        self.saturation_margin = finite_float("saturation_margin", saturation_margin, "mm", lo=0.0)
-        self.preview = int(preview or preview_length(controller))
-        positive_int("preview", self.preview)
-        self.u_min = float(getattr(controller, "u_min", -10.0))
-        self.u_max = float(getattr(controller, "u_max", 10.0))
+        self.clock: Clock = clk if clk is not None else MonotonicClock()
         self.log = log
-        self.fsync = bool(fsync)
-        self.watchdog = bool(watchdog)
         self._lock = threading.Lock()     # serialises every device call (watchdog included)
         self._pending: int | None = None
         self._wd_fired = -1
@@ -210,11 +160,45 @@ class RealtimeLoop:
             self._log_failed(st, int(rec.get("k", st.k)), err)
 
     def _log_failed(self, st: LoopState, k: int, err: str) -> None:
-        """Record the log's failure in period ``k`` (a fault, and the record's ``log_error``)."""
+        """Record the log's failure in period ``k`` (a fault, and the record's ``log_error``).
+
+        Not a :meth:`_fault`: the log is a record, not a safety input, so the rig stays under
+        control (only ``"stop"`` ends the run).
+        """
         st.faults.append(FaultEvent(k, "log_error", f"log: {err}"))
         st.log_error = st.log_error or err
-        if self.on_fault == "stop" and not st.stopped:
+        if self.policy.stops and not st.stopped:
             st.stopped, st.stop_reason = True, "log_error"
+
+    def _fault(self, st: LoopState, p: PeriodRecord | None, kind: str, detail: str) -> None:
+        """Enter the fault state: period ``p`` (None: periods slept through) faulted by ``kind``.
+
+        The loop holds the safe state until ``recover_after`` good measurements; under
+        ``"stop"`` the first fault ends the run (its reason the fault's kind). A period keeps
+        its first fault.
+        """
+        if p is not None and not p.kind:
+            p.kind, p.detail = kind, detail
+        st.faulted, st.good_run = True, 0
+        if self.policy.stops and not st.stopped:
+            st.stopped, st.stop_reason = True, kind
+
+    def _retry(self, st: LoopState, p: PeriodRecord, first: _Attempt,
+               again: Callable[[], _Attempt]) -> _Attempt:
+        """Under ``"retry"``, a failed attempt is made once more while the period has time.
+
+        The safe state is commanded before the second attempt; if that one succeeds, the first
+        failure is recorded as a retried fault and the second attempt's value returned.
+        """
+        value, kind, detail = first
+        if kind and self.policy.retries and self.clock.now() < p.write_by:
+            self._safe()
+            value2, kind2, _ = again()
+            if not kind2:
+                st.faults.append(FaultEvent(p.k, kind, detail, 0, retried=True))
+                p.retried = True
+                return value2, "", ""
+        return value, kind, detail
 
     # -- the loop ------------------------------------------------------------------------------
     def run(self, n_steps: int | None = None, duration: float | None = None) -> RealtimeRun:
@@ -235,7 +219,7 @@ class RealtimeLoop:
         else:
             n = positive_int("n_steps", n_steps)
         n = max(n, 1)
-        log = RunLog(self.log, self.fsync)
+        log = RunLog(self.log, self.config.fsync)
         st = LoopState(n, self.clock.now() + min(self.Ts, 0.002))
         stops = self._stops = StopSignals().install()
         try:
@@ -274,21 +258,14 @@ class RealtimeLoop:
             st.log_lines_lost = log.lost
 
     def _begin(self, st: LoopState, log: RunLog) -> None:
-        st.config = {"Ts": self.Ts, "n_steps": st.n, "on_fault": self.on_fault,
-                     "recover_after": self.recover_after, "reset_on_recover": self.reset_on_recover,
-                     "budget": self.budget, "y_range": list(self.y_range),
-                     "max_rate": self.max_rate, "stuck_samples": self.stuck_samples,
-                     "saturation_timeout": self.saturation_timeout, "preview": self.preview,
+        st.config = {"Ts": self.Ts, "n_steps": st.n, **self.config.record(),
                      "controller": type(self.controller).__name__,
                      "clock": type(self.clock).__name__}
         self._emit(st, log, {"type": "start", **st.config})
         self.controller.reset()
-        self._check = MeasurementCheck(
-            self.Ts, self.y_range, self.max_rate, self.stuck_samples, self.stuck_command,
-            self.stuck_motion, getattr(self.io, "end_stops", None), motion_arx(self.controller))
-        self._sat = (None if self.saturation_timeout is None else
-                     SaturationMonitor(self.Ts, self.saturation_timeout, self.saturation_margin,
-                                       self.u_min, self.u_max))
+        self._check = self.config.measurement_check(getattr(self.io, "end_stops", None),
+                                                    motion_arx(self.controller))
+        self._sat = self.config.saturation_monitor()
         self._pending, self._wd_fired = None, -1
         st.t0 = self.clock.now() + min(self.Ts, 0.002)
         start = getattr(self.io, "start", None)
@@ -310,17 +287,16 @@ class RealtimeLoop:
             self._slept_through(st, behind, wake, log)
             if st.k >= st.n or st.stopped:
                 return
-        p = PeriodRecord(st.k, st.t0 + st.k * Ts, wake, st.t0 + (st.k + self.budget) * Ts)
-        if self.watchdog:
+        p = PeriodRecord(st.k, st.t0 + st.k * Ts, wake,
+                         st.t0 + (st.k + self.config.budget) * Ts)
+        if self.config.watchdog:
             with self._lock:
                 self._pending = p.k
-            clock.arm(p.write_by, lambda k=p.k: self._watchdog_fire(k))
+            clock.arm(p.write_by, functools.partial(self._watchdog_fire, p.k))
         self._sense(st, p)
         self._decide(st, p)
         self._act(st, p)
         self._log_period(st, p, log)
-        if p.kind and self.on_fault == "stop":
-            st.stopped, st.stop_reason = True, p.kind
         st.k += 1
 
     def _slept_through(self, st: LoopState, behind: int, wake: float, log: RunLog) -> None:
@@ -330,98 +306,94 @@ class RealtimeLoop:
         fault; the device's own deadline put it in the safe state.
         """
         last = min(behind, st.n)
+        self._fault(st, None, "overrun", "")
         for j in range(st.k, last):
             line = st.skip(j, self.Ts, wake - (st.t0 + j * self.Ts))
             self._check.applied(0.0)
             self._emit(st, log, line)
         st.skipped += last - st.k
-        st.faulted, st.good_run = True, 0
-        if self.on_fault == "stop" and last > st.k:
-            st.stopped, st.stop_reason = True, "overrun"
         if self._sat is not None:
             self._sat.reset()
         st.k = last
 
     def _sense(self, st: LoopState, p: PeriodRecord) -> None:
         """Read and check the measurement (with one re-read under ``"retry"``)."""
-        m, y, kind, detail = self._sample(st, p.k)
-        if kind and self.on_fault == "retry" and self.clock.now() < p.write_by:
-            self._safe()
-            m2, y2, kind2, detail2 = self._sample(st, p.k)
-            if not kind2:
-                st.faults.append(FaultEvent(p.k, kind, detail, 0, retried=True))
-                m, y, kind, detail, p.retried = m2, y2, "", "", True
+        def sample() -> _Attempt:
+            return self._sample(st, p.k)
+
+        (m, y), kind, detail = self._retry(st, p, sample(), sample)
         self._check.accept(y, p.k, getattr(m, "t", None), kind)
         p.y = y
-        if kind and not p.kind:
-            p.kind, p.detail = kind, detail
+        if kind:
+            self._fault(st, p, kind, detail)
 
-    def _sample(self, st: LoopState, k: int) -> tuple[Any, float, str, str]:
-        """Read and check period ``k``'s sample: ``(m, y [mm], fault kind, detail)``."""
+    def _sample(self, st: LoopState, k: int) -> _Attempt:
+        """Read and check period ``k``'s sample: ``((m, y [mm]), fault kind, detail)``."""
         try:
             m = self._io("read")
         except StaleMeasurement as exc:
-            return None, math.nan, "stale", f"{type(exc).__name__}: {exc}"
+            return (None, math.nan), "stale", f"{type(exc).__name__}: {exc}"
         except Exception as exc:
-            return None, math.nan, "read_error", f"{type(exc).__name__}: {exc}"
+            return (None, math.nan), "read_error", f"{type(exc).__name__}: {exc}"
         origin = getattr(self.io, "sample_time_origin", None)
-        return (m, *self._check.check(m, k, sample_period(origin, m, st.t0, self.Ts)))
+        y, kind, detail = self._check.check(m, k, sample_period(origin, m, st.t0, self.Ts))
+        return (m, y), kind, detail
+
+    def _late(self, p: PeriodRecord, what: str, t: float) -> str:
+        return (f"{what} {t - p.deadline:.6f} s after the deadline, budget "
+                f"{self.config.budget * self.Ts:.6f} s")
 
     def _decide(self, st: LoopState, p: PeriodRecord) -> None:
-        """Fault bookkeeping and recovery; the controller's command when not faulted."""
+        """Recovery; the controller's command when not faulted (too late: an overrun)."""
         self._recover(st, p)
         if st.faulted or p.kind:
             return
         kind, detail = self._command(st, p)
         if kind:
-            p.kind, p.detail = kind, detail
-            st.faulted, st.good_run = True, 0
+            self._fault(st, p, kind, detail)
         elif self.clock.now() > p.write_by:
-            p.kind = "overrun"
-            p.detail = (f"command ready {self.clock.now() - p.deadline:.6f} s after the "
-                        f"deadline, budget {self.budget * self.Ts:.6f} s")
-            st.faulted, st.good_run = True, 0
+            self._fault(st, p, "overrun", self._late(p, "command ready", self.clock.now()))
 
     def _recover(self, st: LoopState, p: PeriodRecord) -> None:
         """Count good measurements while faulted; after ``recover_after``, resume control."""
-        if p.kind:
-            st.faulted, st.good_run = True, 0
-        elif st.faulted:
-            st.good_run += 1
-            if st.good_run == 1:
-                st.first_good = p.k
-            if st.good_run >= self.recover_after:
-                if self.reset_on_recover:
-                    try:
-                        self.controller.reset()
-                    except Exception as exc:
-                        p.kind = "controller_exception"
-                        p.detail = f"reset(): {type(exc).__name__}: {exc}"
-                if not p.kind:
-                    st.faulted = False
-                    st.recoveries.append((st.first_good, p.k))
-            else:
-                p.state = "recover"
+        if p.kind or not st.faulted:
+            return
+        st.good_run += 1
+        if st.good_run == 1:
+            st.first_good = p.k
+        if st.good_run < self.policy.recover_after:
+            p.state = "recover"
+            return
+        if self.policy.reset_on_recover:
+            try:
+                self.controller.reset()
+            except Exception as exc:
+                # still faulted, the good run kept: the next good sample tries the reset again
+                p.kind = "controller_exception"
+                p.detail = f"reset(): {type(exc).__name__}: {exc}"
+                return
+        st.faulted = False
+        st.recoveries.append((st.first_good, p.k))
 
     def _command(self, st: LoopState, p: PeriodRecord) -> tuple[str, str]:
         """Preview, controller (once more on "retry"), saturation: set p.u; (kind, detail)."""
-        r, kind, detail = preview(self.reference, p.k, self.preview, self.Ts)
+        cfg = self.config
+        r, kind, detail = preview(self.reference, p.k, cfg.preview, self.Ts)
         if kind:
             return kind, detail
-        u, kind, detail = control_step(self.controller, p.y, r, self.u_min, self.u_max)
-        if kind and self.on_fault == "retry" and self.clock.now() < p.write_by:
-            self._safe()
+
+        def again() -> _Attempt:
             try:
                 self.controller.reset()
-                u2, kind2, _ = control_step(self.controller, p.y, r, self.u_min, self.u_max)
+                return control_step(self.controller, p.y, r, cfg.u_min, cfg.u_max)
             except Exception:
-                u2, kind2 = None, "controller_exception"
-            if not kind2:
-                st.faults.append(FaultEvent(p.k, kind, detail, 0, retried=True))
-                u, kind, detail, p.retried = u2, "", "", True
+                return None, "controller_exception", ""
+
+        u, kind, detail = self._retry(
+            st, p, control_step(self.controller, p.y, r, cfg.u_min, cfg.u_max), again)
         p.u = u
         if not kind and self._sat is not None:
-            cv = command_value(u, self.u_min, self.u_max)
+            cv = command_value(u, cfg.u_min, cfg.u_max)
             if not isinstance(cv, str):
                 msg = self._sat.update(cv[0], st.r_now - p.y)
                 if msg:
@@ -443,16 +415,12 @@ class RealtimeLoop:
                 try:
                     self._io("write", p.u)
                 except Exception as exc:
-                    p.kind, p.detail = "write_error", f"{type(exc).__name__}: {exc}"
-                    st.faulted, st.good_run = True, 0
+                    self._fault(st, p, "write_error", f"{type(exc).__name__}: {exc}")
                     err = self._safe()
                 else:
                     done = self.clock.now()
                     if done > p.write_by:     # the write itself returned too late
-                        p.kind = "overrun"
-                        p.detail = (f"write returned {done - p.deadline:.6f} s after the "
-                                    f"deadline, budget {self.budget * self.Ts:.6f} s")
-                        st.faulted, st.good_run = True, 0
+                        self._fault(st, p, "overrun", self._late(p, "write returned", done))
                         err = self._safe()
         if err:
             p.detail += f"; safe_state() failed: {err}"
@@ -463,15 +431,15 @@ class RealtimeLoop:
                 st.faults.append(FaultEvent(p.k, "overrun", _WATCHDOG_FIRED, 1))
             st.faults.append(FaultEvent(p.k, p.kind, p.detail, safe_after))
         elif fired:  # the command was ready in time only by the watchdog's clock
-            p.state, p.kind = "fault", "overrun"
+            self._fault(st, p, "overrun", "")
+            p.state = "fault"
             st.faults.append(FaultEvent(p.k, "overrun", _WATCHDOG_FIRED, 1))
-            st.faulted, st.good_run = True, 0
         elif p.retried:
             p.state = "retried"
 
     def _log_period(self, st: LoopState, p: PeriodRecord, log: RunLog) -> None:
         done = self.clock.now()
-        v, mode = p.applied(self.u_min, self.u_max)
+        v, mode = p.applied(self.config.u_min, self.config.u_max)
         self._check.applied(v)
         if p.state not in ("run", "retried") and self._sat is not None:
             self._sat.reset()
@@ -480,8 +448,8 @@ class RealtimeLoop:
         self._emit(st, log, st.executed(p, self.Ts, done, v, mode, status))
 
 
-def run_realtime(plant: Any, controller: Any, reference: Any, n_steps: int, *,
-                 clock: Any = None, seed: int | None = None, **kwargs: Any) -> RealtimeRun:
+def run_realtime(plant: Any, controller: LoopController, reference: Any, n_steps: int, *,
+                 clock: Clock | None = None, seed: int | None = None, **kwargs: Any) -> RealtimeRun:
     """Wrap ``plant`` in :class:`~.devices.RigIO` and run a :class:`RealtimeLoop` (a convenience).
 
     ``clock``: default a :class:`MonotonicClock` (wall clock); a :class:`~.clocks.SimulatedClock`
