@@ -131,7 +131,7 @@ def test_boucwen_jump_gate_and_state_estimate_match(tmp_path):
         assert py.info.status == c.info.status
         if py.info.status == "ok":
             assert c_cost(c) == py.info.extra["cost"]
-    assert py._jump_gate.rejected > 0
+    assert py.jump_gate.rejected > 0
 
 
 @needs_cc
@@ -156,11 +156,15 @@ def test_predictive_reset_and_first_step_at_rest(tmp_path):
         c.step(10.0, math.inf)
 
 
-def test_the_c_search_uses_pythons_pruning_slack():
-    from mpc_muscle.codegen.emitters import onoff_multi, onoff_predictive
+def test_the_c_search_uses_pythons_pruning_slack(tmp_path):
+    from mpc_muscle.codegen.cwriter import c_double
     from mpc_muscle.controllers.onoff import search
 
-    assert onoff_predictive.PRUNE_RTOL == onoff_multi.PRUNE_RTOL == search._PRUNE_RTOL
+    # the slack is read from the controller's plan, which holds the search's own
+    for ctrl in (mm.PredictiveOnOff(G4, 9, method="bnb"), mm.PredictiveOnOff(G3, 5, method="bnb")):
+        assert ctrl.search_plan.prune_rtol == search._PRUNE_RTOL
+        src = mm.codegen.export(ctrl, tmp_path, name="slack").sources[0].read_text()
+        assert c_double(search._PRUNE_RTOL) in src
 
 
 def test_horizon_beyond_the_export_limit_is_refused(tmp_path):

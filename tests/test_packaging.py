@@ -29,6 +29,7 @@ def test_wheel_contains_catalogue(wheel):
     names = zipfile.ZipFile(wheel).namelist()
     assert "mpc_muscle/models/thesis-g3.toml" in names
     assert "mpc_muscle/py.typed" in names
+    assert "mpc_muscle/codegen/templates/common.h.jinja" in names   # the C export renders them
     assert "mpc_muscle/studies/table_5_2_pi_vs_mpc.py" in names  # `mpc-muscle study` needs them
 
 

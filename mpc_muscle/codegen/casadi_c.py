@@ -16,7 +16,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["CasadiSource", "casadi_source"]
+__all__ = ["PREFIX_MARK", "CasadiSource", "casadi_source"]
+
+#: the prefix CasADi writes the symbols with when none is given; a template puts the export's
+#: own prefix in with :meth:`CasadiSource.text_for` (CasADi generates once, the export renders
+#: twice: for the clash check and for the files)
+PREFIX_MARK = "zqxCASADIzqx"
 
 _SIGNATURE = re.compile(r"^(?P<head>(?:static |CASADI_SYMBOL_EXPORT )?\w[\w ]*\**\s*"
                         r"(?P<fname>\w+)\((?P<params>[^)]*)\)\s*\{)\s*$")
@@ -24,7 +29,11 @@ _SIGNATURE = re.compile(r"^(?P<head>(?:static |CASADI_SYMBOL_EXPORT )?\w[\w ]*\*
 
 @dataclass(frozen=True)
 class CasadiSource:
-    """A CasADi function as C: ``text`` (no header needed), its entry name and work sizes."""
+    """A CasADi function as C: ``text`` (no header needed), its entry name and work sizes.
+
+    ``text`` and ``name`` are written with ``prefix``; :meth:`text_for` / :meth:`name_for`
+    give them for another prefix (in a template: ``{{ cs.text_for(P) }}``).
+    """
 
     text: str
     name: str
@@ -32,6 +41,15 @@ class CasadiSource:
     sz_res: int
     sz_iw: int
     sz_w: int
+    prefix: str = PREFIX_MARK
+
+    def text_for(self, prefix: str) -> str:
+        """Return :attr:`text` with the symbols prefixed by ``prefix``."""
+        return self.text.replace(self.prefix, prefix)
+
+    def name_for(self, prefix: str) -> str:
+        """Return the entry point's name for the prefix ``prefix``."""
+        return self.name.replace(self.prefix, prefix)
 
 
 def _mark_unused(text: str) -> str:
@@ -57,7 +75,7 @@ def _mark_unused(text: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def casadi_source(fn: Any, prefix: str) -> CasadiSource:
+def casadi_source(fn: Any, prefix: str = PREFIX_MARK) -> CasadiSource:
     """C source of the CasADi Function ``fn``, its symbols prefixed by ``prefix``.
 
     The function is renamed ``{prefix}_{fn.name()}``; internal helpers are ``static``.
@@ -76,4 +94,4 @@ def casadi_source(fn: Any, prefix: str) -> CasadiSource:
         cg.generate(str(Path(d)) + "/")
         text = (Path(d) / f"{name}.c").read_text()
     return CasadiSource(_mark_unused(text), name, int(g.sz_arg()), int(g.sz_res()),
-                        int(g.sz_iw()), int(g.sz_w()))
+                        int(g.sz_iw()), int(g.sz_w()), prefix)

@@ -24,6 +24,7 @@ from typing import Any
 import jinja2
 
 from ..controllers.base import MAX_MEASUREMENT, MAX_REFERENCE
+from ..estimation.outliers import MAD_TO_STD
 from .cwriter import MODE_CODES, STATUS_CODES, c_array, c_double
 
 __all__ = ["environment", "render"]
@@ -55,7 +56,7 @@ def environment() -> jinja2.Environment:
     )
     env.filters.update(d=c_double, c_array=_c_array, g=_g)
     env.globals.update(MAX_MEASUREMENT=MAX_MEASUREMENT, MAX_REFERENCE=MAX_REFERENCE,
-                       STATUS_CODES=STATUS_CODES, MODE_CODES=MODE_CODES)
+                       STATUS_CODES=STATUS_CODES, MODE_CODES=MODE_CODES, MAD_TO_STD=MAD_TO_STD)
     return env
 
 

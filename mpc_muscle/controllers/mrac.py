@@ -13,6 +13,7 @@ component for the G2 structure of Eq. 5.3) zero, then ``a(k) = lambda`` with
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -23,6 +24,43 @@ from ..dynamics.arx import ARX, ARXHistory
 from ..estimation.outliers import InnovationGate
 from ..exceptions import ModelError
 from .base import Controller, StepInfo, measurement_value, reference_preview
+
+__all__ = ["MRAC", "MRACLaw"]
+
+
+@dataclass(frozen=True)
+class MRACLaw:
+    """The settings of an :class:`MRAC` law, frozen: what its step and its C export use.
+
+    Attributes
+    ----------
+    lam : float
+        The alternative gain of the a(k) rule (Eq. 5.8).
+    min_gain : float
+        ``|b_1|`` below it [mm/V] counts as zero (a(k) rule; never divided by).
+    b1_min : float
+        Projection: ``b1_sign * b_1 >= b1_min`` [mm/V].
+    b1_sign : float
+        Sign of the nominal ``b_1`` (+1.0 or -1.0).
+    ib : int
+        Index of ``b_1`` in theta (``na``).
+    ref_pole : float
+        Pole of the first-order reference model (0: the reference itself).
+    u_min, u_max : float
+        Command bounds [V].
+    adapt : bool
+        False freezes theta.
+    """
+
+    lam: float
+    min_gain: float
+    b1_min: float
+    b1_sign: float
+    ib: int
+    ref_pole: float
+    u_min: float
+    u_max: float
+    adapt: bool
 
 
 class MRAC(Controller):
@@ -77,25 +115,26 @@ class MRAC(Controller):
         self.model = model
         self.Ts = model.Ts
         self.eps = finite_float("eps", eps, "-", lo=0.0, hi=1.0, lo_open=True, hi_open=True)
-        self.lam = finite_float("lam", lam, "-", lo=self.eps, hi=2.0 - self.eps,
-                                lo_open=True, hi_open=True)
-        if self.lam == 1.0:
+        lam = finite_float("lam", lam, "-", lo=self.eps, hi=2.0 - self.eps,
+                           lo_open=True, hi_open=True)
+        if lam == 1.0:
             raise ValueError("lam must differ from 1 (Eq. 5.8 a(k) rule), got 1.0")
-        self.min_gain = finite_float("min_gain", min_gain, "mm/V", lo=0.0, lo_open=True)
-        self.ref_pole = finite_float("ref_pole", ref_pole, "-", lo=0.0, hi=1.0, hi_open=True)
+        min_gain = finite_float("min_gain", min_gain, "mm/V", lo=0.0, lo_open=True)
+        ref_pole = finite_float("ref_pole", ref_pole, "-", lo=0.0, hi=1.0, hi_open=True)
         self.u_min, self.u_max = model_input_bounds(model, u_min, u_max)
-        if abs(model.theta[model.na]) < self.min_gain:
+        if abs(model.theta[model.na]) < min_gain:
             raise ModelError(f"model: initial input gain b_1 = {model.theta[model.na]:g} mm/V "
-                             f"is below min_gain = {self.min_gain:g}")
-        self.adapt = bool(adapt)
-        self._ib = model.na  # index of the input gain b_1 in theta
-        b10 = float(model.theta[self._ib])
-        self._b1_sign = math.copysign(1.0, b10)
-        self.b1_min = (max(self.min_gain, 0.1 * abs(b10)) if b1_min is None
-                       else finite_float("b1_min", b1_min, "mm/V", lo=0.0))
-        if self.b1_min > abs(b10):
+                             f"is below min_gain = {min_gain:g}")
+        ib = model.na  # index of the input gain b_1 in theta
+        b10 = float(model.theta[ib])
+        b1_min = (max(min_gain, 0.1 * abs(b10)) if b1_min is None
+                  else finite_float("b1_min", b1_min, "mm/V", lo=0.0))
+        if b1_min > abs(b10):
             raise ValueError(f"b1_min must be <= the nominal |b_1| = {abs(b10):g} mm/V, "
-                             f"got {self.b1_min:g}")
+                             f"got {b1_min:g}")
+        self.law = MRACLaw(lam=lam, min_gain=min_gain, b1_min=b1_min,
+                           b1_sign=math.copysign(1.0, b10), ib=ib, ref_pole=ref_pole,
+                           u_min=self.u_min, u_max=self.u_max, adapt=bool(adapt))
         if isinstance(innovation_gate, str):
             innovation_gate = InnovationGate(k=6.0, floor=1.0)
         if innovation_gate is not None and not isinstance(innovation_gate, InnovationGate):
@@ -103,6 +142,31 @@ class MRAC(Controller):
                              f"{innovation_gate!r}")
         self.innovation_gate = innovation_gate
         self.reset()
+
+    @property
+    def lam(self) -> float:
+        """The alternative gain of the a(k) rule."""
+        return self.law.lam
+
+    @property
+    def min_gain(self) -> float:
+        """``|b_1|`` below it [mm/V] counts as zero."""
+        return self.law.min_gain
+
+    @property
+    def b1_min(self) -> float:
+        """Smallest magnitude of the projected ``b_1`` [mm/V]."""
+        return self.law.b1_min
+
+    @property
+    def ref_pole(self) -> float:
+        """Pole of the reference model."""
+        return self.law.ref_pole
+
+    @property
+    def adapt(self) -> bool:
+        """False: theta is frozen."""
+        return self.law.adapt
 
     def reset(self) -> None:
         """Forget all history and return the parameters to the nominal model's.
@@ -139,26 +203,28 @@ class MRAC(Controller):
         e = yk - dot(phl, self.theta.tolist())
         gate = self.innovation_gate
         outlier = gate is not None and math.isfinite(e) and not gate.accept(e)
-        if self.adapt and not outlier:
+        law = self.law
+        ib = law.ib
+        if law.adapt and not outlier:
             gain = phi / (1.0 + dot(phl, phl))
             a_k = 1.0
             cand = self.theta + gain * e
-            if abs(cand[self._ib]) < self.min_gain:    # a(k) rule of Eq. 5.8
-                a_k = self.lam
-                cand = self.theta + self.lam * gain * e
-                if abs(cand[self._ib]) < self.min_gain:  # both zero: keep the estimate
+            if abs(cand[ib]) < law.min_gain:            # a(k) rule of Eq. 5.8
+                a_k = law.lam
+                cand = self.theta + law.lam * gain * e
+                if abs(cand[ib]) < law.min_gain:        # both zero: keep the estimate
                     a_k = 0.0
                     cand = self.theta
-            ib, s = self._ib, self._b1_sign
-            if s * cand[ib] < self.b1_min:              # projection: sign and size of b_1
+            s = law.b1_sign
+            if s * cand[ib] < law.b1_min:               # projection: sign and size of b_1
                 cand = cand.copy()
-                cand[ib] = s * self.b1_min
+                cand[ib] = s * law.b1_min
             if np.all(np.isfinite(cand)):
                 self.theta = cand
         # reference model
         if self._l_star is None:
             self._l_star = yk + m.y_op
-        l_star = self.ref_pole * self._l_star + (1.0 - self.ref_pole) * ref
+        l_star = law.ref_pole * self._l_star + (1.0 - law.ref_pole) * ref
         self._l_star = l_star
         # shift the history to time k, then solve phi(k)^T theta = l*(k+1) for u(k) (Eq. 5.9)
         hist.push(yk, self._u1)
@@ -167,9 +233,9 @@ class MRAC(Controller):
         na = m.na
         rest = sum(th[i] * x[i] for i in range(na))
         rest += sum(th[na + j] * x[na + j - 1] for j in range(1, m.nb))
-        b1 = float(th[self._ib])
+        b1 = float(th[ib])
         target = l_star - m.y_op
-        if abs(b1) >= self.min_gain:
+        if abs(b1) >= law.min_gain:
             u_dev = (target - rest) / b1
         else:  # never divide by ~0: push in the direction that reduces the error
             u_dev = math.copysign(math.inf, (target - rest) * (b1 if b1 != 0 else 1.0))

@@ -31,6 +31,7 @@ from ..base import (
     reference_preview,
 )
 from .modes import I_KEEP, KEEP_MODELS, MODE_ORDER
+from .plan import AUTO_BNB_FROM, AUTO_ENUMERATE_UP_TO, SearchPlan, auto_rule
 from .predictors import HybridPredictor, LinearPredictor, ModePredictor
 from .search import SequenceSearch, decode
 
@@ -49,11 +50,6 @@ MAX_HORIZON = {"enumerate": 13, "bnb": 16, "auto": 16}
 #: 0.86 s and 512 MB at P = 16 for the hybrid.
 MAX_HORIZON_LINEAR = 13
 MAX_HORIZON_HYBRID = 12
-#: ``method="auto"``: horizons up to this use the enumeration (faster while tracking) ...
-AUTO_ENUMERATE_UP_TO = 7
-#: ... and from this on branch-and-bound always; in between (first-order models) branch-and-bound
-#: only when the reference is out of reach at the root (then it resolves in one node).
-AUTO_BNB_FROM = 11
 #: Largest cost bound accepted when the controller is built [mm^2]: every cost stays finite
 COST_LIMIT = 1e300
 #: Samples in a row with the hybrid's w estimate held at its Bouc-Wen bound that make a
@@ -163,8 +159,12 @@ class PredictiveOnOff(Controller):
         self.Ts = model.Ts
         self._arx = model.arx if isinstance(model, HysteresisARX) else model
         self.nx = model.nx
-        self._searcher = SequenceSearch(self._pred, self.horizon, self.switch_penalty,
-                                        self.supply_penalty)
+        self._searcher = s = SequenceSearch(self._pred, self.horizon, self.switch_penalty,
+                                            self.supply_penalty)
+        self._plan = SearchPlan(self.horizon, method,
+                                auto_rule(method, self.horizon, self._hybrid, self.nx),
+                                s.enum_blocks, s.bnb_blocks, s.penalty, s.compiled_first_order,
+                                s.prune_rtol)
         self._box = self._state_box(model)
         self._l_max = float(self._box[0])
         self.cost_bound = self._checked_cost_bound(self._pred, self._box, "horizon")
@@ -239,6 +239,21 @@ class PredictiveOnOff(Controller):
         return self._x.copy()
 
     @property
+    def search_plan(self) -> SearchPlan:
+        """The frozen plan of the exact search every step runs (:class:`~.plan.SearchPlan`)."""
+        return self._plan
+
+    @property
+    def arx(self) -> ARX:
+        """The ARX model (the hybrid's ARX part): operating point, orders."""
+        return self._arx
+
+    @property
+    def jump_gate(self) -> InnovationGate:
+        """The jump test of the measured change that drives the hybrid's w (Eq. 5.58)."""
+        return self._jump_gate
+
+    @property
     def predictor(self) -> ModePredictor:
         """The prediction model of the three modes.
 
@@ -257,14 +272,10 @@ class PredictiveOnOff(Controller):
         return MAX_HORIZON[method], "a first-order ARX model"
 
     def _method_for(self, x: NDArray[np.float64], r: NDArray[np.float64]) -> str:
-        """Return the exact method that is faster for this step (``method="auto"``, see above)."""
-        if self.method != "auto":
-            return self.method
-        P = self.horizon
-        if P <= AUTO_ENUMERATE_UP_TO or self._hybrid:
-            return "enumerate"
-        if P >= AUTO_BNB_FROM or self.nx > 1:
-            return "bnb"
+        """Return the exact method of this step (:attr:`search_plan`'s rule, see above)."""
+        rule = self._plan.rule
+        if rule != "reach":
+            return rule
         # first-order: saturated (the bound is attained at the root) -> one node
         _, comp = self._pred.reach(x.reshape(1, self.nx), r)
         return "bnb" if comp is not None and comp[0] >= 0 else "enumerate"

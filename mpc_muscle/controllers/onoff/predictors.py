@@ -177,6 +177,16 @@ class LinearPredictor:
         return self._reach is not None
 
     @property
+    def reach_form(self) -> tuple[Any, ...] | None:
+        """The closed form of the reachable interval (first-order models), or None.
+
+        ``("hold", a, U, L)`` (Keep holds; Supply and Discharge share the pole ``a``, their
+        fixed points ``U`` > ``L`` [mm]), ``("affine", a, U, L)`` (all three modes share ``a``)
+        or ``("iterate",)`` (increasing maps, iterated); :meth:`reach` evaluates it.
+        """
+        return self._reach
+
+    @property
     def first_order_maps(self) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """``(p, q)``, shape ``(3,)`` each (read-only), of ``l' = p_m l + q_m``, or None.
 

@@ -101,6 +101,33 @@ class SequenceSearch:
         """The prediction model searched over."""
         return self._pred
 
+    @property
+    def enum_blocks(self) -> tuple[int, ...]:
+        """Levels per block of :meth:`solve_enumerate` (sum P)."""
+        return tuple(self._enum_blocks)
+
+    @property
+    def bnb_blocks(self) -> tuple[int, ...]:
+        """Levels per block of :meth:`solve_bnb` (sum P)."""
+        return tuple(self._blocks)
+
+    @property
+    def penalty(self) -> NDArray[np.float64] | None:
+        """``penalty[prev, m]`` [mm^2], shape ``(3, 3)`` (a read-only copy), or None."""
+        if self._pen is None:
+            return None
+        pen = self._pen.copy()
+        pen.setflags(write=False)
+        return pen
+
+    @property
+    def compiled_first_order(self) -> bool:
+        """:meth:`solve_bnb` runs the compiled first-order search (``bnb_first_order``)."""
+        return bool(self._fo)
+
+    #: relative slack of the pruning test
+    prune_rtol = _PRUNE_RTOL
+
     def _affine_tables(self, L: int) -> tuple[NDArray[np.float64], ...]:
         t = self._pred.tables(L)
         if t is None:
