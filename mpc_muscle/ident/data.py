@@ -6,7 +6,8 @@ layer never imports the simulation) exactly as its saved CSV holds them.
 :func:`read_csv_table` reads the columns of a text log: the delimiter is detected (tab,
 ``;``, ``,``, ``|``, else whitespace; a decimal comma with ``;`` or tab), units come from the
 header (``t [ms];u [V];l [mm]``), lines starting with ``#`` or ``%`` are comments, and the rig
-settings come from the run's ``.json`` beside the CSV when there is one (the CSV read is the
+settings come from the leading ``# load_kg = 3.5`` lines (:mod:`~mpc_muscle.ident.header`) and
+from the run's ``.json`` beside the CSV when there is one (the CSV read is the
 one that JSON commits, see :func:`mpc_muscle._io.save_pair`). The text may be UTF-8, Latin-1,
 UTF-16 or UTF-32 (Excel's "Unicode text"); only regular files are read (a FIFO or a device is
 refused, never waited on), in time and memory linear in the file's size. :func:`load_csv` gives
@@ -33,6 +34,7 @@ from numpy.typing import NDArray
 
 from .._io import committed_csv, folder_lock, read_regular
 from ..exceptions import IdentificationError
+from .header import merge_header
 from .logs import ALIASES, CHANNELS, LogTable, file_error, read_table, split_header
 
 __all__ = ["INPUT_NAMES", "OUTPUT_NAMES", "TIME_NAMES", "IdentData", "load_csv",
@@ -72,6 +74,7 @@ class IdentData:
     t: NDArray[np.float64] | None = None
     source: str = ""
     columns: dict[str, str] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)   # rig settings, as Log.meta
 
 
 def _split_ws(line: str) -> list[str]:
@@ -328,6 +331,7 @@ def read_csv_table(path: str | os.PathLike[str]) -> LogTable:
     raw, meta, Ts = _read_with_meta(p)
     text = _decode(p, raw)
     del raw                                      # the text is all that is needed now
+    meta, Ts = merge_header(text, str(p), meta, Ts)   # '# load_kg = 3.5' (ident.header)
     head, comment, rest = _content(text)
     if not head:
         raise IdentificationError(f"log {str(p)!r}: no data")
@@ -447,4 +451,5 @@ def load_csv(path: str | os.PathLike[str], *, input: str | None = None,
                      Ts=float(log.Ts), input_name=iu, output_name=iy,
                      input_unit=log.units[in_ch], output_unit=log.units["displacement"],
                      t=log.t if "t" in log.columns else None, source=table.source,
-                     columns={n: table.unit_of(n, units) for n in table.headers})
+                     columns={n: table.unit_of(n, units) for n in table.headers},
+                     meta=dict(log.meta))
