@@ -34,7 +34,9 @@ NOMINAL_Y_OP = 95.0
 #: relay thresholds r -/+ RELAY_BAND [mm]; the thesis gives no value (assumption, section 5.8)
 RELAY_BAND = 2.0
 
-#: kind -> (constructor keywords it accepts, needs a model, valves)
+#: kind -> (constructor keywords it accepts, needs a model, valves); typed here so that the
+#: cheap checks import no controller, held equal to the constructors' signatures by
+#: tests/test_configs.py
 KINDS: dict[str, tuple[frozenset[str], bool, str]] = {
     "pi": (frozenset({"kp", "ki", "u_min", "u_max", "anti_windup"}), False, "proportional"),
     "mrac": (frozenset({"lam", "eps", "min_gain", "ref_pole", "u_min", "u_max", "adapt",

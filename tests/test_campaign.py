@@ -104,3 +104,22 @@ def test_figures_do_not_depend_on_the_worker_processes():
         fig.pop("campaign_wall_time_s", None)
         fig["rls"].pop("wall_time_s")
     assert one == two
+
+
+def test_campaign_controllers_take_the_thesis_settings_from_configs():
+    # issue 25 item 5: the thesis PI gains and MPC settings were typed again in the campaign
+    import re
+
+    from conftest import REPO
+
+    from mpc_muscle.campaign import SOLVER_FAILURE
+    from mpc_muscle.configs import THESIS
+
+    for name, conf in (("MPC-osqp", THESIS["MPC"]), ("AMPC", THESIS["AMPC"])):
+        ctrl = SOLVER_FAILURE[name]()
+        assert (ctrl.Hp, ctrl.Hu) == (conf.settings["Hp"], conf.settings["Hp"])
+        assert ctrl.solver_settings == {"max_iter": 1}
+    typed = [f"{f.name}: {m.group(0)}" for f in sorted((REPO / "mpc_muscle" / "campaign")
+                                                        .glob("*.py"))
+             for m in re.finditer(r"\b(kp|ki|Hp|Hu|Q|R)\s*=\s*[\d.]+", f.read_text())]
+    assert not typed, typed

@@ -44,7 +44,6 @@ import numpy as np
 
 from .._validate import positive_int
 from ..configs import THESIS, ControllerConfig, nominal
-from ..controllers import PI, AdaptiveMPC
 from ..experiments import thesis_sine
 from ..realtime import MonotonicClock, RealtimeLoop, RigIO, SimulatedClock
 from ..references import Rectangle
@@ -91,12 +90,14 @@ CONTROLLERS: dict[str, tuple[float, str, Callable[[], Any]]] = {
     name: (c.Ts, c.valves, c.build) for name, c in CONFIGS.items()}
 #: OSQP controllers with max_iter = 1 and the exact completion disabled (else DAQP answers
 #: exactly and there is no failure to handle)
-SOLVER_FAILURE = {
-    "MPC-osqp": lambda: MPCNoExact(nominal("thesis-g3"), Hp=5, Hu=5, Q=1.0, R=0.1,
-                                   solver_settings={"max_iter": 1}),
-    "AMPC": lambda: AdaptiveMPCNoExact(nominal("thesis-g3"), Hp=5, Hu=5, Q=1.0, R=0.1,
-                                       solver_settings={"max_iter": 1}),
-}
+def _one_iteration(cls: Callable[..., Any], conf: ControllerConfig) -> Callable[[], Any]:
+    """Builder of ``cls`` with the thesis settings of ``conf`` and OSQP's ``max_iter = 1``."""
+    one = conf.with_params(solver_settings={"max_iter": 1})
+    return lambda: cls(nominal(str(one.model)), **one.settings)
+
+
+SOLVER_FAILURE = {"MPC-osqp": _one_iteration(MPCNoExact, THESIS["MPC"]),
+                  "AMPC": _one_iteration(AdaptiveMPCNoExact, THESIS["AMPC"])}
 
 
 @dataclass
@@ -194,7 +195,7 @@ def zero_excitation_rls(steps: int = 100_000, y: float = 95.0) -> dict[str, Any]
     counts of non-finite / out-of-bounds commands.
     """
     n = positive_int("steps", steps)
-    ctrl = AdaptiveMPC(nominal("thesis-g3"), Hp=5, Hu=5, Q=1.0, R=0.1)
+    ctrl = THESIS["AMPC"].build()
     ctrl.reset()
     th_max = 0.0
     tr_max = 0.0
@@ -232,7 +233,7 @@ def wall_clock(steps: int = 1000, Ts: float = 0.01, seed: int = 1) -> dict[str, 
     kinds = ("nan", "missing", "exception", "overrun")
     schedule = fault_schedule(n, Ts, kinds, spacing=max(25, n // 5)) if n >= 60 else {}
     io = FaultyIO(RigIO(plant, clock, seed=seed), schedule)
-    fc = FaultyController(PI(kp=0.65, ki=12.12, Ts=Ts), schedule, io, clock)
+    fc = FaultyController(THESIS["PI"].with_params(Ts=Ts).build(), schedule, io, clock)
     loop = RealtimeLoop(io, fc, thesis_sine(0.0), clock=clock)
     try:
         run = loop.run(n)

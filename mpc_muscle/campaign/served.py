@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .._validate import positive_int
-from ..controllers import PI
+from ..configs import THESIS
 from ..experiments import thesis_sine
 from ..realtime import RealtimeLoop, RealtimeRun, RigServer
 
@@ -111,8 +111,8 @@ def served_stall(steps: int = 1000, Ts: float = 0.01, seed: int = 1) -> dict[str
     server = RigServer(Ts=Ts, seed=seed)
     with server as remote:
         io = ReadLog(remote)
-        loop = RealtimeLoop(io, PI(kp=0.65, ki=12.12, Ts=Ts), reference, clock=server.clock,
-                            saturation_timeout=None, stuck_samples=None)
+        loop = RealtimeLoop(io, THESIS["PI"].with_params(Ts=Ts).build(), reference,
+                            clock=server.clock, saturation_timeout=None, stuck_samples=None)
         pid = server.pid
         if pid is None:
             raise RuntimeError("the rig server has no process")
