@@ -77,10 +77,9 @@ class CompiledController(Controller):
         self._status = ctypes.c_int(0)
         self._statusp = ctypes.byref(self._status)
         self._mode = exported.output == "mode"
-        py = exported.controller
-        self.Ts = float(py.Ts)
-        self.u_min = float(getattr(py, "u_min", -10.0))
-        self.u_max = float(getattr(py, "u_max", 10.0))
+        self.Ts = float(exported.Ts)
+        self.u_min = float(exported.u_min)
+        self.u_max = float(exported.u_max)
         self._init_fn(self._sp)
         self.info = StepInfo()
 

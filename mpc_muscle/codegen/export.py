@@ -11,6 +11,8 @@ real-time loop like the Python controller.
 from __future__ import annotations
 
 import hashlib
+import json
+import math
 import os
 import shutil
 import subprocess
@@ -18,16 +20,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .._io import atomic_write_text
+from .._io import atomic_write_text, sha256_hex
 from . import emitters  # noqa: F401  (registers every emitter with generated.emit)
 from .cwriter import c_ident, identifiers
 from .generated import Generated, emit
 from .templating import render
 
-__all__ = ["CFLAGS", "Export", "export", "find_compiler"]
+__all__ = ["BUILD_RECORD", "CFLAGS", "Export", "export", "find_compiler"]
 
 #: flags every generated controller compiles warning-free with (issue "code generation")
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-ffp-contract=off")
+#: the record :meth:`Export.compile` writes beside the library (``build/NAME.build.json``): what
+#: :func:`~mpc_muscle.codegen.builds.load` needs to load the build without exporting again
+BUILD_RECORD = "{name}.build.json"
 
 def find_compiler(compiler: str | None = None) -> str:
     """Path of the C compiler: ``compiler``, else ``$CC``, else ``cc``, ``gcc``, ``clang``.
@@ -71,8 +76,11 @@ class Export:
         Reference preview ``step`` reads [samples].
     output : str
         ``"voltage"`` or ``"mode"``.
-    controller : object
-        The Python controller exported (for the compiled wrapper's validation and bounds).
+    controller : object or None
+        The Python controller exported (None for a build loaded by
+        :func:`~mpc_muscle.codegen.builds.load`).
+    Ts, u_min, u_max : float
+        The controller's sampling period [s] and command bounds [V].
     """
 
     name: str
@@ -84,6 +92,9 @@ class Export:
     output: str
     solver: str
     controller: Any
+    Ts: float = math.nan
+    u_min: float = -10.0
+    u_max: float = 10.0
 
     def compile(self, compiler: str | None = None, extra_flags: tuple[str, ...] = ()) -> Any:
         """Build a shared library with the system compiler and load it.
@@ -118,7 +129,19 @@ class Export:
                                f"produced no library ({tmp.name} missing or empty; command "
                                f"{' '.join(cmd)}); is it a C compiler?")
         os.replace(tmp, lib)
+        self._record_build(lib, cmd)
         return CompiledController(self, lib)
+
+    def _record_build(self, lib: Path, cmd: list[str]) -> None:
+        """Write ``build/NAME.build.json``: the library, the sources' digests, the facts."""
+        record = {"format": 1, "name": self.name, "library": lib.name,
+                  "sources": {p.name: sha256_hex(p.read_bytes())
+                              for p in (self.header, *self.sources)},
+                  "table_bytes": self.table_bytes, "preview": self.preview,
+                  "output": self.output, "solver": self.solver, "Ts": self.Ts,
+                  "u_min": self.u_min, "u_max": self.u_max, "command": cmd}
+        atomic_write_text(lib.parent / BUILD_RECORD.format(name=self.name),
+                          json.dumps(record, indent=1) + "\n")
 
     def summary(self) -> str:
         """One paragraph: files, footprint, solver."""
@@ -167,7 +190,8 @@ def export(controller: Any, directory: str | os.PathLike[str], name: str | None 
     for path, text in zip((h, c, b), _files(gen, controller, prefix), strict=True):
         atomic_write_text(path, text)
     return Export(prefix, d, h, (c, b), gen.table_bytes, gen.preview, gen.output, gen.solver,
-                  controller)
+                  controller, float(controller.Ts), float(getattr(controller, "u_min", -10.0)),
+                  float(getattr(controller, "u_max", 10.0)))
 
 
 #: stands for the prefix while the clash check reads the generated text (a C identifier)
