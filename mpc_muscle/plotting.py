@@ -27,7 +27,7 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
 from ._io import atomic_write_bytes
-from .run_views import describe_reference, run_label
+from .run_text import describe_reference, run_label
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

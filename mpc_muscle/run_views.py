@@ -1,18 +1,19 @@
 """Views of a :class:`~mpc_muscle.sim.Run` for notebooks: a titled figure, a pandas DataFrame.
 
-The bodies of ``Run.plot`` and ``Run.to_pandas`` (``sim.py`` keeps thin methods), and the one
-text for a run's reference and sampling period that figures and the compare report use as
-titles. Neither matplotlib nor pandas is imported before one of these views is asked for;
-pandas is an optional extra (``pip install mpc-muscle[pandas]``).
+The bodies of ``Run.plot`` and ``Run.to_pandas`` (``sim.py`` keeps thin methods); the text
+of a run (reference, name, title, one line) is :mod:`mpc_muscle.run_text`'s, re-exported here.
+Neither matplotlib nor pandas is imported before one of these views is asked for; pandas is an
+optional extra (``pip install mpc-muscle[pandas]``).
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from .run_text import describe_reference, run_label, run_summary, run_title
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -25,77 +26,6 @@ __all__ = ["PANDAS_HINT", "describe_reference", "run_label", "run_plot", "run_su
 
 #: what to install when pandas is missing
 PANDAS_HINT = "pip install mpc-muscle[pandas]"
-
-#: reference parameters with their unit, in the order they are described
-_REF_UNITS = (("frequency", "Hz"), ("amplitude", "mm"), ("offset", "mm"), ("value", "mm"),
-              ("low", "mm"), ("high", "mm"), ("period", "s"), ("t_step", "s"),
-              ("initial", "mm"), ("final", "mm"))
-
-
-def describe_reference(ref: Mapping[str, Any] | None) -> str:
-    """One line for a reference's metadata (``Reference.config()``), e.g. a run's title.
-
-    ``{"type": "Sine", "frequency": 0.2, "amplitude": 25, "offset": 95}`` gives
-    ``"sine 0.2 Hz, amplitude 25 mm, offset 95 mm"``; unknown types list their numeric
-    parameters; ``None`` or an empty mapping gives ``"reference unknown"``.
-    """
-    if not ref:
-        return "reference unknown"
-    kind = str(ref.get("type", "reference"))
-    parts = []
-    for key, unit in _REF_UNITS:
-        v = ref.get(key)
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            parts.append(f"{key} {v:g} {unit}")
-    if kind == "Sine" and "frequency" in ref:
-        parts[0] = f"{float(ref['frequency']):g} Hz"
-    if not parts:
-        parts = [f"{k} {v:g}" for k, v in ref.items()
-                 if isinstance(v, (int, float)) and not isinstance(v, bool)][:4]
-    if kind == "Samples":
-        parts = [f"{ref.get('n', '?')} samples from {ref.get('source', '?')}"]
-    name = {"Sine": "sine", "Rectangle": "rectangle", "Step": "step", "Staircase": "staircase",
-            "PRBSReference": "PRBS", "Samples": "samples", "Constant": "constant"}.get(kind, kind)
-    return ", ".join([name, *parts])
-
-
-def run_label(run: Run) -> str:
-    """Name of a run: its configuration (``config["configuration"]``), else ``"run"``."""
-    return str(run.config.get("configuration") or "run")
-
-
-def run_summary(run: Run) -> str:
-    """One line on a run (``Run.__repr__``): controller, Ts, duration, samples, error, statuses.
-
-    E.g. ``Run(MPC [MPC], Ts 0.1 s, 20 s, 200 samples, mean |e| 4.12 mm (skip 0 s),
-    status solved 150 / fast_path 50)``; the mean |e| [mm] is over every sample.
-    """
-    cfg = run.config
-    kind = cfg.get("controller", {}).get("type", "?") if isinstance(
-        cfg.get("controller"), Mapping) else "?"
-    n = int(run.t.size)
-    duration = float(cfg.get("duration", n * run.Ts))
-    err = f"{float(np.mean(np.abs(run.error))):.2f} mm" if n else "-"
-    counts: dict[str, int] = {}
-    for s in run.status:
-        counts[s or "-"] = counts.get(s or "-", 0) + 1
-    status = " / ".join(f"{k} {v}" for k, v in counts.items()) or "-"
-    return (f"Run({run_label(run)} [{kind}], Ts {run.Ts:g} s, {duration:g} s, {n} samples, "
-            f"mean |e| {err} (skip 0 s), status {status})")
-
-
-def run_title(run: Run, label: str | None = None) -> str:
-    """Title of a run's figure: ``"<label>: <reference>, Ts <Ts> s"``.
-
-    ``label`` defaults to the run's configuration name (``config["configuration"]``), else the
-    controller type; the reference comes from ``config["reference"]``.
-    """
-    cfg = run.config
-    name = label if label is not None else str(
-        cfg.get("configuration") or cfg.get("controller", {}).get("type", "run"))
-    text = f"{describe_reference(cfg.get('reference'))}, Ts {run.Ts:g} s"
-    return f"{name}: {text}" if name else text
-
 
 def run_plot(run: Run, ax: Axes | None = None, *, label: str | None = None) -> Figure:
     """Figure of one run: reference and displacement, error, valve command (``Run.plot``).

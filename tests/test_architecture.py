@@ -2,7 +2,11 @@
 
 * ``import mpc_muscle`` imports no matplotlib and leaves the backend alone;
 * every module stays within 500 lines;
-* layers depend one way (docs/architecture.md): a module imports nothing from a higher layer;
+* layers depend one way (docs/architecture.md): a module imports nothing from a higher layer,
+  between top-level modules (:data:`LAYERS`) and between the modules of a sub-package
+  (:data:`SUBLAYERS`), function-level (lazy) imports included;
+* no import cycle between any two modules, lazy imports included (a lazy import hides a cycle
+  from Python, not from the design: issue 25 item 7);
 * no module imports another module's private names.
 """
 
@@ -108,3 +112,179 @@ def test_layers_depend_one_way_and_private_names_stay_home():
                 bad.append(f"{rel}: imports {'.'.join(full)} (layer {LAYERS[target]} > "
                            f"{LAYERS[top]})")
     assert not bad, "\n".join(bad)
+
+
+# -- module-level import graph (issue 25 item 7) -------------------------------------------------
+#: order inside sub-packages (and among top-level modules of one layer): a listed module imports
+#: nothing, lazily or not, from a listed module of a higher number. Unlisted modules are held
+#: only by the cycle test.
+SUBLAYERS = {
+    # backends import the problem, the solution and their shared dense data; the factory
+    # imports the backends; the certified solver builds on the factory
+    "qp": {"problem": 0, "solution": 0, "dense": 1, "box_active_set": 2, "exact_backend": 2,
+           "osqp_backend": 2, "qpsolvers_backend": 2, "backend": 3, "certified": 4},
+    # the readers import the shared types; read_log dispatches to the readers
+    "ident": {"table": 0, "mat": 1, "data": 2, "logs": 3},
+    # a run's text is below the figures, the figures below the notebook views
+    "": {"run_text": 0, "plotting": 1, "run_views": 2},
+    "thesis": {"context": 0, "rig_runs": 0, "twin_models": 1, "protocols": 2},
+}
+
+
+def _type_checking_nodes(tree: ast.AST) -> set[int]:
+    """ids of the nodes under ``if TYPE_CHECKING:`` (annotations only, never run)."""
+    skip: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and (
+                (isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING")
+                or (isinstance(node.test, ast.Attribute) and node.test.attr == "TYPE_CHECKING")):
+            for child in node.body:
+                skip.update(id(n) for n in ast.walk(child))
+    return skip
+
+
+def _package_sources() -> dict[str, tuple[str, bool]]:
+    """Dotted module name (``""`` for the package) -> (source, is a package ``__init__``)."""
+    out = {}
+    for f in sorted(PKG.rglob("*.py")):
+        parts = f.relative_to(PKG).with_suffix("").parts
+        init = parts[-1] == "__init__"
+        out[".".join(parts[:-1] if init else parts)] = (f.read_text(), init)
+    return out
+
+
+def import_graph(sources: dict[str, tuple[str, bool]]) -> dict[str, set[str]]:
+    """Module -> the package modules it imports, at any depth (functions too), relative or
+    absolute (``mpc_muscle.x``), without the ``TYPE_CHECKING`` ones. ``from . import x``
+    points at module ``x`` when there is one, else at the package."""
+    graph: dict[str, set[str]] = {}
+    for name, (text, init) in sources.items():
+        tree = ast.parse(text)
+        skip = _type_checking_nodes(tree)
+        here = name.split(".") if name else []
+        pkg = here if init else here[:-1]
+        out = graph.setdefault(name, set())
+        for node in ast.walk(tree):
+            if id(node) in skip:
+                continue
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = pkg[: len(pkg) - (node.level - 1)]
+                elif node.module and node.module.split(".")[0] == "mpc_muscle":
+                    base = []
+                else:
+                    continue
+                mod = node.module or ""
+                parts = mod.split(".")[1:] if not node.level else mod.split(".") if mod else []
+                target = ".".join(base + parts)
+                for a in node.names:
+                    sub = f"{target}.{a.name}" if target else a.name
+                    out.add(sub if sub in sources else target)
+            elif isinstance(node, ast.Import):
+                for a in node.names:
+                    if a.name.split(".")[0] == "mpc_muscle":
+                        target = ".".join(a.name.split(".")[1:])
+                        while target not in sources:
+                            target = target.rpartition(".")[0]
+                        out.add(target)
+        out.discard(name)
+        out &= set(sources)
+    return graph
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                cycles.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(cycles)
+
+
+def sublayer_violations(graph: dict[str, set[str]]) -> list[str]:
+    """Imports from a listed module of a sub-package to a listed module of a higher number."""
+    bad = []
+    for pkg, order in SUBLAYERS.items():
+        def key(mod: str, pkg: str = pkg) -> str | None:
+            head, _, tail = mod.rpartition(".")
+            return tail if head == pkg else None
+        for mod, targets in graph.items():
+            a = key(mod)
+            if a not in order:
+                continue
+            for t in sorted(targets):
+                b = key(t)
+                if b in order and order[b] > order[a]:
+                    bad.append(f"{mod} (sub-layer {order[a]}) imports {t} (sub-layer {order[b]})")
+    return bad
+
+
+def test_no_import_cycles_lazy_imports_included():
+    cycles = import_cycles(import_graph(_package_sources()))
+    assert not cycles, "import cycles (lazy imports included): " + "; ".join(
+        " <-> ".join(c) for c in cycles)
+
+
+def test_sub_packages_depend_one_way():
+    sources = _package_sources()
+    for pkg, order in SUBLAYERS.items():       # a listed module that is gone: update the table
+        missing = [m for m in order if (f"{pkg}.{m}" if pkg else m) not in sources]
+        assert not missing, f"SUBLAYERS[{pkg!r}] lists modules that do not exist: {missing}"
+    bad = sublayer_violations(import_graph(sources))
+    assert not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("module, lazy_import, cycle", [
+    # the three cycles of issue 25 item 7, each put back as a function-level import
+    ("qp.exact_backend", "from .backend import check_same_shape", {"qp.backend",
+                                                                    "qp.exact_backend"}),
+    ("ident.table", "from .logs import read_table", {"ident.table", "ident.logs"}),
+    ("run_text", "from .plotting import plot_tracking", {"run_text", "plotting"}),
+    ("qp.problem", "import mpc_muscle.qp.backend", {"qp.problem", "qp.backend"}),
+])
+def test_a_reintroduced_lazy_cycle_is_found(module, lazy_import, cycle):
+    sources = _package_sources()
+    text, init = sources[module]
+    sources[module] = (text + f"\n\ndef _lazy():\n    {lazy_import}\n", init)
+    graph = import_graph(sources)
+    found = [set(c) for c in import_cycles(graph)]
+    assert any(cycle <= c for c in found), found
+    if module != "qp.problem":                  # the sub-layers see the arrow too
+        assert sublayer_violations(graph)
+
+
+def test_type_checking_imports_are_not_arrows():
+    sources = {"": ("", True), "a": ("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                                     "    from .b import B\n", False),
+               "b": ("from .a import A\n", False)}
+    graph = import_graph(sources)
+    assert graph["a"] == set() and graph["b"] == {"a"}
+    assert import_cycles(graph) == []
+    sources["a"] = ("def f():\n    from . import b\n", False)
+    assert import_cycles(import_graph(sources)) == [["a", "b"]]

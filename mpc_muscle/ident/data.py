@@ -35,10 +35,10 @@ from numpy.typing import NDArray
 from .._io import committed_csv, folder_lock, read_regular
 from ..exceptions import IdentificationError
 from .header import merge_header
-from .logs import ALIASES, CHANNELS, LogTable, file_error, read_table, split_header
+from .table import ALIASES, CHANNELS, LogTable, file_error, split_header
 
 __all__ = ["INPUT_NAMES", "OUTPUT_NAMES", "TIME_NAMES", "IdentData", "load_csv",
-           "read_csv_table", "run_meta", "run_table"]
+           "read_csv_table", "read_table", "run_meta", "run_table"]
 
 #: default input, output and time columns of :func:`load_csv`, in order of preference (a
 #: voltage before a pressure: in a valve log the pressure is a measured state, not the input)
@@ -394,6 +394,27 @@ def _pick(table: LogTable, requested: str | None, defaults: tuple[str, ...],
         if name is not None:
             return name
     return None
+
+
+def read_table(source: str | os.PathLike[str]) -> LogTable:
+    """Read the columns of a log file (no mapping onto channels yet).
+
+    ``.mat`` files go to :func:`mpc_muscle.ident.mat.read_mat_table`; anything else is read as
+    a delimited text file by :func:`read_csv_table` (a project run's
+    CSV, with the rig settings of its ``.json`` beside it; a run's stem or ``.json`` name the
+    CSV too).
+    """
+    from .mat import read_mat_table  # h5py and the MAT parser load for a .mat file only
+
+    p = Path(source)
+    if p.suffix.lower() == ".mat":
+        return read_mat_table(p)
+    if p.suffix == ".json":
+        p = p.with_suffix(".csv")
+    elif not p.exists() and (p.with_name(p.name + ".csv").is_file()
+                             or p.with_name(p.name + ".json").is_file()):
+        p = p.with_name(p.name + ".csv")      # a run's stem, as Run.save takes it
+    return read_csv_table(p)
 
 
 def load_csv(path: str | os.PathLike[str], *, input: str | None = None,

@@ -35,7 +35,7 @@ import numpy as np
 
 from .._io import read_regular, regular_size
 from ..exceptions import IdentificationError
-from .logs import Log, LogTable, file_error, split_header
+from .table import Log, LogTable, file_error, split_header
 
 __all__ = ["MAX_DEPTH", "decoded_limit", "load_mat", "read_mat_table"]
 

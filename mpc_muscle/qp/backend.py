@@ -3,15 +3,17 @@
 qpsolvers' layering: callers hand a :class:`~mpc_muscle.qp.problem.QPProblem` to a backend and
 get a :class:`~mpc_muscle.qp.solution.QPSolution` back; osqp-python's lifecycle: a backend is
 set up once for a problem's pattern, then updated in place every step (vectors, and matrix
-values when the model changes) and warm-started. Callers never parse solver names or touch a
-library's handles: :func:`parse_solver` validates a name, :func:`make_backend` builds it.
+values when the model changes) and warm-started. The backends import only the problem, the
+solution and :mod:`~mpc_muscle.qp.dense` (their shared dense data), never this factory. Callers
+never parse solver names or touch a library's handles: :func:`parse_solver` validates a name,
+:func:`make_backend` builds it.
 
 Names: ``"osqp"`` (stateful OSQP), ``"daqp"`` (exact dual active set, dense), ``"active-set"``
 (exact primal-dual active set for box-constrained QPs, ``A = I``), ``"qpsolvers:<name>"`` (any
 solver installed for qpsolvers; a bare installed name is accepted too). The MPC's own exact
-paths (``"active-set"`` with a cache of affine laws, ``"explicit"`` with all of them built)
-work on the parametric box QP of :class:`~mpc_muscle.qp.box_active_set.BoxActiveSet` directly,
-not through this protocol, because they key their cache on the parameter vector.
+paths (``"active-set"`` with a cache of affine laws, ``"explicit"`` with all of them built) work
+on the parametric box QP of :class:`~mpc_muscle.qp.box_active_set.BoxActiveSet` directly, not
+through this protocol, because they key their cache on the parameter vector.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .box_active_set import solve_box_qp
+from .dense import DenseQPData, check_same_shape
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 
@@ -57,50 +60,6 @@ class QPBackend(Protocol):
 
     def solve_problem(self, problem: QPProblem) -> QPSolution:
         """Update all data from ``problem`` (same shapes) and solve."""
-
-
-class _Shaped(Protocol):
-    n: int
-    m: int
-
-
-def check_same_shape(backend: _Shaped, problem: QPProblem) -> None:
-    """Raise ``ValueError`` unless ``problem`` has the ``n`` and ``m`` of ``backend``.
-
-    What a backend's ``solve_problem`` checks before it replaces all the data.
-    """
-    if problem.n != backend.n or problem.m != backend.m:
-        raise ValueError(f"problem must have n = {backend.n} and m = {backend.m}, "
-                         f"got n = {problem.n}, m = {problem.m}")
-
-
-class DenseQPData:
-    """A backend's own dense float copy of the QP data, ``_P``, ``_q``, ``_A``, ``_l``, ``_u``.
-
-    Base of the backends that keep the data themselves: set from a :class:`QPProblem` at
-    construction, replaced by :meth:`update` (each given part copied as a float array).
-
-    Parameters
-    ----------
-    problem : QPProblem
-        The first data; fixes ``n`` and ``m``.
-    """
-
-    def __init__(self, problem: QPProblem) -> None:
-        self.n, self.m = problem.n, problem.m
-        self._P = np.array(problem.P, dtype=float)
-        self._A = np.array(problem.A, dtype=float)
-        self._q = np.array(problem.q, dtype=float)
-        self._l = np.array(problem.l, dtype=float)
-        self._u = np.array(problem.u, dtype=float)
-
-    def update(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
-               u: ArrayLike | None = None, P: ArrayLike | None = None,
-               A: ArrayLike | None = None) -> None:
-        """Replace vectors and / or (dense) matrices; ``None`` keeps a part."""
-        for attr, v in (("_q", q), ("_l", l), ("_u", u), ("_P", P), ("_A", A)):
-            if v is not None:
-                setattr(self, attr, np.array(v, dtype=float))
 
 
 def parse_solver(solver: Any) -> str:

@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .backend import DenseQPData, QPBackend, check_same_shape, make_backend
+from .backend import QPBackend, make_backend
 from .certificate import DualityCertificate
+from .dense import DenseQPData, check_same_shape
 from .exact_backend import ExactDenseBackend
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus

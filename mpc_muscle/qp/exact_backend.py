@@ -20,7 +20,7 @@ import daqp
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .backend import DenseQPData, check_same_shape
+from .dense import DenseQPData, check_same_shape
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 

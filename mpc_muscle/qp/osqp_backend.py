@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..exceptions import SolverError
-from .backend import check_same_shape
+from .dense import check_same_shape
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 

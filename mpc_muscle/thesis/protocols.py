@@ -16,9 +16,8 @@ one-point law never divides by about zero. No innovation gate (the thesis has no
 
 from __future__ import annotations
 
-import contextlib
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -31,6 +30,7 @@ from ..references import Sine, thesis_sine
 from ..sim import Run, simulate
 from .card import Measured, safe_ratio
 from .context import Context
+from .rig_runs import open_loop, quiet_solver
 
 __all__ = ["CONTROLLERS", "DELAY", "LEVELS", "RLS_WINDOW", "STAIR_HOLD", "closed_loop",
            "error_ratio", "hysteresis_fit", "label", "mean_error_of", "model_one_step",
@@ -338,19 +338,6 @@ def staircase_input(cycles: int, hold: float = STAIR_HOLD, Ts: float = 0.1) -> A
     return np.concatenate([np.repeat(np.tile(LEVELS, cycles), n), np.zeros(n)])
 
 
-def open_loop(rig: Any, u: Array) -> tuple[Array, Array]:
-    """Apply ``u(0) .. u(N-1)`` from reset; return the readings ``l(k)`` [mm], ``p(k)`` [MPa].
-
-    ``l(k)``, ``p(k)`` are read before ``u(k)`` is applied (``l(0)``: at rest).
-    """
-    m = rig.reset()
-    y, p = np.empty(len(u)), np.empty(len(u))
-    for k, v in enumerate(u):
-        y[k], p[k] = m.displacement, m.pressure
-        m = rig.step(float(v))
-    return y, p
-
-
 def staircase(ctx: Context, load: float = 0.0, cycles: int = 1) -> dict[str, Array]:
     """Return the staircase run, pressure mode, Ts 0.1 s: ``p_cmd``, measured ``p``, ``l``."""
     def run() -> dict[str, Array]:
@@ -358,34 +345,6 @@ def staircase(ctx: Context, load: float = 0.0, cycles: int = 1) -> dict[str, Arr
         y, p = open_loop(ctx.rig(load_kg=load, Ts=0.1, mode="pressure"), p_cmd)
         return {"p_cmd": p_cmd, "p": p, "l": y}
     return ctx.memo(("staircase", float(load), int(cycles)), run)
-
-
-@contextlib.contextmanager
-def quiet_solver() -> Iterator[None]:
-    """Silence IPOPT / CasADi's own C-level stderr lines during a Bouc-Wen fit.
-
-    A line search that meets a NaN prints ``NaN detected`` for every trial point (hundreds of
-    lines) although IPOPT handles it; Python warnings and exceptions are not affected.
-    """
-    import os
-    import sys
-
-    try:
-        fd = sys.stderr.fileno()
-    except (AttributeError, OSError, ValueError):  # no real stderr (captured): nothing to do
-        yield
-        return
-    sys.stderr.flush()
-    saved = os.dup(fd)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), fd)
-            try:
-                yield
-            finally:
-                os.dup2(saved, fd)
-    finally:
-        os.close(saved)
 
 
 def hysteresis_fit(ctx: Context, load: float) -> Any:

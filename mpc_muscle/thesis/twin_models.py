@@ -40,7 +40,7 @@ from ..dynamics import ARX, BoucWen, HysteresisARX
 from ..ident import fit_arx, fit_hysteresis_arx, prbs
 from ..ident.export import model_to_toml
 from .context import SEED, Context
-from .protocols import open_loop, quiet_solver
+from .rig_runs import open_loop, quiet_solver
 
 __all__ = ["BIT", "BITS", "DIGITS", "FILE", "NAMES", "SPECS", "fit_on", "g1", "record",
            "regenerate", "twin", "twin_toml"]
