@@ -57,3 +57,12 @@ class ReachWarning(MpcMuscleWarning):
 
 class CatalogWarning(MpcMuscleWarning):
     """A catalogue file on the search path was skipped (malformed, or a duplicate name)."""
+
+
+class CalibrationWarning(MpcMuscleWarning):
+    """A rig calibration's residuals do not look like the sensor noise (misspecification).
+
+    Autocorrelated residuals or a fit far from the noise floor: the model does not describe the
+    log (a changed parameter not calibrated, a local optimum), and the intervals describe the
+    best fit of this model rather than the true values.
+    """

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from dataclasses import fields, replace
 from types import SimpleNamespace
 
@@ -323,3 +324,117 @@ def test_each_candidate_replays_each_log_once(monkeypatch, names):
     replayed_twice = {k: n for k, n in seen.items() if n > 1}
     assert not replayed_twice, f"{len(replayed_twice)} candidates replayed more than once"
     assert sum(seen.values()) == len(logs) * cal.nfev
+
+
+# --- intervals and residual checks (issue 26 item 5) ----------------------------------------
+
+#: The default set of a proportional-valve log (the issue's CLI run).
+DEFAULT_SET = ["supply_area", "discharge_area", "dead_band", "k_contract", "friction_f1",
+               "compliance"]
+
+
+def hidden_rig(seed: int, names=DEFAULT_SET, spread: float = 0.3) -> RigParameters:
+    """The default rig with ``names`` drawn log-uniform within +-``spread`` (seeded)."""
+    rng = np.random.default_rng(seed)
+    return replace(PRIOR, **{n: getattr(PRIOR, n) * float(np.exp(rng.uniform(-spread, spread)))
+                             for n in names})
+
+
+def white_noise_se(cal: Calibration, log: Log) -> dict[str, float]:
+    """The former standard errors: white-noise sandwich at the estimate (one variance per
+    log and channel)."""
+    from mpc_muscle.rig.simulation_error import SimulationError, parameter_bounds
+
+    names = list(cal.parameters)
+    lo, hi = parameter_bounds(names, PRIOR, None)
+    prob = SimulationError([log], [LogSettings.of(log)], PRIOR, names, lo, hi, {})
+    x = np.array([cal.parameters[n] for n in names])
+    z = prob.to_z(x)
+    J = prob.jacobian(z, range(len(names)))
+    return dict(zip(names, x * np.sqrt(np.diag(prob.covariance(z, J))), strict=True))
+
+
+@pytest.fixture(scope="module")
+def left_out_fit():
+    """k_stretch +30 % on the rig, not calibrated: residuals autocorrelated (lag-1 ~0.8)."""
+    true = replace(PRIOR, k_stretch=PRIOR.k_stretch * 1.3)
+    log = rig_log(300, load_kg=3.5, params=true)
+    with pytest.warns(mm.exceptions.CalibrationWarning, match="displacement: autocorrelated"):
+        cal = calibrate(log, ["supply_area", "discharge_area", "k_contract", "friction_f1"])
+    return cal, log, true
+
+
+def test_parameter_left_out_warns_and_a_correct_fit_does_not(left_out_fit, four_parameter_fit):
+    cal, _, _ = left_out_fit
+    (text,) = cal.warnings
+    assert "Ljung-Box" in text and "displacement" in text
+    assert "WARNING (CalibrationWarning)" in cal.summary()
+    disp = next(c for c in cal.checks if c.channel == "displacement")
+    assert disp.lag1 > 0.5 and disp.p_value < 1e-3
+    # the correct model of the same kind of log: white residuals at the noise floor
+    assert four_parameter_fit.warnings == ()
+    for c in four_parameter_fit.checks:
+        assert c.problems == [], c
+        assert 1 / 1.5 < c.rms / c.noise < 1.5
+    true = replace(PRIOR, **{n: getattr(PRIOR, n) * 1.1 for n in ["k_contract", "friction_f1"]})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", mm.exceptions.CalibrationWarning)
+        ok = calibrate(rig_log(300, load_kg=3.5, params=true), ["k_contract", "friction_f1"])
+    assert ok.warnings == ()
+
+
+def test_interval_widens_with_autocorrelated_residuals_and_holds(left_out_fit):
+    """The mechanism: the old white-noise 95 % interval of discharge_area misses the truth; the
+    profile interval with the autocorrelation-scaled threshold is wider and holds it. (With a
+    parameter left out the model's best fit is not the truth: other intervals miss, which is
+    what the warning says.)"""
+    cal, log, true = left_out_fit
+    old = white_noise_se(cal, log)
+    name = "discharge_area"
+    v, t = cal.parameters[name], getattr(true, name)
+    lo, hi = cal.intervals[name]
+    assert abs(v - t) > 1.96 * old[name]  # the old interval misses
+    assert lo <= t <= hi
+    assert hi - lo > 2 * 1.96 * old[name] * 1.2
+    for n, (a, b) in cal.intervals.items():
+        assert a < cal.parameters[n] < b
+        assert b - a >= 2 * 1.96 * old[n] * 0.9  # never narrower than the white-noise one
+
+
+def test_intervals_in_summary_json_and_toml(four_parameter_fit, tmp_path):
+    cal = four_parameter_fit
+    d = cal.to_dict()
+    json.dumps(d)
+    assert d["level"] == 0.95 and d["warnings"] == []
+    text = cal.summary()
+    assert "95 % interval" in text
+    notes = cal.notes()
+    for name, v in cal.parameters.items():
+        lo, hi = d["intervals"][name]
+        assert lo < v < hi
+        assert f"[{lo:.5g}, {hi:.5g}]" in text
+        assert f"95 % interval [{lo:.6g}, {hi:.6g}]" in notes[name]
+        assert abs(lo / getattr(PRIOR, name) - 1) < 0.05  # the fit is good: so is the interval
+    assert len(d["residual_checks"]) == 2
+    path = cal.save(tmp_path / "rig.toml")
+    assert "95 % interval" in path.read_text()
+
+
+@pytest.mark.slow
+def test_intervals_cover_the_truth_on_hidden_rigs():
+    """Coverage: 20 hidden rigs (the six default parameters each +-30 %, seeded), one 30 s log
+    at 3.5 kg each (the issue's case); >= 90 % of the 120 true values inside the 95 % intervals."""
+    inside, total, warned = 0, 0, 0
+    for seed in range(20):
+        true = hidden_rig(seed)
+        log = rig_log(300, load_kg=3.5, seed=seed, level_seed=100 + seed, params=true)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            cal = calibrate(log, DEFAULT_SET)
+        warned += bool(caught)
+        for name in DEFAULT_SET:
+            lo, hi = cal.intervals[name]
+            inside += bool(lo <= getattr(true, name) <= hi)
+            total += 1
+    assert total == 120
+    assert inside >= 0.9 * total, f"{inside} of {total} inside, {warned} rigs warned"

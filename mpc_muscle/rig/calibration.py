@@ -14,13 +14,17 @@ Parameters are fitted in log scale ``z = ln(x / x_prior)`` (linear relative scal
 containing 0); the Jacobian of the diagnosis is by central differences of step 1e-2 in ``z``
 (1 %: the rig's residual is piecewise smooth, with kinks at valve seating, dead band and end
 stops, that a smaller forward step mistakes for slopes).
-Standard errors come from the Jacobian at the optimum, ``cov = A^-1 B A^-1`` with ``A = J^T J``
-and ``B = sum_g s_g^2 J_g^T J_g`` (``s_g^2``: the residual variance of each log and channel).
-A parameter is *not identifiable* when it has no effect on the logs (a zero Jacobian column), is
-stuck on a bound, or has a relative standard error above ``max_rel_se`` (with the weakest
-direction of the column-scaled Jacobian when it is near-collinear with others); it is then kept
-at its prior value, never invented, and the others are refitted without it (one at a time, the
-worst first).
+Identifiability is judged on the white-noise covariance at the optimum, ``A^-1 B A^-1`` with
+``A = J^T J`` and ``B = sum_g s_g^2 J_g^T J_g`` (``s_g^2``: the residual variance of each log
+and channel). The reported standard errors add the residuals' autocorrelation and the 95 %
+intervals follow the cost itself (profile likelihood, :mod:`.calibration_intervals`); residuals
+that do not look like the sensor noise raise a ``CalibrationWarning``. The first fit is started
+again from seeded random points while its cost is far above the noise floor
+(:mod:`.calibration_solve`). A parameter is *not identifiable* when it has no effect on the
+logs (a zero Jacobian column), is stuck on a bound, or has a relative standard error above
+``max_rel_se`` (with the weakest direction of the column-scaled Jacobian when it is
+near-collinear with others); it is then kept at its prior value, never invented, and the others
+are refitted without it (one at a time, the worst first).
 
 Solver choice, measured (2-core laptop-class machine, default rig, Ts = 0.1 s, 100 substeps per
 sample, a 30 s log): one replay of the exact Python rig takes 40 ms, a forward-difference
@@ -38,17 +42,26 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..exceptions import IdentificationError
+from ..exceptions import CalibrationWarning, IdentificationError
 from ..ident.logs import Log, read_log
 from ..metrics import fit_percent
+from .calibration_intervals import (
+    ResidualCheck,
+    long_run_covariance,
+    polish,
+    profile_intervals,
+    residual_checks,
+)
+from .calibration_solve import diagnose, solve, solve_with_restarts
 from .parameters import RigParameters
 from .plant import VirtualRig
 from .simulation_error import (
@@ -95,7 +108,9 @@ class Calibration:
         Calibrated value of each requested parameter (non-identifiable ones at their prior),
         in the field's unit (``models/virtual-rig.toml``).
     std_errors : dict of str to float
-        Standard error of each (NaN for the non-identifiable ones), same unit.
+        Standard error of each (NaN for the non-identifiable ones), same unit, with the
+        residuals' autocorrelation (:func:`~mpc_muscle.rig.calibration_intervals.
+        long_run_covariance`); a local slope: :attr:`intervals` follow the cost itself.
     fit_percent : dict of str to float
         Fit [%] (:func:`mpc_muscle.metrics.fit_percent`) of the calibrated rig per channel,
         the mean over the logs that have the channel.
@@ -112,7 +127,7 @@ class Calibration:
     cost : float
         Final cost, half the sum of the scaled squared residuals [-].
     nfev : int
-        Replays of all logs (Jacobian columns included).
+        Replays of all logs (Jacobian columns and intervals included).
     method : str
         The solver (``"scipy least_squares trf"``).
     logs : tuple of Log
@@ -123,6 +138,19 @@ class Calibration:
         Whether the last fit met its tolerances (``False``: ``max_nfev`` ran out).
     seed : int
         Sensor-noise seed of :attr:`rig`.
+    intervals : dict of str to (float, float)
+        ``(low, high)`` confidence interval of each parameter at :attr:`level` (NaN for the
+        non-identifiable ones), same unit: profile likelihood with a threshold scaled by the
+        residuals' autocorrelation (:mod:`~mpc_muscle.rig.calibration_intervals`). It holds
+        for a model that describes the logs; see :attr:`warnings`.
+    level : float
+        Confidence level of :attr:`intervals` [-].
+    checks : tuple of ResidualCheck
+        Residuals of each log and channel against the sensor-noise model.
+    warnings : tuple of str
+        The problems the checks found (each also a ``CalibrationWarning``): the model does
+        not describe the logs, so the intervals describe the best fit of this model, not
+        necessarily the true values.
     """
 
     parameters: dict[str, float]
@@ -140,6 +168,10 @@ class Calibration:
     settings: tuple[LogSettings, ...]
     converged: bool = True
     seed: int = 0
+    intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
+    level: float = 0.95
+    checks: tuple[ResidualCheck, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     @property
     def rig(self) -> VirtualRig:
@@ -156,9 +188,10 @@ class Calibration:
         return simulate_log(self.logs[index], params, self.settings[index])
 
     def notes(self) -> dict[str, str]:
-        """Return the notes of the calibrated fields for the rig TOML (value +- std error)."""
+        """Return the notes of the calibrated fields for the rig TOML (value, interval)."""
         n = len(self.logs)
         logs = f"{n} log{'s' if n != 1 else ''}"
+        warn = f"; {len(self.warnings)} CalibrationWarning(s)" if self.warnings else ""
         out = {}
         for name, v in self.parameters.items():
             p0 = getattr(self.prior, name)
@@ -166,8 +199,10 @@ class Calibration:
                 out[name] = (f"not identifiable from the {logs} of the calibration "
                              f"({self.non_identifiable[name]}); kept at the prior {p0:.6g}")
             else:
-                out[name] = (f"calibrated from {logs}: {v:.6g} +- {self.std_errors[name]:.2g}"
-                             f" (prior {p0:.6g})")
+                a, b = self.intervals.get(name, (math.nan, math.nan))
+                out[name] = (f"calibrated from {logs}: {v:.6g}, {100 * self.level:g} % interval "
+                             f"[{a:.6g}, {b:.6g}], std error {self.std_errors[name]:.2g} "
+                             f"(prior {p0:.6g}{warn})")
         return out
 
     def save(self, path: str | Path) -> Path:
@@ -181,6 +216,8 @@ class Calibration:
 
         return {"parameters": {k: num(v) for k, v in self.parameters.items()},
                 "std_errors": {k: num(v) for k, v in self.std_errors.items()},
+                "intervals": {k: [num(a), num(b)] for k, (a, b) in self.intervals.items()},
+                "level": self.level,
                 "prior": {k: num(getattr(self.prior, k)) for k in self.parameters},
                 "fit_percent": self.fit_percent,
                 "fit_percent_per_log": [{"source": log.source, **f} for log, f in
@@ -188,26 +225,38 @@ class Calibration:
                 "prior_fit_percent_per_log": [{"source": log.source, **f} for log, f in
                                               zip(self.logs, self.prior_fit_percent)],
                 "non_identifiable": self.non_identifiable, "cost": self.cost,
-                "nfev": self.nfev, "method": self.method, "converged": self.converged}
+                "nfev": self.nfev, "method": self.method, "converged": self.converged,
+                "residual_checks": [c.to_dict() for c in self.checks],
+                "warnings": list(self.warnings)}
 
     def summary(self) -> str:
-        """Return a text table: parameters with standard errors, then fits per log."""
-        lines = [f"{'parameter':<18} {'prior':>11} {'calibrated':>11} {'std error':>10} "
-                 f"{'rel.':>7}  status"]
+        """Return a text table: parameters with intervals, fits per log, then any warnings."""
+        pct = f"{100 * self.level:g} % interval"
+        lines = [f"{'parameter':<18} {'prior':>11} {'calibrated':>11} {pct:>25} "
+                 f"{'std error':>10}  status"]
         for name, v in self.parameters.items():
             se = self.std_errors[name]
-            rel = f"{100 * se / abs(v):6.2f}%" if math.isfinite(se) and v else "      -"
+            a, b = self.intervals.get(name, (math.nan, math.nan))
+            iv = f"[{a:.5g}, {b:.5g}]" if math.isfinite(a) else "-"
+            rel = f" ({100 * se / abs(v):.2g}%)" if math.isfinite(se) and v else ""
             status = ("not identifiable: " + self.non_identifiable[name]
                       if name in self.non_identifiable else "fitted")
             lines.append(f"{name:<18} {getattr(self.prior, name):>11.5g} {v:>11.5g} "
-                         f"{se:>10.3g} {rel:>7}  {status}")
+                         f"{iv:>25} {f'{se:.3g}{rel}':>10}  {status}")
         lines.append("")
-        lines.append(f"{'log':<40} {'channel':<13} {'prior fit':>10} {'fit':>8}")
+        lines.append(f"{'log':<40} {'channel':<13} {'prior fit':>10} {'fit':>8} "
+                     f"{'rms/noise':>10} {'lag-1':>6}")
+        checks = {(c.source, c.channel): c for c in self.checks}
         for log, prior, fit in zip(self.logs, self.prior_fit_percent, self.fit_percent_per_log):
             for ch, f in fit.items():
-                lines.append(f"{log.source[-40:]:<40} {ch:<13} {prior[ch]:>9.2f}% {f:>7.2f}%")
+                c = checks.get((log.source, ch))
+                extra = "" if c is None else (
+                    f" {c.rms / c.noise if c.noise else math.nan:>10.2f} {c.lag1:>6.2f}")
+                lines.append(f"{log.source[-40:]:<40} {ch:<13} {prior[ch]:>9.2f}% {f:>7.2f}%"
+                             + extra)
         lines.append(f"cost {self.cost:.4g}, {self.nfev} replays, {self.method}"
                      + ("" if self.converged else ", NOT CONVERGED (raise max_nfev)"))
+        lines += [f"WARNING (CalibrationWarning): {w}" for w in self.warnings]
         return "\n".join(lines)
 
 
@@ -246,49 +295,13 @@ def _parameter_names(parameters: Sequence[str] | None, logs: list[Log],
     return names
 
 
-def _weakest_direction(J: Array, names: list[str]) -> tuple[float, str]:
-    """Return min / max singular value of the column-scaled ``J`` and the weakest direction."""
-    norms = np.linalg.norm(J, axis=0)
-    _, s, Vt = np.linalg.svd(J / np.where(norms > 0, norms, 1.0), full_matrices=False)
-    v = Vt[-1]
-    order = [int(i) for i in np.argsort(-np.abs(v)) if abs(v[i]) >= 0.2]
-    text = " ".join(f"{v[i]:+.2f} ln {names[i]}" for i in order)
-    return float(s[-1] / s[0]), text
-
-
-def _diagnose(prob: SimulationError, z: Array, active: list[int], J: Array,
-              max_rel_se: float) -> tuple[Array, tuple[int, str] | None]:
-    """Return the standard errors of ``z[active]`` and the worst non-identifiable one."""
-    se = np.sqrt(np.maximum(np.diag(prob.covariance(z, J)), 0.0))
-    names = [prob.names[c] for c in active]
-    x = prob.to_x(z)
-    worst: tuple[float, int, str] | None = None
-    for j, c in enumerate(active):
-        tol = 1e-6 * max(1.0, abs(prob.zhi[c] - prob.zlo[c]))
-        rel = se[j] if prob.log_scale[c] else se[j] * prob.scale[c] / max(abs(x[c]), 1e-300)
-        if z[c] <= prob.zlo[c] + tol or z[c] >= prob.zhi[c] - tol:
-            cand = (math.inf, c, f"at its bound {x[c]:.6g}: the fit pushes it outside the bounds")
-        elif rel > max_rel_se:
-            cand = (rel, c, f"relative standard error {100 * rel:.0f} % > "
-                            f"{100 * max_rel_se:.0f} %")
-        else:
-            continue
-        if worst is None or cand[0] >= worst[0]:
-            worst = cand
-    if worst is not None and len(active) > 1 and math.isfinite(worst[0]):
-        ratio, direction = _weakest_direction(J, names)
-        if ratio < 0.05 and prob.names[worst[1]] in direction:
-            worst = (worst[0], worst[1], worst[2] + f"; near-collinear, the weakest direction "
-                     f"is {direction} (only the combination is identified)")
-    return se, None if worst is None else (worst[1], worst[2])
-
-
 def calibrate(logs: Any, parameters: Sequence[str] | None = None,
               rig: VirtualRig | None = None, *,
               bounds: Mapping[str, tuple[float, float]] | None = None,
               weights: Mapping[str, float] | None = None, x0: Mapping[str, float] | None = None,
               method: str = "auto", max_nfev: int | None = None,
-              max_rel_se: float = 0.1) -> Calibration:
+              max_rel_se: float = 0.1, level: float = 0.95, restarts: int = 3,
+              restart_seed: int = 0) -> Calibration:
     """Fit rig parameters to logs by simulation error (see the module docstring).
 
     Parameters
@@ -315,11 +328,25 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
         Most residual evaluations of the solver per fit, Jacobians not counted (default
         ``50 * n_parameters``); :attr:`Calibration.converged` says whether it sufficed.
     max_rel_se : float
-        Relative standard error above which a parameter counts as not identifiable.
+        Relative standard error above which a parameter counts as not identifiable (judged on
+        the white-noise standard error: what the logs tell about it).
+    level : float
+        Confidence level of :attr:`Calibration.intervals`, in (0, 1).
+    restarts : int
+        Most restarts of the first fit from random starts while its cost stays above 10x the
+        sensor noise's (a local minimum; :mod:`~mpc_muscle.rig.calibration_solve`), >= 0.
+    restart_seed : int
+        Seed of those starts.
 
     Returns
     -------
     Calibration
+
+    Warns
+    -----
+    CalibrationWarning
+        Residuals autocorrelated beyond white sensor noise, or an RMS residual far from the
+        sensors' noise floor (:class:`~mpc_muscle.rig.calibration_intervals.ResidualCheck`).
 
     Raises
     ------
@@ -340,6 +367,11 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
     max_rel_se = float(max_rel_se)
     if not max_rel_se > 0:
         raise IdentificationError(f"max_rel_se must be > 0, got {max_rel_se!r}")
+    level = float(level)
+    if not 0 < level < 1:
+        raise IdentificationError(f"level must be in (0, 1) [-], got {level!r}")
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 0:
+        raise IdentificationError(f"restarts must be an integer >= 0, got {restarts!r}")
     base = rig.params if rig is not None else RigParameters.load()
     x0 = dict(x0 or {})
     for name in x0:
@@ -360,54 +392,55 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
         else:
             active.append(c)
     solver = "trf" if method == "auto" else method
-    se_all = np.full(n, np.nan)
+    se_all, iv_lo, iv_hi = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     cost = prob.cost(z)
-    converged = True
+    converged, first = True, True
     while active:
-        res = _solve(prob, z, active, solver, max_nfev or 50 * n)
+        res = (solve_with_restarts(prob, z, active, solver, max_nfev or 50 * n, restarts,
+                                   restart_seed) if first else
+               solve(prob, z, active, solver, max_nfev or 50 * n))
+        first = False
         z = z.copy()
         z[active] = res.x
         cost, converged = float(res.cost), bool(res.status > 0)
         J = prob.jacobian(z, active)
-        se, worst = _diagnose(prob, z, active, J, max_rel_se)
+        se, worst = diagnose(prob, z, active, J, max_rel_se)
         if worst is None:
-            se_all[active] = se
+            z = polish(prob, z, active, J)
+            V = long_run_covariance(prob, z, J)
+            se_all[active] = np.sqrt(np.maximum(np.diag(V), 0.0))
             break
         reasons[names[worst[0]]] = worst[1]
         active.remove(worst[0])
         z[worst[0]] = 0.0  # back to the prior: not identifiable values are not invented
-    if not active:
-        cost = prob.cost(z)
-    return _result(prob, z, se_all, reasons, cost, f"scipy least_squares {solver}",
-                   converged, 0 if rig is None else rig.seed, prior_pred)
-
-
-def _solve(prob: SimulationError, z: Array, active: list[int], solver: str,
-           max_nfev: int) -> Any:
-    """Fit ``z[active]`` (the others fixed) with ``least_squares`` and our Jacobian."""
-    def embed(za: Array) -> Array:
-        zz = z.copy()
-        zz[active] = za
-        return zz
-
-    from scipy.optimize import least_squares  # loaded where used (~0.2 s)
-
-    return least_squares(lambda za: prob.residual(embed(za)),
-                         z[active], jac=lambda za: prob.jacobian(embed(za), active),
-                         bounds=(prob.zlo[active], prob.zhi[active]), method=solver,
-                         x_scale=1.0, ftol=1e-8, xtol=1e-8, gtol=1e-8, max_nfev=max_nfev)
+    cost = prob.cost(z)
+    pred = prob.predictions(z)  # held: the profile below replays more than the cache keeps
+    if active:
+        iv_lo[active], iv_hi[active] = profile_intervals(prob, z, active, J, V, level)
+    checks = residual_checks(prob, pred)
+    found = tuple(f"{c.source} {c.channel}: {'; '.join(c.problems)}" for c in checks
+                  if c.problems)
+    for text in found:
+        warnings.warn(f"calibration residuals do not look like the sensor noise, the intervals "
+                      f"describe this model's best fit: {text}", CalibrationWarning, stacklevel=2)
+    cal = _result(prob, z, se_all, reasons, cost, f"scipy least_squares {solver}",
+                  converged, 0 if rig is None else rig.seed, pred, prior_pred)
+    x_lo, x_hi = prob.to_x(iv_lo), prob.to_x(iv_hi)
+    return replace(cal, intervals={nm: (float(a), float(b)) for nm, a, b in
+                                   zip(names, x_lo, x_hi, strict=True)},
+                   level=level, checks=tuple(checks), warnings=found)
 
 
 def _result(prob: SimulationError, z: Array, se_z: Array, reasons: dict[str, str], cost: float,
-            method: str, converged: bool, seed: int,
+            method: str, converged: bool, seed: int, pred: list[dict[str, Array]],
             prior_pred: list[dict[str, Array]]) -> Calibration:
     x = prob.to_x(z)
     se_x = np.where(prob.log_scale, x * se_z, prob.scale * se_z)
     params = prob.params(z)
     fits: list[dict[str, float]] = []
     prior_fits: list[dict[str, float]] = []
-    for log, chans, pred, pred0 in zip(prob.logs, prob.channels, prob.predictions(z), prior_pred):
-        for p, out in ((pred, fits), (pred0, prior_fits)):
+    for log, chans, p1, p0 in zip(prob.logs, prob.channels, pred, prior_pred, strict=True):
+        for p, out in ((p1, fits), (p0, prior_fits)):
             out.append({ch: fit_percent(log.channels[ch], p[ch]) for ch, _ in chans})
     mean_fit = {ch: float(np.mean([f[ch] for f in fits if ch in f]))
                 for ch in FIT_CHANNELS if any(ch in f for f in fits)}
