@@ -51,6 +51,7 @@ from .exceptions import (
 )
 from .ident import fit_arx, prbs
 from .realtime import IODevice, RealtimeLoop, RealtimeRun, RigIO, RigServer, run_realtime
+from .recording import record, rerun
 from .rig import Measurement, ModelPlant, RigParameters, VirtualRig
 from .sim import Run, simulate
 from .valve_mode import ValveMode
@@ -109,6 +110,8 @@ __all__ = [
     "ident",
     "prbs",
     "plotting",
+    "record",
+    "rerun",
     "realtime",
     "references",
     "run_realtime",

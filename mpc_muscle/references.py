@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -167,19 +166,22 @@ class Samples(Reference):
     @classmethod
     def from_csv(cls, path: str | os.PathLike[str], *, time: str = "t", column: str = "r"
                  ) -> Samples:
-        """Read columns ``time`` [s] and ``column`` [mm] (headers may carry ``[unit]``)."""
-        import csv
+        """Read columns ``time`` and ``column`` of a text log (headers may carry ``[unit]``).
 
-        p = Path(path)
-        with open(p, newline="") as fh:
-            rows = list(csv.reader(fh))
-        names = [h.split("[")[0].strip().lower() for h in rows[0]]
-        for n in (time, column):
-            if n.lower() not in names:
-                raise ValueError(f"column {n!r} not in {path}: {names}")
-        it, ir = names.index(time.lower()), names.index(column.lower())
-        data = np.array([[float(x) for x in r] for r in rows[1:] if r])
-        return cls(tuple(data[:, it]), tuple(data[:, ir]), source=str(p))
+        The file is read as every log is (:func:`mpc_muscle.ident.logs.read_table`: delimiter,
+        comments and units of the header); the time is converted to seconds, ``column`` to
+        millimetres (``t [ms]``, ``r [m]`` are accepted).
+        """
+        from .ident.logs import read_table
+
+        table = read_table(path)
+        names = {n: table.find(n) for n in (time, column)}
+        for n, found in names.items():
+            if found is None:
+                raise ValueError(f"column {n!r} not in {path}: {list(table.headers)}")
+        t = table.column(str(names[time]), "t")[0]
+        r = table.column(str(names[column]), "reference")[0]
+        return cls(tuple(float(x) for x in t), tuple(float(x) for x in r), source=str(path))
 
     def config(self) -> dict[str, Any]:
         """Return the type, the source file and the number of samples, for run metadata."""
@@ -327,6 +329,17 @@ def _shown(value: Any) -> str:
 @dataclass(frozen=True)
 class _Callable(Reference):
     fn: Any = None
+
+    #: a Python function is not data: a run following it cannot be rerun from its record
+    recordable = False
+
+    @property
+    def unrecordable_reason(self) -> str:
+        """Why a run with this reference cannot be reproduced from its record."""
+        return (f"the reference is a Python function r(t) "
+                f"({getattr(self.fn, '__name__', repr(self.fn))!r}), which the record cannot "
+                "hold; use a Reference (Sine, Step, Staircase, Samples ...) to make the run "
+                "reproducible")
 
     def __call__(self, t: ArrayLike) -> Array:
         tt = np.asarray(t, dtype=float)

@@ -23,7 +23,7 @@ import platform
 import time
 import uuid
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -36,7 +36,10 @@ from . import _io
 from ._validate import finite_float, same_Ts
 from .controllers.base import preview_length
 from .exceptions import ReachWarning
+from .ident.data import run_meta
+from .ident.header import format_header
 from .metrics import VALVE_DEAD_BAND, supply_time, switches, valve_mode_of
+from .recipes import describe, recipe
 from .references import Reference, as_reference
 
 if TYPE_CHECKING:
@@ -187,12 +190,15 @@ class Run:
     def to_csv_text(self) -> str:
         """Return the run as CSV text: one row per sample k, units in the header.
 
-        Columns ``t [s]``, ``reference [mm]``, ``measured [mm]``, ``true [mm]``,
-        ``estimate [mm]``, ``command [V]``, ``mode``, ``step_time [s]``, ``status``,
-        ``fallback``, ``iterations``, then ``theta1 .. theta<n>`` for an adaptive run and
-        ``pressure [MPa]`` when the run recorded it.
+        The rig settings (load, valves, supply pressure, Ts) come first as comment lines
+        ``# load_kg = 3.5`` (:mod:`mpc_muscle.ident.header`), then the columns ``t [s]``,
+        ``reference [mm]``, ``measured [mm]``, ``true [mm]``, ``estimate [mm]``,
+        ``command [V]``, ``mode``, ``step_time [s]``, ``status``, ``fallback``,
+        ``iterations``, then ``theta1 .. theta<n>`` for an adaptive run and ``pressure [MPa]``
+        when the run recorded it.
         """
         buf = io.StringIO()
+        buf.write(format_header(*run_meta(self.config)))   # '# load_kg = 3.5' (ident.header)
         w = csv.writer(buf, lineterminator="\n")
         head = ["t [s]", "reference [mm]", "measured [mm]", "true [mm]", "estimate [mm]",
                 "command [V]", "mode", "step_time [s]", "status", "fallback", "iterations"]
@@ -257,7 +263,8 @@ class Run:
             raise RunMismatchError(f"{csv_p} is not the CSV {json_p} was written with (run "
                                    f"{meta.get('run_id', '?')}): the files come from "
                                    "different runs or the CSV was changed")
-        rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
+        rows = [r for r in csv.reader(io.StringIO(raw.decode("utf-8"), newline=""))
+                if r and not r[0].startswith("#")]       # the header of rig settings
         head, body = rows[0], rows[1:]
         cols: list[Sequence[str]] = list(zip(*body)) if body else [[] for _ in head]
 
@@ -308,30 +315,6 @@ def _versions() -> dict[str, str]:
         except PackageNotFoundError:
             out[pkg] = "not installed"
     return out
-
-
-def _describe(obj: Any) -> dict[str, Any]:
-    d: dict[str, Any] = {"type": type(obj).__name__}
-    for k in ("Ts", "Hp", "Hu", "kp", "ki", "horizon", "method", "keep", "load_kg", "valves",
-              "supply_pressure", "seed", "solver", "constrained", "Tref", "u_min", "u_max"):
-        v = getattr(obj, k, None)
-        if isinstance(v, (int, float, str, bool)):
-            d[k] = v
-    for k in ("valves_kind", "mode", "flowmeters"):   # a rig's valves, command mode, meters
-        v = getattr(obj, k, None)
-        if isinstance(v, str):
-            d["valves" if k == "valves_kind" else k] = v
-    for k in ("Q", "R"):
-        v = getattr(obj, k, None)
-        if isinstance(v, np.ndarray):
-            d[k] = v.tolist()
-    model = getattr(obj, "model", None)
-    if model is not None and hasattr(model, "theta"):
-        d["model_theta"] = np.asarray(model.theta).tolist()
-        entry = getattr(model, "catalog_entry", None)
-        if entry is not None:
-            d["model"] = entry.name
-    return d
 
 
 def _check_run(plant: Any, controller: Any, duration: Any, estimator: Any,
@@ -408,6 +391,29 @@ def _stack_thetas(thetas: list[Any]) -> Array | None:
                      for th in thetas])
 
 
+def dead_band_of(plant: Any) -> float:
+    """Return the dead band [V] beyond which a command counts as Supply / Discharge.
+
+    The plant's own (a virtual rig's valves state it), else
+    :data:`mpc_muscle.metrics.VALVE_DEAD_BAND`; used by the valve metrics of a run.
+    """
+    db = getattr(getattr(plant, "valves", None), "dead_band", None)
+    return float(db) if isinstance(db, (int, float)) else VALVE_DEAD_BAND
+
+
+def true_reader(plant: Any) -> Callable[[float], float]:
+    """``f(measured [mm]) -> true displacement [mm]`` of ``plant`` after its last step.
+
+    A plant's cheap ``true_displacement``, else its ``state.displacement``, else the
+    measured value itself.
+    """
+    if hasattr(type(plant), "true_displacement"):
+        return lambda y: float(plant.true_displacement)
+    if hasattr(plant, "state"):
+        return lambda y: float(plant.state.displacement)
+    return lambda y: y
+
+
 def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
              seed: int | None = None, estimator: Any = None, feedback: str | None = None,
              preview: int | None = None, config: dict[str, Any] | None = None,
@@ -446,6 +452,9 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     on_estimate = feedback == "estimate"
     ref, H, r_all = _reference_samples(reference, controller, preview, Ts, n)
     _warn_out_of_reach(controller, r_all[1:n + 1])
+    made = recipe("simulate", plant=plant, controller=controller, reference=ref, duration=dur,
+                  seed=seed, estimator=estimator, feedback=feedback, preview=H,
+                  extra_config=sorted(config or {}))
     controller.reset()
     meas = plant.reset(seed) if seed is not None else plant.reset()
     if estimator is not None:
@@ -453,25 +462,18 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
     measured, true, cmd, st, pres = (np.empty(n) for _ in range(5))
     est, fb, its = np.full(n, np.nan), np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64)
     modes: list[str] = []
-    # the valve metrics count a proportional command as Supply / Discharge beyond the plant's
-    # own dead band (the virtual rig's valves state it; else metrics.VALVE_DEAD_BAND)
-    db = getattr(getattr(plant, "valves", None), "dead_band", None)
-    dead_band = float(db) if isinstance(db, (int, float)) else VALVE_DEAD_BAND
+    dead_band, true_of = dead_band_of(plant), true_reader(plant)
     status: list[str] = []
     est_status: list[str] = []
     thetas: list[Any] = []
     kept: list[Any] | None = [] if keep_measurements else None
-    # the true value: a plant's cheap ``true_displacement``, else its ``state``, else measured
-    fast_true = hasattr(type(plant), "true_displacement")
-    state_ok = hasattr(plant, "state")
     perf = time.perf_counter
     for k in range(n):
         y = meas.displacement
         measured[k], pres[k] = y, getattr(meas, "pressure", math.nan)
         if kept is not None:
             kept.append(meas)
-        true[k] = (plant.true_displacement if fast_true else
-                   plant.state.displacement if state_ok else y)
+        true[k] = true_of(y)
         if estimator is not None:
             est[k] = y_hat = estimator.update(meas)
             est_status.append(str(getattr(getattr(estimator, "info", None), "status", "")))
@@ -487,10 +489,10 @@ def simulate(plant: Any, controller: Any, reference: Any, duration: float, *,
         meas = plant.step(u)
     theta = _stack_thetas(thetas)
     cfg = {"Ts": Ts, "duration": dur, "seed": seed, "preview": H,
-           "plant": _describe(plant), "controller": _describe(controller),
+           "plant": describe(plant), "controller": describe(controller),
            "reference": ref.config(), "estimator": None if estimator is None
            else type(estimator).__name__, "feedback": feedback, "versions": versions(),
-           **(config or {})}
+           "recipe": made, **(config or {})}
     return Run(t=cast(Array, np.arange(n) * Ts), reference=r_all[:n], measured=measured,
                true=true, estimate=est, command=cmd, mode=modes, step_time=st, status=status,
                fallback=fb, iterations=its, theta=theta, config=cfg,

@@ -90,7 +90,8 @@ def test_run_save_read_log_equals_the_run_channels_exactly(tmp_path, rig_run):
 def test_run_without_pressure_sensor_leaves_the_channel_out(tmp_path, g3):
     run = simulate(ModelPlant(g3), mm.PI(0.1, 0.1, 0.1), 20.0, 2.0)
     csv_p, _ = run.save(tmp_path / "g3")
-    assert "pressure [MPa]" in csv_p.read_text().splitlines()[0]       # a column of NaN
+    head = next(h for h in csv_p.read_text().splitlines() if not h.startswith("#"))
+    assert "pressure [MPa]" in head                                   # a column of NaN
     assert "pressure" not in read_log(csv_p).channels
     assert "pressure" not in read_log(run).channels
 
@@ -99,8 +100,8 @@ def test_run_csv_without_its_json_is_a_plain_log_and_a_foreign_json_is_refused(t
                                                                              rig_run):
     csv_p, json_p = rig_run.save(tmp_path / "a")
     json_p.unlink()
-    log = read_log(csv_p)
-    assert log.meta == {} and log.Ts == 0.1
+    log = read_log(csv_p)     # the CSV's own header (# load_kg = ...) still gives the settings
+    assert log.meta == read_log(rig_run).meta and log.meta["load_kg"] == 0.0 and log.Ts == 0.1
     csv_b, json_b = rig_run.save(tmp_path / "b")
     csv_b.write_text(csv_b.read_text().replace("50.0", "51.0"))
     with pytest.raises(ValueError, match=re.escape(str(csv_b)) + ".*not the CSV b.json"):

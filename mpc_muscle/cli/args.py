@@ -144,9 +144,42 @@ def _add_models_identify(sub: Any) -> None:
     i.add_argument("--name", type=file_stem, default="identified",
                    help="model name, also the stem of the TOML and PNG in --out: ASCII letters, "
                    "digits, _ - . (default 'identified')")
+    i.add_argument("--load-kg", type=_load, metavar="KG", help="load [kg] the log was taken "
+                   "under, written into the model TOML (default: the log's own, from its "
+                   "'# load_kg = ...' header or its run JSON; else 0 with a warning)")
     i.add_argument("--out", default=".", help="output folder for the TOML and PNG")
     _add_quiet(i)
     i.set_defaults(func=commands.cmd_identify)
+
+
+def _add_record_rerun(sub: Any) -> None:
+    r = _sub(sub, "record", "apply a PRBS (or a step) open loop to the virtual rig and write "
+             "the log, CSV with a '# load_kg = ...' header + JSON, for identify / calibrate")
+    kind = r.add_mutually_exclusive_group(required=True)
+    kind.add_argument("--prbs", action="store_true", help="a PRBS between --levels")
+    kind.add_argument("--step", type=float, metavar="V", help="a step to V [V] at 1 s")
+    r.add_argument("--levels", type=float, nargs=2, default=(-10.0, 10.0), metavar=("LOW",
+                   "HIGH"), help="PRBS levels [V] (default -10 10)")
+    r.add_argument("--bit-time", type=_positive, default=1.0,
+                   help="PRBS bit length [s] (default 1)")
+    r.add_argument("--duration", type=_positive, default=60.0, help="length [s] (default 60)")
+    r.add_argument("--Ts", type=_positive, default=0.1, help="sample period [s] (default 0.1)")
+    r.add_argument("--load-kg", type=_load, default=0.0, help="load [kg] (default 0)")
+    r.add_argument("--valves", choices=("proportional", "onoff"), default="proportional",
+                   help="valves (default proportional)")
+    r.add_argument("--supply-pressure", type=_positive_value, default=0.27,
+                   help="supply pressure [MPa] (default 0.27)")
+    r.add_argument("--rig", help="rig parameters TOML (default: the shipped virtual-rig.toml)")
+    r.add_argument("--seed", type=int, default=1, help="PRBS and sensor noise seed (default 1)")
+    r.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    r.add_argument("--name", type=file_stem, default="record",
+                   help="file stem of the log in --out (default 'record')")
+    r.set_defaults(func=commands.cmd_record)
+    rr = _sub(sub, "rerun", "reproduce a saved run (RUN.json of compare / simulate / record) "
+              "from its record and check it is bit-identical")
+    rr.add_argument("run", metavar="RUN.json", help="the run's JSON (or its CSV or stem)")
+    rr.add_argument("--out", metavar="DIR", help="also write the reproduced run here")
+    rr.set_defaults(func=commands.cmd_rerun)
 
 
 def _add_compare(sub: Any) -> None:
@@ -226,7 +259,9 @@ def _add_study_and_campaign(sub: Any) -> None:
 def _add_calibrate(sub: Any) -> None:
     c = _sub(sub, "calibrate", "fit the virtual rig's physical parameters to rig logs (run "
              "CSV, plain CSV, MAT) by simulation error; writes virtual-rig.toml")
-    c.add_argument("logs", nargs="+", metavar="LOG", help="log files, each starting at rest")
+    c.add_argument("logs", nargs="+", metavar="LOG[:KG]", help="log files, each starting at "
+                   "rest; LOG:3.5 gives that log's load [kg] (else its recorded one, else "
+                   "--load-kg)")
     c.add_argument("--out", required=True, help="output folder: virtual-rig.toml, "
                    "calibration.json, calibration.png")
     c.add_argument("--parameters", help="comma-separated RigParameters fields (default: "
@@ -270,9 +305,10 @@ def _add_export_and_sweep(sub: Any) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """Build the ``mpc-muscle`` argument parser with its verbs.
 
-    Verbs: ``models``, ``identify``, ``compare``, ``simulate``, ``study``, ``campaign``,
-    ``calibrate``, ``export``, ``sweep`` and ``thesis``; each sets ``func``, the ``cmd_*``
-    function that runs it. Usage errors print one line on stderr and exit with status 2.
+    Verbs: ``models``, ``identify``, ``record``, ``rerun``, ``compare``, ``simulate``,
+    ``study``, ``campaign``, ``calibrate``, ``export``, ``sweep`` and ``thesis``; each sets
+    ``func``, the ``cmd_*`` function that runs it. Usage errors print one line on stderr and
+    exit with status 2.
     """
     from .. import __version__
 
@@ -284,6 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="no progress bars")
     sub = p.add_subparsers(dest="command", parser_class=CliParser)
     _add_models_identify(sub)
+    _add_record_rerun(sub)
     _add_compare(sub)
     _add_simulate(sub)
     _add_study_and_campaign(sub)

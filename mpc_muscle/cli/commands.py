@@ -1,8 +1,9 @@
-"""Verbs ``models``, ``identify``, ``study``, ``campaign`` and ``calibrate``."""
+"""Verbs ``models``, ``identify``, ``study``, ``campaign``, ``calibrate``, ``record``, ``rerun``."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -11,8 +12,9 @@ import numpy as np
 from .. import catalog
 from . import progress
 
-__all__ = ["cmd_calibrate", "cmd_campaign", "cmd_identify", "cmd_models", "cmd_study",
-           "existing_file", "format_poles", "study_descriptions", "study_names", "studies_dir"]
+__all__ = ["cmd_calibrate", "cmd_campaign", "cmd_identify", "cmd_models", "cmd_record",
+           "cmd_rerun", "cmd_study", "existing_file", "format_poles", "log_and_load",
+           "study_descriptions", "study_names", "studies_dir"]
 
 
 def existing_file(path: str, what: str) -> str:
@@ -68,6 +70,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
     data = load_csv(existing_file(args.file, "identify"), input=args.input, output=args.output,
                     time=args.time, Ts=args.Ts)
+    load_kg = _load_of(data.source, data.meta.get("load_kg"), args.load_kg, "--load-kg")
     with progress.Elapsed("identify", progress.enabled(args)):
         try:
             fit = fit_arx(data.u, data.y, args.na, args.nb, args.nk, data.Ts,
@@ -82,7 +85,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
         preds = {f"{label}, fit {f_:.1f} %": predict(m, data.u, data.y, h)
                  for label, f_, h in fits}
     print(f"ARX(na={m.na}, nb={m.nb}, nk={m.nk}), Ts = {m.Ts:g} s, {data.input_name} "
-          f"[{m.input_unit}] -> {data.output_name} [{m.output_unit}], N = {data.y.size}")
+          f"[{m.input_unit}] -> {data.output_name} [{m.output_unit}], N = {data.y.size}, "
+          f"load {load_kg:g} kg")
     print("theta = [" + ", ".join(f"{v:.6g} +/- {s:.2g}" for v, s in
                                  zip(fit.theta, fit.std_errors)) + "]")
     print(f"G(z) num = {np.array2string(m.num, precision=5)}, "
@@ -96,7 +100,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     toml = write_model_toml(out / f"{args.name}.toml", m, name=args.name,
                             source=f"identified from {Path(data.source).name}",
                             input_name=data.input_name, output_name=data.output_name,
-                            notes=f"fit one-step {fit.fit_percent:.2f} %")
+                            load_kg=load_kg, notes=f"fit one-step {fit.fit_percent:.2f} %")
     t = data.t if data.t is not None else np.arange(data.y.size) * data.Ts
     png = plot_compare(t, data.y, preds, out / f"{args.name}-compare.png", u=data.u,
                        y_label=f"{data.output_name} [{m.output_unit}]",
@@ -104,6 +108,48 @@ def cmd_identify(args: argparse.Namespace) -> int:
                        title=f"{args.name}: ARX({m.na},{m.nb},{m.nk})")
     print(f"wrote {toml} and {png}")
     return 0
+
+
+def _load_of(source: str, recorded: object, given: float | None, option: str) -> float:
+    """Return a log's load [kg]: ``given`` (warning when the log records another), else its own.
+
+    A log that records none and no ``given``: 0 kg, with a warning naming ``option``.
+    """
+    import warnings
+
+    rec = float(recorded) if isinstance(recorded, (int, float)) else None
+    if given is not None:
+        if rec is not None and rec != given:
+            warnings.warn(f"log {source!r} records load_kg = {rec:g}; {option} {given:g} kg is "
+                          "used", UserWarning, stacklevel=2)
+        return float(given)
+    if rec is None:
+        warnings.warn(f"log {source!r} records no load: 0 kg assumed (give {option}, or a "
+                      "'# load_kg = ...' line in its header)", UserWarning, stacklevel=2)
+        return 0.0
+    return rec
+
+
+def log_and_load(text: str) -> tuple[str, float | None]:
+    """Split a calibrate argument ``LOG[:KG]`` into the path and the load [kg] (None: none given).
+
+    A path that exists is taken whole (a name may contain ``:``); otherwise a ``:KG`` suffix
+    that reads as a number is the load. ``ValueError`` for a load that is negative or not
+    finite.
+    """
+    import math
+
+    head, sep, tail = text.rpartition(":")
+    if Path(text).exists() or not sep or not head:
+        return text, None
+    try:
+        kg = float(tail)
+    except ValueError:
+        return text, None
+    if not (math.isfinite(kg) and kg >= 0):
+        raise ValueError(f"calibrate: the load of {text!r} must be a number of kg >= 0, got "
+                         f"{tail!r}")
+    return head, kg
 
 
 def studies_dir() -> Path:
@@ -202,7 +248,14 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     prior = RigParameters.load(existing_file(args.rig, "--rig")) if args.rig else None
     rig = VirtualRig(load_kg=args.load_kg, valves=args.valves,
                      supply_pressure=args.supply_pressure, params=prior)
-    logs = [read_log(p) for p in args.logs]  # unreadable logs: bad input (2), before the fit
+    logs = []
+    for text in args.logs:   # unreadable logs: bad input (2), before the fit
+        path, kg = log_and_load(text)
+        log = read_log(existing_file(path, "calibrate"))
+        if kg is not None:   # LOG:KG: this log's load, passed on in its meta
+            kg = _load_of(log.source, log.meta.get("load_kg"), kg, f"{path}:")
+            log = dataclasses.replace(log, meta={**log.meta, "load_kg": kg})
+        logs.append(log)
     with progress.Elapsed(f"calibrate ({len(logs)} logs)", progress.enabled(args)):
         cal = calibrate(logs, names, rig, max_nfev=args.max_nfev, max_rel_se=args.max_rel_se)
     out = Path(args.out)
@@ -212,3 +265,45 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     print(cal.summary())
     print("wrote " + ", ".join(str(f) for f in files))
     return 0 if cal.converged else 1
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    """Apply a PRBS or a step open loop to the virtual rig; write the log (CSV + JSON)."""
+    from ..ident import prbs, step_input
+    from ..recording import record
+    from ..rig import RigParameters, VirtualRig
+
+    params = RigParameters.load(existing_file(args.rig, "--rig")) if args.rig else None
+    rig = VirtualRig(load_kg=args.load_kg, Ts=args.Ts, valves=args.valves,
+                     supply_pressure=args.supply_pressure, seed=args.seed, params=params)
+    n = int(round(args.duration / args.Ts))
+    if n < 2:
+        raise ValueError(f"--duration must be at least 2 samples of {args.Ts:g} s")
+    if args.step is not None:
+        u = step_input(n, min(n - 1, int(round(1.0 / args.Ts))), args.step)
+        what = f"step to {args.step:g} V at 1 s"
+    else:
+        bit = max(1, int(round(args.bit_time / args.Ts)))
+        u = prbs(n, bit, (args.levels[0], args.levels[1]), seed=args.seed)
+        what = (f"PRBS {args.levels[0]:g} / {args.levels[1]:g} V, bit {bit * args.Ts:g} s, "
+                f"seed {args.seed}")
+    run = record(rig, u, seed=args.seed, config={"input": what})
+    csv_p, json_p = run.save(Path(args.out) / args.name)
+    print(f"recorded {what}: {n} samples at Ts = {args.Ts:g} s, load {args.load_kg:g} kg, "
+          f"{args.valves} valves")
+    print(f"wrote {csv_p} and {json_p}; identify with: mpc-muscle identify {csv_p}")
+    return 0
+
+
+def cmd_rerun(args: argparse.Namespace) -> int:
+    """Reproduce a saved run from its record; check every signal against the saved one."""
+    from ..recording import rerun
+
+    path = existing_file(args.run, "rerun")
+    run = rerun(path)
+    print(f"reproduced {path}: {run.t.size} samples, every recorded signal identical to the "
+          "saved run (step times aside)")
+    if args.out:
+        csv_p, json_p = run.save(Path(args.out) / Path(path).with_suffix("").name)
+        print(f"wrote {csv_p} and {json_p}")
+    return 0
