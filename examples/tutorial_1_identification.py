@@ -130,6 +130,13 @@ fig.tight_layout()
 # ``mpc_muscle.ident.export.write_model_toml`` writes the model as a catalogue entry
 # (TOML) that :func:`mpc_muscle.catalog.load_file` reads back. From the command line the same
 # fit is ``mpc-muscle identify prbs_log.csv --input p --na 1 --nb 1 --out DIR``.
+#
+# A log taken under a load says so in comment lines before its column header
+# (``# load_kg = 3.5``, ``# Ts = 0.1``; ``mpc_muscle.ident.header``): ``identify`` writes that
+# load into the TOML (``--load-kg KG`` overrides it). ``mm.record(rig, u)`` or
+# ``mpc-muscle record --prbs --load-kg 3.5 --out DIR`` writes such a log from the virtual rig,
+# and ``mpc-muscle calibrate A.csv:3.5 B.csv:0 --out DIR`` gives each log its own load. Any
+# saved run is reproduced bit-identically by ``mm.rerun(path)`` / ``mpc-muscle rerun RUN.json``.
 
 from mpc_muscle.ident.export import write_model_toml  # noqa: E402
 
