@@ -202,24 +202,23 @@ def test_main_gives_one_line_error_for_bad_grid(capsys):
 
 
 # -- safe sweeps (issue "safe loop", item 8) ----------------------------------------------------
-def _fifo_config(path):
-    """A configuration whose reference reads a FIFO nobody writes: it blocks forever."""
-    return {**BASE, "reference": {"kind": "csv", "path": str(path)}}
+#: a configuration that runs far past any timeout: 10^6 MPC steps (minutes of CPU). The
+#: hang of item 8 was a reference reading a FIFO nobody writes; log files that are not regular
+#: files are refused at once since issue 23 item 12, so a FIFO no longer hangs a worker
+ENDLESS = {**BASE, "duration": 1e5}
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_a_hanging_configuration_times_out_and_the_csv_is_written(tmp_path, jobs):
-    # item 8: one configuration reading a FIFO hung the sweep and no CSV was written
-    import os
-
-    fifo = tmp_path / "hang.fifo"
-    os.mkfifo(fifo)
-    cfgs = [dict(BASE), _fifo_config(fifo), dict(BASE)]
+    # item 8: one configuration that did not finish hung the sweep and no CSV was written
+    cfgs = [dict(BASE), ENDLESS, dict(BASE)]
     out = tmp_path / "sweep.csv"
     t0 = time.perf_counter()
-    rows = run_sweep(cfgs, jobs=jobs, progress=False, timeout=3.0, out=out)
+    # 10 s: a 3 s configuration's worker (start, imports, build) stays well within it on a
+    # loaded machine; 3 s timed the first one out under 7 concurrent test runs
+    rows = run_sweep(cfgs, jobs=jobs, progress=False, timeout=10.0, out=out)
     assert time.perf_counter() - t0 < 60
-    assert [r["status"] for r in rows] == ["ok", "error", "ok"]
+    assert [r["status"] for r in rows] == ["ok", "error", "ok"], [r.get("error") for r in rows]
     assert rows[1]["error"].startswith("timeout")
     assert [r["status"] for r in read_csv(out)] == ["ok", "error", "ok"]
 
