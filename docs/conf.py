@@ -20,6 +20,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -79,7 +80,8 @@ nitpicky = False
 # -- HTML -----------------------------------------------------------------------------------
 html_theme = "furo"
 html_title = f"mpc_muscle {release}"
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["mpc_muscle.css"]   # long output lines (warnings) wrap in the gallery
 html_show_sourcelink = True
 html_copy_source = True
 
@@ -129,6 +131,7 @@ sphinx_gallery_conf = {
 API_MODULES = ("mpc_muscle", "mpc_muscle.catalog", "mpc_muscle.ident", "mpc_muscle.estimation",
                "mpc_muscle.rig", "mpc_muscle.controllers", "mpc_muscle.realtime",
                "mpc_muscle.sweep", "mpc_muscle.campaign", "mpc_muscle.codegen",
+               "mpc_muscle.codegen.compiled", "mpc_muscle.codegen.cwriter",
                "mpc_muscle.plotting", "mpc_muscle.experiments", "mpc_muscle.configs",
                "mpc_muscle.references", "mpc_muscle.muscle", "mpc_muscle.thesis")
 
@@ -253,7 +256,8 @@ def _data_doc(module: Any, name: str, obj: Any) -> list[str]:
         except Exception:  # noqa: BLE001 - a module without source: no comment
             continue
         if ("", name) in docs:
-            return [line for line in docs[("", name)] if line is not None]
+            return [link_module_docstring(line, modname) for line in docs[("", name)]
+                    if line is not None]
     return []
 
 
@@ -263,6 +267,99 @@ def _value_text(obj: Any) -> str:
         return text
     return f"<{type(obj).__name__} of {len(obj)} entries>" if hasattr(obj, "__len__") else \
         f"<{type(obj).__name__}>"
+
+
+_MODULE_HOMES: dict[str, str] = {}
+
+
+def _entries(modname: str) -> list[Any]:
+    """Return the classes and functions the page of ``modname`` documents (its entries)."""
+    mod = importlib.import_module(modname)
+    homes = documented_homes() if modname == "mpc_muscle" else {}
+    objs = [getattr(mod, n) for n in public_names(mod)]
+    return [o for o in objs if (inspect.isclass(o) or inspect.isfunction(o))
+            and id(o) not in homes]
+
+
+def module_homes() -> dict[str, str]:
+    """Map each module defining a documented entry to the page that renders its docstring.
+
+    The page of the first module in :data:`API_MODULES` that documents an entry defined
+    there; a page's own module is rendered at its top. Docstrings say "see the module
+    docstring": this is where that docstring is shown (``_link_module_docstrings``).
+    """
+    if not _MODULE_HOMES:
+        for page in API_MODULES:
+            _MODULE_HOMES.setdefault(page, page)
+        for page in API_MODULES:
+            for obj in _entries(page):
+                where = getattr(obj, "__module__", "") or ""
+                if where.startswith("mpc_muscle") and where in sys.modules:
+                    _MODULE_HOMES.setdefault(where, page)
+    return _MODULE_HOMES
+
+
+def module_notes_lines(modname: str) -> list[str]:
+    """Return the reStructuredText of the docstrings of the submodules behind a page."""
+    subs = [m for m, page in module_homes().items() if page == modname and m != modname
+            and inspect.getdoc(sys.modules[m])]
+    if not subs:
+        return []
+    lines = [".. rubric:: Module notes", "",
+             "The docstrings of the modules that define the names above: the rules their "
+             "docstrings refer to as \"the module docstring\".", ""]
+    for sub in sorted(subs):   # no index entry: a module may share its name with a function
+        lines += [f".. _{_note_label(sub)}:", "", f".. rubric:: ``{sub}``", "",
+                  f".. automodule:: {sub}", "   :no-index:", ""]
+    return lines
+
+
+def _note_label(module: str) -> str:
+    return "module-notes-" + module.replace(".", "-").replace("_", "-")
+
+
+_MODULE_DOC = re.compile(r"\bmodule (docstring|docs)\b(?! of :)")
+
+
+def link_module_docstring(text: str, where: str | None) -> str:
+    """Return ``text`` with "module docstring" / "module docs" linked to module ``where``.
+
+    The link goes to where that docstring is rendered (:func:`module_homes`); ``text`` is
+    returned as it is when ``where`` is not a module of the package rendered on a page.
+    """
+    page = module_homes().get(where) if isinstance(where, str) else None
+    if page is None:
+        return text
+    link = f":mod:`{where}`" if page == where else f":ref:`{where} <{_note_label(where)}>`"
+    return _MODULE_DOC.sub(lambda m: f"{m.group(0)} of {link}", text)
+
+
+def _defining_module(name: str, obj: Any) -> str | None:
+    """Return the module defining ``obj``, documented as ``name`` (an attribute: its class's)."""
+    where = getattr(obj, "__module__", None)
+    if isinstance(where, str) and where.startswith("mpc_muscle"):
+        return where
+    parts = name.split(".")
+    for i in range(len(parts) - 1, 0, -1):     # the nearest documented class above it
+        try:
+            parent: Any = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for attr in parts[i:-1]:
+            parent = getattr(parent, attr, None)
+        where = getattr(parent, "__module__", None) if inspect.isclass(parent) else None
+        return where if isinstance(where, str) else None
+    return None
+
+
+def _link_module_docstrings(app: Any, what: str, name: str, obj: Any, options: Any,
+                            lines: list[str]) -> None:
+    """Make "the module docstring" in a docstring a link to the module whose docstring it is."""
+    if what == "module":
+        return
+    where = _defining_module(name, obj)
+    for i, line in enumerate(lines):
+        lines[i] = link_module_docstring(line, where)
 
 
 def api_page_lines(modname: str) -> list[str]:
@@ -289,7 +386,8 @@ def api_page_lines(modname: str) -> list[str]:
             target = obj.__name__ if kind == "module" else \
                 homes.get(id(obj), f"{modname}.{name}")
             role = "mod" if kind == "module" else "obj"
-            lines += [f"   * - :py:{role}:`~{target}`", f"     - {summary_line(obj)}"]
+            summary = link_module_docstring(summary_line(obj), getattr(obj, "__module__", None))
+            lines += [f"   * - :py:{role}:`~{target}`", f"     - {summary}"]
         lines.append("")
     if groups["data"]:
         lines += [f".. rubric:: {titles['data']}", ""]
@@ -309,7 +407,7 @@ def api_page_lines(modname: str) -> list[str]:
             lines += [f".. autofunction:: {full}", ""]
         else:
             lines += [f".. auto{kind}:: {full}", "   :members:", "   :show-inheritance:", ""]
-    return lines
+    return lines + module_notes_lines(modname)
 
 
 def _setup_excludes(app: Any, config: Any) -> None:
@@ -366,5 +464,6 @@ def setup(app: Any) -> dict[str, Any]:
     app.connect("config-inited", _setup_excludes)
     app.connect("config-inited", _findings)
     app.connect("missing-reference", _resolve_alias)
+    app.connect("autodoc-process-docstring", _link_module_docstrings)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
 

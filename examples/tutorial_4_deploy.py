@@ -125,7 +125,8 @@ except (ValueError, SolverError) as exc:   # no compiler, or a controller it can
     print("C export not run:", exc)
 
 if compiled is not None:
-    print(exported.summary())
+    # the summary names the folder it wrote to: here a fresh temporary one, shown as workdir
+    print(exported.summary().replace(str(workdir), "workdir"))
     print(compiled)
     header = exported.header.read_text().splitlines()
     print("\n".join(line for line in header if line.startswith(("void", "double", "size_t"))))

@@ -351,7 +351,9 @@ def plot_estimates(run: Run, stem: PathLike | None = None, *,
                    save: PathLike | None = None) -> Figure | list[Path]:
     """Parameter estimates theta_i(k) of an adaptive run (Fig. 5.21, 5.32) against time.
 
-    One panel per parameter, or all in one when ``ax`` is a single ``Axes``. Returns the
+    One panel per parameter, or all in one when ``ax`` is a single ``Axes``. ``names``: a
+    label per parameter; default ``theta1 (a1) [-]`` ... ``theta3 (b1) [mm/V]`` from the
+    catalogue model the run records, else ``theta1`` ... without a unit. Returns the
     figure (``stem`` given: writes PNG + PDF and returns their paths, the older call).
     """
     theta = getattr(run, "theta", None)
@@ -362,7 +364,7 @@ def plot_estimates(run: Run, stem: PathLike | None = None, *,
     fig, axes = _panels(th.shape[1], ax, fig, figsize=(8, 1.8 * th.shape[1]))
     for i in range(th.shape[1]):
         a = axes[min(i, len(axes) - 1)]
-        name = names[i] if names else f"theta{i + 1} [-]"
+        name = names[i] if names else _theta_name(run, i, th.shape[1])
         a.plot(t, th[:, i], lw=1.0, label=name)
         a.set_ylabel(name if len(axes) > 1 else "estimate", fontsize=8)
         a.grid(True, alpha=0.3)
@@ -371,6 +373,20 @@ def plot_estimates(run: Run, stem: PathLike | None = None, *,
     _title(axes[0], title)
     axes[-1].set_xlabel("time t [s]")
     return save_figures(fig, stem) if stem is not None else _done(fig, save)
+
+
+def _theta_name(run: Run, i: int, n: int) -> str:
+    """Label of estimate ``i`` of ``n``: a_j [-], then b_j [mm/V], from the run's model."""
+    from . import catalog, configs
+
+    name = str((run.config.get("controller") or {}).get("model"))
+    try:   # the ARX order of the catalogue model the run records: a_1 .. a_na, b_1 .. b_nb
+        na, nb, e = (m := configs.nominal(name)).na, m.nb, catalog.entry(name)
+    except Exception:  # noqa: BLE001 - no recorded catalogue model: the label has no unit
+        return f"theta{i + 1}"
+    unit = f"{e.output.get('unit', '?')}/{e.input.get('unit', '?')}"
+    return (f"theta{i + 1}" if na + nb != n else f"theta{i + 1} (a{i + 1}) [-]" if i < na
+            else f"theta{i + 1} (b{i - na + 1}) [{unit}]")
 
 
 @overload

@@ -10,9 +10,11 @@ folder) and build the HTML offline with warnings as errors, as the docs CI comma
 
 from __future__ import annotations
 
+import ast
 import doctest
 import importlib
 import importlib.util
+import inspect
 import os
 import pkgutil
 import re
@@ -145,6 +147,10 @@ def test_tutorial_runs_and_writes_only_to_a_temporary_folder(path, tmp_path):
     assert list(cwd.iterdir()) == []
     assert list(tmp.iterdir()) == []                  # and it removes what it wrote
     assert sorted(p.name for p in EXAMPLES.iterdir()) == before
+    # what it prints is the gallery page: no path of the machine that built it
+    # (before: tutorial 4 printed "... in /tmp/mm_tutorial_deploy__mmvt06v/c")
+    for out in (res.stdout, res.stderr):
+        assert str(tmp) not in out and str(cwd) not in out and "mm_tutorial_" not in out, out
 
 
 @pytest.mark.slow
@@ -164,7 +170,112 @@ def test_docs_build_offline_with_warnings_as_errors(tmp_path):
     for t in TUTORIALS:
         html = (out / "tutorials" / f"{t.stem}.html").read_text(encoding="utf-8")
         assert "sphx-glr-script-out" in html, t.stem      # it ran and printed
+    # the module docstrings that docstrings refer to are on the pages, linked
+    assert 'id="module-notes-mpc-muscle-ident-logs"' in (out / "api/ident.html").read_text(
+        encoding="utf-8")
+    rig = (out / "api/rig.html").read_text(encoding="utf-8")
+    assert 'module docstring of <a class="reference internal" href="#module-notes-mpc-' \
+        'muscle-rig-calibration"' in rig
+    for page in ("api/compiled.html", "api/cwriter.html"):
+        assert (out / page).is_file(), page
+    assert 'href="api/compiled.html#mpc_muscle.codegen.compiled.CompiledController"' in (
+        out / "codegen.html").read_text(encoding="utf-8")
+    # the gallery's output boxes wrap long lines (a ReachWarning is one line of 230 chars)
+    assert "white-space: pre-wrap" in (out / "_static" / "mpc_muscle.css").read_text(
+        encoding="utf-8")
+    assert "_static/mpc_muscle.css" in (out / "tutorials" / "tutorial_3_compare_controllers"
+                                        ".html").read_text(encoding="utf-8")
     # offline: no page loads a script, style sheet or image from the network
     for html in out.rglob("*.html"):
         text = html.read_text(encoding="utf-8")
         assert not re.search(r'<(script|link|img)[^>]+(src|href)="https?://', text), html
+
+
+# -- public text (issue 26 item 7) ------------------------------------------------------------
+#: an internal issue number: "issue 15", "issues 23/24", "issue #7"; a library's own tracker
+#: named with it ("casadi issues #1875") is a reference, not ours
+_ISSUE = re.compile(r"(?<!casadi )\bissues? #?\d+", re.I)
+
+
+def _public_texts():
+    """(where, text) of every docstring, ``#:`` comment, docs page, tutorial and the README."""
+    for info in ["mpc_muscle", *_package_modules()]:
+        path = Path(importlib.util.find_spec(info).origin)
+        src = path.read_text(encoding="utf-8")
+        tree = ast.parse(src)
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef,
+                                 ast.AsyncFunctionDef)):
+                doc = ast.get_docstring(node)
+                if doc:
+                    yield f"{info}:{getattr(node, 'lineno', 1)}", doc
+        for i, line in enumerate(src.splitlines(), 1):
+            if line.strip().startswith("#:"):
+                yield f"{info}:{i}", line
+    for page in [*DOCS.glob("*.md"), *(DOCS / "api").glob("*.rst"), *TUTORIALS,
+                 ROOT / "README.md"]:
+        yield str(page.relative_to(ROOT)), page.read_text(encoding="utf-8")
+
+
+def test_no_public_text_names_an_internal_issue_number():
+    # before: "The thesis scorecard: ... (issue 24)" on the mpc_muscle and thesis pages, 6 more
+    bad = [f"{where}: {m.group(0)}" for where, text in _public_texts()
+           for m in _ISSUE.finditer(text)]
+    assert not bad, bad
+    assert _ISSUE.search("see issue 15") and not _ISSUE.search("casadi issues #1875")
+
+
+def test_every_module_docstring_a_docstring_refers_to_is_rendered_and_linked():
+    # before: read_log "(the rules of the module docstring)", rig.calibrate, load_mode,
+    # run_campaign, the estimators: their modules' docstrings were on no page
+    conf = _conf()
+    homes = conf.module_homes()
+    said = re.compile(r"\bmodule (docstring|docs)\b")
+    checked = set()
+    for modname in conf.API_MODULES:
+        mod = importlib.import_module(modname)
+        for name in conf.public_names(mod):
+            obj = getattr(mod, name)
+            if not (inspect.isclass(obj) or inspect.isfunction(obj)):
+                continue
+            docs = [inspect.getdoc(obj) or ""] + [
+                inspect.getdoc(m) or "" for _, m in inspect.getmembers(obj, inspect.isfunction)
+                if getattr(m, "__module__", None) == obj.__module__]
+            if not any(said.search(d) for d in docs):
+                continue
+            where = obj.__module__
+            page = homes.get(where)
+            assert page is not None, f"{modname}.{name}: {where} is on no page"
+            lines = conf.api_page_lines(page)
+            assert f".. automodule:: {where}" in lines, (where, page)
+            assert inspect.getdoc(sys.modules[where]), where
+            linked = conf.link_module_docstring("see the module docstring", where)
+            assert f"of :ref:`{where} <" in linked or f"of :mod:`{where}`" in linked, linked
+            checked.add(where)
+    assert {"mpc_muscle.ident.logs", "mpc_muscle.rig.calibration", "mpc_muscle.rig.load",
+            "mpc_muscle.campaign"} <= checked, checked
+    assert any(m.startswith("mpc_muscle.estimation.") for m in checked), checked
+
+
+def test_names_the_codegen_page_uses_have_pages():
+    # before: docs/codegen.md named `CompiledController` and `cwriter`, which had no page
+    conf = _conf()
+    text = (DOCS / "codegen.md").read_text(encoding="utf-8")
+    for name, module in (("CompiledController", "mpc_muscle.codegen.compiled"),
+                         ("cwriter", "mpc_muscle.codegen.cwriter")):
+        assert name in text and module in conf.API_MODULES, name
+    assert "mm.codegen.load(" in text and "load" in mpc_muscle.codegen.__all__
+    assert "step_source" not in text                     # a function that no longer exists
+    from mpc_muscle.codegen import cwriter
+    for name in re.findall(r"`cwriter\.(\w+)", text):
+        assert hasattr(cwriter, name), name
+
+
+def test_gallery_output_boxes_wrap_long_lines():
+    # before: a ReachWarning ran off the right edge of the tutorial's output box
+    conf = _conf()
+    css = [DOCS / d / f for d in conf.html_static_path for f in conf.html_css_files]
+    assert css and all(p.is_file() for p in css)
+    text = "\n".join(p.read_text(encoding="utf-8") for p in css)
+    rule = re.search(r"sphx-glr-script-out[^{]*\{([^}]*)\}", text)
+    assert rule and "white-space: pre-wrap" in rule.group(1), text

@@ -1,4 +1,4 @@
-"""The thesis scorecard: what the thesis states, measured on the virtual rig (issue 24).
+"""The thesis scorecard: what the thesis states, measured on the virtual rig.
 
 One row per numbered experiment of thesis chapters 3-6 (tables, figures with values, stated
 findings): where it is in the text, the thesis's value, the project's value measured now with

@@ -1,4 +1,4 @@
-"""Calibrate the twin against the thesis scorecard's physical rows (issue 24, item 3).
+"""Calibrate the twin against the thesis scorecard's physical rows.
 
 :func:`calibrate_twin` fits free :class:`~mpc_muscle.rig.RigParameters` (in log space, within
 physical bounds) to weighted targets, each a scorecard row measured by the row's own
@@ -410,7 +410,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m mpc_muscle.thesis.calibrate``: calibrate from the shipped rig, print."""
     ap = argparse.ArgumentParser(prog="python -m mpc_muscle.thesis.calibrate",
                                  description="Calibrate the twin against the thesis "
-                                             "scorecard's physical rows (issue 24).")
+                                             "scorecard's physical rows.")
     ap.add_argument("--evaluations", type=int, default=DEFAULT_EVALUATIONS,
                     help=f"search budget (default {DEFAULT_EVALUATIONS}, ~0.7 s each)")
     ap.add_argument("--out", type=Path, help="write the calibrated rig TOML here")

@@ -1,4 +1,4 @@
-"""Scorecard rows: what the thesis states, the claim, the verdict rule (issue 24, SPEC section 13).
+"""Scorecard rows: what the thesis states, the claim, the verdict rule (SPEC section 13).
 
 A :class:`Row` is one numbered thesis experiment of chapters 3-6: where it is in the text
 (``source``), what is measured (``quantity``, ``unit``), the thesis's value (a number, or for a
@@ -118,7 +118,7 @@ class Measured:
 
 @dataclass(frozen=True)
 class Probe:
-    """One change at a time, to measure why a row is not reproduced (issue 24, item 5).
+    """One change at a time, to measure why a row is not reproduced.
 
     Either ``rig`` (a rig parameter changed: ``rig(params) -> params``; the row is measured
     again on that rig, in a context of its own) or ``measure`` (one protocol assumption

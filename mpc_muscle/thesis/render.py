@@ -13,7 +13,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["HEADLINES", "VERDICT_KEY", "findings_page", "fmt", "headline_rows", "text_table"]
 
-#: the five headline findings of chapter 5 and the rows that state them (issue 24)
+#: the five headline findings of chapter 5 and the rows that state them
 HEADLINES: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("(a)", "no load: the one-point MPC and PI reach similar errors (Table 5.2)",
      ("table5.2-mpc-vs-pi",)),
