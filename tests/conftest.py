@@ -1,4 +1,11 @@
-"""Shared fixtures: tolerances in one place and the location of the reference data."""
+"""Shared fixtures: tolerances in one place, the location of the reference data, and the
+``MPC_MUSCLE_REQUIRE`` switch (SPEC section 13).
+
+``MPC_MUSCLE_REQUIRE=cc,chromium,arm`` turns the skips of tests that need those tools into
+failures, so a CI that installed them cannot pass with the tests silently skipped. A test that
+skips for a missing tool says so in its reason with the words of :data:`TOOL_SKIP_WORDS`
+("no C compiler", "no Chromium", "arm-none-eabi-gcc" / "qemu-system-arm not on PATH").
+"""
 
 from __future__ import annotations
 
@@ -10,6 +17,78 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 #: high-accuracy references (``.npz``) and the note of how each was made (README.md there)
 REFERENCE_DIR = Path(__file__).resolve().parent / "reference"
+
+#: the environment variable naming the tools whose absence fails a run instead of skipping
+REQUIRE_ENV = "MPC_MUSCLE_REQUIRE"
+#: tool -> words one of which a test's skip reason contains when that tool is missing
+TOOL_SKIP_WORDS: dict[str, tuple[str, ...]] = {
+    "cc": ("C compiler",),                              # tests/codegen_support.py, cli export
+    "chromium": ("Chromium",),                          # tests/test_report.py
+    "arm": ("arm-none-eabi", "qemu-system-arm"),        # the Cortex-M targets (SPEC 13)
+}
+
+
+def required_tools(value: str | None = None) -> frozenset[str]:
+    """The tools ``MPC_MUSCLE_REQUIRE`` (or ``value``) names; unknown names are refused."""
+    raw = os.environ.get(REQUIRE_ENV, "") if value is None else value
+    names = frozenset(n.strip() for n in raw.split(",") if n.strip())
+    unknown = sorted(names - TOOL_SKIP_WORDS.keys())
+    if unknown:
+        raise pytest.UsageError(f"{REQUIRE_ENV}={raw!r}: unknown tool(s) {', '.join(unknown)}; "
+                                f"known: {', '.join(TOOL_SKIP_WORDS)}")
+    return names
+
+
+_REQUIRED: frozenset[str] = frozenset()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Read the switch once (a bad value is a usage error before any test runs)."""
+    global _REQUIRED
+    _REQUIRED = required_tools()
+
+
+def pytest_report_header(config: pytest.Config) -> str | None:
+    """Say which tools must be present, so a log shows the switch was on."""
+    if not _REQUIRED:
+        return None
+    return f"{REQUIRE_ENV}: {', '.join(sorted(_REQUIRED))} (a skip for their absence fails)"
+
+
+def _missing_tool(reason: str) -> str | None:
+    """The required tool whose absence ``reason`` names, if any."""
+    low = reason.lower()
+    for tool in sorted(_REQUIRED):
+        if any(w.lower() in low for w in TOOL_SKIP_WORDS[tool]):
+            return tool
+    return None
+
+
+def _fail_if_required(rep: pytest.CollectReport | pytest.TestReport) -> None:
+    if not _REQUIRED or not rep.skipped or hasattr(rep, "wasxfail"):
+        return
+    longrepr = rep.longrepr
+    reason = str(longrepr[2] if isinstance(longrepr, tuple) else longrepr)
+    tool = _missing_tool(reason)
+    if tool is not None:
+        rep.outcome = "failed"
+        rep.longrepr = (f"{REQUIRE_ENV} requires {tool!r}, but the test skipped for its "
+                        f"absence: {reason}")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]):
+    """A skip for a tool ``MPC_MUSCLE_REQUIRE`` names becomes a failure naming the tool."""
+    outcome = yield
+    _fail_if_required(outcome.get_result())
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector: pytest.Collector):
+    """The same for a whole module skipped at collection."""
+    outcome = yield
+    _fail_if_required(outcome.get_result())
+
 
 # -- Tolerances, one place (osqp-python's conftest) ----------------------------------------------
 # Each says what it compares and why it is that size; tests import them by name.

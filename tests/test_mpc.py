@@ -354,6 +354,9 @@ def test_both_solvers_failing_fall_back_to_saturated_unconstrained_move(monkeypa
     assert n_fb > 5
 
 
+# G3 from the catalogue without its operating point: the reach warning is expected, the test
+# checks that OSQP prints nothing
+@pytest.mark.filterwarnings("ignore::mpc_muscle.exceptions.ReachWarning:test_mpc")
 def test_osqp_solves_print_nothing(capfd):
     # OSQP 1.x polishing printed "Polishing not needed ..." to stdout in the fault campaign
     # (MPC-osqp on the rig), corrupting `mpc-muscle campaign --json`

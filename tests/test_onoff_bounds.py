@@ -122,6 +122,8 @@ def test_extreme_admissible_inputs_give_finite_costs(model, P, method):
     assert math.isfinite(ctrl.cost_bound) and max(costs) <= ctrl.cost_bound < 1e300
 
 
+# the overflow of the costs is what the test provokes (and the search must survive)
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning:mpc_muscle")
 def test_a_model_whose_costs_could_overflow_is_refused():
     wild = mm.ARX.from_theta([1e25, 1.0], 1, 1, 1, 0.1)
     with pytest.raises(ValueError, match=r"horizon.*overflow"):
@@ -142,6 +144,8 @@ def test_solve_refuses_a_state_outside_the_admissible_range():
     assert math.isfinite(J)
 
 
+# the overflow of the costs is what the test provokes (and the search must survive)
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning:mpc_muscle")
 @pytest.mark.parametrize("model", [G4, G3, BW])
 def test_the_searches_return_a_valid_sequence_even_when_every_cost_is_infinite(model):
     ctrl = PredictiveOnOff(model, 5)

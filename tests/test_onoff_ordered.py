@@ -49,8 +49,11 @@ def _costs_with(env_update: dict[str, str]) -> list[list[str]]:
 
 
 def _numpy_uses_openblas() -> bool:
-    cfg = np.show_config(mode="dicts")
-    return "openblas" in json.dumps(cfg.get("Build Dependencies", {})).lower()
+    try:
+        cfg = np.show_config(mode="dicts").get("Build Dependencies", {})
+    except TypeError:  # numpy < 1.26 only prints it; its build info is a module attribute
+        cfg = {k: getattr(np.__config__, k) for k in dir(np.__config__) if k.endswith("_info")}
+    return "openblas" in json.dumps(cfg, default=str).lower()
 
 
 @pytest.mark.skipif(not _numpy_uses_openblas(),

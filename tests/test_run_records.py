@@ -80,6 +80,9 @@ def _writer(path, a, b):   # pragma: no cover - runs in a child killed at a rand
         a.save(path)
 
 
+# 50 random kills, ~50 s: the default suite keeps the claim in the deterministic crash points
+# (test_a_crash_between_commit_and_rename_loads_the_new_run) and test_safety's 30 kills
+@pytest.mark.slow
 def test_sigkill_at_random_moments_never_loses_the_saved_run(tmp_path, runs):
     # fc3f2d4: 36-49 of 50 kills left a pair Run.load refuses (the previous run lost too)
     a, b, _ = runs

@@ -23,6 +23,8 @@ def _load(name: str):
     return mod
 
 
+# the study shows references beyond the tight bounds' reach on purpose (its figure's point)
+@pytest.mark.filterwarnings("ignore::mpc_muscle.exceptions.ReachWarning:study_constrained_vs_unconstrained")
 @pytest.mark.parametrize("name", NAMES)
 def test_study_main_runs(name, tmp_path, capsys):
     mod = _load(name)

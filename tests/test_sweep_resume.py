@@ -74,6 +74,9 @@ PARENT = textwrap.dedent("""
 """)
 
 
+# ~40 s: the default suite keeps both halves, test_lifeline (a child dies with its killed
+# parent) and the resume tests below
+@pytest.mark.slow
 def test_workers_die_with_a_killed_parent_and_the_sweep_resumes(tmp_path):
     import json
 

@@ -2,7 +2,7 @@
 
 The page is :meth:`Scorecard.markdown` of the full scorecard on the shipped rig; beside it,
 ``docs/findings.json`` holds that scorecard and the key it was made under: :func:`cache_key`,
-a digest of the rig parameters, the package version, the catalogue files, every source file of
+a digest of the rig parameters, the catalogue files, every source file of
 the package and the numpy / scipy versions. The docs build (``docs/conf.py``) calls
 :func:`ensure_page`: the page is rendered from the JSON when the key matches, else the
 scorecard runs again (a few minutes) and both files are rewritten. ``mpc-muscle thesis
@@ -35,11 +35,10 @@ def cache_key(versions: bool = True) -> str:
     import numpy
     import scipy
 
-    from .. import __version__
-
     h = hashlib.sha256()
     h.update(params_digest(None).encode())
-    h.update(__version__.encode())
+    # not the package version: it comes from git (a tag, or the commits since one) and changes
+    # with every commit; the sources below are what decides the numbers
     # every source of the package (the rig's physics, the controllers, the identification ...
     # all shape the numbers), the catalogue, and the numerical libraries' versions
     package = Path(__file__).resolve().parents[1]

@@ -1,0 +1,76 @@
+"""The CI's two environments test what pyproject.toml promises: .ci/oldest.txt pins every
+dependency at its lower bound, and .ci/run runs the README's test command in both venvs."""
+
+from __future__ import annotations
+
+import re
+import sys
+
+from conftest import REPO
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
+from packaging.version import Version
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+#: pinned beside the requirement that brings them at the same version: dask[distributed]==V
+#: requires distributed==V
+COMPANIONS = {"distributed": "dask"}
+
+
+def _requirements() -> list[Requirement]:
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    extras = project["optional-dependencies"]
+    return [Requirement(r) for r in [*project["dependencies"], *extras["dev"], *extras["docs"]]]
+
+
+def _pins() -> dict[str, Requirement]:
+    pins = {}
+    for line in (REPO / ".ci" / "oldest.txt").read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            r = Requirement(line)
+            pins[canonicalize_name(r.name)] = r
+    return pins
+
+
+def _lower_bound(r: Requirement) -> Version:
+    lows = [Version(s.version) for s in r.specifier if s.operator == ">="]
+    assert len(lows) == 1, f"{r}: state one lower bound (>=), so CI can test it"
+    return lows[0]
+
+
+def test_oldest_pins_each_dependency_at_its_lower_bound():
+    pins = _pins()
+    for r in _requirements():
+        name = canonicalize_name(r.name)
+        assert name in pins, f"{r} has no pin in .ci/oldest.txt (add {r.name}=={_lower_bound(r)})"
+        pin = pins[name]
+        (spec,) = pin.specifier
+        assert spec.operator == "==" and Version(spec.version) == _lower_bound(r), (
+            f".ci/oldest.txt pins {pin}, pyproject.toml says {r}")
+        assert str(pin.marker or "") == str(r.marker or ""), f"{pin} vs {r}: same marker"
+
+
+def test_oldest_pins_nothing_else():
+    wanted = {canonicalize_name(r.name) for r in _requirements()}
+    extra = set(_pins()) - wanted - set(COMPANIONS)
+    assert not extra, f".ci/oldest.txt pins {sorted(extra)}, which pyproject.toml does not require"
+    pins = _pins()
+    for companion, owner in COMPANIONS.items():
+        assert pins[companion].specifier == pins[owner].specifier
+
+
+def test_ci_runs_the_readme_command_in_both_venvs():
+    readme = (REPO / "README.md").read_text()
+    (cmd,) = [ln for ln in readme.splitlines() if ln.startswith("python -m pip install -e ")]
+    assert "python -m pytest" in cmd and "python -m sphinx" in cmd
+    run = (REPO / ".ci" / "run").read_text()
+    assert "grep -m1 '^python -m pip install -e ' README.md" in run   # the line itself, read
+    assert re.search(r'PIP_CONSTRAINT=\$REPO/\.ci/oldest\.txt', run)
+    assert "pip install -q --upgrade -e" in run and "python3 -m venv" in run
+    assert 'MPC_MUSCLE_REQUIRE="${MPC_MUSCLE_REQUIRE-cc,chromium,arm}"' in run
+    assert "-m slow" in run
