@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .metrics import METRICS, metric_keys
 from .report_figures import ERROR_SCALES, figure_data_uri, figures_html
 from .report_notes import read_first, warning_expectation, warnings_table, warnings_title
 from .run_views import describe_reference
@@ -49,32 +50,20 @@ REPORT_NAME = "report.html"
 #: files of a compare folder whose digest the report records
 DIGESTED = ("compare.csv", "compare.json")
 
-#: results-table columns: (row key, header, unit, scale, format, definition)
-COLUMNS: tuple[tuple[str, str, str, float, str, str], ...] = (
-    ("mean_abs_error", "mean |e|", "mm", 1.0, ".2f",
-     "mean of |e(k)| = |r(k) - l(k)| over t >= skip, r the reference and l the true "
-     "displacement of the rig (not the noisy measurement)"),
-    ("max_abs_error", "max |e|", "mm", 1.0, ".2f", "largest |e(k)| over t >= skip"),
-    ("rms_error", "RMS e", "mm", 1.0, ".2f", "root mean square of e(k) over t >= skip"),
-    ("supply_time", "Supply time", "s", 1.0, ".1f",
-     "time with the supply valve open (Supply mode) over t >= skip, a measure of the water "
-     "used (Table 5.4); a proportional command counts as Supply above +0.3 V"),
-    ("switches", "switches", "-", 1.0, "d",
-     "number of valve-mode changes (Supply / Keep / Discharge) over t >= skip (Table 5.4)"),
-    ("step_time_median", "step median", "ms", 1e3, ".3f",
-     "median wall time of one controller.step() call on this machine"),
-    ("step_time_p99", "step p99", "ms", 1e3, ".3f",
-     "99th percentile of the wall time of controller.step() on this machine"),
-)
+#: results-table columns: (row key, header, unit, scale, format, definition), from the one
+#: metric table (:data:`mpc_muscle.metrics.METRICS`; its diagnostics left out)
+COLUMNS: tuple[tuple[str, str, str, float, str, str], ...] = tuple(
+    (m.key, m.label, m.shown_unit or "-", m.scale, m.fmt, m.description) for m in METRICS
+    if m.group != "diagnostic")
 
 #: metrics ranked only among controllers with a small error: a short Supply time or few
 #: switches mean nothing when the displacement does not follow the reference
-VALVE_METRICS = ("supply_time", "switches")
-#: ... small error: mean |e| at most this factor times the best mean |e| of the load
+VALVE_METRICS = metric_keys("valve")
+#: ... small error: mean |e| at most this factor times the best of its (load, Ts) group
 ERROR_FACTOR = 2.0
 #: what the report shows for a metric without a value (NaN / inf)
 NA = "n/a"
-_ERROR_METRICS = ("mean_abs_error", "max_abs_error", "rms_error")
+_ERROR_METRICS = metric_keys("error")
 
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:1.5em auto;

@@ -78,7 +78,7 @@ def test_bad_metric_lookups_name_the_choices(call, match):
 #: the values (held equal to the table above)
 HOMES = {"metrics.py", "sim.py"}
 #: switched by helper H in the same issue (report.py takes its columns from the table)
-PENDING = {"report.py"}
+PENDING: set[str] = set()
 
 
 def _key_lists(tree: ast.AST):
