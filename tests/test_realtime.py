@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import threading
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -15,7 +17,6 @@ from mpc_muscle.realtime import (
     RealtimeLoop,
     RigIO,
     SimulatedClock,
-    run_realtime,
 )
 
 
@@ -81,21 +82,121 @@ def test_schedule_absolute_deadlines_simulated():
     np.testing.assert_array_equal(run.lateness, 0.0)
 
 
-def test_wall_clock_no_drift_and_bounds():
-    clock = MonotonicClock()
-    rig = mm.VirtualRig(Ts=0.01)
-    t_start = clock.now()
-    run = run_realtime(rig, mm.PI(kp=0.65, ki=12.12, Ts=0.01), 90.0, 200, clock=clock)
-    elapsed = clock.now() - t_start
-    # the run spans 200 periods on the absolute schedule: no drift even if single periods are late
-    assert elapsed == pytest.approx(2.0, abs=0.1)
-    assert run.k[-1] <= 199 and np.all(np.diff(run.k) >= 1)
-    np.testing.assert_allclose(run.deadline, run.k * 0.01)
+class _Stamped:
+    """A device noting when the loop's thread calls it (perf_counter: the wall clock's base)."""
+
+    def __init__(self, io):
+        self.io, self.calls, self._main = io, [], threading.get_ident()
+
+    def __getattr__(self, name):      # Ts, clock, y_range, start, sample_time_origin ...
+        return getattr(self.io, name)
+
+    def _note(self, what):
+        if threading.get_ident() == self._main:     # not a watchdog's safe state
+            self.calls.append((what, time.perf_counter()))
+
+    def read(self):
+        self._note("read")
+        return self.io.read()
+
+    def write(self, u):
+        self._note("act")
+        self.io.write(u)
+
+    def safe_state(self):
+        self._note("act")
+        self.io.safe_state()
+
+
+class _StampedClock(MonotonicClock):
+    """The wall clock, noting each sleep: (target, called, returned) [s]."""
+
+    def __init__(self):
+        super().__init__()
+        self.sleeps = []
+
+    def sleep_until(self, t):
+        called = time.perf_counter()
+        super().sleep_until(t)
+        self.sleeps.append((t, called, time.perf_counter()))
+
+
+def _abs_range(lo, hi):
+    """Smallest and largest |x| for x in [lo, hi] (elementwise)."""
+    small = np.where((lo <= 0) & (hi >= 0), 0.0, np.minimum(np.abs(lo), np.abs(hi)))
+    return small, np.maximum(np.abs(lo), np.abs(hi))
+
+
+def test_wall_clock_no_drift_and_deadline_stats_match_the_observed_times():
+    # On the wall clock, the loop's record and its deadline statistics are checked against
+    # times taken outside the loop: when each sleep was asked for and returned, when the device
+    # was read and written. Every period's true wake time lies between the sleep's return and
+    # the read, its finish between the write and the next sleep. These are orderings, not
+    # tolerances (EPS only absorbs float rounding of clock values near 1e5 s), so they hold
+    # on a busy machine too.
+    EPS = 1e-9
+    Ts, n = 0.01, 200
+    clock = _StampedClock()
+    io = _Stamped(RigIO(mm.VirtualRig(Ts=Ts), clock, seed=1))
+    try:
+        run = RealtimeLoop(io, mm.PI(kp=0.65, ki=12.12, Ts=Ts), 90.0, clock=clock).run(n)
+    finally:
+        clock.close()
+    np.testing.assert_array_equal(run.k, np.arange(n))
+    np.testing.assert_allclose(run.deadline, run.k * Ts)
     assert np.all(run.lateness >= 0.0)
     assert np.all(np.isfinite(run.command)) and np.all(np.abs(run.command) <= 10.0)
+    ex = np.array([s != "skipped" for s in run.state])
+    k = run.k[ex]
+    m = k.size
+    target, called, woke = (np.array(v) for v in zip(*clock.sleeps[:m]))
+    reads = np.array([t for what, t in io.calls if what == "read"])
+    assert reads.size == m                             # one read per executed period
+    acts = [t for what, t in io.calls if what == "act"]
+    act = np.array([min(t for t in acts if t >= r) for r in reads])   # first act after read
+    done_by = np.append(called[1:], acts[-1])          # next sleep (the last: the final safe state)
+    # no drift: every sleep aims at t0 + j Ts on the absolute grid and never returns early
+    t0 = target[0]
+    j = np.round((target - t0) / Ts)
+    np.testing.assert_allclose(target - t0, j * Ts, rtol=0, atol=EPS)
+    assert np.all(woke >= target - EPS)
+    assert np.all(j <= k) and np.all(j[1:] > k[:-1])   # j < k only for a period after a skip
+    dl = t0 + k * Ts
+    wake = dl + run.lateness[ex]                       # the loop's own wake time
+    assert np.all(woke - EPS <= wake) and np.all(wake <= reads + EPS)
+    # each period's write came before its write deadline (budget 1: the period), or the loop
+    # called it an overrun
+    over = np.array([r == "overrun" for r in run.reason])[ex]
+    faulted = np.array([s == "fault" for s in run.state])[ex]
+    assert np.all((act <= dl + Ts + EPS) | faulted)
+    assert np.all(done_by[over] > dl[over] + Ts - EPS)
+    # the statistics from the brackets: lateness of every period (a skipped one woke with the
+    # next executed period), compute and finish time of the executed ones
+    nxt = np.searchsorted(np.flatnonzero(ex), np.arange(n))    # executed index at or after
+    lo_late = woke[nxt] - (t0 + run.k * Ts)
+    hi_late = reads[nxt] - (t0 + run.k * Ts)
+    lo_comp, hi_comp = act - reads, done_by - woke
+    lo_fin, hi_fin = lo_late.copy(), hi_late.copy()
+    lo_fin[ex], hi_fin[ex] = act - dl, done_by - dl
     d = run.deadline_stats()
-    for key in ("overruns", "worst_overrun", "jitter_max", "lateness_p99"):
-        assert key in d and math.isfinite(d[key])  # reported, not asserted (busy machines)
+    assert d["steps"] == m and d["skipped"] == run.skipped == n - m
+    assert d["overruns"] >= int(np.count_nonzero([r == "overrun" for r in run.reason]))
+    for key, f, lo, hi in [("lateness_max", np.max, lo_late, hi_late),
+                           ("lateness_mean", np.mean, lo_late, hi_late),
+                           ("lateness_p99", lambda x: np.percentile(x, 99), lo_late, hi_late),
+                           ("compute_max", np.max, lo_comp, hi_comp),
+                           ("compute_median", np.median, lo_comp, hi_comp)]:
+        assert f(lo) - EPS <= d[key] <= f(hi) + EPS, (key, f(lo), d[key], f(hi))
+    worst = (max(0.0, lo_fin.max() - Ts), max(0.0, hi_fin.max() - Ts))
+    assert worst[0] - EPS <= d["worst_overrun"] <= worst[1] + EPS
+    # jitter: |wake_{i+1} - wake_i - Ts| over consecutive executed periods away from overruns
+    ok = (np.diff(k) == 1) & ~over[:-1] & ~over[1:]
+    if over.size > 2:
+        ok[1:] &= ~over[:-2]
+    small, large = _abs_range((woke[1:] - reads[:-1] - Ts)[ok], (reads[1:] - woke[:-1] - Ts)[ok])
+    if ok.any():
+        assert small.max() - EPS <= d["jitter_max"] <= large.max() + EPS
+    assert 0.0 <= d["jitter_std"] <= d["jitter_max"]
 
 
 @pytest.mark.parametrize("bad, reason", [
@@ -229,11 +330,12 @@ def test_overrun_watchdog_wall_clock():
     import time
 
     class Hang(mm.PI):
-        n = 0
+        n, hung_in = 0, None
 
         def step(self, y, r):
             Hang.n += 1
-            if Hang.n == 5:
+            if Hang.n == 5:         # the fifth call: period 4, or later on a busy machine
+                Hang.hung_in = io.period
                 time.sleep(0.03)
             return super().step(y, r)
     io = RigIO(mm.VirtualRig(Ts=0.01), clock)
@@ -242,7 +344,7 @@ def test_overrun_watchdog_wall_clock():
     finally:
         clock.close()
     ov = [f for f in run.faults if f.kind == "overrun"]
-    assert any(f.k == 4 for f in ov)
+    assert Hang.hung_in is not None and any(f.k == Hang.hung_in for f in ov)
     assert io.safe_writes >= 1
 
 
