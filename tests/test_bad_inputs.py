@@ -119,8 +119,42 @@ def test_bad_input_names_parameter(call, param):
             call()
 
 
-def test_table_is_large_enough():
-    assert len(CASES) >= 30
+#: the public constructors and functions of SPEC section 11 that take parameters (and the
+#: loop of section 10): each must be where a case of the table raises
+SPEC_ENTRY_POINTS = {
+    "catalog.load": mm.catalog.load, "ARX.from_tf": mm.ARX.from_tf,
+    "ARX.simulate": mm.ARX.simulate, "BoucWen": mm.BoucWen.__init__,
+    "HysteresisARX": mm.HysteresisARX.__init__, "RLS": mm.RLS.__init__,
+    "RLS.update": mm.RLS.update, "PI": mm.PI.__init__, "MRAC": mm.MRAC.__init__,
+    "MPC": mm.MPC.__init__, "OneCoincidentMPC": mm.OneCoincidentMPC.__init__,
+    "AdaptiveMPC": mm.AdaptiveMPC.__init__, "RelayOnOff": mm.RelayOnOff.__init__,
+    "PredictiveOnOff": mm.PredictiveOnOff.__init__, "controller.step": mm.PI.step,
+    "VirtualRig": mm.VirtualRig.__init__, "VirtualRig.step": mm.VirtualRig.step,
+    "prbs": mm.prbs, "fit_arx": mm.fit_arx, "simulate": mm.simulate,
+    "RealtimeLoop": RealtimeLoop.__init__, "RealtimeLoop.run": RealtimeLoop.run,
+}
+
+
+def _raised_in(call):
+    """The code of the package function a case's ValueError came from (its outermost frame)."""
+    import traceback
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            call()
+    except ValueError as exc:
+        for frame, _ in traceback.walk_tb(exc.__traceback__):
+            if frame.f_globals.get("__name__", "").startswith("mpc_muscle"):
+                return frame.f_code
+    return None
+
+
+def test_table_covers_every_spec_entry_point():
+    raised_in = {_raised_in(call) for _, call, _ in CASES}
+    missing = [name for name, fn in SPEC_ENTRY_POINTS.items()
+               if getattr(fn, "__func__", fn).__code__ not in raised_in]
+    assert not missing, f"no bad-input case raises in {missing}"
 
 
 # -- issue 23, item 15: physical ranges a unit slip leaves (grams, milliseconds) ---------------

@@ -7,10 +7,11 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from mpc_muscle.cli import main
-from mpc_muscle.experiments import CONFIGURATIONS, METRIC_KEYS
+from mpc_muscle.experiments import CONFIGURATIONS, METRIC_KEYS, run_configuration
 
 
 def test_compare_end_to_end(tmp_path, capsys):
@@ -46,7 +47,15 @@ def test_console_script_compare(tmp_path):
     assert p.returncode == 0, p.stderr
     data = json.loads(p.stdout)
     assert set(data) == {"PI", "AMPC"}
-    assert data["AMPC"]["3.5"]["mean_abs_error"] >= 0.0
+    # the printed errors are those of the runs: |r - l_true| after the start-up, min(5 s,
+    # duration / 2), recomputed here from the same configurations run in this process
+    for name in ("PI", "AMPC"):
+        for load in (0.0, 3.5):
+            run = run_configuration(name, load, 1.0, seed=1)
+            e = np.abs(run.reference - run.true)[run.t >= 0.5]
+            got = data[name][f"{load:g}"]
+            assert got["mean_abs_error"] == pytest.approx(float(e.mean()), rel=1e-12)
+            assert got["max_abs_error"] == pytest.approx(float(e.max()), rel=1e-12)
 
 
 @pytest.mark.parametrize("argv, match", [

@@ -261,13 +261,50 @@ def test_1e5_random_commands_stay_finite():
     assert p.l_min - 5 < lo and hi < p.l_max + 5  # inside the end stops
 
 
-def test_onoff_random_modes_stay_finite():
+def test_onoff_random_modes_stay_finite_and_obey_the_valves_and_the_water_balance():
+    # 5000 random Supply / Discharge / Keep periods: finite, and the physics holds throughout
+    from mpc_muscle.muscle import volume_and_area
+
     rng = np.random.default_rng(12)
     rig = VirtualRig(valves="onoff", Ts=0.1)
+    P, p_supply = rig.params, 0.27                   # VirtualRig's default supply [MPa]
+    assert P.tau_onoff < rig.Ts                      # a repeated mode finds its valves settled
     modes = list(ValveMode)
-    for k in range(5000):
-        m = rig.step(modes[rng.integers(3)])
+    s0 = prev = rig.state
+    last, moved = None, {mode: 0.0 for mode in modes}
+    for _ in range(5000):
+        mode = modes[rng.integers(3)]
+        m = rig.step(mode)
+        s = rig.state
+        d_in, d_out = s.inflow - prev.inflow, s.outflow - prev.outflow
+        if mode == last:   # settled valves move water only their own way (SPEC section 8)
+            if mode is ValveMode.SUPPLY:
+                assert d_out == 0.0 and d_in >= 0.0, (d_in, d_out)
+            elif mode is ValveMode.DISCHARGE:
+                assert d_in == 0.0 and d_out >= 0.0, (d_in, d_out)
+            else:
+                assert d_in == 0.0 and d_out == 0.0, (d_in, d_out)
+            moved[mode] += d_in + d_out
+        # the muscle's gauge pressure stays between the drain's (0) and the supply's
+        assert 0.0 <= s.pressure <= p_supply, s.pressure
+        last, prev = mode, s
     assert _all_finite(m, rig.state)
+    assert moved[ValveMode.SUPPLY] > 0.0 and moved[ValveMode.DISCHARGE] > 0.0
+    # water balance: what went through the valves is stored in the muscle, V(L) by the muscle
+    # module (Eq. 4.12, not the rig's own state), and in the hose compliance C p
+    s = rig.state
+    stored = ((volume_and_area(s.length, P.geometry)[0]
+               - volume_and_area(s0.length, P.geometry)[0]) / 1000.0
+              + P.compliance * (s.pressure - s0.pressure))          # [mL]
+    scale = abs(s.inflow) + abs(s.outflow)
+    assert abs(s.inflow - s.outflow - s.net_inflow) <= CONSERVATION_RTOL * scale
+    assert abs(s.net_inflow - stored) <= CONSERVATION_RTOL * scale, (s.net_inflow, stored)
+    # a long Supply ends at rest at the hydrostatic equilibrium: no flow, no valve drop, so the
+    # muscle is at the supply pressure
+    for _ in range(100):
+        rig.step(ValveMode.SUPPLY)
+    s = rig.state
+    assert abs(s.pressure - p_supply) < 1e-6 and abs(s.velocity) < 1e-6   # [MPa], [mm/s]
 
 
 def _run(seed: int, n: int = 400):
