@@ -8,6 +8,9 @@ warm-started from its own previous active set, in the same process: the ratio of
 the figure (target <= 1.2 for the controller's whole step against DAQP's solve alone). Prints
 the cache size [laws, MB], the hit rate and how many steps ran uncached.
 
+Results as JSON (``--json PATH``, default ``benchmarks/results/bench_active_set_cache.json``;
+``--quick``: 50 steps, H = 10).
+
 Run: ``python benchmarks/bench_active_set_cache.py [--steps 6000] [--horizons 10 20 40]``
 """
 
@@ -15,15 +18,17 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import daqp
 import numpy as np
+from _results import Results, add_arguments
 
 import mpc_muscle as mm
 from mpc_muscle.controllers.mpc import MPC
 
 
-def run(H: int, steps: int, mode: str = "auto") -> dict[str, float]:
+def run(H: int, steps: int, mode: str = "auto") -> dict[str, Any]:
     g3 = mm.catalog.load("thesis-g3", y_op=0.0)
     levels = mm.references.random_levels(steps + H + 1)
     ctrl = MPC(g3, Hp=H, Hu=H, solver="active-set")
@@ -59,8 +64,8 @@ def run(H: int, steps: int, mode: str = "auto") -> dict[str, float]:
             "ctrl_p99": np.percentile(t_ctrl, 99) * 1e6,
             "daqp_med": np.median(t_daqp) * 1e6, "daqp_p99": np.percentile(t_daqp, 99) * 1e6,
             "laws": box.cache_size, "cache_MB": box.cache_bytes / 2**20,
-"hit": box.hit_rate, "uncached": uncached / steps,
-            "max_du": worst}
+            "hit": box.hit_rate, "uncached": uncached / steps,
+            "max_du": worst, "t_ctrl": t_ctrl, "t_daqp": t_daqp}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -69,7 +74,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--horizons", type=int, nargs="+", default=[10, 20, 40])
     ap.add_argument("--modes", nargs="+", default=["auto"],
                     choices=["auto", "cached", "uncached"])
+    add_arguments(ap, "bench_active_set_cache")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.steps, args.horizons = 50, [10]
+    res = Results("bench_active_set_cache", args, interleaved=True,
+                  note="each step: the controller's step, then DAQP alone on the same QP")
     print(f"{'mode':8s} {'H':>3s} {'ctrl med/p99 us':>17s} {'daqp med/p99 us':>17s} {'ratio':>6s} "
           f"{'laws':>6s} {'cache MB':>9s} {'hit':>5s} {'uncached':>9s} "
           f"{'|u-daqp| V':>10s}")
@@ -81,6 +91,12 @@ def main(argv: list[str] | None = None) -> None:
                   f"{m['ctrl_med'] / m['daqp_med']:6.2f} {m['laws']:6d} "
                   f"{m['cache_MB']:9.1f} {m['hit']:5.2f} {m['uncached']:9.2f} "
                   f"{m['max_du']:10.1e}", flush=True)
+            res.case(f"daqp.solve H {H} ({mode})", m["t_daqp"] * 1e6, H=H, mode=mode)
+            res.case(f"MPC active-set H {H} ({mode})", m["t_ctrl"] * 1e6, H=H, mode=mode,
+                     contender=f"daqp.solve H {H} ({mode})", laws=m["laws"],
+                     cache_MB=m["cache_MB"], hit_rate=m["hit"], uncached=m["uncached"],
+                     max_abs_du_V=m["max_du"])
+    res.write()
 
 
 if __name__ == "__main__":

@@ -9,6 +9,10 @@ median / p99 [us] of both, their ratio (medians), and the state / table bytes.
 
 Targets (issue "embedded code generation"): predictive On/Off P = 4 median <= 2 us in C.
 
+C and Python are timed interleaved, in ten blocks each of the calls. Results as JSON
+(``--json PATH``, default ``benchmarks/results/bench_codegen_onoff.json``; ratios Python / C);
+``--quick``: three controllers, a few hundred calls.
+
 Run: ``python benchmarks/bench_codegen_onoff.py [--steps N] [--calls N]``
 """
 
@@ -21,11 +25,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import Results, add_arguments
 
 import mpc_muscle as mm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from codegen_support import reference_signal  # noqa: E402
+
+BLOCKS = 10
 
 
 def cases() -> list[tuple[str, object, object, str]]:
@@ -69,35 +76,53 @@ def record(py: object, valves: str, steps: int, P: int) -> tuple[np.ndarray, np.
     return ys, rs
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=3_000, help="closed-loop samples recorded")
     ap.add_argument("--calls", type=int, default=100_000, help="C steps timed")
     ap.add_argument("--py-calls", type=int, default=10_000, help="Python steps timed")
-    a = ap.parse_args()
+    add_arguments(ap, "bench_codegen_onoff")
+    a = ap.parse_args(argv)
+    todo = cases()
+    if a.quick:
+        a.steps, a.calls, a.py_calls, todo = 200, 1000, 200, todo[:1] + todo[-2:]
+    res = Results("bench_codegen_onoff", a, interleaved=True,
+                  note="C timed inside C (clock_gettime), Python by perf_counter; ten blocks "
+                       "each, alternating")
     print(f"{'controller':34s} {'C med':>7s} {'C p99':>7s} {'Py med':>8s} {'Py p99':>8s} "
           f"{'ratio':>6s} {'state B':>7s} {'table B':>8s}")
     with tempfile.TemporaryDirectory() as d:
-        for i, (label, py, twin, valves) in enumerate(cases()):
+        for i, (label, py, twin, valves) in enumerate(todo):
             P = getattr(py, "horizon", 1)
             ys, rs = record(py, valves, a.steps, P)
             c = mm.codegen.export(twin, Path(d) / f"c{i}", name=f"c{i}").compile()
             reps = -(-a.calls // a.steps)
             c.reset()
-            _, ns = c.bench(np.tile(ys, reps)[:a.calls], np.tile(rs, (reps, 1))[:a.calls])
+            yc, rc = np.tile(ys, reps)[:a.calls], np.tile(rs, (reps, 1))[:a.calls]
             py.reset()  # type: ignore[attr-defined]
             n = min(a.py_calls, a.steps * max(1, a.py_calls // a.steps))
             t = np.empty(n)
-            for k in range(n):
-                j = k % a.steps
-                t0 = time.perf_counter()
-                py.step(ys[j], rs[j])  # type: ignore[attr-defined]
-                t[k] = time.perf_counter() - t0
+            parts = []
+            for b in range(BLOCKS):  # C and Python interleaved, block by block
+                lo, hi = b * a.calls // BLOCKS, (b + 1) * a.calls // BLOCKS
+                if hi > lo:
+                    parts.append(c.bench(yc[lo:hi], rc[lo:hi])[1])
+                for k in range(b * n // BLOCKS, (b + 1) * n // BLOCKS):
+                    j = k % a.steps
+                    t0 = time.perf_counter()
+                    py.step(ys[j], rs[j])  # type: ignore[attr-defined]
+                    t[k] = time.perf_counter() - t0
+            ns = np.concatenate(parts)
             cm, c99 = np.median(ns) / 1e3, np.percentile(ns, 99) / 1e3
             pm, p99 = np.median(t) * 1e6, np.percentile(t, 99) * 1e6
             print(f"{label:34s} {cm:7.3f} {c99:7.3f} {pm:8.2f} {p99:8.2f} {pm / cm:6.0f} "
                   f"{c.state_bytes:7d} {c.table_bytes:8d}")
+            res.case(f"{label} C", ns / 1e3, controller=label, language="C",
+                     state_bytes=c.state_bytes, table_bytes=c.table_bytes)
+            res.case(f"{label} Python", t * 1e6, controller=label, language="Python",
+                     contender=f"{label} C")
     print("times in us; ratio = Python median / C median; C over", a.calls, "calls")
+    res.write()
 
 
 if __name__ == "__main__":

@@ -9,6 +9,10 @@ Accuracy: at every step of a closed loop, the command is compared with the exact
 same QP (``MPC.last_qp()``) solved by quadprog through qpsolvers (an active-set method, exact to
 rounding), for Hp = Hu = 5 and Hp = 20, Hu = 10.
 
+The configurations are timed interleaved, run by run (run 0 of each is its warm-up). Results as
+JSON (``--json PATH``, default ``benchmarks/results/bench_mpc.json``; ratios against the exact
+active-set path); ``--quick``: 40-step runs, one repeat.
+
 Run: ``python benchmarks/bench_mpc.py [--repeats N]``.
 """
 
@@ -19,6 +23,7 @@ import time
 
 import numpy as np
 import qpsolvers
+from _results import Results, add_arguments
 
 from mpc_muscle.controllers.mpc import MPC
 from mpc_muscle.dynamics.arx import ARX
@@ -74,22 +79,29 @@ def run(ctrl: MPC, ref: np.ndarray, Hp: int, timed: bool = True,
     return lat, us, err
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    global N
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=10)
-    args = ap.parse_args()
+    add_arguments(ap, "bench_mpc")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.repeats, N = 1, 40
+    res = Results("bench_mpc", args, interleaved=True)
+    loops = {(name, rname): (MPC(G3, Hp=5, Hu=5, Q=1.0, R=0.1, **cfg),
+                             reference(off, amp, N + 30), [], [])
+             for name, cfg in CONFIGS.items() for rname, (off, amp) in REFS.items()}
+    for i in range(args.repeats + 1):  # the configurations interleaved, run by run
+        for ctrl, ref, first, lats in loops.values():
+            lat, _, _ = run(ctrl, ref, 5)
+            # reset() forgets the history but keeps the model-dependent caches (the
+            # lazily built active-set laws), as one long run would; run 0 is the warm-up
+            ctrl.reset()
+            (first if i == 0 else lats).append(lat)
     rows = []
     for name, cfg in CONFIGS.items():
         for rname, (off, amp) in REFS.items():
-            ref = reference(off, amp, N + 30)
-            lats, first = [], []
-            ctrl = MPC(G3, Hp=5, Hu=5, Q=1.0, R=0.1, **cfg)
-            for i in range(args.repeats + 1):
-                lat, _, _ = run(ctrl, ref, 5)
-                # reset() forgets the history but keeps the model-dependent caches (the
-                # lazily built active-set laws), as one long run would; run 0 is the warm-up
-                ctrl.reset()
-                (first if i == 0 else lats).append(lat)
+            _, _, first, lats = loops[(name, rname)]
             lat = np.concatenate(lats) * 1e6
             acc = []
             for Hp, Hu in ((5, 5), (20, 10)):
@@ -101,12 +113,17 @@ def main() -> None:
                 acc.append(e)
             sat = float(np.percentile(first[0], 99) * 1e6)
             rows.append((name, rname, np.median(lat), np.percentile(lat, 99), acc[0], acc[1], sat))
+            res.case(f"{name} | {rname}", lat, configuration=name, reference=rname,
+                     err_Hp5_V=acc[0], err_Hp20_Hu10_V=acc[1], p99_run0_us=sat,
+                     contender=None if name == "active-set (exact)"
+                     else f"active-set (exact) | {rname}")
     print(f"G3, Ts = 0.1 s, Q = 1, R = 0.1, |u| <= 10 V, {N}-step runs x {args.repeats}")
     print(f"{'configuration':30s} {'reference':14s} {'median us':>10s} {'p99 us':>8s} "
           f"{'err Hp=5 [V]':>13s} {'err Hp=20,Hu=10 [V]':>20s} {'p99 run 0 us':>13s}")
     for name, rname, med, p99, e5, e20, p99f in rows:
         print(f"{name:30s} {rname:14s} {med:10.2f} {p99:8.2f} {e5:13.2e} {e20:20.2e} "
               f"{p99f:13.2f}")
+    res.write()
 
 
 if __name__ == "__main__":

@@ -21,6 +21,10 @@ reading ``du``, ``mpc.make_step``). Agreement: every library is also replayed on
 our OSQP closed loop (x(k), u(k-1) and preview), untimed, and compared with our command.
 Commands of the other libraries are clipped to +/-10 V, as ours are.
 
+The libraries' timed loops are interleaved repeat by repeat (do-mpc runs one loop, in the first
+repeat). Results as JSON (``--json PATH``, default ``benchmarks/results/bench_mpc_external.json``;
+ratios against ours, active set); ``--quick``: 20-step loops.
+
 Run: ``python benchmarks/bench_mpc_external.py [--steps N] [--dompc-steps N] [--repeats N]``.
 """
 
@@ -37,6 +41,7 @@ import warnings
 from collections.abc import Callable
 
 import numpy as np
+from _results import Results, add_arguments
 
 import mpc_muscle as mm
 
@@ -209,6 +214,67 @@ def replay(f: StepFn, ref: np.ndarray, xs: np.ndarray, us: np.ndarray, n: int) -
     return err
 
 
+def compare(g3: mm.ARX, libs: dict, rname: str, ref: np.ndarray, n: int, warmup: int,
+            res: Results) -> list[list]:
+    """Time every library on one reference (interleaved); return the table rows."""
+    rows: list[list] = []
+    # our OSQP closed loop defines the states on which everyone is compared
+    f, reset = make_ours(g3)
+    _, us_ref, xs_ref, _ = closed_loop(g3, f, ref, n)
+    sat = float(np.mean(np.abs(us_ref) >= UMAX - 1e-9))
+    med_ours: dict[str, float] = {}
+    start = len(rows)
+    built: dict[str, list] = {}
+    for name, (factory, steps, reps) in libs.items():
+        quiet = name.startswith("do-mpc")
+        try:
+            f, reset = factory()
+            closed_loop(g3, f, ref, min(warmup, steps), quiet)
+        except Exception as exc:  # a broken third-party install must not stop the rest
+            print(f"SKIP {name} ({rname}): {type(exc).__name__}: {exc}")
+            continue
+        built[name] = [f, reset, steps, reps, quiet, [], [], None]
+    # the libraries interleaved repeat by repeat (do-mpc: its one loop in the first)
+    for i in range(max((b[3] for b in built.values()), default=0)):
+        for name, b in list(built.items()):
+            f, reset, steps, reps, quiet, lats, tins, _ = b
+            if i >= reps:
+                continue
+            try:
+                reset()
+                lat, us, _, tin = closed_loop(g3, f, ref, steps, quiet)
+            except Exception as exc:
+                print(f"SKIP {name} ({rname}): {type(exc).__name__}: {exc}")
+                del built[name]
+                continue
+            lats.append(lat)
+            tins.append(tin)
+            b[7] = us
+    for name, (f, reset, steps, reps, quiet, lats, tins, us) in built.items():
+        try:
+            cl_err = float(np.max(np.abs(us - us_ref[:steps])))
+            reset()
+            err = replay(f, ref, xs_ref, us_ref, steps)
+        except Exception as exc:
+            print(f"SKIP {name} ({rname}): {type(exc).__name__}: {exc}")
+            continue
+        lat_us = np.concatenate(lats) * 1e6
+        med, p99 = float(np.median(lat_us)), float(np.percentile(lat_us, 99))
+        if name.startswith("ours"):
+            med_ours[name] = med
+        tin_us = float(np.median(np.concatenate(tins))) * 1e6
+        rows.append([name, rname, steps * reps, med, p99, tin_us, err, cl_err, med, sat])
+        res.case(f"{name} | {rname}", lat_us, library=name, reference=rname,
+                 solver_us=tin_us, max_abs_u_minus_ours_same_x_V=err,
+                 max_abs_u_minus_ours_own_loop_V=cl_err, saturated=sat,
+                 contender=None if name == "ours active-set"
+                 else f"ours active-set | {rname}")
+    for row in rows[start:]:  # ratios against ours, measured in this run
+        row.insert(9, row[8] / med_ours.get("ours active-set", np.nan))
+        row[8] /= med_ours.get("ours OSQP", np.nan)
+
+    return rows
+
 def version(name: str) -> str | None:
     if importlib.util.find_spec(name) is None:
         return None
@@ -220,14 +286,20 @@ def version(name: str) -> str | None:
         return "?"
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=600)
     ap.add_argument("--dompc-steps", type=int, default=600)
     ap.add_argument("--warmup", type=int, default=20)
     ap.add_argument("--repeats", type=int, default=3,
                     help="timed closed loops for ours and CVXPY (do-mpc: 1)")
-    args = ap.parse_args()
+    add_arguments(ap, "bench_mpc_external")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.steps, args.dompc_steps, args.warmup, args.repeats = 20, 10, 3, 1
+    res = Results("bench_mpc_external", args, interleaved=True,
+                  extra_versions=("cvxpy", "do-mpc", "qpsolvers"),
+                  note="ours and CVXPY interleaved repeat by repeat; do-mpc one loop")
     warnings.filterwarnings("ignore", module="do_mpc")
     # do-mpc 5.1 calls np.any on casadi values (casadi >= 3.8 warns once, issue #2959)
     warnings.filterwarnings("ignore", category=FutureWarning, module="casadi")
@@ -259,39 +331,8 @@ def main() -> None:
 
     rows = []
     for rname, (off, amp) in REFS.items():
-        ref = reference(off, amp, n + 2 * HP + 1)
-        # our OSQP closed loop defines the states on which everyone is compared
-        f, reset = make_ours(g3)
-        _, us_ref, xs_ref, _ = closed_loop(g3, f, ref, n)
-        sat = float(np.mean(np.abs(us_ref) >= UMAX - 1e-9))
-        med_ours: dict[str, float] = {}
-        start = len(rows)
-        for name, (factory, steps, reps) in libs.items():
-            quiet = name.startswith("do-mpc")
-            try:
-                f, reset = factory()
-                closed_loop(g3, f, ref, min(args.warmup, steps), quiet)
-                lats, tins = [], []
-                for _ in range(reps):
-                    reset()
-                    lat, us, _, tin = closed_loop(g3, f, ref, steps, quiet)
-                    lats.append(lat)
-                    tins.append(tin)
-                cl_err = float(np.max(np.abs(us - us_ref[:steps])))
-                reset()
-                err = replay(f, ref, xs_ref, us_ref, steps)
-            except Exception as exc:  # a broken third-party install must not stop the rest
-                print(f"SKIP {name} ({rname}): {type(exc).__name__}: {exc}")
-                continue
-            lat_us = np.concatenate(lats) * 1e6
-            med, p99 = float(np.median(lat_us)), float(np.percentile(lat_us, 99))
-            if name.startswith("ours"):
-                med_ours[name] = med
-            tin_us = float(np.median(np.concatenate(tins))) * 1e6
-            rows.append([name, rname, steps * reps, med, p99, tin_us, err, cl_err, med, sat])
-        for row in rows[start:]:  # ratios against ours, measured in this run
-            row.insert(9, row[8] / med_ours.get("ours active-set", np.nan))
-            row[8] /= med_ours.get("ours OSQP", np.nan)
+        rows += compare(g3, libs, rname, reference(off, amp, n + 2 * HP + 1), n, args.warmup,
+                        res)
 
     print()
     print(f"{'controller':16s} {'reference':13s} {'steps':>6s} {'median us':>10s} "
@@ -305,6 +346,7 @@ def main() -> None:
     print("max|u-ours| same x: replayed on the states of our OSQP closed loop; own loop: that "
           "library's own closed-loop commands against ours. sat: fraction of our OSQP commands "
           "at +/-10 V.")
+    res.write()
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Rig step time (compiled vs interpreted physics), real-time factor, hysteresis figure.
 
-Run: ``python benchmarks/bench_rig.py [--steps N] [--seconds S] [--repeats R] [--figure PATH]``.
+Run: ``python benchmarks/bench_rig.py [--steps N] [--seconds S] [--repeats R] [--figure PATH]
+[--json PATH] [--quick]`` (results as JSON, default ``benchmarks/results/bench_rig.json``).
 First the step time of ``VirtualRig.step`` (median and p99 over N steps of a random command
 held 5 samples, the two physics kernels interleaved in blocks of 100 steps in one process, and
 the ratio interpreted / compiled) for Ts = 0.1 and 0.01 s, both valve kinds, 0 / 3.5 kg. For
@@ -19,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import Results, add_arguments
 
 from mpc_muscle.rig.plant import VirtualRig
 
@@ -116,7 +118,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--figure", nargs="?", const=str(ROOT / "docs" / "figures" /
                                                      "rig-hysteresis.png"), default=None)
+    add_arguments(ap, "bench_rig")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.steps, args.seconds, args.repeats = 200, 0.5, 2
+    res = Results("bench_rig", args, interleaved=True,
+                  note="step times: the two physics kernels interleaved in blocks of 100 steps")
     print(f"VirtualRig.step [us], {args.steps} steps per case; interpreted / compiled ratio")
     print(f"{'Ts [s]':>7} {'valves':>13} {'load':>5} {'compiled med':>13} {'p99':>7} "
           f"{'python med':>11} {'p99':>7} {'ratio':>6}")
@@ -128,6 +135,11 @@ def main(argv: list[str] | None = None) -> None:
             c99, p99 = (np.percentile(tt[k], 99) * 1e6 for k in ("compiled", "python"))
             print(f"{Ts:7.2f} {valves:>13} {load:5.1f} {c:13.2f} {c99:7.2f} {p:11.2f} "
                   f"{p99:7.2f} {p / c:6.1f}")
+            case = f"step Ts {Ts:g} {valves} {load:g} kg"
+            res.case(f"{case} compiled", tt["compiled"] * 1e6, Ts=Ts, valves=valves,
+                     load_kg=load, physics="compiled")
+            res.case(f"{case} python", tt["python"] * 1e6, contender=f"{case} compiled",
+                     Ts=Ts, valves=valves, load_kg=load, physics="python")
     print(f"virtual rig real-time factor, {args.seconds:g} s simulated, median of "
           f"{args.repeats} repeats (0.2 Hz sine command)")
     print(f"{'Ts [s]':>7} {'substeps':>9} {'valves':>13} {'load [kg]':>10} {'RTF median':>11} "
@@ -139,9 +151,14 @@ def main(argv: list[str] | None = None) -> None:
             n_sub = VirtualRig(Ts=Ts).n_sub
             print(f"{Ts:7.2f} {n_sub:9d} {valves:>13} {load:10.1f} {np.median(r):11.0f} "
                   f"{r.min():9.0f}")
+            # the samples: wall seconds per simulated second (the p99 is the slow tail)
+            res.case(f"real time Ts {Ts:g} {valves} {load:g} kg", 1.0 / r,
+                     unit="wall s per simulated s", Ts=Ts, valves=valves, load_kg=load,
+                     substeps=n_sub, rtf_median=float(np.median(r)), rtf_min=float(r.min()))
     if args.figure:
         save_figure(Path(args.figure))
         print(f"figure: {args.figure}")
+    res.write()
 
 
 if __name__ == "__main__":

@@ -7,6 +7,11 @@ it. For each executor it prints the wall time, runs per second and the CPU cost 
 machines with c cores each finish in about ``runs * cost / (N c)``), and checks that every
 executor returns the same rows as serial (except wall times).
 
+The executors run one after the other (each needs the whole machine: not interleaved).
+Results as JSON (``--json PATH``, default ``benchmarks/results/bench_sweep.json``): per
+executor the median / p99 of the rows' ``wall_time`` [ms], the wall time, and the speed-ups
+against serial in the same run; ``--quick``: 8 runs, no Dask.
+
 Run: ``python benchmarks/bench_sweep.py [--runs N] [--no-dask] [--no-serial]``.
 """
 
@@ -17,8 +22,9 @@ import time
 from typing import Any
 
 import numpy as np
+from _results import Results, add_arguments
 
-from mpc_muscle.sweep.config import grid
+from mpc_muscle.sweep import grid
 from mpc_muscle.sweep.executors import run_sweep
 
 CONTROLLERS = ["PI", "MPC", "AMPC", "OnOff-pred"]
@@ -39,7 +45,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--no-serial", action="store_true")
+    add_arguments(ap, "bench_sweep")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.runs, args.no_dask = 8, True
+    res = Results("bench_sweep", args, interleaved=False, extra_versions=("distributed",),
+                  note="executors one after the other on the same configurations")
     cfgs = configs(args.runs)
     execs: dict[str, dict[str, Any]] = {"jobs 2": {"jobs": 2}}
     if not args.no_serial:
@@ -59,6 +70,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'executor':<30} {'wall [s]':>9} {'runs/s':>8} {'cost/run [ms]':>14} "
           f"{'failed':>7} {'same rows':>10}")
     ref = None
+    walls: dict[str, float] = {}
     try:
         for name, kw in execs.items():
             t0 = time.perf_counter()
@@ -70,9 +82,22 @@ def main(argv: list[str] | None = None) -> None:
             ref = _rows(rows) if ref is None else ref
             print(f"{name:<30} {wall:9.1f} {len(rows) / wall:8.1f} {cost * 1e3:14.1f} "
                   f"{failed:7d} {same:>10}")
+            walls[name] = wall
+            res.case(name, [r.get("wall_time", np.nan) * 1e3 for r in rows],
+                     unit="ms per run", wall_s=wall, runs=len(rows),
+                     runs_per_s=len(rows) / wall, cost_per_run_ms=cost * 1e3, failed=failed,
+                     same_rows_as_first=None if same == "-" else same == "True",
+                     contender=None if name == "jobs 1" or "jobs 1" not in execs
+                     else "jobs 1")
     finally:
         if cluster is not None:
             cluster.close()
+    if "jobs 1" in walls:
+        res.figure("speedup_jobs2_vs_serial", walls["jobs 1"] / walls["jobs 2"], "x")
+    if "Dask LocalCluster 2 workers" in walls:
+        res.figure("dask_wall_over_jobs2", walls["Dask LocalCluster 2 workers"]
+                   / walls["jobs 2"], "x")
+    res.write()
 
 
 if __name__ == "__main__":

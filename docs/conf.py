@@ -11,7 +11,8 @@ the doctrees under ``docs/_build``. The API
 reference is built from each module's ``__all__`` by the ``public-api`` directive defined below,
 so a name added to ``__all__`` appears without editing these pages (summary tables of the
 docstrings' first paragraphs, then autodoc entries rendered by numpydoc). ``findings.md`` is
-generated from the thesis scorecard (``_findings`` below: no number on it is typed by hand).
+generated from the thesis scorecard (``_findings`` below: no number on it is typed by hand),
+``performance.md`` from the benchmarks' JSON results (``_performance``, benchmarks/render.py).
 No network access: no intersphinx, no remote fonts or scripts, no binder links.
 """
 
@@ -438,6 +439,18 @@ def _findings(app: Any, config: Any) -> None:
         logging.getLogger(__name__).info(f"findings: ran the thesis scorecard for {page.name}")
 
 
+def _performance(app: Any, config: Any) -> None:
+    """Render ``performance.md`` from ``benchmarks/results/*.json`` (``benchmarks/render.py``)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_bench_render",
+                                                  ROOT / "benchmarks" / "render.py")
+    assert spec is not None and spec.loader is not None
+    render = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(render)
+    render.ensure_page(Path(app.srcdir) / "performance.md")
+
+
 def setup(app: Any) -> dict[str, Any]:
     """Register the ``public-api`` directive, the exclusion of the output folder, findings."""
     from docutils import nodes
@@ -463,6 +476,7 @@ def setup(app: Any) -> dict[str, Any]:
     app.add_directive("public-api", PublicAPI)
     app.connect("config-inited", _setup_excludes)
     app.connect("config-inited", _findings)
+    app.connect("config-inited", _performance)
     app.connect("missing-reference", _resolve_alias)
     app.connect("autodoc-process-docstring", _link_module_docstrings)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
