@@ -29,7 +29,7 @@ def run(H: int, steps: int, mode: str = "auto") -> dict[str, float]:
     ctrl = MPC(g3, Hp=H, Hu=H, solver="active-set")
     plant = mm.ModelPlant(g3)
     y = plant.reset().displacement
-    box = ctrl._box
+    box = ctrl.solve_strategy.box
     assert box is not None
     if mode != "auto":              # pin one path (for the comparison in the docstring)
         box.adaptive = False

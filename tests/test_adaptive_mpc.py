@@ -64,9 +64,11 @@ def test_rebuilt_matrices_equal_a_fresh_design(g3):
         a = mm.AdaptiveMPC(g3, **args)
         a.update_model(loaded)             # the lean rebuild, where it applies
         b = mm.MPC(loaded, **args)         # the full block condensing
+        assert not a.law.full and b.law.full
         assert np.allclose(a.condensed.H, b.condensed.H)  # also derives the deferred QP data
-        for att in ("_Fq", "_K", "_Cchk", "_P", "_Pqp"):
-            np.testing.assert_allclose(getattr(a, att), getattr(b, att), rtol=1e-12, atol=1e-12)
+        for att in ("Fq", "K", "Cchk", "P", "Pqp"):
+            np.testing.assert_allclose(getattr(a.law.qp, att), getattr(b.law.qp, att),
+                                       rtol=1e-12, atol=1e-12)
         r = 30 + 10 * np.sin(np.arange(40) * 0.3)
         tol = 1e-6 if a.solver == "osqp" and a.constrained else 1e-9  # OSQP eps 1e-8
         for k in range(30):
@@ -181,7 +183,7 @@ def test_compiled_ampc_equals_the_numpy_references(g3, ref_kind):
     # and what a reader of the deferred matrices sees is the same (from estimates that differ
     # by rounding, accumulated over 1,200 samples)
     np.testing.assert_allclose(a.condensed.H, b.condensed.H, rtol=1e-9)
-    np.testing.assert_allclose(a._K, b._K, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(a.law.K, b.law.K, rtol=1e-9, atol=1e-12)
 
 
 def test_compiled_rebuild_refuses_a_non_finite_estimate_and_keeps_the_model(g3):
@@ -189,9 +191,11 @@ def test_compiled_rebuild_refuses_a_non_finite_estimate_and_keeps_the_model(g3):
     a.step(10.0, 30.0)
     a.step(10.5, 30.0)
     H0 = a.condensed.H.copy()
-    A0 = a._A_t.copy()
-    assert a._compiled_rebuild(np.array([np.inf, 0.1, 0.2])) is False
-    np.testing.assert_array_equal(a._A_t, A0)
+    law = a.law
+    assert a._compiled_law(np.array([np.inf, 0.1, 0.2])) is None
+    with pytest.raises(ValueError):                 # and the whole route refuses it
+        a._set_theta(np.array([np.inf, 0.1, 0.2]))
+    assert a.law is law
     np.testing.assert_array_equal(a.condensed.H, H0)
 
 

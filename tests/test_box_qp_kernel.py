@@ -96,18 +96,15 @@ def test_one_call_rebuild_equals_the_numpy_condensing():
     rng = np.random.default_rng(2)
     for na, nb, nk in ((2, 1, 1), (2, 2, 1), (1, 1, 1), (3, 2, 2), (2, 1, 2)):
         m = mm.ARX(rng.normal(size=na + nb) * 0.3, na, nb, nk, 0.1)
-        cols, b1_in_B = m._theta_layout
-        a0 = np.full(m.nx, -1, dtype=np.int64)
-        a0[:na] = np.arange(na)
-        for col, idx in cols:
-            a0[col] = idx
+        tl = m.theta_layout           # the compiled fill_arx against ARX.fill_matrices
+        a0 = np.array(tl.a0_index, dtype=np.int64)
         Hp, Hu = 6, 4
         n_p = Hp + m.nx + 2
         Q, R = rng.uniform(0.5, 2, Hp), rng.uniform(0.05, 1, Hu)
         A, b = np.zeros((m.nx, m.nx)), np.zeros(m.nx)
         # writable arrays, as in the controller (a read-only one compiles another version)
         Psi, S, Theta, H, ThQE, Pv, Fv, ok = rb(
-            np.array(m.theta), a0, na if b1_in_B else -1, na, m.n_past_u, np.array(m.C[0]),
+            np.array(m.theta), a0, tl.b0_index, na, m.n_past_u, np.array(m.C[0]),
             Q, R, n_p, Hp, Hp + m.nx, Hu, A, b)
         assert ok
         np.testing.assert_array_equal(A, m.A)

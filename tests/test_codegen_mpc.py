@@ -6,6 +6,7 @@ bounds); the C solves the same QP exactly, so the commands agree to rounding (<=
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,6 +16,7 @@ from codegen_support import ABSURD, compiled, lockstep, needs_cc, reference_sign
 import mpc_muscle as mm
 from mpc_muscle.codegen.emitters.mpc import MAX_HU
 from mpc_muscle.codegen.emitters.mpc_adaptive import rebuild_function
+from mpc_muscle.qp.box_warm import input_space_qp
 
 N = 10_000
 
@@ -85,16 +87,20 @@ def _ampc():
 
 
 def test_ampc_rebuild_function_equals_the_python_rebuild():
+    # the CasADi rebuild against the box QP of the controller's law after its (lean) rebuild,
+    # and against a fixed MPC of the same model (the block condensing)
     py = _ampc()
     f = rebuild_function(py)
     for th in ([1.4406, -0.4619, 0.1766], [1.2, -0.3, 0.05], [0.9, 0.05, 0.4]):
-        py._set_theta(np.array(th))
-        py._refresh_solver()
-        pv, fv = f(np.array(th))
-        assert np.allclose(np.array(pv).reshape(py.Hu, py.Hu), py._wbox._Pv, rtol=1e-13,
-                           atol=1e-12)
-        assert np.allclose(np.array(fv).reshape(py.Hu, py.n_p), py._wbox._Fv, rtol=1e-13,
-                           atol=1e-12)
+        model = py.nominal.with_theta(th)
+        py.update_model(model)
+        fixed = mm.MPC(model, py.Hp, py.Hu, py.Q, py.R, py.u_min, py.u_max, solver="active-set")
+        assert not py.law.full and fixed.law.full
+        pv, fv = (np.array(a) for a in f(np.array(th)))
+        for law in (py.law, fixed.law):
+            Pv, Fv = input_space_qp(law.qp.P, law.qp.Fq, law.layout.iu)
+            assert np.allclose(pv.reshape(py.Hu, py.Hu), Pv, rtol=1e-13, atol=1e-12)
+            assert np.allclose(fv.reshape(py.Hu, py.n_p), Fv, rtol=1e-13, atol=1e-12)
 
 
 @needs_cc
@@ -296,3 +302,23 @@ def test_c_qp_solvers_equal_quadprog_on_random_and_degenerate_problems(tmp_path)
         vq = quadprog.solve_qp(P, -q, C, np.concatenate([lo, -hi]))[0]
         assert np.max(np.abs(v - vq)) <= 1e-7 * (1 + np.max(np.abs(vq)))
     assert infeasible > 0
+
+
+@pytest.mark.parametrize("kind", ["MPC", "AMPC"])
+def test_export_reads_the_frozen_law_and_leaves_the_controller_as_it_was(kind):
+    # the emitters read only the public law (no compiler needed for the C text); exporting
+    # mid-run changes neither the law object nor the next commands
+    a = mm.configs.resolve(kind, solver="active-set").build()
+    b = mm.configs.resolve(kind, solver="active-set").build()
+    r = 60 + 40 * np.sin(np.arange(80) * 0.2)
+    for k in range(40):
+        y = 50.0 + 0.5 * k
+        assert a.step(y, r[k:k + 5]) == b.step(y, r[k:k + 5])
+    law = a.law
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        law.B0 = 0.0
+    assert mm.codegen.generated.emitter_for(a)(a).source
+    assert a.law is law
+    for k in range(40, 75):
+        y = 50.0 + 0.5 * k
+        assert a.step(y, r[k:k + 5]) == b.step(y, r[k:k + 5])

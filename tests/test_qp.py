@@ -186,14 +186,14 @@ def test_long_horizon_random_levels_stay_within_32_mb_and_exact():
     ctrl = MPC(g3, Hp=H, Hu=H, solver="active-set")
     plant = mm.ModelPlant(g3)
     y = plant.reset().displacement
-    box = ctrl._box
+    box = ctrl.solve_strategy.box
     went_uncached = False
     for k in range(N):
         u = ctrl.step(y, levels[k + 1:k + 1 + H])
         went_uncached |= box.uncached
         assert box.cache_bytes <= 32 * 2**20
         if k % 97 == 0:       # the same box QP, DAQP called directly
-            v, _, flag, _ = daqp.solve(box.P, box.F @ ctrl._p, np.zeros((0, H)), box.hi,
+            v, _, flag, _ = daqp.solve(box.P, box.F @ ctrl.last_parameters, np.zeros((0, H)), box.hi,
                                        box.lo, np.zeros(H, dtype=np.int32), primal_tol=1e-12,
                                        dual_tol=1e-12)
             assert flag == 1 and abs(min(max(v[0], -10.0), 10.0) - u) <= 1e-9

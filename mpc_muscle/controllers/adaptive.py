@@ -17,12 +17,12 @@ from numpy.typing import ArrayLike, NDArray
 from ..dynamics.arx import ARX, ARXHistory
 from ..estimation.outliers import InnovationGate
 from ..estimation.rls import RLS
-from ..qp.backend import EXACT_BOX_SOLVERS
 from ..qp.box_qp_kernel import compiled_box_qp
-from ..qp.box_warm import WarmBoxQP
-from ..qp.condensing import StepResponse
-from .base import measurement_value, reference_into
+from ..qp.condensing import StepResponse, StepResponseCondenser
+from ..qp.mpc_law import MPCLaw
+from .base import measurement_value, model_matrices, reference_into
 from .mpc import MPC
+from .mpc_solve import ExactBoxSolve
 
 Array = NDArray[np.float64]
 
@@ -82,40 +82,46 @@ class AdaptiveMPC(MPC):
             raise ValueError(f"rls must estimate na + nb = {model.na + model.nb} parameters "
                              f"(the model's theta), got {rls.n_params}")
         self.rls = rls
-        self._kernels_on = bool(compiled)
         self.nominal = model
-        self._theta_model: ARX = model
+        self._theta_model: ARX = model      # the model property, set by MPC.__init__ too
+        self._theta_hat = model.theta.copy()
         super().__init__(model, Hp, Hu, Q, R, u_min, u_max, constrained, solver, **kwargs)
+        compiled = bool(compiled)
+        strategy = self.solve_strategy
+        if isinstance(strategy, ExactBoxSolve):
+            strategy.compiled = compiled
+        lay = self.layout
+        # the lean rebuild (step response, Cholesky gain) applies to input bounds only
+        self._lean = not (self.bounds.has_rate or self.bounds.has_soft or self.disturbance)
+        self._R_pos = bool(np.all(self.R > 0))
+        self._condenser = StepResponseCondenser(self.Hp, self.Hu, self.Q, self.R, lay.n_p,
+                                                lay.ix, lay.iu)
         # ARX-form matrices of the current estimate, written in place (ARX.fill_matrices)
         self._A_t = np.array(model.A, dtype=float)
         self._B_t = np.array(model.B, dtype=float)
         self._C_t = np.array(model.C, dtype=float)
-        self._theta_hat = model.theta.copy()
         # what the rebuild needs, loaded now rather than in a control period: the compiled
         # condensing and LAPACK's Cholesky solve
-        self._condenser.prepare(compiled=self._kernels_on)
+        self._condenser.prepare(compiled=compiled)
         from scipy.linalg.lapack import dposv
 
         self._dposv = dposv
         self._setup_compiled_rebuild(model, compiled)
+        self._restart_estimator()
 
     def _setup_compiled_rebuild(self, model: ARX, compiled: bool) -> None:
         """Prepare the one-call rebuild (theta -> box QP) where the design allows it."""
         self._rb: Any = None
-        if not (compiled and self.constrained and self.solver in EXACT_BOX_SOLVERS
-                and not (self._has_rate or self._has_soft or self.disturbance)
-                and bool(np.all(self.R > 0))):
+        if not (compiled and isinstance(self.solve_strategy, ExactBoxSolve) and self._lean
+                and self._R_pos):
             return
         kernels = compiled_box_qp()
         if kernels is None:
             return
         self._rb = kernels[1]
-        a0 = np.full(self.nx, -1, dtype=np.int64)
-        a0[: model.na] = np.arange(model.na)
-        cols, b1_in_B = model._theta_layout
-        for col, idx in cols:
-            a0[col] = idx
-        self._rb_layout = (a0, model.na if b1_in_B else -1, model.na, model.n_past_u)
+        tl = model.theta_layout
+        self._rb_layout = (np.array(tl.a0_index, dtype=np.int64), tl.b0_index, tl.na,
+                           tl.n_past_u)
         self._b_t = np.zeros(self.nx)
         self._c_t = np.array(self._C_t[0], dtype=float)
         self._Q_t = np.array(self.Q, dtype=float)   # writable (numba: one compiled version)
@@ -133,106 +139,91 @@ class AdaptiveMPC(MPC):
         self._theta_model = value
         self._theta_hat = np.asarray(value.theta, dtype=float).copy()
 
-    def _rebuild(self, A: Array, B: Array, C: Array) -> None:
-        """Lean rebuild where it applies, else the full one."""
-        if not self._fast_rebuild(A, B, C):
-            self._build(A, B, C)
+    def update_model(self, model: Any) -> None:
+        """Replace the prediction model (same orders), by the lean rebuild where it applies."""
+        A, B, C, na = model_matrices(model)
+        if A.shape[0] != self.nx or na != self.na:
+            raise ValueError(f"model must have nx = {self.nx} and na = {self.na} like the "
+                             f"current one")
+        law = self._lean_law(A, B, C)
+        self.use_law(self.build_law(A, B, C) if law is None else law)
+        self.model = model
 
-    def _fast_rebuild(self, A: Array, B: Array, C: Array) -> bool:
-        """Lean rebuild of the model-dependent matrices for input-bound-only designs.
+    def _lean_law(self, A: Array, B: Array, C: Array) -> MPCLaw | None:
+        """Return the law of ``(A, B, C)`` by the lean rebuild, None where it does not apply.
 
-        The same quantities as :meth:`MPC._build` (checked equal in the tests), computed from
-        the output step response by recursion instead of the general block condensing
+        The same quantities as :meth:`MPC.build_law` (checked equal in the tests), computed
+        from the output step response by recursion instead of the general block condensing
         (:class:`~mpc_muscle.qp.condensing.StepResponseCondenser`), so that the controller can
-        rebuild every step. Returns False where it does not apply (rate or
-        output bounds, disturbance model, non-SISO C, not positive definite H).
+        rebuild every step. None for rate or output bounds, a disturbance model, a non-SISO C,
+        a non-finite model or a Hessian that is not positive definite.
         """
-        if self._has_rate or self._has_soft or self.disturbance or C.shape[0] != 1:
-            return False
+        if not self._lean or C.shape[0] != 1:
+            return None
         if not (np.isfinite(A).all() and np.isfinite(B).all()):
-            return False      # _build refuses it, before changing anything
+            return None       # build_law refuses it
         sr = self._condenser.condense(A, B, C)
         if sr is None:
-            return False
-        H, ThQE = sr.H, sr.ThQE
-        A0 = A[0].tolist()
-        self._A0 = np.array(A0)
-        self._B0 = float(B[0, 0])
-        wb = self._wbox
-        if (self.constrained and self.solver in EXACT_BOX_SOLVERS and wb is not None
-                and wb.had_active and bool(np.all(self.R > 0))):
+            return None
+        A0, B0 = np.array(A[0].tolist()), float(B[0, 0])
+        strategy = self.solve_strategy
+        if isinstance(strategy, ExactBoxSolve) and strategy.warm_active and self._R_pos:
             # H >= R > 0, and the last step had active bounds: with a new model every step,
             # the box QP warm-started from that active set costs no more than the fast-path
-            # test, so the unconstrained gain K is not needed (derived on demand, see
-            # _materialize). After an unconstrained step the fast-path test comes first.
-            self._pending = sr
-            self._pending_K = True
-            self._set_box_data(H, ThQE)
-            return True
+            # test, so the unconstrained gain K is not needed (derived when read).
+            # After an unconstrained step the fast-path test comes first.
+            return self.law.lean(sr, A0, B0)
         # Cholesky solve (LAPACK dposv): K = H^-1 Theta^T Q E; info > 0 means H is not
         # positive definite (possible only with zero move weights)
-        _, K, info = self._dposv(H, ThQE, lower=0, overwrite_a=0, overwrite_b=0)
+        _, K, info = self._dposv(sr.H, sr.ThQE, lower=0, overwrite_a=0, overwrite_b=0)
         if info != 0:
-            return False
-        # what only a QP solve (or a reader of .condensed / last_qp()) needs is derived later
-        self._pending = sr
-        self._pending_K = False
-        self._set_gain(K)
-        if not self.constrained:
-            return True
-        # The solver data are refreshed lazily, when a step leaves the fast path: an adaptive
-        # controller rebuilds every step but mostly needs no QP.
-        self._solver_stale = True
-        return True
+            return None
+        return self.law.lean(sr, A0, B0, gain=K)
 
     def _set_theta(self, theta: np.ndarray) -> None:
-        """Rebuild the prediction matrices for ``theta`` and update the QP in place."""
-        if self._rb is not None and self._compiled_rebuild(theta):
-            return
-        m = self.nominal
-        A, B = self._A_t, self._B_t
-        m.fill_matrices(theta, A, B)
-        if not self._fast_rebuild(A, B, self._C_t):
-            self.update_model(m.with_theta(theta))
-            return
+        """Control with the model of ``theta`` (ValueError, nothing changed, if refused)."""
+        law = self._compiled_law(theta) if self._rb is not None else None
+        if law is None:
+            m = self.nominal
+            A, B = self._A_t, self._B_t
+            m.fill_matrices(theta, A, B)
+            law = self._lean_law(A, B, self._C_t)
+            if law is None:
+                model = m.with_theta(theta)
+                self.use_law(self.build_law(model.A, model.B, model.C))
+                self.model = model
+                return
+        self.use_law(law)
         self._theta_hat = theta  # a fresh array from RLS.update
 
-    def _compiled_rebuild(self, theta: np.ndarray) -> bool:
-        """Rebuild for ``theta`` in one compiled call; False (nothing changed) if not finite.
+    def _compiled_law(self, theta: np.ndarray) -> MPCLaw | None:
+        """Return the law of ``theta`` in one compiled call; None (nothing changed) if not finite.
 
-        The same matrices as :meth:`_fast_rebuild` (tests/test_adaptive_mpc.py); the box QP
-        is always solved (from "all free" after an unconstrained step, which then costs one
-        Cholesky solve), so the unconstrained gain is derived only on demand.
+        The same matrices as :meth:`_lean_law` (tests/test_adaptive_mpc.py); the box QP is
+        always solved (from "all free" after an unconstrained step, which then costs one
+        Cholesky solve), so the unconstrained gain is derived only when read.
         """
         a0, b0, na, npu = self._rb_layout
-        A, b = self._A_t, self._b_t
+        A, b, lay = self._A_t, self._b_t, self.layout
         Psi, S, Theta, H, ThQE, Pv, Fv, ok = self._rb(
-            theta, a0, b0, na, npu, self._c_t, self._Q_t, self._R_t, self.n_p, self._ix,
-            self._iu, self.Hu, A, b)
+            theta, a0, b0, na, npu, self._c_t, self._Q_t, self._R_t, lay.n_p, lay.ix, lay.iu,
+            self.Hu, A, b)
         if not ok:
             self.nominal.fill_matrices(self._theta_hat, A, self._B_t)  # back to the last one
-            return False
-        self._A0 = A[0].copy()
-        self._B0 = float(b[0])
-        self._pending = StepResponse(Psi, S, Theta, H, ThQE)
-        self._pending_K = True
-        wb = self._wbox
-        if wb is None:
-            wb = self._wbox = WarmBoxQP(self.Hu, self._iu, self.u_min - self.u_op,
-                                        self.u_max - self.u_op)
-        wb.set_input_space(Pv, Fv)
-        self._box = None
-        self._light = True
-        self._solver_stale = False
-        self._theta_hat = theta  # a fresh array from RLS.update
-        return True
+            return None
+        return self.law.lean(StepResponse(Psi, S, Theta, H, ThQE), A[0].copy(), float(b[0]),
+                             input_space=(Pv, Fv))
 
     def reset(self) -> None:
         """Forget the history and restart the estimator from its initial estimate."""
         super().reset()
-        self.rls.reset()
-        if getattr(self, "nominal", None) is not None and self.model is not self.nominal:
+        if self.model is not self.nominal:
             self.update_model(self.nominal)
+        self._restart_estimator()
+
+    def _restart_estimator(self) -> None:
+        """Restart the estimator from its initial estimate, with empty regressor histories."""
+        self.rls.reset()
         # x(k-1) of the regressor (outliers replaced by predictions) and as measured
         self._hx = ARXHistory(self.nominal)
         self._hx_meas = ARXHistory(self.nominal)

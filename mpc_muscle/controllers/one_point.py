@@ -14,10 +14,11 @@ with the optional exponential reference trajectory of Maciejowski (section 1.2)
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import finite_float, model_input_bounds, positive_float, positive_int
 from ..dynamics.arx import ARXHistory
@@ -30,6 +31,23 @@ from .base import (
     model_matrices,
     reference_preview,
 )
+
+
+@dataclass(frozen=True)
+class OnePointLaw:
+    """The law of Eq. 5.13 for one model, frozen: what the step and the C export read.
+
+    ``du = (r(k+Hp|k) - w [x(k); u(k-1)]) / S`` (deviations), ``r(k+Hp|k) = s(k+Hp)
+    - lam (s(k) - y(k))``; ``y(k+1|k) = A0 x(k) + B0 u(k)`` replaces a bad measurement.
+    """
+
+    w: NDArray[np.float64]      # free response yf(k+Hp|k) = w @ [x(k) ; u(k-1)]
+    S: float                    # step response S(Hp)
+    lam: float                  # exp(-Hp Ts / Tref), 0 without a reference trajectory
+    A0: NDArray[np.float64]     # first row of the ARX-form A
+    B0: float
+    na: int
+    nx: int
 
 
 class OneCoincidentMPC(Controller):
@@ -70,10 +88,11 @@ class OneCoincidentMPC(Controller):
                              "(input delay longer than the horizon); increase Hp")
         self.lam = math.exp(-self.Hp * self.Ts / self.Tref) if self.Tref > 0 else 0.0
         self.na, self.nx = na, A.shape[0]
-        # free response yf(k+Hp|k) = w @ [x(k) ; u(k-1)]
-        self._w = np.concatenate([Psi[-1], Ups[-1]])
-        self._A0 = np.array(A[0], dtype=float)
-        self._B0 = float(B[0, 0])
+        w, A0 = np.concatenate([Psi[-1], Ups[-1]]), np.array(A[0], dtype=float)
+        w.setflags(write=False)
+        A0.setflags(write=False)
+        #: the law (Eq. 5.13), frozen
+        self.law = OnePointLaw(w, self.S, self.lam, A0, float(B[0, 0]), na, self.nx)
         self.y_op = float(getattr(model, "y_op", 0.0) or 0.0)
         self.u_op = float(getattr(model, "u_op", 0.0) or 0.0)
         self._z = np.zeros(self.nx + 1)          # [x(k) ; u(k-1)] (deviations)
@@ -91,11 +110,11 @@ class OneCoincidentMPC(Controller):
 
     def predicted_output(self, du: float) -> float:
         """``y(k+Hp|k) = yf + S du`` for the current history [mm] (Eq. 5.10)."""
-        return float(self._w @ self._z) + self.S * float(du) + self.y_op
+        return float(self.law.w @ self._z) + self.S * float(du) + self.y_op
 
     def step(self, y: float, r: ArrayLike | float) -> float:
         """Command u(k) [V] from y(k) [mm] and the preview r(k+1 .. k+Hp) [mm]."""
-        Hp, nx, z = self.Hp, self.nx, self._z
+        Hp, nx, z, law = self.Hp, self.nx, self._z, self.law
         tr = type(r)
         if tr is float or tr is int:
             s_first = s_end = float(r)  # type: ignore[arg-type]
@@ -125,9 +144,9 @@ class OneCoincidentMPC(Controller):
             u = min(max(self._u_last, self.u_min), self.u_max)
             self.info = StepInfo(status="bad_measurement", fallback=True)
         else:
-            r_traj = s_end - self.y_op - self.lam * (s_k - self.y_op - yd)
+            r_traj = s_end - self.y_op - law.lam * (s_k - self.y_op - yd)
             self._r_traj = r_traj + self.y_op
-            du = (r_traj - float(self._w @ z)) / self.S
+            du = (r_traj - float(law.w @ z)) / law.S
             u = u_prev + du + self.u_op
             if not (u == u):
                 u = min(max(self._u_last, self.u_min), self.u_max)
@@ -138,7 +157,7 @@ class OneCoincidentMPC(Controller):
                 u = min(max(u, lo), hi)
                 self.info = StepInfo(status="ok", active=(0,) if sat else ())
         self._u_last = u
-        self._y_pred = float(self._A0 @ z[:nx]) + self._B0 * (u - self.u_op)
+        self._y_pred = float(law.A0 @ z[:nx]) + law.B0 * (u - self.u_op)
         return u
 
     @property

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._validate import finite_array, finite_float, positive_float, positive_int
 from ..exceptions import ModelError
 from . import arx_interop
+from .arx_layout import ThetaLayout, theta_layout
 from .discrete import DiscreteModel
 
 if TYPE_CHECKING:  # scipy.signal costs ~0.5 s to import: loaded where it is used
@@ -312,18 +313,9 @@ class ARX(DiscreteModel):
         return B
 
     @cached_property
-    def _theta_layout(self) -> tuple[list[tuple[int, int]], bool]:
-        """Return where theta enters ``A[0, :]`` beyond the AR part.
-
-        ``[(column, theta index)]`` for the past inputs, and whether ``b_1`` sits in ``B[0]``
-        (``nk == 1``).
-        """
-        cols = []
-        for m in range(1, self.n_past_u + 1):  # state na+m-1 holds u(k-m)
-            j = m + 2 - self.nk  # y(k+1) uses b_j u(k+2-nk-j)
-            if 1 <= j <= self.nb:
-                cols.append((self.na + m - 1, self.na + j - 1))
-        return cols, self.nk == 1
+    def theta_layout(self) -> ThetaLayout:
+        """Where theta enters the ARX-form ``A`` and ``B`` (:class:`.arx_layout.ThetaLayout`)."""
+        return theta_layout(self.na, self.nb, self.nk)
 
     def fill_matrices(self, theta: ArrayLike, A: NDArray[np.float64],
                       B: NDArray[np.float64]) -> None:
@@ -333,22 +325,9 @@ class ARX(DiscreteModel):
         shift structure (ones below the first row) is written too, so the arrays need
         not be prepared; the adaptive MPC calls this every step with a fresh estimate.
         """
-        th = np.asarray(theta, dtype=float)
-        na, npu = self.na, self.n_past_u
         A[...] = 0.0
         B[...] = 0.0
-        A[0, :na] = th[:na]
-        cols, b1_in_B = self._theta_layout
-        for col, idx in cols:
-            A[0, col] = th[idx]
-        for i in range(1, na):
-            A[i, i - 1] = 1.0
-        for m in range(2, npu + 1):
-            A[na + m - 1, na + m - 2] = 1.0
-        if b1_in_B:
-            B[0, 0] = th[na]
-        if npu > 0:
-            B[na, 0] = 1.0
+        self.theta_layout.write(np.asarray(theta, dtype=float), A, B)
 
     def regressor(self, x: ArrayLike, u: float) -> NDArray[np.float64]:
         """Return ``phi`` with ``y(k+1) = theta^T phi``, shape ``(na + nb,)``.

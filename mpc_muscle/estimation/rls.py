@@ -33,7 +33,9 @@ from .outliers import InnovationGate
 from .rls_support import DEFAULT_TRACE_FACTOR as DEFAULT_TRACE_FACTOR  # re-exported; lives there
 from .rls_support import (
     RLSInfo,
+    RLSSettings,
     covariance_matrix,
+    frozen_copy,
     kept_sign,
     new_prior,
     project,
@@ -44,7 +46,7 @@ from .rls_support import (
     window_length,
 )
 
-__all__ = ["RLS", "RLSInfo"]
+__all__ = ["RLS", "RLSInfo", "RLSSettings"]
 
 # Samples with |phi|^2 above this are treated as corrupt (they would overflow phi^T P phi).
 _PHI_SQ_MAX = 1e150
@@ -432,6 +434,14 @@ class RLS:
             self._P = window_covariance(self._Rw)
             self._P_valid = True
         return self._P.copy()
+
+    @property
+    def settings(self) -> RLSSettings:
+        """The estimator's configuration, frozen (what the C export of an RLS reads)."""
+        return RLSSettings(
+            frozen_copy(self._theta0), frozen_copy(self._P0), self._lam, self._inv_lam,
+            self._L, self._max_trace, self._check_trace, "reset" if self._on_reset else "rescale",
+            self._sign_index, float(self._sign), self._min_abs, self._projection, self._gate)
 
     @property
     def n_params(self) -> int:

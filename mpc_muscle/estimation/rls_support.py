@@ -15,7 +15,8 @@ from numpy.typing import NDArray
 
 from .._validate import finite_array, finite_float, positive_int
 
-__all__ = ["DEFAULT_TRACE_FACTOR", "RLSInfo", "covariance_matrix", "kept_sign", "new_prior",
+__all__ = ["DEFAULT_TRACE_FACTOR", "RLSInfo", "RLSSettings", "frozen_copy",
+           "covariance_matrix", "kept_sign", "new_prior",
            "project", "refactor_period", "solve_upper", "trace_bound", "window_length"]
 
 #: Default covariance bound, as a multiple of ``trace(P0)`` (only reachable with forgetting).
@@ -65,6 +66,38 @@ class RLSInfo:
     projected: bool
     refactorizations: int
     outliers: int = 0
+
+
+@dataclass(frozen=True)
+class RLSSettings:
+    """What an :class:`~mpc_muscle.estimation.rls.RLS` was configured with (``RLS.settings``).
+
+    Read-only arrays; ``theta0`` is the prior of the last ``reset``. ``sign`` is the kept sign
+    of ``theta[sign_index]`` (0.0 without one); ``inv_forgetting`` is ``1 / forgetting`` as the
+    update multiplies by it; ``check_trace``: the ``max_trace`` bound is tested (forgetting
+    < 1 and a finite bound).
+    """
+
+    theta0: NDArray[np.float64]
+    P0: NDArray[np.float64]
+    forgetting: float
+    inv_forgetting: float
+    window: int | None
+    max_trace: float
+    check_trace: bool
+    on_trace: str
+    sign_index: int | None
+    sign: float
+    min_abs: float
+    projection: Callable[[NDArray[np.float64]], Any] | None
+    innovation_gate: Any
+
+
+def frozen_copy(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return a read-only copy of ``a``."""
+    c = np.array(a, dtype=float)
+    c.setflags(write=False)
+    return c
 
 
 def solve_upper(R: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -12,8 +12,9 @@ triangular ones, ``D = L^-1``): ``P_v = D^T P D``, ``F_v = D^T (F_q - P e_0 e_u^
 from __future__ import annotations
 
 import math
-from typing import cast
+from typing import Any, cast
 
+import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
@@ -26,19 +27,21 @@ __all__ = ["WarmBoxQP", "input_space_qp"]
 Array = NDArray[np.float64]
 
 
-def input_space_qp(P: Array, Fq: Array, iu: int,
-                   D: Array | None = None) -> tuple[Array, Array]:
+def input_space_qp(P: Any, Fq: Any, iu: int, D: Array | None = None) -> tuple[Any, Any]:
     """``(P_v, F_v)`` of the box QP in ``v = u(k-1) 1 + L dU`` from the move-space ``P, F_q``.
 
     ``P_v = D^T P D`` (symmetrised), ``F_v = D^T (F_q - P e_0 e_u^T)``, ``D = L^-1``
-    (``L`` lower-triangular ones; pass ``D`` to reuse it).
+    (``L`` lower-triangular ones; pass ``D`` to reuse it). numpy arrays, or CasADi ``SX``
+    (the C export's symbolic rebuild); the compiled copy is
+    :func:`~mpc_muscle.qp.step_response_kernel.box_data_kernel`.
     """
     if D is None:
         D = cast(Array, np.linalg.inv(np.tril(np.ones(P.shape))))
-    DTP = D.T @ P
-    Pv = DTP @ D
-    Fv = D.T @ Fq
-    Fv[:, iu] -= DTP[:, 0]
+    Dm: Any = ca.DM(D) if isinstance(P, (ca.SX, ca.MX)) else D
+    DTP = Dm.T @ P
+    Pv = DTP @ Dm
+    Fv = Dm.T @ Fq
+    Fv[:, iu] = Fv[:, iu] - DTP[:, 0]
     return 0.5 * (Pv + Pv.T), Fv
 
 

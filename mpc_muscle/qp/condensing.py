@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, cast
 
+import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -273,41 +274,47 @@ class StepResponseCondenser:
         self._kernel = compiled_condense() if compiled else None
 
     def condense_numpy(self, A: Array, B: Array, C: Array) -> StepResponse | None:
-        """:meth:`condense` with numpy on the step response (the reference)."""
-        Hp, Hu, nx = self.Hp, self.Hu, A.shape[0]
-        Al = A.tolist()
-        bl = B[:, 0].tolist()
-        cA = [float(v) for v in C[0]]
-        rows = []
-        Sl = [0.0]
-        acc_s = 0.0
-        rng = range(nx)
-        for _ in range(Hp):
-            for i in rng:
-                acc_s += cA[i] * bl[i]
-            Sl.append(acc_s)
-            new = [0.0] * nx
-            for i in rng:
-                ci = cA[i]
-                if ci != 0.0:
-                    Ai = Al[i]
-                    for j in rng:
-                        new[j] += ci * Ai[j]
-            cA = new
-            rows.append(new)
-        Psi = np.array(rows)
-        S = np.array(Sl)
-        Theta = S[self._toep]
-        ThQ = Theta.T * self.Q
-        H = ThQ @ Theta
-        H.flat[:: Hu + 1] += self.R
+        """:meth:`condense` with numpy (:func:`step_response_condense`, the reference)."""
+        Psi, S, Theta, H, ThQE = step_response_condense(
+            A, B, C, self.Q, self.R, self.Hu, self.n_p, self.ix, self.iu)
         if not np.isfinite(H).all():
             return None
-        ThQE = np.zeros((Hu, self.n_p))
-        ThQE[:, :Hp] = ThQ
-        ThQE[:, self.ix:self.iu] = -ThQ @ Psi
-        ThQE[:, self.iu] = -ThQ @ S[1:]
         return StepResponse(Psi, S, Theta, H, ThQE)
+
+
+def step_response_condense(A: Any, B: Any, C: Any, Q: Array, R: Array, Hu: int, n_p: int,
+                           ix: int, iu: int) -> tuple[Any, Any, Any, Any, Any]:
+    """``(Psi, S, Theta, H, Theta^T Q E)`` of a SISO ``(A, B, C)`` from its step response.
+
+    The one home of the lean condensing (:class:`StepResponse`): numpy arrays in, numpy out
+    (``S`` shape ``(Hp + 1,)``); CasADi ``SX`` in, ``SX`` out (``S`` a column), as the C
+    export's symbolic rebuild uses it. ``Psi_i = C A^i``, ``S(i) = sum_{l<i} C A^l B``,
+    ``Theta_ij = S(i - j)``, ``H = Theta^T Q Theta + R``, ``eps = E p`` (Eq. 5.45). The
+    compiled copy is :func:`~mpc_muscle.qp.step_response_kernel.condense_kernel`.
+    """
+    sym = isinstance(A, (ca.SX, ca.MX)) or isinstance(B, (ca.SX, ca.MX))
+    Hp = int(np.size(Q))
+    zeros = ca.SX.zeros if sym else (lambda r, c: np.zeros((r, c)))
+    cA = C
+    S: list[Any] = [0.0]
+    rows = []
+    for _ in range(Hp):
+        S.append(S[-1] + (cA @ B)[0, 0])
+        cA = cA @ A
+        rows.append(cA)
+    Psi = ca.vertcat(*rows) if sym else np.vstack(rows)
+    Theta = zeros(Hp, Hu)
+    for i in range(Hp):
+        for j in range(min(i + 1, Hu)):
+            Theta[i, j] = S[i + 1 - j]
+    ThQ = Theta.T @ (ca.diag(ca.DM(Q)) if sym else np.diag(Q))
+    H = ThQ @ Theta + (ca.diag(ca.DM(R)) if sym else np.diag(R))
+    E = zeros(Hp, n_p)
+    E[:, :Hp] = np.eye(Hp)
+    E[:, ix:iu] = -Psi
+    Ssteps = ca.vertcat(*S[1:]) if sym else np.array(S[1:])
+    E[:, iu] = -Ssteps
+    return Psi, (ca.vertcat(*S) if sym else np.array(S)), Theta, H, ThQ @ E
 
 
 def check_hessian(cd: Condensed, R: Array) -> None:

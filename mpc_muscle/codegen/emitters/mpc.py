@@ -30,7 +30,8 @@ from ...controllers.base import MAX_MEASUREMENT
 from ...controllers.mpc import MPC
 from ...controllers.one_point import OneCoincidentMPC
 from ...qp.box_warm import input_space_qp
-from ...qp.mpc_qp import BIG
+from ...qp.mpc_law import MPCLaw
+from ...qp.mpc_qp import BIG, MPCQPData
 from ..cwriter import c_array, c_double
 from ..generated import Generated, register
 from .qp_dense import qp_source
@@ -97,13 +98,13 @@ static void hist_push(double *x, double yd, double ud)
 """
 
 
-def common_defines(ctrl: Any) -> str:
+def common_defines(law: MPCLaw) -> str:
     """``#define`` lines shared by the MPC sources (sizes, bounds, operating point)."""
-    d = c_double
-    return (f"#define HP {ctrl.Hp}\n#define HU {ctrl.Hu}\n#define NX {ctrl.nx}\n"
-            f"#define NP {ctrl.n_p}\n#define IX {ctrl._ix}\n#define IU {ctrl._iu}\n"
-            f"#define UMIN {d(ctrl.u_min)}\n#define UMAX {d(ctrl.u_max)}\n"
-            f"#define UOP {d(ctrl.u_op)}\n#define YOP {d(ctrl.y_op)}\n"
+    d, lay = c_double, law.layout
+    return (f"#define HP {lay.Hp}\n#define HU {law.Hu}\n#define NX {lay.nx}\n"
+            f"#define NP {lay.n_p}\n#define IX {lay.ix}\n#define IU {lay.iu}\n"
+            f"#define UMIN {d(law.u_min)}\n#define UMAX {d(law.u_max)}\n"
+            f"#define UOP {d(law.u_op)}\n#define YOP {d(law.y_op)}\n"
             f"#define YMAX {d(MAX_MEASUREMENT)}\n")
 
 
@@ -264,9 +265,9 @@ static double solve(@P@_state *s, double u_prev, int *status)
 """
 
 
-def _one_sided(ctrl: MPC) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _one_sided(d: MPCQPData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(A_c, L_c, b_c0)``: the QP rows as ``A_c z >= b_c0 - L_c p`` (finite sides only)."""
-    Aq, Lb, l0, u0 = ctrl._Aqp, ctrl._Lb, ctrl._l0, ctrl._u0
+    Aq, Lb, l0, u0 = d.Aqp, d.Lb, d.l0, d.u0
     rows_a, rows_l, rows_b = [], [], []
     for i in range(Aq.shape[0]):
         if l0[i] > -BIG:
@@ -284,36 +285,39 @@ def _one_sided(ctrl: MPC) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def emit_mpc(ctrl: MPC) -> Generated:
     """C of an :class:`~mpc_muscle.controllers.mpc.MPC` (input, rate and soft output bounds)."""
     check_exportable(ctrl)
-    ctrl._materialize()
+    law = ctrl.law
     d = c_double
-    tables: dict[str, Any] = {"A0": ctrl._A0, "K0": ctrl._K0}
-    defines = common_defines(ctrl) + f"#define B0 {d(ctrl._B0)}\n"
-    lo_u, hi_u = ctrl.u_min - ctrl.u_op, ctrl.u_max - ctrl.u_op
+    tables: dict[str, Any] = {"A0": law.A0, "K0": law.K0}
+    defines = common_defines(law) + f"#define B0 {d(law.B0)}\n"
+    lo_u, hi_u = law.u_min - law.u_op, law.u_max - law.u_op
     fields = ("    double p[NP_];     /* [T(k+1..k+Hp) ; x(k) ; u(k-1) ; 1], deviations */\n"
               "    double u_last;     /* last command [V] */\n"
               "    int started;       /* a first good measurement was seen */\n")
     qp = ""
-    if not ctrl.constrained:
+    if not law.constrained:
         kind, solve, solver = "unconstrained", _SOLVE_UNC, "unconstrained law, clipped"
-    elif not (ctrl._has_rate or ctrl._has_soft):
-        Pv, Fv = input_space_qp(ctrl._P, ctrl._Fq, ctrl._iu)
+    elif not (law.has_rate or law.has_soft):
+        q = law.qp
+        Pv, Fv = input_space_qp(q.P, q.Fq, law.layout.iu)
         del tables["K0"]
         tables.update(PV=Pv, FV=Fv, KV=-np.linalg.solve(Pv, Fv))
         defines += f"#define VLO {d(lo_u)}\n#define VHI {d(hi_u)}\n"
         kind, solve, solver = "box", _SOLVE_BOX, "exact box active set (input bounds)"
         fields += "    signed char key[HU_]; /* active set of the last box QP */\n"
-        qp = qp_source(ctrl.Hu, 2 * ctrl.Hu, box=True)
+        qp = qp_source(law.Hu, 2 * law.Hu, box=True)
     else:
-        Ac, Lc, bc0 = _one_sided(ctrl)
-        nz = ctrl._Pqp.shape[0]
-        tables.update(CCHK=ctrl._Cchk, CLO=ctrl._clo, CHI=ctrl._chi, FQ=ctrl._Fq,
-                      PQP=ctrl._Pqp, AC=Ac, LC=Lc, BC0=bc0)
-        defines += (f"#define NZ {nz}\n#define MC {Ac.shape[0]}\n#define NR {ctrl._clo.size}\n"
-                    f"#define QSOFT {d(ctrl._q_soft)}\n")
+        q = law.qp
+        Ac, Lc, bc0 = _one_sided(q)
+        nz = q.Pqp.shape[0]
+        tables.update(CCHK=law.Cchk, CLO=q.clo, CHI=q.chi, FQ=q.Fq, PQP=q.Pqp, AC=Ac, LC=Lc,
+                      BC0=bc0)
+        defines += (f"#define NZ {nz}\n#define MC {Ac.shape[0]}\n#define NR {q.clo.size}\n"
+                    f"#define QSOFT {d(q.q_soft)}\n")
         kind, solve = "qp", _SOLVE_QP
         solver = "exact dual active set, Goldfarb-Idnani (rate / soft bounds)"
         qp = qp_source(nz, max(Ac.shape[0], 2 * nz), box=False)
     nbytes = check_tables(tables)
+    history = history_source(law.layout.na, law.layout.nx - law.layout.na, law.u_op)
     fields = fields.replace("NP_", str(ctrl.n_p)).replace("HU_", str(ctrl.Hu))
     reset_key = "    for (i = 0; i < HU; ++i) {\n        s->key[i] = 0;\n    }\n" \
         if kind == "box" else ""
@@ -338,7 +342,7 @@ void @P@_reset(@P@_state *s)
 {reset_key}}}
 
 void @P@_init(@P@_state *s) {{ @P@_reset(s); }}
-{C_HELPERS}{history_source(ctrl.na, ctrl.nx - ctrl.na, ctrl.u_op)}{qp}{solve}{_STEP}"""
+{C_HELPERS}{history}{qp}{solve}{_STEP}"""
     return Generated(src, fields, preview=ctrl.Hp, table_bytes=nbytes,
                      doc=f"MPC Hp {ctrl.Hp} Hu {ctrl.Hu} ({kind}, thesis 5.6)", solver=solver,
                      safe="s->u_last", extra={"kind": kind})
@@ -394,7 +398,8 @@ def emit_one_point(ctrl: OneCoincidentMPC) -> Generated:
     d = c_double
     if ctrl.Hp > 400:
         raise ValueError(f"Hp = {ctrl.Hp}: at most 400 preview samples are exported")
-    tables = {"W": ctrl._w, "A0": ctrl._A0}
+    law = ctrl.law
+    tables = {"W": law.w, "A0": law.A0}
     nbytes = check_tables(tables)
     src = f"""/* @P@.c: MPC with one coincident point, Hp {ctrl.Hp}, Tref {ctrl.Tref:g} s,
  * u in [{ctrl.u_min:g}, {ctrl.u_max:g}] V (thesis 5.4, Eq. 5.13). mpc_muscle.codegen */
@@ -402,9 +407,9 @@ def emit_one_point(ctrl: OneCoincidentMPC) -> Generated:
 
 #define HP {ctrl.Hp}
 #define NX {ctrl.nx}
-#define S {d(ctrl.S)}
-#define LAM {d(ctrl.lam)}
-#define B0 {d(ctrl._B0)}
+#define S {d(law.S)}
+#define LAM {d(law.lam)}
+#define B0 {d(law.B0)}
 #define UMIN {d(ctrl.u_min)}
 #define UMAX {d(ctrl.u_max)}
 #define UOP {d(ctrl.u_op)}

@@ -26,6 +26,9 @@ import numpy as np
 
 from ...controllers.adaptive import AdaptiveMPC
 from ...estimation.outliers import MAD_TO_STD
+from ...estimation.rls_support import RLSSettings
+from ...qp.box_warm import input_space_qp
+from ...qp.condensing import step_response_condense
 from ..casadi_c import casadi_source
 from ..cwriter import c_double
 from ..generated import Generated, register
@@ -48,71 +51,37 @@ _PLACEHOLDER = "ZZPREFIXZZ"
 def rebuild_function(ctrl: AdaptiveMPC) -> ca.Function:
     """CasADi Function ``theta -> (vec P_v^T, vec F_v^T)``: the box QP of an ARX estimate.
 
-    The same quantities as ``StepResponseCondenser.condense`` then ``input_space_qp``: the
-    step response ``S`` and ``Psi`` rows ``C A^i`` of the ARX-form model of ``theta``,
-    ``Theta_ij = S(i - j)``, ``H = Theta^T Q Theta + R``, ``ThQE = Theta^T Q E``, and the box
-    QP in ``v = u(k-1) 1 + L dU``; outputs row-major.
+    The Python rebuild's own functions on a symbolic ``theta``: the ARX-form ``(A, B)``
+    (:meth:`ThetaLayout.write <mpc_muscle.dynamics.arx_layout.ThetaLayout.write>`), the lean
+    condensing (:func:`~mpc_muscle.qp.condensing.step_response_condense`) and the box QP in
+    ``v = u(k-1) 1 + L dU`` (:func:`~mpc_muscle.qp.box_warm.input_space_qp`); outputs
+    row-major.
     """
-    m = ctrl.nominal
-    na, nx, Hp, Hu, n_p, ix, iu = m.na, m.nx, ctrl.Hp, ctrl.Hu, ctrl.n_p, ctrl._ix, ctrl._iu
+    m, law = ctrl.nominal, ctrl.law
+    lay = law.layout
     th = ca.SX.sym("theta", m.na + m.nb)
-    A = ca.SX.zeros(nx, nx)
-    B = ca.SX.zeros(nx, 1)
-    for j in range(na):
-        A[0, j] = th[j]
-    cols, b1_in_B = m._theta_layout
-    for col, idx in cols:
-        A[0, col] = th[idx]
-    for i in range(1, na):
-        A[i, i - 1] = 1.0
-    for k in range(2, m.n_past_u + 1):
-        A[na + k - 1, na + k - 2] = 1.0
-    if b1_in_B:
-        B[0, 0] = th[na]
-    if m.n_past_u > 0:
-        B[na, 0] = 1.0
-    cA = ca.SX.zeros(1, nx)
-    cA[0, 0] = 1.0                                  # C = e_0 (y = x_0)
-    S = [ca.SX(0.0)]
-    rows = []
-    for _ in range(Hp):
-        S.append(S[-1] + ca.mtimes(cA, B))
-        cA = ca.mtimes(cA, A)
-        rows.append(cA)
-    Psi = ca.vertcat(*rows)
-    Theta = ca.SX.zeros(Hp, Hu)
-    for i in range(Hp):
-        for j in range(min(i + 1, Hu)):
-            Theta[i, j] = S[i + 1 - j]
-    ThQ = ca.mtimes(Theta.T, ca.diag(ca.DM(ctrl.Q)))
-    H = ca.mtimes(ThQ, Theta) + ca.diag(ca.DM(ctrl.R))
-    E = ca.SX.zeros(Hp, n_p)
-    E[:, :Hp] = ca.SX.eye(Hp)
-    E[:, ix:iu] = -Psi
-    E[:, iu] = -ca.vertcat(*S[1:])
-    ThQE = ca.mtimes(ThQ, E)
-    D = ca.DM(np.linalg.inv(np.tril(np.ones((Hu, Hu)))))
-    DTP = ca.mtimes(D.T, 2.0 * H)
-    Pv = ca.mtimes(DTP, D)
-    Pv = 0.5 * (Pv + Pv.T)
-    Fv = ca.mtimes(D.T, -2.0 * ThQE)
-    Fv[:, iu] = Fv[:, iu] - DTP[:, 0]
+    A = ca.SX.zeros(m.nx, m.nx)
+    B = ca.SX.zeros(m.nx, 1)
+    m.theta_layout.write(th, A, B)
+    _, _, _, H, ThQE = step_response_condense(A, B, ca.DM(m.C), law.Q, law.R, law.Hu,
+                                              lay.n_p, lay.ix, lay.iu)
+    Pv, Fv = input_space_qp(2.0 * H, -2.0 * ThQE, lay.iu)
     return ca.Function("rebuild", [th], [ca.vec(Pv.T), ca.vec(Fv.T)])
 
 
-def _check_rls(ctrl: AdaptiveMPC) -> Any:
+def _check_rls(ctrl: AdaptiveMPC) -> RLSSettings:
     """Return the RLS of ``ctrl`` if exportable (ValueError naming the setting otherwise)."""
-    rls = ctrl.rls
-    if rls._L is not None:
+    rls = ctrl.rls.settings
+    if rls.window is not None:
         raise ValueError("rls: a rectangular window (window=...) cannot be exported to C "
                          "(the QR of the stacked window has no C emitter); use forgetting")
-    if rls._projection is not None:
+    if rls.projection is not None:
         raise ValueError("rls: a projection callable cannot be exported to C (arbitrary "
                          "Python); use sign_index / min_abs")
     if np.any(ctrl.R <= 0):
         raise ValueError("R: every move weight must be > 0 to export an adaptive MPC (the "
                          "rebuilt Hessian must be positive definite for any estimate)")
-    if ctrl._has_rate or ctrl._has_soft:
+    if ctrl.law.has_rate or ctrl.law.has_soft:
         raise ValueError("du_min / du_max / y_min / y_max: rate and soft output bounds of an "
                          "adaptive MPC cannot be exported (the C rebuilds the input-bounded "
                          "box QP only)")
@@ -133,10 +102,9 @@ def _regressor_c(m: Any) -> str:
 def _model_row_c(m: Any) -> str:
     """C setting ``a0`` (first row of the ARX-form A) and ``b0`` from ``th``."""
     out = [f"    a0[{i}] = 0.0;\n" for i in range(m.nx)]
-    out += [f"    a0[{j}] = th[{j}];\n" for j in range(m.na)]
-    cols, b1_in_B = m._theta_layout
-    out += [f"    a0[{col}] = th[{idx}];\n" for col, idx in cols]
-    out.append(f"    *b0 = {f'th[{m.na}]' if b1_in_B else '0.0'};\n")
+    tl = m.theta_layout
+    out += [f"    a0[{j}] = th[{idx}];\n" for j, idx in enumerate(tl.a0_index) if idx >= 0]
+    out.append(f"    *b0 = {f'th[{tl.b0_index}]' if tl.b0_index >= 0 else '0.0'};\n")
     return "".join(out)
 
 
@@ -353,20 +321,21 @@ def emit_adaptive_mpc(ctrl: AdaptiveMPC) -> Generated:
     nth = m.na + m.nb
     fn = rebuild_function(ctrl)
     cs = casadi_source(fn, _PLACEHOLDER)
-    gate = rls._gate
-    tables = {"P0": rls._P0, "TH0": rls._theta0, "THN": np.asarray(m.theta, dtype=float)}
+    gate = rls.innovation_gate
+    tables = {"P0": rls.P0, "TH0": rls.theta0, "THN": np.asarray(m.theta, dtype=float)}
     nbytes = check_tables(tables)
-    sign_index = -1 if rls._sign_index is None else int(rls._sign_index)
-    mt = rls._max_trace
-    defines = (common_defines(ctrl)
+    sign_index = -1 if rls.sign_index is None else int(rls.sign_index)
+    mt = rls.max_trace
+    law = ctrl.law
+    defines = (common_defines(law)
                + f"#define NTH {nth}\n#define CONSTRAINED {int(ctrl.constrained)}\n"
-               f"#define VLO {d(ctrl.u_min - ctrl.u_op)}\n#define VHI {d(ctrl.u_max - ctrl.u_op)}\n"
-               f"#define LAMBDA {d(rls._lam)}\n#define INV_LAMBDA {d(rls._inv_lam)}\n"
-               f"#define CHECK_TRACE {int(rls._check_trace)}\n"
+               f"#define VLO {d(law.u_min - law.u_op)}\n#define VHI {d(law.u_max - law.u_op)}\n"
+               f"#define LAMBDA {d(rls.forgetting)}\n#define INV_LAMBDA {d(rls.inv_forgetting)}\n"
+               f"#define CHECK_TRACE {int(rls.check_trace)}\n"
                f"#define MAX_TRACE {d(mt) if math.isfinite(mt) else '1e308'}\n"
-               f"#define ON_RESET {int(rls._on_reset)}\n#define SIGN_INDEX {sign_index}\n"
-               f"#define SIGN_AT {max(sign_index, 0)}\n"
-               f"#define SIGN {d(rls._sign)}\n#define MIN_ABS {d(rls._min_abs)}\n"
+               f"#define ON_RESET {int(rls.on_trace == 'reset')}\n"
+               f"#define SIGN_INDEX {sign_index}\n#define SIGN_AT {max(sign_index, 0)}\n"
+               f"#define SIGN {d(rls.sign)}\n#define MIN_ABS {d(rls.min_abs)}\n"
                f"#define HAS_GATE {int(gate is not None)}\n"
                f"#define G_K {d(gate.k if gate else 1.0)}\n#define G_MAD {d(MAD_TO_STD)}\n"
                f"#define G_FLOOR {d(gate.floor if gate else 1.0)}\n"
@@ -379,7 +348,8 @@ def emit_adaptive_mpc(ctrl: AdaptiveMPC) -> Generated:
                f"#define RB_IW {max(cs.sz_iw, 1)}\n#define RB_W {max(cs.sz_w, 1)}\n")
     casadi_text = cs.text.replace(_PLACEHOLDER, "@P@")
     step = _STEP.replace("@REGRESSOR@", _regressor_c(m))
-    src = f"""/* @P@.c: adaptive MPC (RLS, forgetting {rls._lam:g}), Hp {ctrl.Hp}, Hu {ctrl.Hu},
+    lam = rls.forgetting
+    src = f"""/* @P@.c: adaptive MPC (RLS, forgetting {lam:g}), Hp {ctrl.Hp}, Hu {ctrl.Hu},
  * Ts {ctrl.Ts:g} s, u in [{ctrl.u_min:g}, {ctrl.u_max:g}] V; the box QP of each estimate from
  * CasADi-generated C, solved exactly. mpc_muscle.codegen */
 #include <math.h>

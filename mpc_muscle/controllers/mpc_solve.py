@@ -1,0 +1,240 @@
+"""How an MPC solves its QP each step: one strategy per solver path.
+
+A strategy keeps the solver's own state (a cache of affine laws, the last active set, OSQP's
+factorisation and warm start) for the current :class:`~mpc_muscle.qp.mpc_law.MPCLaw`:
+:meth:`adopt` is told of every new law, :meth:`solve` returns the command [V] of parameter
+``p`` (NaN for non-finite data: the controller then holds) and the step's
+:class:`~mpc_muscle.controllers.base.StepInfo`.
+
+* :class:`UnconstrainedSolve`: ``constrained=False``, the unconstrained law clipped;
+* :class:`ExactBoxSolve`: ``solver="active-set"`` / ``"explicit"`` (input bounds only), the
+  box QP in the absolute future inputs, over a cache of affine laws for a fixed model
+  (:class:`~mpc_muscle.qp.box_active_set.BoxActiveSet`) and warm-started per step for the
+  lean laws of the adaptive MPC (:class:`~mpc_muscle.qp.box_warm.WarmBoxQP`);
+* :class:`IterativeSolve`: OSQP or a qpsolvers solver, certified by the duality gap and
+  completed by DAQP (:class:`~mpc_muscle.qp.certified.CertifiedSolver`), after the fast-path
+  test of the unconstrained optimum.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..qp.box_active_set import BoxActiveSet
+from ..qp.box_warm import WarmBoxQP, input_space_qp
+from ..qp.certified import CertifiedSolver
+from ..qp.mpc_law import MPCLaw
+from .base import StepInfo
+
+__all__ = ["ExactBoxSolve", "IterativeSolve", "SolveStrategy", "UnconstrainedSolve"]
+
+Array = NDArray[np.float64]
+
+
+def _fast_path() -> StepInfo:
+    return StepInfo(status="fast_path", fast_path=True)
+
+
+class SolveStrategy(Protocol):
+    """The solver path of an MPC (see the module docs)."""
+
+    def adopt(self, law: MPCLaw, p: Array) -> None:
+        """Take a new law (``p``: the current parameter vector)."""
+
+    def solve(self, law: MPCLaw, p: Array, u_prev: float) -> tuple[float, StepInfo]:
+        """Command [V] of ``p`` under ``law`` (NaN for non-finite data) and the step's info."""
+
+    def reset(self) -> None:
+        """Forget the warm start (the controller was reset)."""
+
+
+class UnconstrainedSolve:
+    """``constrained=False``: ``u = sat(u(k-1) + K0 p)``."""
+
+    def adopt(self, law: MPCLaw, p: Array) -> None:
+        """Nothing to prepare."""
+
+    def solve(self, law: MPCLaw, p: Array, u_prev: float) -> tuple[float, StepInfo]:
+        """Return the unconstrained law, clipped."""
+        return law.unconstrained(p, u_prev), StepInfo(status="unconstrained")
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+
+class ExactBoxSolve:
+    """The exact box QP of an input-bounded MPC (see the module docs).
+
+    Parameters
+    ----------
+    explicit : bool
+        ``solver="explicit"``: every affine law of a full law built when it is adopted.
+    compiled : bool
+        The warm-started box QP on the compiled kernels (the adaptive MPC's ``compiled``).
+    """
+
+    def __init__(self, explicit: bool, compiled: bool = True) -> None:
+        self.explicit = explicit
+        self.compiled = compiled
+        self._box: BoxActiveSet | None = None
+        self._warm: WarmBoxQP | None = None
+        self._use_warm = False
+        self._stale = False        # the adopted law is not in the solver yet (lean, gain first)
+
+    @property
+    def box(self) -> BoxActiveSet | None:
+        """The cache of affine laws of the current full law (None on the warm path)."""
+        return self._box
+
+    @property
+    def warm_active(self) -> bool:
+        """True when the warm-started box QP had an active bound at its last solve."""
+        return self._warm is not None and self._warm.had_active
+
+    def adopt(self, law: MPCLaw, p: Array) -> None:
+        """Take a full law into a new cache of affine laws, a lean one into the warm box QP."""
+        if law.full:
+            d = law.qp
+            Pv, Fv = input_space_qp(d.P, d.Fq, law.layout.iu)
+            self._box = BoxActiveSet(Pv, Fv, d.lo_u, d.hi_u, precompute=self.explicit)
+            self._use_warm = self._stale = False
+        elif law.gain is not None:
+            self._stale = True     # the fast-path test first; the QP data when needed
+        else:
+            self._to_warm(law)
+
+    def _to_warm(self, law: MPCLaw) -> None:
+        wb = self._warm
+        if wb is None:
+            lay = law.layout
+            wb = self._warm = WarmBoxQP(law.Hu, lay.iu, law.u_min - law.u_op,
+                                        law.u_max - law.u_op, compiled=self.compiled)
+        if law.input_space is not None:
+            wb.set_input_space(*law.input_space)
+        else:
+            sr: Any = law.source
+            wb.set_data(sr.H, sr.ThQE)
+        self._box = None
+        self._use_warm = True
+        self._stale = False
+
+    def solve(self, law: MPCLaw, p: Array, u_prev: float) -> tuple[float, StepInfo]:
+        """Solve by the fast path or the exact box QP; the command clipped."""
+        if self._stale:
+            if law.feasible(p):
+                if self._use_warm and self._warm is not None:
+                    self._warm.forget_active()  # warm start of the next box solve
+                return law.unconstrained(p, u_prev), _fast_path()
+            self._to_warm(law)
+        t0 = time.perf_counter()
+        if self._use_warm and self._warm is not None:
+            got = self._warm.solve(p)
+            if got is None:  # non-finite data
+                return math.nan, StepInfo()
+            v0, active, it = got
+        else:
+            assert self._box is not None
+            try:
+                v0, reg, it = self._box.solve_first(p)
+            except ValueError:  # non-finite data
+                return math.nan, StepInfo()
+            active = reg.active
+        dt = time.perf_counter() - t0
+        fast = not active  # the unconstrained optimum was feasible
+        info = StepInfo(status="fast_path" if fast else "solved", iterations=it, solve_time=dt,
+                        fast_path=fast, active=active)
+        return min(max(v0 + law.u_op, law.u_min), law.u_max), info
+
+    def reset(self) -> None:
+        """Start the cache of affine laws again from the unconstrained one."""
+        if self._box is not None:
+            self._box.last = self._box.unconstrained
+
+
+class IterativeSolve:
+    """OSQP / qpsolvers, certified and completed by DAQP, after the fast-path test.
+
+    Parameters
+    ----------
+    solver_class : type
+        :class:`~mpc_muscle.qp.certified.CertifiedSolver` or a substitute (fault injection).
+    solver : str
+        Backend name (``"osqp"``, a qpsolvers name).
+    settings : dict
+        Backend settings.
+    soft_weight : float or None
+        The soft output bound's weight (OSQP then solves for ``s sqrt(w)``); None without one.
+    """
+
+    def __init__(self, solver_class: type[CertifiedSolver], solver: str,
+                 settings: dict[str, Any], soft_weight: float | None) -> None:
+        self._cls, self._name, self._settings = solver_class, solver, dict(settings)
+        self._soft_weight = soft_weight
+        self.qp: CertifiedSolver | None = None
+        self._stale = False
+        self._q: Array | None = None
+
+    def adopt(self, law: MPCLaw, p: Array) -> None:
+        """Put a full law into the solver now, a lean one when a step leaves the fast path."""
+        if not law.full:
+            self._stale = True
+            return
+        prob = law.problem(p)
+        if self.qp is None:
+            settings = dict(self._settings)
+            nz = prob.P.shape[0]
+            if self._name == "osqp":
+                # the slack's weight is ~1e4 times the moves': solve for s sqrt(w)
+                scale = np.ones(nz)
+                if self._soft_weight is not None:
+                    scale[law.Hu] = 1.0 / math.sqrt(self._soft_weight)
+                settings["var_scale"] = scale
+            self.qp = self._cls(prob, self._name, **settings)
+            self._q = np.full(nz, law.qp.q_soft)
+        else:
+            self.qp.update(q=prob.q, l=prob.l, u=prob.u, P=prob.P, A=prob.A)
+        self._stale = False
+
+    def solve(self, law: MPCLaw, p: Array, u_prev: float) -> tuple[float, StepInfo]:
+        """Solve by the fast path, else the certified QP (both failing: the clipped law)."""
+        if law.feasible(p):
+            return law.unconstrained(p, u_prev), _fast_path()
+        qp, q = self.qp, self._q
+        assert qp is not None and q is not None
+        d = law.qp
+        if self._stale:
+            qp.update(P=d.Pqp)
+            self._stale = False
+        if not np.all(np.isfinite(p)):
+            return math.nan, StepInfo()
+        q[: law.Hu] = d.Fq @ p
+        off = d.Lb @ p
+        qp.update_vectors(q, d.l0 - off, d.u0 - off)
+        res = qp.solve()
+        sol = res.solution
+        extra: dict[str, Any] = {}
+        if res.error_bound is not None:
+            extra["error_bound"] = res.error_bound
+        if res.exact:
+            extra["solver_status"] = res.primary.status.value
+        if res.ok:
+            if res.exact:
+                extra["exact_solver"] = "daqp"
+            act = () if sol.y is None else tuple(np.flatnonzero(np.abs(sol.y) > 1e-9).tolist())
+            info = StepInfo(status="solved", iterations=res.iterations,
+                            solve_time=res.solve_time, active=act, extra=extra)
+            return min(max(u_prev + float(sol.x[0]) + law.u_op, law.u_min), law.u_max), info
+        # both solvers failed: the saturated unconstrained move, flagged
+        return law.unconstrained(p, u_prev), StepInfo(
+            status="fallback", iterations=res.iterations, solve_time=res.solve_time,
+            fallback=True, extra=extra)
+
+    def reset(self) -> None:
+        """OSQP starts again from zero (primal and dual)."""
+        if self.qp is not None:
+            self.qp.warm_start(x=np.zeros(self.qp.n), y=np.zeros(self.qp.m))
