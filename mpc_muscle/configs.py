@@ -23,7 +23,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from ._validate import finite_float, positive_int
+from ._validate import finite_float, one_of, positive_int
 
 __all__ = ["KINDS", "NOMINAL_Y_OP", "THESIS", "ControllerConfig", "nominal", "resolve",
            "suggestions"]
@@ -34,7 +34,9 @@ NOMINAL_Y_OP = 95.0
 #: relay thresholds r -/+ RELAY_BAND [mm]; the thesis gives no value (assumption, section 5.8)
 RELAY_BAND = 2.0
 
-#: kind -> (constructor keywords it accepts, needs a model, valves)
+#: kind -> (constructor keywords it accepts, needs a model, valves); typed here so that the
+#: cheap checks import no controller, held equal to the constructors' signatures by
+#: tests/test_configs.py
 KINDS: dict[str, tuple[frozenset[str], bool, str]] = {
     "pi": (frozenset({"kp", "ki", "u_min", "u_max", "anti_windup"}), False, "proportional"),
     "mrac": (frozenset({"lam", "eps", "min_gain", "ref_pole", "u_min", "u_max", "adapt",
@@ -98,8 +100,7 @@ class ControllerConfig:
     source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ValueError(f"kind must be one of {sorted(KINDS)}, got {self.kind!r}")
+        one_of("kind", self.kind, sorted(KINDS))
         allowed, needs_model, valves = KINDS[self.kind]
         if not (isinstance(self.Ts, (int, float)) and math.isfinite(self.Ts) and self.Ts > 0):
             raise ValueError(f"Ts must be a number > 0 [s], got {self.Ts!r}")
@@ -113,8 +114,7 @@ class ControllerConfig:
                              f"got {self.model!r}")
         object.__setattr__(self, "params", tuple(sorted(params.items())))
         object.__setattr__(self, "valves", self.valves or valves)
-        if self.valves not in ("proportional", "onoff"):
-            raise ValueError(f"valves must be 'proportional' or 'onoff', got {self.valves!r}")
+        one_of("valves", self.valves, ("proportional", "onoff"))
         if not self.label:
             object.__setattr__(self, "label", self.name)
 
@@ -241,6 +241,11 @@ def _thesis() -> dict[str, ControllerConfig]:
     confs = (
         C("PI", "pi", 0.01, (("kp", 0.65), ("ki", 12.12)),
           label="PI, Kp 0.65, Ki 12.12, Ts 0.01 s", source="5.2, Table 5.2"),
+        # the same PI at the model-based controllers' 0.1 s: the thesis ran it to compare
+        # with MRAC and MPC (5.2.1: at 0.1 s it 'cannot make the muscle displacement track')
+        C("PI-Ts0.1", "pi", 0.1, (("kp", 0.65), ("ki", 12.12)),
+          label="PI, Kp 0.65, Ki 12.12, Ts 0.1 s (the rate of MPC, AMPC and On/Off)",
+          source="5.2.1, Fig. 5.3"),
         C("PI-retuned", "pi", 0.01, (("kp", 1.363), ("ki", 0.431)),
           label="PI retuned for 3.5 kg, Kp 1.363, Ki 0.431, Ts 0.01 s", source="5.2, Fig. 5.5"),
         C("MRAC", "mrac", 0.01, (), "thesis-g2",

@@ -32,6 +32,7 @@ from typing import Any
 
 from ._io import atomic_write_text
 from .configs import NOMINAL_Y_OP, RELAY_BAND, THESIS, ControllerConfig, nominal, resolve
+from .metrics import metric, metric_keys
 from .references import (
     THESIS_AMPLITUDE,
     THESIS_FREQUENCY,
@@ -52,8 +53,9 @@ __all__ = ["CONFIGURATIONS", "METRIC_KEYS", "NOMINAL_Y_OP", "RELAY_BAND", "SKIP"
 THESIS_OFFSET = {0.0: THESIS_OFFSET_NO_LOAD, 3.5: THESIS_OFFSET_LOADED}
 #: seconds left out of the metrics at the start (the start-up from rest at 0 mm)
 SKIP = STARTUP_SKIP
-METRIC_KEYS = ("mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
-               "step_time_median", "step_time_p99")
+#: the metrics of the compare tables (Tables 5.2 + 5.4 and the machine's step times; not the
+#: solver diagnostics), from the one table :data:`mpc_muscle.metrics.METRICS`
+METRIC_KEYS = metric_keys("error", "valve", "timing")
 
 
 #: the configurations ``compare`` runs (every thesis configuration of :mod:`~mpc_muscle.configs`
@@ -145,18 +147,18 @@ def tidy_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     """Rows as CSV text with units in the header."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["controller", "label", "load [kg]", "Ts [s]", "mean_abs_error [mm]",
-                "max_abs_error [mm]", "rms_error [mm]", "supply_time [s]", "switches",
-                "step_time_median [s]", "step_time_p99 [s]"])
+    shown = [metric(k) for k in METRIC_KEYS]
+    w.writerow(["controller", "label", "load [kg]", "Ts [s]"]
+               + [f"{m.key} [{m.unit}]" if m.unit else m.key for m in shown])
     for r in rows:
         w.writerow([r["controller"], r["label"], r["load_kg"], r["Ts"]]
-                   + [repr(float(r[k])) if k != "switches" else int(r[k]) for k in METRIC_KEYS])
+                   + [int(r[m.key]) if m.fmt == "d" else repr(float(r[m.key])) for m in shown])
     return buf.getvalue()
 
 
 def _write_outputs(res: Comparison, outp: Path, confs: Sequence[ControllerConfig],
                    loads: Sequence[float], *, figures: bool, report: bool,
-                   settings: Mapping[str, Any]) -> None:
+                   settings: Mapping[str, Any], error_scale: str = "load") -> None:
     """Write the tables, runs, figures and report of ``res`` to ``outp`` as one unit.
 
     Everything is computed in memory first; each file is written atomically; the report,
@@ -172,7 +174,7 @@ def _write_outputs(res: Comparison, outp: Path, confs: Sequence[ControllerConfig
             res.rows, res.runs, confs, loads=loads, skip=float(settings["skip"]),
             settings=rp.settings_summary(float(settings["duration"]), int(settings["seed"]),
                                          loads, float(settings["skip"]), settings["y_op"]),
-            figures=figures, warnings=res.warning_records,
+            figures=figures, warnings=res.warning_records, error_scale=error_scale,
             files=["runs/<controller>_load<kg>.csv + .json"]
             + ([f"compare_{g}_load{file_key(x)}.png + .pdf" for x in loads
                 for g in ("proportional", "onoff") if any(c.valves == g for c in confs)]
@@ -222,7 +224,7 @@ def _run_recording(c: ControllerConfig, load: float, duration: float, seed: int,
 def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
             loads: Sequence[float] = (0.0, 3.5), controllers: Sequence[str] | None = None, *,
             seed: int = 1, skip: float = SKIP, y_op: float | None = None,
-            figures: bool = True, report: bool = True,
+            figures: bool = True, report: bool = True, error_scale: str = "load",
             progress: Callable[[str, float], None] | None = None) -> Comparison:
     """Run the thesis controllers on the rig for each load (Tables 5.2 + 5.4).
 
@@ -250,6 +252,9 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
         Write ``report.html``: built before any file is written (a failing report writes
         nothing), written last with the SHA-256 of ``compare.csv`` and ``compare.json``
         (:func:`mpc_muscle.report.check_report`).
+    error_scale : str
+        Scale of the report's error panels: ``"load"`` (default) one scale for the panels of
+        a load, ``"all"`` one for every load, ``"panel"`` each its own.
     progress : callable, optional
         Called as ``progress(name, load_kg)`` after each run (e.g. to tick a progress bar).
     """
@@ -258,6 +263,11 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
     confs = [resolve(n) for n in names]
     if not loads:
         raise ValueError("loads must name at least one load [kg]")
+    from .report_figures import ERROR_SCALES
+
+    if error_scale not in ERROR_SCALES:
+        raise ValueError(f"error_scale must be one of {', '.join(ERROR_SCALES)}, "
+                         f"got {error_scale!r}")
     sk = min(float(skip), float(duration) / 2.0)
     rows: list[dict[str, Any]] = []
     runs: dict[tuple[str, float], Run] = {}
@@ -276,6 +286,7 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
                      warning_records=records)
     if out is not None:
         _write_outputs(res, Path(out), confs, loads, figures=figures, report=report,
-                       settings={"duration": duration, "seed": seed, "skip": sk, "y_op": y_op})
+                       settings={"duration": duration, "seed": seed, "skip": sk, "y_op": y_op},
+                       error_scale=error_scale)
     res.wall_time = time.perf_counter() - t0
     return res

@@ -22,6 +22,8 @@ import warnings
 from collections.abc import Mapping
 from typing import Any
 
+from .._validate import one_of
+from ..metrics import metric_keys
 from ..references import REFERENCE_KINDS, thesis_offset
 
 __all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "METRIC_COLUMNS", "RESULT_COLUMNS", "SECTIONS",
@@ -29,11 +31,11 @@ __all__ = ["ALIASES", "CONTROLLER_DEFAULTS", "METRIC_COLUMNS", "RESULT_COLUMNS",
            "default_config", "default_skip", "flatten", "normalize", "parse_literal"]
 
 #: columns that measure time on the machine and so differ between otherwise identical runs
-TIMING_COLUMNS = ("wall_time", "step_time_median", "step_time_p99")
+TIMING_COLUMNS = ("wall_time", *metric_keys("timing"))
 
-#: metric columns, in the order of :meth:`~mpc_muscle.sim.Run.metrics`
-METRIC_COLUMNS = ("mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
-                  "step_time_median", "step_time_p99", "fallbacks")
+#: metric columns, in the order of :meth:`~mpc_muscle.sim.Run.metrics` (the one table,
+#: :data:`mpc_muscle.metrics.METRICS`)
+METRIC_COLUMNS = metric_keys()
 
 #: columns of a row that are results, not the configuration
 RESULT_COLUMNS = ("index", "status", *METRIC_COLUMNS, "wall_time", "error")
@@ -137,8 +139,7 @@ def normalize(config: Mapping[str, Any]) -> dict[str, Any]:
         if not isinstance(sec, Mapping):
             raise ValueError(f"{section} must be a dict with a 'kind', got {sec!r}")
         kind = sec.get("kind", default_kind)
-        if kind not in table:
-            raise ValueError(f"{section} kind must be one of {sorted(table)}, got {kind!r}")
+        one_of(f"{section} kind", kind, sorted(table))
         cfg[section] = {"kind": kind, **table[kind],
                         **{k: copy.deepcopy(v) for k, v in sec.items() if k != "kind"}}
     plant, ref = cfg["plant"], cfg["reference"]
