@@ -317,7 +317,7 @@ def test_export_reads_the_frozen_law_and_leaves_the_controller_as_it_was(kind):
     law = a.law
     with pytest.raises(dataclasses.FrozenInstanceError):
         law.B0 = 0.0
-    assert mm.codegen.generated.emitter_for(a)(a).source
+    assert mm.codegen.generated.emit(a).render("x")[0]
     assert a.law is law
     for k in range(40, 75):
         y = 50.0 + 0.5 * k

@@ -33,7 +33,7 @@ from ...qp.box_warm import input_space_qp
 from ...qp.mpc_law import MPCLaw
 from ...qp.mpc_qp import BIG, MPCQPData
 from ..cwriter import c_array, c_double
-from ..generated import Generated, register
+from ..generated import Generated, emit
 from .qp_dense import qp_source
 
 __all__ = ["MAX_HU", "MAX_TABLE_BYTES", "MPC_PRELUDE", "emit_mpc", "emit_one_point",
@@ -281,7 +281,7 @@ def _one_sided(d: MPCQPData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(rows_a), np.array(rows_l), np.array(rows_b)
 
 
-@register("MPC")
+@emit.register(MPC)
 def emit_mpc(ctrl: MPC) -> Generated:
     """C of an :class:`~mpc_muscle.controllers.mpc.MPC` (input, rate and soft output bounds)."""
     check_exportable(ctrl)
@@ -392,7 +392,7 @@ static double step_core(@P@_state *s, double y, const double *r, int *status)
 """
 
 
-@register("OneCoincidentMPC")
+@emit.register(OneCoincidentMPC)
 def emit_one_point(ctrl: OneCoincidentMPC) -> Generated:
     """C of a :class:`~mpc_muscle.controllers.one_point.OneCoincidentMPC` (Eq. 5.13)."""
     d = c_double

@@ -31,7 +31,7 @@ from ...qp.box_warm import input_space_qp
 from ...qp.condensing import step_response_condense
 from ..casadi_c import casadi_source
 from ..cwriter import c_double
-from ..generated import Generated, register
+from ..generated import Generated, emit
 from .mpc import (
     C_HELPERS,
     MPC_PRELUDE,
@@ -311,7 +311,7 @@ static double step_core(@P@_state *s, double y, const double *r, int *status)
 """
 
 
-@register("AdaptiveMPC")
+@emit.register(AdaptiveMPC)
 def emit_adaptive_mpc(ctrl: AdaptiveMPC) -> Generated:
     """C of an :class:`~mpc_muscle.controllers.adaptive.AdaptiveMPC` (RLS + box QP)."""
     check_exportable(ctrl)
