@@ -27,10 +27,15 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
 BASE = {**sweep.default_config(), "duration": 3.0}
 
 
-def _configs(fifo: Path) -> list[dict]:
-    """10 short configurations; #4 reads a FIFO nobody writes, so it blocks its worker."""
+def _configs(ref: Path) -> list[dict]:
+    """10 short configurations; #4 reads its reference from the CSV ``ref``.
+
+    While another process holds the exclusive lock of ``ref``'s folder (a run being saved
+    there, ``_io.folder_lock``), #4's read waits for it, so it blocks its worker. (It read a
+    FIFO nobody wrote until FIFOs were refused at once, issue 23 item 12.)
+    """
     cfgs = [dict(BASE, seed=i) for i in range(10)]
-    cfgs[4] = {**BASE, "seed": 4, "reference": {"kind": "csv", "path": str(fifo)}}
+    cfgs[4] = {**BASE, "seed": 4, "reference": {"kind": "csv", "path": str(ref)}}
     return cfgs
 
 
@@ -78,11 +83,15 @@ PARENT = textwrap.dedent("""
 # parent) and the resume tests below
 @pytest.mark.slow
 def test_workers_die_with_a_killed_parent_and_the_sweep_resumes(tmp_path):
+    import fcntl
     import json
 
-    fifo = tmp_path / "hang.fifo"
-    os.mkfifo(fifo)
-    cfgs = _configs(fifo)
+    ref = tmp_path / "ref" / "r.csv"
+    ref.parent.mkdir()
+    ref.write_text("t,r\n0,90\n10,90\n")
+    lock = os.open(ref.parent, os.O_RDONLY)
+    fcntl.flock(lock, fcntl.LOCK_EX)         # a writer holds the folder: #4's read waits
+    cfgs = _configs(ref)
     (tmp_path / "configs.json").write_text(json.dumps(cfgs))
     (tmp_path / "parent.py").write_text(PARENT)
     out = tmp_path / "sweep.csv"
@@ -118,9 +127,8 @@ def test_workers_die_with_a_killed_parent_and_the_sweep_resumes(tmp_path):
     assert 3 <= len(done) < len(cfgs) and 4 not in [r["index"] for r in done]
 
     # resume: only the configurations missing from the partial file run; then the CSV. The
-    # FIFO is now a file someone wrote (the same path, so the same configuration): #4 runs
-    fifo.unlink()
-    fifo.write_text("t,r\n0,90\n10,90\n")
+    # writer is done (the same file, so the same configuration): #4 runs
+    os.close(lock)
     rows = run_sweep(cfgs, jobs=2, progress=False, resume=partial)
     assert not partial.exists()
     back = read_csv(out)
