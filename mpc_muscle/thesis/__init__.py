@@ -67,6 +67,8 @@ def __getattr__(name: str) -> Any:
     """Import ``twin_models`` (and ``twin``) and the calibration on first use."""
     import importlib
 
+    if name == "findings":          # the findings page's renderer and cache key, a submodule
+        return importlib.import_module(".findings", __name__)
     if name in ("twin_models", "twin"):
         mod = importlib.import_module(".twin_models", __name__)
         return mod if name == "twin_models" else mod.twin
