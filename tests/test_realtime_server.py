@@ -199,6 +199,8 @@ def test_the_server_exits_when_the_loop_process_is_killed(tmp_path, thread):
     proc, pid, _, record, holder = _loop_process(tmp_path, thread)
     proc.kill()
     proc.wait()
+    proc.stdout.close()                 # not read to the end: a forked holder keeps them open
+    proc.stderr.close()
     try:
         dt = _time_to_exit(pid)
     finally:
@@ -224,7 +226,7 @@ def test_sigterm_of_the_loop_process_is_handled_like_ctrl_c(tmp_path):
     proc, pid, log, record, _ = _loop_process(tmp_path)
     t = time.perf_counter()
     proc.terminate()
-    proc.wait(timeout=30)
+    _, stderr = proc.communicate(timeout=30)      # reaps it and closes its pipes
     t_loop = time.perf_counter() - t
     dt = _time_to_exit(pid)
     print(f"loop's process ended {t_loop * 1e3:.0f} ms after SIGTERM, server gone "
@@ -236,4 +238,4 @@ def test_sigterm_of_the_loop_process_is_handled_like_ctrl_c(tmp_path):
     end = _lines(record)[-1]
     assert end["type"] == "end" and end["reason"] == "stopped by the loop", end
     assert end["held"] == 0.0 and end["command"] == 0.0     # the loop commanded the safe state
-    assert "KeyboardInterrupt" in proc.stderr.read() or proc.returncode != 0
+    assert "KeyboardInterrupt" in stderr or proc.returncode != 0
