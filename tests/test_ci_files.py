@@ -69,7 +69,7 @@ def test_ci_runs_the_readme_command_in_both_venvs():
     (cmd,) = [ln for ln in readme.splitlines() if ln.startswith("python -m pip install -e ")]
     assert "python -m pytest" in cmd and "python -m sphinx" in cmd
     run = (REPO / ".ci" / "run").read_text()
-    assert "grep -m1 '^python -m pip install -e ' README.md" in run   # the line itself, read
+    assert cmd in run.splitlines() and 'grep -qxF "$README_CMD" README.md' in run
     assert re.search(r'PIP_CONSTRAINT=\$REPO/\.ci/oldest\.txt', run)
     assert "pip install -q --upgrade -e" in run and "python3 -m venv" in run
     assert 'MPC_MUSCLE_REQUIRE="${MPC_MUSCLE_REQUIRE-cc,chromium,arm}"' in run
