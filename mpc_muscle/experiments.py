@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from ._io import atomic_write_text
+from ._validate import one_of
 from .configs import NOMINAL_Y_OP, RELAY_BAND, THESIS, ControllerConfig, nominal, resolve
 from .metrics import metric, metric_keys
 from .references import (
@@ -265,9 +266,7 @@ def compare(duration: float = 30.0, out: str | Path | None = "out/compare",
         raise ValueError("loads must name at least one load [kg]")
     from .report_figures import ERROR_SCALES
 
-    if error_scale not in ERROR_SCALES:
-        raise ValueError(f"error_scale must be one of {', '.join(ERROR_SCALES)}, "
-                         f"got {error_scale!r}")
+    one_of("error_scale", error_scale, ERROR_SCALES)
     sk = min(float(skip), float(duration) / 2.0)
     rows: list[dict[str, Any]] = []
     runs: dict[tuple[str, float], Run] = {}

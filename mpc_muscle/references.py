@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import finite_array, finite_float, positive_float, positive_int
+from ._validate import finite_array, finite_float, one_of, positive_float, positive_int
 
 Array = NDArray[np.float64]
 
@@ -263,9 +263,7 @@ def make_reference(kind: str, **params: Any) -> Reference:
     ValueError
         Unknown kind, a CSV reference without ``path``, or parameters the class refuses.
     """
-    if kind not in REFERENCE_KINDS:
-        raise ValueError(f"reference kind must be one of {sorted(REFERENCE_KINDS)}, "
-                         f"got {kind!r}")
+    one_of("reference kind", kind, sorted(REFERENCE_KINDS))
     if kind == "csv":
         if "path" not in params:
             raise ValueError("reference kind 'csv' needs a 'path'")
@@ -295,9 +293,7 @@ def shaped_reference(kind: str, offset: float, amplitude: float,
                       "period": 1.0 / frequency if frequency > 0 else 10.0},
         "constant": {"value": offset},
     }
-    if kind not in shapes:
-        raise ValueError(f"reference must be one of sine, step, rectangle, constant, "
-                         f"got {kind!r}")
+    one_of("reference", kind, shapes)
     return make_reference(kind, **shapes[kind])
 
 

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._validate import one_of
 from .metrics import METRICS, metric_keys
 from .report_figures import ERROR_SCALES, figure_data_uri, figures_html
 from .report_notes import read_first, warning_expectation, warnings_table, warnings_title
@@ -380,9 +381,7 @@ def build_report(rows: Sequence[Mapping[str, Any]], runs: Mapping[tuple[str, flo
         one scale for the panels of a load, ``"all"`` one for every load, ``"panel"`` each
         its own.
     """
-    if error_scale not in ERROR_SCALES:
-        raise ValueError(f"error_scale must be one of {', '.join(ERROR_SCALES)}, "
-                         f"got {error_scale!r}")
+    one_of("error_scale", error_scale, ERROR_SCALES)
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
     vers = versions()
     metas = "".join(f'<meta name="mpc-muscle:{_e(k)}-sha256" content="{_e(v)}">'

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._validate import one_of
 from .run_views import describe_reference
 
 if TYPE_CHECKING:
@@ -68,8 +69,7 @@ def error_limits(runs: Mapping[tuple[str, float], Run], skip: float,
     ``"all"`` the largest of all, ``"panel"`` None for every run. Errors count over
     ``t >= skip`` [s], as in the metrics.
     """
-    if scale not in ERROR_SCALES:
-        raise ValueError(f"error_scale must be one of {', '.join(ERROR_SCALES)}, got {scale!r}")
+    one_of("error_scale", scale, ERROR_SCALES)
     if scale == "panel":
         return {k: None for k in runs}
     half = {k: _half_range(r, skip) for k, r in runs.items()}

@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _io
-from ._validate import finite_float, same_Ts
+from ._validate import finite_float, one_of, same_Ts
 from .controllers.base import preview_length
 from .exceptions import ReachWarning
 from .ident.data import run_meta
@@ -329,8 +329,7 @@ def _check_run(plant: Any, controller: Any, duration: Any, estimator: Any,
         raise ValueError(f"duration must be at least one sampling period ({Ts:g} s)")
     if feedback is None:
         feedback = "measured" if estimator is None else "estimate"
-    if feedback not in ("estimate", "measured"):
-        raise ValueError(f"feedback must be 'estimate' or 'measured', got {feedback!r}")
+    one_of("feedback", feedback, ("estimate", "measured"))
     if feedback == "estimate" and estimator is None:
         raise ValueError("feedback='estimate' needs an estimator")
     return Ts, dur, n, feedback

@@ -505,7 +505,7 @@ def test_error_panels_share_a_scale_within_a_load_by_default(compared):
     assert {ax.get_ylim() for ax in fig.axes} == {(-lims[("PI", 0.0)], lims[("PI", 0.0)])}
     own = rf.error_panels(sel, 3.0, [None] * len(sel))
     assert len({ax.get_ylim() for ax in own.axes}) > 1
-    with pytest.raises(ValueError, match="error_scale must be one of load, all, panel"):
+    with pytest.raises(ValueError, match="error_scale must be one of 'load', 'all', 'panel', got 'shared'"):
         rf.error_limits(res.runs, 3.0, "shared")
     with pytest.raises(ValueError, match="error_scale"):
         compare(1.0, None, loads=(0.0,), controllers=["PI"], error_scale="none")

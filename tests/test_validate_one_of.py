@@ -50,24 +50,24 @@ def test_entry_points_use_it(call, match):
         eval(call)
 
 
-#: hand-written "must be one of" raises left in files other helpers own in this wave (issue
-#: 25): each to become one_of(...) by its owner
-REMAINING = {
-    "controllers/onoff/predictive.py": 2, "controllers/onoff/cost.py": 1,
-    "controllers/pi.py": 1, "rig/calibration.py": 1, "references.py": 2, "report.py": 1,
-    "report_figures.py": 1, "experiments.py": 1, "ident/header.py": 1,
-}
+#: hand-written two-choice raises ("x must be 'a' or 'b'", "must be either") left in files
+#: other helpers are editing in this wave (issue 25 item 5): each to become one_of(...)
+REMAINING = {"estimation/rls.py": 1}
 
 
 def test_no_new_hand_written_one_of_checks():
     pattern = re.compile(r"raise \w+\(\s*f?[\"'][^\"']*must be one of")
-    found = {}
+    pair = re.compile(r"raise \w+\(\s*f?[\"'][^\"]*must be (?:either|'[^']*' or '|\"[^\"]*\" or \")")
+    found, pairs = {}, {}
     for f in sorted((REPO / "mpc_muscle").rglob("*.py")):
         rel = f.relative_to(REPO / "mpc_muscle").as_posix()
         if rel == "_validate.py":                       # one_of itself
             continue
-        n = len(pattern.findall(f.read_text()))
-        if n:
+        text = f.read_text()
+        if n := len(pattern.findall(text)):
             found[rel] = n
-    extra = {k: v for k, v in found.items() if v > REMAINING.get(k, 0)}
+        if n := len(pair.findall(text)):
+            pairs[rel] = n
+    assert not found, f"use mpc_muscle._validate.one_of: {found}"
+    extra = {k: v for k, v in pairs.items() if v > REMAINING.get(k, 0)}
     assert not extra, f"use mpc_muscle._validate.one_of: {extra}"

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from numpy.typing import ArrayLike
 
-from .._validate import finite_float, input_bounds, positive_float
+from .._validate import finite_float, input_bounds, one_of, positive_float
 from .base import Controller, StepInfo, measurement_value, reference_first
 
 __all__ = ["ANTI_WINDUP", "PI", "PILaw"]
@@ -91,8 +91,7 @@ class PI(Controller):
                  u_max: float = 10.0, anti_windup: str = "clamp") -> None:
         super().__init__()
         lo, hi = input_bounds(u_min, u_max)
-        if anti_windup not in ANTI_WINDUP:
-            raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {anti_windup!r}")
+        one_of("anti_windup", anti_windup, ANTI_WINDUP)
         self.law = PILaw(finite_float("kp", kp, "V/mm", lo=0.0),
                          finite_float("ki", ki, "V/(mm s)", lo=0.0),
                          positive_float("Ts", Ts, "s"), lo, hi, anti_windup)

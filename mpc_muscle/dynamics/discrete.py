@@ -17,7 +17,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import finite_array
+from .._validate import finite_array, one_of
 
 
 class DiscreteModel(abc.ABC):
@@ -132,8 +132,7 @@ class DiscreteModel(abc.ABC):
             P = np.tile(self.params.reshape(-1, 1), (1, N))
             Xc = np.asarray(self.mapaccum(N)(x, U.T, P))
             return np.vstack([x, Xc.T])
-        if backend != "numpy":
-            raise ValueError(f"backend must be 'numpy' or 'casadi', got {backend!r}")
+        one_of("backend", backend, ("numpy", "casadi"))
         X = np.empty((N + 1, self.nx))
         X[0] = x
         u_arg = U[:, 0] if self.nu == 1 else U

@@ -26,6 +26,7 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
+from .._validate import one_of
 from ..exceptions import IdentificationError
 
 __all__ = ["HEADER_KEYS", "format_header", "merge_header", "parse_header"]
@@ -64,9 +65,8 @@ def format_header(meta: Mapping[str, Any], Ts: float | None = None) -> str:
 def _value(key: str, text: str, where: str) -> Any:
     text = text.strip().strip("'\"")
     if key in _CHOICES or key == "flowmeters":
-        if key in _CHOICES and text not in _CHOICES[key]:
-            raise IdentificationError(f"{where}: {key} must be one of {_CHOICES[key]}, got "
-                                      f"{text!r}")
+        if key in _CHOICES:
+            one_of(f"{where}: {key}", text, _CHOICES[key], error=IdentificationError)
         if not text:
             raise IdentificationError(f"{where}: {key} has no value")
         return text

@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validate import FloatOrArray, checked_array, scalar_or_array
+from .._validate import FloatOrArray, checked_array, one_of, scalar_or_array
 from .forces import thick_wall_force
 from .geometry import REFERENCE_GEOMETRY, G, MuscleGeometry, checked_geometry
 from .volumes import zero_force_length
@@ -63,8 +63,7 @@ def equilibrium_length(p: ArrayLike, m: ArrayLike, geometry: MuscleGeometry = RE
       0), ``on_overload="raise"`` raises ``ValueError``.
     """
     g = checked_geometry(geometry)
-    if on_overload not in ("clip", "raise"):
-        raise ValueError(f"on_overload must be 'clip' or 'raise', got {on_overload!r}")
+    one_of("on_overload", on_overload, ("clip", "raise"))
     pp, mm = np.broadcast_arrays(checked_array("p", p, "MPa", 0.0),
                                  checked_array("m", m, "kg", 0.0))
     out = np.empty(pp.shape)

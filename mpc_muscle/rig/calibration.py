@@ -51,6 +51,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._validate import one_of
 from ..exceptions import CalibrationWarning, IdentificationError
 from ..ident.logs import Log, read_log
 from ..metrics import fit_percent
@@ -362,8 +363,7 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
         raise IdentificationError("logs: give at least one log")
     logs_ = [_read(i, s) for i, s in enumerate(items)]
     names = _parameter_names(parameters, logs_, rig)
-    if method not in _METHODS:
-        raise IdentificationError(f"method must be one of {_METHODS}, got {method!r}")
+    one_of("method", method, _METHODS, error=IdentificationError)
     max_rel_se = float(max_rel_se)
     if not max_rel_se > 0:
         raise IdentificationError(f"max_rel_se must be > 0, got {max_rel_se!r}")

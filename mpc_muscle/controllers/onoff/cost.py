@@ -12,6 +12,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..._validate import one_of
 from ...dynamics.arx import ARX
 from ...dynamics.hybrid import HysteresisARX
 from ...valve_mode import ValveMode
@@ -55,8 +56,7 @@ def sequence_cost(model: ARX | HysteresisARX, x: Sequence[float], modes: Sequenc
     float
         The cost [mm^2].
     """
-    if keep not in KEEP_MODELS:
-        raise ValueError(f"keep must be one of {KEEP_MODELS}, got {keep!r}")
+    one_of("keep", keep, KEEP_MODELS)
     seq = [ValveMode.coerce(m) for m in modes]
     rr = reference_preview(r, len(seq))
     xs = np.array(x, dtype=float)

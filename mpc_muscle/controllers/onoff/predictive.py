@@ -17,7 +17,7 @@ import time
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..._validate import finite_float, positive_int
+from ..._validate import finite_float, one_of, positive_int
 from ...dynamics.arx import ARX, ARXHistory
 from ...dynamics.hybrid import HysteresisARX
 from ...estimation.outliers import InnovationGate
@@ -137,10 +137,8 @@ class PredictiveOnOff(Controller):
         super().__init__()
         if not isinstance(model, (ARX, HysteresisARX)):
             raise ValueError(f"model must be an ARX or HysteresisARX, got {type(model).__name__}")
-        if keep not in KEEP_MODELS:
-            raise ValueError(f"keep must be one of {KEEP_MODELS}, got {keep!r}")
-        if method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        one_of("keep", keep, KEEP_MODELS)
+        one_of("method", method, METHODS)
         self._hybrid = isinstance(model, HysteresisARX)
         self._pred: ModePredictor = (HybridPredictor(model, keep)
                                      if isinstance(model, HysteresisARX)
