@@ -30,7 +30,7 @@ from _results import Results, add_arguments
 import mpc_muscle as mm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from codegen_support import reference_signal  # noqa: E402
+from codegen_support import reference_signal
 
 BLOCKS = 10
 

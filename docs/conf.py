@@ -254,7 +254,7 @@ def _data_doc(module: Any, name: str, obj: Any) -> list[str]:
             continue
         try:
             docs = ModuleAnalyzer.for_module(modname).find_attr_docs()
-        except Exception:  # noqa: BLE001 - a module without source: no comment
+        except Exception:  # any failure: a module without source: no comment
             continue
         if ("", name) in docs:
             return [link_module_docstring(line, modname) for line in docs[("", name)]

@@ -26,7 +26,7 @@ def numba_module() -> Any:
     if _numba is _UNSET:
         try:
             import numba
-        except Exception:  # noqa: BLE001 - any import failure: the callers' reference paths
+        except Exception:  # any import failure: the callers' reference paths
             numba = None  # type: ignore[assignment]
         _numba = numba
     return _numba

@@ -47,8 +47,19 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["CatalogEntry", "MAX_DEPTH", "MAX_FILE_BYTES", "names", "load", "entry", "entries",
-           "add_path", "load_file", "package_models_dir", "search_path"]
+__all__ = [
+    "MAX_DEPTH",
+    "MAX_FILE_BYTES",
+    "CatalogEntry",
+    "add_path",
+    "entries",
+    "entry",
+    "load",
+    "load_file",
+    "names",
+    "package_models_dir",
+    "search_path",
+]
 
 #: largest catalogue file read [bytes] (the shipped files are a few kB)
 MAX_FILE_BYTES = 1 << 20

@@ -382,7 +382,7 @@ def _theta_name(run: Run, i: int, n: int) -> str:
     name = str((run.config.get("controller") or {}).get("model"))
     try:   # the ARX order of the catalogue model the run records: a_1 .. a_na, b_1 .. b_nb
         na, nb, e = (m := configs.nominal(name)).na, m.nb, catalog.entry(name)
-    except Exception:  # noqa: BLE001 - no recorded catalogue model: the label has no unit
+    except Exception:  # any failure: no recorded catalogue model: the label has no unit
         return f"theta{i + 1}"
     unit = f"{e.output.get('unit', '?')}/{e.input.get('unit', '?')}"
     return (f"theta{i + 1}" if na + nb != n else f"theta{i + 1} (a{i + 1}) [-]" if i < na

@@ -201,8 +201,8 @@ def test_given_axes_keep_their_title_and_get_a_layout():
     FigureCanvasAgg(host).draw()
     r = host.canvas.get_renderer()
     xlabel = a.xaxis.label.get_window_extent(r)                 # "time t [s]" of the top panel
-    titles = [t for t in b.get_children() + c.get_children() if isinstance(t, Text)
-              and t.get_text() in ("errors",) or (isinstance(t, Text) and "mean |e|" in
+    titles = [t for t in b.get_children() + c.get_children() if (isinstance(t, Text)
+              and t.get_text() in ("errors",)) or (isinstance(t, Text) and "mean |e|" in
                                                     t.get_text() and t.axes is c)]
     assert titles and not any(xlabel.overlaps(t.get_window_extent(r)) for t in titles)
     assert run.plot().get_layout_engine() is not None

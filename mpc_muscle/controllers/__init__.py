@@ -9,6 +9,17 @@ from .one_point import OneCoincidentMPC
 from .onoff import PredictiveOnOff, RelayOnOff
 from .pi import PI
 
-__all__ = ["AdaptiveMPC", "MPC", "MRAC", "PI", "Controller", "OneCoincidentMPC", "PredictiveOnOff",
-           "RelayOnOff", "StepInfo", "supply_time", "switches",
-           "reference_preview"]
+__all__ = [
+           "MPC",
+           "MRAC",
+           "PI",
+           "AdaptiveMPC",
+           "Controller",
+           "OneCoincidentMPC",
+           "PredictiveOnOff",
+           "RelayOnOff",
+           "StepInfo",
+           "reference_preview",
+           "supply_time",
+           "switches",
+]

@@ -106,7 +106,7 @@ class MRAC(Controller):
     def __init__(self, model: ARX, *, lam: float = 0.5, eps: float = 0.1,
                  min_gain: float = 1e-3, ref_pole: float = 0.0, u_min: float = -10.0,
                  u_max: float = 10.0, adapt: bool = True, b1_min: float | None = None,
-                 innovation_gate: InnovationGate | None | str = "default") -> None:
+                 innovation_gate: InnovationGate | str | None = "default") -> None:
         super().__init__()
         if not isinstance(model, ARX):
             raise ValueError(f"model must be an ARX model, got {type(model).__name__}")

@@ -47,7 +47,7 @@ class ARXHistory:
         state is written where the QP reads it); default a new array.
     """
 
-    __slots__ = ("na", "n_past_u", "y_op", "u_op", "x", "started")
+    __slots__ = ("n_past_u", "na", "started", "u_op", "x", "y_op")
 
     def __init__(self, model: ARX, out: NDArray[np.float64] | None = None) -> None:
         self.na, self.n_past_u = model.na, model.n_past_u

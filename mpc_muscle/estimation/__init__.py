@@ -14,8 +14,20 @@ from .net_volume import NetVolume
 from .outliers import InnovationGate
 from .rls import RLS, RLSInfo
 
-__all__ = ["RLS", "THESIS_COEFFICIENTS", "DisplacementEstimator", "EstimateInfo",
-           "FlexCalibration", "FlexDisplacementEstimator", "InnovationGate",
-           "FlowDisplacementEstimator", "ModifiedFlowEstimator", "NetVolume", "RLSInfo",
-           "estimate_series", "fit_volume_polynomial", "length_from_volume",
-           "volume_from_length"]
+__all__ = [
+           "RLS",
+           "THESIS_COEFFICIENTS",
+           "DisplacementEstimator",
+           "EstimateInfo",
+           "FlexCalibration",
+           "FlexDisplacementEstimator",
+           "FlowDisplacementEstimator",
+           "InnovationGate",
+           "ModifiedFlowEstimator",
+           "NetVolume",
+           "RLSInfo",
+           "estimate_series",
+           "fit_volume_polynomial",
+           "length_from_volume",
+           "volume_from_length",
+]

@@ -55,8 +55,18 @@ class InnovationGate:
         with the measurements now.
     """
 
-    __slots__ = ("k", "floor", "persist", "alpha", "warmup", "_scale", "_n", "_run",
-                 "rejected", "restarted")
+    __slots__ = (
+        "_n",
+        "_run",
+        "_scale",
+        "alpha",
+        "floor",
+        "k",
+        "persist",
+        "rejected",
+        "restarted",
+        "warmup",
+    )
 
     def __init__(self, k: float = 6.0, floor: float = 1.0, persist: int = 3,
                  alpha: float = 0.05, warmup: int = 20) -> None:

@@ -14,7 +14,25 @@ from .metrics import fit_percent
 from .oscillator_fit import OscillatorFit, fit_boucwen_oscillator
 from .prbs import prbs, staircase, step_input
 
-__all__ = ["ARXFit", "BoucWenFit", "OscillatorFit", "fit_boucwen_oscillator",
-           "fit_hysteresis_arx", "IdentData", "Log", "OrderSelection", "compare", "fit_arx",
-           "fit_percent", "load_csv", "load_mat", "predict", "prbs", "read_log", "regressors",
-           "select_order", "staircase", "step_input"]
+__all__ = [
+           "ARXFit",
+           "BoucWenFit",
+           "IdentData",
+           "Log",
+           "OrderSelection",
+           "OscillatorFit",
+           "compare",
+           "fit_arx",
+           "fit_boucwen_oscillator",
+           "fit_hysteresis_arx",
+           "fit_percent",
+           "load_csv",
+           "load_mat",
+           "prbs",
+           "predict",
+           "read_log",
+           "regressors",
+           "select_order",
+           "staircase",
+           "step_input",
+]

@@ -16,7 +16,7 @@ from .oscillator_fit import OscillatorFit, fit_boucwen_oscillator
 __all__ = [
     "BoucWenFit",
     "OscillatorFit",
-    "fit_hysteresis_arx",
     "fit_boucwen_oscillator",
+    "fit_hysteresis_arx",
     "fit_percent",
 ]

@@ -25,10 +25,10 @@ from .._validate import FloatOrArray, checked_array, finite_float, positive_floa
 
 # checked_geometry is shared with the sibling modules; __all__ is what mpc_muscle.muscle exports
 __all__ = [
-    "G",
     "PSI_MAX",
-    "MuscleGeometry",
     "REFERENCE_GEOMETRY",
+    "G",
+    "MuscleGeometry",
     "angle_from_diameter",
     "angle_from_length",
     "contraction_rate",

@@ -28,8 +28,15 @@ from .dense import DenseQPData, check_same_shape
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 
-__all__ = ["BoxQPBackend", "DenseQPData", "EXACT_BOX_SOLVERS", "QPBackend", "check_same_shape",
-           "make_backend", "parse_solver"]
+__all__ = [
+    "EXACT_BOX_SOLVERS",
+    "BoxQPBackend",
+    "DenseQPData",
+    "QPBackend",
+    "check_same_shape",
+    "make_backend",
+    "parse_solver",
+]
 
 #: solver names of the MPC's exact parametric box-QP paths (input bounds only)
 EXACT_BOX_SOLVERS = ("active-set", "explicit")

@@ -58,7 +58,7 @@ class _Region:
 class ActiveSet:
     """Result of an uncached solve: the active set only (the fields a region's reader uses)."""
 
-    __slots__ = ("key", "active")
+    __slots__ = ("active", "key")
 
     def __init__(self, key: tuple[int, ...], active: tuple[int, ...]) -> None:
         self.key = key

@@ -45,7 +45,7 @@ class _Record:
         self._fh: IO[str] | None = None
         if path is not None:
             try:
-                self._fh = open(path, "w", encoding="utf-8", buffering=1)  # noqa: SIM115
+                self._fh = open(path, "w", encoding="utf-8", buffering=1)
             except OSError as exc:
                 self.error = f"{type(exc).__name__}: {exc}"
 

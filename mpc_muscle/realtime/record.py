@@ -316,7 +316,7 @@ class RunLog:
 
     def __init__(self, log: Any, fsync: bool) -> None:
         self._own = isinstance(log, (str, os.PathLike))
-        self._fh: IO[str] | None = (open(log, "w", encoding="utf-8", buffering=1)  # noqa: SIM115
+        self._fh: IO[str] | None = (open(log, "w", encoding="utf-8", buffering=1)
                                     if self._own else log)
         self._fsync = fsync
         #: the first failure ('' while the log writes)

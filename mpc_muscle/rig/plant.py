@@ -61,8 +61,16 @@ from .sensors import (
 from .state import RigState
 from .valves import OnOffValves, ProportionalValves, orifice_conductance
 
-__all__ = ["RigParameters", "RigState", "VirtualRig", "VALVES", "MODES", "FLOWMETERS", "PHYSICS",
-           "TS_RANGE"]
+__all__ = [
+    "FLOWMETERS",
+    "MODES",
+    "PHYSICS",
+    "TS_RANGE",
+    "VALVES",
+    "RigParameters",
+    "RigState",
+    "VirtualRig",
+]
 
 VALVES = ("proportional", "onoff")
 #: physics kernels: "auto" (compiled when numba imports), "compiled", "python" (reference)

@@ -22,8 +22,16 @@ from ..ident.logs import Log
 from .parameters import RigParameters
 from .plant import VirtualRig
 
-__all__ = ["FIT_CHANNELS", "FD_STEP", "LogSettings", "SimulationError", "channel_weights",
-           "checked_parameters", "parameter_bounds", "simulate_log"]
+__all__ = [
+    "FD_STEP",
+    "FIT_CHANNELS",
+    "LogSettings",
+    "SimulationError",
+    "channel_weights",
+    "checked_parameters",
+    "parameter_bounds",
+    "simulate_log",
+]
 
 Array = NDArray[np.float64]
 

@@ -21,8 +21,13 @@ from typing import Any
 from .._validate import finite_float, positive_float
 from ..valve_mode import ValveMode
 
-__all__ = ["OnOffValves", "ProportionalValves", "orifice_conductance", "orifice_flow",
-           "MM3S_PER_LMIN"]
+__all__ = [
+    "MM3S_PER_LMIN",
+    "OnOffValves",
+    "ProportionalValves",
+    "orifice_conductance",
+    "orifice_flow",
+]
 
 MM3S_PER_LMIN: float = 1.0e6 / 60.0
 """1 L/min in mm^3/s."""

@@ -108,7 +108,7 @@ class PartialRows:
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_text(self.path, "".join(_line(r) for r in prior))
-            self._fh = open(self.path, "a", encoding="utf-8")  # noqa: SIM115
+            self._fh = open(self.path, "a", encoding="utf-8")
 
     def add(self, row: Mapping[str, Any]) -> None:
         """Record one finished row."""
