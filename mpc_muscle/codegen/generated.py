@@ -10,13 +10,13 @@ wins, as for any singledispatch function). :mod:`.export` imports
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from .templating import render
 
-__all__ = ["Generated", "emit", "exportable_classes", "register"]
+__all__ = ["Generated", "emit", "exportable_classes"]
 
 
 @dataclass(frozen=True)
@@ -47,13 +47,10 @@ class Generated:
     safe : str
         C expression of the last command [V] in the state ``s`` (no side effects): the safe
         command of a refused reference (voltage output; On/Off controllers return Keep).
-    source, state_fields : str
-        Pre-template emitters only: the ``.c`` text and the struct body as strings, ``@P@``
-        standing for the prefix (used when :attr:`template` is empty).
     """
 
-    source: str = ""
-    state_fields: str = ""
+    template: str
+    context: Mapping[str, Any] = field(default_factory=dict)
     preview: int = 1
     table_bytes: int = 0
     output: str = "voltage"
@@ -61,49 +58,21 @@ class Generated:
     solver: str = ""
     safe: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
-    template: str = ""
-    context: Mapping[str, Any] = field(default_factory=dict)
 
     def render(self, prefix: str) -> tuple[str, str]:
         """``(source, state struct body)`` with ``prefix`` for the symbols' prefix."""
-        if self.template:
-            ctx = {**self.context, "P": prefix}
-            return (render(f"{self.template}.c.jinja", ctx),
-                    render(f"{self.template}.h.jinja", ctx))
-        return self.source.replace("@P@", prefix), self.state_fields.replace("@P@", prefix)
+        ctx = {**self.context, "P": prefix}
+        return (render(f"{self.template}.c.jinja", ctx),
+                render(f"{self.template}.h.jinja", ctx))
 
 
 @functools.singledispatch
 def emit(controller: Any) -> Generated:
     """Return ``controller`` as C (:class:`Generated`); ValueError for a kind without emitter."""
-    fn = _by_name(controller)
-    if fn is None:
-        raise ValueError(f"controller: {type(controller).__name__} cannot be exported to C; "
-                         f"exportable: {', '.join(exportable_classes())}")
-    return fn(controller)
-
-
-#: pre-singledispatch registrations by class name (emitters not yet moved to emit.register)
-_BY_NAME: dict[str, Callable[[Any], Generated]] = {}
-
-
-def register(*class_names: str) -> Callable[[Callable[[Any], Generated]],
-                                            Callable[[Any], Generated]]:
-    """Register the decorated function for these class names (old style: use emit.register)."""
-    def deco(fn: Callable[[Any], Generated]) -> Callable[[Any], Generated]:
-        for n in class_names:
-            _BY_NAME[n] = fn
-        return fn
-    return deco
-
-
-def _by_name(controller: Any) -> Callable[[Any], Generated] | None:
-    for cls in type(controller).__mro__:
-        if cls.__name__ in _BY_NAME and cls.__module__.startswith("mpc_muscle."):
-            return _BY_NAME[cls.__name__]
-    return None
+    raise ValueError(f"controller: {type(controller).__name__} cannot be exported to C; "
+                     f"exportable: {', '.join(exportable_classes())}")
 
 
 def exportable_classes() -> list[str]:
     """Names of the controller classes with a registered emitter, sorted."""
-    return sorted({c.__name__ for c in emit.registry if c is not object} | set(_BY_NAME))
+    return sorted(c.__name__ for c in emit.registry if c is not object)
