@@ -25,6 +25,7 @@ import enum
 import importlib
 import inspect
 import math
+import operator
 import warnings
 from typing import Any
 
@@ -46,6 +47,10 @@ _READERS: dict[tuple[str, str], Any] = {
     ("VirtualRig", "valves"): lambda o: o.valves_kind,      # ``valves`` is the valve model
     ("BoucWen", "A"): lambda o: o.A_bw,                     # ``A`` is the state matrix
     ("BoucWen", "allow_class_v"): lambda o: o.bibo_class == "V",   # only checked when built
+    # an estimator's configuration is its frozen settings (the others are attributes)
+    **{("RLS", name): operator.attrgetter(f"settings.{name}")
+       for name in ("theta0", "P0", "on_trace", "sign_index", "min_abs", "projection",
+                    "innovation_gate", "compiled", "refactor_every")},
 }
 
 

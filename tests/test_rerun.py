@@ -80,7 +80,7 @@ def test_rerun_reports_a_run_its_record_does_not_reproduce(tmp_path):
 
 
 @pytest.mark.parametrize("name", sorted(configs.THESIS))
-def test_every_thesis_configuration_reruns_or_says_why_not(tmp_path, name):
+def test_every_thesis_configuration_reruns_bit_identically(tmp_path, name):
     cfg = configs.THESIS[name]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -88,13 +88,47 @@ def test_every_thesis_configuration_reruns_or_says_why_not(tmp_path, name):
         rig = mm.VirtualRig(load_kg=1.0, Ts=cfg.Ts, valves=cfg.valves, seed=2)
         run = mm.simulate(rig, ctrl, Sine(offset=80.0, amplitude=10.0), 3.0, seed=3)
     run.save(tmp_path / "r")
-    if name == "AMPC":   # its RLS does not expose its constructor arguments (theta0 ...)
-        with pytest.raises(RerunMismatchError, match="RLS"):
-            mm.rerun(tmp_path / "r")
-        return
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         _assert_same(run, mm.rerun(tmp_path / "r"))
+
+
+def test_rerun_of_an_adaptive_mpc_with_its_own_estimator(tmp_path):
+    """Every RLS and AdaptiveMPC argument is recorded from their public read-outs."""
+    model = mm.catalog.load("thesis-g3", y_op=85.0)
+    gate = mm.estimation.InnovationGate(k=5.0, floor=1.5, persist=2)
+    rls = mm.RLS(model.theta * 1.1, P0=[50.0, 50.0, 5.0], window=40, sign_index=2,
+                 min_abs=0.02, innovation_gate=gate, compiled=False, refactor_every=3)
+    ctrl = mm.AdaptiveMPC(model, Hp=6, Hu=2, R=0.2, solver="active-set", rls=rls,
+                          compiled=False)
+    rig = mm.VirtualRig(load_kg=2.0, seed=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = mm.simulate(rig, ctrl, Sine(offset=80.0, amplitude=8.0), 4.0, seed=6)
+    run.save(tmp_path / "a")
+    rec = json.loads((tmp_path / "a.json").read_text())["config"]["recipe"]
+    again = decode(rec["controller"])
+    assert again.compiled is False and again.rls.settings.compiled is False
+    for name in ("theta0", "P0", "window", "sign_index", "min_abs", "refactor_every"):
+        np.testing.assert_array_equal(getattr(again.rls.settings, name),
+                                      getattr(rls.settings, name), err_msg=name)
+    g = again.rls.settings.innovation_gate
+    assert (g.k, g.floor, g.persist) == (5.0, 1.5, 2) and g is not gate
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _assert_same(run, mm.rerun(tmp_path / "a"))
+
+
+def test_rerun_refuses_an_estimator_with_a_python_projection(tmp_path):
+    model = mm.catalog.load("thesis-g3")
+    rls = mm.RLS(model.theta, projection=lambda th: th)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = mm.simulate(mm.VirtualRig(seed=1), mm.AdaptiveMPC(model, Hp=5, rls=rls),
+                          Sine(offset=80.0, amplitude=5.0), 1.0)
+    run.save(tmp_path / "p")
+    with pytest.raises(RerunMismatchError, match=r"controller\.rls\.projection: a Python function"):
+        mm.rerun(tmp_path / "p")
 
 
 def test_rerun_of_an_open_loop_record(tmp_path):

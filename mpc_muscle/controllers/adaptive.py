@@ -87,6 +87,7 @@ class AdaptiveMPC(MPC):
         self._theta_hat = model.theta.copy()
         super().__init__(model, Hp, Hu, Q, R, u_min, u_max, constrained, solver, **kwargs)
         compiled = bool(compiled)
+        self._compiled = compiled
         strategy = self.solve_strategy
         if isinstance(strategy, ExactBoxSolve):
             strategy.compiled = compiled
@@ -126,6 +127,11 @@ class AdaptiveMPC(MPC):
         self._c_t = np.array(self._C_t[0], dtype=float)
         self._Q_t = np.array(self.Q, dtype=float)   # writable (numba: one compiled version)
         self._R_t = np.array(self.R, dtype=float)
+
+    @property
+    def compiled(self) -> bool:
+        """The ``compiled`` argument: the exact box-QP designs rebuild with compiled kernels."""
+        return self._compiled
 
     @property
     def model(self) -> ARX:

@@ -441,7 +441,8 @@ class RLS:
         return RLSSettings(
             frozen_copy(self._theta0), frozen_copy(self._P0), self._lam, self._inv_lam,
             self._L, self._max_trace, self._check_trace, "reset" if self._on_reset else "rescale",
-            self._sign_index, float(self._sign), self._min_abs, self._projection, self._gate)
+            self._sign_index, float(self._sign), self._min_abs, self._projection, self._gate,
+            self._kern[0] is not _rs.innovation, self._refactor_every if self._L else None)
 
     @property
     def n_params(self) -> int:

@@ -75,7 +75,9 @@ class RLSSettings:
     Read-only arrays; ``theta0`` is the prior of the last ``reset``. ``sign`` is the kept sign
     of ``theta[sign_index]`` (0.0 without one); ``inv_forgetting`` is ``1 / forgetting`` as the
     update multiplies by it; ``check_trace``: the ``max_trace`` bound is tested (forgetting
-    < 1 and a finite bound).
+    < 1 and a finite bound). ``compiled``: the standard update runs compiled (the ``compiled``
+    argument and numba, no window); ``refactor_every``: the (unused) argument, None without a
+    window.
     """
 
     theta0: NDArray[np.float64]
@@ -91,6 +93,8 @@ class RLSSettings:
     min_abs: float
     projection: Callable[[NDArray[np.float64]], Any] | None
     innovation_gate: Any
+    compiled: bool = False
+    refactor_every: int | None = None
 
 
 def frozen_copy(a: NDArray[np.float64]) -> NDArray[np.float64]:
