@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -256,8 +257,16 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
             kg = _load_of(log.source, log.meta.get("load_kg"), kg, f"{path}:")
             log = dataclasses.replace(log, meta={**log.meta, "load_kg": kg})
         logs.append(log)
-    with progress.Elapsed(f"calibrate ({len(logs)} logs)", progress.enabled(args)):
-        cal = calibrate(logs, names, rig, max_nfev=args.max_nfev, max_rel_se=args.max_rel_se)
+    cal = None
+    try:   # a CalibrationWarning is a line of the summary: not printed again on stderr
+        with warnings.catch_warnings(record=True) as caught, \
+                progress.Elapsed(f"calibrate ({len(logs)} logs)", progress.enabled(args)):
+            cal = calibrate(logs, names, rig, max_nfev=args.max_nfev, max_rel_se=args.max_rel_se)
+    finally:
+        listed = () if cal is None else cal.warnings
+        for w in caught:
+            if not any(text in str(w.message) for text in listed):
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
     out = Path(args.out)
     files = [cal.save(out / "virtual-rig.toml"),
              atomic_write_text(out / "calibration.json", json.dumps(cal.to_dict(), indent=1)),
