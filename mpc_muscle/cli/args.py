@@ -8,6 +8,7 @@ import sys
 from collections.abc import Callable
 from typing import Any, NoReturn, TypeVar
 
+from ..report_figures import ERROR_SCALES
 from . import commands, export_cmd, runs, thesis_cmd
 
 __all__ = ["EPILOG", "CliParser", "build_parser", "controller_name", "file_stem"]
@@ -200,6 +201,9 @@ def _add_compare(sub: Any) -> None:
     c.add_argument("--seed", type=int, default=1, help="rig noise seed (default 1)")
     c.add_argument("--no-figures", action="store_true", help="skip the PNG/PDF figures")
     c.add_argument("--no-output", action="store_true", help="write no files")
+    c.add_argument("--error-scale", choices=ERROR_SCALES, default="load",
+                   help="report.html's error panels: 'load' one scale per load (default: equal "
+                   "heights, equal errors), 'all' one scale for every load, 'panel' each its own")
     _add_quiet(c)
     c.set_defaults(func=runs.cmd_compare)
 

@@ -73,7 +73,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     with progress.counting(n_runs, "compare", "run", progress.enabled(args)) as bar:
         res = compare(args.duration, None if args.no_output else args.out, loads=args.loads,
                       controllers=names, seed=args.seed, figures=not args.no_figures,
-                      progress=progress.run_ticker(bar))
+                      error_scale=args.error_scale, progress=progress.run_ticker(bar))
     if args.json:
         print(json.dumps(res.to_dict(), indent=1))
         return 0
