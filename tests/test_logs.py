@@ -361,6 +361,7 @@ def test_too_short_for_the_orders_names_the_log_on_the_command_line(tmp_path, ca
     g = _write(tmp_path / "short.csv", ["t [s]", "u [V]", "l [mm]"], _good_rows(8))
     assert main(["identify", str(g), "--na", "3", "--nb", "2", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
+    assert err.count("\n") == 1, err      # the error alone: no 'records no load' warning first
     assert str(g) in err and "u -> l" in err and "too few samples" in err
 
 

@@ -71,7 +71,6 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
     data = load_csv(existing_file(args.file, "identify"), input=args.input, output=args.output,
                     time=args.time, Ts=args.Ts)
-    load_kg = _load_of(data.source, data.meta.get("load_kg"), args.load_kg, "--load-kg")
     with progress.Elapsed("identify", progress.enabled(args)):
         try:
             fit = fit_arx(data.u, data.y, args.na, args.nb, args.nk, data.Ts,
@@ -80,6 +79,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
         except IdentificationError as exc:  # e.g. too short for the orders: name the log
             raise IdentificationError(f"log {data.source!r} ({data.input_name} -> "
                                       f"{data.output_name}): {exc}") from None
+        # after the fit: a log it refuses gets its error alone, no load warning before it
+        load_kg = _load_of(data.source, data.meta.get("load_kg"), args.load_kg, "--load-kg")
         m = fit.model
         horizons = [("one-step", 1), (f"{args.k}-step", args.k), ("free run", None)]
         fits = [(label, compare(m, data.u, data.y, h), h) for label, h in horizons]
