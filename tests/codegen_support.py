@@ -198,7 +198,8 @@ def sanitized_run(export, rows, tmp_path):
     cmd = [find_compiler(), *flags, *SANITIZE, f"-I{export.directory}", "-o", str(exe),
            str(export.sources[0]), str(drv), "-lm"]
     res = subprocess.run(cmd, capture_output=True, text=True)
-    assert res.returncode == 0 and not res.stderr.strip(), res.stderr
+    assert res.returncode == 0, res.stderr
+    assert not res.stderr.strip(), res.stderr
     inp = d / "input.txt"
     with inp.open("w") as f:
         for row in rows:
@@ -212,8 +213,9 @@ def sanitized_run(export, rows, tmp_path):
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1:exitcode=98")
     res = subprocess.run([str(exe), str(inp)], capture_output=True, text=True, env=env,
                          timeout=600)
-    assert res.returncode == 0 and not res.stderr.strip(), (
-        f"{export.name}: sanitizer report (exit {res.returncode}):\n{res.stderr[-4000:]}")
+    report = f"{export.name}: sanitizer report (exit {res.returncode}):\n{res.stderr[-4000:]}"
+    assert res.returncode == 0, report
+    assert not res.stderr.strip(), report
     from mpc_muscle.codegen.cwriter import STATUS_CODES
 
     out = []

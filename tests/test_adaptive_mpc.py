@@ -25,7 +25,8 @@ def run_switching(ctrl, g3, n=1200, switch=600, ref=None):
     ys = []
     for k in range(n):
         u = ctrl.step(x[0], r[k + 1: k + 6])
-        assert np.isfinite(u) and -10.0 <= u <= 10.0
+        assert np.isfinite(u)
+        assert -10.0 <= u <= 10.0
         x = (g3 if k < switch else loaded).step_numpy(x, u)
         ys.append(x[0])
     return np.abs(np.array(ys) - r[1: n + 1])
@@ -64,7 +65,8 @@ def test_rebuilt_matrices_equal_a_fresh_design(g3):
         a = mm.AdaptiveMPC(g3, **args)
         a.update_model(loaded)             # the lean rebuild, where it applies
         b = mm.MPC(loaded, **args)         # the full block condensing
-        assert not a.law.full and b.law.full
+        assert not a.law.full
+        assert b.law.full
         assert np.allclose(a.condensed.H, b.condensed.H)  # also derives the deferred QP data
         for att in ("Fq", "K", "Cchk", "P", "Pqp"):
             np.testing.assert_allclose(getattr(a.law.qp, att), getattr(b.law.qp, att),
@@ -101,7 +103,8 @@ def test_bad_measurements_keep_estimate_and_bounds(g3):
             y = np.inf
         theta_before = ctrl.rls.theta
         u = ctrl.step(y, rng.uniform(0, 100))
-        assert np.isfinite(u) and -10.0 <= u <= 10.0
+        assert np.isfinite(u)
+        assert -10.0 <= u <= 10.0
         if not np.isfinite(y):
             np.testing.assert_array_equal(ctrl.rls.theta, theta_before)
     assert np.all(np.isfinite(ctrl.rls.theta))
@@ -116,7 +119,7 @@ def test_reset_restores_nominal(g3):
     np.testing.assert_array_equal(ctrl.rls.theta, g3.theta)
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(rls="x"), "rls"),
     (dict(rls=mm.RLS([1.0, 2.0], P0=1.0)), "rls"),
     (dict(Hp=0), "Hp"),
@@ -165,7 +168,8 @@ def test_compiled_ampc_equals_the_numpy_references(g3, ref_kind):
            "spikes": 30 + 15 * np.sin(2 * np.pi * 0.2 * t)}[ref_kind]
     a = AdaptiveMPC(g3, Hp=5, Hu=5, solver="active-set")
     b = _reference_ampc(g3, Hp=5, Hu=5, solver="active-set")
-    assert a._rb is not None and b._rb is None
+    assert a._rb is not None
+    assert b._rb is None
     loaded = g3.with_theta(LOADED)
     x = np.zeros(2)
     worst, statuses = 0.0, set()

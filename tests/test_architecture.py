@@ -260,7 +260,7 @@ def test_sub_packages_depend_one_way():
     assert not bad, "\n".join(bad)
 
 
-@pytest.mark.parametrize("module, lazy_import, cycle", [
+@pytest.mark.parametrize(("module", "lazy_import", "cycle"), [
     # the three cycles of issue 25 item 7, each put back as a function-level import
     ("qp.exact_backend", "from .backend import check_same_shape", {"qp.backend",
                                                                     "qp.exact_backend"}),
@@ -284,7 +284,8 @@ def test_type_checking_imports_are_not_arrows():
                                      "    from .b import B\n", False),
                "b": ("from .a import A\n", False)}
     graph = import_graph(sources)
-    assert graph["a"] == set() and graph["b"] == {"a"}
+    assert graph["a"] == set()
+    assert graph["b"] == {"a"}
     assert import_cycles(graph) == []
     sources["a"] = ("def f():\n    from . import b\n", False)
     assert import_cycles(import_graph(sources)) == [["a", "b"]]

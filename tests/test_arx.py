@@ -35,7 +35,7 @@ def test_g4_and_g1():
     assert m1.poles[0].real == pytest.approx(0.9356)
 
 
-@pytest.mark.parametrize("spec, poles", [
+@pytest.mark.parametrize(("spec", "poles"), [
     (G2, [1.3126, -0.1917]),
     (([0.0051, 0.1497], [1.0, -1.1633, -0.6872], 0.01), [1.5943, -0.4310]),
 ])
@@ -48,7 +48,8 @@ def test_printed_g2_g2r_unstable(spec, poles):
 
 def test_g2_state_holds_past_input():
     m = ARX.from_tf(*G2)
-    assert m.nx == 3 and m.n_past_u == 1  # x = [l(k), l(k-1), u(k-1)]
+    assert m.nx == 3
+    assert m.n_past_u == 1
     np.testing.assert_allclose(m.A[0], [1.1209, 0.2517, 0.1995])
     np.testing.assert_allclose(m.B.ravel(), [0.2564, 0.0, 1.0])
 
@@ -87,7 +88,8 @@ def test_simulate_from_rest_and_one_step():
     m = ARX.from_tf(*G3)
     y = m.simulate(np.zeros(50), y0=30.0)
     # from rest at 30 mm with zero input the model decays towards 0 but starts at 30
-    assert y[0] == 30.0 and y[1] == pytest.approx((1.4406 - 0.4619) * 30.0)
+    assert y[0] == 30.0
+    assert y[1] == pytest.approx((1.4406 - 0.4619) * 30.0)
     u = np.random.default_rng(1).normal(size=200)
     y = m.simulate(u)
     np.testing.assert_allclose(m.predict_one_step(u, y), y, atol=1e-12)
@@ -110,12 +112,13 @@ def test_operating_point():
 
 def test_casadi_function_signature():
     f = ARX.from_tf(*G3).casadi_function
-    assert f.name_in() == ["x", "u", "p"] and f.name_out() == ["x_next"]
+    assert f.name_in() == ["x", "u", "p"]
+    assert f.name_out() == ["x_next"]
     out = np.asarray(f([1.0, 2.0], 3.0, [1.4406, -0.4619, 0.1766])).ravel()
     np.testing.assert_allclose(out, [1.4406 - 2 * 0.4619 + 3 * 0.1766, 1.0])
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(num=[1.0], den=[0.0, 1.0, -0.5], Ts=0.1), "den"),
     (dict(num=[np.nan], den=[1.0, -0.5], Ts=0.1), "num"),
     (dict(num=[1.0], den=[1.0, np.inf], Ts=0.1), "den"),
@@ -129,7 +132,7 @@ def test_from_tf_bad_input(kwargs, match):
         ARX.from_tf(**kwargs)
 
 
-@pytest.mark.parametrize("args, match", [
+@pytest.mark.parametrize(("args", "match"), [
     (([1.0, 2.0], 1, 1, 0, 0.1), "nk"),
     (([1.0, 2.0], 0, 2, 1, 0.1), "na"),
     (([1.0, 2.0, 3.0], 1, 1, 1, 0.1), "theta"),

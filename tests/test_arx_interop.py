@@ -28,7 +28,8 @@ def _random_models(n=25, seed=4):
 def test_round_trip_keeps_theta_orders_operating_point_and_names():
     for m in _random_models():
         tf = m.to_control()
-        assert isinstance(tf, control.TransferFunction) and tf.dt == m.Ts
+        assert isinstance(tf, control.TransferFunction)
+        assert tf.dt == m.Ts
         back = ARX.from_control(tf)
         assert (back.na, back.nb, back.nk, back.Ts) == (m.na, m.nb, m.nk, m.Ts)
         np.testing.assert_array_equal(back.theta, m.theta)
@@ -42,8 +43,10 @@ def test_round_trip_keeps_theta_orders_operating_point_and_names():
 def test_catalogue_model_keeps_its_signal_names_and_name():
     g3 = mm.catalog.load("thesis-g3")
     tf = g3.to_control()
-    assert tf.input_labels == ["u"] and tf.output_labels == ["l"]
-    assert tf.name == g3.name and (tf.y_op, tf.u_op) == (95.0, 0.0)
+    assert tf.input_labels == ["u"]
+    assert tf.output_labels == ["l"]
+    assert tf.name == g3.name
+    assert (tf.y_op, tf.u_op) == (95.0, 0.0)
     back = ARX.from_control(tf)
     assert (back.name, back.input_name, back.output_name) == (g3.name, "u", "l")
     np.testing.assert_array_equal(back.theta, g3.theta)
@@ -91,7 +94,7 @@ def test_from_dlti_accepts_python_control_and_scipy():
         ARX.from_dlti([1.0, 2.0])
 
 
-@pytest.mark.parametrize("system, match", [
+@pytest.mark.parametrize(("system", "match"), [
     (lambda: control.tf([1.0], [1.0, 1.0]), r"continuous-time \(dt = 0\)"),
     (lambda: control.tf([1.0], [1.0, -0.5], True), r"without a sampling period \(dt = True\)"),
     (lambda: control.tf([[[1.0], [1.0]]], [[[1.0, -0.5], [1.0, -0.3]]], 0.1),
@@ -126,4 +129,5 @@ def test_import_mpc_muscle_does_not_import_control():
     p = subprocess.run([sys.executable, "-c", "import sys, mpc_muscle, mpc_muscle.cli\n"
                         "print('control' in sys.modules, 'pandas' in sys.modules)"],
                        capture_output=True, text=True, timeout=60)
-    assert p.returncode == 0 and p.stdout.strip() == "False False", p.stdout + p.stderr
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert p.stdout.strip() == "False False", p.stdout + p.stderr

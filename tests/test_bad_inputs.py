@@ -110,7 +110,7 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("call, param", [(c, p) for _, c, p in CASES],
+@pytest.mark.parametrize(("call", "param"), [(c, p) for _, c, p in CASES],
                          ids=[i for i, _, _ in CASES])
 def test_bad_input_names_parameter(call, param):
     with warnings.catch_warnings():
@@ -190,7 +190,7 @@ def test_a_load_in_grams_is_refused_with_the_muscles_range():
         assert mm.VirtualRig(load_kg=kg, physics="python").load_kg == kg
 
 
-@pytest.mark.parametrize("Ts, hint", [(100.0, " - milliseconds?"), (2.0, ""), (1e-4, "")])
+@pytest.mark.parametrize(("Ts", "hint"), [(100.0, " - milliseconds?"), (2.0, ""), (1e-4, "")])
 def test_a_sampling_period_outside_the_rigs_range_is_refused(Ts, hint):
     # VirtualRig(Ts=100) (meant as ms) was accepted
     with pytest.raises(ValueError, match=r"Ts \[s\] must be within 0\.001 \.\. 1 s \(the rig "

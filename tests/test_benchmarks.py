@@ -45,18 +45,25 @@ def test_each_benchmark_writes_its_results_in_quick_mode(name, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.strip(), "the printed table is kept"
     doc = render.load_results(tmp_path)[name]          # validated against the schema
-    assert doc["quick"] is True and doc["benchmark"] == name
+    assert doc["quick"] is True
+    assert doc["benchmark"] == name
     assert doc["command"].startswith(f"python benchmarks/{name}.py --quick")
     m = doc["machine"]
-    assert m["cores"] >= 1 and m["cpu"] and m["python"]
+    assert m["cores"] >= 1
+    assert m["cpu"]
+    assert m["python"]
     if hasattr(os, "getloadavg"):
-        assert len(m["load_start"]) == 3 and len(m["load_end"]) == 3
-    assert doc["versions"]["numpy"] and doc["versions"]["mpc_muscle"]
+        assert len(m["load_start"]) == 3
+        assert len(m["load_end"]) == 3
+    assert doc["versions"]["numpy"]
+    assert doc["versions"]["mpc_muscle"]
     assert doc["date"] <= doc["date_end"]
     assert doc["cases"], "a quick run still measures something"
     names = {c["name"] for c in doc["cases"]}
     for c in doc["cases"]:
-        assert c["samples"] >= 1 and c["median"] is not None and c["p99"] is not None
+        assert c["samples"] >= 1
+        assert c["median"] is not None
+        assert c["p99"] is not None
         assert c["p99"] >= c["median"] > 0.0
         if c["contender"] is not None:       # a ratio against a case of the same run
             assert c["contender"] in names
@@ -69,7 +76,7 @@ def test_every_script_has_committed_results():
     assert set(SCRIPTS) <= set(_committed()), "run the script, then python benchmarks/render.py"
 
 
-@pytest.mark.parametrize("where, key", [("", k) for k in _results.REQUIRED]
+@pytest.mark.parametrize(("where", "key"), [("", k) for k in _results.REQUIRED]
                          + [("machine", k) for k in _results.REQUIRED_MACHINE]
                          + [("case", k) for k in _results.REQUIRED_CASE])
 def test_the_renderer_refuses_a_results_file_lacking_a_schema_key(where, key, tmp_path):
@@ -109,7 +116,8 @@ def test_a_benchmark_without_results_is_not_measured_not_an_old_number():
     text, missing = render.render(results)
     row = next(line for line in text.splitlines() if line.startswith("| rig step, Ts 0.1 s"))
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[1] == "not measured" and cells[2].count("not measured") == 1
+    assert cells[1] == "not measured"
+    assert cells[2].count("not measured") == 1
     assert "bench_rig (no results file)" in missing
     assert "### Run bench_rig" not in text
 
@@ -119,7 +127,8 @@ def test_every_figure_states_its_run_and_the_page_says_when_the_machine_was_load
     text, _ = render.render(results)
     for name, doc in results.items():
         assert f"### Run {name}" in text
-        assert doc["command"] in text and doc["date"] in text
+        assert doc["command"] in text
+        assert doc["date"] in text
     rows = [line for line in text.splitlines() if line.startswith("| ") and "---" not in line]
     for row in rows[1:]:                 # the last column names the run: date, CPU, load
         last = row.strip("|").split("|")[-1]

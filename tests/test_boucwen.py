@@ -6,12 +6,13 @@ import warnings
 
 import numpy as np
 import pytest
+from scipy.integrate import trapezoid  # np.trapezoid is numpy >= 2.0 only
 
 import mpc_muscle as mm
 from mpc_muscle.exceptions import HysteresisClassWarning
 
 
-@pytest.mark.parametrize("params, table", [
+@pytest.mark.parametrize(("params", "table"), [
     (dict(A=1.0, beta=0.004, gamma=-0.0002, n=1), "4.2"),
     (dict(A=0.965, beta=0.063, gamma=0.050, n=1), "4.3"),
     (dict(A=10.0, beta=0.085, gamma=-0.084, n=1), "5.3"),
@@ -22,7 +23,7 @@ def test_thesis_tables_are_class_I(params, table):
         assert mm.BoucWen(**params).bibo_class == "I", table
 
 
-@pytest.mark.parametrize("A, beta, gamma, cls", [
+@pytest.mark.parametrize(("A", "beta", "gamma", "cls"), [
     (1.0, 0.1, 0.05, "I"), (1.0, 0.1, -0.05, "I"), (1.0, 0.1, -0.1, "V"), (1.0, 0.1, 0.2, "II"),
     (-1.0, 0.2, 0.1, "III"), (0.0, 0.2, 0.1, "IV"), (1.0, -0.2, 0.1, "V"),
     (-1.0, 0.1, 0.2, "V"), (0.0, 0.1, -0.2, "V"),
@@ -41,7 +42,7 @@ def test_class_v_raises_and_ii_iv_warn():
         mm.BoucWen(A=0.0, beta=0.2, gamma=0.1)
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(n=0.5), "n"), (dict(A=np.nan), "A"), (dict(beta=np.inf), "beta"),
     (dict(form="thesis"), "form"), (dict(gamma="x"), "gamma"),
 ])
@@ -73,7 +74,7 @@ def test_loop_has_area_and_discrete_converges_to_continuous():
     l = 20 * np.sin(2 * np.pi * t)
     w = bw.response(l)
     second = t >= 1.0
-    area = abs(np.trapezoid(w[second], l[second]))
+    area = abs(trapezoid(w[second], l[second]))
     assert area > 1.0
     # forward-difference (Eq. 4.24) vs explicit integration of the continuous form at dt -> 0
     ldot = 40 * np.pi * np.cos(2 * np.pi * t)

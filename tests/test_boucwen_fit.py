@@ -121,7 +121,9 @@ def test_hybrid_class_constraints_hold(g1_arx, random_steps):
     res = fit_hysteresis_arx(random_steps, y, arx, x0=START_FAR)
     p = res.params
     assert res.bibo_class == "I"
-    assert p["beta"] - p["gamma"] >= -1e-9 and p["beta"] + p["gamma"] > 0 and p["A"] > 0
+    assert p["beta"] - p["gamma"] >= -1e-9
+    assert p["beta"] + p["gamma"] > 0
+    assert p["A"] > 0
 
 
 def test_fit_percent_hand_case():
@@ -205,7 +207,7 @@ def test_oscillator_benchmark(boucwen_benchmark_dir):
 _U_OK = np.repeat(np.linspace(0.0, 0.3, 10), 10)
 
 
-@pytest.mark.parametrize("u, y, match", [
+@pytest.mark.parametrize(("u", "y", "match"), [
     (_U_OK[:20], np.linspace(0, 1, 20), "too few samples"),
     (np.where(np.arange(100) == 5, np.nan, _U_OK), np.linspace(0, 1, 100), "u contains 1 non-finite"),
     (_U_OK, np.where(np.arange(100) == 9, np.inf, np.linspace(0, 1, 100)), "y contains 1 non-finite"),
@@ -218,7 +220,7 @@ def test_hybrid_bad_input(g1_arx, u, y, match):
         fit_hysteresis_arx(u, y, g1_arx, x0=START_FAR)
 
 
-@pytest.mark.parametrize("u, y, kw, match", [
+@pytest.mark.parametrize(("u", "y", "kw", "match"), [
     (np.arange(30.0), np.arange(30.0), {}, "too few samples"),
     (np.where(np.arange(200) == 0, np.nan, np.sin(np.arange(200.0))), np.zeros(200) + np.arange(200),
      {}, "u contains 1 non-finite"),

@@ -51,7 +51,8 @@ def test_kernel_equals_the_reference_iteration(kernel):
             assert tuple(key.tolist()) == start
             continue
         assert st == SOLVED
-        assert tuple(key.tolist()) == k_ref and it == it_ref
+        assert tuple(key.tolist()) == k_ref
+        assert it == it_ref
         np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-12)
     assert cycled <= 5
 

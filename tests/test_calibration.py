@@ -95,7 +95,8 @@ def test_summary_and_dict_name_every_parameter(four_parameter_fit):
     for name in four_parameter_fit.parameters:
         assert name in text
         assert d["std_errors"][name] > 0
-    assert "displacement" in text and "pressure" in text
+    assert "displacement" in text
+    assert "pressure" in text
     json.dumps(d)
 
 
@@ -228,7 +229,7 @@ def _short(log):
                meta=log.meta, source="short.csv")
 
 
-@pytest.mark.parametrize("make, kwargs, match", [
+@pytest.mark.parametrize(("make", "kwargs", "match"), [
     (None, {"parameters": ["k_contract", "not_a_field"]}, "'not_a_field' is not a RigParam"),
     (None, {"parameters": ["k_contract", "k_contract"]}, "k_contract"),
     (None, {"parameters": ["k_contract"], "bounds": {"k_contract": (0.1, 0.3)}},
@@ -270,7 +271,8 @@ def test_cli_calibrate_writes_toml_json_figure(tmp_path, capsys):
                  "--parameters", "k_contract,friction_f1"])
     out = capsys.readouterr().out
     assert code == 0, out
-    assert "k_contract" in out and "friction_f1" in out
+    assert "k_contract" in out
+    assert "friction_f1" in out
     d = json.loads((tmp_path / "cal" / "calibration.json").read_text())
     assert d["parameters"]["k_contract"] == pytest.approx(0.5, rel=RECOVERY_RTOL)
     assert d["parameters"]["friction_f1"] == pytest.approx(50.0, rel=RECOVERY_RTOL)
@@ -287,7 +289,7 @@ def _write_csv(log: Log, path):
     return path
 
 
-@pytest.mark.parametrize("which, parameters, match", [
+@pytest.mark.parametrize(("which", "parameters", "match"), [
     ("missing.csv", "k_contract", "missing.csv"),
     ("log.csv", "k_contract,not_a_field", "'not_a_field' is not a RigParameters field"),
 ])
@@ -367,10 +369,12 @@ def left_out_fit():
 def test_parameter_left_out_warns_and_a_correct_fit_does_not(left_out_fit, four_parameter_fit):
     cal, _, _ = left_out_fit
     (text,) = cal.warnings
-    assert "Ljung-Box" in text and "displacement" in text
+    assert "Ljung-Box" in text
+    assert "displacement" in text
     assert "WARNING (CalibrationWarning)" in cal.summary()
     disp = next(c for c in cal.checks if c.channel == "displacement")
-    assert disp.lag1 > 0.5 and disp.p_value < 1e-3
+    assert disp.lag1 > 0.5
+    assert disp.p_value < 1e-3
     # the correct model of the same kind of log: white residuals at the noise floor
     assert four_parameter_fit.warnings == ()
     for c in four_parameter_fit.checks:
@@ -405,7 +409,8 @@ def test_intervals_in_summary_json_and_toml(four_parameter_fit, tmp_path):
     cal = four_parameter_fit
     d = cal.to_dict()
     json.dumps(d)
-    assert d["level"] == 0.95 and d["warnings"] == []
+    assert d["level"] == 0.95
+    assert d["warnings"] == []
     text = cal.summary()
     assert "95 % interval" in text
     notes = cal.notes()

@@ -71,20 +71,26 @@ def test_a_stopped_rig_server_is_injected_and_detected():
     r = served.served_stall(300)
     assert r["faults_injected"] == {"server_stop": 2} == r["faults_detected"]
     assert r["controlled_on_old_samples"] == 0
-    assert r["plant_driven_without_fresh_sample"] == 0 and r["plant_driven_while_stopped"] == 0
-    assert r["late_replies_discarded"] >= 1 and r["report_is_a_report"] and r["recovered"]
+    assert r["plant_driven_without_fresh_sample"] == 0
+    assert r["plant_driven_while_stopped"] == 0
+    assert r["late_replies_discarded"] >= 1
+    assert r["report_is_a_report"]
+    assert r["recovered"]
 
 
 def test_zero_excitation_rls_bounded():
     r = zero_excitation_rls(20_000)
-    assert r["bounded"] and r["nonfinite"] == 0 and r["out_of_bounds"] == 0
+    assert r["bounded"]
+    assert r["nonfinite"] == 0
+    assert r["out_of_bounds"] == 0
 
 
 def test_cli_campaign_json(capsys):
     assert cli.main(["campaign", "--steps", "100", "--rls-steps", "200", "--wall-steps", "100",
                      "--json"]) == 0
     fig = json.loads(capsys.readouterr().out)
-    assert fig["commands_out_of_bounds"] == 0 and fig["commands_nonfinite"] == 0
+    assert fig["commands_out_of_bounds"] == 0
+    assert fig["commands_nonfinite"] == 0
     assert fig["wall_clock"]["Ts"] == 0.01
     assert "jitter_max_s" in fig["wall_clock"]
     if served.available():       # the served run's stops counted with the rest, per kind

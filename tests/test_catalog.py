@@ -31,14 +31,15 @@ def test_spec_facts_through_catalogue():
     g3, g4, g1 = (mm.catalog.load(n) for n in ("thesis-g3", "thesis-g4", "thesis-g1"))
     np.testing.assert_allclose(g3.poles.real, [0.9589, 0.4817], atol=5e-5)
     assert g3.dc_gain == pytest.approx(8.29, abs=5e-3)
-    assert g4.poles[0].real == pytest.approx(0.9276) and g4.dc_gain == pytest.approx(4.17, abs=5e-3)
+    assert g4.poles[0].real == pytest.approx(0.9276)
+    assert g4.dc_gain == pytest.approx(4.17, abs=5e-3)
     assert g1.poles[0].real == pytest.approx(0.9356)
     fix = mm.catalog.load("thesis-g2-signfix")
     np.testing.assert_allclose(fix.poles.real, [0.810, 0.311], atol=5e-4)
     assert fix.catalog_entry.hypothesis
 
 
-@pytest.mark.parametrize("name, poles", [("thesis-g2", [1.3126, -0.1917]),
+@pytest.mark.parametrize(("name", "poles"), [("thesis-g2", [1.3126, -0.1917]),
                                          ("thesis-g2r", [1.5943, -0.4310])])
 def test_printed_g2_warns_and_is_refused_as_plant(name, poles):
     with pytest.warns(UnstableModelWarning, match="unstable"):
@@ -51,13 +52,15 @@ def test_printed_g2_warns_and_is_refused_as_plant(name, poles):
     assert np.isfinite(plant.step(1.0).displacement)
 
 
-@pytest.mark.parametrize("name, A, alpha", [("thesis-g1-bw", 1.0, 0.935),
+@pytest.mark.parametrize(("name", "A", "alpha"), [("thesis-g1-bw", 1.0, 0.935),
                                             ("thesis-g1-bw-load", 0.965, 0.98),
                                             ("thesis-g4-bw", 10.0, 0.98)])
 def test_hysteresis_entries(name, A, alpha):
     m = mm.catalog.load(name)
     assert isinstance(m, mm.HysteresisARX)
-    assert m.boucwen.bibo_class == "I" and m.boucwen.A == A and m.alpha == alpha
+    assert m.boucwen.bibo_class == "I"
+    assert m.boucwen.A == A
+    assert m.alpha == alpha
 
 
 def test_unknown_name_lists_known_names():
@@ -94,7 +97,7 @@ def test_user_catalogue_file_and_validation(tmp_path, monkeypatch):
     assert set(mm.catalog.load_file(f)) == {"my-g"}
 
 
-@pytest.mark.parametrize("stable, dc, extra, match", [
+@pytest.mark.parametrize(("stable", "dc", "extra", "match"), [
     ("false", 2.0, "", "stable"),
     ("true", 3.0, "", "dc_gain"),
     ("true", 2.0, "[model.hysteresis]\nA = 1.0\nalpha = 0.9\nbeta = 0.1\ngamma = 0.05\nclass = 'II'",
@@ -113,7 +116,8 @@ def test_model_plant_follows_model():
     plant = mm.ModelPlant(g3)
     u = np.random.default_rng(0).uniform(-10, 10, 100)
     y = [plant.step(v).displacement for v in u]
-    assert g3.y_op == 95.0 and plant.y0 == 95.0  # starts at rest at the recorded operating point
+    assert g3.y_op == 95.0
+    assert plant.y0 == 95.0
     np.testing.assert_allclose(y, g3.rollout(u)[1:, 0] + g3.y_op, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(y[:-1], g3.simulate(u)[1:], rtol=1e-9, atol=1e-9)
     plant2 = mm.ModelPlant(g3, noise_std=0.5, seed=7)
@@ -147,7 +151,8 @@ def test_malformed_user_file_is_skipped_with_a_warning_naming_it(tmp_path, monke
     from mpc_muscle.exceptions import CatalogWarning
     with pytest.warns(CatalogWarning, match=f"broken-{kind}.toml"):
         names = mm.catalog.names()
-    assert "thesis-g3" in names and "my-ok" in names
+    assert "thesis-g3" in names
+    assert "my-ok" in names
     with pytest.warns(CatalogWarning, match=f"broken-{kind}.toml"):
         assert mm.catalog.load("thesis-g3").dc_gain == pytest.approx(8.29, abs=5e-3)
     with pytest.raises(ValueError, match=f"broken-{kind}.toml"):   # asked for by path: an error
@@ -198,7 +203,8 @@ def test_every_entry_states_its_operating_point_with_provenance():
 def test_y_op_argument_overrides_the_recorded_operating_point():
     g3 = mm.catalog.load("thesis-g3")
     lit = mm.catalog.load("thesis-g3", y_op=0.0)
-    assert g3.y_op == 95.0 and lit.y_op == 0.0
+    assert g3.y_op == 95.0
+    assert lit.y_op == 0.0
     np.testing.assert_array_equal(g3.theta, lit.theta)
     # every front end takes the same model: configs.nominal, the THESIS configurations
     from mpc_muscle.configs import NOMINAL_Y_OP, THESIS, nominal
@@ -225,7 +231,7 @@ def test_model_plant_starts_at_rest_at_the_operating_point():
     assert mm.ModelPlant(g3, y0=10.0).y0 == 10.0
 
 
-@pytest.mark.parametrize("table, match", [
+@pytest.mark.parametrize(("table", "match"), [
     ('y_op = "high"', "operating_point.y_op must be a finite number"),
     ("y_op = 1.0\nspeed = 2.0", "unknown operating_point keys"),
     ("y_op = 1.0\nprovenance = 3", "provenance must be a string"),

@@ -95,7 +95,8 @@ def test_a_deeply_nested_file_is_skipped_with_a_warning(user_dir, body):
     (user_dir / "deep.toml").write_text(body)
     with pytest.warns(CatalogWarning, match=r"deep\.toml.*nested"):
         names = mm.catalog.names()
-    assert "my-ok" in names and "thesis-g3" in names
+    assert "my-ok" in names
+    assert "thesis-g3" in names
     with pytest.raises(CatalogError, match=r"deep\.toml.*nested"):
         mm.catalog.load_file(user_dir / "deep.toml")
 
@@ -106,7 +107,9 @@ def test_a_fifo_named_toml_is_skipped_not_read(user_dir):
     os.mkfifo(user_dir / "x.toml")
     out = _in_child(user_dir)
     assert out.startswith("True True 8.29"), out
-    assert "CatalogWarning" in out and "x.toml" in out and "not a regular file (a FIFO)" in out
+    assert "CatalogWarning" in out
+    assert "x.toml" in out
+    assert "not a regular file (a FIFO)" in out
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="needs /dev/zero")
@@ -115,7 +118,8 @@ def test_a_symlink_to_dev_zero_is_skipped_not_read(user_dir):
     (user_dir / "zero.toml").symlink_to("/dev/zero")
     out = _in_child(user_dir)
     assert out.startswith("True True 8.29"), out
-    assert "zero.toml" in out and "not a regular file (a character device)" in out
+    assert "zero.toml" in out
+    assert "not a regular file (a character device)" in out
 
 
 def test_a_file_above_the_size_limit_is_skipped_unparsed(user_dir, parses):
@@ -125,7 +129,8 @@ def test_a_file_above_the_size_limit_is_skipped_unparsed(user_dir, parses):
     assert big.stat().st_size > 1 << 20
     with pytest.warns(CatalogWarning, match=r"big\.toml.*above the limit of 1048576 bytes"):
         assert "my-ok" in mm.catalog.names()
-    assert parses and max(parses) <= 1 << 20
+    assert parses
+    assert max(parses) <= 1 << 20
     with pytest.raises(CatalogError, match=r"big\.toml.*limit"):
         mm.catalog.load_file(big)
 
@@ -141,7 +146,8 @@ def test_each_file_is_parsed_once_until_it_changes(user_dir, parses):
     f = user_dir / "ok.toml"
     f.write_text(GOOD.format(name="my-new"))                  # changed: read again
     os.utime(f, ns=(f.stat().st_atime_ns, f.stat().st_mtime_ns + 10**9))
-    assert "my-new" in mm.catalog.names() and "my-ok" not in mm.catalog.names()
+    assert "my-new" in mm.catalog.names()
+    assert "my-ok" not in mm.catalog.names()
     assert len(parses) == n_files + 1
 
 
@@ -152,7 +158,8 @@ def test_a_bad_entry_is_skipped_and_its_neighbours_still_load(user_dir):
                                                                                "Ts = 'fast'"))
     with pytest.warns(CatalogWarning, match=r"mixed\.toml.*'mix-bad'.*Ts"):
         names = mm.catalog.names()
-    assert "mix-good" in names and "mix-bad" not in names
+    assert "mix-good" in names
+    assert "mix-bad" not in names
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CatalogWarning)
         assert mm.catalog.load("mix-good").dc_gain == pytest.approx(2.0)

@@ -50,8 +50,9 @@ def test_oldest_pins_each_dependency_at_its_lower_bound():
         assert name in pins, f"{r} has no pin in .ci/oldest.txt (add {r.name}=={_lower_bound(r)})"
         pin = pins[name]
         (spec,) = pin.specifier
-        assert spec.operator == "==" and Version(spec.version) == _lower_bound(r), (
-            f".ci/oldest.txt pins {pin}, pyproject.toml says {r}")
+        says = f".ci/oldest.txt pins {pin}, pyproject.toml says {r}"
+        assert spec.operator == "==", says
+        assert Version(spec.version) == _lower_bound(r), says
         assert str(pin.marker or "") == str(r.marker or ""), f"{pin} vs {r}: same marker"
 
 
@@ -67,10 +68,13 @@ def test_oldest_pins_nothing_else():
 def test_ci_runs_the_readme_command_in_both_venvs():
     readme = (REPO / "README.md").read_text()
     (cmd,) = [ln for ln in readme.splitlines() if ln.startswith("python -m pip install -e ")]
-    assert "python -m pytest" in cmd and "python -m sphinx" in cmd
+    assert "python -m pytest" in cmd
+    assert "python -m sphinx" in cmd
     run = (REPO / ".ci" / "run").read_text()
-    assert cmd in run.splitlines() and 'grep -qxF "$README_CMD" README.md' in run
+    assert cmd in run.splitlines()
+    assert 'grep -qxF "$README_CMD" README.md' in run
     assert re.search(r'PIP_CONSTRAINT=\$REPO/\.ci/oldest\.txt', run)
-    assert "pip install -q --upgrade -e" in run and "python3 -m venv" in run
+    assert "pip install -q --upgrade -e" in run
+    assert "python3 -m venv" in run
     assert 'MPC_MUSCLE_REQUIRE="${MPC_MUSCLE_REQUIRE-cc,chromium,arm}"' in run
     assert "-m slow" in run

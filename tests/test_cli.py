@@ -16,7 +16,8 @@ def test_models_table(capsys):
     for name in ("thesis-g3", "thesis-g2", "thesis-g4-bw"):
         assert name in out
     g2 = next(line for line in out.splitlines() if line.startswith("thesis-g2 "))
-    assert "NO" in g2 and "1.3126" in g2
+    assert "NO" in g2
+    assert "1.3126" in g2
 
 
 def test_models_json(capsys):
@@ -31,7 +32,8 @@ def test_bad_command_exits_2(capsys):
         main(["frobnicate"])
     assert exc.value.code == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "error" in err
+    assert err.count("\n") == 1
+    assert "error" in err
 
 
 def test_broken_pipe_ends_quietly():
@@ -48,7 +50,8 @@ def test_broken_pipe_ends_quietly():
     p = subprocess.run(f'"{sys.executable}" -c "$CODE" | head -1', shell=True, env={
         **__import__("os").environ, "CODE": code}, capture_output=True, text=True, timeout=60)
     assert p.stdout == "line 0\n"
-    assert "error" not in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert "error" not in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr, p.stderr
 
 
 # -- version, help, exit status ------------------------------------------------------------
@@ -64,7 +67,8 @@ def test_version_in_process_and_as_module(capsys):
     assert capsys.readouterr().out == f"mpc-muscle {mpc_muscle.__version__}\n"
     p = subprocess.run([sys.executable, "-m", "mpc_muscle.cli", "--version"],
                        capture_output=True, text=True, timeout=60)
-    assert p.returncode == 0 and p.stdout == f"mpc-muscle {mpc_muscle.__version__}\n"
+    assert p.returncode == 0
+    assert p.stdout == f"mpc-muscle {mpc_muscle.__version__}\n"
 
 
 def test_console_script_version():
@@ -76,7 +80,8 @@ def test_console_script_version():
     if exe is None:
         pytest.skip("mpc-muscle console script not installed")
     p = subprocess.run([exe, "--version"], capture_output=True, text=True, timeout=60)
-    assert p.returncode == 0 and p.stdout.strip() == f"mpc-muscle {mpc_muscle.__version__}"
+    assert p.returncode == 0
+    assert p.stdout.strip() == f"mpc-muscle {mpc_muscle.__version__}"
 
 
 def test_help_documents_the_exit_status_and_loads_nothing_heavy():
@@ -88,7 +93,8 @@ def test_help_documents_the_exit_status_and_loads_nothing_heavy():
             " 'numba') if m in sys.modules])\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stderr
-    assert "exit status:" in p.stdout and "1  a run or a configuration failed" in p.stdout
+    assert "exit status:" in p.stdout
+    assert "1  a run or a configuration failed" in p.stdout
     assert "2  a usage error" in p.stdout
     assert p.stdout.strip().splitlines()[-1] == "[]"
 
@@ -144,7 +150,9 @@ def test_controller_names_any_case_and_kinds_in_compare_simulate_sweep(capsys):
         main(["simulate", "--controller", "nope"])
     assert exc.value.code == 2
     err = capsys.readouterr().err
-    assert "invalid choice: 'nope'" in err and "AMPC" in err and "mpc" in err
+    assert "invalid choice: 'nope'" in err
+    assert "AMPC" in err
+    assert "mpc" in err
 
 
 def test_sweep_help_names_the_configurations(capsys):
@@ -195,7 +203,8 @@ def test_compare_bar_on_a_terminal(monkeypatch, capsys):
     monkeypatch.setattr(sys, "stderr", tty)
     assert main(["compare", "--controllers", "PI", "--loads", "0", "3.5", "--duration", "0.5",
                  "--json", "--no-output"]) == 0
-    assert "compare:" in tty.getvalue() and "0/2" in tty.getvalue()
+    assert "compare:" in tty.getvalue()
+    assert "0/2" in tty.getvalue()
     assert "PI, 3.5 kg" in tty.getvalue()
     assert json.loads(capsys.readouterr().out)["PI"]["3.5"]["mean_abs_error"] >= 0
     quiet = _TTY()
@@ -229,8 +238,10 @@ def test_simulate_prints_metrics_with_units(capsys):
     assert main(["simulate", "--controller", "PI", "--duration", "1"]) == 0
     out = capsys.readouterr()
     lines = {ln.split()[0]: ln for ln in out.out.splitlines()[1:]}
-    assert lines["mean"].endswith(" mm") and lines["RMS"].endswith(" mm")
-    assert "Supply time" in out.out and out.out.count(" ms\n") == 2
+    assert lines["mean"].endswith(" mm")
+    assert lines["RMS"].endswith(" mm")
+    assert "Supply time" in out.out
+    assert out.out.count(" ms\n") == 2
     assert "warning" not in out.err
 
 
@@ -298,7 +309,7 @@ def test_compare_warnings_are_one_line_each_once(monkeypatch, capsys):
     assert err == "mpc-muscle: warning: ReachWarning: reference 70 .. 120 mm leaves the reach\n"
 
 
-@pytest.mark.parametrize("argv, message", [
+@pytest.mark.parametrize(("argv", "message"), [
     (["simulate", "--config", "/nonexistent.toml"], "--config: no such file '/nonexistent.toml'"),
     (["identify", "/nonexistent.csv"], "identify: no such file '/nonexistent.csv'"),
     (["calibrate", "x.csv", "--out", "o", "--rig", "/no.toml"], "--rig: no such file '/no.toml'"),
@@ -308,7 +319,7 @@ def test_a_missing_file_is_named_by_its_option(argv, message, capsys):
     assert capsys.readouterr().err == f"mpc-muscle: error: {message}\n"
 
 
-@pytest.mark.parametrize("verb, name, near", [
+@pytest.mark.parametrize(("verb", "name", "near"), [
     (["simulate", "--controller"], "predictive_onoff", "predictive-onoff"),
     (["compare", "--controllers"], "OnOff pred", "OnOff-pred"),
     (["export", "--out", "o"], "ampc_", "AMPC"),
@@ -318,7 +329,8 @@ def test_an_unknown_controller_gets_a_did_you_mean(verb, name, near, capsys):
         main([*verb, name])
     assert exc.value.code == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"invalid choice: {name!r}; did you mean {near}" in err
+    assert err.count("\n") == 1
+    assert f"invalid choice: {name!r}; did you mean {near}" in err
     with pytest.raises(SystemExit):
         main(["simulate", "--controller", "zzzz"])
     assert "did you mean" not in capsys.readouterr().err

@@ -19,8 +19,10 @@ def test_compare_end_to_end(tmp_path, capsys):
     out = capsys.readouterr().out
     for name in CONFIGURATIONS:
         assert name in out
-    assert (tmp_path / "compare.csv").exists() and (tmp_path / "compare.json").exists()
-    assert list(tmp_path.glob("*.png")) and list(tmp_path.glob("*.pdf"))
+    assert (tmp_path / "compare.csv").exists()
+    assert (tmp_path / "compare.json").exists()
+    assert list(tmp_path.glob("*.png"))
+    assert list(tmp_path.glob("*.pdf"))
     runs = list((tmp_path / "runs").glob("*.csv"))
     assert len(runs) == 2 * len(CONFIGURATIONS)
     lines = (tmp_path / "compare.csv").read_text().splitlines()
@@ -58,7 +60,7 @@ def test_console_script_compare(tmp_path):
             assert got["max_abs_error"] == pytest.approx(float(e.max()), rel=1e-12)
 
 
-@pytest.mark.parametrize("argv, match", [
+@pytest.mark.parametrize(("argv", "match"), [
     (["compare", "--duration", "-1"], "--duration"),
     (["compare", "--duration", "abc"], "--duration"),
     (["compare", "--bogus"], "unrecognized arguments"),
@@ -75,7 +77,8 @@ def test_bad_usage_one_line_exit_2(argv, match, capsys):
         rc = exc.code
     assert rc == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and err.startswith("mpc-muscle: error:")
+    assert err.count("\n") == 1
+    assert err.startswith("mpc-muscle: error:")
     assert match in err
 
 
@@ -108,7 +111,8 @@ def test_help_on_each_subcommand(sub, capsys):
 def test_module_entry_point_help():
     p = subprocess.run([sys.executable, "-m", "mpc_muscle.cli", "compare", "--help"],
                        capture_output=True, text=True, timeout=60)
-    assert p.returncode == 0 and "--duration" in p.stdout
+    assert p.returncode == 0
+    assert "--duration" in p.stdout
 
 
 def test_sweep_cli_runs_a_small_grid_and_rejects_bad_grids(tmp_path, capsys):
@@ -119,4 +123,5 @@ def test_sweep_cli_runs_a_small_grid_and_rejects_bad_grids(tmp_path, capsys):
     assert out.read_text().count("\n") == 3
     assert main(["sweep", "--grid", "Hp", "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "error" in err
+    assert err.count("\n") == 1
+    assert "error" in err

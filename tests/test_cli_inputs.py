@@ -12,7 +12,8 @@ def test_simulate_load_in_grams_is_a_usage_error_naming_the_range(capsys):
     assert cli.main(["simulate", "--load", "3500", "--duration", "1"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err
-    assert "load_kg [kg] must be within 0 .. " in err and "got 3500 - grams?" in err
+    assert "load_kg [kg] must be within 0 .. " in err
+    assert "got 3500 - grams?" in err
 
 
 def test_simulate_warns_on_more_than_an_hour_of_simulated_time(monkeypatch, capsys):
@@ -46,4 +47,6 @@ def test_an_unknown_study_gets_a_did_you_mean(capsys):
     assert "did you mean estimation?" in capsys.readouterr().err
     assert cli.main(["study", "zzzz"]) == 2           # nothing close: the list, no guess
     err = capsys.readouterr().err
-    assert "did you mean" not in err and "choose from" in err and "estimation" in err
+    assert "did you mean" not in err
+    assert "choose from" in err
+    assert "estimation" in err

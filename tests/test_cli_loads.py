@@ -49,12 +49,16 @@ def test_each_log_gets_its_own_load(tmp_path, seen, capsys):
     assert seen["rig"].load_kg == 1.5
 
 
+# the CLI prints a warning as one stderr line (cli.runs.reported_warnings): this one is let
+# through to it, not raised, and the line is asserted
+@pytest.mark.filterwarnings("always:log .* records load_kg = 3.5:UserWarning")
 def test_a_per_log_load_against_the_recorded_one_warns_and_wins(tmp_path, seen, capsys):
     a = _plain_log(tmp_path / "a.csv", load=3.5)
     with pytest.raises(_Stop):
         main(["calibrate", f"{a}:2", "--out", str(tmp_path / "out"), "-q"])
     assert seen["logs"][0].meta["load_kg"] == 2.0
-    assert "records load_kg = 3.5" in capsys.readouterr().err
+    assert (f"mpc-muscle: warning: UserWarning: log '{a}' records load_kg = 3.5; {a}: 2 kg is "
+            "used\n") in capsys.readouterr().err
 
 
 def test_log_and_load_parsing(tmp_path):

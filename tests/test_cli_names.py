@@ -63,7 +63,8 @@ def test_identify_writes_nothing_for_a_bad_name(tmp_path, capsys, name):
     before = _files(tmp_path)
     assert _main(["identify", str(log), "--out", str(out), "--name", name, "-q"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "argument --name: must be a file name" in err, err
+    assert err.count("\n") == 1, err
+    assert "argument --name: must be a file name" in err, err
     assert _files(tmp_path) == before           # nothing written, above --out or in it
     assert not (tmp_path / "escaped.toml").exists()
 
@@ -72,7 +73,7 @@ def test_identify_with_a_good_name_writes_a_toml_the_catalogue_reads(tmp_path, c
     log = _log(tmp_path / "log.csv")
     out = tmp_path / "out"
     assert _main(["identify", str(log), "--out", str(out), "--name", "G3-fit_2.v1",
-                     "-q"]) == 0
+                  "--load-kg", "0", "-q"]) == 0
     assert "G3-fit_2.v1" in mm.catalog.load_file(out / "G3-fit_2.v1.toml")
     assert (out / "G3-fit_2.v1-compare.png").is_file()
 
@@ -81,7 +82,8 @@ def test_simulate_and_export_use_the_same_rule(tmp_path, capsys):
     out = tmp_path / "o"
     assert _main(["simulate", "--duration", "1", "--out", str(out), "--name", "../up"]) == 2
     assert "argument --name: must be a file name" in capsys.readouterr().err
-    assert not out.exists() and not (tmp_path / "up.csv").exists()
+    assert not out.exists()
+    assert not (tmp_path / "up.csv").exists()
     assert _main(["export", "PI", "--out", str(out), "--name", "../up"]) == 2
     assert "argument --name: must be a file name" in capsys.readouterr().err
     # the C identifier rule stays on top of it for export

@@ -19,7 +19,9 @@ def test_export_writes_header_and_sources_and_names_them(tmp_path):
     for sym in ("pi_thesis_init", "pi_thesis_step", "pi_thesis_reset", "pi_thesis_state"):
         assert sym in h
     src = e.sources[0].read_text()
-    assert "malloc" not in src and "printf" not in src and "stdio" not in src
+    assert "malloc" not in src
+    assert "printf" not in src
+    assert "stdio" not in src
 
 
 @pytest.mark.parametrize("name", ["1abc", "a-b", "", "x" * 60, 3])
@@ -66,7 +68,8 @@ def test_pi_absurd_measurements_give_the_python_safe_command(tmp_path):
     py, c = mm.PI(0.65, 12.12, 0.01), compiled(mm.PI(0.65, 12.12, 0.01), tmp_path)
     for y in (10.0, 12.0, *ABSURD, "text", None, 10**400, 30.0):
         a, b = py.step(y, 50.0), c.step(y, 50.0)
-        assert a == b and math.isfinite(b)
+        assert a == b
+        assert math.isfinite(b)
         assert py.info.status == c.info.status
     c.reset()
     py.reset()
@@ -88,7 +91,8 @@ def test_bench_times_inside_c(tmp_path):
     c = compiled(mm.PI(0.65, 12.12, 0.01), tmp_path)
     us, ns = c.bench(np.linspace(0, 50, 1000), 40.0)
     assert us.shape == ns.shape == (1000,)
-    assert np.all(ns >= 0) and np.all(np.abs(us) <= 10)
+    assert np.all(ns >= 0)
+    assert np.all(np.abs(us) <= 10)
 
 
 @needs_cc
@@ -114,7 +118,8 @@ def test_compiled_mpc_gets_its_preview_in_simulate_and_the_loop(tmp_path):
 
     conf = mm.configs.resolve("MPC", solver="active-set")
     c = compiled(conf.build(), tmp_path)
-    assert c.preview == 5 and mm.controllers.base.preview_length(c) == 5
+    assert c.preview == 5
+    assert mm.controllers.base.preview_length(c) == 5
     ref = mm.references.thesis_sine(0.0)
     a = mm.simulate(mm.VirtualRig(Ts=0.1, seed=3), conf.build(), ref, 20.0)
     b = mm.simulate(mm.VirtualRig(Ts=0.1, seed=3), c, ref, 20.0)
@@ -129,10 +134,15 @@ def test_compiled_mpc_gets_its_preview_in_simulate_and_the_loop(tmp_path):
 def test_header_states_units_bounds_and_c_linkage(tmp_path):
     e = mm.codegen.export(mm.PI(0.65, 12.12, 0.01, u_min=-5.0, u_max=8.0), tmp_path)
     h = e.header.read_text()
-    assert 'extern "C"' in h and "pi_TS" in h and "/* 0.01 */" in h
-    assert "pi_U_MIN (-0x1.4" in h and "/* -5 */" in h and "/* 8 */" in h
+    assert 'extern "C"' in h
+    assert "pi_TS" in h
+    assert "/* 0.01 */" in h
+    assert "pi_U_MIN (-0x1.4" in h
+    assert "/* -5 */" in h
+    assert "/* 8 */" in h
     assert "pi_MODE_KEEP" not in h            # a voltage controller
-    assert "must not be NULL" in h and "ffast-math" in h
+    assert "must not be NULL" in h
+    assert "ffast-math" in h
 
 
 @pytest.mark.parametrize("name", ["int", "_x", "while"])

@@ -118,7 +118,7 @@ def test_the_compiled_wrapper_refuses_what_python_refuses(tmp_path):
 
 
 # -- item 14: names that clash with generated helpers; a compiler that writes nothing ----------
-@pytest.mark.parametrize("kind, name, helper", [
+@pytest.mark.parametrize(("kind", "name", "helper"), [
     ("AMPC", "mpc", "mpc_step"),
     ("MRAC", "gate", "gate_reset"),
     ("G4-auto", "update", "update_state"),

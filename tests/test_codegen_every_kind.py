@@ -37,13 +37,15 @@ def test_every_kind_exports_to_c_text(kind, tmp_path):
                  "double ctl_step(ctl_state *s, double y, const double *r, int *status);",
                  "size_t ctl_table_bytes(void);", f"#define ctl_PREVIEW {exp.preview}"):
         assert decl in header
-    assert "} ctl_state;" in header and "typedef struct {\n    " in header
+    assert "} ctl_state;" in header
+    assert "typedef struct {\n    " in header
     for defn in ("void ctl_reset(ctl_state *s)", "void ctl_init(ctl_state *s)",
                  "size_t ctl_table_bytes(void)", "static double step_core(ctl_state *s",
                  "double ctl_step(ctl_state *s, double y, const double *r, int *status)"):
         assert defn in source
     assert source.count("double ctl_step(") == 1
-    assert '#include "ctl.h"' in source and "ctl_bench(" in bench
+    assert '#include "ctl.h"' in source
+    assert "ctl_bench(" in bench
     # the measurement check is the common header's, defined once
     assert source.count("#define Y_VALID(y) ((y) >= -YMAX && (y) <= YMAX)") <= 1
     assert exp.output == ("mode" if isinstance(ctrl, (mm.RelayOnOff, mm.PredictiveOnOff))
@@ -63,7 +65,8 @@ def test_the_registry_dispatches_on_the_class():
         pass
 
     gen = emit(TunedPI(0.65, 12.12, 0.01))
-    assert isinstance(gen, Generated) and gen.template == "pi"
+    assert isinstance(gen, Generated)
+    assert gen.template == "pi"
     with pytest.raises(ValueError, match=r"controller: str cannot be exported to C; "
                                          r"exportable: .*PI"):
         emit("PI")
@@ -83,11 +86,13 @@ def test_the_laws_are_frozen_and_are_what_the_step_uses():
     assert (pi.kp, pi.ki, pi.Ts, pi.u_min, pi.u_max, pi.anti_windup) == (
         0.65, 12.12, 0.01, -5.0, 5.0, "backcalc")
     integral, u, sat = pi.law.command(0.0, 20.0)
-    assert pi.step(0.0, 20.0) == u == 5.0 and sat
+    assert pi.step(0.0, 20.0) == u == 5.0
+    assert sat
     mrac = mm.configs.resolve("MRAC").build()
     with pytest.raises(AttributeError):
         mrac.law.lam = 0.3  # type: ignore[misc]
-    assert mrac.law.ib == mrac.model.na and mrac.law.b1_sign in (1.0, -1.0)
+    assert mrac.law.ib == mrac.model.na
+    assert mrac.law.b1_sign in (1.0, -1.0)
     g4 = mm.catalog.load("thesis-g4")
     plan = mm.PredictiveOnOff(g4, 9).search_plan
     assert (plan.rule, sum(plan.enum_blocks), sum(plan.bnb_blocks)) == ("reach", 9, 9)

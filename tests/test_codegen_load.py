@@ -28,12 +28,14 @@ def test_a_cli_build_loads_and_steps_as_the_python_controller(name, tmp_path, ca
     capsys.readouterr()
     c = mm.codegen.load(tmp_path)
     py = resolve(name).build()
-    assert isinstance(c, mm.codegen.compiled.CompiledController) and c.export.controller is None
+    assert isinstance(c, mm.codegen.compiled.CompiledController)
+    assert c.export.controller is None
     assert (c.Ts, c.u_min, c.u_max, c.preview) == (py.Ts, py.u_min, py.u_max,
                                                    getattr(py, "horizon", 1))
     upy, uc, spy, sc = lockstep(py, c, n=1500, load_kg=3.5, preview=c.preview, bad_every=97)
     assert upy == uc              # the same doubles (PI) / the same modes (On/Off)
-    assert spy == sc and "bad_measurement" in sc
+    assert spy == sc
+    assert "bad_measurement" in sc
 
 
 @needs_cc

@@ -45,7 +45,9 @@ def test_mpc_in_c_equals_exact_python_on_the_rig(tmp_path, case):
     py, c = _mpc(**kw), compiled(_mpc(**kw), tmp_path)
     upy, uc, spy, sc = lockstep(py, c, n=N, load_kg=3.5, preview=py.Hp, bad_every=97)
     _check(upy, uc, spy, sc)
-    assert "solved" in sc and "fast_path" in sc and "bad_measurement" in sc
+    assert "solved" in sc
+    assert "fast_path" in sc
+    assert "bad_measurement" in sc
 
 
 @needs_cc
@@ -79,7 +81,8 @@ def test_one_point_mpc_in_c_equals_python(tmp_path, Tref):
     c = compiled(mm.OneCoincidentMPC(py.model, **kw), tmp_path)
     upy, uc, spy, sc = lockstep(py, c, n=N, load_kg=3.5, preview=4, bad_every=101)
     _check(upy, uc, spy, sc)
-    assert "bad_measurement" in sc and "ok" in sc
+    assert "bad_measurement" in sc
+    assert "ok" in sc
 
 
 def _ampc():
@@ -95,7 +98,8 @@ def test_ampc_rebuild_function_equals_the_python_rebuild():
         model = py.nominal.with_theta(th)
         py.update_model(model)
         fixed = mm.MPC(model, py.Hp, py.Hu, py.Q, py.R, py.u_min, py.u_max, solver="active-set")
-        assert not py.law.full and fixed.law.full
+        assert not py.law.full
+        assert fixed.law.full
         pv, fv = (np.array(a) for a in f(np.array(th)))
         for law in (py.law, fixed.law):
             Pv, Fv = input_space_qp(law.qp.P, law.qp.Fq, law.layout.iu)
@@ -108,11 +112,12 @@ def test_ampc_in_c_equals_python_on_the_rig(tmp_path):
     c = compiled(mm.configs.resolve("AMPC").build(), tmp_path)   # exported from the OSQP config
     upy, uc, spy, sc = lockstep(_ampc(), c, n=N, load_kg=3.5, preview=5, bad_every=97)
     _check(upy, uc, spy, sc)
-    assert "solved" in sc and "bad_measurement" in sc
+    assert "solved" in sc
+    assert "bad_measurement" in sc
 
 
 @needs_cc
-@pytest.mark.parametrize("nk, kw", [(1, dict(Hp=6, Hu=3)), (1, dict(Hp=5, constrained=False)),
+@pytest.mark.parametrize(("nk", "kw"), [(1, dict(Hp=6, Hu=3)), (1, dict(Hp=5, constrained=False)),
                                     (2, dict(Hp=6, Hu=4, u_min=-3.0, u_max=4.0))])
 def test_ampc_other_structures_and_an_input_operating_point(tmp_path, nk, kw):
     # na = nb = 2 (past inputs in the state), u_op = 0.5 V. This closed loop amplifies
@@ -152,7 +157,8 @@ def test_ampc_outliers_and_persistent_changes_as_python(tmp_path):
     c = compiled(mm.configs.resolve("AMPC").build(), tmp_path)
     upy, uc, spy, sc, out = _lockstep_spikes(_ampc(), c, 3000, spikes)
     _check(upy, uc, spy, sc)
-    assert out % 1000 >= 15 and out // 1000 >= 1     # spikes replaced, changes accepted
+    assert out % 1000 >= 15
+    assert out // 1000 >= 1
 
 
 @needs_cc
@@ -170,7 +176,8 @@ def test_absurd_measurements_give_the_python_safe_command(tmp_path, which):
     ys = (*ABSURD, 10.0, 12.0, *ABSURD, "text", None, 10**400, 30.0, math.nan, 31.0)
     for y in ys:
         a, b = py.step(y, 50.0), c.step(y, 50.0)
-        assert math.isfinite(b) and abs(a - b) <= 1e-12
+        assert math.isfinite(b)
+        assert abs(a - b) <= 1e-12
         assert py.info.status == c.info.status
     c.reset()
     py.reset()
@@ -185,9 +192,12 @@ def test_generated_sources_allocate_nothing_and_report_their_footprint(tmp_path)
                        ("ampc", _ampc()), ("one", mm.configs.resolve("MPC-1pt").build())):
         e = mm.codegen.export(ctrl, tmp_path / name, name=name)
         src = e.sources[0].read_text()
-        assert "malloc" not in src and "printf" not in src and "stdio" not in src
+        assert "malloc" not in src
+        assert "printf" not in src
+        assert "stdio" not in src
         c = e.compile()
-        assert 0 < c.state_bytes <= 2048 and 0 < c.table_bytes <= 64 * 1024
+        assert 0 < c.state_bytes <= 2048
+        assert 0 < c.table_bytes <= 64 * 1024
     assert "rebuild" in (tmp_path / "ampc" / "ampc.c").read_text()
 
 
@@ -196,10 +206,11 @@ def test_bench_runs_inside_c(tmp_path):
     c = compiled(_mpc(), tmp_path)
     us, ns = c.bench(np.linspace(60, 120, 2000), np.full(5, 95.0))
     assert us.shape == ns.shape == (2000,)
-    assert np.all(ns >= 0) and np.all(np.abs(us) <= 10)
+    assert np.all(ns >= 0)
+    assert np.all(np.abs(us) <= 10)
 
 
-@pytest.mark.parametrize("kw, match", [
+@pytest.mark.parametrize(("kw", "match"), [
     (dict(disturbance=True), "disturbance=True cannot be exported"),
     (dict(Hp=MAX_HU + 2, Hu=MAX_HU + 1), "exceeds the exportable control horizon"),
     (dict(Hp=250, Hu=20, solver="active-set"), "64 KiB"),
@@ -254,7 +265,8 @@ int box(int n, const double *P, const double *q, const double *lo, const double 
     lib = tmp_path / "libqp.so"
     res = subprocess.run([find_compiler(), *CFLAGS, "-fPIC", "-shared", "-o", str(lib), str(src),
                           "-lm"], capture_output=True, text=True)
-    assert res.returncode == 0 and not res.stderr, res.stderr
+    assert res.returncode == 0, res.stderr
+    assert not res.stderr, res.stderr
     return ctypes.CDLL(str(lib))
 
 
@@ -291,7 +303,8 @@ def test_c_qp_solvers_equal_quadprog_on_random_and_degenerate_problems(tmp_path)
             infeasible += 1
             assert it == 0
             continue
-        assert it > 0 and np.max(np.abs(x - xq)) <= 1e-7 * (1 + np.max(np.abs(xq)))
+        assert it > 0
+        assert np.max(np.abs(x - xq)) <= 1e-7 * (1 + np.max(np.abs(xq)))
         # the box solver, warm-started from a random active set
         lo, hi = -rng.uniform(0.1, 2, n), rng.uniform(0.1, 2, n)
         key = np.ascontiguousarray(rng.integers(-1, 2, n), dtype=np.int8)

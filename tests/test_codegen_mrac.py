@@ -56,7 +56,8 @@ def test_mrac_absurd_measurements_hold_the_python_command(tmp_path):
     py, c = mm.MRAC(G2), compiled(mm.MRAC(G2), tmp_path)
     for y in (10.0, 12.0, *ABSURD, "text", None, 10**400, 30.0, 31.0):
         a, b = py.step(y, 50.0), c.step(y, 50.0)
-        assert a == b and math.isfinite(b)
+        assert a == b
+        assert math.isfinite(b)
         assert py.info.status == c.info.status
     c.reset()
     py.reset()
@@ -82,6 +83,8 @@ def test_mrac_with_input_delay_is_refused():
 @needs_cc
 def test_mrac_state_and_tables_are_small(tmp_path):
     c = compiled(mm.MRAC(G2), tmp_path)
-    assert c.table_bytes == 32 and c.state_bytes <= 160
+    assert c.table_bytes == 32
+    assert c.state_bytes <= 160
     us, ns = c.bench(np.linspace(90, 110, 500), 100.0)
-    assert np.all(np.abs(us) <= 10) and np.all(ns >= 0)
+    assert np.all(np.abs(us) <= 10)
+    assert np.all(ns >= 0)

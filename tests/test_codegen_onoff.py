@@ -151,7 +151,8 @@ def test_predictive_reset_and_first_step_at_rest(tmp_path):
             assert py.step(y, [60.0, 61.0]) is c.step(y, [60.0, 61.0])
         py.reset()
         c.reset()
-    assert c.step(math.nan, 40.0) is ValveMode.KEEP and c.info.status == "bad_measurement"
+    assert c.step(math.nan, 40.0) is ValveMode.KEEP
+    assert c.info.status == "bad_measurement"
     with pytest.raises(ValueError, match="finite"):
         c.step(10.0, math.inf)
 
@@ -193,7 +194,7 @@ def test_predictive_second_order_arx_in_c_equals_python(tmp_path, kw):
 
 
 @needs_cc
-@pytest.mark.parametrize("seed, load_kg", [(0, 1.0), (2, 0.0), (0, 3.5)])
+@pytest.mark.parametrize(("seed", "load_kg"), [(0, 1.0), (2, 0.0), (0, 3.5)])
 def test_predictive_second_order_on_other_trajectories(tmp_path, seed, load_kg):
     # issue 26 item 1: when the C copied one OpenBLAS's products, other trajectories of the
     # same controller parted by 3.4e-12 (seed 0, 1 kg), 2.8e-11 (seed 2, 0 kg) and 1.0e-11
@@ -227,10 +228,13 @@ def test_generated_sources_have_no_allocation_or_io(tmp_path):
     for ctrl in (mm.PredictiveOnOff(G4, 4), mm.PredictiveOnOff(BW, 4), mm.RelayOnOff()):
         e = mm.codegen.export(ctrl, tmp_path, name="x")
         src = e.sources[0].read_text()
-        assert "malloc" not in src and "printf" not in src and "stdio" not in src
+        assert "malloc" not in src
+        assert "printf" not in src
+        assert "stdio" not in src
         c = e.compile()
         us, ns = c.bench(np.full(200, 40.0), np.full((200, e.preview), 50.0))
-        assert set(np.unique(us)) <= {-1.0, 0.0, 1.0} and np.all(ns >= 0)
+        assert set(np.unique(us)) <= {-1.0, 0.0, 1.0}
+        assert np.all(ns >= 0)
 
 
 def _same_steps(py, c, ys, rs):
@@ -255,7 +259,8 @@ def test_hybrid_on_random_measurements_c_equals_python_and_w_is_bounded(tmp_path
     diff = _same_steps(py, c, ys, [np.full(4, 50.0)] * ys.size)
     assert not diff, f"{len(diff)} of {ys.size} steps differ: {diff[:3]}"
     w_c = ctypes.c_double.from_buffer(c._state, 8 + 8 + 8 + 8).value   # x[1] (offset 32)
-    assert abs(w_c) <= BW.boucwen.bibo_bound() and w_c == py.state[-1]
+    assert abs(w_c) <= BW.boucwen.bibo_bound()
+    assert w_c == py.state[-1]
 
 
 @needs_cc

@@ -29,13 +29,15 @@ def simulate_states(A, B, x0, u_prev, dU, Hp):
     return np.concatenate(xs)
 
 
-@pytest.mark.parametrize("nx, Hp, Hu", [(1, 1, 1), (2, 3, 3), (2, 5, 2), (3, 8, 3), (3, 4, 1)])
+@pytest.mark.parametrize(("nx", "Hp", "Hu"), [(1, 1, 1), (2, 3, 3), (2, 5, 2), (3, 8, 3), (3, 4, 1)])
 def test_prediction_matrices_equal_simulation(nx, Hp, Hu):
     rng = np.random.default_rng(nx * 100 + Hp * 10 + Hu)
     A = rng.normal(scale=0.5, size=(nx, nx))
     B = rng.normal(size=(nx, 1))
     Psi, Ups, Th = prediction_matrices(A, B, Hp, Hu)
-    assert Psi.shape == (Hp * nx, nx) and Ups.shape == (Hp * nx, 1) and Th.shape == (Hp * nx, Hu)
+    assert Psi.shape == (Hp * nx, nx)
+    assert Ups.shape == (Hp * nx, 1)
+    assert Th.shape == (Hp * nx, Hu)
     for _ in range(5):
         x0, up, dU = rng.normal(size=nx), rng.normal(), rng.normal(size=Hu)
         np.testing.assert_allclose(Psi @ x0 + Ups[:, 0] * up + Th @ dU,
@@ -105,7 +107,7 @@ def test_unconstrained_optimum_is_half_Hinv_G():
         assert V(dU) <= min(V(dU + e), V(dU - e))
 
 
-@pytest.mark.parametrize("args, match", [
+@pytest.mark.parametrize(("args", "match"), [
     (("Q", [1.0, 2.0], 3), "Q must be a scalar or have 3"),
     (("Q", [1.0, -1.0, 1.0], 3), "Q must contain finite weights >= 0"),
     (("R", np.nan, 2), "R must contain finite"),
@@ -120,7 +122,7 @@ def test_weights_need_one_positive():
         weights("Q", 0.0, 4, need_positive=True)
 
 
-@pytest.mark.parametrize("Hp, Hu, match", [(0, 1, "Hp"), (3, 0, "Hu"), (3, 4, "Hu must be in")])
+@pytest.mark.parametrize(("Hp", "Hu", "match"), [(0, 1, "Hp"), (3, 0, "Hu"), (3, 4, "Hu must be in")])
 def test_horizons_validated(Hp, Hu, match):
     with pytest.raises(ValueError, match=match):
         prediction_matrices(A3, B3, Hp, Hu)

@@ -57,8 +57,12 @@ def test_tutorial_compiles_and_has_a_gallery_title(path):
     doc = src.split('"""')[1]
     # the first line is an rst comment (ruff's summary line), then the page title
     first, blank, title, underline = doc.splitlines()[:4]
-    assert first.startswith(".. ") and first.endswith(".") and blank == ""
-    assert title and re.fullmatch(r"=+", underline) and len(underline) == len(title)
+    assert first.startswith(".. ")
+    assert first.endswith(".")
+    assert blank == ""
+    assert title
+    assert re.fullmatch(r"=+", underline)
+    assert len(underline) == len(title)
     # the gallery runs every tutorial at build time
     assert re.search(_conf().sphinx_gallery_conf["filename_pattern"], str(path))
 
@@ -99,7 +103,8 @@ def test_api_page_lists_every_public_name():
 
 def test_markdown_pages_are_in_the_toctree():
     index = (DOCS / "index.md").read_text(encoding="utf-8")
-    assert ":glob:" in index and re.search(r"^\*$", index, flags=re.M)
+    assert ":glob:" in index
+    assert re.search(r"^\*$", index, flags=re.M)
     assert ":relative-docs: docs/" in index    # the README's docs/X.md links resolve
     for md in ("architecture", "performance", "findings", "thesis-deviations"):
         assert (DOCS / f"{md}.md").is_file()
@@ -125,7 +130,8 @@ def test_docstring_examples_pass_as_doctests():
                 ran += 1
                 runner.run(test)
     res = runner.summarize(verbose=False)
-    assert ran > 0 and res.failed == 0
+    assert ran > 0
+    assert res.failed == 0
 
 
 def _run_clean(cmd, cwd, tmp, timeout):
@@ -150,7 +156,9 @@ def test_tutorial_runs_and_writes_only_to_a_temporary_folder(path, tmp_path):
     # what it prints is the gallery page: no path of the machine that built it
     # (before: tutorial 4 printed "... in /tmp/mm_tutorial_deploy__mmvt06v/c")
     for out in (res.stdout, res.stderr):
-        assert str(tmp) not in out and str(cwd) not in out and "mm_tutorial_" not in out, out
+        assert str(tmp) not in out, out
+        assert str(cwd) not in out, out
+        assert "mm_tutorial_" not in out, out
 
 
 @pytest.mark.slow
@@ -222,7 +230,8 @@ def test_no_public_text_names_an_internal_issue_number():
     bad = [f"{where}: {m.group(0)}" for where, text in _public_texts()
            for m in _ISSUE.finditer(text)]
     assert not bad, bad
-    assert _ISSUE.search("see issue 15") and not _ISSUE.search("casadi issues #1875")
+    assert _ISSUE.search("see issue 15")
+    assert not _ISSUE.search("casadi issues #1875")
 
 
 def test_every_module_docstring_a_docstring_refers_to_is_rendered_and_linked():
@@ -263,8 +272,10 @@ def test_names_the_codegen_page_uses_have_pages():
     text = (DOCS / "codegen.md").read_text(encoding="utf-8")
     for name, module in (("CompiledController", "mpc_muscle.codegen.compiled"),
                          ("cwriter", "mpc_muscle.codegen.cwriter")):
-        assert name in text and module in conf.API_MODULES, name
-    assert "mm.codegen.load(" in text and "load" in mpc_muscle.codegen.__all__
+        assert name in text, name
+        assert module in conf.API_MODULES, name
+    assert "mm.codegen.load(" in text
+    assert "load" in mpc_muscle.codegen.__all__
     assert "step_source" not in text                     # a function that no longer exists
     from mpc_muscle.codegen import cwriter
     for name in re.findall(r"`cwriter\.(\w+)", text):
@@ -275,7 +286,9 @@ def test_gallery_output_boxes_wrap_long_lines():
     # before: a ReachWarning ran off the right edge of the tutorial's output box
     conf = _conf()
     css = [DOCS / d / f for d in conf.html_static_path for f in conf.html_css_files]
-    assert css and all(p.is_file() for p in css)
+    assert css
+    assert all(p.is_file() for p in css)
     text = "\n".join(p.read_text(encoding="utf-8") for p in css)
     rule = re.search(r"sphx-glr-script-out[^{]*\{([^}]*)\}", text)
-    assert rule and "white-space: pre-wrap" in rule.group(1), text
+    assert rule, text
+    assert "white-space: pre-wrap" in rule.group(1), text

@@ -92,14 +92,17 @@ def test_round_trip_thick_wall():
     L_hi = math.sqrt(g.b**2 - (2 * g.t_k * g.n * math.pi) ** 2)  # inner diameter 0 there
     L = np.linspace(mm.muscle.zero_force_length(g) + 0.5, L_hi - 1e-3, 51)
     L2, flag = length_from_volume(volume_from_length(L, g), g)
-    assert np.max(np.abs(L2 - L)) < 1e-8 and not flag.any()
+    assert np.max(np.abs(L2 - L)) < 1e-8
+    assert not flag.any()
 
 
-@pytest.mark.parametrize("V, flag, L", [(-5.0, -1, 594.0), (0.0, 0, 594.0),
+@pytest.mark.parametrize(("V", "flag", "L"), [(-5.0, -1, 594.0), (0.0, 0, 594.0),
                                         (1e4, 1, 594.0 / math.sqrt(3.0))])
 def test_out_of_branch_volumes_clip_with_flag(V, flag, L):
     L2, f = length_from_volume(V)
-    assert f == flag and L2 == pytest.approx(L) and math.isfinite(L2)
+    assert f == flag
+    assert L2 == pytest.approx(L)
+    assert math.isfinite(L2)
 
 
 def test_estimator_clips_and_flags_never_nan():
@@ -107,7 +110,8 @@ def test_estimator_clips_and_flags_never_nan():
     big = Measurement(t=0.01, displacement=math.nan, volume_in=1e4, volume_out=0.0)
     neg = Measurement(t=0.02, displacement=math.nan, volume_in=0.0, volume_out=1e3)
     assert est.update(big) == pytest.approx(G.L0 - G.b / math.sqrt(3.0))
-    assert est.info.status == "clipped_high" and est.info.clipped
+    assert est.info.status == "clipped_high"
+    assert est.info.clipped
     assert est.update(neg) == pytest.approx(G.L0 - G.b)
     assert est.info.status == "clipped_low"
 
@@ -124,10 +128,11 @@ def test_bad_input_holds_last_estimate(make):
                        volume_in=10.0, volume_out=0.0)
     y = est.update(good)
     bad = Measurement(t=0.02, displacement=math.nan)
-    assert est.update(bad) == y and est.info.status == "bad_input"
+    assert est.update(bad) == y
+    assert est.info.status == "bad_input"
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     ({"meter": "ultrasonic"}, "meter must be one of"),
     ({"tau": 0.0}, "tau must be finite"),
     ({"compliance": -1.0}, "compliance must be finite"),
@@ -284,10 +289,11 @@ def test_simulate_closes_the_loop_on_the_signal_asked_for(feedback):
     if feedback == "measured":  # logging an estimate does not change the loop
         plain = mm.simulate(mm.VirtualRig(load_kg=3.5, Ts=TS, seed=2), pi(), SINE, 3.0)
         np.testing.assert_array_equal(plain.command, run.command)
-        assert plain.estimate_status is None and plain.measurements is None
+        assert plain.estimate_status is None
+        assert plain.measurements is None
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     ({"feedback": "estimate"}, "needs an estimator"),
     ({"feedback": "potentiometer", "estimator": FlowDisplacementEstimator()}, "feedback must"),
 ])
@@ -326,7 +332,8 @@ def test_drift_two_minutes(load, calibration_runs, capsys):
     # measured: +4.3 / +4.2 mm (max 9.9 / 7.9) without load, +2.5 mm (max 6.3 / 5.0) at 3.5 kg:
     # without load more outflow near rest passes below the meters' threshold (see above)
     for d, mx in res.values():
-        assert abs(d) < (4.0 if load > 0.0 else 5.0) and mx < (8.0 if load > 0.0 else 11.0)
+        assert abs(d) < (4.0 if load > 0.0 else 5.0)
+        assert mx < (8.0 if load > 0.0 else 11.0)
 
 
 @pytest.mark.slow

@@ -40,11 +40,13 @@ def test_hybrid_equation_by_hand(g1, bw42):
     # l(k) = 0.9356 {alpha l(k-1) + (1 - alpha) w(k-1)} + 67.22 p(k-1)   (Eq. 4.19, 4.26 sign)
     l1 = 67.22 * 0.1
     w1 = 1.0 * l1 - 0.004 * abs(l1) * 0.0 + 0.0002 * l1 * 0.0
-    assert y[1] == pytest.approx(l1) and w[1] == pytest.approx(w1)
+    assert y[1] == pytest.approx(l1)
+    assert w[1] == pytest.approx(w1)
     l2 = 0.9356 * (0.935 * l1 + 0.065 * w1) + 67.22 * 0.2
     dl = l2 - l1
     w2 = w1 + dl - 0.004 * abs(dl) * w1 + 0.0002 * dl * abs(w1)
-    assert y[2] == pytest.approx(l2, rel=1e-14) and w[2] == pytest.approx(w2, rel=1e-14)
+    assert y[2] == pytest.approx(l2, rel=1e-14)
+    assert w[2] == pytest.approx(w2, rel=1e-14)
 
 
 def test_casadi_numpy_mapaccum_agree_1000_steps():
@@ -84,7 +86,8 @@ def test_g4_bw_small_signal_unstable():
     lin = m.small_signal_arx()
     assert lin.theta[0] == pytest.approx(0.9276 * 1.18)
     assert not lin.is_stable
-    assert m.small_signal_arx is not None and mm.catalog.load("thesis-g1-bw").small_signal_arx().is_stable
+    assert m.small_signal_arx is not None
+    assert mm.catalog.load("thesis-g1-bw").small_signal_arx().is_stable
 
 
 @pytest.mark.parametrize("alpha", [-0.1, 1.1, np.nan])

@@ -20,7 +20,8 @@ def g3():
 
 def test_prbs_is_scipy_max_len_seq_held():
     u = mm.prbs(300, bit_period=3, levels=(-2.0, 5.0), seed=4)
-    assert u.shape == (300,) and set(np.unique(u)) == {-2.0, 5.0}
+    assert u.shape == (300,)
+    assert set(np.unique(u)) == {-2.0, 5.0}
     bits = u[::3]
     assert np.all(u.reshape(-1, 3) == bits[:, None])            # held for bit_period samples
     seq, _ = sig.max_len_seq(7, state=np.random.default_rng(4).integers(0, 2, 7), length=100)
@@ -29,7 +30,7 @@ def test_prbs_is_scipy_max_len_seq_held():
     assert not np.array_equal(mm.prbs(300, 3, seed=4), mm.prbs(300, 3, seed=5))
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(n_samples=0), "n_samples"), (dict(n_samples=10, bit_period=0), "bit_period"),
     (dict(n_samples=10, levels=(1.0, 1.0)), "levels"), (dict(n_samples=10, seed=-1), "seed"),
 ])
@@ -42,7 +43,8 @@ def test_g3_recovered_noise_free(g3):
     u = mm.prbs(2000, bit_period=5, seed=1)
     fit = mm.fit_arx(u, g3.simulate(u), na=2, nb=1, nk=1, Ts=0.1)
     np.testing.assert_allclose(fit.theta, g3.theta, rtol=0, atol=1e-9)
-    assert isinstance(fit.model, mm.ARX) and fit.fit_percent > 99.999999
+    assert isinstance(fit.model, mm.ARX)
+    assert fit.fit_percent > 99.999999
 
 
 def test_noisy_theta_within_three_standard_errors(g3):
@@ -124,7 +126,7 @@ def test_order_selection_picks_true_order():
     assert sel.best_validation[:2] in ((2, 2), (2, 3), (3, 2), (3, 3))
 
 
-@pytest.mark.parametrize("u, y, orders, match", [
+@pytest.mark.parametrize(("u", "y", "orders", "match"), [
     (np.ones(100), np.arange(100.0), (2, 1, 1), "constant"),
     (np.arange(8.0), np.arange(8.0), (2, 2, 1), "too few"),
     (np.r_[np.arange(50.0), np.nan], np.arange(51.0), (1, 1, 1), "finite"),
@@ -149,12 +151,15 @@ def test_csv_import_with_units(tmp_path, g3):
     f = tmp_path / "log.csv"
     u, y = _write_log(f, g3)
     d = load_csv(f)
-    assert d.Ts == 0.1 and d.input_unit == "V" and d.output_unit == "mm"
+    assert d.Ts == 0.1
+    assert d.input_unit == "V"
+    assert d.output_unit == "mm"
     np.testing.assert_allclose(d.u, u)
     f2 = tmp_path / "log2.csv"
     _write_log(f2, g3, header="time,voltage,displacement")
     d2 = load_csv(f2, units={"voltage": "V", "displacement": "mm"})
-    assert d2.input_unit == "V" and d2.input_name == "voltage"
+    assert d2.input_unit == "V"
+    assert d2.input_name == "voltage"
     with pytest.raises(IdentificationError, match="input"):
         load_csv(f, input="pressure")
 
@@ -163,9 +168,10 @@ def test_identify_cli_writes_loadable_toml_and_png(tmp_path, g3, capsys):
     f = tmp_path / "log.csv"
     _write_log(f, g3)
     out = tmp_path / "out"
-    assert main(["identify", str(f), "--out", str(out), "--name", "my-g3"]) == 0
+    assert main(["identify", str(f), "--out", str(out), "--name", "my-g3", "--load-kg", "0"]) == 0
     text = capsys.readouterr().out
-    assert "one-step" in text and "free run" in text
+    assert "one-step" in text
+    assert "free run" in text
     models = mm.catalog.load_file(out / "my-g3.toml")
     np.testing.assert_allclose(models["my-g3"].theta, g3.theta, atol=1e-9)
     assert (out / "my-g3-compare.png").stat().st_size > 10_000
@@ -177,7 +183,8 @@ def test_exported_entry_states_its_operating_point(tmp_path):
         f = tmp_path / f"m{y_op:g}.toml"
         f.write_text(model_to_toml(mm.catalog.load("thesis-g3", y_op=y_op), name="m", source="t"))
         e = mm.catalog.load_file(f)["m"].catalog_entry
-        assert e.operating_point["y_op"] == y_op and words in e.operating_point["provenance"]
+        assert e.operating_point["y_op"] == y_op
+        assert words in e.operating_point["provenance"]
 
 
 def test_identify_cli_bad_file(tmp_path, capsys):

@@ -24,7 +24,7 @@ def rig_prbs_experiment(Ts, bit_period, duration=120.0, seed=1):
 # one step; five steps are only 0.05 s there, and the fit stays above 95 % too. At the coarse
 # Ts = 0.1 s the thesis reports the problem of section 5.6.3: good one-step but < 80 % five
 # steps (0.5 s) ahead; the rig shows the same (one-step ~96 %, 5-step ~77 %).
-@pytest.mark.parametrize("Ts, bit_period, one_step_min, five_step_above, five_step_below",
+@pytest.mark.parametrize(("Ts", "bit_period", "one_step_min", "five_step_above", "five_step_below"),
                          [(0.01, 25, 95.0, 95.0, None), (0.1, 5, 90.0, None, 80.0)])
 def test_rig_prbs_second_order_arx(Ts, bit_period, one_step_min, five_step_above,
                                    five_step_below):

@@ -29,29 +29,40 @@ CHILD = textwrap.dedent("""
     if {poll}:
         lifeline._pdeathsig = lambda signum: False      # a system without PR_SET_PDEATHSIG
     assert lifeline.die_with_parent(os.getppid(), period=0.1) == {how!r}
+    open({armed!r}, "w").close()                        # armed: the test may kill the parent
     open({fifo!r}).read()                               # blocks: nobody writes it
 """)
 
 
-def _alive(pid: int) -> bool:
+def _state(pid: int) -> str:
+    """The process's state letter in /proc (``S`` sleeping, ``Z`` zombie); ``""``: gone."""
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
-        return False
-    return stat[stat.rindex(")") + 2:].split()[0] != "Z"
+        return ""
+    return stat[stat.rindex(")") + 2:].split()[0]
+
+
+def _alive(pid: int) -> bool:
+    return _state(pid) not in ("", "Z")
 
 
 @pytest.mark.parametrize("poll", [False, True], ids=["pdeathsig", "poll"])
 def test_a_child_ends_when_its_parent_is_killed(tmp_path, poll):
     fifo = tmp_path / "fifo"
     os.mkfifo(fifo)
-    code = CHILD.format(poll=poll, how="poll" if poll else "pdeathsig", fifo=str(fifo))
+    armed = tmp_path / "armed"
+    code = CHILD.format(poll=poll, how="poll" if poll else "pdeathsig", fifo=str(fifo),
+                        armed=str(armed))
     middle = subprocess.Popen([sys.executable, "-c", MIDDLE, code], stdout=subprocess.PIPE,
                               text=True)
     child = int(middle.stdout.readline())
     try:
-        time.sleep(1.5)                       # armed and blocked in the FIFO read by now
-        assert _alive(child)
+        t0 = time.monotonic()     # armed, then blocked in the FIFO read (a loaded machine: slow)
+        while not (armed.exists() and _state(child) == "S") and time.monotonic() - t0 < 60:
+            time.sleep(0.02)
+        assert armed.exists(), "the child did not arm its lifeline within 60 s"
+        assert _state(child) == "S", "the child is not blocked in the FIFO read"
         os.kill(middle.pid, signal.SIGKILL)
         middle.wait(timeout=10)
         t0 = time.monotonic()
@@ -63,3 +74,5 @@ def test_a_child_ends_when_its_parent_is_killed(tmp_path, poll):
             os.kill(child, signal.SIGKILL)
         if middle.poll() is None:
             middle.kill()
+            middle.wait()
+        middle.stdout.close()

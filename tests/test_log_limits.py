@@ -94,7 +94,8 @@ def test_a_csv_with_20k_columns_reads_in_linear_time(tmp_path):
     t0 = time.perf_counter()
     log = read_log(f)
     took = time.perf_counter() - t0
-    assert log.t.size == 8 and set(log.channels) == {"command", "displacement"}
+    assert log.t.size == 8
+    assert set(log.channels) == {"command", "displacement"}
     assert took < 3.0, f"{took:.1f} s for {f.stat().st_size // 1000} kB"
     g = tmp_path / "dup.csv"                          # the duplicate check still works
     g.write_text(f.read_text().replace(f",c{n - 1}\n", ",C7\n", 1))

@@ -73,7 +73,8 @@ def test_run_save_read_log_equals_the_run_channels_exactly(tmp_path, rig_run):
     np.testing.assert_array_equal(direct.channels["reference"], rig_run.reference)
     for src in (csv_p, json_p, tmp_path / "trial.1", str(csv_p)):
         log = read_log(src)
-        assert log.source == str(csv_p) and log.Ts == rig_run.Ts == 0.1
+        assert log.source == str(csv_p)
+        assert log.Ts == rig_run.Ts == 0.1
         np.testing.assert_array_equal(log.t, rig_run.t)
         assert sorted(log.channels) == ["command", "displacement", "pressure", "reference"]
         for name, a in direct.channels.items():
@@ -101,7 +102,9 @@ def test_run_csv_without_its_json_is_a_plain_log_and_a_foreign_json_is_refused(t
     csv_p, json_p = rig_run.save(tmp_path / "a")
     json_p.unlink()
     log = read_log(csv_p)     # the CSV's own header (# load_kg = ...) still gives the settings
-    assert log.meta == read_log(rig_run).meta and log.meta["load_kg"] == 0.0 and log.Ts == 0.1
+    assert log.meta == read_log(rig_run).meta
+    assert log.meta["load_kg"] == 0.0
+    assert log.Ts == 0.1
     csv_b, json_b = rig_run.save(tmp_path / "b")
     csv_b.write_text(csv_b.read_text().replace("50.0", "51.0"))
     with pytest.raises(ValueError, match=re.escape(str(csv_b)) + ".*not the CSV b.json"):
@@ -120,9 +123,12 @@ def test_csv_with_ms_time_semicolons_and_kpa(tmp_path):
     np.testing.assert_allclose(log.t, s["t"], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(log.channels["pressure"], s["p"], rtol=1e-12)
     np.testing.assert_array_equal(log.channels["command"], s["u"])
-    assert log.units["pressure"] == "MPa" and log.columns["t"] == "t [ms]"
+    assert log.units["pressure"] == "MPa"
+    assert log.columns["t"] == "t [ms]"
     d = load_csv(f)
-    assert d.Ts == pytest.approx(0.1) and d.input_name == "u" and d.output_name == "l"
+    assert d.Ts == pytest.approx(0.1)
+    assert d.input_name == "u"
+    assert d.output_name == "l"
     np.testing.assert_allclose(d.t, s["t"], atol=1e-12)
 
 
@@ -145,10 +151,11 @@ def test_decimal_comma_and_numpy_savetxt_comment_header(tmp_path):
     np.savetxt(g, np.column_stack([np.arange(5) * 0.01, np.ones(5), np.arange(5.0)]),
                delimiter=",", header="t [s],u [V],l [mm]")          # '# t [s],...'
     log = read_log(g)
-    assert log.Ts == 0.01 and log.columns["command"] == "u [V]"
+    assert log.Ts == 0.01
+    assert log.columns["command"] == "u [V]"
 
 
-@pytest.mark.parametrize("header, factor, channel", [
+@pytest.mark.parametrize(("header", "factor", "channel"), [
     ("l [m]", 1e3, "displacement"), ("l [cm]", 10.0, "displacement"),
     ("l [um]", 1e-3, "displacement"), ("l [µm]", 1e-3, "displacement"),
     ("p [bar]", 0.1, "pressure"), ("p [Pa]", 1e-6, "pressure"), ("p [kPa]", 1e-3, "pressure"),
@@ -166,7 +173,7 @@ def test_units_are_converted_to_the_canonical_ones(tmp_path, header, factor, cha
     np.testing.assert_allclose(log.channels[channel], x * factor, rtol=1e-15)
 
 
-@pytest.mark.parametrize("header, Ts", [("t [us]", 1e-7), ("t [min]", 6.0), ("time [s]", 0.1),
+@pytest.mark.parametrize(("header", "Ts"), [("t [us]", 1e-7), ("t [min]", 6.0), ("time [s]", 0.1),
                                         ("time (ms)", 1e-4)])
 def test_time_units(tmp_path, header, Ts):
     f = _write(tmp_path / "t.csv", [header, "u"], [[0.1 * k, 1.0] for k in range(5)])
@@ -178,7 +185,8 @@ def test_channels_override_units_and_missing_time(tmp_path):
                [[k, 2.0 * k, -1.0] for k in range(6)])
     log = read_log(f, channels={"command": "valve", "displacement": "POS"}, Ts=0.01,
                    units={"pos": "cm"})
-    assert log.Ts == 0.01 and log.columns["command"] == "valve"
+    assert log.Ts == 0.01
+    assert log.columns["command"] == "valve"
     np.testing.assert_array_equal(log.channels["displacement"], 20.0 * np.arange(6))
     np.testing.assert_array_equal(log.t, np.arange(6) * 0.01)
     assert "command" in read_log(f, Ts=0.1).channels                   # 'u' by default
@@ -192,7 +200,8 @@ def test_mat_v5_variables_struct_and_dspace(tmp_path):
     scipy.io.savemat(f, {"t": s["t"], "u": s["u"][None, :], "l": s["l"][:, None],
                          "matrix": np.ones((3, N)), "note": "rig 2"})
     log = load_mat(f)
-    assert log.Ts == 0.1 and sorted(log.channels) == ["command", "displacement"]
+    assert log.Ts == 0.1
+    assert sorted(log.channels) == ["command", "displacement"]
     np.testing.assert_array_equal(log.channels["displacement"], s["l"])
     g = tmp_path / "struct.mat"
     scipy.io.savemat(g, {"rec": {"time": s["t"] * 1e3, "p": s["p"] * 1e3, "u": s["u"]}})
@@ -335,14 +344,15 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("name, table, kwargs, column, what", BAD, ids=[b[0] for b in BAD])
+@pytest.mark.parametrize(("name", "table", "kwargs", "column", "what"), BAD, ids=[b[0] for b in BAD])
 def test_bad_logs_raise_value_errors_naming_log_and_column(tmp_path, name, table, kwargs,
                                                            column, what):
     f = _write(tmp_path / "bad.csv", *table)
     with pytest.raises(ValueError, match=what) as exc:
         read_log(f, **kwargs)
     msg = str(exc.value)
-    assert str(f) in msg and column in msg, msg
+    assert str(f) in msg, msg
+    assert column in msg, msg
     assert isinstance(exc.value, IdentificationError)
 
 
@@ -362,7 +372,9 @@ def test_too_short_for_the_orders_names_the_log_on_the_command_line(tmp_path, ca
     assert main(["identify", str(g), "--na", "3", "--nb", "2", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err      # the error alone: no 'records no load' warning first
-    assert str(g) in err and "u -> l" in err and "too few samples" in err
+    assert str(g) in err
+    assert "u -> l" in err
+    assert "too few samples" in err
 
 
 def test_bad_mat_files_name_the_file_and_variable(tmp_path):
@@ -404,7 +416,8 @@ def test_identify_on_a_saved_run_csv_end_to_end(tmp_path, g3, capsys):
                                                                           "V", "mm")
     np.testing.assert_array_equal(d.u, run.command)
     out = tmp_path / "out"
-    assert main(["identify", str(csv_p), "--out", str(out), "--name", "from-run"]) == 0
+    assert main(["identify", str(csv_p), "--out", str(out), "--name", "from-run",
+                 "--load-kg", "0"]) == 0
     assert "command [V] -> measured [mm]" in capsys.readouterr().out
     models = mm.catalog.load_file(out / "from-run.toml")
     np.testing.assert_allclose(models["from-run"].theta, g3.theta, atol=1e-9)
@@ -416,7 +429,7 @@ def test_identify_reads_ms_time_and_semicolons(tmp_path, g3, capsys):
     rows = [[f"{100 * k}", repr(float(a)), repr(float(b)), "KEEP"] for k, (a, b) in enumerate(zip(u, y))]
     f = _write(tmp_path / "ms.csv", ["t [ms]", "u [V]", "l [mm]", "mode"], rows, ";")
     out = tmp_path / "o"
-    assert main(["identify", str(f), "--out", str(out), "--name", "ms"]) == 0
+    assert main(["identify", str(f), "--out", str(out), "--name", "ms", "--load-kg", "0"]) == 0
     assert "Ts = 0.1 s" in capsys.readouterr().out
     assert mm.catalog.load_file(out / "ms.toml")["ms"].Ts == 0.1
 
@@ -425,7 +438,9 @@ def test_identify_reads_ms_time_and_semicolons(tmp_path, g3, capsys):
 def test_replay_plant_plays_a_run_back_open_loop(tmp_path, rig_run):
     csv_p, _ = rig_run.save(tmp_path / "r")
     plant = ReplayPlant(csv_p)
-    assert plant.Ts == 0.1 and len(plant) == rig_run.t.size and plant.load_kg == 0.0
+    assert plant.Ts == 0.1
+    assert len(plant) == rig_run.t.size
+    assert plant.load_kg == 0.0
     replay = simulate(plant, mm.PI(0.65, 1.0, 0.1), 50.0, plant.duration)
     np.testing.assert_array_equal(replay.measured, rig_run.measured[:-1])
     np.testing.assert_array_equal(replay.pressure, rig_run.pressure[:-1])
@@ -449,7 +464,8 @@ def test_replay_plant_returns_every_logged_reading(tmp_path):
                                                                  s["q_in"][0])
     assert np.isnan(m0.flow_out)
     m1 = plant.step(mm.ValveMode.SUPPLY if hasattr(mm, "ValveMode") else 10.0)
-    assert m1.displacement == s["l"][1] and m1.t == pytest.approx(0.1)
+    assert m1.displacement == s["l"][1]
+    assert m1.t == pytest.approx(0.1)
     assert plant.commands[0] == 10.0
     assert plant.command_residual()[0] == pytest.approx(10.0 - s["u"][0])
     with pytest.raises(ValueError, match="finite"):

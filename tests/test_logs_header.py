@@ -21,10 +21,11 @@ def test_read_log_takes_the_load_and_Ts_from_the_header(tmp_path):
     p.write_text("# taken on the bench, 3 June\n# load_kg = 3.5\n% Ts = 0.1\n"
                  "# valves = onoff\n" + BODY)
     log = mm.ident.read_log(p)
-    assert log.meta == {"load_kg": 3.5, "valves": "onoff"} and log.Ts == 0.1
+    assert log.meta == {"load_kg": 3.5, "valves": "onoff"}
+    assert log.Ts == 0.1
 
 
-@pytest.mark.parametrize("line, message", [
+@pytest.mark.parametrize(("line", "message"), [
     ("# load_kg = -1", "line 1: load_kg must be load \\[kg\\], >= 0"),
     ("# load_kg = heavy", "line 1: load_kg must be a number"),
     ("# valves = magic", "line 1: valves must be one of"),
@@ -54,13 +55,15 @@ def test_format_and_parse_round_trip():
     text = format_header(meta, 0.1)
     assert text.splitlines()[:2] == ["# load_kg = 3.5", "# Ts = 0.1"]
     back, Ts = parse_header(text + BODY)
-    assert Ts == 0.1 and back == {k: v for k, v in meta.items() if k != "other"}
+    assert Ts == 0.1
+    assert back == {k: v for k, v in meta.items() if k != "other"}
 
 
 def test_samples_from_csv_reads_units_and_comments_like_every_log(tmp_path):
     p = tmp_path / "ref.csv"
     p.write_text("# a reference\nt [ms];r [cm]\n0;5\n1000;10\n2000;10\n")
     ref = Samples.from_csv(p)
-    assert ref.t == (0.0, 1.0, 2.0) and ref.r == (50.0, 100.0, 100.0)
+    assert ref.t == (0.0, 1.0, 2.0)
+    assert ref.r == (50.0, 100.0, 100.0)
     with pytest.raises(ValueError, match="column 'x' not in"):
         Samples.from_csv(p, column="x")

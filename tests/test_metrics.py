@@ -32,7 +32,7 @@ def test_fit_percent_hand_computed():
     assert metrics.fit_percent(y, np.full(4, y.mean())) == 0.0      # no better than the mean
 
 
-@pytest.mark.parametrize("y, yhat, match", [
+@pytest.mark.parametrize(("y", "yhat", "match"), [
     (np.ones(3), np.ones(3), "constant"),
     ([1.0, 2.0, 3.0], [1.0, 2.0], "same length"),
     (np.ones((3, 1)), np.ones((3, 1)), "1-D"),
@@ -44,7 +44,7 @@ def test_fit_percent_bad_input(y, yhat, match):
     assert isinstance(err.value, ValueError)
 
 
-@pytest.mark.parametrize("command, mode", [
+@pytest.mark.parametrize(("command", "mode"), [
     (0.0, K), (0.3, K), (-0.3, K), (0.31, S), (10.0, S), (-0.31, D), (-10.0, D),
     (S, S), (D, D), (K, K),
 ])
@@ -53,7 +53,7 @@ def test_valve_mode_of_dead_band(command, mode):
     assert metrics.valve_mode_of(command) is mode
 
 
-@pytest.mark.parametrize("modes, Ts, on, sw", [
+@pytest.mark.parametrize(("modes", "Ts", "on", "sw"), [
     ([], 0.1, 0.0, 0),
     ([S, S, K, D, D, S], 0.1, 0.3, 3),
     (["supply", 10.0, 0.0, -10.0], 0.2, 0.4, 2),

@@ -50,7 +50,9 @@ def test_front_ends_take_names_units_and_labels_from_the_table():
 def test_metric_entries_state_label_unit_direction_and_show_values():
     assert len(set(KEYS)) == len(KEYS)
     for m in metrics.METRICS:
-        assert m.label and m.description and m.better in ("lower", "higher")
+        assert m.label
+        assert m.description
+        assert m.better in ("lower", "higher")
         assert m.group in metrics.METRIC_GROUPS
     rms = metrics.metric("rms_error")
     assert (rms.header, rms.unit, rms.show(1.23456)) == ("RMS e [mm]", "mm", "1.23")
@@ -62,7 +64,7 @@ def test_metric_entries_state_label_unit_direction_and_show_values():
     assert metrics.metric_keys("valve") == ("supply_time", "switches")
 
 
-@pytest.mark.parametrize("call, match", [
+@pytest.mark.parametrize(("call", "match"), [
     (lambda: metrics.metric("rms"), r"metric must be one of 'mean_abs_error', .*got 'rms'"),
     (lambda: metrics.metric_keys("errors"), r"metric group must be one of .*did you mean "
                                              r"'error'"),

@@ -195,7 +195,7 @@ def _check_at_last_qp(ctrl: MPC, u: float) -> float:
     return abs(u - u_ref)
 
 
-@pytest.mark.parametrize("solver, Hp, Hu", [("osqp", 5, 5), ("active-set", 5, 5),
+@pytest.mark.parametrize(("solver", "Hp", "Hu"), [("osqp", 5, 5), ("active-set", 5, 5),
                                             ("active-set", 20, 10), ("explicit", 6, 4)])
 def test_fast_path_and_exact_paths_equal_reference(solver, Hp, Hu):
     tol = TOL_EXACT if solver != "osqp" else 1e-5
@@ -213,7 +213,8 @@ def test_fast_path_and_exact_paths_equal_reference(solver, Hp, Hu):
             n_solved += 1
             assert _check_at_last_qp(ctrl, u) <= tol
         y = hist.plant_step(u)
-    assert n_fast > 20 and n_solved > 20
+    assert n_fast > 20
+    assert n_solved > 20
 
 
 def test_unconstrained_law_is_half_Hinv_G():
@@ -231,7 +232,7 @@ def test_unconstrained_law_is_half_Hinv_G():
         y = hist.plant_step(u)
 
 
-@pytest.mark.parametrize("solver, constrained", [("osqp", False), ("active-set", True)])
+@pytest.mark.parametrize(("solver", "constrained"), [("osqp", False), ("active-set", True)])
 def test_one_point_equals_multi_point_with_Hu_1(solver, constrained):
     m = ARX.from_tf([0.2564, 0.1995], [1.0, -1.1209, -0.2517], 0.01)  # G2, Eq. 5.1
     Hp = 4
@@ -296,7 +297,8 @@ def test_commands_finite_and_bounded_under_garbage_measurements(make):
             y = rng.normal(50, 80)
         r = float(rng.uniform(-50, 150)) if k % 2 else rng.uniform(-50, 150, 5)
         u = ctrl.step(y, r)
-        assert math.isfinite(u) and ctrl.u_min <= u <= ctrl.u_max
+        assert math.isfinite(u)
+        assert ctrl.u_min <= u <= ctrl.u_max
         n_bad += ctrl.info.status == "bad_measurement"
         if k == 5000:
             ctrl.reset()
@@ -306,7 +308,8 @@ def test_commands_finite_and_bounded_under_garbage_measurements(make):
 def test_bad_first_measurement_holds_zero_and_waits():
     ctrl = MPC(G3, Hp=5, Hu=5)
     assert ctrl.step(np.nan, 10.0) == 0.0
-    assert ctrl.info.status == "bad_measurement" and ctrl.info.fallback
+    assert ctrl.info.status == "bad_measurement"
+    assert ctrl.info.fallback
     u = ctrl.step(0.0, 10.0)
     ref = MPC(G3, Hp=5, Hu=5).step(0.0, 10.0)
     assert u == ref
@@ -328,7 +331,8 @@ def test_osqp_failure_is_completed_by_an_exact_solve_of_the_same_qp():
             assert failing.info.extra["solver_status"] == "max_iter_reached"
             assert failing.info.extra["exact_solver"] == "daqp"
         y = hist.plant_step(u)
-    assert n_solved > 5 and failing.exact_completions == n_solved
+    assert n_solved > 5
+    assert failing.exact_completions == n_solved
 
 
 def test_both_solvers_failing_fall_back_to_saturated_unconstrained_move(monkeypatch):
@@ -369,19 +373,24 @@ def test_osqp_solves_print_nothing(capfd):
                           mm.references.Sine(95.0, 25.0, 0.2), 30.0)
         assert sum(s == "solved" for s in run.status) > 10
     out, err = capfd.readouterr()
-    assert out == "" and err == ""
+    assert out == ""
+    assert err == ""
 
 
 def test_step_info_reports_paths_and_active_bounds():
     ctrl = MPC(G3, Hp=5, Hu=5, solver="active-set")
     ctrl.step(0.0, 200.0)
-    assert ctrl.info.status == "solved" and ctrl.info.active == (0, 1, 2, 3, 4)
+    assert ctrl.info.status == "solved"
+    assert ctrl.info.active == (0, 1, 2, 3, 4)
     ctrl.reset()
     ctrl.step(0.0, 1.0)
-    assert ctrl.info.fast_path and ctrl.info.active == ()
+    assert ctrl.info.fast_path
+    assert ctrl.info.active == ()
     o = MPC(G3, Hp=5, Hu=5)
     o.step(0.0, 200.0)
-    assert o.info.status == "solved" and o.info.iterations > 0 and len(o.info.active) > 0
+    assert o.info.status == "solved"
+    assert o.info.iterations > 0
+    assert len(o.info.active) > 0
 
 
 def test_update_model_equals_fresh_controller():
@@ -409,7 +418,7 @@ def test_disturbance_estimate_removes_offset():
         assert (abs(y - 30.0) > 0.05) == expect_offset
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(Hp=0), "Hp"),
     (dict(Hp=2.5), "Hp"),
     (dict(Hp=5, Hu=0), "Hu"),
@@ -437,7 +446,7 @@ def test_mpc_rejects_bad_arguments(kwargs, match):
         MPC(G3, **kwargs)
 
 
-@pytest.mark.parametrize("model, kwargs, match", [
+@pytest.mark.parametrize(("model", "kwargs", "match"), [
     # a delay of 2: the last move reaches no output in the horizon, R = 1e-12 is all that
     # weighs it (the old message said "use R > 0" although R > 0)
     (ARX.from_theta([1.4406, -0.4619, 0.1766], 2, 1, 2, 0.1), dict(Hp=5, Hu=5, R=1e-12),
@@ -451,7 +460,7 @@ def test_singular_hessian_says_what_is_wrong(model, kwargs, match):
         MPC(model, **kwargs)
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(Hp=0), "Hp"),
     (dict(Hp=4, Tref=-1.0), "Tref"),
     (dict(Hp=4, u_min=5.0, u_max=-5.0), "u_min must be < u_max"),

@@ -107,11 +107,13 @@ def test_exact_ties_pick_the_first_in_mode_order(method):
     c2 = PredictiveOnOff(model, 2, "zero-input", method)
     # (K, K): 0, 0 and (S, K): 10, 5 both cost 25 + 6.25; K < S decides at the first step
     seq, J, _ = c2.solve([0.0], [5.0, 2.5])
-    assert seq == (K, K) and J == 31.25
+    assert seq == (K, K)
+    assert J == 31.25
     # Keep holds 40 (cost 400); S -> 25 and D -> 15 about r = 20 tie at 25: S < D decides
     c3 = PredictiveOnOff(mm.ARX.from_theta([0.5, 0.5], 1, 1, 1, 0.1), 1, "hold", method)
     seq, J, _ = c3.solve([40.0], [20.0])
-    assert seq == (S,) and J == 25.0
+    assert seq == (S,)
+    assert J == 25.0
 
 
 @pytest.mark.parametrize("model", [G4, G4BW], ids=["g4", "g4-bw"])
@@ -153,7 +155,8 @@ def test_bnb_visits_far_fewer_nodes_on_g4():
     _, _, n_reach = bb.solve([10.0], r)
     _, _, n_sat = bb.solve([30.0], np.full(P, 95.0))
     full = (3 ** (P + 1) - 3) // 2
-    assert n_reach < full / 20 and n_sat == 1       # saturated: the bound is attained at the root
+    assert n_reach < full / 20
+    assert n_sat == 1
 
 
 @pytest.mark.parametrize("keep", ["hold", "zero-input"])
@@ -182,19 +185,29 @@ def test_reach_bounds_never_exceed_the_true_minimum(keep):
 def test_predictors_expose_what_the_search_reads():
     # the ModePredictor members, read-only: the search and the controller use nothing else
     lin = PredictiveOnOff(G4, 4).predictor
-    assert isinstance(lin, LinearPredictor) and lin.affine and lin.bounded and lin.nx == 1
+    assert isinstance(lin, LinearPredictor)
+    assert lin.affine
+    assert lin.bounded
+    assert lin.nx == 1
     p, q = lin.first_order_maps
     np.testing.assert_array_equal(p, lin.F[:, 0, 0])
     np.testing.assert_array_equal(q, lin.g[:, 0])
-    assert p[0] == 1.0 and q[0] == 0.0                  # Keep = hold: l' = l
+    assert p[0] == 1.0
+    assert q[0] == 0.0
     for a in (p, q, lin.F, lin.g):
         with pytest.raises(ValueError, match="read-only"):
             a[0] = 0.0
     g3 = PredictiveOnOff(mm.catalog.load("thesis-g3"), 4).predictor
-    assert g3.affine and g3.first_order_maps is None and not g3.bounded
+    assert g3.affine
+    assert g3.first_order_maps is None
+    assert not g3.bounded
     hyb = PredictiveOnOff(G4BW, 4).predictor
-    assert isinstance(hyb, HybridPredictor) and not hyb.affine and hyb.bounded
-    assert hyb.first_order_maps is None and hyb.tables(2) is None and hyb.nx == 2
+    assert isinstance(hyb, HybridPredictor)
+    assert not hyb.affine
+    assert hyb.bounded
+    assert hyb.first_order_maps is None
+    assert hyb.tables(2) is None
+    assert hyb.nx == 2
 
 
 def closed_loop(ctrl, n=600, offset=20.0, amp=15.0):
@@ -264,7 +277,8 @@ def test_relay_thresholds_by_hand():
 def test_valve_modes_table_5_5():
     assert (S.voltage, D.voltage, K.voltage) == (10.0, -10.0, 0.0)
     assert (S.pv1, S.pv2, D.pv1, D.pv2, K.pv1, K.pv2) == (True, False, False, True, False, False)
-    assert ValveMode.coerce("supply") is S and ValveMode.coerce(-10) is D
+    assert ValveMode.coerce("supply") is S
+    assert ValveMode.coerce(-10) is D
     with pytest.raises(ValueError, match="mode"):
         ValveMode.coerce(5.0)
 
@@ -284,7 +298,7 @@ def test_model_plant_keep_hold_and_zero_input():
         mm.ModelPlant(G4, keep="open")
 
 
-@pytest.mark.parametrize("modes, Ts, on, sw", [
+@pytest.mark.parametrize(("modes", "Ts", "on", "sw"), [
     ([], 0.1, 0.0, 0),
     ([S, S, K, D, D, S], 0.1, 0.3, 3),
     ([K, K, K], 0.5, 0.0, 0),
@@ -296,10 +310,11 @@ def test_metrics_by_hand(modes, Ts, on, sw):
 
 
 def test_switches_from_initial_mode():
-    assert switches([S, S], initial=K) == 1 and switches([S, S], initial=S) == 0
+    assert switches([S, S], initial=K) == 1
+    assert switches([S, S], initial=S) == 0
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(horizon=0), "horizon"),
     (dict(horizon=14, method="enumerate"), "horizon"),
     (dict(horizon=17, method="bnb"), "horizon"),
@@ -319,7 +334,7 @@ def test_bad_arguments(kwargs, match):
         PredictiveOnOff(**kw)
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(band=-1.0), "band"), (dict(band=(1.0,)), "band"), (dict(Ts=0.0), "Ts")])
 def test_relay_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -346,11 +361,16 @@ def test_random_measurements_never_break_it(ys, method, hybrid):
         assert isinstance(relay.step(y, 20.0), ValveMode)
         if math.isfinite(y) and abs(y) <= 1e6:
             if c.info.status == "fallback":     # a jump that would drive w past its bound
-                assert hybrid and m is K and "hysteresis" in c.info.extra["fault"]
+                assert hybrid
+                assert m is K
+                assert "hysteresis" in c.info.extra["fault"]
             else:
-                assert c.info.status == "ok" and np.isfinite(c.info.extra["cost"])
+                assert c.info.status == "ok"
+                assert np.isfinite(c.info.extra["cost"])
         else:
-            assert m is K and c.info.fallback and c.info.status == "bad_measurement"
+            assert m is K
+            assert c.info.fallback
+            assert c.info.status == "bad_measurement"
 
 
 def test_step_info_and_reset():
@@ -358,13 +378,16 @@ def test_step_info_and_reset():
     m = c.step(0.0, 30.0)
     assert m is S                                   # far below the reference
     ex = c.info.extra
-    assert ex["mode"] is S and ex["voltage"] == 10.0 and ex["nodes"] >= 1
-    assert len(ex["sequence"]) == 4 and c.info.iterations == ex["nodes"]
+    assert ex["mode"] is S
+    assert ex["voltage"] == 10.0
+    assert ex["nodes"] >= 1
+    assert len(ex["sequence"]) == 4
+    assert c.info.iterations == ex["nodes"]
     c.reset()
     assert c.step(30.0, 30.0) is K                  # at the reference: hold it
 
 
-@pytest.mark.parametrize("theta, na, nb, nk", [
+@pytest.mark.parametrize(("theta", "na", "nb", "nk"), [
     ([1.3, -0.4, 0.3], 2, 1, 1),            # ARX(2,1,1): two past outputs, no past input
     ([1.2, -0.35, 0.25, 0.18], 2, 2, 1),    # ARX(2,2,1): two past outputs, one past input
     ([1.5, -0.74, 0.12, 0.3], 3, 1, 2),     # ARX(3,1,2): three past outputs, delay 2

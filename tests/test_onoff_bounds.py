@@ -26,7 +26,7 @@ BW = mm.catalog.load("thesis-g4-bw")
 
 
 # -- the Bouc-Wen bound (Table 4.1) ------------------------------------------------------------
-@pytest.mark.parametrize("A, beta, gamma, n, want", [
+@pytest.mark.parametrize(("A", "beta", "gamma", "n", "want"), [
     (1.0, 0.004, -0.0002, 1.0, 1.0 / 0.0038),            # Table 4.2: class I, n = 1
     (10.0, 0.085, -0.084, 1.0, 10.0 / 0.001),             # the catalogue's thesis-g4-bw
     (2.0, 0.3, 0.2, 2.0, (2.0 / 0.5) ** 0.5),             # class I, n = 2
@@ -77,7 +77,8 @@ def test_hybrid_w_stays_bounded_on_random_measurements_and_divergence_is_a_fault
                                  and "hysteresis" in ctrl.info.extra.get("fault", "")):
             bad.append((k, m.value, st))
     assert not bad, f"{len(bad)} of {len(ys)} steps 'ok' with a non-finite cost: {bad[:4]}"
-    assert "fallback" in statuses and "ok" in statuses
+    assert "fallback" in statuses
+    assert "ok" in statuses
     W = BW.boucwen.bibo_bound()
     ctrl.reset()
     for y in ys:
@@ -100,12 +101,13 @@ def test_predicted_w_is_bounded_too():
     X = np.array([[1e6 - 95.0, W], [-1e6 - 95.0, -W], [0.0, 0.5 * W], [5e5, -W]])
     for _ in range(12):
         C = pred.children(X)
-        assert np.all(np.isfinite(C)) and np.all(np.abs(C[:, :, -1]) <= W)
+        assert np.all(np.isfinite(C))
+        assert np.all(np.abs(C[:, :, -1]) <= W)
         X = C[:, 1, :]
 
 
 # -- item 3: costs finite by construction, the incumbent always a valid sequence ----------------
-@pytest.mark.parametrize("model, P, method", [
+@pytest.mark.parametrize(("model", "P", "method"), [
     (G4, 4, "enumerate"), (G4, 8, "bnb"), (G4, 12, "auto"), (G3, 5, "bnb"), (G3, 4, "enumerate"),
     (BW, 4, "enumerate"), (BW, 4, "bnb"),
 ])
@@ -118,8 +120,10 @@ def test_extreme_admissible_inputs_give_finite_costs(model, P, method):
         assert ctrl.info.status in ("ok", "fallback")
         if ctrl.info.status == "ok":
             costs.append(ctrl.info.extra["cost"])
-    assert costs and np.all(np.isfinite(costs)), costs
-    assert math.isfinite(ctrl.cost_bound) and max(costs) <= ctrl.cost_bound < 1e300
+    assert costs, costs
+    assert np.all(np.isfinite(costs)), costs
+    assert math.isfinite(ctrl.cost_bound)
+    assert max(costs) <= ctrl.cost_bound < 1e300
 
 
 # the overflow of the costs is what the test provokes (and the search must survive)
@@ -185,5 +189,6 @@ def test_one_overshoot_of_the_w_bound_is_clipped_three_in_a_row_are_a_fault():
         assert abs(ctrl.state[-1]) <= W
     assert steps[0][0] == "ok"                       # the first overshoot is clipped
     faults = [f for st, f in steps if st == "fallback"]
-    assert faults and all(f"{W_PERSIST} samples in a row" in f or "samples in a row" in f
-                          for f in faults)           # held at the bound: a fault
+    assert faults
+    assert all(f"{W_PERSIST} samples in a row" in f or "samples in a row" in f
+                          for f in faults)

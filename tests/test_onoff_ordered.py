@@ -81,7 +81,8 @@ def test_affine_rows_is_one_rounded_operation_at_a_time():
                 t = float(X[n, 0]) * float(M[0, k])
                 for i in range(1, nx):
                     t = t + float(X[n, i]) * float(M[i, k])
-                assert bare[n, k] == t and got[n, k] == t + float(c[k])
+                assert bare[n, k] == t
+                assert got[n, k] == t + float(c[k])
     # the products rounded before the add: a fused multiply-add keeps the low bits of a * a
     a = 1.0 + 2.0 ** -30
     assert affine_rows(np.array([[a, 1.0]]), np.array([[a], [-(a * a)]]), np.zeros(1))[0, 0] == 0.0

@@ -173,7 +173,7 @@ def test_sequence_cost_equals_reference(structure, hybrid, keep):
         assert J == pytest.approx(costs.min(), rel=COST_RTOL, abs=COST_RTOL)
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(keep="open"), "keep"),
     (dict(modes=[ValveMode.SUPPLY, "open"]), "mode"),
 ])

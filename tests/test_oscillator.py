@@ -301,7 +301,7 @@ def test_parameter_vector_round_trip(true_model):
     assert OscillatorParameters.from_vector(p) == true_model.parameters
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(m_L=0.0), r"m_L .*\[kg\]"),
     (dict(m_L=-2.0), r"m_L"),
     (dict(c_L=-1.0), r"c_L .*\[0, inf\] \[N s/m\]"),
@@ -317,7 +317,7 @@ def test_bad_parameters_raise(kwargs, match):
         OscillatorParameters(**kwargs)
 
 
-@pytest.mark.parametrize("call, match", [
+@pytest.mark.parametrize(("call", "match"), [
     (lambda m: m.simulate(np.zeros(10), fs_data=0.0), r"fs_data .*\[Hz\]"),
     (lambda m: m.simulate(np.zeros(10), upsample=0), r"upsample"),
     (lambda m: m.simulate(np.zeros(10), interp="cubic"), r"interp must be one of"),
@@ -334,7 +334,7 @@ def test_bad_calls_raise(true_model, call, match):
         call(true_model)
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(Ts=0.0), r"Ts .*\[s\]"),
     (dict(smooth_eps=(1e-3,)), r"smooth_eps must be a pair"),
     (dict(smooth_eps=(1e-3, -1.0)), r"eps_z.*\[N\]"),

@@ -80,7 +80,8 @@ def test_wheel_in_fresh_venv_loads_catalogue(wheel, tmp_path):
     )
     res = _run([str(py), "-c", code], cwd=tmp_path)  # outside the source tree
     n, dc, folder = res.stdout.split()
-    assert int(n) >= 10 and dc == "8.29"
+    assert int(n) >= 10
+    assert dc == "8.29"
     assert Path(folder).resolve().is_relative_to(env_dir.resolve())
     cli = env_dir / "bin" / "mpc-muscle"
     res = _run([str(cli), "models"], cwd=tmp_path)
@@ -91,4 +92,5 @@ def test_wheel_in_fresh_venv_loads_catalogue(wheel, tmp_path):
     table = json.loads(res.stdout)
     assert {"0", "3.5"} <= set(next(iter(table.values())))  # load [kg] as keys
     assert all("mean_abs_error" in m for loads in table.values() for m in loads.values())
-    assert list((tmp_path / "cmp").glob("*.png")) and list((tmp_path / "cmp").glob("*.pdf"))
+    assert list((tmp_path / "cmp").glob("*.png"))
+    assert list((tmp_path / "cmp").glob("*.pdf"))

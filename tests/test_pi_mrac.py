@@ -31,7 +31,8 @@ def test_pi_by_hand_and_saturation():
     assert u1 == pytest.approx(0.65 * 2 + 12.12 * 0.01 * 2)
     u2 = c.step(11.0, 12.0)                     # e = 1 mm
     assert u2 == pytest.approx(0.65 * 1 + 12.12 * 0.01 * 3)
-    assert c.step(0.0, 1000.0) == 10.0 and c.step(0.0, -1000.0) == -10.0
+    assert c.step(0.0, 1000.0) == 10.0
+    assert c.step(0.0, -1000.0) == -10.0
 
 
 def test_pi_anti_windup_limits_overshoot():
@@ -84,7 +85,7 @@ def test_mrac_a_rule_avoids_zero_gain():
         assert abs(c.theta[2]) >= 5e-3
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(lam=1.0), "lam"), (dict(lam=2.5), "lam"), (dict(eps=0.0), "eps"),
     (dict(ref_pole=1.0), "ref_pole"), (dict(u_min=1.0, u_max=0.0), "u_min"),
 ])
@@ -93,7 +94,7 @@ def test_mrac_bad_input(kwargs, match):
         MRAC(mm.catalog.load("thesis-g3", y_op=0.0), **kwargs)
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(kp=-1.0, ki=1.0, Ts=0.01), "kp"), (dict(kp=1.0, ki=np.nan, Ts=0.01), "ki"),
     (dict(kp=1.0, ki=1.0, Ts=0.0), "Ts"), (dict(kp=1.0, ki=1.0, Ts=0.01, anti_windup="x"),
                                             "anti_windup"),
@@ -116,4 +117,5 @@ def test_random_measurements_never_break_bounds(make):
     ys[rng.random(10_000) < 0.02] = -np.inf
     for y in ys:
         u = c.step(y, rng.uniform(-50, 150))
-        assert np.isfinite(u) and -10.0 <= u <= 10.0
+        assert np.isfinite(u)
+        assert -10.0 <= u <= 10.0

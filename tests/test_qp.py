@@ -35,7 +35,7 @@ def quadprog_x(pr: QPProblem) -> np.ndarray:
                               solver="quadprog")
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(P=np.ones((2, 3)), q=[0, 0], A=np.eye(2), l=[0, 0], u=[1, 1]), "square"),
     (dict(P=[[1.0, 2.0], [0.0, 1.0]], q=[0, 0], A=np.eye(2), l=[0, 0], u=[1, 1]), "symmetric"),
     (dict(P=np.eye(2), q=[0, 0, 0], A=np.eye(2), l=[0, 0], u=[1, 1]), "q must have 2"),
@@ -74,8 +74,10 @@ def test_osqp_backend_matches_quadprog_and_updates_in_place():
                              u=rng.uniform(0.1, 2, 4))
         be.update(q=pr.q, l=pr.l, u=pr.u)
         sol = be.solve()
-        assert sol.status is QPStatus.SOLVED and sol.ok
-        assert sol.iterations > 0 and sol.solve_time > 0
+        assert sol.status is QPStatus.SOLVED
+        assert sol.ok
+        assert sol.iterations > 0
+        assert sol.solve_time > 0
         np.testing.assert_allclose(sol.x, quadprog_x(pr), atol=TOL_OSQP)
     # a model change: new P and A values, same pattern, no new setup
     pr2 = random_qp(rng)
@@ -165,7 +167,8 @@ def test_box_cache_is_bounded_and_least_recently_used_goes_first():
         box.region(key)
         assert box.cache_bytes <= 6 * one + 2 * one       # budget (laws of a few sizes)
     assert (0,) * 8 in box._cache                          # the free law is never evicted
-    assert keys[-1] in box._cache and keys[0] not in box._cache
+    assert keys[-1] in box._cache
+    assert keys[0] not in box._cache
     box.region(keys[-3])                                    # a use refreshes a law ...
     for key in keys[:3]:
         box.region(key)                                     # ... so newer ones go first
@@ -196,7 +199,8 @@ def test_long_horizon_random_levels_stay_within_32_mb_and_exact():
             v, _, flag, _ = daqp.solve(box.P, box.F @ ctrl.last_parameters, np.zeros((0, H)), box.hi,
                                        box.lo, np.zeros(H, dtype=np.int32), primal_tol=1e-12,
                                        dual_tol=1e-12)
-            assert flag == 1 and abs(min(max(v[0], -10.0), 10.0) - u) <= 1e-9
+            assert flag == 1
+            assert abs(min(max(v[0], -10.0), 10.0) - u) <= 1e-9
         y = plant.step(u).displacement
     assert went_uncached
     # steady operation (a constant reachable reference: cached active sets again) brings
@@ -217,7 +221,9 @@ def test_certified_solver_completes_an_unfinished_osqp_solve_exactly():
         ref = quadprog_x(pr)
         cs = CertifiedSolver(pr, "osqp", max_iter=2, check_termination=1)
         res = cs.solve()
-        assert res.ok and res.exact and res.primary.status is QPStatus.MAX_ITER_REACHED
+        assert res.ok
+        assert res.exact
+        assert res.primary.status is QPStatus.MAX_ITER_REACHED
         np.testing.assert_allclose(res.solution.x, ref, atol=1e-8)
         n_exact += cs.exact_completions
     assert n_exact == 20

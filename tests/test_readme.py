@@ -49,4 +49,5 @@ def test_ci_runs_exactly_the_readme_test_command():
     assert len(test_cmd) == 1
     ci = (REPO / ".ci" / "run").read_text().splitlines()
     assert test_cmd[0].strip() in [ln.strip() for ln in ci]
-    assert "ruff check" in test_cmd[0] and "mypy mpc_muscle" in test_cmd[0]
+    assert "ruff check" in test_cmd[0]
+    assert "mypy mpc_muscle" in test_cmd[0]

@@ -78,7 +78,9 @@ def test_schedule_absolute_deadlines_simulated():
     k = np.arange(len(wakes))
     # deadline k = t0 + k Ts exactly (no accumulation of per-period rounding)
     np.testing.assert_allclose(np.array(wakes) - t0, k * 0.01, rtol=0, atol=1e-9)
-    assert run.k.size == 5000 and run.overruns == 0 and run.skipped == 0
+    assert run.k.size == 5000
+    assert run.overruns == 0
+    assert run.skipped == 0
     np.testing.assert_array_equal(run.lateness, 0.0)
 
 
@@ -145,7 +147,8 @@ def test_wall_clock_no_drift_and_deadline_stats_match_the_observed_times():
     np.testing.assert_array_equal(run.k, np.arange(n))
     np.testing.assert_allclose(run.deadline, run.k * Ts)
     assert np.all(run.lateness >= 0.0)
-    assert np.all(np.isfinite(run.command)) and np.all(np.abs(run.command) <= 10.0)
+    assert np.all(np.isfinite(run.command))
+    assert np.all(np.abs(run.command) <= 10.0)
     ex = np.array([s != "skipped" for s in run.state])
     k = run.k[ex]
     m = k.size
@@ -160,10 +163,12 @@ def test_wall_clock_no_drift_and_deadline_stats_match_the_observed_times():
     j = np.round((target - t0) / Ts)
     np.testing.assert_allclose(target - t0, j * Ts, rtol=0, atol=EPS)
     assert np.all(woke >= target - EPS)
-    assert np.all(j <= k) and np.all(j[1:] > k[:-1])   # j < k only for a period after a skip
+    assert np.all(j <= k)
+    assert np.all(j[1:] > k[:-1])
     dl = t0 + k * Ts
     wake = dl + run.lateness[ex]                       # the loop's own wake time
-    assert np.all(woke - EPS <= wake) and np.all(wake <= reads + EPS)
+    assert np.all(woke - EPS <= wake)
+    assert np.all(wake <= reads + EPS)
     # each period's write came before its write deadline (budget 1: the period), or the loop
     # called it an overrun
     over = np.array([r == "overrun" for r in run.reason])[ex]
@@ -179,7 +184,8 @@ def test_wall_clock_no_drift_and_deadline_stats_match_the_observed_times():
     lo_fin, hi_fin = lo_late.copy(), hi_late.copy()
     lo_fin[ex], hi_fin[ex] = act - dl, done_by - dl
     d = run.deadline_stats()
-    assert d["steps"] == m and d["skipped"] == run.skipped == n - m
+    assert d["steps"] == m
+    assert d["skipped"] == run.skipped == n - m
     assert d["overruns"] >= int(np.count_nonzero([r == "overrun" for r in run.reason]))
     for key, f, lo, hi in [("lateness_max", np.max, lo_late, hi_late),
                            ("lateness_mean", np.mean, lo_late, hi_late),
@@ -199,7 +205,7 @@ def test_wall_clock_no_drift_and_deadline_stats_match_the_observed_times():
     assert 0.0 <= d["jitter_std"] <= d["jitter_max"]
 
 
-@pytest.mark.parametrize("bad, reason", [
+@pytest.mark.parametrize(("bad", "reason"), [
     (math.nan, "nonfinite"), (math.inf, "nonfinite"), (-math.inf, "nonfinite"),
     ("none", "missing"), (1e4, "out_of_range"), (-1e4, "out_of_range"),
 ])
@@ -207,13 +213,15 @@ def test_measurement_fault_safe_state_same_period(bad, reason):
     loop, io, _ = _sim_loop({50: bad})
     run = loop.run(100)
     i = int(np.flatnonzero(run.k == 50)[0])
-    assert run.state[i] == "fault" and run.reason[i] == reason
+    assert run.state[i] == "fault"
+    assert run.reason[i] == reason
     assert (50, "safe", None) in io.actions
     assert not any(j == 50 and a == "write" for j, a, _ in io.actions)
     assert [f.kind for f in run.faults] == [reason]
     assert run.faults[0].safe_after == 0
     # the plant applied 0 V over period 50
-    assert io.io.plant.state is not None and run.command[i] == 0.0
+    assert io.io.plant.state is not None
+    assert run.command[i] == 0.0
 
 
 def test_recovery_after_n_good_samples_resets_controller():
@@ -268,18 +276,23 @@ class _Boom(mm.PI):
 def test_controller_exception_hold_last_and_retry():
     loop, io, _ = _sim_loop(ctrl=_Boom({20}, kp=0.65, ki=12.12, Ts=0.01))
     run = loop.run(40)
-    assert run.reason[19] == "controller_exception" and run.state[19] == "fault"
+    assert run.reason[19] == "controller_exception"
+    assert run.state[19] == "fault"
     # retry: reset and call again in the same period; the second call works
     loop, io, _ = _sim_loop(ctrl=_Boom({20}, kp=0.65, ki=12.12, Ts=0.01), on_fault="retry")
     run = loop.run(40)
-    assert run.state[19] == "retried" and run.faults[0].retried
-    assert (19, "safe", None) in io.actions and (19, "write") in [a[:2] for a in io.actions]
+    assert run.state[19] == "retried"
+    assert run.faults[0].retried
+    assert (19, "safe", None) in io.actions
+    assert (19, "write") in [a[:2] for a in io.actions]
 
 
 def test_stop_policy_ends_in_safe_state():
     loop, io, _ = _sim_loop({30: math.nan}, on_fault="stop")
     run = loop.run(100)
-    assert run.stopped and run.stop_reason == "nonfinite" and run.k[-1] == 30
+    assert run.stopped
+    assert run.stop_reason == "nonfinite"
+    assert run.k[-1] == 30
     assert io.actions[-1][1] == "safe"
 
 
@@ -293,7 +306,8 @@ def test_solver_failure_forces_safe_state():
     run = RealtimeLoop(io, ctrl, Rectangle(low=40.0, high=140.0, period=5.0),
                        clock=clock).run(150)
     fb = [f for f in run.faults if f.kind == "solver_fallback"]
-    assert fb and all(f.safe_after == 0 for f in fb)
+    assert fb
+    assert all(f.safe_after == 0 for f in fb)
     for f in fb:
         assert (f.k, "safe", None) in io.actions
         assert not any(j == f.k and a == "write" for j, a, _ in io.actions)
@@ -318,7 +332,9 @@ def test_overrun_watchdog_simulated():
     run = RealtimeLoop(io, _Slow(clock, {10}, kp=0.65, ki=12.12, Ts=0.01), 90.0,
                        clock=clock).run(40)
     ov = [f for f in run.faults if f.kind == "overrun"]
-    assert len(ov) == 1 and ov[0].k == 9 and ov[0].safe_after == 1
+    assert len(ov) == 1
+    assert ov[0].k == 9
+    assert ov[0].safe_after == 1
     # the watchdog commanded the safe state at the end of period 9 (= start of 10)
     assert (10, "safe", None) in io.actions
     assert not any(j == 10 and a == "write" for j, a, _ in io.actions)
@@ -344,7 +360,8 @@ def test_overrun_watchdog_wall_clock():
     finally:
         clock.close()
     ov = [f for f in run.faults if f.kind == "overrun"]
-    assert Hang.hung_in is not None and any(f.k == Hang.hung_in for f in ov)
+    assert Hang.hung_in is not None
+    assert any(f.k == Hang.hung_in for f in ov)
     assert io.safe_writes >= 1
 
 
@@ -354,11 +371,13 @@ def test_rigio_zero_order_hold_and_late_write():
     io = RigIO(rig, clock)
     io.start(0.0)
     m0 = io.read()
-    assert m0.t == 0.0 and io.period == 0
+    assert m0.t == 0.0
+    assert io.period == 0
     io.write(5.0)
     clock.advance(0.25)  # 2.5 periods pass
     m = io.read()
-    assert io.period == 2 and m.t == pytest.approx(0.2)
+    assert io.period == 2
+    assert m.t == pytest.approx(0.2)
     io.safe_state()
     assert io.command == 0.0
     assert RigIO(mm.VirtualRig(valves="onoff"), clock).safe_command is mm.ValveMode.KEEP
@@ -378,7 +397,8 @@ def test_log_is_line_flushed(tmp_path):
     # before step k the start record and k step records are already on disk
     assert lines_during == list(range(1, 21))
     recs = [json.loads(s) for s in path.read_text().splitlines()]
-    assert recs[0]["type"] == "start" and recs[-1]["type"] == "summary"
+    assert recs[0]["type"] == "start"
+    assert recs[-1]["type"] == "summary"
     assert [r["k"] for r in recs[1:-1]] == list(range(20))
 
 
@@ -389,5 +409,6 @@ def test_onoff_controller_safe_state_is_keep():
                             ctrl=mm.PredictiveOnOff(nominal("thesis-g4"), horizon=4,
                                                     method="bnb"))
     run = loop.run(40)
-    assert run.reason[20] == "nonfinite" and run.mode[20] == "KEEP"
+    assert run.reason[20] == "nonfinite"
+    assert run.mode[20] == "KEEP"
     assert io.io.command is mm.ValveMode.KEEP or io.actions[-1][1] == "safe"

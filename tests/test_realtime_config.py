@@ -27,7 +27,7 @@ def _io(Ts=0.01):
     return RigIO(mm.VirtualRig(Ts=Ts, seed=4), clock), clock
 
 
-@pytest.mark.parametrize("kw, param, words", [
+@pytest.mark.parametrize(("kw", "param", "words"), [
     ({"Ts": 0.0}, "Ts", "[s]"),
     ({"Ts": math.nan}, "Ts", "[s]"),
     ({"budget": 0.0}, "budget", "0"),
@@ -52,7 +52,7 @@ def test_config_refuses_each_bad_field_naming_it_and_its_unit(kw, param, words):
     assert words in str(err.value)
 
 
-@pytest.mark.parametrize("kw, param", [
+@pytest.mark.parametrize(("kw", "param"), [
     ({"on_fault": "ignore"}, "on_fault"), ({"recover_after": 0}, "recover_after"),
     ({"recover_after": 2.5}, "recover_after"),
 ])
@@ -70,8 +70,10 @@ def test_config_is_frozen_and_resolves_auto_once():
         cfg.budget = 0.5
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.policy.on_fault = "stop"
-    assert FaultPolicy("retry").retries and FaultPolicy("stop").stops
-    assert not FaultPolicy().retries and not FaultPolicy().stops
+    assert FaultPolicy("retry").retries
+    assert FaultPolicy("stop").stops
+    assert not FaultPolicy().retries
+    assert not FaultPolicy().stops
 
 
 def test_resolve_takes_the_defaults_from_device_and_controller():
@@ -106,7 +108,8 @@ def test_loop_from_a_config_equals_the_loop_from_keywords():
     np.testing.assert_array_equal(a.command, b.command)
     np.testing.assert_array_equal(a.measured, b.measured)
     assert a.config == b.config
-    assert a.config["on_fault"] == "retry" and a.config["budget"] == 0.8
+    assert a.config["on_fault"] == "retry"
+    assert a.config["budget"] == 0.8
 
 
 def test_config_and_keywords_together_are_refused():
@@ -121,7 +124,8 @@ def test_config_and_keywords_together_are_refused():
 def test_the_devices_clocks_and_controllers_satisfy_their_protocols():
     io, clock = _io()
     assert isinstance(io, IODevice)
-    assert isinstance(clock, Clock) and isinstance(MonotonicClock(), Clock)
+    assert isinstance(clock, Clock)
+    assert isinstance(MonotonicClock(), Clock)
     for ctrl in (mm.PI(kp=1.0, ki=1.0, Ts=0.01), mm.RelayOnOff(band=1.0)):
         assert isinstance(ctrl, LoopController)
     assert not isinstance(object(), LoopController)

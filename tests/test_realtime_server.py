@@ -62,14 +62,16 @@ def test_a_stopped_server_never_feeds_the_loop_old_samples(hold):
         run = loop.run(800)
         th.join()
         report = remote.report()
-    assert isinstance(report, dict) and isinstance(server.final_report, dict), report
+    assert isinstance(report, dict), report
+    assert isinstance(server.final_report, dict), report
     executed = [i for i, s in enumerate(run.state) if s != "skipped"]
     assert len(executed) == len(io.reads)
     old = []
     for i, (_, m) in zip(executed, io.reads):
         if run.state[i] != "run":
             continue
-        assert m is not None and run.measured[i] == m.displacement    # the read it used
+        assert m is not None
+        assert run.measured[i] == m.displacement
         js = round(m.t / Ts)                        # the sample's period on the plant
         if js < run.k[i]:
             old.append((int(run.k[i]), int(run.k[i]) - js))
@@ -81,7 +83,8 @@ def test_a_stopped_server_never_feeds_the_loop_old_samples(hold):
     unsafe = [int(k) for k, s, why in zip(run.k, run.state, run.reason)
               if (s == "recover" or why in ("stale", "read_error")) and k < len(applied)]
     driven = [(k, run.state[k], run.reason[k], applied[k]) for k in unsafe if applied[k] != 0.0]
-    assert len(unsafe) >= 3 and not driven, driven
+    assert len(unsafe) >= 3, driven
+    assert not driven, driven
     # under control again after the stop (a loaded machine may add overruns later)
     assert any(k > 400 + round(hold / Ts) for _, k in run.recoveries), run.recoveries
     before = _tracking(run, reference, 3.0, 4.0)        # the PI has converged by 3 s
@@ -114,8 +117,10 @@ def test_late_writes_are_dropped_and_late_replies_discarded():
         k = math.floor((time.perf_counter() - io.sample_time_origin) / 0.02)
         assert k - 1 <= round(m.t / 0.02) <= k    # this period's sample, not the late reply
         rep = io.report()
-    assert io.late_replies == 1 and io.stale_reads == 1
-    assert rep["late_writes"] == 1 and rep["writes"] == 0
+    assert io.late_replies == 1
+    assert io.stale_reads == 1
+    assert rep["late_writes"] == 1
+    assert rep["writes"] == 0
     assert all(c == 0.0 for c in rep["applied"])
     assert server.final_report["late_writes"] == 1
 
@@ -176,7 +181,8 @@ def _loop_process(tmp_path, thread="main"):
     holder = int(proc.stdout.readline()) if thread == "fork" else None
     t = time.perf_counter()
     while not (log.exists() and len(_lines(log)) > 50):      # half a second under control
-        assert time.perf_counter() - t < 60 and proc.poll() is None, proc.stderr.read()
+        assert time.perf_counter() - t < 60, proc.stderr.read()
+        assert proc.poll() is None, proc.stderr.read()
         time.sleep(0.05)
     return proc, pid, log, record, holder
 
@@ -210,7 +216,8 @@ def test_the_server_exits_when_the_loop_process_is_killed(tmp_path, thread):
     assert _gone(pid), "the rig server outlived its parent"
     assert dt < 1.0
     end = _lines(record)[-1]
-    assert end["type"] == "end" and end["command"] == 0.0, end     # valves closed, record closed
+    assert end["type"] == "end", end
+    assert end["command"] == 0.0, end
     # whichever the server sees first (the kernel closes the dead process's files before it
     # signals); with the pipe held open only getppid remains
     parent = f"parent {proc.pid} exited"
@@ -231,11 +238,15 @@ def test_sigterm_of_the_loop_process_is_handled_like_ctrl_c(tmp_path):
     dt = _time_to_exit(pid)
     print(f"loop's process ended {t_loop * 1e3:.0f} ms after SIGTERM, server gone "
           f"{dt * 1e3:.1f} ms after that")
-    assert _gone(pid) and dt < 1.0
+    assert _gone(pid)
+    assert dt < 1.0
     lines = _lines(log)
     assert lines[-1]["type"] == "summary", lines[-1]
-    assert lines[-1]["stopped"] and lines[-1]["stop_reason"] == "SIGTERM"
+    assert lines[-1]["stopped"]
+    assert lines[-1]["stop_reason"] == "SIGTERM"
     end = _lines(record)[-1]
-    assert end["type"] == "end" and end["reason"] == "stopped by the loop", end
-    assert end["held"] == 0.0 and end["command"] == 0.0     # the loop commanded the safe state
+    assert end["type"] == "end", end
+    assert end["reason"] == "stopped by the loop", end
+    assert end["held"] == 0.0
+    assert end["command"] == 0.0
     assert "KeyboardInterrupt" in stderr or proc.returncode != 0

@@ -23,32 +23,42 @@ def test_record_a_prbs_with_a_load_and_identify_from_the_file(tmp_path, capsys):
     u = mm.ident.prbs(400, 10, (-10.0, 10.0), seed=1)
     run = mm.record(rig, u, seed=3)
     np.testing.assert_array_equal(run.command, u)
-    assert np.all(np.isnan(run.reference)) and run.status[0] == "open-loop"
+    assert np.all(np.isnan(run.reference))
+    assert run.status[0] == "open-loop"
     csv_p, json_p = run.save(tmp_path / "prbs")
     text = csv_p.read_text()
     assert text.startswith("# load_kg = 3.5\n# Ts = 0.1\n")
     json_p.unlink()                          # a plain CSV: the header alone carries the load
     log = mm.ident.read_log(csv_p)
-    assert log.meta["load_kg"] == 3.5 and log.Ts == 0.1
+    assert log.meta["load_kg"] == 3.5
+    assert log.Ts == 0.1
     assert main(["identify", str(csv_p), "--out", str(tmp_path), "--name", "g", "-q"]) == 0
     assert "load 3.5 kg" in capsys.readouterr().out
     assert _toml_load(tmp_path / "g.toml") == 3.5
 
 
+# the CLI prints a warning as one stderr line (cli.runs.reported_warnings): this one is let
+# through to it, not raised, and the line is asserted
+@pytest.mark.filterwarnings("always:log .* records load_kg = 3.5; --load-kg 1 kg:UserWarning")
 def test_cli_record_then_identify_carries_the_load(tmp_path, capsys):
     assert main(["record", "--prbs", "--load-kg", "3.5", "--duration", "30", "--bit-time",
                  "0.5", "--out", str(tmp_path), "--name", "rec"]) == 0
     out = capsys.readouterr().out
-    assert "load 3.5 kg" in out and "mpc-muscle identify" in out
+    assert "load 3.5 kg" in out
+    assert "mpc-muscle identify" in out
     assert main(["identify", str(tmp_path / "rec.csv"), "--out", str(tmp_path), "-q"]) == 0
     assert _toml_load(tmp_path / "identified.toml") == 3.5
     # --load-kg overrides the log's own, with a warning naming both
     assert main(["identify", str(tmp_path / "rec.csv"), "--out", str(tmp_path), "--name",
                  "o", "--load-kg", "1.0", "-q"]) == 0
-    assert "records load_kg = 3.5" in capsys.readouterr().err
+    assert (f"mpc-muscle: warning: UserWarning: log '{tmp_path / 'rec.csv'}' records load_kg = "
+            "3.5; --load-kg 1 kg is used\n") in capsys.readouterr().err
     assert _toml_load(tmp_path / "o.toml") == 1.0
 
 
+# the CLI prints a warning as one stderr line (cli.runs.reported_warnings): this one is let
+# through to it, not raised, and the line is asserted
+@pytest.mark.filterwarnings("always:log .* records no load:UserWarning")
 def test_identify_a_log_without_a_load_says_0_kg_is_assumed(tmp_path, capsys):
     u = mm.ident.prbs(300, 5, seed=2)
     run = mm.record(mm.VirtualRig(seed=1), u)
@@ -57,7 +67,8 @@ def test_identify_a_log_without_a_load_says_0_kg_is_assumed(tmp_path, capsys):
                                       zip(run.t, run.command, run.measured, strict=True)]
     log.write_text("\n".join(lines) + "\n")
     assert main(["identify", str(log), "--out", str(tmp_path), "-q"]) == 0
-    assert "records no load: 0 kg assumed" in capsys.readouterr().err
+    assert (f"mpc-muscle: warning: UserWarning: log '{log}' records no load: 0 kg assumed (give "
+            "--load-kg, or a '# load_kg = ...' line in its header)\n") in capsys.readouterr().err
     assert _toml_load(tmp_path / "identified.toml") == 0.0
 
 
@@ -69,4 +80,5 @@ def test_record_checks_its_inputs():
         mm.record(rig, [0.0, 1.0], Ts=0.01)
     run = mm.record(mm.VirtualRig(valves="onoff"), [mm.ValveMode.SUPPLY] * 5 +
                     [mm.ValveMode.KEEP] * 5)
-    assert run.mode[:5] == ["SUPPLY"] * 5 and run.mode[5:] == ["KEEP"] * 5
+    assert run.mode[:5] == ["SUPPLY"] * 5
+    assert run.mode[5:] == ["KEEP"] * 5

@@ -10,7 +10,7 @@ from mpc_muscle import references as refs
 from mpc_muscle.sweep import build
 
 
-@pytest.mark.parametrize("kind, params", [
+@pytest.mark.parametrize(("kind", "params"), [
     ("sine", dict(offset=95.0, amplitude=25.0, frequency=0.2)),
     ("rectangle", dict(low=70.0, high=120.0, period=5.0)),
     ("step", dict(final=80.0, t_step=1.0, initial=20.0)),
@@ -23,7 +23,7 @@ def test_make_reference_builds_each_kind(kind, params):
     assert np.all(np.isfinite(r(np.linspace(0.0, 10.0, 11))))
 
 
-@pytest.mark.parametrize("kind, params, match", [
+@pytest.mark.parametrize(("kind", "params", "match"), [
     ("triangle", {}, "reference kind must be one of"),
     ("sine", dict(amplitude=25.0, wobble=1.0), "sine"),
     ("csv", {}, "needs a 'path'"),
@@ -41,6 +41,7 @@ def test_cli_sweep_and_experiments_share_the_thesis_reference():
         r_cli = refs.shaped_reference("sine", refs.thesis_offset(load), refs.THESIS_AMPLITUDE,
                                       refs.THESIS_FREQUENCY)
         assert r_sweep == r_cli == mm.experiments.thesis_sine(load)
-    assert refs.thesis_offset(0.0) == 95.0 and refs.thesis_offset(7.0) == 75.0
+    assert refs.thesis_offset(0.0) == 95.0
+    assert refs.thesis_offset(7.0) == 75.0
     with pytest.raises(ValueError, match="reference must be one of"):
         refs.shaped_reference("prbs", 95.0, 25.0, 0.2)

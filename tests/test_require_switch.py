@@ -34,7 +34,8 @@ def test_a_compiler_test_fails_naming_cc_when_required(tmp_path):
     res = _pytest([CC_TEST], REPO, empty, require="cc")
     out = res.stdout + res.stderr
     assert res.returncode == 1, out
-    assert "1 error" in out and "MPC_MUSCLE_REQUIRE requires 'cc'" in out, out
+    assert "1 error" in out, out
+    assert "MPC_MUSCLE_REQUIRE requires 'cc'" in out, out
     assert "no C compiler" in out                               # the skip's own reason
 
 
@@ -55,7 +56,7 @@ def test_unrelated():
 '''
 
 
-@pytest.mark.parametrize("require, failed, skipped", [
+@pytest.mark.parametrize(("require", "failed", "skipped"), [
     (" chromium , ", ["test_browser"], ["arm-none-eabi-gcc not on PATH"]),
     ("cc,chromium,arm", ["test_browser", "test_arm"], []),
 ])
@@ -84,5 +85,6 @@ def test_an_unknown_tool_is_a_usage_error_naming_the_known_ones(tmp_path):
     res = _pytest(["test_tools.py"], tmp_path, tmp_path / "bin", require="cc,chrome")
     out = res.stdout + res.stderr
     assert res.returncode == 4, out                        # pytest's usage error
-    assert "unknown tool(s) chrome" in out and "known: cc, chromium, arm" in out
+    assert "unknown tool(s) chrome" in out
+    assert "known: cc, chromium, arm" in out
     assert set(TOOL_SKIP_WORDS) == {"cc", "chromium", "arm"}

@@ -77,7 +77,8 @@ def test_more_load_less_contraction_at_every_pressure():
     c0, c5, c10 = (_static_curve(m) for m in (0.0, 5.0, 10.0))
     assert np.all(c5 < c0 - 1.0), (c0, c5)
     assert np.all(c10 < c5 - 1.0), (c5, c10)
-    assert np.all(np.diff(c0) > 0) and np.all(np.diff(c10) > 0)  # more pressure, more contraction
+    assert np.all(np.diff(c0) > 0)
+    assert np.all(np.diff(c10) > 0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -163,7 +164,8 @@ def test_displacement_volume_single_valued(staircase_run):
     assert np.max(ss[levels.size // 2:][::-1] - ss[:levels.size // 2 + 1]) > 5 * np.max(
         np.abs(gap))
     # both branches are represented over most of the volume range (else the gap says nothing)
-    assert lu.size > 0.2 * l.size and ld.size > 0.2 * l.size
+    assert lu.size > 0.2 * l.size
+    assert ld.size > 0.2 * l.size
     assert grid[-1] - grid[0] > 0.5 * (V.max() - V.min())
 
 
@@ -230,7 +232,9 @@ def test_keep_holds_the_volume():
     for _ in range(30):
         rig.step(ValveMode.KEEP)
     s = rig.state
-    assert s.net_inflow == s0.net_inflow and s.pv1 == 0.0 and s.pv2 == 0.0
+    assert s.net_inflow == s0.net_inflow
+    assert s.pv1 == 0.0
+    assert s.pv2 == 0.0
     assert abs(s.displacement - s0.displacement) < 1.0  # only the hose compliance gives
 
 
@@ -258,7 +262,8 @@ def test_1e5_random_commands_stay_finite():
         lo, hi = min(lo, rig.true_displacement), max(hi, rig.true_displacement)
     assert _all_finite(m, rig.state)
     p = rig.params
-    assert p.l_min - 5 < lo and hi < p.l_max + 5  # inside the end stops
+    assert p.l_min - 5 < lo
+    assert hi < p.l_max + 5
 
 
 def test_onoff_random_modes_stay_finite_and_obey_the_valves_and_the_water_balance():
@@ -279,17 +284,21 @@ def test_onoff_random_modes_stay_finite_and_obey_the_valves_and_the_water_balanc
         d_in, d_out = s.inflow - prev.inflow, s.outflow - prev.outflow
         if mode == last:   # settled valves move water only their own way (SPEC section 8)
             if mode is ValveMode.SUPPLY:
-                assert d_out == 0.0 and d_in >= 0.0, (d_in, d_out)
+                assert d_out == 0.0, (d_in, d_out)
+                assert d_in >= 0.0, (d_in, d_out)
             elif mode is ValveMode.DISCHARGE:
-                assert d_in == 0.0 and d_out >= 0.0, (d_in, d_out)
+                assert d_in == 0.0, (d_in, d_out)
+                assert d_out >= 0.0, (d_in, d_out)
             else:
-                assert d_in == 0.0 and d_out == 0.0, (d_in, d_out)
+                assert d_in == 0.0, (d_in, d_out)
+                assert d_out == 0.0, (d_in, d_out)
             moved[mode] += d_in + d_out
         # the muscle's gauge pressure stays between the drain's (0) and the supply's
         assert 0.0 <= s.pressure <= p_supply, s.pressure
         last, prev = mode, s
     assert _all_finite(m, rig.state)
-    assert moved[ValveMode.SUPPLY] > 0.0 and moved[ValveMode.DISCHARGE] > 0.0
+    assert moved[ValveMode.SUPPLY] > 0.0
+    assert moved[ValveMode.DISCHARGE] > 0.0
     # water balance: what went through the valves is stored in the muscle, V(L) by the muscle
     # module (Eq. 4.12, not the rig's own state), and in the hose compliance C p
     s = rig.state
@@ -304,7 +313,8 @@ def test_onoff_random_modes_stay_finite_and_obey_the_valves_and_the_water_balanc
     for _ in range(100):
         rig.step(ValveMode.SUPPLY)
     s = rig.state
-    assert abs(s.pressure - p_supply) < 1e-6 and abs(s.velocity) < 1e-6   # [MPa], [mm/s]
+    assert abs(s.pressure - p_supply) < 1e-6
+    assert abs(s.velocity) < 1e-6
 
 
 def _run(seed: int, n: int = 400):
@@ -317,7 +327,8 @@ def test_same_seed_gives_identical_runs():
     a, sa = _run(1)
     b, sb = _run(1)
     c, sc = _run(2)
-    assert a == b and sa == sb
+    assert a == b
+    assert sa == sb
     assert a != c  # another noise realisation ...
     assert sa == sc  # ... of the same deterministic physics
 
@@ -328,10 +339,11 @@ def test_reset_repeats_the_run():
     rig.reset()
     assert [rig.step(8.0) for _ in range(50)] == first
     m0 = rig.reset(seed=9)
-    assert m0.t == 0.0 and rig.seed == 9
+    assert m0.t == 0.0
+    assert rig.seed == 9
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(load_kg=-1.0), r"load_kg .*\[kg\]"),
     (dict(load_kg=math.nan), r"load_kg"),
     (dict(supply_pressure=0.0), r"supply_pressure .*\(0, 1\] \[MPa\]"),
@@ -350,7 +362,7 @@ def test_bad_parameters_raise(kwargs, match):
         VirtualRig(**kwargs)
 
 
-@pytest.mark.parametrize("change, match", [
+@pytest.mark.parametrize(("change", "match"), [
     (dict(moving_mass=-0.1), r"moving_mass .*\[kg\]"),
     (dict(compliance=0.0), r"compliance .*\[mL/MPa\]"),
     (dict(k_contract=-1.0), r"k_contract .*\[N/mm\]"),
@@ -363,7 +375,7 @@ def test_bad_rig_parameters_raise(change, match):
         replace(RigParameters.load(), **change)
 
 
-@pytest.mark.parametrize("valves, command", [("proportional", math.nan),
+@pytest.mark.parametrize(("valves", "command"), [("proportional", math.nan),
                                              ("proportional", "open"), ("onoff", "half"),
                                              ("onoff", math.inf)])
 def test_bad_commands_raise(valves, command):
@@ -391,7 +403,8 @@ def test_flowmeters_one_direction_and_pulse_quantised():
     # FM1 sees nothing once PV1 has closed (its orifice in series with the supply line passes
     # flow down to small openings: seated after ~0.2 s) and its 0.2 s gate has emptied
     assert all(m.flow_in == 0.0 for m in m_empty[45:])
-    assert max(m.flow_in for m in m_fill) > 1.0 and max(m.flow_out for m in m_empty) > 1.0
+    assert max(m.flow_in for m in m_fill) > 1.0
+    assert max(m.flow_out for m in m_empty) > 1.0
     vin = np.array([m.volume_in for m in m_fill])
     pulses = vin / 1.12  # Table 6.3: 1.12 mL/pulse
     assert np.allclose(pulses, np.round(pulses), atol=1e-9)
@@ -405,7 +418,8 @@ def test_pulse_flowmeter_misses_flow_below_minimum():
     slow = 0.4 / 60.0 * 1e6 * 0.1  # 0.4 L/min for 0.1 s [mm^3]
     for _ in range(100):
         q, v = fm.update(slow, nz)
-    assert q == 0.0 and v == 0.0  # thesis 6.4.2: < 0.5 L/min not measured
+    assert q == 0.0
+    assert v == 0.0
     fast = 3.0 / 60.0 * 1e6 * 0.1
     for _ in range(20):
         q, v = fm.update(fast, nz)
@@ -438,7 +452,8 @@ def test_potentiometer_and_pressure_sensor_noise_and_resolution():
     assert 0.5 * rig.params.pot_noise < np.std(l) < 2.0 * rig.params.pot_noise
     assert abs(np.mean(l) - rig.state.displacement) < 0.02
     p = np.array([x.pressure for x in m])
-    assert abs(np.mean(p) - rig.state.pressure) < 2e-4 and np.std(p) > 0
+    assert abs(np.mean(p) - rig.state.pressure) < 2e-4
+    assert np.std(p) > 0
 
 
 def test_flex_sensor_follows_diameter_and_drifts():
@@ -463,7 +478,8 @@ def test_isometric_load_cell():
         rig = VirtualRig(isometric_length=L, Ts=0.1, seed=2)
         m = [rig.step(10.0) for _ in range(30)]
         s = rig.state
-        assert s.displacement == L0 - L and s.velocity == 0.0
+        assert s.displacement == L0 - L
+        assert s.velocity == 0.0
         assert abs(s.pressure - 0.27) < 1e-3
         assert m[-1].force == pytest.approx(s.force, abs=2.0)
         forces.append(s.force)
@@ -512,7 +528,8 @@ def test_hot_loop_area_matches_muscle_module(load, t_k):
     for _ in range(300):
         rig.step(0.2)
     s = rig.state
-    assert abs(s.velocity) < 1e-9 and 0.0 < s.displacement < P.l_max
+    assert abs(s.velocity) < 1e-9
+    assert 0.0 < s.displacement < P.l_max
     S = -float(muscle.thick_wall_dvolume_dlength(s.length, rig.geometry))
     held = load * muscle.G + P.wire_tension + P.k_contract * s.displacement
     assert s.pressure * S == pytest.approx(held, rel=1e-10)
@@ -525,18 +542,23 @@ def test_model_plant_and_virtual_rig_share_the_step_interface():
     plants = [ModelPlant(mm.catalog.load("thesis-g3")), VirtualRig(Ts=0.1)]
     for plant in plants:
         m0 = plant.reset(seed=1)
-        assert isinstance(m0, Measurement) and m0.t == 0.0
+        assert isinstance(m0, Measurement)
+        assert m0.t == 0.0
         m = plant.step(5.0)
-        assert isinstance(m, Measurement) and m.t == pytest.approx(plant.Ts)
+        assert isinstance(m, Measurement)
+        assert m.t == pytest.approx(plant.Ts)
         assert plant.step(ValveMode.KEEP).t == pytest.approx(2 * plant.Ts)
-        assert math.isfinite(plant.state.displacement) and math.isfinite(plant.state.t)
+        assert math.isfinite(plant.state.displacement)
+        assert math.isfinite(plant.state.t)
         assert plant.measure().t == pytest.approx(2 * plant.Ts)
 
 
 def test_rig_parameters_file_is_not_a_catalogue_model():
     assert "virtual-rig" not in mm.catalog.names()
     P = RigParameters.load()
-    assert P.L0 == 540.0 and P.fm1_pulse == 1.12 and P.fd_tau == 0.5
+    assert P.L0 == 540.0
+    assert P.fm1_pulse == 1.12
+    assert P.fd_tau == 0.5
 
 
 # ---------------------------------------------------------------------------------------------
@@ -564,7 +586,9 @@ def test_rig_parameters_save_is_exact_after_replace_and_overrides_notes(tmp_path
     note = 'calibrated: 0.3 +- 0.01 (1 sigma, "log A"), \\ tab\t done'
     path = P.save(tmp_path / "sub" / "cal.toml", notes={"k_contract": note})
     Q = RigParameters.load(path)
-    assert Q == P and Q.k_contract == 0.1 + 0.2 and Q.friction_f1 == 1 / 3
+    assert Q == P
+    assert Q.k_contract == 0.1 + 0.2
+    assert Q.friction_f1 == 1 / 3
     doc = tomllib.loads(path.read_text())
     assert doc["mechanics"]["k_contract"]["note"] == note
     assert doc["mechanics"]["damping"]["note"] == \
@@ -572,7 +596,7 @@ def test_rig_parameters_save_is_exact_after_replace_and_overrides_notes(tmp_path
             "mechanics"]["damping"]["note"]
 
 
-@pytest.mark.parametrize("notes, match", [({"k_nope": "x"}, "unknown rig parameters"),
+@pytest.mark.parametrize(("notes", "match"), [({"k_nope": "x"}, "unknown rig parameters"),
                                           ({"k_contract": 1.0}, "must be a str")])
 def test_rig_parameters_save_rejects_bad_notes(tmp_path, notes, match):
     with pytest.raises(ValueError, match=match):

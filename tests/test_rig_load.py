@@ -124,7 +124,8 @@ def _free_sway(load: float, Ts: float, params: RigParameters | None = None):
         t.append(s.t)
         y.append(s.load_displacement)
         l.append(s.displacement)
-    assert s.pv1 == 0.0 and s.pv2 == 0.0
+    assert s.pv1 == 0.0
+    assert s.pv2 == 0.0
     return rig, np.array(t), np.array(y), np.array(l)
 
 
@@ -161,7 +162,8 @@ def test_a_rigid_load_would_not_sway():
 def test_load_mode_theory():
     P = _p()
     m35 = load_mode(P, 3.5)
-    assert isinstance(m35, LoadMode) and len(m35.eigenvalues) == 4
+    assert isinstance(m35, LoadMode)
+    assert len(m35.eigenvalues) == 4
     # the muscle end's stiffness: rubber + p dS/dL + S^2 / C at the static point
     _, S = mm.muscle.volume_and_area(P.L0 - m35.displacement, P.geometry)
     dS = 6 * (P.L0 - m35.displacement) / (4 * math.pi * P.n_turns ** 2)  # t_k = 0 (Eq. 4.8)
@@ -180,7 +182,8 @@ def test_load_mode_theory():
     assert m35.frequency == pytest.approx(f_ser, rel=0.02)
     # more load: lower and less damped; pressure held (no trapped water): softer muscle
     m7 = load_mode(P, 7.0)
-    assert m7.frequency < m35.frequency and m7.damping_ratio < m35.damping_ratio
+    assert m7.frequency < m35.frequency
+    assert m7.damping_ratio < m35.damping_ratio
     assert load_mode(P, 3.5, valves_closed=False).frequency < m35.frequency
     # no load: one DOF, the muscle end on its hydraulic spring
     m0 = load_mode(P, 0.0)
@@ -194,12 +197,14 @@ def test_toml_notes_quote_the_derived_figures():
     P = _p()
     for name in ("hanger_stiffness", "hanger_damping"):
         note = doc["load"][name]["note"]
-        assert "assumed" in note and "calibrated" in note
+        assert "assumed" in note
+        assert "calibrated" in note
         for load in (3.5, 7.0):
             f, z = re.search(rf"([\d.]+) Hz, zeta ([\d.]+) at {load:g} kg", note).groups()
             mode = load_mode(P, load)
             assert (f, z) == (f"{mode.frequency:.2f}", f"{mode.damping_ratio:.3f}")
-            assert 1.0 < mode.frequency < 5.0 and 0.03 < mode.damping_ratio < 0.15
+            assert 1.0 < mode.frequency < 5.0
+            assert 0.03 < mode.damping_ratio < 0.15
 
 
 # ---------------------------------------------------------------------------------------------
@@ -230,11 +235,13 @@ def test_reset_hangs_the_load_at_rest(load):
     P = rig.params
     assert s.displacement == rest_displacement(P, load * G + P.wire_tension)
     assert s.displacement - s.load_displacement == pytest.approx(load * G / P.hanger_stiffness)
-    assert s.load_velocity == 0.0 and s.hanger_tension == pytest.approx(load * G, rel=1e-12)
+    assert s.load_velocity == 0.0
+    assert s.hanger_tension == pytest.approx(load * G, rel=1e-12)
     for _ in range(200):   # valves closed: nothing moves
         rig.step(0.0)
     s = rig.state
-    assert abs(s.load_velocity) < 1e-9 and abs(s.velocity) < 1e-9
+    assert abs(s.load_velocity) < 1e-9
+    assert abs(s.velocity) < 1e-9
 
 
 def test_set_load_releases_the_load_on_the_hanger():
@@ -297,7 +304,7 @@ def test_gram_loads_and_stiff_hangers_stay_stable():
 # ---------------------------------------------------------------------------------------------
 # validation
 
-@pytest.mark.parametrize("change, match", [
+@pytest.mark.parametrize(("change", "match"), [
     (dict(hanger_stiffness=0.0), r"hanger_stiffness .*\[N/mm\]"),
     (dict(hanger_stiffness=math.inf), r"hanger_stiffness"),
     (dict(hanger_damping=-0.01), r"hanger_damping .*\[N s/mm\]"),
@@ -307,7 +314,7 @@ def test_bad_hanger_parameters_raise(change, match):
         replace(_p(), **change)
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     (dict(load_kg=-1.0), r"load_kg .*\[kg\]"),
     (dict(load_kg=3.5, pressure=-0.1), r"pressure .*\[MPa\]"),
     (dict(load_kg=3.5, pressure=5.0), r"pressure .*\[MPa\]"),   # above any tap supply

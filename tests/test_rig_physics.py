@@ -81,7 +81,8 @@ def test_without_numba_the_interpreted_kernel_runs_after_one_warning():
     res = subprocess.run([sys.executable, "-c", "import sys; sys.modules['numba'] = None\n"
                           "import mpc_muscle as mm; mm.VirtualRig(physics='compiled')"],
                          capture_output=True, text=True, cwd=repo, timeout=120)
-    assert res.returncode != 0 and "physics='compiled' needs numba" in res.stderr
+    assert res.returncode != 0
+    assert "physics='compiled' needs numba" in res.stderr
 
 
 @needs_numba

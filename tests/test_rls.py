@@ -95,7 +95,8 @@ def test_standard_rls_equals_batch_every_sample(g3_data, theta0_prior):
     ref, F = batch_growing(phi, y, theta0_prior, ZETA * np.eye(3))
     assert rel_err(est, ref).max() < EXACT_RTOL
     np.testing.assert_allclose(rls.P, np.linalg.inv(F[-1]), rtol=1e-9, atol=0)
-    assert rls.k == len(y) and rls.last_update_ok
+    assert rls.k == len(y)
+    assert rls.last_update_ok
 
 
 def test_standard_rls_matrix_P0_equals_batch(g3_data):
@@ -166,7 +167,7 @@ def exact_window_solution(phi, y, theta0, zeta, L, k):
     return np.array([float(M[i][n] / M[i][i]) for i in range(n)])
 
 
-@pytest.mark.parametrize("bit_period, noise", [(30, 0.01), (50, 0.003)])
+@pytest.mark.parametrize(("bit_period", "noise"), [(30, 0.01), (50, 0.003)])
 def test_window_rls_equals_exact_reference_when_ill_conditioned(bit_period, noise):
     # right-answers issue, item 4: the information-matrix solve was 4.2e-9 relative from a
     # 40-digit batch reference at cond(F) = 7e6 (1.2e-8 here at 1.7e8); the QR form holds
@@ -266,7 +267,8 @@ def test_nonfinite_sample_rejected_without_state_change(g3_data, kwargs):
         out = rls.update(bad_phi, bad_y)
         assert not rls.last_update_ok
         assert rls.rejected == i
-        assert rls.info.status == "rejected_nonfinite" and not rls.info.ok
+        assert rls.info.status == "rejected_nonfinite"
+        assert not rls.info.ok
         assert rls.k == k
         np.testing.assert_array_equal(out, theta)
         np.testing.assert_array_equal(rls.theta, theta)
@@ -274,7 +276,8 @@ def test_nonfinite_sample_rejected_without_state_change(g3_data, kwargs):
     # later samples behave as if the bad ones had never arrived (also inside the window)
     np.testing.assert_allclose(run(rls, phi[30:], y[30:]), run(clean, phi[30:], y[30:]),
                                rtol=1e-12, atol=0)
-    assert rls.last_update_ok and rls.info.status == "ok"
+    assert rls.last_update_ok
+    assert rls.info.status == "ok"
 
 
 @pytest.mark.parametrize("kwargs", [{}, {"forgetting": 0.97}, {"window": 10}],
@@ -300,7 +303,8 @@ def test_projection_keeps_sign_and_min_magnitude():
         assert theta[2] >= 1e-3
         np.testing.assert_array_equal(theta, rls.theta)
     assert rls.theta_unprojected[2] < -0.1          # the estimator itself saw the sign change
-    assert rls.theta[2] == 1e-3 and rls.info.projected
+    assert rls.theta[2] == 1e-3
+    assert rls.info.projected
     np.testing.assert_array_equal(rls.theta[:2], rls.theta_unprojected[:2])
     assert rls.predict(phi[-1]) == pytest.approx(phi[-1] @ rls.theta)
 
@@ -310,8 +314,11 @@ def test_projection_negative_sign_and_callable():
               projection=lambda th: np.clip(th, -1.0, 1.0))
     rls.update([1.0, 1.0], 100.0)                    # pushes both parameters far positive
     th = rls.theta
-    assert th[1] == -0.05 and th[0] == 1.0 and rls.info.projected
-    assert rls.theta_unprojected[0] > 1.0 and rls.theta_unprojected[1] > 0.0
+    assert th[1] == -0.05
+    assert th[0] == 1.0
+    assert rls.info.projected
+    assert rls.theta_unprojected[0] > 1.0
+    assert rls.theta_unprojected[1] > 0.0
 
 
 def test_projection_inactive_reports_not_projected(g3_data):
@@ -343,7 +350,8 @@ def test_trace_bound_reset_restores_P0():
         assert np.trace(rls.P) <= 5.0
     assert "trace_reset" in statuses
     i = statuses.index("trace_reset")
-    assert i > 0 and rls.info.trace_events >= 1
+    assert i > 0
+    assert rls.info.trace_events >= 1
     # the reset restores P0 itself (and keeps theta)
     rls2 = RLS(np.zeros(2), P0=2.0, forgetting=0.5, max_trace=5.0, on_trace="reset")
     for _ in range(i + 1):
@@ -357,7 +365,8 @@ def test_trace_bound_can_be_disabled():
     rls = RLS(np.zeros(3), P0=1.0, forgetting=0.9, max_trace=math.inf)
     for _ in range(100):
         rls.update([1.0, 0.0, 0.0], 1.0)
-    assert np.trace(rls.P) > 1e4 and rls.info.trace_events == 0
+    assert np.trace(rls.P) > 1e4
+    assert rls.info.trace_events == 0
 
 
 def test_covariance_blow_up_without_bound_is_detected_and_reset(recwarn):
@@ -368,9 +377,12 @@ def test_covariance_blow_up_without_bound_is_detected_and_reset(recwarn):
     for k in range(10_000):
         theta = rls.update([1.0, 0.0, 0.0], 1.0)
         statuses.add(rls.info.status)
-        assert np.all(np.isfinite(rls.P)) and rls.last_update_ok, k
-    assert "covariance_reset" in statuses and "rejected_nonfinite" not in statuses
-    assert rls.info.trace_events >= 2 and rls.rejected == 0
+        assert np.all(np.isfinite(rls.P)), k
+        assert rls.last_update_ok, k
+    assert "covariance_reset" in statuses
+    assert "rejected_nonfinite" not in statuses
+    assert rls.info.trace_events >= 2
+    assert rls.rejected == 0
     assert theta[0] == pytest.approx(1.0, abs=1e-9)       # the excited direction converged
     assert not [w for w in recwarn.list if issubclass(w.category, RuntimeWarning)]
 
@@ -382,7 +394,9 @@ def test_reset_and_copy(g3_data):
     for kwargs in ({}, {"window": 30}):
         rls = RLS(THETA_G3, P0=ZETA, **kwargs)
         info0 = rls.info
-        assert isinstance(info0, RLSInfo) and info0.status == "initial" and not info0.ok
+        assert isinstance(info0, RLSInfo)
+        assert info0.status == "initial"
+        assert not info0.ok
         assert math.isnan(info0.error)
         run(rls, phi[:50], y[:50])
         twin = rls.copy()
@@ -392,7 +406,8 @@ def test_reset_and_copy(g3_data):
         rls.reset()
         np.testing.assert_array_equal(rls.theta, THETA_G3)
         np.testing.assert_array_equal(rls.P, ZETA * np.eye(3))
-        assert rls.k == 0 and rls.rejected == 0
+        assert rls.k == 0
+        assert rls.rejected == 0
         np.testing.assert_array_equal(run(rls, phi, y), run(RLS(THETA_G3, **kwargs), phi, y))
         rls.reset(theta0=np.ones(3))
         np.testing.assert_array_equal(rls.theta, np.ones(3))
@@ -404,8 +419,11 @@ def test_returned_arrays_are_copies():
     out[:] = 99.0
     rls.theta[:] = 99.0
     rls.P[:] = 99.0
-    assert not np.any(rls.theta == 99.0) and not np.any(rls.P == 99.0)
-    assert rls.n_params == 2 and rls.forgetting == 1.0 and rls.window is None
+    assert not np.any(rls.theta == 99.0)
+    assert not np.any(rls.P == 99.0)
+    assert rls.n_params == 2
+    assert rls.forgetting == 1.0
+    assert rls.window is None
     assert rls.last_error == pytest.approx(1.0)
 
 
@@ -460,7 +478,8 @@ def test_property_safeguards(data, lam, min_abs):
         P = rls.P
         assert np.array_equal(P, P.T)
         assert np.trace(P) <= rls.max_trace * (1 + 1e-12)
-        assert np.all(np.isfinite(th)) and np.all(np.isfinite(P))
+        assert np.all(np.isfinite(th))
+        assert np.all(np.isfinite(P))
 
 
 # -- error paths --------------------------------------------------------------------------------
@@ -518,7 +537,8 @@ def test_update_errors(phi, y, match):
     rls = RLS(np.zeros(3))
     with pytest.raises(ValueError, match=match):
         rls.update(phi, y)
-    assert rls.k == 0 and rls.rejected == 0
+    assert rls.k == 0
+    assert rls.rejected == 0
 
 
 def test_reset_and_projection_errors():

@@ -209,7 +209,8 @@ def test_a_crash_between_commit_and_rename_loads_the_new_run(tmp_path, runs, mon
     with pytest.raises(KeyboardInterrupt):
         b.save(path)
     monkeypatch.setattr(_io.os, "replace", real)
-    assert committed and _state(path) == "b"
+    assert committed
+    assert _state(path) == "b"
     for src in (path, str(path) + ".csv", str(path) + ".json"):
         np.testing.assert_array_equal(read_log(src).channels["displacement"], b.measured)
     a.save(path)

@@ -58,7 +58,9 @@ def test_absurd_measurements_give_safe_commands(name):
         u = ctrl.step(y, 60.0)
         if isinstance(u, ValveMode):
             continue
-        assert isinstance(u, float) and math.isfinite(u) and lo <= u <= hi, (y, u)
+        assert isinstance(u, float), (y, u)
+        assert math.isfinite(u), (y, u)
+        assert lo <= u <= hi, (y, u)
     assert math.isfinite(float(getattr(ctrl.step(52.0, 60.0), "voltage", 0.0)))
 
 
@@ -105,7 +107,8 @@ def test_process_stall_is_an_overrun_for_every_period_and_the_device_goes_safe()
     io = RigIO(mm.VirtualRig(Ts=Ts), clock)
     run = RealtimeLoop(io, _Full(Ts=Ts), 90.0, clock=clock, saturation_timeout=None).run(60)
     slept = [i for i, s in enumerate(run.state) if s == "skipped"]
-    assert len(slept) >= 14 and run.skipped == len(slept)
+    assert len(slept) >= 14
+    assert run.skipped == len(slept)
     assert run.overruns >= len(slept)
     assert run.deadline_stats()["lateness_max"] >= 0.13 > 0.01     # the true lateness, > Ts
     kinds = {f.k: f.kind for f in run.faults}
@@ -115,7 +118,8 @@ def test_process_stall_is_an_overrun_for_every_period_and_the_device_goes_safe()
     assert all(io.applied[j] == 0.0 for j in stalled), [io.applied[j] for j in stalled]
     assert io.expired_periods >= 1
     # and the loop went safe and recovered afterwards
-    assert run.recoveries and run.state[-1] == "run"
+    assert run.recoveries
+    assert run.state[-1] == "run"
 
 
 class _GilHog(_Full):
@@ -158,8 +162,9 @@ def test_gil_holding_controller_cannot_keep_the_valves_open_on_a_device_with_a_d
     # every period the loop did not command in time ran safe in the plant (no 10 V there)
     late = [k for k, s in zip(run.k.tolist(), run.state) if s in ("skipped",) or
             (s == "fault" and run.reason[run.k.tolist().index(k)] == "overrun")]
-    assert late and all(applied[k] == 0.0 for k in late if k < len(applied)), \
-        [(k, applied[k]) for k in late if k < len(applied)]
+    driven = [(k, applied[k]) for k in late if k < len(applied)]
+    assert late, driven
+    assert all(u == 0.0 for _, u in driven), driven
     assert run.deadline_stats()["lateness_max"] > Ts or run.skipped >= 1
 
 
@@ -172,7 +177,8 @@ def test_rig_server_closes_the_valves_at_its_own_deadline():
         time.sleep(0.2)
         rep = io.report()
     applied = rep["applied"]
-    assert applied[0] == 10.0 and len(applied) >= 8
+    assert applied[0] == 10.0
+    assert len(applied) >= 8
     assert all(c == 0.0 for c in applied[1:])
     assert rep["expired_periods"] == len(applied) - 1          # every silent period
 
@@ -209,10 +215,12 @@ def test_every_exception_is_a_fault_with_the_safe_state_and_a_summary(tmp_path, 
     kind = {"reference": "reference_error", "write": "write_error", "read": "read_error"}[where]
     assert kind in run.fault_counts()
     lines = [json.loads(x) for x in log.read_text().splitlines()]
-    assert lines[-1]["type"] == "summary" and lines[-1]["faults"].get(kind, 0) >= 1
+    assert lines[-1]["type"] == "summary"
+    assert lines[-1]["faults"].get(kind, 0) >= 1
     assert run.k.size == 60                            # the run went on
     f = next(f for f in run.faults if f.kind == kind)
-    assert f.safe_after == 0 and run.command[list(run.k).index(f.k)] == 0.0
+    assert f.safe_after == 0
+    assert run.command[list(run.k).index(f.k)] == 0.0
 
 
 def test_summary_written_even_when_the_loop_itself_breaks(tmp_path):
@@ -285,7 +293,8 @@ def test_device_calls_are_never_concurrent():
                            budget=0.5).run(20)
     finally:
         clock.close()
-    assert run.overruns >= 5 and io.overlaps == 0
+    assert run.overruns >= 5
+    assert io.overlaps == 0
 
 
 def test_frozen_sensor_with_fresh_time_stamps_is_detected_by_default():
@@ -325,7 +334,8 @@ def test_frozen_sensor_with_fresh_time_stamps_is_detected_by_default():
     ctrl = mm.MPC(nominal("thesis-g3"), Hp=5, Hu=5, solver="active-set")
     run = RealtimeLoop(io, ctrl, mm.references.Sine(95.0, 25.0, 0.2), clock=clock).run(200)
     stuck = [f for f in run.faults if f.kind == "stuck"]
-    assert stuck and stuck[0].k <= 40 + 10                    # within 1 s at Ts = 0.1 s
+    assert stuck
+    assert stuck[0].k <= 40 + 10
     driven = np.abs(run.command[run.k > 40]) > 0.3
     assert driven.sum() <= 10, driven.sum()                   # not 122 of 160
 
@@ -456,7 +466,8 @@ def test_loop_reports_a_saturated_command_while_the_error_grows():
         sat = [f for f in run.faults if f.kind == "saturated"]
         assert sat, run.fault_counts()
         first_sat = int(np.argmax(run.command >= 10.0))
-        assert sat[0].k <= first_sat + round(timeout / 0.1) + 1 and sat[0].safe_after == 0
+        assert sat[0].k <= first_sat + round(timeout / 0.1) + 1
+        assert sat[0].safe_after == 0
         assert "grew" in sat[0].detail
     with pytest.raises(ValueError, match="saturation_timeout"):
         RealtimeLoop(io, Reversed(kp=1.0, ki=0.0, Ts=0.1), 30.0, clock=clock,
@@ -521,7 +532,8 @@ def test_run_save_keeps_dots_in_names_and_honours_the_umask(tmp_path):
     a, b = _two_runs()
     p1, _ = a.save(tmp_path / "trial.1")
     p2, _ = b.save(tmp_path / "trial.2")
-    assert p1.name == "trial.1.csv" and p2.name == "trial.2.csv"
+    assert p1.name == "trial.1.csv"
+    assert p2.name == "trial.2.csv"
     from mpc_muscle.sim import Run
     assert Run.load(tmp_path / "trial.1").t.size == a.t.size
     assert Run.load(tmp_path / "trial.2.json").t.size == b.t.size
@@ -539,7 +551,9 @@ def test_stop_policy_also_stops_on_a_stall():
     io = RigIO(mm.VirtualRig(Ts=0.01), clock)
     run = RealtimeLoop(io, _Full(Ts=0.01), 90.0, clock=clock, on_fault="stop",
                        saturation_timeout=None).run(60)
-    assert run.stopped and run.stop_reason == "overrun" and run.state[-1] == "skipped"
+    assert run.stopped
+    assert run.stop_reason == "overrun"
+    assert run.state[-1] == "skipped"
     assert io.command == 0.0
 
 
@@ -556,8 +570,11 @@ def test_a_write_that_returns_after_the_deadline_is_an_overrun():
     run = RealtimeLoop(io, mm.PI(kp=0.65, ki=12.12, Ts=0.01), 90.0, clock=clock,
                        saturation_timeout=None).run(20)
     f5 = [f for f in run.faults if f.k == 5]
-    assert f5 and f5[0].kind == "overrun" and "write returned" in f5[0].detail
-    assert run.state[5] == "fault" and run.command[5] == 0.0
+    assert f5
+    assert f5[0].kind == "overrun"
+    assert "write returned" in f5[0].detail
+    assert run.state[5] == "fault"
+    assert run.command[5] == 0.0
 
 
 def test_a_broken_log_is_a_log_error_and_stops_the_stop_policy():
@@ -578,7 +595,8 @@ def test_a_broken_log_is_a_log_error_and_stops_the_stop_policy():
         io = RigIO(mm.VirtualRig(Ts=0.01), clock)
         run = RealtimeLoop(io, mm.PI(kp=0.65, ki=12.12, Ts=0.01), 90.0, clock=clock,
                            log=Full(), on_fault=policy).run(30)
-        assert "log_error" in run.fault_counts() and "write_error" not in run.fault_counts()
+        assert "log_error" in run.fault_counts()
+        assert "write_error" not in run.fault_counts()
         assert run.stopped == stops
 
 
@@ -637,8 +655,10 @@ def test_a_full_disk_under_the_log_is_a_fault_and_the_record_is_returned(tmp_pat
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     res = json.loads(out.stdout)
-    assert res["periods"] == 200 and res["state"] == "run"         # the record, all of it
+    assert res["periods"] == 200
+    assert res["state"] == "run"
     assert res["faults"] == {"log_error": 1}                        # one fault, no exception
-    assert "File too large" in res["log_error"] and res["lost"] > 150
+    assert "File too large" in res["log_error"]
+    assert res["lost"] > 150
     assert res["command"] == 0.0                                    # and the valves closed
     assert log.stat().st_size <= 4096

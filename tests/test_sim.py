@@ -41,7 +41,8 @@ def test_metrics_by_hand():
     assert set(m) >= {"mean_abs_error", "max_abs_error", "rms_error", "supply_time", "switches",
                       "step_time_median", "step_time_p99"}
     m2 = hand_run().metrics(skip=0.25)                     # samples 3, 4 only
-    assert m2["mean_abs_error"] == pytest.approx(2.0) and m2["switches"] == 1
+    assert m2["mean_abs_error"] == pytest.approx(2.0)
+    assert m2["switches"] == 1
     with pytest.raises(ValueError, match="skip"):
         hand_run().metrics(skip=10.0)
 
@@ -53,10 +54,12 @@ def test_csv_json_round_trip(tmp_path):
     back = Run.load(csv_p)
     for name in ("t", "reference", "measured", "true", "command", "step_time", "iterations"):
         np.testing.assert_array_equal(getattr(back, name), getattr(run, name))
-    assert back.mode == run.mode and back.status == run.status
+    assert back.mode == run.mode
+    assert back.status == run.status
     np.testing.assert_array_equal(back.theta, run.theta)
     meta = json.loads(json_p.read_text())
-    assert meta["config"]["seed"] is None and meta["config"]["Ts"] == 0.1
+    assert meta["config"]["seed"] is None
+    assert meta["config"]["Ts"] == 0.1
     assert meta["config"]["versions"]["numpy"] == np.__version__
     assert meta["config"]["controller"]["type"] == "AdaptiveMPC"
     assert meta["metrics"] == pytest.approx(run.metrics())
@@ -98,7 +101,8 @@ def test_simulate_semantics_and_preview():
 
     spy = Spy()
     run = mm.simulate(mm.ModelPlant(g3), spy, Step(final=5.0, t_step=0.2), 0.5)
-    assert len(spy.calls) == 5 and run.t.size == 5
+    assert len(spy.calls) == 5
+    assert run.t.size == 5
     # at k the controller sees r(k+1) .. r(k+3): step at t = 0.2 s = k 2
     np.testing.assert_array_equal(spy.calls[0][1], [0.0, 5.0, 5.0])
     np.testing.assert_array_equal(spy.calls[1][1], [5.0, 5.0, 5.0])
@@ -189,8 +193,11 @@ def test_run_repr_is_a_one_line_summary_and_equality_is_unchanged():
                     "status ok 5)")
     run.config.update(configuration="MPC", controller={"type": "MPC"}, duration=0.5)
     run.status = ["solved", "fast_path", "solved", "solved", "fast_path"]
-    assert repr(run).startswith("Run(MPC [MPC], ") and "status solved 3 / fast_path 2" in repr(run)
-    assert Run.__dataclass_params__.eq and run == run and dataclasses.replace(run) == run
+    assert repr(run).startswith("Run(MPC [MPC], ")
+    assert "status solved 3 / fast_path 2" in repr(run)
+    assert Run.__dataclass_params__.eq
+    assert run == run
+    assert dataclasses.replace(run) == run
 
 
 def test_startup_skip_and_versions():

@@ -60,7 +60,7 @@ def test_grid_kind_axis_starts_its_section_afresh_and_scalars_are_one_value_axes
     assert all(c["seed"] == 3 for c in cfgs)
 
 
-@pytest.mark.parametrize("axes, match", [
+@pytest.mark.parametrize(("axes", "match"), [
     ({"Hpp": [4]}, "unknown sweep axis 'Hpp'"),
     ({"nosection.x": [1]}, "unknown sweep axis"),
     ({"Hp": []}, "no values"),
@@ -77,7 +77,8 @@ def test_normalize_fills_thesis_defaults():
                                  "Hu": None, "Q": 1.0, "R": 0.1}
     assert cfg["plant"]["Ts"] == 0.1
     pi = sweep.normalize({"controller": {"kind": "PI"}})     # names and kinds alike
-    assert pi["controller"]["name"] == "PI" and pi["plant"]["Ts"] == 0.01
+    assert pi["controller"]["name"] == "PI"
+    assert pi["plant"]["Ts"] == 0.01
     assert sweep.normalize({"controller": {"kind": "pi"}}) == pi
     assert cfg["reference"]["offset"] == 75.0  # SPEC 9: 75 mm under 3.5 kg
     assert sweep.normalize({})["reference"]["offset"] == 95.0
@@ -93,18 +94,24 @@ def test_a_failing_configuration_is_recorded_and_the_sweep_goes_on():
     assert [r["index"] for r in rows] == [0, 1, 2, 3, 4]
     assert [r["status"] for r in rows] == ["ok", "error", "ok", "error", "error"]
     assert rows[1]["error"].startswith("ValueError: Hu must be")
-    assert rows[1]["controller.Hu"] == 5 and "mean_abs_error" not in rows[1]
-    assert "unknown controller" in rows[3]["error"] and "MPC-1pt" in rows[3]["error"]
+    assert rows[1]["controller.Hu"] == 5
+    assert "mean_abs_error" not in rows[1]
+    assert "unknown controller" in rows[3]["error"]
+    assert "MPC-1pt" in rows[3]["error"]
     assert "no-such-model" in rows[4]["error"]
     for r in (rows[0], rows[2]):
-        assert r["error"] is None and math.isfinite(r["mean_abs_error"]) and r["wall_time"] > 0
+        assert r["error"] is None
+        assert math.isfinite(r["mean_abs_error"])
+        assert r["wall_time"] > 0
 
 
 def test_run_one_never_raises_for_bad_input():
     row = run_one({"duraton": 3.0})
-    assert row["status"] == "error" and "unknown configuration keys" in row["error"]
+    assert row["status"] == "error"
+    assert "unknown configuration keys" in row["error"]
     row = run_one({**BASE, "duration": -1.0})
-    assert row["status"] == "error" and "duration" in row["error"]
+    assert row["status"] == "error"
+    assert "duration" in row["error"]
 
 
 def test_results_depend_on_the_seed_only(small_sweep_configs, serial_rows):
@@ -142,13 +149,16 @@ def test_tidy_csv_round_trip(tmp_path):
     rows = run_sweep(cfgs, jobs=1, progress=False, out=out)
     back = read_csv(out)
     cols = list(back[0])
-    assert cols[0] == "index" and cols[-1] == "error" and "status" in cols
+    assert cols[0] == "index"
+    assert cols[-1] == "error"
+    assert "status" in cols
     assert len(back) == 2
     # a column missing from a row comes back blank (None); everything else exactly
     for r, b in zip(rows, back):
         assert b == {c: r.get(c) for c in cols}
     assert back[0]["controller.Q"] == [1.0, 1.0, 1.0, 2.0]
-    assert back[1]["mean_abs_error"] is None and back[1]["status"] == "error"
+    assert back[1]["mean_abs_error"] is None
+    assert back[1]["status"] == "error"
     assert not [p for p in out.parent.iterdir() if p.name != "sweep.csv"]  # no temp file left
     write_csv(out, rows[:1])
     assert len(read_csv(out)) == 1
@@ -157,7 +167,8 @@ def test_tidy_csv_round_trip(tmp_path):
 def test_progress_bar_reports_on_stderr(capsys):
     run_sweep(grid(BASE, Hp=[4, 5]), jobs=1, progress=True)
     err = capsys.readouterr().err
-    assert "2/2" in err and "sweep:" in err            # tqdm: "sweep: 100%|...| 2/2"
+    assert "2/2" in err
+    assert "sweep:" in err
     run_sweep(grid(BASE, Hp=[4]), jobs=1, progress=False)
     assert capsys.readouterr().err == ""
 
@@ -177,7 +188,7 @@ def test_cli_options_run_a_sweep(tmp_path, capsys):
     assert all(r["controller.Hu"] == 1 and r["duration"] == 2.0 for r in back)
 
 
-@pytest.mark.parametrize("spec, match", [
+@pytest.mark.parametrize(("spec", "match"), [
     (["Hp"], "bad --grid item"),
     (["Hp="], "bad --grid item"),
     (["bogus=1"], "unknown sweep axis"),
@@ -198,7 +209,8 @@ def test_parse_grid_values():
 def test_main_gives_one_line_error_for_bad_grid(capsys):
     assert sweep.main(["--grid", "nope=1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "unknown sweep axis 'nope'" in err[0]
+    assert len(err) == 1
+    assert "unknown sweep axis 'nope'" in err[0]
 
 
 # -- safe sweeps (issue "safe loop", item 8) ----------------------------------------------------
@@ -329,7 +341,8 @@ def test_a_bad_grid_value_is_a_usage_error_before_anything_runs(monkeypatch, cap
                   ["reference=csv", "reference.path=/no/such.csv"], ["duration=-1"]):
         assert cli.main(["sweep", "--grid", *grid_, "--jobs", "1", "-q"]) == 2, grid_
         err = capsys.readouterr().err
-        assert err.count("\n") == 1 and "nothing was run" in err, err
+        assert err.count("\n") == 1, err
+        assert "nothing was run" in err, err
     assert seen == []
     assert cli.main(["sweep", "--grid", "Hp=4,x", "R=0.1,1", "-q"]) == 2
     err = capsys.readouterr().err
@@ -344,4 +357,5 @@ def test_sweep_help_says_no_out_writes_no_file(capsys):
         cli.main(["sweep", "--help"])
     out = " ".join(capsys.readouterr().out.split())
     assert "without it no file is written" in out
-    assert "default 1, as compare and simulate" in out and "min(5, duration / 2)" in out
+    assert "default 1, as compare and simulate" in out
+    assert "min(5, duration / 2)" in out

@@ -124,7 +124,8 @@ def test_workers_die_with_a_killed_parent_and_the_sweep_resumes(tmp_path):
             parent.kill()
     assert not out.exists()
     done = read_partial(partial)
-    assert 3 <= len(done) < len(cfgs) and 4 not in [r["index"] for r in done]
+    assert 3 <= len(done) < len(cfgs)
+    assert 4 not in [r["index"] for r in done]
 
     # resume: only the configurations missing from the partial file run; then the CSV. The
     # writer is done (the same file, so the same configuration): #4 runs
@@ -156,7 +157,8 @@ def test_resume_of_a_finished_partial_runs_nothing_and_refuses_another_grid(tmp_
     out.unlink()
     rows = run_sweep(cfgs, jobs=1, progress=False, resume=partial)
     assert _deterministic(rows) == _deterministic(full)
-    assert [r["index"] for r in read_csv(out)] == [0, 1, 2] and not partial.exists()
+    assert [r["index"] for r in read_csv(out)] == [0, 1, 2]
+    assert not partial.exists()
     assert rows[0]["wall_time"] == full[0]["wall_time"]      # kept from the file, not rerun
     assert rows[2]["wall_time"] == full[2]["wall_time"]
     # a partial file of another sweep is refused before anything runs, naming the file
@@ -165,7 +167,8 @@ def test_resume_of_a_finished_partial_runs_nothing_and_refuses_another_grid(tmp_
     other = [dict(BASE, seed=i + 10) for i in range(3)]
     with pytest.raises(ValueError, match=r"s\.csv\.partial\.jsonl.*configuration 0"):
         run_sweep(other, jobs=1, progress=False, resume=partial)
-    assert partial.exists() and not out.exists()
+    assert partial.exists()
+    assert not out.exists()
     with pytest.raises(ValueError, match="no such file"):
         run_sweep(cfgs, jobs=1, progress=False, resume=tmp_path / "nope.partial.jsonl")
 
@@ -183,6 +186,7 @@ def test_cli_resume_writes_the_csv(tmp_path, capsys):
     capsys.readouterr()
     assert cli.main([*argv, "--resume", str(partial)]) == 0
     out = capsys.readouterr().out
-    assert "4 configurations, 0 failed" in out and "1 run, 3 resumed" in out
+    assert "4 configurations, 0 failed" in out
+    assert "1 run, 3 resumed" in out
     assert _deterministic(read_csv(tmp_path / "sweep.csv")) == _deterministic(whole)
     assert not partial.exists()

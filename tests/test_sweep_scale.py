@@ -46,7 +46,8 @@ def test_a_slow_build_is_stopped_by_the_timeout(tmp_path):
     assert code == 1, (code, took, err[-2000:])
     assert took < 60
     (row,) = read_csv(tmp_path / "sweep.csv")
-    assert row["status"] == "error" and row["error"].startswith("timeout"), row
+    assert row["status"] == "error", row
+    assert row["error"].startswith("timeout"), row
     assert row["controller.Hp"] == 3000
 
 
@@ -133,4 +134,6 @@ def test_run_sweep_reads_the_configurations_as_it_runs_them(tmp_path):
     assert [r["index"] for r in read_partial(partial)] == [0, 1, 2]
     assert not out.exists()
     msg = str(info.value)
-    assert "3 of 1000000 configurations done" in msg and "--resume" in msg and str(partial) in msg
+    assert "3 of 1000000 configurations done" in msg
+    assert "--resume" in msg
+    assert str(partial) in msg

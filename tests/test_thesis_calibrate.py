@@ -82,11 +82,13 @@ def test_b_the_tension_report_finds_a_planted_conflict():
     assert c[("g4 fast", "g4 fast too")] > 0.9
     assert {(a, b) for a, b, _ in ten.conflicts()} == {("g4 fast", "g4 slow"),
                                                        ("g4 slow", "g4 fast too")}
-    assert ten.jacobian.shape == (3, 2) and ten.evaluations == 4
+    assert ten.jacobian.shape == (3, 2)
+    assert ten.evaluations == 4
     # "g4 slow" is outside x1.5 (1.8 / 3); the open On/Off path speeds it up, so it wants
     # onoff_area down, and "g4 fast" pays for that
     out = {o.target: o for o in ten.outside()}
-    assert out["g4 slow"].parameter == "onoff_area" and out["g4 slow"].direction == "down"
+    assert out["g4 slow"].parameter == "onoff_area"
+    assert out["g4 slow"].direction == "down"
     assert out["g4 slow"].held_by in ("g4 fast", "g4 fast too")
 
 
@@ -98,7 +100,8 @@ def test_the_default_targets_state_the_rows_claims():
         claim = mm.thesis.row(t.row).effective_claim
         inside, outside = (t.goal * 1.01, t.goal / 1.01) if t.hinge == "above" else \
             (t.goal / 1.01, t.goal * 1.01)
-        assert claim.holds(inside) and not claim.holds(outside), t.row
+        assert claim.holds(inside), t.row
+        assert not claim.holds(outside), t.row
         assert t.error(inside) < 1.0 < t.error(outside)
 
 
@@ -114,7 +117,7 @@ def test_the_residual_rule():
     assert residual(1e9, 1.0) == CAP
 
 
-@pytest.mark.parametrize("kwargs, match", [
+@pytest.mark.parametrize(("kwargs", "match"), [
     ({"parameters": ("supply_aera",)}, r"unknown rig parameter 'supply_aera'.*supply_area"),
     ({"parameters": (Free("damping", 1.0, 2.0),)},
      r"parameters\['damping'\]: the prior value 0.8 is outside the bounds 1 .. 2"),
@@ -166,4 +169,5 @@ def test_the_command_calibrates_the_shipped_rig(tmp_path, capsys):
     assert "Twin calibration: weighted fit of 13 scorecard targets" in text
     assert "Tension at the optimum" in text
     P = mm.RigParameters.load(out)
-    assert np.isfinite(P.supply_area) and P != mm.RigParameters.load()
+    assert np.isfinite(P.supply_area)
+    assert P != mm.RigParameters.load()

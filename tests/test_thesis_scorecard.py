@@ -28,7 +28,7 @@ CHEAP = ["eq3.3-contraction", "fig4.4-step-settling", "eq4.17-g1-dc-gain", "tabl
          "table5.2-pi-load", "table5.2-pi-degradation", "fig3.4-force-delay"]
 
 
-@pytest.mark.parametrize("kind, thesis, project, holds, ratio, word", [
+@pytest.mark.parametrize(("kind", "thesis", "project", "holds", "ratio", "word"), [
     ("number", 2.0, 2.0, True, 1.0, "reproduced"),
     ("number", 2.0, 2.9, True, 1.45, "reproduced"),
     ("number", 2.0, 1.4, True, 0.7, "reproduced"),
@@ -56,7 +56,9 @@ def test_band_edges_are_reproduced_and_the_default_claim_is_same_sign():
     assert mm.thesis.verdict("number", 1.0, 1.5, True)[1] == "reproduced"
     assert mm.thesis.verdict("number", 1.0, 1 / 1.5, True)[1] == "reproduced"
     same = cardmod.same_sign(2.0)
-    assert same.holds(0.1) and not same.holds(-0.1) and not same.holds(math.nan)
+    assert same.holds(0.1)
+    assert not same.holds(-0.1)
+    assert not same.holds(math.nan)
     with pytest.raises(ValueError, match="kind must be one of"):
         mm.thesis.verdict("numbr", 1.0, 1.0, True)
 
@@ -67,15 +69,21 @@ def test_rows_have_complete_metadata():
     ids = [r.id for r in rows]
     assert len(set(ids)) == len(ids)
     for r in rows:
-        assert r.source and r.quantity and r.unit and r.protocol, r.id
+        assert r.source, r.id
+        assert r.quantity, r.id
+        assert r.unit, r.id
+        assert r.protocol, r.id
         assert (ROOT / r.study).is_file(), f"{r.id}: {r.study} is not a study script"
         assert r.kind in cardmod.KINDS
         if r.kind == "finding":
-            assert isinstance(r.thesis, str) and r.claim is not None, r.id
+            assert isinstance(r.thesis, str), r.id
+            assert r.claim is not None, r.id
         else:
-            assert isinstance(r.thesis, float) and math.isfinite(r.thesis), r.id
+            assert isinstance(r.thesis, float), r.id
+            assert math.isfinite(r.thesis), r.id
         if r.kind == "conflicting":
-            assert len(r.citations) >= 2 and all(v > 0 for _, v in r.citations), r.id
+            assert len(r.citations) >= 2, r.id
+            assert all(v > 0 for _, v in r.citations), r.id
 
 
 def test_bad_row_definitions_are_refused():
@@ -102,13 +110,15 @@ def test_every_row_measures_a_finite_value_with_the_spec_keys(quick_card):
     for r in quick_card.rows:
         assert KEYS <= set(r), r["id"]
         assert r["verdict"] in mm.thesis.VERDICTS
-        assert r["project"] is not None and math.isfinite(r["project"]), r["id"]
+        assert r["project"] is not None, r["id"]
+        assert math.isfinite(r["project"]), r["id"]
         if r["verdict"] not in ("reproduced", "conflicting"):
             assert r["cause"], r["id"]
         else:
             assert "cause" not in r, r["id"]
         if r["kind"] == "conflicting":
-            assert len(r["citations"]) == 2 and r["side"] in [c["passage"]
+            assert len(r["citations"]) == 2
+            assert r["side"] in [c["passage"]
                                                             for c in r["citations"]]
     counts = quick_card.counts()
     assert set(counts) == set(mm.thesis.VERDICTS)
@@ -117,10 +127,13 @@ def test_every_row_measures_a_finite_value_with_the_spec_keys(quick_card):
 
 def test_json_layout_round_trips(quick_card):
     data = json.loads(quick_card.to_json())
-    assert isinstance(data["rows"], list) and data["counts"] == quick_card.counts()
-    assert data["quick"] is True and data["rig"] == mm.thesis.params_digest(None)
+    assert isinstance(data["rows"], list)
+    assert data["counts"] == quick_card.counts()
+    assert data["quick"] is True
+    assert data["rig"] == mm.thesis.params_digest(None)
     back = Scorecard.from_json(quick_card.to_json())
-    assert back.rows == data["rows"] and back.markdown() == quick_card.markdown()
+    assert back.rows == data["rows"]
+    assert back.markdown() == quick_card.markdown()
 
 
 def test_rows_share_their_runs_within_a_context():
@@ -160,10 +173,12 @@ def test_twin_entries_load_and_record_the_rig():
         m = mm.catalog.load(name)
         e = mm.catalog.entry(name)
         Ts, valves, orders, hybrid, _ = mm.thesis.twin_models.SPECS[name]
-        assert e.path.name == "twin.toml" and m.Ts == Ts
+        assert e.path.name == "twin.toml"
+        assert m.Ts == Ts
         assert isinstance(m, mm.HysteresisARX) == hybrid
         arx = m.arx if hybrid else m
-        assert (arx.na, arx.nb, arx.nk) == orders and arx.is_stable
+        assert (arx.na, arx.nb, arx.nk) == orders
+        assert arx.is_stable
         assert e.data["provenance"]["rig_digest"] == mm.thesis.params_digest(None)
 
 
@@ -194,7 +209,8 @@ def test_the_findings_page_is_the_render_of_its_scorecard():
     docs = ROOT / "docs"
     card = Scorecard.from_json((docs / "findings.json").read_text(encoding="utf-8"))
     assert (docs / "findings.md").read_text(encoding="utf-8") == card.markdown()
-    assert card.quick is False and len(card.rows) == len(mm.thesis.rows())
+    assert card.quick is False
+    assert len(card.rows) == len(mm.thesis.rows())
 
 
 @pytest.mark.slow
@@ -217,10 +233,12 @@ def test_cli_thesis_json_and_text(capsys):
 
     assert main(["thesis", "--quick", "--json", "--rows", ",".join(CHEAP[:3])]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert [r["id"] for r in data["rows"]] == CHEAP[:3] and "wall_time" in data
+    assert [r["id"] for r in data["rows"]] == CHEAP[:3]
+    assert "wall_time" in data
     assert main(["thesis", "--quick", "--rows", CHEAP[0]]) == 0
     out = capsys.readouterr().out
-    assert CHEAP[0] in out and "wall time" in out
+    assert CHEAP[0] in out
+    assert "wall time" in out
     assert main(["thesis", "--rows", "no-such-row"]) == 2
 
 

@@ -68,10 +68,12 @@ def test_a_tag_names_the_release_and_the_sdist_keeps_it_without_git(tmp_path):
     assert _sdist_version(sdist) == "9.8.7"
     with tarfile.open(sdist) as t:
         names = t.getnames()
-        assert "mpc_muscle-9.8.7/LICENSE" in names and "mpc_muscle-9.8.7/CHANGELOG.md" in names
+        assert "mpc_muscle-9.8.7/LICENSE" in names
+        assert "mpc_muscle-9.8.7/CHANGELOG.md" in names
         assert not any("/.git/" in n for n in names)
         t.extractall(tmp_path / "unpacked")
     wheel = _build(tmp_path / "unpacked" / "mpc_muscle-9.8.7", tmp_path / "wheel", "wheel")
     assert wheel.name.startswith("mpc_muscle-9.8.7-")
     meta = zipfile.ZipFile(wheel).read("mpc_muscle-9.8.7.dist-info/METADATA").decode()
-    assert "\nVersion: 9.8.7\n" in meta and "License: MIT" in meta
+    assert "\nVersion: 9.8.7\n" in meta
+    assert "License: MIT" in meta

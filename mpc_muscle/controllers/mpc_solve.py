@@ -205,7 +205,8 @@ class IterativeSolve:
         if law.feasible(p):
             return law.unconstrained(p, u_prev), _fast_path()
         qp, q = self.qp, self._q
-        assert qp is not None and q is not None
+        assert qp is not None
+        assert q is not None
         d = law.qp
         if self._stale:
             qp.update(P=d.Pqp)

@@ -131,7 +131,8 @@ class WarmBoxQP:
 
     def solve_reference(self, p: Array) -> tuple[float, tuple[int, ...], int] | None:
         """:meth:`solve` by :func:`~mpc_muscle.qp.box_active_set.solve_box_qp` (numpy)."""
-        assert self._Pv is not None and self._Fv is not None
+        assert self._Pv is not None
+        assert self._Fv is not None
         qv = self._Fv @ p
         if not math.isfinite(qv.sum()):
             return None
