@@ -78,3 +78,14 @@ def test_ci_runs_the_readme_command_in_both_venvs():
     assert "python3 -m venv" in run
     assert 'MPC_MUSCLE_REQUIRE="${MPC_MUSCLE_REQUIRE-cc,chromium,arm}"' in run
     assert "-m slow" in run
+
+
+def test_oldest_venv_runs_the_readme_command_unchanged():
+    """Every step of the README's command must pass on the oldest versions too, mypy included
+    (it once only reported there: numpy 1.23's annotations and mypy 1.5 gave 11 errors)."""
+    run = (REPO / ".ci" / "run").read_text()
+    body = run[run.index("\noldest() {\n"):]
+    body = body[:body.index("\n}\n")]
+    steps = [ln.strip() for ln in body.splitlines()[1:] if ln.strip() and not ln.strip().startswith("#")]
+    assert 'bash -c "$README_CMD"' in steps, body
+    assert not any("mypy" in s for s in steps), "the oldest venv changes the README's mypy step"

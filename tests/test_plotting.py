@@ -172,7 +172,9 @@ def test_error_axis_is_scaled_after_the_startup_by_default():
     assert run.startup_skip == 5.0                              # min(5 s, 20 s / 2)
     a = plotting.plot_errors({"AMPC": run}).axes[0]
     assert a.get_ylim()[1] < 1.5                                # 0.5 mm visible, not +-110 mm
-    assert any(p.get_x() == 0.0 for p in a.patches)             # start-up shaded (axvspan)
+    # start-up shaded (axvspan: a Rectangle from matplotlib 3.9, a Polygon before)
+    assert any(p.get_patch_transform().transform(p.get_path().vertices)[:, 0].min() == 0.0
+               for p in a.patches)
     assert "start-up t < 5 s" in a.get_xlabel()
     e_panel = run.plot().axes[1]
     assert e_panel.get_ylim()[1] < 1.5 and len(e_panel.patches) >= 2

@@ -114,7 +114,8 @@ class OSQPBackend:
         self.settings = {**DEFAULT_SETTINGS, **settings}
         n, m = problem.n, problem.m
         self.n, self.m = n, m
-        d = np.ones(n) if var_scale is None else np.asarray(var_scale, dtype=float).ravel()
+        d: NDArray[np.float64] = (np.ones(n) if var_scale is None
+                                  else np.asarray(var_scale, dtype=float).ravel())
         if d.shape != (n,) or not np.all(np.isfinite(d)) or not np.all(d > 0.0):
             raise ValueError(f"var_scale must have {n} positive finite entries")
         self._d = d

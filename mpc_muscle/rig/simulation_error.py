@@ -350,5 +350,5 @@ class SimulationError:
         for g in self.groups:
             Jg = J[g]
             B += dof * float(np.mean(r[g] ** 2)) * (Jg.T @ Jg)
-        Ai = np.linalg.pinv(A)
+        Ai: Array = np.linalg.pinv(A)
         return Ai @ B @ Ai

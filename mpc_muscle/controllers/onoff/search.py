@@ -141,12 +141,12 @@ class SequenceSearch:
             pen = self._pen
             if pen is None:
                 raise RuntimeError("penalty table requested without penalties")
-            t = np.zeros((3, 1))
+            table = np.zeros((3, 1))
             last = np.arange(3)[:, None] * np.ones((1, 1), dtype=int)
             for _ in range(L):
-                t = (t[:, :, None] + pen[last][:, :, :]).reshape(3, -1)
-                last = np.tile(np.arange(3), (3, t.shape[1] // 3))
-            self._pen_tables[L] = t
+                table = (table[:, :, None] + pen[last][:, :, :]).reshape(3, -1)
+                last = np.tile(np.arange(3), (3, table.shape[1] // 3))
+            self._pen_tables[L] = t = table
         return t
 
     def _expand(self, X: NDArray[np.float64], g: NDArray[np.float64],
