@@ -66,7 +66,7 @@ for i, load in enumerate(LOADS):
 # 3). The thesis design is Hp 4 or 5, R 0.1.
 
 fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), sharey=True)
-for ax, i in zip(axes, range(len(LOADS))):
+for ax, i in zip(axes, range(len(LOADS)), strict=True):
     for k, R in enumerate(RS):
         ax.plot(HPS, err[i, :, k], "o-", label=f"R = {R:g}")
     ax.set_title(f"load {LOADS[i]:g} kg")

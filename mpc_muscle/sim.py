@@ -153,7 +153,7 @@ class Run:
         if not sel.any():
             raise ValueError(f"skip = {skip} s leaves no samples (run lasts {self.t[-1]} s)")
         e = np.abs(self.error[sel])
-        modes = [m for m, s in zip(self.mode, sel) if s]
+        modes = [m for m, s in zip(self.mode, sel, strict=True) if s]
         st = self.step_time[sel]
         return {
             "mean_abs_error": float(e.mean()),
@@ -266,7 +266,7 @@ class Run:
         rows = [r for r in csv.reader(io.StringIO(raw.decode("utf-8"), newline=""))
                 if r and not r[0].startswith("#")]       # the header of rig settings
         head, body = rows[0], rows[1:]
-        cols: list[Sequence[str]] = list(zip(*body)) if body else [[] for _ in head]
+        cols: list[Sequence[str]] = list(zip(*body, strict=True)) if body else [[] for _ in head]
 
         def f(i: int) -> Array:
             return np.array([float(x) for x in cols[i]])

@@ -150,7 +150,7 @@ def main(duration: float = 60.0, out: str | Path = "out/estimation",
               f"{e:+.2f} mm ({100 * share:.0f} % of samples beyond the calibrated pressures)")
     fig = Figure(figsize=(9, 6.5))  # no pyplot: no backend chosen, no global state
     axes = fig.subplots(2, 1, sharex=True)
-    for ax, load in zip(axes, LOADS):
+    for ax, load in zip(axes, LOADS, strict=True):
         t, true, _ = keep[f"II (calibrated)|{load}"]
         m = t <= min(t[-1], 20.0)
         ax.plot(t[m], true[m], "k-", lw=1.6, label="true")

@@ -284,7 +284,7 @@ def test_cli_calibrate_writes_toml_json_figure(tmp_path, capsys):
 def _write_csv(log: Log, path):
     rows = ["t [s],u [V],l [mm],p [MPa]"]
     rows += [",".join(repr(float(v)) for v in row) for row in zip(
-        log.t, log.channels["command"], log.channels["displacement"], log.channels["pressure"])]
+        log.t, log.channels["command"], log.channels["displacement"], log.channels["pressure"], strict=True)]
     path.write_text("\n".join(rows) + "\n")
     return path
 

@@ -172,7 +172,7 @@ def test_study_list_one_line_description_each(capsys):
     lines = capsys.readouterr().out.splitlines()
     names = study_names()
     assert len(lines) == len(names) >= 10
-    for name, line in zip(names, lines):
+    for name, line in zip(names, lines, strict=True):
         doc = ast.get_docstring(ast.parse((studies_dir() / f"{name}.py").read_text()))
         assert line.split()[0] == name
         assert line[len(name):].strip() == doc.strip().splitlines()[0]

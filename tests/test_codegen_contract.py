@@ -68,7 +68,7 @@ def test_bad_reference_in_any_slot_is_refused_by_the_c_with_state_unchanged(tmp_
                 continue
             rest = [run.step(y[k], refs[k]) for k in range(BAD_AT, N_STEPS)]
             if rest != want[BAD_AT:]:
-                k0 = next(i for i, (a, b) in enumerate(zip(rest, want[BAD_AT:])) if a != b)
+                k0 = next(i for i, (a, b) in enumerate(zip(rest, want[BAD_AT:], strict=True)) if a != b)
                 failures.append(f"slot {slot} r={bad}: step {BAD_AT + k0} after it "
                                 f"{rest[k0]} != {want[BAD_AT + k0]} without it")
     assert not failures, f"{kind}: {len(failures)} of {H * len(BAD_REFERENCES)}: " \

@@ -50,7 +50,7 @@ def lockstep_costs(py, c, n, seed=0, bad_every=0, load_kg=0.0):
 
 def assert_same(out):
     modes_py, modes_c = out["mode_py"], out["mode_c"]
-    bad = [k for k, (a, b) in enumerate(zip(modes_py, modes_c)) if a != b]
+    bad = [k for k, (a, b) in enumerate(zip(modes_py, modes_c, strict=True)) if a != b]
     assert not bad, f"modes differ at steps {bad[:10]}"
     assert out["st_py"] == out["st_c"]
     if out["J_py"]:
@@ -240,7 +240,7 @@ def test_generated_sources_have_no_allocation_or_io(tmp_path):
 def _same_steps(py, c, ys, rs):
     """Step Python and C on the same inputs; the differing steps (mode, status, cost)."""
     diff = []
-    for k, (y, r) in enumerate(zip(ys, rs)):
+    for k, (y, r) in enumerate(zip(ys, rs, strict=True)):
         a, b = py.step(y, r), c.step(y, r)
         jp, jc = py.info.extra["cost"], c_cost(c)
         same_cost = (math.isnan(jp) and math.isnan(jc)) or jp == jc

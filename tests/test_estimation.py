@@ -259,7 +259,7 @@ def test_method_ii_says_when_the_pressure_leaves_its_calibration(calibration_run
     rig = mm.VirtualRig(load_kg=3.5, Ts=TS, seed=1)
     run = loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS, u_min=0.0), 110.0, 20.0, estimator=est)
     late = run.t >= 15.0
-    assert all(s == "extrapolated" for s, k in zip(run.estimate_status, late) if k)
+    assert all(s == "extrapolated" for s, k in zip(run.estimate_status, late, strict=True) if k)
     assert np.mean(run.true[late] - run.estimate[late]) > 10.0
 
 
@@ -284,7 +284,7 @@ def test_simulate_closes_the_loop_on_the_signal_asked_for(feedback):
     assert np.max(np.abs(run.true - run.measured)) > 0.0
     seen = run.estimate if feedback == "estimate" else run.measured
     ctrl = pi()
-    np.testing.assert_array_equal([ctrl.step(y, r) for y, r in zip(seen, run.reference[1:])],
+    np.testing.assert_array_equal([ctrl.step(y, r) for y, r in zip(seen[:-1], run.reference[1:], strict=True)],
                                   run.command[:-1])
     if feedback == "measured":  # logging an estimate does not change the loop
         plain = mm.simulate(mm.VirtualRig(load_kg=3.5, Ts=TS, seed=2), pi(), SINE, 3.0)

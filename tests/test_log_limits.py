@@ -202,7 +202,7 @@ def test_a_utf16_log_reads_like_utf8(tmp_path, encoding):
     # fc3f2d4: UTF-16 (Excel's "Unicode text") gave "line 202 has 1 fields"
     s = _signals()
     text = "t [s]\tu [V]\tl [mm]\n" + "".join(
-        f"{float(t)!r}\t{float(u)!r}\t{float(ll)!r}\n" for t, u, ll in zip(s["t"], s["u"], s["l"]))
+        f"{float(t)!r}\t{float(u)!r}\t{float(ll)!r}\n" for t, u, ll in zip(s["t"], s["u"], s["l"], strict=True))
     f = tmp_path / f"{encoding}.txt"
     f.write_bytes(text.encode(encoding))
     log = read_log(f)

@@ -115,7 +115,7 @@ def test_run_csv_without_its_json_is_a_plain_log_and_a_foreign_json_is_refused(t
 def test_csv_with_ms_time_semicolons_and_kpa(tmp_path):
     s = _signals()
     rows = [[f"{1000 * t:g}", u, l, 1000 * p, "SUPPLY"]
-            for t, u, l, p in zip(s["t"], s["u"], s["l"], s["p"])]
+            for t, u, l, p in zip(s["t"], s["u"], s["l"], s["p"], strict=True)]
     f = _write(tmp_path / "rig.csv", ["t [ms]", "u [V]", "l [mm]", "p [kPa]", "mode"], rows,
                ";")
     log = read_log(f)
@@ -135,7 +135,7 @@ def test_csv_with_ms_time_semicolons_and_kpa(tmp_path):
 @pytest.mark.parametrize("delimiter", [",", ";", "\t", "|", " "])
 def test_delimiter_is_detected(tmp_path, delimiter):
     s = _signals(10)
-    rows = [[t, u, l] for t, u, l in zip(s["t"], s["u"], s["l"])]
+    rows = [[t, u, l] for t, u, l in zip(s["t"], s["u"], s["l"], strict=True)]
     f = _write(tmp_path / "d.txt", ["t (s)", "u (V)", "l (mm)"], rows, delimiter)
     log = read_log(f)
     np.testing.assert_array_equal(log.channels["displacement"], s["l"])
@@ -426,7 +426,7 @@ def test_identify_on_a_saved_run_csv_end_to_end(tmp_path, g3, capsys):
 def test_identify_reads_ms_time_and_semicolons(tmp_path, g3, capsys):
     u = mm.prbs(300, bit_period=4, seed=3, levels=(-4.0, 4.0))
     y = g3.simulate(u)
-    rows = [[f"{100 * k}", repr(float(a)), repr(float(b)), "KEEP"] for k, (a, b) in enumerate(zip(u, y))]
+    rows = [[f"{100 * k}", repr(float(a)), repr(float(b)), "KEEP"] for k, (a, b) in enumerate(zip(u, y, strict=True))]
     f = _write(tmp_path / "ms.csv", ["t [ms]", "u [V]", "l [mm]", "mode"], rows, ";")
     out = tmp_path / "o"
     assert main(["identify", str(f), "--out", str(out), "--name", "ms", "--load-kg", "0"]) == 0

@@ -36,7 +36,7 @@ def brute_cost(a, b, alpha, bw, l0, w0, seq, r, keep, prev, sw, sup):
     A, beta, gamma = bw
     W = A / (beta + gamma) if beta + gamma > 0 else math.inf   # |w| bound (class I, n = 1)
     l, w, J, pm = l0, w0, 0.0, prev
-    for m, rj in zip(seq, r):
+    for m, rj in zip(seq, r, strict=True):
         if m is K and keep == "hold":
             ln = l                                   # both valves closed: l held, dl = 0
         else:

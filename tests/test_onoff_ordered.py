@@ -63,8 +63,8 @@ def test_costs_are_the_same_under_another_blas_kernel():
     for env in ({"OPENBLAS_CORETYPE": "Nehalem"}, {"OPENBLAS_CORETYPE": "Sandybridge",
                                                     "OPENBLAS_NUM_THREADS": "1"}):
         other = _costs_with(env)
-        diff = [k for k, (a, b) in enumerate(zip(default, other)) if a != b]
         assert len(other) == len(default) == 210
+        diff = [k for k, (a, b) in enumerate(zip(default, other, strict=True)) if a != b]
         assert not diff, f"{env}: {len(diff)} of {len(default)} steps differ, first {diff[:5]}"
 
 
@@ -90,7 +90,7 @@ def test_affine_rows_is_one_rounded_operation_at_a_time():
 
 def test_sum_squares_adds_along_the_last_axis_left_to_right():
     e = np.array([[1e8, 1.0, -1.0, 0.5], [3.0, 4.0, 0.0, 1e-9]])
-    for row, want in zip(sum_squares(e), e.tolist()):
+    for row, want in zip(sum_squares(e), e.tolist(), strict=True):
         t = want[0] * want[0]
         for v in want[1:]:
             t = t + v * v

@@ -161,7 +161,7 @@ def test_sequence_cost_equals_reference(structure, hybrid, keep):
                                       prev, *pen)
         kw = dict(keep=keep, prev=MODE_ORDER[prev], switch_penalty=pen[0],
                   supply_penalty=pen[1])
-        for seq, c in zip(seqs, costs):
+        for seq, c in zip(seqs, costs, strict=True):
             modes = [MODE_ORDER[m] for m in seq]
             assert sequence_cost(model, x, modes, r, **kw) == pytest.approx(
                 c, rel=COST_RTOL, abs=COST_RTOL), (seq, prev, pen)

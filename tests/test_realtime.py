@@ -152,7 +152,7 @@ def test_wall_clock_no_drift_and_deadline_stats_match_the_observed_times():
     ex = np.array([s != "skipped" for s in run.state])
     k = run.k[ex]
     m = k.size
-    target, called, woke = (np.array(v) for v in zip(*clock.sleeps[:m]))
+    target, called, woke = (np.array(v) for v in zip(*clock.sleeps[:m], strict=True))
     reads = np.array([t for what, t in io.calls if what == "read"])
     assert reads.size == m                             # one read per executed period
     acts = [t for what, t in io.calls if what == "act"]
@@ -231,7 +231,7 @@ def test_recovery_after_n_good_samples_resets_controller():
     ctrl.reset = lambda: (resets.append(1), orig())
     loop, io, _ = _sim_loop({50: math.nan, 51: math.nan}, ctrl=ctrl, recover_after=3)
     run = loop.run(80)
-    st = dict(zip(run.k.tolist(), run.state))
+    st = dict(zip(run.k.tolist(), run.state, strict=True))
     assert st[50] == st[51] == "fault"
     assert st[52] == st[53] == "recover"
     assert st[54] == "run"

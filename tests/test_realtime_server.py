@@ -40,7 +40,7 @@ def _stop_server(pid, after, hold):
 
 def _tracking(run, reference, lo, hi):
     """Mean |r - y| [mm] over the controlled periods with ``lo <= k Ts < hi`` [s]."""
-    ks = np.array([k for k, s in zip(run.k.tolist(), run.state) if s == "run"
+    ks = np.array([k for k, s in zip(run.k.tolist(), run.state, strict=True) if s == "run"
                    and lo <= k * Ts < hi])
     i = np.searchsorted(run.k, ks)
     return float(np.mean(np.abs(reference(ks * Ts) - run.measured[i])))
@@ -67,7 +67,7 @@ def test_a_stopped_server_never_feeds_the_loop_old_samples(hold):
     executed = [i for i, s in enumerate(run.state) if s != "skipped"]
     assert len(executed) == len(io.reads)
     old = []
-    for i, (_, m) in zip(executed, io.reads):
+    for i, (_, m) in zip(executed, io.reads, strict=True):
         if run.state[i] != "run":
             continue
         assert m is not None
@@ -80,7 +80,7 @@ def test_a_stopped_server_never_feeds_the_loop_old_samples(hold):
     # the plant ran safe in every period the loop had no fresh sample for, and while it
     # recovered (an overrun whose write went out in time may have acted in its own period)
     applied = report["applied"]
-    unsafe = [int(k) for k, s, why in zip(run.k, run.state, run.reason)
+    unsafe = [int(k) for k, s, why in zip(run.k, run.state, run.reason, strict=True)
               if (s == "recover" or why in ("stale", "read_error")) and k < len(applied)]
     driven = [(k, run.state[k], run.reason[k], applied[k]) for k in unsafe if applied[k] != 0.0]
     assert len(unsafe) >= 3, driven

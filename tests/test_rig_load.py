@@ -81,7 +81,7 @@ def no_load_reference():
 def test_no_load_is_bit_identical_to_the_one_dof_rig(no_load_reference, case):
     ref = no_load_reference
     kwargs = json.loads(str(ref["cases"]))[case]
-    stored = dict(zip(ref["param_names"].tolist(), ref["param_values"].tolist()))
+    stored = dict(zip(ref["param_names"].tolist(), ref["param_values"].tolist(), strict=True))
     # the reference predates the valve orifice and the potentiometer on the load: with those
     # mechanisms off the rig is the one-DOF rig bit for bit
     rig = VirtualRig(seed=int(ref["seed"]), params=replace(_p(), valve_area=0.0, pot_on_load=0.0,

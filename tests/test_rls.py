@@ -49,7 +49,7 @@ def arx_data(theta_seq, n_samples, *, bit_period=10, noise=0.1, seed=0):
 
 def run(rls, phi, y):
     """Estimates after every sample, shape ``(N, n)``."""
-    return np.array([rls.update(p, yk) for p, yk in zip(phi, y)])
+    return np.array([rls.update(p, yk) for p, yk in zip(phi, y, strict=True)])
 
 
 def rel_err(a, b):
@@ -163,7 +163,7 @@ def exact_window_solution(phi, y, theta0, zeta, L, k):
         for r in range(n):
             if r != c and M[r][c] != 0:
                 f = M[r][c] / M[c][c]
-                M[r] = [a - f * b for a, b in zip(M[r], M[c])]
+                M[r] = [a - f * b for a, b in zip(M[r], M[c], strict=True)]
     return np.array([float(M[i][n] / M[i][i]) for i in range(n)])
 
 
@@ -285,7 +285,7 @@ def test_nonfinite_sample_rejected_without_state_change(g3_data, kwargs):
 def test_P_exactly_symmetric_and_positive_definite(g3_data, kwargs):
     phi, y = g3_data[0][:2000], g3_data[1][:2000]
     rls = RLS(np.zeros(3), P0=ZETA, **kwargs)
-    for p, yk in zip(phi, y):
+    for p, yk in zip(phi, y, strict=True):
         rls.update(p, yk)
         P = rls.P
         assert np.array_equal(P, P.T)
@@ -298,7 +298,7 @@ def test_projection_keeps_sign_and_min_magnitude():
     theta_true = np.array([1.4406, -0.4619, -0.1766])
     phi, y = arx_data(theta_true, 500, bit_period=5, noise=0.05, seed=6)
     rls = RLS(THETA_G3, P0=ZETA, sign_index=2, min_abs=1e-3)
-    for p, yk in zip(phi, y):
+    for p, yk in zip(phi, y, strict=True):
         theta = rls.update(p, yk)
         assert theta[2] >= 1e-3
         np.testing.assert_array_equal(theta, rls.theta)

@@ -160,7 +160,7 @@ def test_gil_holding_controller_cannot_keep_the_valves_open_on_a_device_with_a_d
     over = sorted({f.k for f in run.faults if f.kind == "overrun"})
     assert over, run.fault_counts()
     # every period the loop did not command in time ran safe in the plant (no 10 V there)
-    late = [k for k, s in zip(run.k.tolist(), run.state) if s in ("skipped",) or
+    late = [k for k, s in zip(run.k.tolist(), run.state, strict=True) if s in ("skipped",) or
             (s == "fault" and run.reason[run.k.tolist().index(k)] == "overrun")]
     driven = [(k, applied[k]) for k in late if k < len(applied)]
     assert late, driven

@@ -84,7 +84,7 @@ def test_study_list_describes_every_study(capsys):
     lines = capsys.readouterr().out.splitlines()
     scripts = sorted(p.stem for p in STUDIES.glob("*.py") if not p.name.startswith("_"))
     assert [ln.split()[0] for ln in lines] == scripts
-    for name, line in zip(scripts, lines):
+    for name, line in zip(scripts, lines, strict=True):
         first = ast.get_docstring(ast.parse((STUDIES / f"{name}.py").read_text())).splitlines()[0]
         assert first, f"{name} has no one-line description"
         assert line.split(None, 1)[1] == first

@@ -154,7 +154,7 @@ def test_tidy_csv_round_trip(tmp_path):
     assert "status" in cols
     assert len(back) == 2
     # a column missing from a row comes back blank (None); everything else exactly
-    for r, b in zip(rows, back):
+    for r, b in zip(rows, back, strict=True):
         assert b == {c: r.get(c) for c in cols}
     assert back[0]["controller.Q"] == [1.0, 1.0, 1.0, 2.0]
     assert back[1]["mean_abs_error"] is None
@@ -268,7 +268,7 @@ def test_a_killed_worker_takes_nothing_with_it(tmp_path):
                                                          for r in rows]
     assert not partial.exists()                             # complete: only the CSV stays
     ref = run_sweep(cfgs[:3], jobs=1, progress=False)       # and the same results
-    for a, b in zip(rows, ref):
+    for a, b in zip(rows[:3], ref, strict=True):
         assert a["mean_abs_error"] == b["mean_abs_error"]
 
 

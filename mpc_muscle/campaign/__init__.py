@@ -119,7 +119,7 @@ class CampaignResult:
         if self.served:
             counts.append((self.served["faults_injected"], self.served["faults_detected"], {}))
         for triple in counts:
-            for src, dst in zip(triple, (inj, det, loop)):
+            for src, dst in zip(triple, (inj, det, loop), strict=True):
                 for k, v in src.items():
                     dst[k] = dst.get(k, 0) + v
         sts = [x for s in self.scenarios for x in s.steps_to_safe]

@@ -137,10 +137,10 @@ def _figures(run: RealtimeRun, io: ReadLog, report: dict[str, Any],
     stale = {f.k for f in run.faults if f.kind == "stale"}
     detected = sum(any(j in stale for j in range(a, b + 3)) for a, b in wins)
     executed = [i for i, s in enumerate(run.state) if s != "skipped"]
-    old = sum(1 for i, (_, m) in zip(executed, io.reads) if run.state[i] == "run"
+    old = sum(1 for i, (_, m) in zip(executed, io.reads, strict=True) if run.state[i] == "run"
               and (m is None or round(m.t / Ts) < run.k[i]))
     applied = report["applied"]
-    unsafe = sum(1 for k, s, why in zip(run.k.tolist(), run.state, run.reason)
+    unsafe = sum(1 for k, s, why in zip(run.k.tolist(), run.state, run.reason, strict=True)
                  if (s == "recover" or why in ("stale", "read_error")) and k < len(applied)
                  and applied[k] != 0.0)
     during = sum(1 for a, b in wins for j in range(a + 1, min(b + 1, len(applied)))

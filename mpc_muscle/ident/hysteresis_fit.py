@@ -279,7 +279,7 @@ def _project_class_I(params: dict[str, float], sb: float, eps_class: float) -> N
 
 def _fitted_params(d: _HybridData, qopt: NDArray[np.float64], s: NDArray[np.float64],
                    class_I: bool, eps_class: float) -> dict[str, float]:
-    params = dict(zip(HYBRID_PARAM_NAMES, (float(v) for v in qopt)))
+    params = dict(zip(HYBRID_PARAM_NAMES[:d.n_free], (float(v) for v in qopt), strict=True))
     if not d.fit_n:
         params["n"] = d.n
     params["alpha"] = min(max(params["alpha"], 0.0), 1.0)

@@ -267,7 +267,7 @@ def calibrate_to_thesis(parameters: Sequence[str] = ("supply_area", "discharge_a
 
     def params(z: Array) -> RigParameters:
         z = np.clip(z, -lim, lim)
-        return replace(P0, **{p: float(v) for p, v in zip(parameters, x0 * np.exp(z))})
+        return replace(P0, **{p: float(v) for p, v in zip(parameters, x0 * np.exp(z), strict=True)})
 
     def cost(z: Array) -> float:
         r = thesis_residuals(params(z), weights)
@@ -280,6 +280,7 @@ def calibrate_to_thesis(parameters: Sequence[str] = ("supply_area", "discharge_a
                                                           -0.5 * np.eye(x0.size)])})
     P = params(sol.x)
     return ThesisCalibration(parameters=P, values={p: float(getattr(P, p)) for p in parameters},
-                             prior=dict(zip(parameters, map(float, x0))), cost=float(sol.fun),
+                             prior=dict(zip(parameters, map(float, x0), strict=True)),
+                             cost=float(sol.fun),
                              prior_cost=c0, evaluations=int(sol.nfev),
                              weights=dict(DEFAULT_WEIGHTS if weights is None else weights))

@@ -112,7 +112,7 @@ def _summary(rows: Sequence[Mapping[str, Any]]) -> str:
     table = [[{**_SHOWN, **_METRICS}.get(c, c.split(".")[-1]) for c in cols]]
     table += [[_shown(r, c) for c in cols] for r in rows]
     widths = [max(len(t[i]) for t in table) for i in range(len(cols))]
-    text = ["  ".join(v.rjust(w) for v, w in zip(t, widths)) for t in table]
+    text = ["  ".join(v.rjust(w) for v, w in zip(t, widths, strict=True)) for t in table]
     text.insert(1, "-" * len(text[0]))
     text.insert(0, _header(rows))
     failed = [r for r in rows if r.get("status") != "ok"]

@@ -107,7 +107,8 @@ class Grid(Sequence[dict[str, Any]]):
         """Return ``"Hp=4, R=0.1"``: the axis values of point ``i`` as text."""
         from .tidy import cell
 
-        return ", ".join(f"{n}={cell(v)}" for n, v in zip(self.axes, self.values_at(i)))
+        pairs = zip(self.axes, self.values_at(i), strict=True)
+        return ", ".join(f"{n}={cell(v)}" for n, v in pairs)
 
     @overload
     def __getitem__(self, i: int) -> dict[str, Any]: ...

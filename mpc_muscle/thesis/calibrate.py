@@ -95,7 +95,7 @@ class _Objective:
 
     def rig(self, z: Array) -> RigParameters:
         x = self.x0 * np.exp(np.clip(z, self.lo, self.hi))
-        P = apply(self.prior, {f.name: float(v) for f, v in zip(self.free, x)})
+        P = apply(self.prior, {f.name: float(v) for f, v in zip(self.free, x, strict=True)})
         if self.solve is not None:
             P = solve_k_contract(P, self.solve.goal, quick=self.quick, seed=self.seeds[0])
         return P
@@ -116,7 +116,7 @@ class _Objective:
                     ctx = Context(P, quick=self.quick, seed=s)
                     v += np.array([target_value(ctx, t.row) for t in self.targets])
                 v /= len(self.seeds)
-            e = np.array([t.error(float(x)) for t, x in zip(self.targets, v)])
+            e = np.array([t.error(float(x)) for t, x in zip(self.targets, v, strict=True)])
         except _FAILURES:
             self.failures += 1
             P, v, e = None, np.full(len(self.targets), np.nan), np.full(len(self.targets), CAP)
@@ -153,8 +153,8 @@ def _tension(obj: _Objective, z: Array, step: float) -> Tension:
     r = obj.evaluate(z)[2]
     e = r / obj.w
     names = tuple(t.name for t in obj.targets)
-    at_lo = tuple(bool(v <= lo + 1e-9) for v, lo in zip(z, obj.lo))
-    at_hi = tuple(bool(v >= hi - 1e-9) for v, hi in zip(z, obj.hi))
+    at_lo = tuple(bool(v <= lo + 1e-9) for v, lo in zip(z, obj.lo, strict=True))
+    at_hi = tuple(bool(v >= hi - 1e-9) for v, hi in zip(z, obj.hi, strict=True))
     return jacobian_tension(names, tuple(f.name for f in obj.free), r, e, J, step=step,
                             evaluations=n, at_lower=at_lo, at_upper=at_hi)
 
@@ -377,7 +377,7 @@ def calibrate_twin(parameters: Sequence[str | Free] = DEFAULT_FREE,
     # the first simplex moves each parameter x1.5, away from a bound it starts at
     steps = np.where(obj.hi >= SIMPLEX_STEP, SIMPLEX_STEP, -SIMPLEX_STEP)
     simplex = np.vstack([z0, z0 + np.diag(steps)])
-    minimize(obj.cost, z0, method="Nelder-Mead", bounds=list(zip(obj.lo, obj.hi)),
+    minimize(obj.cost, z0, method="Nelder-Mead", bounds=list(zip(obj.lo, obj.hi, strict=True)),
              options={"maxfev": budget - 1, "adaptive": True, "xatol": 0.01, "fatol": 1e-3,
                       "initial_simplex": simplex})
     evaluations, failures = obj.evaluations, obj.failures
@@ -397,9 +397,10 @@ def calibrate_twin(parameters: Sequence[str | Free] = DEFAULT_FREE,
     prior_vals = vals(P0)
     return TwinCalibration(
         parameters=P, prior=P0, free=free, targets=tg, values=vals(P), prior_values=prior_vals,
-        after=dict(zip(names, map(float, v))), before=dict(zip(names, map(float, v0))),
-        residuals=dict(zip(names, map(float, r))),
-        residuals_before=dict(zip(names, map(float, r0))), cost=float(r @ r),
+        after=dict(zip(names, map(float, v), strict=True)),
+        before=dict(zip(names, map(float, v0), strict=True)),
+        residuals=dict(zip(names, map(float, r), strict=True)),
+        residuals_before=dict(zip(names, map(float, r0), strict=True)), cost=float(r @ r),
         prior_cost=float(r0 @ r0), evaluations=evaluations, failures=failures, tension=ten,
         quick=quick, seeds=seeds,
         meta={"k_contract solved": obj.solve is not None,

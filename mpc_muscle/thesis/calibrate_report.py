@@ -15,9 +15,9 @@ __all__ = ["text_report"]
 def _table(head: list[str], rows: list[list[str]]) -> list[str]:
     width = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
              for i, h in enumerate(head)]
-    line = "  ".join(h.ljust(w) for h, w in zip(head, width))
+    line = "  ".join(h.ljust(w) for h, w in zip(head, width, strict=True))
     out = [line, "-" * len(line)]
-    out += ["  ".join(c.ljust(w) for c, w in zip(r, width)) for r in rows]
+    out += ["  ".join(c.ljust(w) for c, w in zip(r, width, strict=True)) for r in rows]
     return out
 
 
@@ -54,7 +54,8 @@ def text_report(cal: TwinCalibration) -> str:
         return "\n".join(lines)
     lines += ["", f"Tension at the optimum (Jacobian in ln x, step {ten.step:g}, "
               f"{ten.evaluations} evaluations):"]
-    grad = ", ".join(f"{p} {g:+.2f}" for p, g in zip(ten.parameters, ten.cost_gradient))
+    pairs = zip(ten.parameters, ten.cost_gradient, strict=True)
+    grad = ", ".join(f"{p} {g:+.2f}" for p, g in pairs)
     lines.append(f"d cost / d ln x: {grad}")
     conflicts = ten.conflicts()
     if conflicts:

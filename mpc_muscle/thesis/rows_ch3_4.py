@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -63,7 +64,7 @@ def _load_ratio(ctx: Context) -> Measured:
     for load in STATIC_LOADS:
         eta = _held(ctx, load, STATIC_LEVELS, 5.0)
         detail[f"contraction {load:g} kg"] = [round(v, 4) for v in eta]
-        for e0, e in zip(base, eta):
+        for e0, e in zip(base, eta, strict=True):
             if e0 > 0.01:  # a level the unloaded muscle visibly contracts at
                 worst = max(worst, e / e0)
     return Measured(worst, detail)
@@ -82,7 +83,7 @@ def _isometric(ctx: Context, length: float) -> dict[str, Any]:
 
 def _force_ratio(ctx: Context) -> Measured:
     forces = [float(np.mean(_isometric(ctx, L)["force"][-100:])) for L in ISOMETRIC]
-    decreasing = all(b < a for a, b in zip(forces, forces[1:]))
+    decreasing = all(b < a for a, b in pairwise(forces))
     return Measured(safe_ratio(forces[-1], forces[0]), {"lengths [mm]": list(ISOMETRIC),
                                              "force [N]": [round(v, 2) for v in forces],
                                              "decreasing": decreasing})

@@ -103,7 +103,7 @@ def _k_step_on_fig5_25(ctx: Context) -> Measured:
 
 def _valve_actuations(run: Any, skip: float) -> int:
     """PV1 and PV2 openings and closings (valve actuations) in the metrics window."""
-    m = [str(x).lower() for x, t in zip(run.mode, run.t) if t >= skip]
+    m = [str(x).lower() for x, t in zip(run.mode, run.t, strict=True) if t >= skip]
     n = 0
     for tag in ("supply", "discharge"):
         on = np.array([x.endswith(tag) for x in m])

@@ -265,7 +265,7 @@ class SequenceSearch:
                 l = float(x[0])
                 J = 0.0
                 pm = prev
-                for m, rj in zip(seq, rl):
+                for m, rj in zip(seq, rl, strict=True):
                     l = p[m] * l + q[m]
                     e = rj - l
                     J += e * e
@@ -283,7 +283,7 @@ class SequenceSearch:
         pms = [prev] * S
         for j, rj in enumerate(r.tolist()):
             X = self._pred.children(X)[rows, modes[:, j], :]
-            for i, (l, m) in enumerate(zip(X[:, 0].tolist(), modes[:, j].tolist())):
+            for i, (l, m) in enumerate(zip(X[:, 0].tolist(), modes[:, j].tolist(), strict=True)):
                 e = rj - l
                 Js[i] += e * e
                 if pen is not None:
@@ -339,7 +339,7 @@ class SequenceSearch:
         # cost): any finite cost replaces it, so no index is ever -1
         inc_J, inc_code = math.inf, 0
         if warm:
-            for seq, J in zip(warm, self._eval_seqs(x, warm, r, prev)):
+            for seq, J in zip(warm, self._eval_seqs(x, warm, r, prev), strict=True):
                 c = encode(seq)
                 if J < inc_J or (J == inc_J and c < inc_code):
                     inc_J, inc_code = J, c
