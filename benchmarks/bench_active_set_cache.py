@@ -54,7 +54,7 @@ def run(H: int, steps: int, mode: str = "auto") -> dict[str, Any]:
         # the same box QP, DAQP alone (parameter vector as the controller built it)
         t0 = time.perf_counter()
         q = box.F @ ctrl._p
-        v, _, flag, info = daqp.solve(box.P, q, A0, box.hi, box.lo, sense,
+        v, _, _flag, info = daqp.solve(box.P, q, A0, box.hi, box.lo, sense,
                                       primal_tol=1e-12, dual_tol=1e-12)
         t_daqp[k] = time.perf_counter() - t0
         sense = (np.asarray(info["lam"]) != 0.0).astype(np.int32)

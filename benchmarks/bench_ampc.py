@@ -61,8 +61,8 @@ def main(argv=None):
     }
     # contenders interleaved repeat by repeat, so machine load hits all of them alike
     times: dict[tuple[str, str], list[np.ndarray]] = {}
-    for name, make in makers.items():
-        for rname, ref in refs.items():
+    for make in makers.values():
+        for ref in refs.values():
             run(make, ref, n)  # warm-up
     for _ in range(args.repeats):
         for name, make in makers.items():

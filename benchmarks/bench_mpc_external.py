@@ -250,7 +250,7 @@ def compare(g3: mm.ARX, libs: dict, rname: str, ref: np.ndarray, n: int, warmup:
             lats.append(lat)
             tins.append(tin)
             b[7] = us
-    for name, (f, reset, steps, reps, quiet, lats, tins, us) in built.items():
+    for name, (f, reset, steps, reps, _quiet, lats, tins, us) in built.items():
         try:
             cl_err = float(np.max(np.abs(us - us_ref[:steps])))
             reset()

@@ -31,7 +31,7 @@ def real_time_factor(Ts: float, seconds: float, load_kg: float = 0.0,
                      valves: str = "proportional") -> float:
     """Simulated seconds per wall second for one run of ``seconds`` simulated seconds."""
     rig = VirtualRig(load_kg=load_kg, Ts=Ts, valves=valves)
-    n = int(round(seconds / Ts))
+    n = round(seconds / Ts)
     u = (10.0 * np.sin(2 * math.pi * 0.2 * Ts * np.arange(n))).tolist()
     if valves == "onoff":
         u = [10.0 if x > 3 else -10.0 if x < -3 else 0.0 for x in u]
@@ -71,7 +71,7 @@ def staircase_loop(cycles: int = 5, hold: float = 5.0) -> tuple[np.ndarray, np.n
     up = np.round(np.arange(0.0, 0.2601, 0.02), 3)
     levels = np.r_[up, up[-2::-1]]
     rig = VirtualRig(mode="pressure", Ts=0.1, seed=0)
-    n = int(round(hold / rig.Ts))
+    n = round(hold / rig.Ts)
     cmd, p, l = [], [], []
     for _ in range(cycles):
         for lev in levels:

@@ -189,7 +189,7 @@ def _documented_name(target: str, context: str | None) -> str | None:
     cands = [target]
     if context:
         parts = context.split(".")
-        cands += [".".join(parts[:i] + [target]) for i in range(len(parts), 0, -1)]
+        cands += [".".join([*parts[:i], target]) for i in range(len(parts), 0, -1)]
     for cand in cands:
         parts = cand.split(".")
         if parts[0] != "mpc_muscle":
@@ -246,8 +246,8 @@ def _data_doc(module: Any, name: str, obj: Any) -> list[str]:
     """Return the ``#:`` doc comment of ``name`` from the module (or submodule) defining it."""
     from sphinx.pycode import ModuleAnalyzer
 
-    candidates = [module.__name__] + sorted(m for m in sys.modules
-                                            if m.startswith("mpc_muscle.") and m != module.__name__)
+    candidates = [module.__name__, *sorted(m for m in sys.modules
+                                           if m.startswith("mpc_muscle.") and m != module.__name__)]
     for modname in candidates:
         mod = sys.modules.get(modname)
         if mod is None or vars(mod).get(name, None) is not obj:

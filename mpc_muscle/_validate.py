@@ -81,7 +81,7 @@ def long_duration(duration: float, Ts: float) -> str | None:
     """
     if not duration > LONG_DURATION:
         return None
-    steps = int(round(duration / Ts))
+    steps = round(duration / Ts)
     return (f"duration {duration:g} s is more than an hour of simulated time ({steps:,} steps "
             f"at Ts = {Ts:g} s) - milliseconds?")
 

@@ -324,7 +324,7 @@ def _check_run(plant: Any, controller: Any, duration: Any, estimator: Any,
     if getattr(controller, "Ts", None) is not None:
         same_Ts("plant", Ts, "controller", float(controller.Ts))
     dur = finite_float("duration", duration, "s", lo=0.0, lo_open=True)
-    n = int(round(dur / Ts))
+    n = round(dur / Ts)
     if n < 1:
         raise ValueError(f"duration must be at least one sampling period ({Ts:g} s)")
     if feedback is None:

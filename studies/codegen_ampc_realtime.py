@@ -27,7 +27,7 @@ from mpc_muscle import experiments as ex
 def _loop(ctrl: Any, duration: float, reference: Any) -> dict[str, Any]:
     Ts = float(ctrl.Ts)
     rec = mm.run_realtime(mm.VirtualRig(Ts=Ts, seed=1), ctrl, reference,
-                          max(2, int(round(duration / Ts))), seed=1)
+                          max(2, round(duration / Ts)), seed=1)
     st = rec.deadline_stats()
     t = rec.k * Ts
     err = np.array([reference(tk) for tk in t]) - rec.measured

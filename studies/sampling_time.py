@@ -38,8 +38,8 @@ THESIS = {("PI", 0.01): "1.588 / 4.370 (Table 5.2, Fig. 5.2)",
 def identify(Ts: float, record: float, seed: int = 1) -> tuple[Any, float, float]:
     """G3-structure ARX from a rig PRBS at ``Ts`` [s]: (model, one-step, 5-step fit [%])."""
     rig = mm.VirtualRig(Ts=Ts, seed=seed)
-    n = int(round(record / Ts))
-    u = prbs(n, bit_period=max(1, int(round(BIT / Ts))), levels=(-10.0, 10.0), seed=seed)
+    n = round(record / Ts)
+    u = prbs(n, bit_period=max(1, round(BIT / Ts)), levels=(-10.0, 10.0), seed=seed)
     y = [rig.reset().displacement]
     for v in u[:-1]:
         y.append(rig.step(float(v)).displacement)

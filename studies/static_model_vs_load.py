@@ -35,7 +35,7 @@ TS = 0.1
 def rig_curve(load: float, hold: float, pressures: tuple[float, ...] = PRESSURES) -> np.ndarray:
     """Contraction rate [-] at the end of each held pressure, rising, from rest."""
     rig = mm.VirtualRig(load_kg=load, Ts=TS, mode="pressure", seed=1)
-    n = max(1, int(round(hold / TS)))
+    n = max(1, round(hold / TS))
     eta = []
     for p in pressures:
         for _ in range(n):

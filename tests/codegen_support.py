@@ -31,7 +31,7 @@ def compiled(ctrl, tmp_path, name=None):
 def reference_signal(n, Ts, seed=0, lo=10.0, hi=120.0, hold_s=3.0):
     """Random piecewise-constant levels [mm] plus a thesis sine, ``n`` samples."""
     rng = np.random.default_rng(seed)
-    hold = max(1, int(round(hold_s / Ts)))
+    hold = max(1, round(hold_s / Ts))
     levels = np.repeat(rng.uniform(lo, hi, n // hold + 1), hold)[:n]
     t = np.arange(n) * Ts
     sine = 95 + 25 * np.sin(2 * np.pi * 0.2 * t)

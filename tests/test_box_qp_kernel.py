@@ -82,7 +82,7 @@ def test_warm_box_qp_equals_quadprog_on_mpc_qps():
     for _ in range(200):
         p = np.concatenate([rng.uniform(0, 150, 5), rng.uniform(0, 100, 2),
                             [rng.uniform(-10, 10)], [1.0]])
-        v0, active, _ = wb.solve(p)
+        v0, _active, _ = wb.solve(p)
         u1 = p[7]
         q = -2.0 * sr.ThQE @ p
         G = np.vstack([L, -L])

@@ -42,7 +42,7 @@ def test_every_kind_is_injected_and_counted_injected_and_detected(campaign_figur
     f = campaign_figures
     inj, det = f["faults_injected"], f["faults_detected"]
     assert set(INJECTED_KINDS) | {"solver_failure", "log_full"} <= set(inj)
-    for kind in sorted(MUST_DETECT) + ["solver_failure", "frozen", "log_full"]:
+    for kind in [*sorted(MUST_DETECT), "solver_failure", "frozen", "log_full"]:
         assert det[kind] == inj[kind] > 0, kind
     assert 0 < det["spike_in_range"] <= inj["spike_in_range"]   # some are absorbed, harmless
     assert f["unplanned_faults"] == 0

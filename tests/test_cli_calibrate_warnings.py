@@ -60,7 +60,7 @@ def test_other_warnings_raised_while_calibrating_still_reach_stderr(tmp_path, ca
     log = _log_csv(tmp_path / "log", mm.RigParameters.load(), n=200)
     assert main(["calibrate", str(log), "--out", str(tmp_path / "cal"), "-q",
                  "--parameters", "k_contract"]) == 0
-    out, err = capsys.readouterr()
+    _out, err = capsys.readouterr()
     assert err.count("a warning the summary does not list") == 1, err
     assert np.isfinite(json.loads((tmp_path / "cal" / "calibration.json").read_text())
                        ["parameters"]["k_contract"])

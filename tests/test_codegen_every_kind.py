@@ -85,7 +85,7 @@ def test_the_laws_are_frozen_and_are_what_the_step_uses():
         pi.law.kp = 1.0  # type: ignore[misc]
     assert (pi.kp, pi.ki, pi.Ts, pi.u_min, pi.u_max, pi.anti_windup) == (
         0.65, 12.12, 0.01, -5.0, 5.0, "backcalc")
-    integral, u, sat = pi.law.command(0.0, 20.0)
+    _integral, u, sat = pi.law.command(0.0, 20.0)
     assert pi.step(0.0, 20.0) == u == 5.0
     assert sat
     mrac = mm.configs.resolve("MRAC").build()

@@ -54,7 +54,7 @@ def test_mpc_in_c_equals_exact_python_on_the_rig(tmp_path, case):
 def test_mpc_exported_from_the_osqp_config_is_the_exact_solution(tmp_path):
     # the thesis config solves with OSQP (certified to 1e-6 V); its C is the exact QP solution
     c = compiled(_mpc(), tmp_path)
-    upy, uc, _, sc = lockstep(_mpc(solver="explicit"), c, n=3000, preview=5)
+    upy, uc, _, _sc = lockstep(_mpc(solver="explicit"), c, n=3000, preview=5)
     assert np.max(np.abs(np.subtract(upy, uc))) <= 1e-9
     upy, uc, _, _ = lockstep(_mpc(), c.__class__(c.export, c.library), n=3000, preview=5)
     assert np.max(np.abs(np.subtract(upy, uc))) <= 1e-6

@@ -31,7 +31,7 @@ def _sanitizer_rows(H, seed):
     """Random, saturated and absurd inputs for one controller (with resets between them)."""
     rng = np.random.default_rng(seed)
     rows = []
-    for k in range(300):                                # random in the muscle's range
+    for _ in range(300):                                # random in the muscle's range
         rows.append((rng.uniform(-20, 160), rng.uniform(-20, 160, H)))
     rows.append("reset")
     for k in range(60):                                 # saturated: the admissible extremes

@@ -149,7 +149,7 @@ def _write_log(path, g3, header="t [s],u [V],l [mm]"):
 
 def test_csv_import_with_units(tmp_path, g3):
     f = tmp_path / "log.csv"
-    u, y = _write_log(f, g3)
+    u, _y = _write_log(f, g3)
     d = load_csv(f)
     assert d.Ts == 0.1
     assert d.input_unit == "V"

@@ -12,7 +12,7 @@ from mpc_muscle.ident import compare, fit_arx
 
 def rig_prbs_experiment(Ts, bit_period, duration=120.0, seed=1):
     rig = mm.VirtualRig(Ts=Ts, seed=0)
-    n = int(round(duration / Ts))
+    n = round(duration / Ts)
     u = mm.prbs(n, bit_period=bit_period, levels=(-10.0, 10.0), seed=seed)
     y = [rig.reset().displacement]
     for v in u[:-1]:

@@ -105,7 +105,7 @@ def test_run_csv_without_its_json_is_a_plain_log_and_a_foreign_json_is_refused(t
     assert log.meta == read_log(rig_run).meta
     assert log.meta["load_kg"] == 0.0
     assert log.Ts == 0.1
-    csv_b, json_b = rig_run.save(tmp_path / "b")
+    csv_b, _json_b = rig_run.save(tmp_path / "b")
     csv_b.write_text(csv_b.read_text().replace("50.0", "51.0"))
     with pytest.raises(ValueError, match=re.escape(str(csv_b)) + ".*not the CSV b.json"):
         read_log(csv_b)

@@ -259,11 +259,11 @@ def test_maciejowski_basic_example():
     ctrl = OneCoincidentMPC(m, Hp=8, Tref=6.0)
     lam = math.exp(-8 * 0.6 / 6.0)
     ys, us = [0.0, 0.0], [0.0, 0.0]  # plant at rest; y(k) = 1.4 y(k-1) - 0.45 y(k-2) + u(k-2)
-    for k in range(200):
+    for _k in range(200):
         y = ys[-1]
         u = ctrl.step(y, 1.0)
         # prediction at the coincidence point with u held: equals the reference trajectory
-        yp, up = list(ys), list(us) + [u]
+        yp, up = list(ys), [*list(us), u]
         for _ in range(8):
             yp.append(1.4 * yp[-1] - 0.45 * yp[-2] + up[-2])
             up.append(u)
@@ -322,7 +322,7 @@ def test_osqp_failure_is_completed_by_an_exact_solve_of_the_same_qp():
     exact = MPC(G3, Hp=5, Hu=5, solver="active-set")
     hist, y = History(G3, 0.0), 0.0
     n_solved = 0
-    for k in range(50):
+    for _k in range(50):
         u = failing.step(y, 95.0)
         assert u == pytest.approx(exact.step(y, 95.0), abs=TOL_EXACT)
         assert not failing.info.fallback
@@ -347,7 +347,7 @@ def test_both_solvers_failing_fall_back_to_saturated_unconstrained_move(monkeypa
     unc = MPC(G3, Hp=5, Hu=5, constrained=False)
     hist, y = History(G3, 0.0), 0.0
     n_fb = 0
-    for k in range(50):
+    for _k in range(50):
         u = failing.step(y, 95.0)
         assert u == unc.step(y, 95.0)
         n_fb += failing.info.fallback
@@ -400,7 +400,7 @@ def test_update_model_equals_fresh_controller():
     b = MPC(G3b, Hp=5, Hu=5)
     y = 0.0
     hist = History(G3b, 0.0)
-    for k in range(40):
+    for _k in range(40):
         ua, ub = a.step(y, 80.0), b.step(y, 80.0)
         assert abs(ua - ub) <= 1e-6
         y = hist.plant_step(ub)

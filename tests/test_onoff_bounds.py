@@ -144,7 +144,7 @@ def test_solve_refuses_a_state_outside_the_admissible_range():
     with pytest.raises(ValueError, match=r"x must"):
         PredictiveOnOff(BW, 4).solve([10.0, math.nan], np.full(4, 50.0))
     # a w beyond the bound from w(0) = 0 is a state of its own: bounded by |w(0)| (Table 4.1)
-    seq, J, _ = PredictiveOnOff(BW, 4).solve([10.0, 2e4], np.full(4, 50.0))
+    _seq, J, _ = PredictiveOnOff(BW, 4).solve([10.0, 2e4], np.full(4, 50.0))
     assert math.isfinite(J)
 
 
@@ -156,7 +156,7 @@ def test_the_searches_return_a_valid_sequence_even_when_every_cost_is_infinite(m
     s = SequenceSearch(ctrl.predictor, 5)
     x = np.full(ctrl.nx, 1e200)
     r = np.full(5, -1e200)
-    for J, code, _ in (s.solve_enumerate(x, r, 0), s.solve_bnb(x, r, 0)):
+    for _J, code, _ in (s.solve_enumerate(x, r, 0), s.solve_bnb(x, r, 0)):
         assert 0 <= code < 3 ** 5, code
     assert s.solve_enumerate(x, r, 0)[1] == s.solve_bnb(x, r, 0)[1] == 0    # all Keep
 

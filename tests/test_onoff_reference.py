@@ -215,7 +215,7 @@ def test_random_arx221_first_mode_over_200_states():
         best = costs.min()
         firsts = {seqs[i][0] for i in np.flatnonzero(costs <= best + COST_RTOL * (1 + best))}
         for c in (ens, bbs):
-            seq, J, _ = c.solve(x, r)
+            seq, _J, _ = c.solve(x, r)
             wrong += MODE_ORDER.index(seq[0]) not in firsts
     assert wrong == 0
 
@@ -236,8 +236,8 @@ def test_closed_loop_step_cost_matches_reference():
                                    0, 0.0, 0.0)
         assert ctrl.info.extra["cost"] == pytest.approx(costs.min(), rel=COST_RTOL)
         y = plant.step(m).displacement
-        l_hist = [y] + l_hist[:1]
-        u_hist = [m.voltage] + u_hist[:1]
+        l_hist = [y, *l_hist[:1]]
+        u_hist = [m.voltage, *u_hist[:1]]
 
 
 def test_auto_picks_the_method_by_regime():

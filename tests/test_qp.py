@@ -135,7 +135,7 @@ def test_box_active_set_is_exact(precompute):
     n_active = 0
     for _ in range(300):
         p = np.append(rng.normal(scale=3, size=n_p - 1), 1.0)
-        v, reg, it = box.solve(p)
+        v, reg, _it = box.solve(p)
         ref = qpsolvers.solve_qp(P, F @ p, lb=lo, ub=hi, solver="quadprog")
         np.testing.assert_allclose(v, ref, atol=TOL_EXACT)
         v0, _, _ = box.solve_first(p)
@@ -205,7 +205,7 @@ def test_long_horizon_random_levels_stay_within_32_mb_and_exact():
     assert went_uncached
     # steady operation (a constant reachable reference: cached active sets again) brings
     # the cache back
-    for k in range(600):
+    for _ in range(600):
         u = ctrl.step(y, 60.0)
         y = plant.step(u).displacement
     assert not box.uncached

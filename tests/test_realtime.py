@@ -229,7 +229,7 @@ def test_recovery_after_n_good_samples_resets_controller():
     resets = []
     orig = ctrl.reset
     ctrl.reset = lambda: (resets.append(1), orig())
-    loop, io, _ = _sim_loop({50: math.nan, 51: math.nan}, ctrl=ctrl, recover_after=3)
+    loop, _io, _ = _sim_loop({50: math.nan, 51: math.nan}, ctrl=ctrl, recover_after=3)
     run = loop.run(80)
     st = dict(zip(run.k.tolist(), run.state, strict=True))
     assert st[50] == st[51] == "fault"
@@ -240,7 +240,7 @@ def test_recovery_after_n_good_samples_resets_controller():
 
 
 def test_jump_and_stale_detection():
-    loop, io, _ = _sim_loop()
+    loop, _io, _ = _sim_loop()
     run = loop.run(60)
     y = run.measured[40]
     loop2, _, _ = _sim_loop({40: y + 60.0})

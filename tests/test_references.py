@@ -65,6 +65,6 @@ def test_onoff_optimum_equals_brute_force_at_long_horizons(onoff_ref):
         for method in ("bnb", "auto"):
             ctrl = PredictiveOnOff(model, P, str(onoff_ref[f"case{i}_keep"]), method,
                                    switch_penalty=sw, supply_penalty=sup)
-            seq, J, _ = ctrl.solve(onoff_ref[f"case{i}_x"], onoff_ref[f"case{i}_r"],
+            _seq, J, _ = ctrl.solve(onoff_ref[f"case{i}_x"], onoff_ref[f"case{i}_r"],
                                    MODE_ORDER[prev])
             assert J == pytest.approx(best, rel=RTOL_ONOFF_COST, abs=RTOL_ONOFF_COST), (i, method)

@@ -474,7 +474,7 @@ def test_each_warning_says_whether_it_is_expected(compared):
     assert f"<h2>Warnings ({len(res.warning_records)}, {n_ok} expected)</h2>" in text
     rows = _page(out).tables["warnings-table"][1:]
     assert rows
-    for name, load, verdict, warning in rows:
+    for _name, load, verdict, warning in rows:
         if warning.startswith("ReachWarning") and load != "0":
             assert verdict.startswith("expected: under ") and "identified without load" in \
                 verdict, verdict

@@ -42,7 +42,7 @@ L0 = 540.0
 
 
 def _hold(rig: VirtualRig, p: float, seconds: float) -> None:
-    for _ in range(int(round(seconds / rig.Ts))):
+    for _ in range(round(seconds / rig.Ts)):
         rig.step(p)
 
 

@@ -154,7 +154,7 @@ def test_a_rigid_load_would_not_sway():
     # the check above can fail: with a near-rigid hanger the load moves with the muscle end,
     # and the sway at 3 Hz is gone
     P = replace(_p(), hanger_stiffness=5000.0)
-    rig, t, y, l = _free_sway(3.5, 0.01, P)
+    _rig, _t, y, l = _free_sway(3.5, 0.01, P)
     assert np.max(np.abs(y - l - (y - l)[-1])) < 0.01
     assert load_mode(P, 3.5).frequency > 10.0  # the load on the muscle: above 5 Hz Nyquist
 
@@ -273,7 +273,7 @@ def test_set_load_releases_the_load_on_the_hanger():
 
 def test_undamped_sway_neither_grows_nor_decays():
     P = replace(_p(), hanger_damping=0.0, damping=0.0, friction_f0=0.0, friction_f1=0.0)
-    rig, t, y, l = _free_sway(3.5, 0.01, P)
+    _rig, _t, y, _l = _free_sway(3.5, 0.01, P)
     seg = np.array_split(y, 10)
     amp = np.array([np.ptp(s) for s in seg])
     assert amp[0] > 0.1

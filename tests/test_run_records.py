@@ -154,7 +154,7 @@ def test_a_disk_full_save_raises_and_keeps_the_saved_run(tmp_path, runs, where):
     # fc3f2d4: a disk full after the CSV (ulimit -f) raised but destroyed the old run
     a, _, _ = runs
     path = tmp_path / "trial"
-    csv_p, json_p = a.save(path)
+    csv_p, _json_p = a.save(path)
     if where == "in the CSV":        # the new CSV does not fit
         new = _run(20000, "big", 3)
         limit = csv_p.stat().st_size + 1000

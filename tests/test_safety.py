@@ -54,7 +54,7 @@ def test_absurd_measurements_give_safe_commands(name):
     # issue item 4: a measurement of int 10**400 raised OverflowError from all 20 variants
     ctrl = VARIANTS[name]()
     lo, hi = getattr(ctrl, "u_min", -10.0), getattr(ctrl, "u_max", 10.0)
-    for y in [50.0] + HUGE + [50.0, 51.0]:
+    for y in [50.0, *HUGE, 50.0, 51.0]:
         u = ctrl.step(y, 60.0)
         if isinstance(u, ValveMode):
             continue

@@ -176,7 +176,7 @@ def test_true_values_read_cheaply_equal_the_plant_state():
         ctrl.reset()
         m = plant.reset(2)
         true = []
-        for k in range(run.t.size):
+        for _k in range(run.t.size):
             true.append(plant.state.displacement)
             assert plant.true_displacement == plant.state.displacement
             m = plant.step(ctrl.step(m.displacement, np.full(1, 100.0)))

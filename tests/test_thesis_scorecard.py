@@ -172,7 +172,7 @@ def test_twin_entries_load_and_record_the_rig():
     for name in names:
         m = mm.catalog.load(name)
         e = mm.catalog.entry(name)
-        Ts, valves, orders, hybrid, _ = mm.thesis.twin_models.SPECS[name]
+        Ts, _valves, orders, hybrid, _ = mm.thesis.twin_models.SPECS[name]
         assert e.path.name == "twin.toml"
         assert m.Ts == Ts
         assert isinstance(m, mm.HysteresisARX) == hybrid

@@ -335,7 +335,7 @@ def fault_schedule(steps: int, Ts: float, kinds: tuple[str, ...] = INJECTED_KIND
     After each window come ``spacing`` clean periods (default 25, at least 0.25 s: enough to
     detect, go safe and recover).
     """
-    sp = spacing or max(25, int(round(0.25 / Ts)))
+    sp = spacing or max(25, round(0.25 / Ts))
     out: dict[int, str] = {}
     j, i = max(10, steps // 10), 0
     while True:

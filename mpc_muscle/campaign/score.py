@@ -195,7 +195,7 @@ def score(name: str, label: str, Ts: float, run: RealtimeRun, plant: RecordingPl
     if solver_injected:
         _score_solver(tally, run, plant, solver_injected)
     _score_log(tally, run, log_fail_at, last_k)
-    n_ls = int(round(LOAD_STEP_WINDOW_S / Ts))
+    n_ls = round(LOAD_STEP_WINDOW_S / Ts)
     load_window = {k for k0 in getattr(plant, "load_schedule", {}) for k in range(k0, k0 + n_ls)}
     load_step_faults = sum(1 for f in run.faults
                            if f.k in load_window and f.k not in tally.explained)

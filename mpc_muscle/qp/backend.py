@@ -77,7 +77,7 @@ def parse_solver(solver: Any) -> str:
     """
     if not isinstance(solver, str):
         raise ValueError(f"solver must be a string, got {solver!r}")
-    if solver in ("osqp", "daqp") + EXACT_BOX_SOLVERS:
+    if solver in ("osqp", "daqp", *EXACT_BOX_SOLVERS):
         return solver
     from .qpsolvers_backend import available_solvers
 

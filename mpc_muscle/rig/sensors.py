@@ -109,7 +109,7 @@ class PulseFlowmeter:
         self.q_min = finite_float("q_min", q_min, "L/min", lo=0.0)
         gate_time = positive_float("gate_time", gate_time, "s")
         self.Ts = positive_float("Ts", Ts, "s")
-        self.n_gate = max(1, int(round(gate_time / self.Ts)))
+        self.n_gate = max(1, round(gate_time / self.Ts))
         self.reset()
 
     @property

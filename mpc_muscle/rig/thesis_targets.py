@@ -123,7 +123,7 @@ def settling_time(params: RigParameters | None = None, volts: float = 10.0,
     """95 % settling time [s] of a ``volts`` step from rest, no load (Fig. 4.4)."""
     rig = VirtualRig(Ts=Ts, params=params)
     y0 = rig.state.displacement
-    n = int(round(duration / Ts))
+    n = round(duration / Ts)
     y = np.empty(n)
     for k in range(n):
         rig.step(volts)
@@ -137,7 +137,7 @@ def contraction_rate(params: RigParameters | None = None, pressure: float = 0.26
                      hold: float = 10.0) -> float:
     """Contraction rate ``l / L0`` [-] after holding ``pressure`` [MPa], no load (Eq. 3.3)."""
     rig = VirtualRig(mode="pressure", Ts=0.1, params=params)
-    for _ in range(int(round(hold / 0.1))):
+    for _ in range(round(hold / 0.1)):
         rig.step(pressure)
     return float(rig.state.displacement / rig.geometry.L0)
 

@@ -50,7 +50,7 @@ STAIR_HOLD = 5.0
 def thesis_rls(model: Any) -> RLS:
     """Return the thesis's RLS for ``model``: window :data:`RLS_WINDOW`, P0 1e3, b1 sign kept."""
     b1 = float(model.theta[model.na])
-    L = max(int(round(RLS_WINDOW / float(model.Ts))), model.na + model.nb)
+    L = max(round(RLS_WINDOW / float(model.Ts)), model.na + model.nb)
     return RLS(model.theta, P0=1e3, window=L, sign_index=model.na, min_abs=0.1 * abs(b1))
 
 
@@ -255,7 +255,7 @@ def model_one_step(ctx: Context, alpha: float) -> dict[str, Any]:
 
         g1 = nominal("thesis-g1")
         bw = nominal("thesis-g1-bw").boucwen
-        t = np.arange(int(round(ctx.duration / 0.1))) * 0.1
+        t = np.arange(round(ctx.duration / 0.1)) * 0.1
         p = 0.09 + 0.05 * np.sin(2 * math.pi * 0.2 * t)
         y = np.asarray(HysteresisARX(g1, bw, alpha=alpha).simulate(p), dtype=float)
         return {"t": t, "p": p, "y": y, "yhat": predict(g1, p, y, 1),
@@ -318,9 +318,9 @@ def valve_step(ctx: Context, volts: float = 10.0, *, Ts: float = 0.01, duration:
     def run() -> dict[str, Array]:
         rig = ctx.rig(load_kg=load, Ts=Ts, valves=valves)
         if start is not None:
-            for _ in range(int(round(start[1] / Ts))):
+            for _ in range(round(start[1] / Ts)):
                 rig.step(float(start[0]))
-        n = int(round(duration / Ts))
+        n = round(duration / Ts)
         l0 = rig.state.displacement
         t, y, v = np.empty(n + 1), np.empty(n + 1), np.empty(n + 1)
         t[0], y[0], v[0] = 0.0, l0, rig.state.velocity
@@ -334,7 +334,7 @@ def valve_step(ctx: Context, volts: float = 10.0, *, Ts: float = 0.01, duration:
 
 def staircase_input(cycles: int, hold: float = STAIR_HOLD, Ts: float = 0.1) -> Array:
     """Return the pressure staircase [MPa] of :data:`LEVELS`, ``cycles`` times, then back to 0."""
-    n = int(round(hold / Ts))
+    n = round(hold / Ts)
     return np.concatenate([np.repeat(np.tile(LEVELS, cycles), n), np.zeros(n)])
 
 
@@ -371,7 +371,7 @@ def hysteresis_fit(ctx: Context, load: float) -> Any:
 
 def level_ends(x: Array, cycles: int, hold: float = STAIR_HOLD, Ts: float = 0.1) -> Array:
     """Values of ``x`` at the end of each held level, shape ``(cycles, len(LEVELS))``."""
-    n = int(round(hold / Ts))
+    n = round(hold / Ts)
     idx = np.arange(cycles * len(LEVELS)) * n + n - 1
     return np.asarray(x)[idx].reshape(cycles, len(LEVELS))
 

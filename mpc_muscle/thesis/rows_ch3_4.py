@@ -45,7 +45,7 @@ def _held(ctx: Context, load: float, levels: tuple[float, ...], hold: float) -> 
         rig = ctx.rig(load_kg=load, Ts=0.1, mode="pressure")
         out = []
         for p in levels:
-            for _ in range(int(round(hold / 0.1))):
+            for _ in range(round(hold / 0.1)):
                 rig.step(float(p))
             out.append(rig.state.displacement / rig.geometry.L0)
         return out

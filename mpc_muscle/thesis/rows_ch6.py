@@ -63,7 +63,7 @@ def _step(ctx: Context, load: float) -> dict[str, Any]:
         rig = ctx.rig(load_kg=load, Ts=0.01, flowmeters="fd-m10ay")
         ms = [rig.reset()]
         true = [rig.state.displacement]
-        for _ in range(int(round(INTERVAL / 0.01))):
+        for _ in range(round(INTERVAL / 0.01)):
             ms.append(rig.step(10.0))
             true.append(rig.state.displacement)
         return {"m": ms, "l": np.array(true), "t": np.arange(len(ms)) * 0.01}
@@ -76,7 +76,7 @@ def _method_ii(load: float) -> Any:
         l, t = d["l"], d["t"]
         l0 = float(d["m"][0].displacement)
         est = estimate_series(single_meter_method_ii(l0), d["m"])
-        k = int(round(DELAY / 0.01))
+        k = round(DELAY / 0.01)
         delayed = np.concatenate([np.full(k, l[0]), l[:-k]])
         span = float(l[-1] - l[0])
         pair = FlowDisplacementEstimator(meter="lag", tau=DELAY, use_outlet=True, l_init=l0)

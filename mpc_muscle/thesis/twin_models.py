@@ -82,7 +82,7 @@ def record(ctx: Context, Ts: float, valves: str, seed: int | None = None,
     sd = ctx.seed if seed is None else int(seed)
 
     def run() -> dict[str, Array]:
-        bp = max(1, int(round(bit / Ts)))
+        bp = max(1, round(bit / Ts))
         u = prbs(bits * bp, bit_period=bp, levels=(-amplitude, amplitude), seed=sd)
         y, p = open_loop(ctx.rig(Ts=Ts, valves=valves, seed=sd), u)
         return {"u": u, "l": y, "p": p}
@@ -191,7 +191,7 @@ def _entry(ctx: Context, name: str) -> str:
     Ts, valves, orders, hybrid, source = SPECS[name]
     m = twin(ctx, name)
     arx = m.arx if isinstance(m, HysteresisARX) else m
-    bit = int(round(BIT / Ts))
+    bit = round(BIT / Ts)
     valve_text = "On/Off valves (+10 V Supply, -10 V Discharge)" if valves == "onoff" else \
         "proportional valves"
     protocol = (f"{valve_text}, PRBS +-10 V, bit {BIT:g} s ({bit} samples), {BITS} bits, "

@@ -297,7 +297,7 @@ class LinearPredictor:
             dlo = Lo - r
             d = np.maximum(dh, 0.0) + np.maximum(dlo, 0.0)
             return sum_squares(d), None
-        _, a, U, Lw = self._reach
+        _, _a, U, Lw = self._reach
         if n == 1:
             return self._reach_one(float(l[0]), r)
         apow = self._apow(R)
