@@ -52,8 +52,9 @@ def run(H: int, steps: int, mode: str = "auto") -> dict[str, Any]:
         t_ctrl[k] = time.perf_counter() - t0
         uncached += box.uncached
         # the same box QP, DAQP alone (parameter vector as the controller built it)
+        p = ctrl.last_parameters
         t0 = time.perf_counter()
-        q = box.F @ ctrl._p
+        q = box.F @ p
         v, _, _flag, info = daqp.solve(box.P, q, A0, box.hi, box.lo, sense,
                                       primal_tol=1e-12, dual_tol=1e-12)
         t_daqp[k] = time.perf_counter() - t0

@@ -197,7 +197,7 @@ def test_compiled_rebuild_refuses_a_non_finite_estimate_and_keeps_the_model(g3):
     H0 = a.condensed.H.copy()
     law = a.law
     assert a._compiled_law(np.array([np.inf, 0.1, 0.2])) is None
-    with pytest.raises(ValueError):                 # and the whole route refuses it
+    with pytest.raises(ValueError, match=r"theta must contain only finite values \[-\]"):                 # and the whole route refuses it
         a._set_theta(np.array([np.inf, 0.1, 0.2]))
     assert a.law is law
     np.testing.assert_array_equal(a.condensed.H, H0)

@@ -90,7 +90,7 @@ def test_from_dlti_accepts_python_control_and_scipy():
     c = ARX.from_dlti(control.ss(g3.to_control()), name="g3ss")
     assert c.name == "g3ss"
     np.testing.assert_allclose(c.theta, g3.theta, rtol=1e-12)
-    with pytest.raises(ValueError, match="scipy.signal.dlti instance or a discrete python"):
+    with pytest.raises(ValueError, match=r"scipy\.signal\.dlti instance or a discrete python"):
         ARX.from_dlti([1.0, 2.0])
 
 

@@ -236,5 +236,5 @@ def test_oscillator_bad_input(u, y, kw, match):
 
 
 def test_identification_error_is_value_error():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"u is constant .* does not excite the system"):
         fit_boucwen_oscillator(np.full(200, 1.0), np.arange(200.0), p0=PUBLISHED)

@@ -139,7 +139,8 @@ def test_every_name_the_export_accepts_compiles(tmp_path, kind):
         try:
             e = mm.codegen.export(KINDS[kind](), tmp_path / name, name=name)
         except ValueError as exc:
-            assert "clashes with" in str(exc)
+            if "clashes with" not in str(exc):      # a refusal for any other reason fails
+                raise
             continue
         e.compile()
 

@@ -237,9 +237,9 @@ def test_ampc_settings_that_cannot_be_exported_are_named(tmp_path):
 @needs_cc
 def test_compiled_mpc_refuses_a_bad_reference(tmp_path):
     c = compiled(_mpc(), tmp_path)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="r must contain only finite reference values"):
         c.step(50.0, math.nan)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="r must contain only finite reference values"):
         c.step(50.0, [1.0, math.inf])
 
 

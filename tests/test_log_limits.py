@@ -74,7 +74,7 @@ def _signals(n=60):
 
 def _refused(path, *reason):
     """``read_log(path)`` must raise a ValueError naming the file and every ``reason``."""
-    with pytest.raises(ValueError) as info:
+    with pytest.raises(ValueError, match=re.escape(str(path))) as info:
         read_log(path)
     msg = str(info.value)
     assert str(path) in msg, msg

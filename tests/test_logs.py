@@ -402,7 +402,7 @@ def test_log_rejects_partial_nan_but_keeps_an_unmeasured_channel():
     log = Log(t=t, Ts=0.1, channels={"pressure": np.full(5, np.nan)}, source="x")
     with pytest.raises(ValueError, match="'pressure'"):
         log.channel("pressure")
-    with pytest.raises(ValueError, match="'x'.*'pressure' is not finite at sample 2"):
+    with pytest.raises(ValueError, match=r"'x'.*'pressure' is not finite at sample 2"):
         Log(t=t, Ts=0.1, channels={"pressure": [0.0, 1.0, np.inf, 1.0, 1.0]}, source="x")
 
 

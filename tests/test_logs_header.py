@@ -45,7 +45,7 @@ def test_a_key_given_twice_and_a_header_against_the_run_json(tmp_path):
     csv_p, _ = run.save(tmp_path / "r")
     text = csv_p.read_text().replace("# load_kg = 1.0", "# load_kg = 2.0")
     csv_p.write_text(text)
-    with pytest.raises(ValueError):   # the CSV is no longer the one the JSON commits
+    with pytest.raises(ValueError, match=r"is not the CSV r\.json was written with"):   # the CSV is no longer the one the JSON commits
         mm.ident.read_log(csv_p)
 
 

@@ -53,7 +53,7 @@ def test_problem_is_frozen():
     pr = random_qp(np.random.default_rng(0))
     with pytest.raises(AttributeError):
         pr.q = np.zeros(4)  # type: ignore[misc]
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="read-only"):
         pr.q[0] = 1.0  # read-only buffer
 
 

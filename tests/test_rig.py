@@ -380,7 +380,7 @@ def test_bad_rig_parameters_raise(change, match):
                                              ("onoff", math.inf)])
 def test_bad_commands_raise(valves, command):
     rig = VirtualRig(valves=valves)
-    with pytest.raises(ValueError, match="command|mode"):
+    with pytest.raises(ValueError, match=r"command|mode"):
         rig.step(command)
 
 

@@ -150,7 +150,7 @@ def test_bad_bounds_and_targets_are_value_errors():
         Target("table5.2-pi", value=1.0, above=0.5)
     with pytest.raises(ValueError, match=r"value must be a finite number > 0"):
         Target("table5.2-pi", value=-1.0)
-    with pytest.raises(ValueError, match="names .* appear twice"):
+    with pytest.raises(ValueError, match=r"names .* appear twice"):
         calibrate_twin(targets=(Target("table5.2-pi"), Target("table5.2-pi")))
     with pytest.raises(ValueError, match="step"):
         tension_report(step=0.0)

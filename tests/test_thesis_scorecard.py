@@ -95,7 +95,7 @@ def test_bad_row_definitions_are_refused():
         mm.thesis.Row(thesis="1.5", **ok)
     with pytest.raises(ValueError, match="cites both passages"):
         mm.thesis.Row(thesis=1.0, kind="conflicting", **ok)
-    with pytest.raises(ValueError, match="unknown scorecard row 'table5.2-p'; did you mean"):
+    with pytest.raises(ValueError, match=r"unknown scorecard row 'table5\.2-p'; did you mean"):
         mm.thesis.row("table5.2-p")
 
 

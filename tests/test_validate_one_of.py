@@ -19,9 +19,8 @@ from mpc_muscle.exceptions import IdentificationError
 def test_one_of_returns_the_choice_and_names_every_allowed_value():
     assert one_of("method", "bnb", ("bnb", "enumerate")) == "bnb"
     assert one_of("n", 2, (1, 2, 3)) == 2
-    with pytest.raises(ValueError) as err:
+    with pytest.raises(ValueError, match=r"^method must be one of 'bnb', 'enumerate', got 'xyz'$"):
         one_of("method", "xyz", ("bnb", "enumerate"))
-    assert str(err.value) == "method must be one of 'bnb', 'enumerate', got 'xyz'"
     with pytest.raises(ValueError, match=r"; did you mean 'discharge'\?$"):
         one_of("mode", "dischrage", ("supply", "discharge", "keep"))
 
