@@ -19,6 +19,7 @@ the result does not depend on the numpy build, the BLAS or the thread count, as 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -53,13 +54,13 @@ def affine_rows(X: Array, M: Array, c: Array | None = None) -> Array:
             acc += np.multiply.outer(M[i], X[:, i])
         if c is not None:
             acc += c[:, None]
-        return acc.T
+        return cast("Array", acc.T)
     acc = X[:, 0:1] * M[0]
     for i in range(1, nx):
         acc += X[:, i:i + 1] * M[i]
     if c is not None:
         acc += c
-    return acc
+    return cast("Array", acc)
 
 
 def sum_squares(e: Array) -> Array:

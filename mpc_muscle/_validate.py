@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Iterable
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -117,7 +117,7 @@ def file_name(name: Any, what: str = "name") -> str:
         raise ValueError(f"{what} must be a file name of ASCII letters, digits, '_', '-' and "
                          f"'.', starting with a letter or digit, at most {FILE_NAME_MAX} "
                          f"characters (no folders: give those with --out), got {shown}")
-    return name
+    return cast("str", name)
 
 
 def close_names(name: str, names: list[str], n: int = 3) -> list[str]:

@@ -31,7 +31,7 @@ import sys
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -215,7 +215,7 @@ def _parse(path: Path) -> dict[str, Any]:
     if _depth(doc) > MAX_DEPTH:
         raise CatalogError(f"{path}: tables or arrays nested deeper than {MAX_DEPTH} levels "
                            "(a catalogue entry needs 3)")
-    return doc
+    return cast("dict[str, Any]", doc)
 
 
 def _record(path: Path, i: int, rec: Any) -> CatalogEntry:

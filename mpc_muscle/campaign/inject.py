@@ -17,6 +17,7 @@ import errno
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any, cast
 
@@ -53,7 +54,8 @@ DETECTED_BY: dict[str, frozenset[str]] = {
 }
 MUST_DETECT = frozenset(INJECTED_KINDS) - {"spike_in_range", "frozen"}
 #: periods a kind lasts ("frozen": a frozen value with fresh time stamps for 1 s)
-WINDOW = {"stuck": lambda Ts: 3, "frozen": lambda Ts: max(10, math.ceil(1.0 / Ts))}
+WINDOW: dict[str, Callable[[float], int]] = {
+    "stuck": lambda Ts: 3, "frozen": lambda Ts: max(10, math.ceil(1.0 / Ts))}
 #: an in-range spike [mm] (below the 500 mm/s jump limit at Ts = 0.1 s); the sign alternates
 SPIKE_IN_RANGE = 35.0
 #: a process stall [s] (the whole interpreter stops: SIGSTOP, swapping)

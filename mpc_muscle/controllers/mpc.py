@@ -16,7 +16,7 @@ The QP is solved in the move space ``dU`` (OSQP form ``min 0.5 dU^T (2H) dU - G^
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -212,7 +212,7 @@ class MPC(Controller):
     @property
     def last_parameters(self) -> Array:
         """The parameter vector ``p`` of the last step (a copy; see :attr:`layout`)."""
-        return self._p.copy()
+        return cast("Array", self._p.copy())
 
     @property
     def last_u_prev(self) -> float:

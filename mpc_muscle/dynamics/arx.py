@@ -213,12 +213,12 @@ class ARX(DiscreteModel):
     @property
     def a(self) -> NDArray[np.float64]:
         """AR coefficients ``[a_1 .. a_na]`` (regression sign), shape ``(na,)``."""
-        return self.theta[: self.na].copy()
+        return cast("NDArray[np.float64]", self.theta[: self.na].copy())
 
     @property
     def b(self) -> NDArray[np.float64]:
         """Input coefficients ``[b_1 .. b_nb]``, shape ``(nb,)``."""
-        return self.theta[self.na:].copy()
+        return cast("NDArray[np.float64]", self.theta[self.na:].copy())
 
     @property
     def den(self) -> NDArray[np.float64]:
@@ -281,7 +281,8 @@ class ARX(DiscreteModel):
         n_steps = positive_int("n_steps", n_steps)
         import scipy.signal as sig
 
-        return sig.lfilter(self.num, self.den, np.ones(n_steps + 1))[1:]
+        step = sig.lfilter(self.num, self.den, np.ones(n_steps + 1))
+        return cast("NDArray[np.float64]", step[1:])
 
     def to_dlti(self) -> sig.dlti:
         """``scipy.signal.dlti`` transfer function ``num / den`` with ``dt = Ts``."""
@@ -455,7 +456,7 @@ class ARX(DiscreteModel):
         yhat = sig.lfilter(num, [1.0], Y) + sig.lfilter(self.num, [1.0], U)
         start = max(self.na, self.nk + self.nb - 1)
         yhat[:start] = Y[:start]
-        return yhat + self.y_op
+        return cast("NDArray[np.float64]", yhat + self.y_op)
 
     @staticmethod
     def _past(v: ArrayLike | float | None, n: int, name: str, default: float

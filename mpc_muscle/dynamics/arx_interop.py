@@ -43,7 +43,7 @@ _GENERIC_SIGNAL = re.compile(r"^[uy]\[\d+\]$")
 def import_control() -> Any:
     """Return the ``control`` module; ImportError naming the extra to install if it is absent."""
     try:
-        import control  # type: ignore[import-not-found]
+        import control
     except ImportError as exc:
         raise ImportError("converting to / from python-control needs the package: pip install "
                           "mpc-muscle[control] (or pip install control)") from exc

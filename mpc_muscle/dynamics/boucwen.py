@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any, Callable
+from typing import Any, Callable, cast
 
 import casadi as ca
 import numpy as np
@@ -147,7 +147,7 @@ class BoucWen(DiscreteModel):
     # The Bouc-Wen amplitude is called A in the thesis; ``A`` is the state matrix elsewhere in
     # the toolkit, so the parameter lives in ``A_bw`` and ``A`` is an alias for the user.
     @property
-    def A(self) -> float:  # type: ignore[override]
+    def A(self) -> float:
         """Bouc-Wen amplitude parameter A [-]."""
         return self.A_bw
 
@@ -197,7 +197,7 @@ class BoucWen(DiscreteModel):
 
     def increment(self, w: float, dl: float) -> float:
         """``w(k+1) - w(k)`` for ``dl = l(k+1) - l(k)`` (Eq. 4.24)."""
-        return increment(w, dl, self.A_bw, self.beta, self.gamma, self.n, self.form)
+        return cast("float", increment(w, dl, self.A_bw, self.beta, self.gamma, self.n, self.form))
 
     def derivative(self, w: ArrayLike, l_dot: ArrayLike) -> NDArray[np.float64]:
         """Continuous form ``dw/dt`` for the rate ``dl/dt`` (Eq. 4.21), vectorised."""

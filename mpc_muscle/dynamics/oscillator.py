@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import fields
 from functools import cached_property
-from typing import Any
+from typing import Any, cast
 
 import casadi as ca
 import numpy as np
@@ -232,7 +232,7 @@ class BoucWenOscillator(DiscreteModel):
         ``x = [y, y', z]`` ``(3, 1)``, ``u = [u(t), u(t + Ts/2), u(t + Ts)]`` [N] ``(3, 1)``,
         ``p`` ``(8, 1)`` as :attr:`params` (SI units).
         """
-        return self._rk4_sym(x, u[0], u[1], u[2], p, self.Ts)
+        return cast("ca.SX", self._rk4_sym(x, u[0], u[1], u[2], p, self.Ts))
 
     def step_numpy(self, x: NDArray[np.float64], u: Any) -> NDArray[np.float64]:
         """One RK4 step of size ``Ts`` with the model's parameters.

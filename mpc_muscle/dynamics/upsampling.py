@@ -7,6 +7,8 @@ the starts, middles and ends of those steps, :func:`upsample_input` the interpol
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -56,14 +58,14 @@ def upsample_input(u: ArrayLike, factor: int, interp: str = "fft", *,
         t = np.arange(N + 1) if periodic else np.arange(N)
         vals = np.append(x, x[0]) if periodic else x
         cs = CubicSpline(t, vals, bc_type="periodic" if periodic else "not-a-knot")
-        return cs(np.arange(n_out) / r)
+        return cast("NDArray[np.float64]", cs(np.arange(n_out) / r))
     import scipy.signal as sig  # loaded where used (~0.5 s)
 
     if periodic:
-        return sig.resample(x, r * N)
+        return cast("NDArray[np.float64]", sig.resample(x, r * N))
     # Mirror extension: [x, reversed x] is continuous when wrapped, so no Gibbs ringing.
     ext = np.concatenate([x, x[::-1]])
-    return sig.resample(ext, 2 * r * N)[:n_out]
+    return cast("NDArray[np.float64]", sig.resample(ext, 2 * r * N)[:n_out])
 
 
 

@@ -307,7 +307,8 @@ class RLS:
             self._update_standard(phi, y)
         else:
             self._update_window(phi, y)
-        return (self._theta_out if self._has_projection else self._theta).copy()
+        theta = self._theta_out if self._has_projection else self._theta
+        return cast("NDArray[np.float64]", theta.copy())
 
     def _reject(self, status: str = "rejected_nonfinite") -> None:
         self._ok = False
@@ -420,12 +421,13 @@ class RLS:
     @property
     def theta(self) -> NDArray[np.float64]:
         """Current estimate after projection, shape ``(n,)`` (a copy)."""
-        return (self._theta_out if self._has_projection else self._theta).copy()
+        theta = self._theta_out if self._has_projection else self._theta
+        return cast("NDArray[np.float64]", theta.copy())
 
     @property
     def theta_unprojected(self) -> NDArray[np.float64]:
         """Current unconstrained least-squares estimate, shape ``(n,)`` (a copy)."""
-        return self._theta.copy()
+        return cast("NDArray[np.float64]", self._theta.copy())
 
     @property
     def P(self) -> NDArray[np.float64]:
@@ -433,7 +435,7 @@ class RLS:
         if not self._P_valid:               # window: P(k) = F(k)^-1 = R^-1 R^-T, on demand
             self._P = window_covariance(self._Rw)
             self._P_valid = True
-        return self._P.copy()
+        return cast("NDArray[np.float64]", self._P.copy())
 
     @property
     def settings(self) -> RLSSettings:
@@ -447,7 +449,7 @@ class RLS:
     @property
     def n_params(self) -> int:
         """Number of parameters ``n``."""
-        return self._n
+        return cast("int", self._n)
 
     @property
     def forgetting(self) -> float:

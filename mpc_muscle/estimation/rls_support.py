@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -119,7 +119,7 @@ def window_covariance(R: NDArray[np.float64]) -> NDArray[np.float64]:
     """
     Ri = solve_upper(R, np.eye(R.shape[0]))
     P = Ri @ Ri.T
-    return 0.5 * (P + P.T)
+    return cast("NDArray[np.float64]", 0.5 * (P + P.T))
 
 
 def covariance_matrix(name: str, value: Any, n: int) -> NDArray[np.float64]:
@@ -157,7 +157,7 @@ def covariance_matrix(name: str, value: Any, n: int) -> NDArray[np.float64]:
         raise ValueError(
             f"{name} must be symmetric positive definite (all eigenvalues in (0, inf))"
         ) from None
-    return a
+    return cast("NDArray[np.float64]", a)
 
 
 def window_length(window: int | None, n: int, lam: float, forgetting: Any) -> int | None:
@@ -228,7 +228,7 @@ def new_prior(theta0: Any, n: int, sign_index: int | None,
             f"theta0[{sign_index}] must keep the sign of the original theta0 "
             f"({'+' if sign > 0 else '-'}), got {t[sign_index]!r}"
         )
-    return t.copy()
+    return cast("NDArray[np.float64]", t.copy())
 
 
 def project(theta: NDArray[np.float64], sign_index: int | None, sign: float, min_abs: float,

@@ -176,7 +176,7 @@ def predict(model: ARX, u: ArrayLike, y: ArrayLike, horizon: int | None = 1) -> 
     a, b = model.theta[:na], model.theta[na:]
     if horizon is None or (isinstance(horizon, float) and math.isinf(horizon)):
         if N <= k0:
-            return Y.copy()
+            return cast("Array", Y.copy())
         # ARX.simulate's y(0) is given: start it at k0 - 1 with the measured history
         # y(k0-1) .. y(k0-na) and u(k0-2) .. u(k0-1-m) (the oldest may not exist and is not
         # used for any predicted sample: padded with the operating point)
@@ -187,7 +187,7 @@ def predict(model: ARX, u: ArrayLike, y: ArrayLike, horizon: int | None = 1) -> 
                              u0=np.asarray(u_hist) if m > 1 else float(u_hist[0]))
         out = Y.copy()
         out[k0:] = sim[1:]
-        return out
+        return cast("Array", out)
     h = positive_int("horizon", horizon)
     # forced part: sum_j b_j u(k-nk-j+1), identical for every horizon
     forced = np.zeros(N)

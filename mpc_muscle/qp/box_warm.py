@@ -36,7 +36,8 @@ def input_space_qp(P: Any, Fq: Any, iu: int, D: Array | None = None) -> tuple[An
     :func:`~mpc_muscle.qp.step_response_kernel.box_data_kernel`.
     """
     if D is None:
-        D = cast(Array, np.linalg.inv(np.tril(np.ones(P.shape))))
+        inv: Array = np.linalg.inv(np.tril(np.ones(P.shape)))   # Any or Array by numpy version
+        D = inv
     Dm: Any = ca.DM(D) if isinstance(P, (ca.SX, ca.MX)) else D
     DTP = Dm.T @ P
     Pv = DTP @ Dm

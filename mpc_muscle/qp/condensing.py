@@ -181,12 +181,12 @@ class Condensed:
 
     def epsilon(self, T: ArrayLike, x: ArrayLike, u_prev: float) -> Array:
         """``eps = T - Psi x - Upsilon u(k-1)`` (Eq. 5.45), shape ``(Hp,)``."""
-        return (np.asarray(T, dtype=float) - self.Psi @ np.asarray(x, dtype=float)
-                - self.Upsilon[:, 0] * float(u_prev))
+        return (cast("Array", np.asarray(T, dtype=float) - self.Psi @ np.asarray(x, dtype=float)
+                - self.Upsilon[:, 0] * float(u_prev)))
 
     def G(self, T: ArrayLike, x: ArrayLike, u_prev: float) -> Array:
         """``G = 2 Theta^T Q eps`` (Eq. 5.47), shape ``(Hu,)``."""
-        return 2.0 * self.Theta.T @ (self.Q * self.epsilon(T, x, u_prev))
+        return cast("Array", 2.0 * self.Theta.T @ (self.Q * self.epsilon(T, x, u_prev)))
 
     def unconstrained(self, T: ArrayLike, x: ArrayLike, u_prev: float) -> Array:
         """``dU = H^-1 G / 2`` (Eq. 5.48), shape ``(Hu,)``."""

@@ -194,7 +194,8 @@ class MPCLaw:
         """``1 - Psi e_y``: how a constant output disturbance enters the predictions."""
         ey = np.zeros(self.layout.nx)
         ey[: self.layout.na] = 1.0
-        return cast(Array, 1.0 - self.condensed.Psi @ ey)
+        g: Array = 1.0 - self.condensed.Psi @ ey     # Any or Array by numpy version
+        return g
 
     # -- the law --------------------------------------------------------------------------------
     def unconstrained(self, p: Array, u_prev: float) -> float:

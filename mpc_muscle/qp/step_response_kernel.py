@@ -106,10 +106,14 @@ def compiled_condense() -> Callable[..., Any] | None:
 
     No warning then: the numpy condensing runs, as fast as it always was.
     """
-    return numba_jit(condense_kernel, (np.zeros((1, 1)), np.zeros(1), np.ones(1), np.ones(1),
-                                       np.ones(1), 4, 1, 2, 1))
+    jitted: Callable[..., Any] | None = numba_jit(
+        condense_kernel,
+        (np.zeros((1, 1)), np.zeros(1), np.ones(1), np.ones(1), np.ones(1), 4, 1, 2, 1))
+    return jitted
 
 
 def compiled_box_data() -> Callable[..., Any] | None:
     """Return :func:`box_data_kernel` compiled by numba, or None without numba."""
-    return numba_jit(box_data_kernel, (np.ones((2, 2)), np.ones((2, 3)), 1))
+    jitted: Callable[..., Any] | None = numba_jit(box_data_kernel,
+                                                  (np.ones((2, 2)), np.ones((2, 3)), 1))
+    return jitted

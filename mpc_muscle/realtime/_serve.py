@@ -12,7 +12,7 @@ import signal
 import sys
 import time
 import traceback
-from typing import IO, Any
+from typing import IO, Any, cast
 
 from .._lifeline import die_with_parent
 from ..valve_mode import ValveMode
@@ -163,7 +163,7 @@ class _Server:
             self.conn.send((seq, self.last))
         elif op in ("report", "stop"):
             self.conn.send((seq, self.report()))
-            return op == "stop"
+            return cast("bool", op == "stop")
         else:
             raise ValueError(f"unknown request {op!r}")
         return False

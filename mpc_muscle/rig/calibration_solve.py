@@ -10,7 +10,7 @@ lowest cost kept.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -101,7 +101,7 @@ def solve(prob: SimulationError, z: Array, active: list[int], solver: str,
     def embed(za: Array) -> Array:
         zz = z.copy()
         zz[active] = za
-        return zz
+        return cast("Array", zz)
 
     from scipy.optimize import least_squares  # loaded where used (~0.2 s)
 

@@ -220,4 +220,5 @@ def compiled_advance() -> Callable[..., Any] | None:
     # must not pay it in its first period (measured: a 0.28 s overrun)
     c = np.zeros(NC)
     c[C_ISO] = 1.0  # n_sub = 0 and no tail: nothing is computed
-    return numba_jit(advance, (np.zeros(NS), c, 0), nogil=True)
+    jitted: Callable[..., Any] | None = numba_jit(advance, (np.zeros(NS), c, 0), nogil=True)
+    return jitted

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -307,7 +307,7 @@ class VirtualRig:
     def _rest_displacement(self) -> float:
         """Return the static rest [mm] at 0 MPa, w = 0: the rubber carries the load and wire."""
         if self.isometric_length is not None:
-            return self.geometry.L0 - self.isometric_length
+            return cast("float", self.geometry.L0 - self.isometric_length)
         return rest_displacement(self.params, self._weight)
 
     # ------------------------------------------------------------------------------------------
@@ -348,7 +348,7 @@ class VirtualRig:
     @property
     def t(self) -> float:
         """Time of the latest sample [s]."""
-        return self._k * self.Ts
+        return cast("float", self._k * self.Ts)
 
     @property
     def true_displacement(self) -> float:
@@ -379,7 +379,7 @@ class VirtualRig:
 
     def _friction(self, p: float, w: float) -> float:
         P = self.params
-        return (P.friction_f0 + P.friction_f1 * max(p, 0.0)) * w / self._wmax
+        return cast("float", (P.friction_f0 + P.friction_f1 * max(p, 0.0)) * w / self._wmax)
 
     def _rubber(self, l: float) -> float:
         return rubber_force(self.params, l)
@@ -387,7 +387,7 @@ class VirtualRig:
     def _tension(self) -> float:
         """Muscle pull minus rubber restoring force at the lower end [N]."""
         _, S = volume_and_area(self.geometry.L0 - self._l, self.geometry)
-        return self._p * S - self._rubber(self._l)
+        return cast("float", self._p * S - self._rubber(self._l))
 
     def measure(self) -> Measurement:
         """Return the latest measurement (sensors are sampled once per step; no time advance)."""
@@ -455,7 +455,7 @@ class VirtualRig:
 
     def _advance(self) -> tuple[float, float]:
         """Integrate one sample period; return the forward volumes through PV1, PV2 [mm^3]."""
-        return self._kernel(self._s, self._c, self.n_sub)  # type: ignore[no-any-return]
+        return self._kernel(self._s, self._c, self.n_sub)
 
     def set_load(self, load_kg: float) -> None:
         """Change the hanging load m [kg] from now on, without a reset (a load step).

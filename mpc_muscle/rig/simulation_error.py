@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -278,12 +278,13 @@ class SimulationError:
     def to_z(self, x: Array) -> Array:
         """Return the scaled parameters of values ``x``, shape ``(n,)``."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(self.log_scale, np.log(np.abs(x / self.x0)),
-                            (x - self.x0) / self.scale)
+            return cast("Array", np.where(self.log_scale, np.log(np.abs(x / self.x0)),
+                            (x - self.x0) / self.scale))
 
     def to_x(self, z: Array) -> Array:
         """Return the values (fields' units) of scaled parameters ``z``, shape ``(n,)``."""
-        return np.where(self.log_scale, self.x0 * np.exp(z), self.x0 + self.scale * z)
+        x = np.where(self.log_scale, self.x0 * np.exp(z), self.x0 + self.scale * z)
+        return cast("Array", x)
 
     def params(self, z: Array) -> RigParameters:
         """Return the prior with the calibrated fields at ``z``."""
@@ -351,4 +352,4 @@ class SimulationError:
             Jg = J[g]
             B += dof * float(np.mean(r[g] ** 2)) * (Jg.T @ Jg)
         Ai: Array = np.linalg.pinv(A)
-        return Ai @ B @ Ai
+        return cast("Array", Ai @ B @ Ai)

@@ -13,7 +13,7 @@ import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from .config import normalize
 
@@ -134,4 +134,4 @@ class Checker:
         self._once("controller", f"{Ts!r} {_key(cfg['controller'])}", _controller,
                    cfg["controller"], Ts, self._model_Ts)
         self._once("reference", _key(cfg["reference"]), _reference, cfg["reference"])
-        return cfg
+        return cast("dict[str, Any]", cfg)

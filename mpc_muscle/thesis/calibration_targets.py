@@ -189,7 +189,7 @@ def thesis_value(row_id: str) -> float | None:
     """Return the thesis's value of a numeric row or quantity (None for a finding)."""
     if _is_row(row_id):
         r = row(row_id)
-        return float(r.thesis) if r.kind == "number" else None  # type: ignore[arg-type]
+        return float(r.thesis) if r.kind == "number" else None
     return float(QUANTITIES[row_id][3]())
 
 

@@ -271,7 +271,7 @@ def verdict(kind: str, thesis: float | str, project: float, claim_holds: bool
     one_of("kind", kind, KINDS)
     if kind == "finding":
         return None, "reproduced" if claim_holds and math.isfinite(project) else "not reproduced"
-    th = float(thesis)  # type: ignore[arg-type]
+    th = float(thesis)
     ratio = project / th if th != 0.0 and math.isfinite(project) else math.nan
     if kind == "conflicting":
         return ratio, "conflicting"

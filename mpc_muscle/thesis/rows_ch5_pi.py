@@ -52,7 +52,7 @@ Measure = Callable[[Context], Measured]
 
 def _err(name: str, load: float, **kw: object) -> Measure:
     def measure(ctx: Context) -> Measured:
-        m = metrics(ctx, name, load, **kw)  # type: ignore[arg-type]
+        m = metrics(ctx, name, load, **kw)
         return Measured(m["mean_abs_error"], {"max abs error [mm]": round(m["max_abs_error"], 3),
                                               "switches": m["switches"]})
     return measure

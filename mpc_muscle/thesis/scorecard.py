@@ -176,7 +176,7 @@ def _cause(row_id: str, ctx: Context) -> str:
 def _die_with_parent(parent: int) -> None:  # pragma: no cover - runs in a worker
     """Worker initializer: end the worker when the process that started it ends."""
     try:
-        from .._lifeline import die_with_parent  # type: ignore[import-not-found]
+        from .._lifeline import die_with_parent
     except ImportError:
         def watch() -> None:
             while os.getppid() == parent:

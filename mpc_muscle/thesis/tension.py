@@ -16,6 +16,7 @@ it (a bound, or the target that moving it would hurt most).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -97,7 +98,7 @@ class Tension:
     @property
     def cost_gradient(self) -> Array:
         """``d cost / d ln x = 2 sum_i g_i``, shape (n_parameters,): ~0 at an interior optimum."""
-        return 2.0 * self.gradients.sum(axis=0)
+        return cast("Array", 2.0 * self.gradients.sum(axis=0))
 
     @property
     def cosine(self) -> Array:

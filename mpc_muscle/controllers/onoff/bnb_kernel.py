@@ -163,5 +163,7 @@ def compiled_bnb() -> Callable[..., Any] | None:
     No warning then: the numpy search runs.
     """
     one = np.ones(3)
-    return numba_jit(bnb_first_order, (0.0, np.zeros(2), one, np.zeros(3), 2, np.zeros((3, 3)),
-                                       False, np.inf, 0, 1e-10))
+    jitted: Callable[..., Any] | None = numba_jit(
+        bnb_first_order, (0.0, np.zeros(2), one, np.zeros(3), 2, np.zeros((3, 3)), False, np.inf, 0,
+                          1e-10))
+    return jitted

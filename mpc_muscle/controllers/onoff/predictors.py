@@ -367,7 +367,7 @@ class LinearPredictor:
         if t is None:
             t = cast("tuple[Any, ...]", self._reach)[1] ** np.arange(1, R + 1)
             self._cache[("apow", R)] = t
-        return t
+        return cast("NDArray[np.float64]", t)
 
     def _all_codes(self, R: int) -> tuple[int, int, int]:
         """Codes of the constant sequences (Keep, Supply, Discharge) of length R."""

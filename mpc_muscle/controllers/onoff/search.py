@@ -25,7 +25,7 @@ or ``np.sum``), so no numpy build, BLAS kernel or thread count changes a cost.
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any, Sequence, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -118,7 +118,7 @@ class SequenceSearch:
             return None
         pen = self._pen.copy()
         pen.setflags(write=False)
-        return pen
+        return cast("NDArray[np.float64] | None", pen)
 
     @property
     def compiled_first_order(self) -> bool:
@@ -249,7 +249,7 @@ class SequenceSearch:
     def _enum_states(self, l: float, L: int) -> NDArray[np.float64]:
         """Displacements after each of the 3^L sequences of length L (first-order model)."""
         _, _, Ef, e0 = self._affine_tables(L)
-        return Ef[0] * l + e0
+        return cast("NDArray[np.float64]", Ef[0] * l + e0)
 
     def _eval_seqs(self, x: NDArray[np.float64], seqs: list[list[int]], r: NDArray[np.float64],
                    prev: int) -> list[float]:
@@ -353,7 +353,7 @@ class SequenceSearch:
         nodes = 1
         depth = 0
         dived = warm is not None and len(warm) > 0
-        for bi, L in enumerate(self._blocks + [0]):
+        for bi, L in enumerate([*self._blocks, 0]):
             rem = P - depth
             bound, comp = pred.reach(X, r[depth:])
             lb = g + bound
@@ -416,7 +416,7 @@ def enumeration_code(i: int, L0: int, P: int) -> int:
     for _ in range(P - L0):
         i, m = divmod(i, 3)
         c = 3 * c + m
-    return c
+    return cast("int", c)
 
 
 def encode(seq: Sequence[int]) -> int:
