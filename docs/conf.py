@@ -445,7 +445,8 @@ def _performance(app: Any, config: Any) -> None:
 
     spec = importlib.util.spec_from_file_location("_bench_render",
                                                   ROOT / "benchmarks" / "render.py")
-    assert spec is not None and spec.loader is not None
+    assert spec is not None
+    assert spec.loader is not None
     render = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(render)
     render.ensure_page(Path(app.srcdir) / "performance.md")

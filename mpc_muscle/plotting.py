@@ -250,7 +250,8 @@ def plot_errors(runs: Mapping[str, Run] | Run, *, skip: float | None = None,
     n = max(1, len(runs))
     fig, axes = _panels(n, ax, fig, figsize=(11, 1.45 * n + 0.9))
     skips = []
-    for a, (label, run) in zip(axes, runs.items()):
+    # strict=False: no runs still get one (empty) panel
+    for a, (label, run) in zip(axes, runs.items(), strict=False):
         sk = run.startup_skip if skip is None else float(skip)
         skips.append(sk)
         t, sel = _window(run, t_max)
@@ -319,7 +320,7 @@ def plot_valve_modes(runs: Mapping[str, Run], *, t_max: float | None = None, tit
     for row, label in enumerate(names):
         run = runs[label]
         t, sel = _window(run, t_max)
-        segs = mode_segments([m for m, s in zip(run.mode, sel) if s], t[sel], run.Ts)
+        segs = mode_segments([m for m, s in zip(run.mode, sel, strict=True) if s], t[sel], run.Ts)
         y = n - 1 - row
         for mode, spans in segs.items():
             a.broken_barh(spans, (y - 0.4, 0.8), facecolors=MODE_COLOURS.get(mode, "k"),
@@ -477,7 +478,7 @@ def plot_calibration(cal: Calibration, path: PathLike | None = None, *, title: s
     fig, axes = _panels(len(rows), ax, fig, figsize=(9, 2.6 * len(rows)), sharex=False,
                         layout=None)
     preds = {i: (cal.predict(i), cal.predict(i, prior=True)) for i, _ in rows}
-    for a, (i, ch) in zip(axes, rows):
+    for a, (i, ch) in zip(axes, rows, strict=False):   # no fitted channel: one empty panel
         log = cal.logs[i]
         a.plot(log.t, log.channels[ch], "-", color="0.6", lw=2.4, label="measured")
         a.plot(log.t, preds[i][0][ch], "C0-", lw=1.0,

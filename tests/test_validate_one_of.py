@@ -36,7 +36,7 @@ def test_one_of_raises_the_callers_error_class():
         one_of("form", "III", ("I", "II"), error=IdentificationError)
 
 
-@pytest.mark.parametrize("call, match", [
+@pytest.mark.parametrize(("call", "match"), [
     ("mm.rig.VirtualRig(physics='fast')", "physics must be one of 'auto', 'compiled', 'python', got 'fast'"),
     ("mm.configs.ControllerConfig('x', 'pid', 0.1)", "kind must be one of 'ampc', "),
     ("mm.ValveMode.coerce('suply')", "did you mean 'supply'"),

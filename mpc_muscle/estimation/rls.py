@@ -175,12 +175,11 @@ class RLS:
     """
 
     __slots__ = (
-        "_n", "_theta0", "_P0", "_P0inv", "_P0inv_theta0", "_lam", "_inv_lam", "_L",
-        "_max_trace", "_check_trace", "_on_reset", "_sign_index", "_sign", "_min_abs",
-        "_projection", "_has_projection", "_refactor_every", "_theta", "_theta_out", "_P",
-        "_P_valid", "_Phi", "_Y", "_head", "_count", "_R0aug", "_Rw", "_k", "_ok", "_status",
-        "_error", "_rejected", "_trace_events", "_projected", "_refactorizations", "_gate",
-        "_outliers", "_kern", "_Pphi")
+        "_L", "_P", "_P0", "_P0inv", "_P0inv_theta0", "_P_valid", "_Phi", "_Pphi", "_R0aug", "_Rw",
+        "_Y", "_check_trace", "_count", "_error", "_gate", "_has_projection", "_head", "_inv_lam",
+        "_k", "_kern", "_lam", "_max_trace", "_min_abs", "_n", "_ok", "_on_reset", "_outliers",
+        "_projected", "_projection", "_refactor_every", "_refactorizations", "_rejected", "_sign",
+        "_sign_index", "_status", "_theta", "_theta0", "_theta_out", "_trace_events")
 
     def __init__(self, theta0: ArrayLike, P0: float | ArrayLike = 1e3, forgetting: float = 1.0,
                  window: int | None = None, *, max_trace: float | None = None,
@@ -361,7 +360,9 @@ class RLS:
             return
         if self._outlier(eps):
             return
-        assert self._Phi is not None and self._Y is not None and self._L is not None  # window
+        assert self._Phi is not None
+        assert self._Y is not None
+        assert self._L is not None
         full = self._count == self._L
         n, h = self._n, self._head
         old_phi, old_y = self._Phi[h].copy(), float(self._Y[h])

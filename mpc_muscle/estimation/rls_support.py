@@ -15,9 +15,20 @@ from numpy.typing import NDArray
 
 from .._validate import finite_array, finite_float, positive_int
 
-__all__ = ["DEFAULT_TRACE_FACTOR", "RLSInfo", "RLSSettings", "frozen_copy",
-           "covariance_matrix", "kept_sign", "new_prior",
-           "project", "refactor_period", "solve_upper", "trace_bound", "window_length"]
+__all__ = [
+    "DEFAULT_TRACE_FACTOR",
+    "RLSInfo",
+    "RLSSettings",
+    "covariance_matrix",
+    "frozen_copy",
+    "kept_sign",
+    "new_prior",
+    "project",
+    "refactor_period",
+    "solve_upper",
+    "trace_bound",
+    "window_length",
+]
 
 #: Default covariance bound, as a multiple of ``trace(P0)`` (only reachable with forgetting).
 DEFAULT_TRACE_FACTOR = 10.0

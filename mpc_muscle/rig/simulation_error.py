@@ -259,7 +259,7 @@ class SimulationError:
         self.scale = np.where(self.x0 != 0, np.abs(self.x0), (hi - lo) / 2)
         self.zlo, self.zhi = self.to_z(lo), self.to_z(hi)
         self.channels = [channel_weights(log, weights, len(names)) for log in logs]
-        for log, s in zip(logs, settings):
+        for log, s in zip(logs, settings, strict=True):
             try:
                 s.rig(prior)
             except ValueError as exc:
@@ -267,7 +267,7 @@ class SimulationError:
                                           f"({exc})") from None
         self.groups: list[slice] = []
         i = 0
-        for log, chans in zip(logs, self.channels):
+        for log, chans in zip(logs, self.channels, strict=True):
             for _ in chans:
                 self.groups.append(slice(i, i + len(log)))
                 i += len(log)
@@ -288,7 +288,7 @@ class SimulationError:
 
     def params(self, z: Array) -> RigParameters:
         """Return the prior with the calibrated fields at ``z``."""
-        values = dict(zip(self.names, (float(v) for v in self.to_x(z))))
+        values = dict(zip(self.names, (float(v) for v in self.to_x(z)), strict=True))
         return checked_parameters(self.prior, values, f"candidate {values} (narrow the bounds)")
 
     def predictions(self, z: Array) -> list[dict[str, Array]]:
@@ -303,7 +303,8 @@ class SimulationError:
         if hit is None:
             params = self.params(z)
             self.nfev += 1
-            hit = [simulate_log(log, params, s) for log, s in zip(self.logs, self.settings)]
+            hit = [simulate_log(log, params, s)
+                   for log, s in zip(self.logs, self.settings, strict=True)]
             if len(self._cache) >= _CACHE_ENTRIES:
                 self._cache.pop(next(iter(self._cache)))
         self._cache[key] = hit
@@ -315,7 +316,8 @@ class SimulationError:
         Every log is replayed the first time ``z`` is seen (:meth:`predictions`).
         """
         parts = [w * (pred[ch] - log.channels[ch])
-                 for log, pred, chans in zip(self.logs, self.predictions(z), self.channels)
+                 for log, pred, chans in zip(self.logs, self.predictions(z), self.channels,
+                                             strict=True)
                  for ch, w in chans]
         return np.concatenate(parts)
 

@@ -87,7 +87,7 @@ def read_csv(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     with open(path, newline="") as fh:
         reader = csv.reader(fh)
         head = next(reader)
-        return [{k: _parse(v) for k, v in zip(head, line)} for line in reader if line]
+        return [{k: _parse(v) for k, v in zip(head, line, strict=True)} for line in reader if line]
 
 
 #: the partial file of a sweep writing ``out`` is ``<out>.partial.jsonl``
