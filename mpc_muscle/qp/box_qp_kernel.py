@@ -35,7 +35,10 @@ Array = NDArray[np.float64]
 SOLVED, CYCLED, NOT_PD, NONFINITE = 0, 1, 2, 3
 
 
-def box_qp_kernel(P: Array, F: Array, p: Array, lo: Array, hi: Array,  # noqa: C901
+# C901 / PLR0912 (36 branches): one numba kernel, the whole active-set loop (add, drop,
+# Cholesky up/downdate, cycling and non-finite guards) without allocation per iteration;
+# box_active_set.solve_box_qp is the numpy reference it is tested equal to
+def box_qp_kernel(P: Array, F: Array, p: Array, lo: Array, hi: Array,  # noqa: C901, PLR0912
                   key: NDArray[np.int64], v: Array, tol: float) -> tuple[int, int]:
     """Solve the box QP for ``q = F p`` into ``v``; return ``(status, iterations)``.
 

@@ -46,7 +46,9 @@ NC = 39
 _QPI = 0.785398163397448
 
 
-def advance(s: NDArray[np.float64], c: NDArray[np.float64],  # noqa: C901
+# C901 / PLR0912 (29 branches): the rig's substep loop, one function run interpreted or
+# compiled by numba and tested bit-identical; split, the two would have to stay equal in pieces
+def advance(s: NDArray[np.float64], c: NDArray[np.float64],  # noqa: C901, PLR0912
             n_sub: int) -> tuple[float, float]:
     """Integrate ``n_sub`` substeps; update ``s``; return forward volumes PV1, PV2 [mm^3].
 

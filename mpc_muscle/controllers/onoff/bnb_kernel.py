@@ -33,7 +33,10 @@ __all__ = ["bnb_first_order", "compiled_bnb"]
 Array = NDArray[np.float64]
 
 
-def bnb_first_order(l0: float, r: Array, p: Array, q: Array, prev: int,  # noqa: C901
+# C901 / PLR0912 (27 branches): one numba kernel, the depth-first search with its bound,
+# incumbent and pruning in one loop over an explicit stack (numba compiles it alone: no helpers
+# to resolve, no allocation per node); SequenceSearch.solve_bnb's numpy path is its reference
+def bnb_first_order(l0: float, r: Array, p: Array, q: Array, prev: int,  # noqa: C901, PLR0912
                     pen: Array,
                     use_pen: bool, inc_J: float, inc_code: int,
                     rtol: float) -> tuple[float, int, int]:
