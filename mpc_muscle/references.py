@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -52,8 +52,8 @@ class Sine(Reference):
     def __call__(self, t: ArrayLike) -> Array:
         """Return the sine r(t) [mm] at times ``t`` [s], in the shape of ``t``."""
         tt = np.asarray(t, dtype=float)
-        return self.offset + self.amplitude * np.sin(2 * math.pi * self.frequency * tt
-                                                     + self.phase)
+        y = self.offset + self.amplitude * np.sin(2 * math.pi * self.frequency * tt + self.phase)
+        return cast("Array", y)
 
 
 @dataclass(frozen=True)
@@ -114,7 +114,7 @@ class Staircase(Reference):
         """Return the level [mm] held at each time of ``t`` [s], in the shape of ``t``."""
         lv = np.asarray(self.levels, dtype=float)
         idx = np.clip((np.asarray(t, dtype=float) // self.hold).astype(int), 0, lv.size - 1)
-        return lv[idx]
+        return cast("Array", lv[idx])
 
 
 @dataclass(frozen=True)
@@ -140,7 +140,7 @@ class PRBSReference(Reference):
         bits = prbs(self.n_bits, 1, (self.low, self.high), seed=self.seed)
         idx = np.clip((np.asarray(t, dtype=float) // self.bit_time).astype(int), 0,
                       self.n_bits - 1)
-        return bits[idx]
+        return cast("Array", bits[idx])
 
 
 @dataclass(frozen=True)
@@ -161,7 +161,8 @@ class Samples(Reference):
 
     def __call__(self, t: ArrayLike) -> Array:
         """Return r(t) [mm] interpolated at times ``t`` [s], in the shape of ``t``."""
-        return np.interp(np.asarray(t, dtype=float), np.asarray(self.t), np.asarray(self.r))
+        y = np.interp(np.asarray(t, dtype=float), np.asarray(self.t), np.asarray(self.r))
+        return cast("Array", y)
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike[str], *, time: str = "t", column: str = "r"
@@ -344,7 +345,7 @@ class _Callable(Reference):
             out = np.asarray(got, dtype=float)
             if np.asarray(got).dtype.kind not in "iuf":
                 raise TypeError
-            return np.broadcast_to(out, tt.shape).copy()
+            return cast("Array", np.broadcast_to(out, tt.shape).copy())
         except (TypeError, ValueError):
             raise ValueError(f"reference r(t) {getattr(self.fn, '__name__', '')} must return "
                              f"real numbers [mm] (one value, or one per time t [s]), got "

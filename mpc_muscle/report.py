@@ -159,7 +159,7 @@ def _ranked(sel: Sequence[Mapping[str, Any]]) -> dict[str, tuple[list[str], floa
             out[key] = ([], math.nan)
             continue
         shown = [float(_fmt(r[key], scale, fmt)) for r in pool]
-        tied = [r for r, v in zip(pool, shown) if v == min(shown)]
+        tied = [r for r, v in zip(pool, shown, strict=True) if v == min(shown)]
         out[key] = ([str(r["controller"]) for r in tied], min(float(r[key]) for r in tied))
     return out
 

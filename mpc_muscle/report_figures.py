@@ -89,7 +89,7 @@ def error_panels(runs: Mapping[str, Run], skip: float, limits: Sequence[float | 
     from .plotting import plot_errors
 
     fig = plot_errors(runs, skip=skip, title=title)
-    for ax, lim in zip(fig.axes, limits):
+    for ax, lim in zip(fig.axes, limits, strict=False):     # no runs: one empty panel
         if lim is not None:
             ax.set_ylim(-lim, lim)
     return fig

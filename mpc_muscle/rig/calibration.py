@@ -222,9 +222,9 @@ class Calibration:
                 "prior": {k: num(getattr(self.prior, k)) for k in self.parameters},
                 "fit_percent": self.fit_percent,
                 "fit_percent_per_log": [{"source": log.source, **f} for log, f in
-                                        zip(self.logs, self.fit_percent_per_log)],
+                                        zip(self.logs, self.fit_percent_per_log, strict=True)],
                 "prior_fit_percent_per_log": [{"source": log.source, **f} for log, f in
-                                              zip(self.logs, self.prior_fit_percent)],
+                                              zip(self.logs, self.prior_fit_percent, strict=True)],
                 "non_identifiable": self.non_identifiable, "cost": self.cost,
                 "nfev": self.nfev, "method": self.method, "converged": self.converged,
                 "residual_checks": [c.to_dict() for c in self.checks],
@@ -248,7 +248,8 @@ class Calibration:
         lines.append(f"{'log':<40} {'channel':<13} {'prior fit':>10} {'fit':>8} "
                      f"{'rms/noise':>10} {'lag-1':>6}")
         checks = {(c.source, c.channel): c for c in self.checks}
-        for log, prior, fit in zip(self.logs, self.prior_fit_percent, self.fit_percent_per_log):
+        for log, prior, fit in zip(self.logs, self.prior_fit_percent, self.fit_percent_per_log,
+                                   strict=True):
             for ch, f in fit.items():
                 c = checks.get((log.source, ch))
                 extra = "" if c is None else (
@@ -404,7 +405,7 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
         z[active] = res.x
         cost, converged = float(res.cost), bool(res.status > 0)
         J = prob.jacobian(z, active)
-        se, worst = diagnose(prob, z, active, J, max_rel_se)
+        _se, worst = diagnose(prob, z, active, J, max_rel_se)
         if worst is None:
             z = polish(prob, z, active, J)
             V = long_run_covariance(prob, z, J)
@@ -445,8 +446,8 @@ def _result(prob: SimulationError, z: Array, se_z: Array, reasons: dict[str, str
     mean_fit = {ch: float(np.mean([f[ch] for f in fits if ch in f]))
                 for ch in FIT_CHANNELS if any(ch in f for f in fits)}
     return Calibration(
-        parameters={n: float(v) for n, v in zip(prob.names, x)},
-        std_errors={n: float(v) for n, v in zip(prob.names, se_x)},
+        parameters={n: float(v) for n, v in zip(prob.names, x, strict=True)},
+        std_errors={n: float(v) for n, v in zip(prob.names, se_x, strict=True)},
         fit_percent=mean_fit, fit_percent_per_log=tuple(fits),
         prior_fit_percent=tuple(prior_fits), non_identifiable=dict(reasons),
         rig_parameters=params, prior=prob.prior, cost=cost, nfev=prob.nfev, method=method,

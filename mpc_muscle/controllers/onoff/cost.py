@@ -64,7 +64,7 @@ def sequence_cost(model: ARX | HysteresisARX, x: Sequence[float], modes: Sequenc
     W = model.boucwen.bibo_bound() if isinstance(model, HysteresisARX) else None
     J = 0.0
     p = ValveMode.coerce(prev)
-    for m, rj in zip(seq, rr):
+    for m, rj in zip(seq, rr, strict=True):
         xn = model.step_numpy(xs, m.voltage - model.u_op)
         if m is ValveMode.KEEP and keep == "hold":
             xn[0] = xs[0]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -229,12 +230,12 @@ class PredictiveOnOff(Controller):
         Displacements ``1e6 + |y_op|`` mm, past inputs the largest valve voltage deviation,
         the hybrid's w its Bouc-Wen bound.
         """
-        return self._box.copy()
+        return cast("NDArray[np.float64]", self._box.copy())
 
     @property
     def state(self) -> NDArray[np.float64]:
         """Copy of the model state ``[ARX state, (w)]`` in deviations [mm, V] (hybrid: w last)."""
-        return self._x.copy()
+        return cast("NDArray[np.float64]", self._x.copy())
 
     @property
     def search_plan(self) -> SearchPlan:
@@ -395,7 +396,7 @@ class PredictiveOnOff(Controller):
         rd = ref - self._arx.y_op
         warm = None
         if self._seq is not None:
-            warm = [self._seq[1:] + [m] for m in range(3)]
+            warm = [[*self._seq[1:], m] for m in range(3)]
         J, code, nodes = self._search(self._x, rd, self._prev, warm)
         if not math.isfinite(J):             # impossible within the bounds (class docs)
             self._fault = f"non-finite optimal cost {J!r}"
