@@ -27,7 +27,7 @@ def numba_module() -> Any:
         try:
             import numba
         except Exception:  # any import failure: the callers' reference paths
-            numba = None  # type: ignore[assignment]
+            numba = None  # type: ignore[assignment, unused-ignore]  # typed numba only
         _numba = numba
     return _numba
 

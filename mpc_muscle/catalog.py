@@ -31,7 +31,7 @@ import sys
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
@@ -215,7 +215,8 @@ def _parse(path: Path) -> dict[str, Any]:
     if _depth(doc) > MAX_DEPTH:
         raise CatalogError(f"{path}: tables or arrays nested deeper than {MAX_DEPTH} levels "
                            "(a catalogue entry needs 3)")
-    return cast("dict[str, Any]", doc)
+    table: dict[str, Any] = doc    # Any or typed, by the version of the TOML reader
+    return table
 
 
 def _record(path: Path, i: int, rec: Any) -> CatalogEntry:

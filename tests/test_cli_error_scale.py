@@ -36,4 +36,5 @@ def test_compare_error_scale_refuses_another_value(capsys):
         main(["compare", "--error-scale", "loads", "--no-output"])
     assert exc.value.code == 2
     err = capsys.readouterr().err
-    assert "--error-scale" in err and "'load', 'all', 'panel'" in err
+    assert "--error-scale" in err
+    assert "'load', 'all', 'panel'" in err

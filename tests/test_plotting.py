@@ -49,19 +49,24 @@ def test_describe_reference_and_title():
 def test_functions_return_a_figure_and_draw_into_given_axes(tmp_path):
     runs = {"AMPC": _run(), "PI": _run(ts=0.01, n=600, name="PI")}
     fig = plotting.plot_tracking(runs)
-    assert isinstance(fig, Figure) and len(fig.axes) == 2
+    assert isinstance(fig, Figure)
+    assert len(fig.axes) == 2
     title = fig.axes[0].get_title()
-    assert "sine, 0.2 Hz" in title and "Ts 0.01 / 0.1 s" in title
+    assert "sine, 0.2 Hz" in title
+    assert "Ts 0.01 / 0.1 s" in title
     host = Figure()
     ax = host.subplots()
-    assert plotting.plot_tracking(runs, ax=ax, title="mine") is host and len(host.axes) == 1
-    assert ax.get_title().startswith("mine") and len(ax.lines) == 3
+    assert plotting.plot_tracking(runs, ax=ax, title="mine") is host
+    assert len(host.axes) == 1
+    assert ax.get_title().startswith("mine")
+    assert len(ax.lines) == 3
     # fig= gets its panels; a SubFigure's axes give the top-level figure back
     top = Figure()
     sub = top.subfigures(1, 2)[1]
     assert plotting.plot_errors(runs, ax=sub.subplots(2, 1)) is top
     f2 = Figure()
-    assert plotting.plot_errors(runs, fig=f2, skip=1.0) is f2 and len(f2.axes) == 2
+    assert plotting.plot_errors(runs, fig=f2, skip=1.0) is f2
+    assert len(f2.axes) == 2
     t = runs["AMPC"].t[runs["AMPC"].t >= 1.0]
     expected = f"mean |e| {np.mean(np.abs(0.5 * np.cos(t))):.2f} mm"   # e = 0.5 cos t
     assert expected in f2.axes[0].get_title(loc="left")
@@ -72,14 +77,16 @@ def test_functions_return_a_figure_and_draw_into_given_axes(tmp_path):
         assert isinstance(f, Figure)
     one = Figure().subplots()
     plotting.plot_estimates(_run(theta=True), ax=one)
-    assert len(one.lines) == 2 and one.get_legend() is not None
+    assert len(one.lines) == 2
+    assert one.get_legend() is not None
     assert not list(tmp_path.iterdir())                         # nothing saved unasked
 
 
 def test_save_argument_and_the_older_stem_call(tmp_path):
     runs = {"AMPC": _run()}
     fig = plotting.plot_tracking(runs, save=tmp_path / "a.svg")
-    assert isinstance(fig, Figure) and (tmp_path / "a.svg").read_text().startswith("<?xml")
+    assert isinstance(fig, Figure)
+    assert (tmp_path / "a.svg").read_text().startswith("<?xml")
     paths = plotting.plot_tracking(runs, tmp_path / "legacy", title="old")
     assert paths == [tmp_path / "legacy.png", tmp_path / "legacy.pdf"]
     assert plotting.plot_compare([0, 1], [0, 1], {}, tmp_path / "c.png") == tmp_path / "c.png"
@@ -102,12 +109,14 @@ def test_mode_segments_and_strip():
 def test_run_plot_and_titles():
     run = _run()
     fig = run.plot()
-    assert isinstance(fig, Figure) and len(fig.axes) == 3
+    assert isinstance(fig, Figure)
+    assert len(fig.axes) == 3
     assert fig.axes[0].get_title() == run_title(run)
     assert "e = r - l" in fig.axes[1].get_ylabel()
     host = Figure()
     ax = host.subplots()
-    assert run.plot(ax=ax) is host and "Ts 0.1 s" in ax.get_title()
+    assert run.plot(ax=ax) is host
+    assert "Ts 0.1 s" in ax.get_title()
 
 
 def test_no_backend_is_forced_and_pyplot_stays_out():
@@ -132,14 +141,17 @@ def test_to_pandas():
     run = _run(theta=True)
     run.pressure = np.linspace(0, 0.2, run.t.size)
     df = run.to_pandas()
-    assert isinstance(df, pd.DataFrame) and df.index.name == "t [s]"
+    assert isinstance(df, pd.DataFrame)
+    assert df.index.name == "t [s]"
     np.testing.assert_array_equal(df.index.to_numpy(), run.t)
     assert list(df.columns) == ["reference [mm]", "measured [mm]", "true [mm]", "estimate [mm]",
                                 "error [mm]", "command [V]", "mode", "step_time [s]", "status",
                                 "fallback", "iterations", "theta1", "theta2", "pressure [MPa]"]
     np.testing.assert_array_equal(df["error [mm]"].to_numpy(), run.error)
-    assert df["mode"].iloc[0] == "SUPPLY" and df["fallback"].dtype == bool
-    assert df.attrs["config"] == run.config and df.attrs["config"] is not run.config
+    assert df["mode"].iloc[0] == "SUPPLY"
+    assert df["fallback"].dtype == bool
+    assert df.attrs["config"] == run.config
+    assert df.attrs["config"] is not run.config
     assert df.attrs["Ts"] == 0.1
 
 
@@ -161,10 +173,12 @@ def _startup_run(n=200, ts=0.1):
 def test_a_single_run_is_accepted():
     run = _run()
     fig = plotting.plot_tracking(run)
-    assert isinstance(fig, Figure) and "AMPC (Ts 0.1 s)" in [
+    assert isinstance(fig, Figure)
+    assert "AMPC (Ts 0.1 s)" in [
         t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     fig = plotting.plot_errors(run)
-    assert len(fig.axes) == 1 and fig.axes[0].get_title(loc="left").startswith("AMPC (Ts 0.1 s)")
+    assert len(fig.axes) == 1
+    assert fig.axes[0].get_title(loc="left").startswith("AMPC (Ts 0.1 s)")
 
 
 def test_error_axis_is_scaled_after_the_startup_by_default():
@@ -177,7 +191,8 @@ def test_error_axis_is_scaled_after_the_startup_by_default():
                for p in a.patches)
     assert "start-up t < 5 s" in a.get_xlabel()
     e_panel = run.plot().axes[1]
-    assert e_panel.get_ylim()[1] < 1.5 and len(e_panel.patches) >= 2
+    assert e_panel.get_ylim()[1] < 1.5
+    assert len(e_panel.patches) >= 2
     run.config["metrics_skip"] = 1.0                            # compare's skip is the default
     assert plotting.plot_errors(run).axes[0].get_ylim()[1] > 100
     assert plotting.plot_errors(run, skip=4.0).axes[0].get_ylim()[1] < 1.5
@@ -195,7 +210,8 @@ def test_given_axes_keep_their_title_and_get_a_layout():
     assert a.get_title() == "my experiment"
     b.set_title("errors")
     plotting.plot_errors({"AMPC": run}, ax=[b], title="ignored on a titled figure")
-    assert b.get_title() == "errors" and b.get_title(loc="left") == ""
+    assert b.get_title() == "errors"
+    assert b.get_title(loc="left") == ""
     assert "mean |e|" in b.get_legend().get_texts()[0].get_text()   # the stats moved there
     plotting.plot_tracking({"AMPC": run}, ax=a)
     plotting.plot_errors({"AMPC": run}, ax=[c])
@@ -206,13 +222,15 @@ def test_given_axes_keep_their_title_and_get_a_layout():
     titles = [t for t in b.get_children() + c.get_children() if (isinstance(t, Text)
               and t.get_text() in ("errors",)) or (isinstance(t, Text) and "mean |e|" in
                                                     t.get_text() and t.axes is c)]
-    assert titles and not any(xlabel.overlaps(t.get_window_extent(r)) for t in titles)
+    assert titles
+    assert not any(xlabel.overlaps(t.get_window_extent(r)) for t in titles)
     assert run.plot().get_layout_engine() is not None
 
 
 def test_tracking_commands_of_chosen_runs_only():
     runs = {"PI": _run(ts=0.01, n=600, name="PI"), "relay": _run(name="relay")}
     fig = plotting.plot_tracking(runs, commands=["PI"])
-    assert len(fig.axes[0].lines) == 3 and len(fig.axes[1].lines) == 1
+    assert len(fig.axes[0].lines) == 3
+    assert len(fig.axes[1].lines) == 1
     assert fig.axes[1].get_ylabel() == "command u [V]"
     assert len(plotting.plot_tracking(runs).axes[1].lines) == 2

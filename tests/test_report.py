@@ -80,21 +80,27 @@ def _data(table):
 
 def test_report_is_self_contained(compared):
     out, res = compared
-    assert out / "report.html" in res.files and res.files[-1] == out / "report.html"
+    assert out / "report.html" in res.files
+    assert res.files[-1] == out / "report.html"
     text = (out / "report.html").read_text(encoding="utf-8")
     page = _page(out)
     tags = {t for t, _ in page.tags}
-    assert "script" not in tags and "link" not in tags and "iframe" not in tags
+    assert "script" not in tags
+    assert "link" not in tags
+    assert "iframe" not in tags
     imgs = [a for t, a in page.tags if t == "img"]
     assert imgs
     for a in imgs:
         src = a["src"]
-        assert src.startswith("data:image/png;base64,") and a.get("alt")
+        assert src.startswith("data:image/png;base64,")
+        assert a.get("alt")
         assert base64.b64decode(src.split(",", 1)[1])[:8] == PNG
     for _, a in page.tags:
         for key in ("src", "href"):
             assert not re.match(r"^(https?:)?//", a.get(key, "")), a
-    assert "default-src 'none'" in text and "url(" not in text and "@import" not in text
+    assert "default-src 'none'" in text
+    assert "url(" not in text
+    assert "@import" not in text
 
 
 def test_report_holds_the_table_best_figures_settings_and_versions(compared):
@@ -115,7 +121,8 @@ def test_report_holds_the_table_best_figures_settings_and_versions(compared):
         assert f"<dt>{escape(h)}</dt>" in defs, h
     best = page.tables["best-table"]
     assert best[0] == ["metric", "load 0 kg, Ts 0.1 s", "load 0 kg, Ts 0.01 s",
-                       "load 3.5 kg, Ts 0.1 s", "load 3.5 kg, Ts 0.01 s"] and len(best) == 1 + 7
+                       "load 3.5 kg, Ts 0.1 s", "load 3.5 kg, Ts 0.01 s"]
+    assert len(best) == 1 + 7
     for load in ("0", "3.5"):                        # best = lowest of its load and Ts
         for Ts in ("0.1", "0.01"):
             lowest = min((r for r in res.rows if f"{r['load_kg']:g}" == load
@@ -128,7 +135,8 @@ def test_report_holds_the_table_best_figures_settings_and_versions(compared):
         assert f"tracking error per controller, load {load} kg" in alts
         assert f"valve modes of the On/Off controllers, load {load} kg" in alts
     settings = dict(r for r in page.tables["run-settings"])
-    assert settings["duration [s]"] == "6" and settings["seed"] == "3"
+    assert settings["duration [s]"] == "6"
+    assert settings["seed"] == "3"
     assert settings["loads [kg]"] == "0, 3.5"
     conf = page.tables["configurations"]
     assert {r[0] for r in conf[1:]} == set(CONFIGURATIONS)
@@ -159,10 +167,13 @@ def test_report_without_figures_still_has_tables(tmp_path):
     res = compare(1.0, tmp_path, loads=(0.0,), controllers=["PI", "OnOff-relay"],
                   figures=False)
     page = _page(tmp_path)
-    assert not [t for t, _ in page.tags if t == "img"] and len(_data(page.tables["results-table"])) == 3
-    assert not list(tmp_path.glob("*.png")) and tmp_path / "report.html" in res.files
+    assert not [t for t, _ in page.tags if t == "img"]
+    assert len(_data(page.tables["results-table"])) == 3
+    assert not list(tmp_path.glob("*.png"))
+    assert tmp_path / "report.html" in res.files
     assert compare(1.0, tmp_path / "no", loads=(0.0,), controllers=["PI"],
-                   report=False).files and not (tmp_path / "no" / "report.html").exists()
+                   report=False).files
+    assert not (tmp_path / "no" / "report.html").exists()
 
 
 def _chromium():
@@ -212,21 +223,28 @@ def test_report_renders_in_headless_chromium(compared, tmp_path):
     res = _browser(exe, tmp_path, "--virtual-time-budget=10000", "--window-size=1400,3000",
                    "--dump-dom", probe.as_uri())
     assert res.returncode == 0, res.stderr[-2000:]
-    assert 'id="results-table"' in res.stdout and "Column definitions" in res.stdout
+    assert 'id="results-table"' in res.stdout
+    assert "Column definitions" in res.stdout
     m = re.search(r"data-check=\"([^\"]*)\"", res.stdout)
     assert m, "the inline check did not run: " + res.stdout[:500]
     check = json.loads(m.group(1).replace("&quot;", '"'))
-    assert check["images"] >= 6 and check["broken"] == [] and check["data"], check
-    assert check["rows"] == 2 * len(CONFIGURATIONS) and min(check["width"]) > 100
+    assert check["images"] >= 6, check
+    assert check["broken"] == [], check
+    assert check["data"], check
+    assert check["rows"] == 2 * len(CONFIGURATIONS)
+    assert min(check["width"]) > 100
     # a header row per load and Ts, the reason in the table's caption; the long warnings
     # wrap inside their cells and the table ends inside the window
-    assert check["groups"] == 4 and "not ranked against each other" in check["caption"]
-    assert check["wrapped"] and check["overflow"] <= 0, check
+    assert check["groups"] == 4
+    assert "not ranked against each other" in check["caption"]
+    assert check["wrapped"], check
+    assert check["overflow"] <= 0, check
     # the page itself (policy intact, no script): a screenshot that is not blank
     shot = tmp_path / "report.png"
     res = _browser(exe, tmp_path, f"--screenshot={shot}", "--window-size=1400,3000",
                    (out / "report.html").as_uri())
-    assert res.returncode == 0 and shot.exists(), res.stderr[-2000:]
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert shot.exists(), res.stderr[-2000:]
     from matplotlib.image import imread
 
     img = np.asarray(imread(shot))[..., :3]
@@ -253,10 +271,12 @@ def test_best_is_judged_at_the_displayed_precision_and_valves_need_a_small_error
     assert best["step_time_median"][0] == ["PI", "PI-retuned"]
     assert best["step_time_median"][1] == pytest.approx(1.6475e-6)
     # Supply time / switches only among mean |e| <= 2 x 0.41 mm: AMPC alone
-    assert best["supply_time"] == (["AMPC"], 2.2) and best["switches"] == (["AMPC"], 2)
+    assert best["supply_time"] == (["AMPC"], 2.2)
+    assert best["switches"] == (["AMPC"], 2)
     rows[1]["mean_abs_error"] = 0.82                            # exactly 2x: admitted
     best = rp.best_per_load(rows)["0"]
-    assert best["supply_time"] == (["PI-retuned"], 2.1) and best["switches"][0] == ["AMPC"]
+    assert best["supply_time"] == (["PI-retuned"], 2.1)
+    assert best["switches"][0] == ["AMPC"]
     assert rp.best_per_load([_row("a", 0.0, 1.004, 1, 1, 1e-6), _row("b", 0.0, 0.996, 1, 1,
                                                                      1e-6)])["0"][
         "mean_abs_error"][0] == ["a", "b"]                       # both show 1.00 mm
@@ -266,7 +286,8 @@ def test_best_table_rule_units_and_green_cells(compared):
     out, res = compared
     page = _page(out)
     best = {r[0]: r[1:] for r in page.tables["best-table"][1:]}
-    assert "switches" in best and "switches [-]" not in best
+    assert "switches" in best
+    assert "switches [-]" not in best
     assert not any(c.endswith(" -)") for c in best["switches"]), best["switches"]
     text = (out / "report.html").read_text(encoding="utf-8")
     assert "within 2x of the group&#x27;s best mean |e|" in text
@@ -301,10 +322,13 @@ def test_compare_emits_each_warning_once_at_its_caller():
         bw = mm.configs.resolve("OnOff-pred-BW", model="thesis-g4-bw")
         res = compare(4.0, None, loads=(3.5,), controllers=[bw])
     reach = [w for w in caught if "leaves the reach" in str(w.message)]
-    assert len(reach) == 1 and reach[0].filename == __file__, [
-        (w.filename, str(w.message)) for w in caught]
+    assert len(reach) == 1, ([
+        (w.filename, str(w.message)) for w in caught])
+    assert reach[0].filename == __file__, ([
+        (w.filename, str(w.message)) for w in caught])
     said = str(reach[0].message)
-    assert said.startswith("OnOff-pred-BW, load 3.5 kg: ") and "model thesis-g4-bw " in said
+    assert said.startswith("OnOff-pred-BW, load 3.5 kg: ")
+    assert "model thesis-g4-bw " in said
     assert res.warnings == [said.replace("OnOff-pred-BW, load 3.5 kg: ",
                                          "OnOff-pred-BW, load 3.5 kg: ReachWarning: ", 1)]
 
@@ -315,11 +339,13 @@ def test_report_context_note_configurations_and_versions(compared):
     note = re.search(r'<ul id="read-first">(.*?)</ul>', text, re.S).group(1)
     assert "PI, PI-retuned, MPC-1pt are sampled at Ts = 0.01 s, 10x the rate" in note
     assert "MPC-1pt, OnOff-pred-BW predict with models identified on this rig" in note
-    assert "unstable" in note and "docs/findings.md" in note
+    assert "unstable" in note
+    assert "docs/findings.md" in note
     assert text.index('id="read-first"') < text.index('id="results-table"')
     conf = _page(out).tables["configurations"]
     mpc = next(r for r in conf if r[0] == "MPC")
-    assert "Hu = Hp" in mpc[5] and "None" not in mpc[5]
+    assert "Hu = Hp" in mpc[5]
+    assert "None" not in mpc[5]
     vers = dict(_page(out).tables["versions"])
     assert {"daqp", "h5py", "matplotlib", "numba"} <= set(vers)
     assert "the command [V] of a proportional controller or the valve mode of an On/Off one" \
@@ -360,7 +386,8 @@ def test_nan_metrics_are_shown_as_na_with_the_reason_and_never_crowned():
             ("AMPC", 0.0): _hand_run(timed=False, offset=0.3)}  # no step times recorded
     rows = _rows_of(runs, skip=0.5)
     rows[2]["switches"] = float("nan")                          # a row read back as NaN
-    assert np.isnan(rows[0]["mean_abs_error"]) and np.isnan(rows[2]["step_time_median"])
+    assert np.isnan(rows[0]["mean_abs_error"])
+    assert np.isnan(rows[2]["step_time_median"])
     best = rp.best_per_load(rows)["0"]
     assert best["mean_abs_error"][0] == ["MPC"]                 # n/a is never the best
     assert best["step_time_median"][0] == ["PI", "MPC"]
@@ -370,11 +397,14 @@ def test_nan_metrics_are_shown_as_na_with_the_reason_and_never_crowned():
     page = _Page()
     page.feed(text)
     table = {r[0]: r[3:] for r in _data(page.tables["results-table"])[1:]}
-    assert table["PI"][:3] == ["n/a1"] * 3 and table["MPC"][0] != "n/a"
+    assert table["PI"][:3] == ["n/a1"] * 3
+    assert table["MPC"][0] != "n/a"
     assert table["AMPC"][4:] == ["n/a2", "n/a3", "n/a3"], table["AMPC"]
     notes = re.search(r'<ol id="na-notes".*?</ol>', text, re.S).group(0)
-    assert "the run faulted" in notes and "t = 1.2 s" in notes
-    assert "no step time" in notes and "switches" in notes
+    assert "the run faulted" in notes
+    assert "t = 1.2 s" in notes
+    assert "no step time" in notes
+    assert "switches" in notes
     cells = [c for t in page.tables.values() for r in t for c in r]
     assert not [c for c in cells if re.search(r"\bnan\b|\binf\b", c, re.I)], cells
     best_cells = {r[0]: r[1] for r in page.tables["best-table"][1:]}
@@ -387,7 +417,8 @@ def test_all_na_metric_renders_and_ranks_nothing():
     runs = {("PI", 3.5): _hand_run(faulted_from=0.0), ("MPC", 3.5): _hand_run(faulted_from=0.0)}
     rows = _rows_of(runs, skip=0.0)
     best = rp.best_per_load(rows)["3.5"]
-    assert best["mean_abs_error"][0] == [] and best["supply_time"][0] == []
+    assert best["mean_abs_error"][0] == []
+    assert best["supply_time"][0] == []
     text = rp.build_report(rows, runs, [resolve("PI"), resolve("MPC")], settings={},
                            loads=[3.5], skip=0.0, figures=False)
     page = _Page()
@@ -413,7 +444,9 @@ def test_compare_with_a_faulted_run_still_writes_every_output(tmp_path, monkeypa
     assert tmp_path / "report.html" in res.files
     assert rp.check_report(tmp_path) == {"compare.csv": True, "compare.json": True}
     text = (tmp_path / "report.html").read_text(encoding="utf-8")
-    assert "n/a" in text and "the run faulted" in text and "t = 1.5 s" in text
+    assert "n/a" in text
+    assert "the run faulted" in text
+    assert "t = 1.5 s" in text
 
 
 # -- a fair read: the PI at 0.1 s, rows by Ts, warnings judged, error scales ------------------
@@ -421,11 +454,13 @@ def test_report_groups_rows_by_ts_with_the_pi_at_the_slow_rate_and_says_why(comp
     # before (ad5e47c): no PI at Ts 0.1 s in compare; one block of rows per load, green cells
     # ranked across Ts 0.01 s and 0.1 s, the reason only in "Read this first"
     out, res = compared
-    assert "PI-Ts0.1" in res.to_dict() and set(res.to_dict()["PI-Ts0.1"]) == {"0", "3.5"}
+    assert "PI-Ts0.1" in res.to_dict()
+    assert set(res.to_dict()["PI-Ts0.1"]) == {"0", "3.5"}
     text = (out / "report.html").read_text(encoding="utf-8")
     table = re.search(r'<table id="results-table">(.*?)</table>', text, re.S).group(1)
     caption = re.search(r"<caption>(.*?)</caption>", table, re.S).group(1)
-    assert "not ranked against each other" in caption and "faster" in caption
+    assert "not ranked against each other" in caption
+    assert "faster" in caption
     groups = re.findall(r"<tbody[^>]*>(.*?)</tbody>", table, re.S)
     assert len(groups) == 4                          # (0 kg, 0.1 s), (0, 0.01), (3.5, ...)
     page = _Page()
@@ -434,14 +469,16 @@ def test_report_groups_rows_by_ts_with_the_pi_at_the_slow_rate_and_says_why(comp
     assert [h.split(":")[0] for h in heads] == ["load 0 kg, Ts = 0.1 s", "load 0 kg, Ts = 0.01 s",
                                                "load 3.5 kg, Ts = 0.1 s",
                                                "load 3.5 kg, Ts = 0.01 s"]
-    assert "ranked only against each other" in heads[1] and "PI-Ts0.1 is the PI at 0.1 s" in \
+    assert "ranked only against each other" in heads[1]
+    assert "PI-Ts0.1 is the PI at 0.1 s" in \
         heads[1]
     for body in groups:                              # one Ts per group, marked in the row
         gp = _Page()
         gp.feed(f"<table id='g'>{body}</table>")
         head, *rows = gp.tables["g"]
         ts = head[0].split("Ts = ")[1].split(" s")[0]
-        assert rows and {r[2] for r in rows} == {ts}
+        assert rows
+        assert {r[2] for r in rows} == {ts}
         cls = "ts-fast" if ts == "0.01" else "ts-slow"
         assert body.count(f'<tr class="{cls}">') == len(rows)
         # green: the lowest mean |e| of this group, whatever the other Ts rows did
@@ -450,7 +487,8 @@ def test_report_groups_rows_by_ts_with_the_pi_at_the_slow_rate_and_says_why(comp
                  if re.findall(r"<td[^>]*>", c)[3] == '<td class="best">']
         assert green == [min(rows, key=lambda r: float(r[3]))[0]]
     note = re.search(r'<ul id="read-first">(.*?)</ul>', text, re.S).group(1)
-    assert "PI-Ts0.1 is the same PI at Ts = 0.1 s" in note and "Fig. 5.3" in note
+    assert "PI-Ts0.1 is the same PI at Ts = 0.1 s" in note
+    assert "Fig. 5.3" in note
 
 
 def test_best_per_group_ranks_each_sampling_period_apart():
@@ -476,14 +514,17 @@ def test_each_warning_says_whether_it_is_expected(compared):
     assert rows
     for _name, load, verdict, warning in rows:
         if warning.startswith("ReachWarning") and load != "0":
-            assert verdict.startswith("expected: under ") and "identified without load" in \
+            assert verdict.startswith("expected: under "), verdict
+            assert "identified without load" in \
                 verdict, verdict
         else:
             assert verdict.startswith("NOT expected: ")
     ok, why = rp.warning_expectation("MPC", 0.0, "ReachWarning: reference 1 .. 2 mm leaves")
-    assert not ok and "without load" in why
+    assert not ok
+    assert "without load" in why
     ok, why = rp.warning_expectation("MPC", 3.5, "RuntimeWarning: overflow in exp")
-    assert not ok and "read the message" in why
+    assert not ok
+    assert "read the message" in why
     assert rp.warning_expectation("OnOff-pred", 3.5, "ReachWarning: reference ...")[0]
 
 
@@ -519,7 +560,8 @@ def test_report_error_scale_option_is_stated_in_the_caption(compared, tmp_path):
     rows = [r for r in res.rows if r["controller"] in ("PI", "MPC")]
     page = rp.build_report(rows, runs, [mm.configs.resolve("PI"), mm.configs.resolve("MPC")],
                            settings={}, loads=[0.0, 3.5], skip=3.0, error_scale="panel")
-    assert "each panel has its own scale" in page and "share one scale" not in page
+    assert "each panel has its own scale" in page
+    assert "share one scale" not in page
     with pytest.raises(ValueError, match="error_scale"):
         rp.build_report(rows, runs, [], settings={}, loads=[0.0], skip=3.0, error_scale="x")
 

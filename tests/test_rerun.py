@@ -26,7 +26,8 @@ SIGNALS = ("t", "reference", "measured", "true", "estimate", "command", "pressur
 def _assert_same(a, b):
     for name in SIGNALS:
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    assert a.mode == b.mode and a.status == b.status
+    assert a.mode == b.mode
+    assert a.status == b.status
     np.testing.assert_array_equal(a.fallback, b.fallback)
     np.testing.assert_array_equal(a.iterations, b.iterations)
     if a.theta is not None or b.theta is not None:
@@ -51,7 +52,9 @@ def test_rerun_reproduces_rig_parameters_load_model_operating_point_and_noise(tm
     meta = json.loads((tmp_path / "run.json").read_text())
     rec = meta["config"]["recipe"]
     plant = decode(rec["plant"])
-    assert plant.params.dead_band == 0.4 and plant.load_kg == 3.5 and plant.seed == 7
+    assert plant.params.dead_band == 0.4
+    assert plant.load_kg == 3.5
+    assert plant.seed == 7
     assert rec["controller"]["args"]["model"]["name"] == "thesis-g3"
     assert decode(rec["controller"]["args"]["model"]["y_op"]) == 80.0
     assert meta["config"]["controller"]["model_y_op"] == 80.0
@@ -108,12 +111,14 @@ def test_rerun_of_an_adaptive_mpc_with_its_own_estimator(tmp_path):
     run.save(tmp_path / "a")
     rec = json.loads((tmp_path / "a.json").read_text())["config"]["recipe"]
     again = decode(rec["controller"])
-    assert again.compiled is False and again.rls.settings.compiled is False
+    assert again.compiled is False
+    assert again.rls.settings.compiled is False
     for name in ("theta0", "P0", "window", "sign_index", "min_abs", "refactor_every"):
         np.testing.assert_array_equal(getattr(again.rls.settings, name),
                                       getattr(rls.settings, name), err_msg=name)
     g = again.rls.settings.innovation_gate
-    assert (g.k, g.floor, g.persist) == (5.0, 1.5, 2) and g is not gate
+    assert (g.k, g.floor, g.persist) == (5.0, 1.5, 2)
+    assert g is not gate
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         _assert_same(run, mm.rerun(tmp_path / "a"))

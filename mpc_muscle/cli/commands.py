@@ -13,9 +13,21 @@ import numpy as np
 from .. import catalog
 from . import progress
 
-__all__ = ["cmd_calibrate", "cmd_campaign", "cmd_identify", "cmd_models", "cmd_record",
-           "cmd_rerun", "cmd_study", "existing_file", "format_poles", "log_and_load",
-           "study_descriptions", "study_names", "studies_dir"]
+__all__ = [
+    "cmd_calibrate",
+    "cmd_campaign",
+    "cmd_identify",
+    "cmd_models",
+    "cmd_record",
+    "cmd_rerun",
+    "cmd_study",
+    "existing_file",
+    "format_poles",
+    "log_and_load",
+    "studies_dir",
+    "study_descriptions",
+    "study_names",
+]
 
 
 def existing_file(path: str, what: str) -> str:
@@ -90,7 +102,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
           f"[{m.input_unit}] -> {data.output_name} [{m.output_unit}], N = {data.y.size}, "
           f"load {load_kg:g} kg")
     print("theta = [" + ", ".join(f"{v:.6g} +/- {s:.2g}" for v, s in
-                                 zip(fit.theta, fit.std_errors)) + "]")
+                                 zip(fit.theta, fit.std_errors, strict=True)) + "]")
     print(f"G(z) num = {np.array2string(m.num, precision=5)}, "
           f"den = {np.array2string(m.den, precision=5)}")
     print(f"poles {format_poles(m.poles)}; stable: {'yes' if m.is_stable else 'NO'}; "
@@ -286,14 +298,14 @@ def cmd_record(args: argparse.Namespace) -> int:
     params = RigParameters.load(existing_file(args.rig, "--rig")) if args.rig else None
     rig = VirtualRig(load_kg=args.load_kg, Ts=args.Ts, valves=args.valves,
                      supply_pressure=args.supply_pressure, seed=args.seed, params=params)
-    n = int(round(args.duration / args.Ts))
+    n = round(args.duration / args.Ts)
     if n < 2:
         raise ValueError(f"--duration must be at least 2 samples of {args.Ts:g} s")
     if args.step is not None:
-        u = step_input(n, min(n - 1, int(round(1.0 / args.Ts))), args.step)
+        u = step_input(n, min(n - 1, round(1.0 / args.Ts)), args.step)
         what = f"step to {args.step:g} V at 1 s"
     else:
-        bit = max(1, int(round(args.bit_time / args.Ts)))
+        bit = max(1, round(args.bit_time / args.Ts))
         u = prbs(n, bit, (args.levels[0], args.levels[1]), seed=args.seed)
         what = (f"PRBS {args.levels[0]:g} / {args.levels[1]:g} V, bit {bit * args.Ts:g} s, "
                 f"seed {args.seed}")

@@ -116,7 +116,7 @@ class Elapsed:
         self._writer = _ClearingWriter(sys.stdout, self._bar, self._lock)
         self._redirect = contextlib.ExitStack()
         self._redirect.enter_context(contextlib.redirect_stdout(
-            self._writer))  # type: ignore[type-var]
+            self._writer))  # type: ignore[type-var, unused-ignore]  # needed by mypy 1.12
         self._thread = threading.Thread(target=self._tick, name="mpc-muscle-progress",
                                         daemon=True)
         self._thread.start()

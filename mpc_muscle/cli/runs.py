@@ -93,10 +93,10 @@ def read_sim_toml(path: str) -> dict[str, object]:
     unknown key, a value of the wrong type or a file that is not TOML is a ``ValueError`` naming
     the file (units as for the flags: [kg], [s], [mm], [Hz]).
     """
-    try:
-        import tomllib  # type: ignore[import-not-found]
-    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-        import tomli as tomllib  # type: ignore[no-redef]
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
     try:
         with open(existing_file(path, "--config"), "rb") as fh:
             data = tomllib.load(fh)
@@ -153,7 +153,7 @@ def reference_checks(ref: Any, kind: str, frequency: float, Ts: float, duration:
         hi = static_displacement(rig.params, load, rig.supply_pressure)
     except ValueError as exc:
         return [*out, (f"the rig's reach is unknown under {load:g} kg ({exc})", ReachWarning)]
-    r = ref(np.arange(int(round(duration / Ts)) + 1) * Ts)
+    r = ref(np.arange(round(duration / Ts) + 1) * Ts)
     r_lo, r_hi = float(np.min(r)), float(np.max(r))
     if r_lo < lo or r_hi > hi:
         out.append((f"reference {r_lo:.4g} .. {r_hi:.4g} mm leaves the rig's reach {lo:.4g} .. "

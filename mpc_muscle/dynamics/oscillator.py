@@ -373,12 +373,12 @@ class BoucWenOscillator(DiscreteModel):
         res = np.empty((_CHUNK, 3))
         # casadi's .pyi makes ``size`` required (the SWIG wrapper takes it from the buffer) and
         # numpy's stubs for Python 3.10 do not declare ndarray a Buffer: stub problems only.
-        buf.set_arg(2, memoryview(p))  # type: ignore[call-arg, arg-type]
-        buf.set_res(0, memoryview(res))  # type: ignore[call-arg, arg-type]
+        buf.set_arg(2, memoryview(p))  # type: ignore[call-arg, arg-type, unused-ignore]
+        buf.set_res(0, memoryview(res))  # type: ignore[call-arg, arg-type, unused-ignore]
         for c in range(U.shape[0] // _CHUNK):
             blk = U[c * _CHUNK:(c + 1) * _CHUNK]
-            buf.set_arg(0, memoryview(xk))  # type: ignore[call-arg, arg-type]
-            buf.set_arg(1, memoryview(blk))  # type: ignore[call-arg, arg-type]
+            buf.set_arg(0, memoryview(xk))  # type: ignore[call-arg, arg-type, unused-ignore]
+            buf.set_arg(1, memoryview(blk))  # type: ignore[call-arg, arg-type, unused-ignore]
             f_eval()
             lo = c * _CHUNK
             hi = min(lo + _CHUNK, n_int)

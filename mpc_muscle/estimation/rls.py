@@ -450,7 +450,7 @@ class RLS:
     @property
     def n_params(self) -> int:
         """Number of parameters ``n``."""
-        return cast("int", self._n)
+        return int(self._n)
 
     @property
     def forgetting(self) -> float:

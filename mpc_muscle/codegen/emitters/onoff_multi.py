@@ -28,7 +28,8 @@ __all__ = ["multi_context"]
 def multi_context(ctrl: PredictiveOnOff) -> tuple[dict[str, Any], int]:
     """Context of ``onoff_multi.c.jinja`` (two-state ARX) and its table bytes."""
     pred = ctrl.predictor
-    assert isinstance(pred, LinearPredictor) and pred.nx == 2
+    assert isinstance(pred, LinearPredictor)
+    assert pred.nx == 2
     plan = ctrl.search_plan
     arx = ctrl.arx
     enum = list(plan.enum_blocks) if plan.may_enumerate else []

@@ -93,7 +93,8 @@ def _linear_context(ctrl: PredictiveOnOff) -> tuple[dict[str, Any], int]:
     """Context of ``onoff_linear.c.jinja`` (first-order ARX) and its table bytes."""
     plan = ctrl.search_plan
     pred = ctrl.predictor
-    assert isinstance(pred, LinearPredictor) and pred.first_order_maps is not None
+    assert isinstance(pred, LinearPredictor)
+    assert pred.first_order_maps is not None
     pm, qm = pred.first_order_maps
     # the enumeration's tables only when Python may enumerate (else a stub of one level)
     L0 = plan.enum_blocks[0] if plan.may_enumerate else 1   # Python's flat first block
