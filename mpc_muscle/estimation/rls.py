@@ -306,8 +306,7 @@ class RLS:
             self._update_standard(phi, y)
         else:
             self._update_window(phi, y)
-        theta = self._theta_out if self._has_projection else self._theta
-        return cast("NDArray[np.float64]", theta.copy())
+        return self.theta
 
     def _reject(self, status: str = "rejected_nonfinite") -> None:
         self._ok = False
@@ -422,8 +421,7 @@ class RLS:
     @property
     def theta(self) -> NDArray[np.float64]:
         """Current estimate after projection, shape ``(n,)`` (a copy)."""
-        theta = self._theta_out if self._has_projection else self._theta
-        return cast("NDArray[np.float64]", theta.copy())
+        return np.array(self._theta_out if self._has_projection else self._theta)   # a copy
 
     @property
     def theta_unprojected(self) -> NDArray[np.float64]:
