@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 from matplotlib.figure import Figure
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from ._io import atomic_write_bytes
 from .run_text import describe_reference, run_label
@@ -176,7 +176,7 @@ def plot_compare(t: ArrayLike, y: ArrayLike, predictions: Mapping[str, ArrayLike
     return save_figure(fig, path) if path is not None else _done(fig, save)
 
 
-def _window(run: Run, t_max: float | None) -> tuple[np.ndarray, np.ndarray]:
+def _window(run: Run, t_max: float | None) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     t = np.asarray(run.t)
     return t, t <= (t_max if t_max is not None else t[-1])
 

@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["MODE_CODES", "STATUS_CODES", "c_array", "c_double", "c_ident", "identifiers"]
 
@@ -70,7 +70,7 @@ def c_double(x: float) -> str:
     return f"{'(' + h + ')' if x < 0 else h} /* {x:.17g} */"
 
 
-def c_array(ctype: str, name: str, values: Iterable[float] | np.ndarray, *,
+def c_array(ctype: str, name: str, values: ArrayLike, *,
             per_line: int = 4) -> str:
     """Return ``static const ctype name[n] = {...};`` (row-major) with exact doubles."""
     a = np.asarray(values, dtype=float).ravel()

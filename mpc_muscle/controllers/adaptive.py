@@ -186,7 +186,7 @@ class AdaptiveMPC(MPC):
             return None
         return self.law.lean(sr, A0, B0, gain=K)
 
-    def _set_theta(self, theta: np.ndarray) -> None:
+    def _set_theta(self, theta: Array) -> None:
         """Control with the model of ``theta`` (ValueError, nothing changed, if refused)."""
         law = self._compiled_law(theta) if self._rb is not None else None
         if law is None:
@@ -202,7 +202,7 @@ class AdaptiveMPC(MPC):
         self.use_law(law)
         self._theta_hat = theta  # a fresh array from RLS.update
 
-    def _compiled_law(self, theta: np.ndarray) -> MPCLaw | None:
+    def _compiled_law(self, theta: Array) -> MPCLaw | None:
         """Return the law of ``theta`` in one compiled call; None (nothing changed) if not finite.
 
         The same matrices as :meth:`_lean_law` (tests/test_adaptive_mpc.py); the box QP is
@@ -235,7 +235,7 @@ class AdaptiveMPC(MPC):
         self._hx_meas = ARXHistory(self.nominal)
         self._u1 = -self.nominal.u_op         # u(k-1), deviation: at rest, 0 V
 
-    def _regressor(self) -> np.ndarray:
+    def _regressor(self) -> Array:
         """``phi(k-1)`` of Eq. 5.38 / 5.54 from ``x(k-1)`` and ``u(k-1)``."""
         return self.nominal.regressor(self._hx.x, self._u1)
 

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .._io import read_regular, regular_size
 from ..exceptions import IdentificationError
@@ -248,7 +249,7 @@ def _read_hdf5(p: Path, size: int) -> dict[str, Any]:
                                   f"({type(exc).__name__}: {exc})") from None
 
 
-def _vector(value: Any) -> np.ndarray | None:
+def _vector(value: Any) -> NDArray[np.float64] | None:
     """``value`` as a real 1-D float vector of at least 2 samples, else None."""
     if isinstance(value, (str, bytes, dict, list, _Odd)) or value is None:
         return None
@@ -289,7 +290,7 @@ class _Collector:
     def __init__(self, source: str) -> None:
         self.source = source
         # name, header, unit, values (None: not a real signal), why not
-        self.cols: list[tuple[str, str, str, np.ndarray | None, str]] = []
+        self.cols: list[tuple[str, str, str, NDArray[np.float64] | None, str]] = []
         self.Ts: float | None = None
 
     def walk(self, path: str, value: Any, depth: int = 0) -> None:

@@ -10,11 +10,13 @@ import time
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from .._validate import one_of
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
+
+Array = NDArray[np.float64]
 
 
 def available_solvers() -> list[str]:
@@ -44,7 +46,7 @@ class QpsolversBackend:
         self.options = options
         self.problem = problem
         self.n, self.m = problem.n, problem.m
-        self._x0: np.ndarray | None = None
+        self._x0: Array | None = None
 
     def update(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
                u: ArrayLike | None = None, P: ArrayLike | None = None,
@@ -98,12 +100,12 @@ class QpsolversBackend:
         return self.solve()
 
 
-def _finite_rows(b: np.ndarray) -> np.ndarray:
+def _finite_rows(b: Array) -> NDArray[np.intp]:
     # |b| >= 1e30 is OSQP's "infinity" and means no bound here too
     return np.flatnonzero(np.isfinite(b) & (np.abs(b) < 1e30))
 
 
-def _inequalities(pr: QPProblem) -> tuple[np.ndarray | None, np.ndarray | None]:
+def _inequalities(pr: QPProblem) -> tuple[Array | None, Array | None]:
     """``l <= A x <= u`` as ``G x <= h`` (rows with infinite bounds dropped)."""
     iu, il = _finite_rows(pr.u), _finite_rows(-pr.l)
     if iu.size + il.size == 0:

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .._validate import finite_float, input_bounds, one_of
 from ..dynamics.arx import ARX
@@ -23,7 +24,7 @@ class ModelPlantState:
 
     t: float
     displacement: float
-    x: np.ndarray
+    x: NDArray[np.float64]
 
 
 def _command_voltage(command: Any) -> float:

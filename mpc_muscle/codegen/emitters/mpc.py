@@ -31,6 +31,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ...controllers.mpc import MPC
 from ...controllers.one_point import OneCoincidentMPC
@@ -38,6 +39,8 @@ from ...qp.box_warm import input_space_qp
 from ...qp.mpc_qp import BIG, MPCQPData
 from ..generated import Generated, emit
 from .qp_dense import QP_TOL
+
+Array = NDArray[np.float64]
 
 __all__ = ["MAX_HU", "MAX_TABLE_BYTES", "check_exportable", "check_tables", "emit_mpc",
            "emit_one_point", "qp_sizes"]
@@ -80,7 +83,7 @@ def qp_sizes(n: int, m: int, box: bool) -> dict[str, Any]:
     return {"n": n, "m": m, "box": box, "tol": QP_TOL}
 
 
-def _one_sided(d: MPCQPData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _one_sided(d: MPCQPData) -> tuple[Array, Array, Array]:
     """``(A_c, L_c, b_c0)``: the QP rows as ``A_c z >= b_c0 - L_c p`` (finite sides only)."""
     Aq, Lb, l0, u0 = d.Aqp, d.Lb, d.l0, d.u0
     rows_a, rows_l, rows_b = [], [], []
