@@ -135,7 +135,8 @@ def _reference_array(r: Any) -> NDArray[np.float64]:
         ok = kind in "iuf" or (kind == "O" and all(
             isinstance(v, numbers.Real) and not isinstance(v, bool) for v in raw.ravel()))
         if ok:
-            return np.atleast_1d(raw.astype(float)).ravel()
+            out: NDArray[np.float64] = np.atleast_1d(raw.astype(float)).ravel()
+            return out
     except (TypeError, ValueError, OverflowError):
         pass
     shown = repr(r) if len(repr(r)) <= 60 else repr(r)[:57] + "..."

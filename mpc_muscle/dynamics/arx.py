@@ -463,7 +463,7 @@ class ARX(DiscreteModel):
               ) -> NDArray[np.float64]:
         if v is None:
             return np.full(max(n, 1), default)
-        a = np.atleast_1d(np.asarray(v, dtype=float))
+        a: NDArray[np.float64] = np.atleast_1d(np.asarray(v, dtype=float))
         if not np.all(np.isfinite(a)):
             raise ValueError(f"{name} must be finite")
         if a.size == 1:

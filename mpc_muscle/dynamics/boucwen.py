@@ -185,15 +185,13 @@ class BoucWen(DiscreteModel):
         cls = self.bibo_class
         if self.form != "wen" or cls == "V":
             return math.inf
-        if cls == "I":
-            return max(a, (A / (b + g)) ** (1.0 / n))
-        if cls == "II":
-            if a > (A / (g - b)) ** (1.0 / n):
-                return math.inf
-            return max(a, (A / (b + g)) ** (1.0 / n))
-        if cls == "III":
-            return max(a, (-A / (b - g)) ** (1.0 / n))
-        return a
+        if cls == "II" and a > (A / (g - b)) ** (1.0 / n):
+            return math.inf
+        if cls == "IV":
+            return a
+        # float ** float is typed Any (a negative base gives a complex); here the base is > 0
+        root: float = (A / (b + g) if cls in ("I", "II") else -A / (b - g)) ** (1.0 / n)
+        return max(a, root)
 
     def increment(self, w: float, dl: float) -> float:
         """``w(k+1) - w(k)`` for ``dl = l(k+1) - l(k)`` (Eq. 4.24)."""

@@ -70,7 +70,8 @@ def _dvolume(a: NDArray[np.float64], g: MuscleGeometry, t_k: float) -> NDArray[n
     # with s = sqrt(b^2 - L^2), dD/dL = -L / (n pi s)
     s = np.sqrt(g.b**2 - a**2)
     di = s / (g.n * math.pi) - 2.0 * t_k
-    return math.pi / 4.0 * di * (di - 2.0 * a**2 / (g.n * math.pi * s))
+    dv: NDArray[np.float64] = math.pi / 4.0 * di * (di - 2.0 * a**2 / (g.n * math.pi * s))
+    return dv
 
 
 def volume(L: ArrayLike, geometry: MuscleGeometry = REFERENCE_GEOMETRY) -> FloatOrArray:

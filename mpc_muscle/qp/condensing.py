@@ -110,7 +110,7 @@ def weights(name: str, w: ArrayLike, n: int, *, need_positive: bool = False) -> 
     Raises ``ValueError`` naming ``name`` for a wrong length, a negative or non-finite weight,
     or (``need_positive``) all weights zero.
     """
-    a = np.atleast_1d(np.asarray(w, dtype=float)).ravel()
+    a: Array = np.atleast_1d(np.asarray(w, dtype=float)).ravel()
     if a.size == 1:
         a = np.full(n, float(a[0]))
     if a.size != n:

@@ -131,4 +131,5 @@ class ReplayPlant:
         NaN where the log has no ``command`` channel; zero when the controller reproduces the
         recorded run.
         """
-        return self.commands - self._logged_u[: len(self._u)]
+        residual: NDArray[np.float64] = self.commands - self._logged_u[: len(self._u)]
+        return residual
