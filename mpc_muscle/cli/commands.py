@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .. import catalog
 from . import progress
@@ -44,7 +45,7 @@ def existing_file(path: str, what: str) -> str:
     return path
 
 
-def format_poles(p: np.ndarray) -> str:
+def format_poles(p: NDArray[np.complex128]) -> str:
     """Poles as text: real ones as ``0.9589``, a complex pair once as ``a+/-bj``."""
     parts = []
     for z in p:

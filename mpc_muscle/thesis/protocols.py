@@ -267,7 +267,7 @@ def model_one_step(ctx: Context, alpha: float) -> dict[str, Any]:
 OSCILLATION_CUTOFF = 1.0
 
 
-def oscillation_index(t: np.ndarray, e: np.ndarray, cutoff: float = OSCILLATION_CUTOFF) -> float:
+def oscillation_index(t: Array, e: Array, cutoff: float = OSCILLATION_CUTOFF) -> float:
     """RMS [mm] of the part of the error ``e(t)`` above ``cutoff`` [Hz] (FFT, uniform ``t``)."""
     e = np.asarray(e, dtype=float) - float(np.mean(e))
     E = np.fft.rfft(e)
@@ -373,7 +373,8 @@ def level_ends(x: Array, cycles: int, hold: float = STAIR_HOLD, Ts: float = 0.1)
     """Values of ``x`` at the end of each held level, shape ``(cycles, len(LEVELS))``."""
     n = round(hold / Ts)
     idx = np.arange(cycles * len(LEVELS)) * n + n - 1
-    return np.asarray(x)[idx].reshape(cycles, len(LEVELS))
+    ends: Array = np.asarray(x)[idx].reshape(cycles, len(LEVELS))
+    return ends
 
 
 def loop_width(l_ends: Array) -> float:

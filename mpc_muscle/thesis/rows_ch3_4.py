@@ -7,6 +7,7 @@ from itertools import pairwise
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .card import Claim, Measured, Probe, Row, above, below, safe_ratio, time_constant
 from .context import Context
@@ -23,6 +24,8 @@ from .protocols import (
 )
 from .registry import register
 from .twin_models import g1
+
+Array = NDArray[np.float64]
 
 __all__: list[str] = []
 
@@ -125,11 +128,11 @@ def _g1_dc(ctx: Context) -> Measured:
     return Measured(float(m.dc_gain), {"at 0.26 MPa from rest [mm]": round(0.26 * m.dc_gain, 1)})
 
 
-def _stair(ctx: Context, load: float) -> dict[str, np.ndarray]:
+def _stair(ctx: Context, load: float) -> dict[str, Array]:
     return staircase(ctx, load, 1)
 
 
-def _rms(a: np.ndarray, b: np.ndarray) -> float:
+def _rms(a: Array, b: Array) -> float:
     return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..controllers import PI
 from ..estimation import (
@@ -27,6 +28,8 @@ from .card import Measured, Probe, Row, below, between, safe_ratio
 from .context import Context
 from .protocols import DELAY, SINE_6_4_3, closed_loop, scaled, single_meter_method_ii
 from .registry import register
+
+Array = NDArray[np.float64]
 
 __all__ = ["loop_gap"]
 
@@ -49,7 +52,7 @@ def _readings(run: Any) -> list[Any]:
     return list(run.measurements)
 
 
-def _signal(run: Any, name: str) -> np.ndarray:
+def _signal(run: Any, name: str) -> Array:
     """Return a recorded signal of a run (``pressure``, ``estimate``) as an array."""
     x = getattr(run, name)
     if x is None:
@@ -107,7 +110,7 @@ def _sensorless_constant(ctx: Context, pair: bool = False) -> Measured:
                                             "reference [mm]": 100.0})
 
 
-def _step_pressure(ctx: Context, load: float) -> tuple[np.ndarray, np.ndarray]:
+def _step_pressure(ctx: Context, load: float) -> tuple[Array, Array]:
     """Measured pressure [MPa] and true displacement [mm] of the method II step at ``load``."""
     d = _step(ctx, load)
     return np.array([m.pressure for m in d["m"]]), d["l"]
@@ -134,7 +137,7 @@ def _pressure_closed_loop(ctx: Context) -> float:
     return safe_ratio(float(np.mean(np.abs(pb - pa))), float(np.mean(pa)))
 
 
-def loop_gap(x: np.ndarray, l: np.ndarray, v: np.ndarray, bins: int = 10) -> float:
+def loop_gap(x: Array, l: Array, v: Array, bins: int = 10) -> float:
     """Largest |ascending - descending| mean ``l`` [mm] in one of ``bins`` bins of ``x``.
 
     ``v`` is the velocity (its sign says the branch); the bins span the 10-90 % range of ``x``.
