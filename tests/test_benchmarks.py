@@ -35,12 +35,16 @@ def _committed() -> dict[str, dict]:
 
 
 @pytest.mark.parametrize("name", SCRIPTS)
-def test_each_benchmark_writes_its_results_in_quick_mode(name, tmp_path):
+def test_each_benchmark_writes_its_results_in_quick_mode(name, tmp_path, request):
     if name in NEEDS_CC and shutil.which(os.environ.get("CC", "cc")) is None:
         pytest.skip("cc: no C compiler to build the exported controllers")
+    # the oscillator benchmark times fits on the reference data beside the checkout: the
+    # fixture finds it (or $MPC_MUSCLE_DATA) and skips, saying so, where a clone has none
+    data = ([str(request.getfixturevalue("boucwen_benchmark_dir"))]
+            if name == "bench_oscillator" else [])
     out = tmp_path / f"{name}.json"
     proc = subprocess.run([sys.executable, str(BENCH / f"{name}.py"), "--quick", "--json",
-                           str(out)], cwd=tmp_path, capture_output=True, text=True,
+                           str(out), *data], cwd=tmp_path, capture_output=True, text=True,
                           timeout=600, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.strip(), "the printed table is kept"
