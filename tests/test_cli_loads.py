@@ -70,6 +70,12 @@ def test_log_and_load_parsing(tmp_path):
     assert log_and_load("C:/logs/a.csv") == ("C:/logs/a.csv", None)
     with pytest.raises(ValueError, match="must be a number of kg >= 0"):
         log_and_load("a.csv:-1")
+    real = tmp_path / "a.csv"
+    real.write_text("x")
+    # an existing log with a suffix that is not a number: the suffix is the mistake, not the file
+    with pytest.raises(ValueError, match=r"the load of '.*a\.csv:abc' must be a number of kg "
+                                         r">= 0, got 'abc'"):
+        log_and_load(f"{real}:abc")
 
 
 def test_a_missing_log_is_a_usage_error(tmp_path, capsys):

@@ -149,8 +149,8 @@ def log_and_load(text: str) -> tuple[str, float | None]:
     """Split a calibrate argument ``LOG[:KG]`` into the path and the load [kg] (None: none given).
 
     A path that exists is taken whole (a name may contain ``:``); otherwise a ``:KG`` suffix
-    that reads as a number is the load. ``ValueError`` for a load that is negative or not
-    finite.
+    that reads as a number is the load. ``ValueError`` for a load that is negative, not
+    finite, or not a number after an existing log's name.
     """
     import math
 
@@ -160,6 +160,9 @@ def log_and_load(text: str) -> tuple[str, float | None]:
     try:
         kg = float(tail)
     except ValueError:
+        if Path(head).exists():         # LOG:KG with a KG that is not a number
+            raise ValueError(f"calibrate: the load of {text!r} must be a number of kg >= 0, "
+                             f"got {tail!r}") from None
         return text, None
     if not (math.isfinite(kg) and kg >= 0):
         raise ValueError(f"calibrate: the load of {text!r} must be a number of kg >= 0, got "
