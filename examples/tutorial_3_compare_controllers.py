@@ -44,7 +44,7 @@ for name, conf in experiments.CONFIGURATIONS.items():
 out = Path(tempfile.mkdtemp(prefix="mm_tutorial_compare_"))
 result = experiments.compare(duration=20.0, out=out, loads=(0.0, 3.5), figures=False)
 print(result.table())
-print(f"{len(result.files)} files in {out.name}/, {result.wall_time:.1f} s")
+print(f"{len(result.files)} files in the output folder, {result.wall_time:.1f} s")
 
 # %%
 # Mean absolute error by controller and load

@@ -167,6 +167,9 @@ def test_docs_build_offline_with_warnings_as_errors(tmp_path):
     src = tmp_path / "src"
     shutil.copytree(DOCS, src / "docs", ignore=shutil.ignore_patterns("_build", "tutorials"))
     shutil.copytree(EXAMPLES, src / "examples")
+    # docs/performance.md is rendered from the benchmarks' JSON at build time (conf.py)
+    shutil.copytree(ROOT / "benchmarks", src / "benchmarks",
+                    ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(ROOT / "README.md", src / "README.md")
     out = src / "docs" / "_build" / "html"
     res = _run_clean([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
