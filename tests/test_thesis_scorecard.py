@@ -217,7 +217,12 @@ def test_the_findings_page_is_the_render_of_its_scorecard():
 def test_the_findings_page_equals_a_fresh_full_scorecard():
     fresh = mm.thesis.scorecard(quick=False, jobs=2)
     page = (ROOT / "docs" / "findings.md").read_text(encoding="utf-8")
-    assert page == fresh.markdown()
+    # the page names the package version it was made with (provenance); with the version taken
+    # from git it differs in every other checkout, so it is compared apart from the results
+    stored = Scorecard.from_json((ROOT / "docs" / "findings.json").read_text(encoding="utf-8"))
+    made_with = f"mpc_muscle {stored.version}, "
+    assert made_with in page
+    assert page.replace(made_with, f"mpc_muscle {fresh.version}, ") == fresh.markdown()
 
 
 @pytest.mark.slow
