@@ -36,7 +36,8 @@ def toml_value(v: Any) -> str:
     v = _plain(v)
     if isinstance(v, list):
         return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    return tomli_w.dumps({"v": v}).removeprefix("v = ").rstrip("\n")
+    line: str = tomli_w.dumps({"v": v})       # str whether or not tomli-w's types are seen
+    return line.removeprefix("v = ").rstrip("\n")
 
 
 def model_to_toml(model: ARX, *, name: str, source: str, input_name: str = "u",
