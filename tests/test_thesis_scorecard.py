@@ -287,3 +287,41 @@ def test_probes_measure_one_change_at_a_time():
     assert "full scorecard" in probe_cause(r, m, mm.thesis.Context(quick=True))
     with pytest.raises(ValueError, match="exactly one of rig= and measure="):
         mm.thesis.Probe("both", rig=lambda Q: Q, measure=lambda ctx: 1.0)
+
+
+def test_a_fit_that_did_not_converge_is_no_measurement():
+    """A Bouc-Wen fit stopped at IPOPT's iteration limit gives no hysteretic weight.
+
+    On the rig with doubled friction at 3.5 kg the fit drifts along a valley (1 - alpha -> 0,
+    A -> 3e5) and stops at 500 iterations; the digits of where it stops depend on the machine
+    (the findings page printed 1.412e-08 on one, 1.410e-08 on another and 1.13e-08 on a third).
+    Such a stop is not a measurement: the row and its probes must say so, with no number.
+    """
+    from mpc_muscle.ident import BoucWenFit
+    from mpc_muscle.thesis.rows_ch3_4 import _weight
+    from mpc_muscle.thesis.scorecard import probe_cause
+
+    real = mm.thesis.Context(quick=True)
+    good = _weight(real, 0.0)
+    assert math.isfinite(good.value)
+    assert 0.0 < good.value < 1.0
+
+    ctx = mm.thesis.Context(quick=True)
+    fit = real.memo(("bw-fit", 0.0), lambda: None)
+    stopped = dataclasses.replace(fit, success=False, status="Maximum_Iterations_Exceeded",
+                                  iterations=500)
+    ctx.cache[("bw-fit", 3.5)] = stopped
+    m = _weight(ctx, 3.5)
+    assert math.isnan(m.value)
+    assert "did not converge" in m.cause
+    assert "Maximum_Iterations_Exceeded" in m.cause
+    assert isinstance(fit, BoucWenFit)
+
+    r = mm.thesis.Row("x-weight", "Table 4.3", "weight", "-", 0.02, lambda c: _weight(c, 0.0),
+                      protocol="p", study="studies/x.py",
+                      probes=(mm.thesis.Probe("stopped fit", measure=lambda c: _weight(ctx, 3.5)),))
+    full = mm.thesis.Context(quick=False)
+    cause = probe_cause(r, mm.thesis.Measured(0.5), full)
+    assert "stopped fit: the Bouc-Wen fit did not converge" in cause
+    assert "nan" not in cause
+    assert "e-0" not in cause

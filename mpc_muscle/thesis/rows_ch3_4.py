@@ -185,6 +185,11 @@ def _overshoot(ctx: Context) -> Measured:
 
 def _weight(ctx: Context, load: float) -> Measured:
     f = hysteresis_fit(ctx, load)
+    if not f.success:
+        # where an unconverged fit stops is not a measurement: its digits depend on the machine
+        return Measured(math.nan, {"IPOPT": f.status, "iterations": f.iterations},
+                        cause=f"the Bouc-Wen fit did not converge (IPOPT: {f.status} after "
+                              f"{f.iterations} iterations), so it gives no hysteretic weight")
     return Measured(1.0 - f.params["alpha"],
                     {**{k: round(v, 5) for k, v in f.params.items()},
                      "fit [%]": round(f.fit_percent, 2), "class": f.bibo_class})

@@ -10,6 +10,7 @@ per candidate, so the rows share its runs).
 from __future__ import annotations
 
 import json
+import math
 import os
 import threading
 import time
@@ -151,6 +152,9 @@ def probe_cause(r: Row, m: Measured, ctx: Context) -> str:
             vctx = ctx
             out = p.measure(ctx)  # type: ignore[misc]
         v = float(out.value if isinstance(out, Measured) else out)
+        if isinstance(out, Measured) and not math.isfinite(v) and out.cause:
+            parts.append(f"{p.text}: {out.cause}")
+            continue
         ratio, word = r.verdict_of(v, vctx)
         unit = "" if r.unit == "-" else f" {r.unit}"
         extra = f", ratio {fmt(ratio)}" if ratio is not None else ""
