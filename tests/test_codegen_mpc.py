@@ -129,6 +129,25 @@ def test_ampc_other_structures_and_an_input_operating_point(tmp_path, nk, kw):
     _check(*lockstep(py, c, n=300, load_kg=3.5, preview=py.Hp, bad_every=37))
 
 
+@needs_cc
+def test_ampc_without_an_innovation_gate_as_python(tmp_path):
+    # the gate's C (gate.c.jinja, shared with MRAC) is emitted only with a gate: an RLS
+    # without one learns from every sample, a spike included, in C as in Python
+    m = mm.catalog.load("thesis-g3")
+
+    def ampc():
+        rls = mm.RLS(m.theta, P0=1e3, forgetting=0.98, sign_index=m.na, min_abs=0.02)
+        return mm.AdaptiveMPC(m, 5, solver="active-set", rls=rls)
+
+    ex = mm.codegen.export(ampc(), tmp_path)
+    assert "gate_accept" not in ex.sources[0].read_text()
+    c = ex.compile()
+    py = ampc()
+    upy, uc, spy, sc, out = _lockstep_spikes(py, c, 600, {k: 40.0 for k in range(100, 600, 97)})
+    _check(upy, uc, spy, sc)
+    assert out == 0
+
+
 def _lockstep_spikes(py, c, n, spikes):
     """Rig run with in-range spikes ``{k: +mm}`` added to the measurement (the gate's cases)."""
     rig = mm.VirtualRig(load_kg=0.0, Ts=py.Ts, seed=3)
