@@ -60,20 +60,33 @@ def run_summary(run: Run) -> str:
     """One line on a run (``Run.__repr__``): controller, Ts, duration, samples, error, statuses.
 
     E.g. ``Run(MPC [MPC], Ts 0.1 s, 20 s, 200 samples, mean |e| 4.12 mm (skip 0 s),
-    status solved 150 / fast_path 50)``; the mean |e| [mm] is over every sample.
+    status solved 150 / fast_path 50)``; the mean |e| [mm] is over every sample that has a
+    reference (``over K of N samples`` when some have none). A run without any reference says
+    so instead of a NaN error: an open-loop record (``mm.record``, status ``open-loop``) reads
+    ``Run(run [open loop], ..., open loop, no reference, status open-loop 600)``.
     """
     cfg = run.config
-    kind = cfg.get("controller", {}).get("type", "?") if isinstance(
-        cfg.get("controller"), Mapping) else "?"
     n = int(run.t.size)
+    open_loop = n > 0 and all(s == "open-loop" for s in run.status)
+    kind = cfg.get("controller", {}).get("type", "?") if isinstance(
+        cfg.get("controller"), Mapping) else ("open loop" if open_loop else "?")
     duration = float(cfg.get("duration", n * run.Ts))
-    err = f"{float(np.mean(np.abs(run.error))):.2f} mm" if n else "-"
+    e = np.abs(np.asarray(run.error, dtype=float))
+    has = np.isfinite(e)
+    n_ref = int(np.count_nonzero(has))
+    if not n:
+        err = "mean |e| - (skip 0 s)"
+    elif not n_ref:
+        err = "open loop, no reference" if open_loop else "no reference"
+    else:
+        over = "" if n_ref == n else f" over {n_ref} of {n} samples"
+        err = f"mean |e| {float(np.mean(e[has])):.2f} mm{over} (skip 0 s)"
     counts: dict[str, int] = {}
     for s in run.status:
         counts[s or "-"] = counts.get(s or "-", 0) + 1
     status = " / ".join(f"{k} {v}" for k, v in counts.items()) or "-"
     return (f"Run({run_label(run)} [{kind}], Ts {run.Ts:g} s, {duration:g} s, {n} samples, "
-            f"mean |e| {err} (skip 0 s), status {status})")
+            f"{err}, status {status})")
 
 
 def run_title(run: Run, label: str | None = None) -> str:
