@@ -130,14 +130,20 @@ class Comparison:
 
 
 def format_table(rows: Iterable[Mapping[str, Any]]) -> str:
-    """Rows of :class:`Comparison` as a fixed-width text table."""
-    head = (f"{'controller':<14} {'load':>5} {'mean':>7} {'max':>7} {'RMS':>7} {'Supply':>7} "
-            f"{'switch':>6} {'med':>7} {'p99':>7}")
-    units = (f"{'':<14} {'[kg]':>5} {'[mm]':>7} {'[mm]':>7} {'[mm]':>7} {'[s]':>7} "
+    """Rows of :class:`Comparison` as a fixed-width text table.
+
+    Each row names its controller's sampling period ``Ts`` [s]: the configurations run at
+    different rates (PI, PI-retuned and MPC-1pt at 0.01 s, the others, PI-Ts0.1 among them,
+    at 0.1 s), and a faster loop's errors are not comparable with a slower one's.
+    """
+    head = (f"{'controller':<14} {'load':>5} {'Ts':>5} {'mean':>7} {'max':>7} {'RMS':>7} "
+            f"{'Supply':>7} {'switch':>6} {'med':>7} {'p99':>7}")
+    units = (f"{'':<14} {'[kg]':>5} {'[s]':>5} {'[mm]':>7} {'[mm]':>7} {'[mm]':>7} {'[s]':>7} "
              f"{'':>6} {'[ms]':>7} {'[ms]':>7}")
     lines = [head, units, "-" * len(head)]
     for r in rows:
-        lines.append(f"{r['controller']:<14} {r['load_kg']:>5g} {r['mean_abs_error']:>7.2f} "
+        lines.append(f"{r['controller']:<14} {r['load_kg']:>5g} {r['Ts']:>5g} "
+                     f"{r['mean_abs_error']:>7.2f} "
                      f"{r['max_abs_error']:>7.2f} {r['rms_error']:>7.2f} "
                      f"{r['supply_time']:>7.1f} {r['switches']:>6d} "
                      f"{r['step_time_median'] * 1e3:>7.3f} {r['step_time_p99'] * 1e3:>7.3f}")
