@@ -73,8 +73,10 @@ def test_rebuilt_matrices_equal_a_fresh_design(g3):
                                        rtol=1e-12, atol=1e-12)
         r = 30 + 10 * np.sin(np.arange(40) * 0.3)
         tol = 1e-6 if a.solver == "osqp" and a.constrained else 1e-9  # OSQP eps 1e-8
+        lean = mm.MPC(g3, **args)
+        lean.use_law(a.law)                # the MPC step on the lean law, no estimator
         for k in range(30):
-            ua = mm.MPC.step(a, 20.0 + k, r[k:k + 5])   # the MPC step, no estimator update
+            ua = lean.step(20.0 + k, r[k:k + 5])
             assert ua == pytest.approx(b.step(20.0 + k, r[k:k + 5]), abs=tol)
 
 
@@ -215,3 +217,55 @@ def test_a_bad_reference_raises_before_the_estimate_moves(g3):
     for k in range(30):
         assert a.step(30.0 + 0.1 * k, 40.0) == b.step(30.0 + 0.1 * k, 40.0)
     np.testing.assert_array_equal(a.rls.theta, b.rls.theta)
+
+
+def test_the_mpc_keywords_are_the_mpcs():
+    # AdaptiveMPC names MPC's keyword-only settings itself (it holds an MPC, not subclasses
+    # it): the same names, defaults and kinds, so a rerun records and rebuilds them
+    import inspect
+
+    own = inspect.signature(AdaptiveMPC.__init__).parameters
+    for name, p in inspect.signature(mm.MPC.__init__).parameters.items():
+        assert name in own, name
+        assert (own[name].kind, own[name].default) == (p.kind, p.default), name
+
+
+def test_the_mpcs_settings_and_read_outs_are_the_adaptive_mpcs(g3):
+    kw = dict(Hp=6, Hu=3, Q=2.0, R=0.3, u_min=-4.0, u_max=6.0, du_max=0.5,
+              solver_settings={"max_iter": 4000})
+    a, m = AdaptiveMPC(g3, **kw), mm.MPC(g3, **kw)
+    names = {n for n in dir(m) if not n.startswith("_")} - {"set_preview", "step_preview"}
+    assert names <= {n for n in dir(a) if not n.startswith("_")}
+    assert not isinstance(a, mm.MPC)
+    for n in ("Hp", "Hu", "Ts", "u_min", "u_max", "y_op", "u_op", "na", "nx", "n_p",
+              "constrained", "solver", "solver_settings", "du_min", "du_max", "y_min", "y_max",
+              "soft_weight", "disturbance", "disturbance_gain", "layout", "bounds",
+              "exact_completions", "last_u_prev"):
+        assert getattr(a, n) == getattr(m, n), n
+    for n in ("Q", "R", "last_parameters"):
+        np.testing.assert_array_equal(getattr(a, n), getattr(m, n), err_msg=n)
+    np.testing.assert_array_equal(a.condensed.H, m.condensed.H)
+    for ctrl in (a, m):
+        ctrl.step(20.0, 60.0)
+    assert a.info.status == m.info.status == "solved"
+    assert a.last_u_prev == m.last_u_prev
+    np.testing.assert_array_equal(a.last_qp().q, m.last_qp().q)
+    assert isinstance(a.qp_solver, type(m.qp_solver))
+
+
+def test_a_substituted_certified_solver_reaches_the_mpc(g3):
+    # the campaign's forced double solver failure (campaign.inject.exact_disabled) substitutes
+    # certified_solver on the class; the MPC the adaptive MPC steps with uses it
+    from mpc_muscle.campaign.inject import AdaptiveMPCNoExact
+
+    a = AdaptiveMPCNoExact(g3, Hp=5, Hu=5)
+    assert type(a.qp_solver).__name__ == "FailingExact"
+    assert type(AdaptiveMPC(g3, Hp=5, Hu=5).qp_solver) is mm.qp.certified.CertifiedSolver
+
+
+def test_a_rerun_rebuilds_the_mpc_keywords(g3):
+    from mpc_muscle.recipes import decode, encode
+
+    again = decode(encode(AdaptiveMPC(g3, Hp=5, Hu=2, du_max=0.4, soft_weight=2e3)))
+    assert isinstance(again, AdaptiveMPC)
+    assert (again.du_max, again.soft_weight, again.Hu) == (0.4, 2e3, 2)

@@ -9,7 +9,7 @@ Thesis sections 5.5 and 5.6.4: the regression of Eq. 5.36-5.38 (G2 structure,
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -18,21 +18,52 @@ from ..dynamics.arx import ARX, ARXHistory
 from ..estimation.outliers import InnovationGate
 from ..estimation.rls import RLS
 from ..qp.box_qp_kernel import compiled_box_qp
+from ..qp.certified import CertifiedSolver
 from ..qp.condensing import StepResponse, StepResponseCondenser
 from ..qp.mpc_law import MPCLaw
-from .base import measurement_value, model_matrices, reference_into
+from ..qp.problem import QPProblem
+from .base import Controller, measurement_value, model_matrices
 from .mpc import MPC
 from .mpc_solve import ExactBoxSolve
 
 Array = NDArray[np.float64]
 
 
-class AdaptiveMPC(MPC):
+#: the MPC class of each substituted certified solver (fault injection), made once
+_MPC_CLASSES: dict[type[CertifiedSolver], type[MPC]] = {CertifiedSolver: MPC}
+
+
+def _mpc_class(solver_class: type[CertifiedSolver]) -> type[MPC]:
+    """Return :class:`MPC`, or its subclass whose iterative path uses ``solver_class``."""
+    cls = _MPC_CLASSES.get(solver_class)
+    if cls is None:
+        cls = _MPC_CLASSES[solver_class] = cast("type[MPC]", type(
+            f"MPC_{solver_class.__name__}", (MPC,), {"certified_solver": solver_class}))
+    return cls
+
+
+def _of_mpc(name: str) -> Any:
+    """Return a read-only attribute of the adaptive MPC: the same one of the MPC it steps with."""
+    return property(lambda self: getattr(self._mpc, name),
+                    doc=f"As :attr:`MPC.{name} <mpc_muscle.controllers.mpc.MPC.{name}>` "
+                        f"(of the current estimate where it depends on the model).")
+
+
+class AdaptiveMPC(Controller):
     """MPC whose model ``theta`` comes from an RLS estimator updated every step.
 
     At time k, with the measurement l(k), the estimator is updated with the regressor
     ``phi(k-1) = [l(k-1) .. l(k-na), u(k-nk) .. u(k-nk-nb+1)]`` and target l(k) (deviations
     from the model's operating point); the MPC then predicts with ``ARX(theta_hat)``.
+
+    The controller holds an estimator (:attr:`rls`) and an :class:`~mpc_muscle.controllers.
+    mpc.MPC` of the same design, which it steps through its public two-part step
+    (:meth:`MPC.set_preview <mpc_muscle.controllers.mpc.MPC.set_preview>`, then
+    :meth:`MPC.step_preview <mpc_muscle.controllers.mpc.MPC.step_preview>`) and hands the
+    frozen :class:`~mpc_muscle.qp.mpc_law.MPCLaw` of each new estimate
+    (:meth:`MPC.use_law <mpc_muscle.controllers.mpc.MPC.use_law>`). The MPC's settings and
+    read-outs (``Hp``, ``Q``, ``law``, ``condensed``, ``last_qp()``, ``qp_solver`` ...) are
+    the adaptive MPC's too; it is not an ``MPC`` subclass.
 
     Parameters
     ----------
@@ -55,8 +86,9 @@ class AdaptiveMPC(MPC):
         (:mod:`~mpc_muscle.qp.box_qp_kernel`, default); False runs the numpy references for
         the rebuild and the QP (the same commands to rounding; the estimator is ``rls``'s
         choice, see :class:`~mpc_muscle.estimation.rls.RLS`). Ignored without numba.
-    **kwargs
-        Further :class:`~mpc_muscle.controllers.mpc.MPC` keywords.
+    du_min, du_max, y_min, y_max, soft_weight, disturbance, disturbance_gain, solver_settings
+        As :class:`~mpc_muscle.controllers.mpc.MPC` (the same defaults, held equal in the
+        tests).
 
     Notes
     -----
@@ -66,10 +98,52 @@ class AdaptiveMPC(MPC):
     MPC too, so one spike moves neither the estimate nor the command.
     """
 
+    #: the QP solver of the MPC's iterative path (as :attr:`MPC.certified_solver
+    #: <mpc_muscle.controllers.mpc.MPC.certified_solver>`: a subclass may substitute)
+    #: :meta private:
+    certified_solver: type[CertifiedSolver] = CertifiedSolver
+
+    Hp: int = _of_mpc("Hp")
+    Hu: int = _of_mpc("Hu")
+    Q: Array = _of_mpc("Q")
+    R: Array = _of_mpc("R")
+    Ts: float = _of_mpc("Ts")
+    u_min: float = _of_mpc("u_min")
+    u_max: float = _of_mpc("u_max")
+    y_op: float = _of_mpc("y_op")
+    u_op: float = _of_mpc("u_op")
+    na: int = _of_mpc("na")
+    nx: int = _of_mpc("nx")
+    n_p: int = _of_mpc("n_p")
+    layout = _of_mpc("layout")
+    bounds = _of_mpc("bounds")
+    constrained: bool = _of_mpc("constrained")
+    solver: str = _of_mpc("solver")
+    solver_settings: dict[str, Any] = _of_mpc("solver_settings")
+    du_min: float | None = _of_mpc("du_min")
+    du_max: float | None = _of_mpc("du_max")
+    y_min: float | None = _of_mpc("y_min")
+    y_max: float | None = _of_mpc("y_max")
+    soft_weight: float = _of_mpc("soft_weight")
+    disturbance: bool = _of_mpc("disturbance")
+    disturbance_gain: float = _of_mpc("disturbance_gain")
+    law: MPCLaw = _of_mpc("law")
+    condensed = _of_mpc("condensed")
+    solve_strategy = _of_mpc("solve_strategy")
+    last_parameters: Array = _of_mpc("last_parameters")
+    last_u_prev: float = _of_mpc("last_u_prev")
+    qp_solver: CertifiedSolver | None = _of_mpc("qp_solver")
+    exact_completions: int = _of_mpc("exact_completions")
+
     def __init__(self, model: ARX, Hp: int, Hu: int | None = None, Q: ArrayLike = 1.0,
                  R: ArrayLike = 0.1, u_min: float = -10.0, u_max: float = 10.0,
                  constrained: bool = True, solver: str = "osqp", *, rls: RLS | None = None,
-                 compiled: bool = True, **kwargs: Any) -> None:
+                 compiled: bool = True, du_min: float | None = None,
+                 du_max: float | None = None, y_min: float | None = None,
+                 y_max: float | None = None, soft_weight: float = 1e4,
+                 disturbance: bool = False, disturbance_gain: float = 0.2,
+                 solver_settings: dict[str, Any] | None = None) -> None:
+        super().__init__()
         if not isinstance(model, ARX):
             raise ValueError(f"model must be an ARX model, got {type(model).__name__}")
         if rls is None:
@@ -83,19 +157,23 @@ class AdaptiveMPC(MPC):
                              f"(the model's theta), got {rls.n_params}")
         self.rls = rls
         self.nominal = model
-        self._theta_model: ARX = model      # the model property, set by MPC.__init__ too
-        self._theta_hat = model.theta.copy()
-        super().__init__(model, Hp, Hu, Q, R, u_min, u_max, constrained, solver, **kwargs)
+        self._theta_model: ARX = model       # the model property, built on demand
+        self._theta_hat: Array = np.asarray(model.theta, dtype=float).copy()
+        self._mpc = mpc = _mpc_class(self.certified_solver)(
+            model, Hp, Hu, Q, R, u_min, u_max, constrained, solver, du_min=du_min,
+            du_max=du_max, y_min=y_min, y_max=y_max, soft_weight=soft_weight,
+            disturbance=disturbance, disturbance_gain=disturbance_gain,
+            solver_settings=solver_settings)
         compiled = bool(compiled)
         self._compiled = compiled
-        strategy = self.solve_strategy
+        strategy = mpc.solve_strategy
         if isinstance(strategy, ExactBoxSolve):
             strategy.compiled = compiled
-        lay = self.layout
+        lay = mpc.layout
         # the lean rebuild (step response, Cholesky gain) applies to input bounds only
-        self._lean = not (self.bounds.has_rate or self.bounds.has_soft or self.disturbance)
-        self._R_pos = bool(np.all(self.R > 0))
-        self._condenser = StepResponseCondenser(self.Hp, self.Hu, self.Q, self.R, lay.n_p,
+        self._lean = not (mpc.bounds.has_rate or mpc.bounds.has_soft or mpc.disturbance)
+        self._R_pos = bool(np.all(mpc.R > 0))
+        self._condenser = StepResponseCondenser(mpc.Hp, mpc.Hu, mpc.Q, mpc.R, lay.n_p,
                                                 lay.ix, lay.iu)
         # ARX-form matrices of the current estimate, written in place (ARX.fill_matrices)
         self._A_t = np.array(model.A, dtype=float)
@@ -109,11 +187,29 @@ class AdaptiveMPC(MPC):
         self._dposv = dposv
         self._setup_compiled_rebuild(model, compiled)
         self._restart_estimator()
+        self.info = mpc.info
+
+    # -- the MPC's methods --------------------------------------------------------------------
+    def build_law(self, A: Array, B: Array, C: Array) -> MPCLaw:
+        """As :meth:`MPC.build_law <mpc_muscle.controllers.mpc.MPC.build_law>`."""
+        return self._mpc.build_law(A, B, C)
+
+    def use_law(self, law: MPCLaw) -> None:
+        """As :meth:`MPC.use_law <mpc_muscle.controllers.mpc.MPC.use_law>`.
+
+        The estimate and :attr:`model` stay as they are (:meth:`update_model` changes both).
+        """
+        self._mpc.use_law(law)
+
+    def last_qp(self) -> QPProblem:
+        """As :meth:`MPC.last_qp <mpc_muscle.controllers.mpc.MPC.last_qp>`."""
+        return self._mpc.last_qp()
 
     def _setup_compiled_rebuild(self, model: ARX, compiled: bool) -> None:
         """Prepare the one-call rebuild (theta -> box QP) where the design allows it."""
         self._rb: Any = None
-        if not (compiled and isinstance(self.solve_strategy, ExactBoxSolve) and self._lean
+        mpc = self._mpc
+        if not (compiled and isinstance(mpc.solve_strategy, ExactBoxSolve) and self._lean
                 and self._R_pos):
             return
         kernels = compiled_box_qp()
@@ -123,10 +219,10 @@ class AdaptiveMPC(MPC):
         tl = model.theta_layout
         self._rb_layout = (np.array(tl.a0_index, dtype=np.int64), tl.b0_index, tl.na,
                            tl.n_past_u)
-        self._b_t = np.zeros(self.nx)
+        self._b_t = np.zeros(mpc.nx)
         self._c_t = np.array(self._C_t[0], dtype=float)
-        self._Q_t = np.array(self.Q, dtype=float)   # writable (numba: one compiled version)
-        self._R_t = np.array(self.R, dtype=float)
+        self._Q_t = np.array(mpc.Q, dtype=float)   # writable (numba: one compiled version)
+        self._R_t = np.array(mpc.R, dtype=float)
 
     @property
     def compiled(self) -> bool:
@@ -152,7 +248,7 @@ class AdaptiveMPC(MPC):
             raise ValueError(f"model must have nx = {self.nx} and na = {self.na} like the "
                              f"current one")
         law = self._lean_law(A, B, C)
-        self.use_law(self.build_law(A, B, C) if law is None else law)
+        self._mpc.use_law(self._mpc.build_law(A, B, C) if law is None else law)
         self.model = model
 
     def _lean_law(self, A: Array, B: Array, C: Array) -> MPCLaw | None:
@@ -172,19 +268,20 @@ class AdaptiveMPC(MPC):
         if sr is None:
             return None
         A0, B0 = np.array(A[0].tolist()), float(B[0, 0])
-        strategy = self.solve_strategy
+        mpc = self._mpc
+        strategy = mpc.solve_strategy
         if isinstance(strategy, ExactBoxSolve) and strategy.warm_active and self._R_pos:
             # H >= R > 0, and the last step had active bounds: with a new model every step,
             # the box QP warm-started from that active set costs no more than the fast-path
             # test, so the unconstrained gain K is not needed (derived when read).
             # After an unconstrained step the fast-path test comes first.
-            return self.law.lean(sr, A0, B0)
+            return mpc.law.lean(sr, A0, B0)
         # Cholesky solve (LAPACK dposv): K = H^-1 Theta^T Q E; info > 0 means H is not
         # positive definite (possible only with zero move weights)
         _, K, info = self._dposv(sr.H, sr.ThQE, lower=0, overwrite_a=0, overwrite_b=0)
         if info != 0:
             return None
-        return self.law.lean(sr, A0, B0, gain=K)
+        return mpc.law.lean(sr, A0, B0, gain=K)
 
     def _set_theta(self, theta: Array) -> None:
         """Control with the model of ``theta`` (ValueError, nothing changed, if refused)."""
@@ -196,10 +293,10 @@ class AdaptiveMPC(MPC):
             law = self._lean_law(A, B, self._C_t)
             if law is None:
                 model = m.with_theta(theta)
-                self.use_law(self.build_law(model.A, model.B, model.C))
+                self._mpc.use_law(self._mpc.build_law(model.A, model.B, model.C))
                 self.model = model
                 return
-        self.use_law(law)
+        self._mpc.use_law(law)
         self._theta_hat = theta  # a fresh array from RLS.update
 
     def _compiled_law(self, theta: Array) -> MPCLaw | None:
@@ -210,22 +307,24 @@ class AdaptiveMPC(MPC):
         Cholesky solve), so the unconstrained gain is derived only when read.
         """
         a0, b0, na, npu = self._rb_layout
-        A, b, lay = self._A_t, self._b_t, self.layout
+        mpc = self._mpc
+        A, b, lay = self._A_t, self._b_t, mpc.layout
         Psi, S, Theta, H, ThQE, Pv, Fv, ok = self._rb(
             theta, a0, b0, na, npu, self._c_t, self._Q_t, self._R_t, lay.n_p, lay.ix, lay.iu,
-            self.Hu, A, b)
+            mpc.Hu, A, b)
         if not ok:
             self.nominal.fill_matrices(self._theta_hat, A, self._B_t)  # back to the last one
             return None
-        return self.law.lean(StepResponse(Psi, S, Theta, H, ThQE), A[0].copy(), float(b[0]),
+        return mpc.law.lean(StepResponse(Psi, S, Theta, H, ThQE), A[0].copy(), float(b[0]),
                              input_space=(Pv, Fv))
 
     def reset(self) -> None:
         """Forget the history and restart the estimator from its initial estimate."""
-        super().reset()
+        self._mpc.reset()
         if self.model is not self.nominal:
             self.update_model(self.nominal)
         self._restart_estimator()
+        self.info = self._mpc.info
 
     def _restart_estimator(self) -> None:
         """Restart the estimator from its initial estimate, with empty regressor histories."""
@@ -244,7 +343,8 @@ class AdaptiveMPC(MPC):
 
         A bad reference raises ValueError before anything changes (the estimate included).
         """
-        reference_into(self._pT, r)   # validated (and written) before the estimate moves
+        mpc = self._mpc
+        mpc.set_preview(r)   # validated (and taken) before the estimate moves
         m = self.nominal
         yv = measurement_value(y)
         good = math.isfinite(yv)
@@ -269,21 +369,23 @@ class AdaptiveMPC(MPC):
                 self._hx.x[:] = self._hx_meas.x  # a real change: back to the measurements
         if not started:
             if not good:
-                u = self._step_on_preview(y)
+                u = mpc.step_preview(y)
+                self.info = mpc.info
                 return u
             self._hx.start(yk)        # at rest at the first measurement
             self._hx_meas.start(yk)
-            u = self._step_on_preview(y)
+            u = mpc.step_preview(y)
         else:
             # history for the next regressor: a missing measurement is replaced by the
             # prediction
             if not good:
                 yk = float(self._regressor() @ self._theta_hat)
-            u = self._step_on_preview(y)
+            u = mpc.step_preview(y)
             self._hx_meas.push(yv - m.y_op if good else yk, self._u1)
             self._hx.push(yk, self._u1)
         self._u1 = u - m.u_op
-        self.info.extra["theta"] = self._theta_hat  # replaced, never mutated, on each update
+        self.info = info = mpc.info
+        info.extra["theta"] = self._theta_hat  # replaced, never mutated, on each update
         if outlier:
-            self.info.extra["outlier"] = True
+            info.extra["outlier"] = True
         return u

@@ -243,10 +243,19 @@ class MPC(Controller):
         the missing output is replaced by the model's one-step prediction in the history.
         """
         reference_into(self._pT, r)
-        return self._step_on_preview(y)
+        return self.step_preview(y)
 
-    def _step_on_preview(self, y: float) -> float:
-        """:meth:`step` with the preview already written into ``p`` (validated)."""
+    def set_preview(self, r: ArrayLike | float) -> None:
+        """Take the preview r(k+1..k+Hp) [mm] of the next :meth:`step_preview`.
+
+        :meth:`step` in two parts, for a controller that works between them (the adaptive MPC
+        validates the reference before its estimator moves, then updates the law): a bad
+        reference raises ValueError here, before anything changes.
+        """
+        reference_into(self._pT, r)
+
+    def step_preview(self, y: float) -> float:
+        """:meth:`step` with the preview of the last :meth:`set_preview`; returns u(k) [V]."""
         p, law = self._p, self.law
         Hp, iu = self.Hp, self.layout.iu
         yv = measurement_value(y)
