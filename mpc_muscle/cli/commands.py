@@ -7,12 +7,16 @@ import dataclasses
 import json
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .. import catalog
 from . import progress
+
+if TYPE_CHECKING:
+    from ..dynamics.arx import ARX
 
 __all__ = [
     "cmd_calibrate",
@@ -24,6 +28,7 @@ __all__ = [
     "cmd_study",
     "existing_file",
     "format_poles",
+    "free_run_hint",
     "log_and_load",
     "studies_dir",
     "study_descriptions",
@@ -111,6 +116,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
     print(f"{'prediction':<12} {'fit [%]':>8}")
     for label, f_, _ in fits:
         print(f"{label:<12} {f_:>8.2f}")
+    for line in free_run_hint(m, data.u, data.y, fits[0][1], fits[-1][1],
+                              remove_mean=args.remove_mean):
+        print(line)
     out = Path(args.out)
     toml = write_model_toml(out / f"{args.name}.toml", m, name=args.name,
                             source=f"identified from {Path(data.source).name}",
@@ -123,6 +131,55 @@ def cmd_identify(args: argparse.Namespace) -> int:
                        title=f"{args.name}: ARX({m.na},{m.nb},{m.nk})")
     print(f"wrote {toml} and {png}")
     return 0
+
+
+#: a free-run fit below this [%] gets a hint from ``identify`` (:func:`free_run_hint`)
+POOR_FREE_RUN = 50.0
+
+
+def free_run_hint(model: ARX, u: NDArray[np.float64], y: NDArray[np.float64],
+                  one_step: float, free_run: float, *, remove_mean: bool) -> list[str]:
+    """Lines ``hint: ...`` on why the free-run fit [%] of ``model`` on ``(u, y)`` is poor.
+
+    None when the fit is at least :data:`POOR_FREE_RUN`. Measured, not guessed: without
+    ``--remove-mean`` (``remove_mean``) the fit is repeated with the means removed, and the
+    hint names the option with the free-run fit it gives on this log (an ARX model has no
+    offset term, so a log whose operating point is far from 0 makes the fit trade the
+    dynamics for the offset). A log whose output hardly follows the input (one-step fit poor
+    too) is told its output range; otherwise the model's orders and the rig's nonlinearity
+    are named.
+    """
+    from ..exceptions import IdentificationError
+    from ..ident import compare, fit_arx
+
+    if not free_run < POOR_FREE_RUN:
+        return []
+    iu, ou = model.input_unit, model.output_unit
+    head = (f"hint: the free-run fit is {free_run:.2f} % (one-step {one_step:.2f} %), poor "
+            f"(below {POOR_FREE_RUN:g} %):")
+    centred = None
+    if not remove_mean:
+        try:
+            centred = compare(fit_arx(u, y, model.na, model.nb, model.nk, model.Ts,
+                                      remove_mean=True).model, u, y, None)
+        except IdentificationError:  # pragma: no cover - the same data fitted without
+            centred = None
+    if centred is not None and centred >= POOR_FREE_RUN:
+        return [head,
+                f"hint: the log's operating point is not at 0 (mean input {np.mean(u):.4g} "
+                f"{iu}, mean output {np.mean(y):.4g} {ou}) and an ARX model has no offset "
+                "term;",
+                f"hint: with --remove-mean the free-run fit is {centred:.2f} % on this log"]
+    if not one_step >= POOR_FREE_RUN:
+        return [head,
+                f"hint: the output varies by only {np.ptp(y):.3g} {ou} over the log (input "
+                f"{np.min(u):.3g} .. {np.max(u):.3g} {iu}): does the input move the rig? (a "
+                "larger input, e.g. record --prbs --levels beyond the valves' dead band)"]
+    tried = "" if centred is None else f" (--remove-mean gives {centred:.2f} %)"
+    return [head,
+            f"hint: the model may be too simple for the log (try other --na / --nb / --nk) or "
+            f"the rig nonlinear over its range (hysteresis: identify around one operating "
+            f"point with smaller input steps){tried}"]
 
 
 def _load_of(source: str, recorded: object, given: float | None, option: str) -> float:
