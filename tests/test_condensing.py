@@ -128,6 +128,43 @@ def test_horizons_validated(Hp, Hu, match):
         prediction_matrices(A3, B3, Hp, Hu)
 
 
+def test_condensed_build_equals_the_general_block_form():
+    """Condensed.build (the step response, the one condensing of the MPCs) against the block
+    form of Eq. 5.43-5.47 (prediction_matrices with C on every block, qp_matrices), which
+    computes C A^i as C (A A^(i-1)): equal to rounding, H exactly symmetric."""
+    import mpc_muscle as mm
+
+    rng = np.random.default_rng(11)
+    designs = [(5, 5, 1.0, 0.1), (20, 10, 1.0, 0.1), (4, 1, [0, 0, 0, 1.0], 0.0),
+               (6, 3, rng.uniform(0.0, 2.0, 6), rng.uniform(0.05, 1.0, 3))]
+    models = [(m.A, m.B, m.C) for m in (mm.catalog.load(n) for n in
+                                        ("thesis-g3", "thesis-g2-signfix", "twin-g2"))]
+    m = mm.ARX([1.2, -0.35, 0.15, 0.1], 2, 2, 2, 0.1)   # past inputs in the state
+    models.append((m.A, m.B, m.C))
+    for nx in (1, 2, 4):
+        models.append((rng.normal(size=(nx, nx)) * 0.4, rng.normal(size=(nx, 1)),
+                       rng.normal(size=(1, nx))))
+    for k, (A, B, C) in enumerate(models):
+        for Hp, Hu, Q, R in designs:
+            cd = Condensed.build(A, B, C, Hp, Hu, Q, R)
+            Psi, Ups, Th = output_prediction_matrices(A, B, C, Hp, Hu)
+            H, _ = qp_matrices(Th, weights("Q", Q, Hp), weights("R", R, Hu))
+            for name, got, want in (("Psi", cd.Psi, Psi), ("Upsilon", cd.Upsilon, Ups),
+                                    ("Theta", cd.Theta, Th), ("H", cd.H, H)):
+                assert got.shape == want.shape, name
+                np.testing.assert_allclose(got, want, rtol=1e-12,
+                                           atol=1e-13 * max(1.0, np.abs(want).max()),
+                                           err_msg=f"model {k} Hp {Hp} Hu {Hu} {name}")
+            assert np.array_equal(cd.H, cd.H.T)
+
+
+def test_condensed_build_refuses_a_model_that_is_not_siso():
+    with pytest.raises(ValueError, match="SISO"):
+        Condensed.build(A3, np.hstack([B3, B3]), [[1.0, 0.0]], 3, 2, 1.0, 0.1)
+    with pytest.raises(ValueError, match="SISO"):
+        Condensed.build(A3, B3, np.eye(2), 3, 2, 1.0, 0.1)
+
+
 def test_compiled_step_response_condensing_equals_numpy():
     """The adaptive MPC's compiled condensing (qp/step_response_kernel) against the numpy one."""
     from mpc_muscle.qp.condensing import StepResponseCondenser

@@ -254,11 +254,12 @@ class AdaptiveMPC(Controller):
     def _lean_law(self, A: Array, B: Array, C: Array) -> MPCLaw | None:
         """Return the law of ``(A, B, C)`` by the lean rebuild, None where it does not apply.
 
-        The same quantities as :meth:`MPC.build_law` (checked equal in the tests), computed
-        from the output step response by recursion instead of the general block condensing
-        (:class:`~mpc_muscle.qp.condensing.StepResponseCondenser`), so that the controller can
-        rebuild every step. None for rate or output bounds, a disturbance model, a non-SISO C,
-        a non-finite model or a Hessian that is not positive definite.
+        The same quantities as :meth:`MPC.build_law` (checked equal in the tests), by the
+        compiled copy of the condensing
+        (:class:`~mpc_muscle.qp.condensing.StepResponseCondenser`) and only what a step needs
+        (the QP data derived when read), so that the controller can rebuild every step.
+        None for rate or output bounds, a disturbance model, a non-SISO C, a non-finite model
+        or a Hessian that is not positive definite.
         """
         if not self._lean or C.shape[0] != 1:
             return None

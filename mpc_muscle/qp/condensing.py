@@ -14,6 +14,14 @@ Deviation from the print (Eq. 5.44): the printed Theta ends its last row with ``
 only for ``Hp = Hu``). The output predictions use ``C`` on every block (Eq. 5.45 writes the
 error against state predictions, which only makes sense through ``y = C x``), and the
 prediction starts at ``k+1`` (Eq. 5.39-5.41 include ``y(k|k)``, which no move can change).
+
+:func:`prediction_matrices` / :func:`output_prediction_matrices` / :func:`qp_matrices` are
+the general (multi-input, multi-output) block form. The MPCs' SISO condensing has one home,
+:func:`step_response` (numpy or CasADi): :meth:`Condensed.build` (a full law) and
+:func:`step_response_condense` (:class:`StepResponseCondenser`, the adaptive MPC's rebuild;
+the C export's symbolic rebuild) are views of it; the compiled copy for the per-step rebuild
+is :mod:`~mpc_muscle.qp.step_response_kernel`, held equal to it in the tests, as
+``Condensed.build`` is to the block form.
 """
 
 from __future__ import annotations
@@ -172,12 +180,22 @@ class Condensed:
     @classmethod
     def build(cls, A: ArrayLike, B: ArrayLike, C: ArrayLike, Hp: int, Hu: int,
               Q: ArrayLike, R: ArrayLike) -> Condensed:
-        """Build for a SISO model with per-step weights ``Q(i)``, ``R(i)``."""
-        Psi, Ups, Th = output_prediction_matrices(A, B, C, Hp, Hu)
-        Qv = weights("Q", Q, Th.shape[0], need_positive=True)
-        Rv = weights("R", R, Th.shape[1])
-        H, _ = qp_matrices(Th, Qv, Rv)
-        return cls(Psi, Ups, Th, Qv, Rv, H)
+        """Build for a SISO model with per-step weights ``Q(i)``, ``R(i)``.
+
+        A view of :func:`step_response`, the one condensing of the MPCs (the full law's and
+        the lean rebuild's alike), with ``H`` symmetrised; held equal to the general block
+        form (:func:`output_prediction_matrices`, :func:`qp_matrices`) in the tests.
+        """
+        Am, Bm = _check_AB(A, B)
+        Hp, Hu = _check_horizons(Hp, Hu)
+        Cm = np.atleast_2d(np.asarray(C, dtype=float))
+        if Bm.shape[1] != 1 or Cm.shape != (1, Am.shape[0]):
+            raise ValueError(f"Condensed.build needs a SISO model: B (nx, 1) and C (1, nx), "
+                             f"got {Bm.shape} and {Cm.shape}")
+        Qv = weights("Q", Q, Hp, need_positive=True)
+        Rv = weights("R", R, Hu)
+        Psi, S, Th, H, _ = step_response(Am, Bm, Cm, Qv, Rv, Hu)
+        return cls(Psi, S[1:, None], Th, Qv, Rv, 0.5 * (H + H.T))
 
     def epsilon(self, T: ArrayLike, x: ArrayLike, u_prev: float) -> Array:
         """``eps = T - Psi x - Upsilon u(k-1)`` (Eq. 5.45), shape ``(Hp,)``."""
@@ -220,9 +238,9 @@ class StepResponse:
 class StepResponseCondenser:
     """Lean condensing for models that change every step (the adaptive MPC).
 
-    The same matrices as :meth:`Condensed.build` (held equal in the tests), from the output
-    step response by recursion in Python floats -- ``nx`` is 1-4 here, cheaper than numpy calls
-    on tiny arrays -- instead of the general block condensing.
+    The matrices of :meth:`Condensed.build` plus ``Theta^T Q E``, by the compiled copy of
+    :func:`step_response_condense` (the per-step rebuild's speed: ``nx`` is 1-4 here, where
+    numpy calls on tiny arrays cost more than the arithmetic), or by that reference itself.
 
     Parameters
     ----------
@@ -282,19 +300,19 @@ class StepResponseCondenser:
         return StepResponse(Psi, S, Theta, H, ThQE)
 
 
-def step_response_condense(A: Any, B: Any, C: Any, Q: Array, R: Array, Hu: int, n_p: int,
-                           ix: int, iu: int) -> tuple[Any, Any, Any, Any, Any]:
-    """``(Psi, S, Theta, H, Theta^T Q E)`` of a SISO ``(A, B, C)`` from its step response.
+def step_response(A: Any, B: Any, C: Any, Q: Array, R: Array,
+                  Hu: int) -> tuple[Any, Any, Any, Any, Any]:
+    """``(Psi, S, Theta, H, Theta^T Q)`` of a SISO ``(A, B, C)`` from its step response.
 
-    The one home of the lean condensing (:class:`StepResponse`): numpy arrays in, numpy out
-    (``S`` shape ``(Hp + 1,)``); CasADi ``SX`` in, ``SX`` out (``S`` a column), as the C
-    export's symbolic rebuild uses it. ``Psi_i = C A^i``, ``S(i) = sum_{l<i} C A^l B``,
-    ``Theta_ij = S(i - j)``, ``H = Theta^T Q Theta + R``, ``eps = E p`` (Eq. 5.45). The
-    compiled copy is :func:`~mpc_muscle.qp.step_response_kernel.condense_kernel`.
+    The one home of the MPCs' condensing (:meth:`Condensed.build`, :class:`StepResponse`):
+    numpy arrays in, numpy out (``S`` shape ``(Hp + 1,)``); CasADi ``SX`` in, ``SX`` out
+    (``S`` a column), as the C export's symbolic rebuild uses it. ``Psi_i = C A^i``,
+    ``S(i) = sum_{l<i} C A^l B``, ``Theta_ij = S(i - j)``, ``H = Theta^T Q Theta + R``
+    (Eq. 5.43-5.47, ``Hp`` the length of ``Q``). The compiled copy is
+    :func:`~mpc_muscle.qp.step_response_kernel.condense_kernel`.
     """
     sym = isinstance(A, (ca.SX, ca.MX)) or isinstance(B, (ca.SX, ca.MX))
     Hp = int(np.size(Q))
-    zeros = ca.SX.zeros if sym else (lambda r, c: np.zeros((r, c)))
     cA = C
     S: list[Any] = [0.0]
     rows = []
@@ -303,18 +321,31 @@ def step_response_condense(A: Any, B: Any, C: Any, Q: Array, R: Array, Hu: int, 
         cA = cA @ A
         rows.append(cA)
     Psi = ca.vertcat(*rows) if sym else np.vstack(rows)
-    Theta = zeros(Hp, Hu)
+    Theta = ca.SX.zeros(Hp, Hu) if sym else np.zeros((Hp, Hu))
     for i in range(Hp):
         for j in range(min(i + 1, Hu)):
             Theta[i, j] = S[i + 1 - j]
     ThQ = Theta.T @ (ca.diag(ca.DM(Q)) if sym else np.diag(Q))
     H = ThQ @ Theta + (ca.diag(ca.DM(R)) if sym else np.diag(R))
-    E = zeros(Hp, n_p)
+    return Psi, (ca.vertcat(*S) if sym else np.array(S)), Theta, H, ThQ
+
+
+def step_response_condense(A: Any, B: Any, C: Any, Q: Array, R: Array, Hu: int, n_p: int,
+                           ix: int, iu: int) -> tuple[Any, Any, Any, Any, Any]:
+    """``(Psi, S, Theta, H, Theta^T Q E)``: :func:`step_response` with ``eps = E p``.
+
+    ``eps = T - Psi x(k) - Upsilon u(k-1)`` (Eq. 5.45) for ``p = [T; x(k); u(k-1); 1]``
+    (``p[ix:iu]`` the state, ``p[iu]`` the past input); numpy or CasADi as
+    :func:`step_response`.
+    """
+    Psi, S, Theta, H, ThQ = step_response(A, B, C, Q, R, Hu)
+    sym = isinstance(Psi, (ca.SX, ca.MX))
+    Hp = int(np.size(Q))
+    E = ca.SX.zeros(Hp, n_p) if sym else np.zeros((Hp, n_p))
     E[:, :Hp] = np.eye(Hp)
     E[:, ix:iu] = -Psi
-    Ssteps = ca.vertcat(*S[1:]) if sym else np.array(S[1:])
-    E[:, iu] = -Ssteps
-    return Psi, (ca.vertcat(*S) if sym else np.array(S)), Theta, H, ThQ @ E
+    E[:, iu] = -S[1:]
+    return Psi, S, Theta, H, ThQ @ E
 
 
 def check_hessian(cd: Condensed, R: Array) -> None:

@@ -6,7 +6,8 @@ condensed matrices (:class:`~mpc_muscle.qp.condensing.Condensed`) and the QP dat
 :func:`~mpc_muscle.qp.mpc_qp.assemble` (:class:`~mpc_muscle.qp.mpc_qp.MPCQPData`: the
 unconstrained gain ``K``, the fast-path rows ``C_chk``, the QP in ``z = [dU; s]``).
 
-A new model gives a new law (:meth:`MPCLaw.build`, the block condensing of Eq. 5.43-5.47);
+A new model gives a new law (:meth:`MPCLaw.build`, the condensing of Eq. 5.43-5.47,
+:meth:`~mpc_muscle.qp.condensing.Condensed.build`);
 the adaptive MPC, whose model changes every step, derives it from the step response
 (:meth:`MPCLaw.lean`), and what only a QP solve needs is then computed when first read
 (``functools.cached_property``: the law's value never changes, only when it is computed).
@@ -84,7 +85,7 @@ class MPCLaw:
         ``y(k+1|k) = A0 x(k) + B0 u(k)`` (deviations).
     B0 : float
     source : Condensed or StepResponse
-        What the law was derived from (the block condensing, or a lean rebuild's step
+        What the law was derived from (the full condensing, or a lean rebuild's step
         response).
     base : MPCQPData
         The QP data of the last full build. For a lean law only its model-independent parts
@@ -120,7 +121,7 @@ class MPCLaw:
     def build(cls, A: Array, B: Array, C: Array, layout: ParameterLayout, Hu: int, Q: Array,
               R: Array, u_min: float, u_max: float, u_op: float, y_op: float,
               constrained: bool, bounds: MPCBounds) -> MPCLaw:
-        """Return the law of ``(A, B, C)`` by the block condensing; ValueError if refused."""
+        """Return the law of ``(A, B, C)`` by the full condensing; ValueError if refused."""
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B)) and np.all(np.isfinite(C))):
             raise ValueError("model: A, B, C must be finite")
         cd = Condensed.build(A, B, C, layout.Hp, Hu, Q, R)
@@ -132,7 +133,7 @@ class MPCLaw:
 
     @property
     def full(self) -> bool:
-        """True for a law of the block condensing (:meth:`build`), False for a lean one."""
+        """True for a law of the full condensing (:meth:`build`), False for a lean one."""
         return self.source.__class__ is Condensed
 
     def lean(self, sr: StepResponse, A0: Array, B0: float, gain: Array | None = None,
