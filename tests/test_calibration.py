@@ -443,3 +443,28 @@ def test_intervals_cover_the_truth_on_hidden_rigs():
             total += 1
     assert total == 120
     assert inside >= 0.9 * total, f"{inside} of {total} inside, {warned} rigs warned"
+
+
+@pytest.mark.slow
+def test_intervals_cover_the_truth_on_hidden_rigs_from_two_records():
+    """The record workflow (issue 26 item 5, a new user's trial): per hidden rig two records,
+    0 and 3.5 kg, with one seed (the same sensor noise in both: ``mm.record`` /
+    ``mpc-muscle record --seed``); >= 90 % of the 120 true values inside the 95 % intervals.
+    Measured: 111 of 120 with the noise shared across the logs counted."""
+    inside, total = 0, 0
+    for seed in range(20):
+        true = hidden_rig(seed)
+        u = random_levels(300, -10.0, 10.0, hold=10, seed=100 + seed)
+        logs = [mm.ident.read_log(mm.record(VirtualRig(load_kg=kg, Ts=0.1, seed=seed,
+                                                       params=true), u, seed=seed))
+                for kg in (0.0, 3.5)]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", mm.exceptions.CalibrationWarning)
+            cal = calibrate(logs, DEFAULT_SET)
+        assert any("same sensor noise" in w for w in cal.warnings)
+        for name in DEFAULT_SET:
+            lo, hi = cal.intervals[name]
+            inside += bool(lo <= getattr(true, name) <= hi)
+            total += 1
+    assert total == 120
+    assert inside >= 0.9 * total, f"{inside} of {total} inside"

@@ -16,9 +16,11 @@ containing 0); the Jacobian of the diagnosis is by central differences of step 1
 stops, that a smaller forward step mistakes for slopes).
 Identifiability is judged on the white-noise covariance at the optimum, ``A^-1 B A^-1`` with
 ``A = J^T J`` and ``B = sum_g s_g^2 J_g^T J_g`` (``s_g^2``: the residual variance of each log
-and channel). The reported standard errors add the residuals' autocorrelation and the 95 %
-intervals follow the cost itself (profile likelihood, :mod:`.calibration_intervals`); residuals
-that do not look like the sensor noise raise a ``CalibrationWarning``. The first fit is started
+and channel). The reported standard errors add the residuals' autocorrelation and their
+dependence across logs (the same noise in two logs) and the 95 % intervals follow the cost
+itself (profile likelihood, :mod:`.calibration_intervals`); residuals that do not look like the
+sensor noise, logs with the same noise and a parameter at a bound raise a
+``CalibrationWarning``. The first fit is started
 again from seeded random points while its cost is far above the noise floor
 (:mod:`.calibration_solve`). A parameter is *not identifiable* when it has no effect on the
 logs (a zero Jacobian column), is stuck on a bound, or has a relative standard error above
@@ -40,6 +42,7 @@ have to follow. ``method="auto"`` is therefore ``least_squares(method="trf")`` o
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import warnings
@@ -61,9 +64,10 @@ from .calibration_intervals import (
     polish,
     profile_intervals,
     residual_checks,
+    shared_noise,
 )
 from .calibration_solve import diagnose, solve, solve_with_restarts
-from .parameters import RigParameters
+from .parameters import RigParameters, _layout
 from .plant import VirtualRig
 from .simulation_error import (
     FIT_CHANNELS,
@@ -74,7 +78,7 @@ from .simulation_error import (
     simulate_log,
 )
 
-__all__ = ["Calibration", "calibrate", "default_parameters"]
+__all__ = ["Calibration", "calibrate", "default_parameters", "unit_of"]
 
 Array = NDArray[np.float64]
 
@@ -110,8 +114,9 @@ class Calibration:
         in the field's unit (``models/virtual-rig.toml``).
     std_errors : dict of str to float
         Standard error of each (NaN for the non-identifiable ones), same unit, with the
-        residuals' autocorrelation (:func:`~mpc_muscle.rig.calibration_intervals.
-        long_run_covariance`); a local slope: :attr:`intervals` follow the cost itself.
+        residuals' autocorrelation and dependence across logs
+        (:func:`~mpc_muscle.rig.calibration_intervals.long_run_covariance`); a local slope:
+        :attr:`intervals` follow the cost itself.
     fit_percent : dict of str to float
         Fit [%] (:func:`mpc_muscle.metrics.fit_percent`) of the calibrated rig per channel,
         the mean over the logs that have the channel.
@@ -151,7 +156,12 @@ class Calibration:
     warnings : tuple of str
         The problems the checks found (each also a ``CalibrationWarning``): the model does
         not describe the logs, so the intervals describe the best fit of this model, not
-        necessarily the true values.
+        necessarily the true values; logs that share their sensor noise
+        (:func:`~mpc_muscle.rig.calibration_intervals.shared_noise`); parameters that ran to a
+        bound.
+    at_bound : dict of str to (str, float)
+        Parameter -> ``("lower" | "upper", bound)`` for those the fit ran to a bound (field's
+        unit); they are among :attr:`non_identifiable` and kept at the prior, not calibrated.
     """
 
     parameters: dict[str, float]
@@ -173,6 +183,13 @@ class Calibration:
     level: float = 0.95
     checks: tuple[ResidualCheck, ...] = ()
     warnings: tuple[str, ...] = ()
+    at_bound: dict[str, tuple[str, float]] = field(default_factory=dict)
+
+    def status(self, name: str) -> str:
+        """``"fitted"``, ``"at bound"`` or ``"not identifiable"`` (the last two: at the prior)."""
+        if name in self.at_bound:
+            return "at bound"
+        return "not identifiable" if name in self.non_identifiable else "fitted"
 
     @property
     def rig(self) -> VirtualRig:
@@ -225,41 +242,93 @@ class Calibration:
                                         zip(self.logs, self.fit_percent_per_log, strict=True)],
                 "prior_fit_percent_per_log": [{"source": log.source, **f} for log, f in
                                               zip(self.logs, self.prior_fit_percent, strict=True)],
+                "status": {k: self.status(k) for k in self.parameters},
+                "at_bound": {k: {"side": side, "bound": b}
+                             for k, (side, b) in self.at_bound.items()},
+                "units": {k: unit_of(k) for k in self.parameters},
                 "non_identifiable": self.non_identifiable, "cost": self.cost,
                 "nfev": self.nfev, "method": self.method, "converged": self.converged,
                 "residual_checks": [c.to_dict() for c in self.checks],
                 "warnings": list(self.warnings)}
 
     def summary(self) -> str:
-        """Return a text table: parameters with intervals, fits per log, then any warnings."""
+        """Return a text table: parameters, fits per log, a legend of the columns, warnings.
+
+        A parameter kept at the prior shows ``at bound`` (the fit ran to a bound: not
+        calibrated) or ``= prior`` (not identifiable) in the calibrated column, never the prior
+        as if calibrated.
+        """
         pct = f"{100 * self.level:g} % interval"
-        lines = [f"{'parameter':<18} {'prior':>11} {'calibrated':>11} {pct:>25} "
-                 f"{'std error':>10}  status"]
+        lines = [f"{'parameter':<16} {'unit':<8} {'prior':>10} {'calibrated':>10} {pct:>24} "
+                 f"{'std error':>18}  status"]
         for name, v in self.parameters.items():
             se = self.std_errors[name]
             a, b = self.intervals.get(name, (math.nan, math.nan))
             iv = f"[{a:.5g}, {b:.5g}]" if math.isfinite(a) else "-"
             rel = f" ({100 * se / abs(v):.2g}%)" if math.isfinite(se) and v else ""
-            status = ("not identifiable: " + self.non_identifiable[name]
-                      if name in self.non_identifiable else "fitted")
-            lines.append(f"{name:<18} {getattr(self.prior, name):>11.5g} {v:>11.5g} "
-                         f"{iv:>25} {f'{se:.3g}{rel}':>10}  {status}")
+            err = f"{se:.3g}{rel}" if math.isfinite(se) else "-"
+            status = self.status(name)
+            if status == "fitted":
+                shown, text = f"{v:.5g}", "fitted"
+            elif status == "at bound":
+                side, bound = self.at_bound[name]
+                shown = "at bound"
+                text = (f"AT BOUND: the fit ran to the {side} bound {bound:.5g} {unit_of(name)}; "
+                        "not calibrated, kept at the prior (see the warning)")
+            else:
+                shown, text = "= prior", "not identifiable: " + self.non_identifiable[name]
+            lines.append(f"{name:<16} {unit_of(name):<8} {getattr(self.prior, name):>10.5g} "
+                         f"{shown:>10} {iv:>24} {err:>18}  {text}")
         lines.append("")
-        lines.append(f"{'log':<40} {'channel':<13} {'prior fit':>10} {'fit':>8} "
-                     f"{'rms/noise':>10} {'lag-1':>6}")
+        lines.append(f"{'log':<32} {'channel':<18} {'prior fit':>9} {'fit':>8} {'rms':>9} "
+                     f"{'noise':>9} {'rms/noise':>9} {'lag-1':>6}")
         checks = {(c.source, c.channel): c for c in self.checks}
         for log, prior, fit in zip(self.logs, self.prior_fit_percent, self.fit_percent_per_log,
                                    strict=True):
             for ch, f in fit.items():
                 c = checks.get((log.source, ch))
                 extra = "" if c is None else (
-                    f" {c.rms / c.noise if c.noise else math.nan:>10.2f} {c.lag1:>6.2f}")
-                lines.append(f"{log.source[-40:]:<40} {ch:<13} {prior[ch]:>9.2f}% {f:>7.2f}%"
-                             + extra)
+                    f" {c.rms:>9.3g} {c.noise:>9.3g} "
+                    f"{c.rms / c.noise if c.noise else math.nan:>9.2f} {c.lag1:>6.2f}")
+                lines.append(f"{log.source[-32:]:<32} {f'{ch} [{_CHANNEL_UNITS[ch]}]':<18} "
+                             f"{prior[ch]:>8.2f}% {f:>7.2f}%" + extra)
         lines.append(f"cost {self.cost:.4g}, {self.nfev} replays, {self.method}"
                      + ("" if self.converged else ", NOT CONVERGED (raise max_nfev)"))
+        lines += _LEGEND
         lines += [f"WARNING (CalibrationWarning): {w}" for w in self.warnings]
         return "\n".join(lines)
+
+
+#: Units of the fitted channels.
+_CHANNEL_UNITS = {"displacement": "mm", "pressure": "MPa"}
+#: What the columns of :meth:`Calibration.summary` mean.
+_LEGEND = [
+    "columns:",
+    "  unit        the parameter's unit (models/virtual-rig.toml)",
+    "  interval    values whose simulation error stays within the level's threshold of the",
+    "              best fit (profile likelihood; threshold scaled by the residuals' long-run",
+    "              variance: their autocorrelation and any noise shared across logs)",
+    "  std error   that variance as a local slope, parameter's unit (relative in brackets)",
+    "  fit         100 (1 - |log - replay| / |log - mean(log)|) [%], the command replayed open",
+    "              loop on the prior / the calibrated rig",
+    "  rms         RMS residual (calibrated replay - log), the channel's unit",
+    "  noise       the sensors' noise floor sqrt(noise^2 + resolution^2 / 12) of the prior's",
+    "              sensor fields, the channel's unit",
+    "  rms/noise   ~1: fitted down to the sensor noise (warns above 1.5 or below 0.67)",
+    "  lag-1       lag-1 autocorrelation of the residuals [-]: ~0 for white sensor noise, near",
+    "              1 for a model error lasting many samples (warns when Ljung-Box and the",
+    "              long-run variance say so)",
+]
+
+
+@functools.lru_cache(maxsize=None)
+def unit_of(name: str) -> str:
+    """Return the unit of the ``RigParameters`` field ``name`` (the shipped file's)."""
+    for _, entries in _layout()[1]:
+        for field_name, unit, _ in entries:
+            if field_name == name:
+                return unit
+    return "-"
 
 
 # ------------------------------------------------------------------------------------------
@@ -348,7 +417,10 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
     -----
     CalibrationWarning
         Residuals autocorrelated beyond white sensor noise, or an RMS residual far from the
-        sensors' noise floor (:class:`~mpc_muscle.rig.calibration_intervals.ResidualCheck`).
+        sensors' noise floor (:class:`~mpc_muscle.rig.calibration_intervals.ResidualCheck`);
+        logs with the same noise sample by sample
+        (:func:`~mpc_muscle.rig.calibration_intervals.shared_noise`); a parameter that ran to
+        a bound (kept at the prior, :attr:`Calibration.at_bound`).
 
     Raises
     ------
@@ -386,6 +458,7 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
     J0 = prob.jacobian(z, range(n))
     prior_pred = prob.predictions(z)  # held: the prior's fit without replaying it again
     reasons: dict[str, str] = {}
+    at_bound: dict[str, tuple[str, float]] = {}
     active = []
     for c in range(n):
         if not np.any(J0[:, c]):
@@ -412,6 +485,11 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
             se_all[active] = np.sqrt(np.maximum(np.diag(V), 0.0))
             break
         reasons[names[worst[0]]] = worst[1]
+        c = worst[0]
+        tol = 1e-6 * max(1.0, abs(prob.zhi[c] - prob.zlo[c]))
+        if z[c] <= prob.zlo[c] + tol or z[c] >= prob.zhi[c] - tol:
+            side = "lower" if z[c] <= prob.zlo[c] + tol else "upper"
+            at_bound[names[c]] = (side, float((lo if side == "lower" else hi)[c]))
         active.remove(worst[0])
         z[worst[0]] = 0.0  # back to the prior: not identifiable values are not invented
     cost = prob.cost(z)
@@ -424,12 +502,21 @@ def calibrate(logs: Any, parameters: Sequence[str] | None = None,
     for text in found:
         warnings.warn(f"calibration residuals do not look like the sensor noise, the intervals "
                       f"describe this model's best fit: {text}", CalibrationWarning, stacklevel=2)
+    shared = tuple(shared_noise(prob, pred))
+    bound_texts = tuple(
+        f"{name} ran to its {side} bound {b:.6g} {unit_of(name)}: not calibrated, kept at the "
+        f"prior {getattr(prior, name):.6g} (the logs pull it beyond the bounds: a model error, "
+        "a parameter that changed and is not calibrated, or bounds= too narrow)"
+        for name, (side, b) in at_bound.items())
+    for text in shared + bound_texts:
+        warnings.warn(f"calibration: {text}", CalibrationWarning, stacklevel=2)
+    found += shared + bound_texts
     cal = _result(prob, z, se_all, reasons, cost, f"scipy least_squares {solver}",
                   converged, 0 if rig is None else rig.seed, pred, prior_pred)
     x_lo, x_hi = prob.to_x(iv_lo), prob.to_x(iv_hi)
     return replace(cal, intervals={nm: (float(a), float(b)) for nm, a, b in
                                    zip(names, x_lo, x_hi, strict=True)},
-                   level=level, checks=tuple(checks), warnings=found)
+                   level=level, checks=tuple(checks), warnings=found, at_bound=at_bound)
 
 
 def _result(prob: SimulationError, z: Array, se_z: Array, reasons: dict[str, str], cost: float,
