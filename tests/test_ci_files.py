@@ -89,3 +89,19 @@ def test_oldest_venv_runs_the_readme_command_unchanged():
     steps = [ln.strip() for ln in body.splitlines()[1:] if ln.strip() and not ln.strip().startswith("#")]
     assert 'bash -c "$README_CMD"' in steps, body
     assert not any("mypy" in s for s in steps), "the oldest venv changes the README's mypy step"
+
+
+def test_ci_runs_the_readme_main_command_in_a_fresh_venv():
+    """The wheel test (a non-editable install loads the catalogue) is slow; CI's first job is
+    the README's main command itself, a non-editable install and compare, in its own venv."""
+    readme = (REPO / "README.md").read_text()
+    (cmd,) = [ln for ln in readme.splitlines() if ln.startswith("python -m pip install . && ")]
+    assert "mpc-muscle compare" in cmd
+    run = (REPO / ".ci" / "run").read_text()
+    assert cmd in run.splitlines()
+    assert 'grep -qF "$MAIN_CMD" README.md' in run
+    assert "run_in_venv main main" in run
+    body = run[run.index("\nmain() {\n"):]
+    body = body[:body.index("\n}\n")]
+    assert 'bash -c "$MAIN_CMD"' in body
+    assert "for k in main newest oldest slow" in run

@@ -57,6 +57,9 @@ def _run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
     return res
 
 
+# ~70 s on 2 cores (a venv and every dependency installed from the wheel): slow; .ci/run also
+# runs the README's main command, a non-editable install and compare, in a fresh venv
+@pytest.mark.slow
 def test_wheel_in_fresh_venv_loads_catalogue(wheel, tmp_path):
     env_dir = tmp_path / "venv"
     # The dependencies come from the interpreter running the tests, through a .pth file

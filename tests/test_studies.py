@@ -23,9 +23,17 @@ def _load(name: str):
     return mod
 
 
+#: studies whose main takes over ~10 s on 2 cores even at duration 1 s (the identification
+#: workflow ~45 s): run with -m slow (.ci/run runs them); the others stay in the default suite
+SLOW_STUDIES = {"identification_workflow", "mpc_vs_ampc_load", "reference_frequency",
+                "mrac_figs_5_7_5_10", "model_comparison", "onoff_table_5_4",
+                "hysteresis_loops"}
+
+
 # the study shows references beyond the tight bounds' reach on purpose (its figure's point)
 @pytest.mark.filterwarnings("ignore::mpc_muscle.exceptions.ReachWarning:study_constrained_vs_unconstrained")
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_STUDIES
+                                  else n for n in NAMES])
 def test_study_main_runs(name, tmp_path, capsys):
     mod = _load(name)
     res = mod.main(duration=1.0, out=tmp_path)

@@ -42,6 +42,8 @@ def hidden():
     return H, values, cal
 
 
+# the hidden-rig calibration takes ~30 s on 2 cores: slow (.ci/run runs it)
+@pytest.mark.slow
 def test_a_hidden_rig_is_recovered(hidden):
     H, values, cal = hidden
     for name in HIDDEN:
@@ -57,6 +59,8 @@ def test_a_hidden_rig_is_recovered(hidden):
     assert set(cal.after) == set(values)
 
 
+# the hidden-rig calibration takes ~30 s on 2 cores: slow (.ci/run runs it)
+@pytest.mark.slow
 def test_calibration_saves_a_rig_file_and_reports(hidden, tmp_path):
     _, _, cal = hidden
     path = cal.save(tmp_path / "rig.toml")
