@@ -82,3 +82,34 @@ def test_record_checks_its_inputs():
                     [mm.ValveMode.KEEP] * 5)
     assert run.mode[:5] == ["SUPPLY"] * 5
     assert run.mode[5:] == ["KEEP"] * 5
+
+
+def _recorded(tmp_path, name, *extra):
+    assert main(["record", "--prbs", "--duration", "20", "--out", str(tmp_path), "--name", name,
+                 *extra]) == 0
+    log = mm.ident.read_log(tmp_path / f"{name}.csv")
+    return log.channels["displacement"], log.channels["command"]
+
+
+def test_records_of_different_settings_do_not_share_their_noise(tmp_path, capsys):
+    """Without --seed, two recordings at different loads must not carry the same sensor noise.
+
+    With one default seed for every recording, a 0 kg and a 3.5 kg log had the same noise
+    sample by sample (residual correlation 0.98), so a calibration from both treated one noise
+    draw as two and its intervals missed the truth. The default seed is derived from the
+    recording's settings: the same settings give the same log (reproducible), other settings
+    another draw; the seed is printed and recorded.
+    """
+    y0, _ = _recorded(tmp_path, "a0")
+    y0b, _ = _recorded(tmp_path, "a0b")
+    y35, _ = _recorded(tmp_path, "a35", "--load-kg", "3.5")
+    out = capsys.readouterr().out
+    assert "seed" in out
+    np.testing.assert_array_equal(y0, y0b)            # same settings, same log
+    # the potentiometer's noise: the high-passed outputs of the two loads do not match
+    d0, d35 = np.diff(y0, 2), np.diff(y35, 2)
+    assert abs(np.corrcoef(d0, d35)[0, 1]) < 0.5
+    # an explicit seed is still obeyed
+    ya, _ = _recorded(tmp_path, "s1", "--seed", "7")
+    yb, _ = _recorded(tmp_path, "s2", "--seed", "7")
+    np.testing.assert_array_equal(ya, yb)

@@ -171,7 +171,10 @@ def _add_record_rerun(sub: Any) -> None:
     r.add_argument("--supply-pressure", type=_positive_value, default=0.27,
                    help="supply pressure [MPa] (default 0.27)")
     r.add_argument("--rig", help="rig parameters TOML (default: the shipped virtual-rig.toml)")
-    r.add_argument("--seed", type=int, default=1, help="PRBS and sensor noise seed (default 1)")
+    r.add_argument("--seed", type=int, default=None,
+                   help="PRBS and sensor noise seed (default: derived from the other settings, "
+                        "so logs of other loads or inputs never share their noise, and the same "
+                        "settings give the same log)")
     r.add_argument("--out", required=True, metavar="DIR", help="output folder")
     r.add_argument("--name", type=file_stem, default="record",
                    help="file stem of the log in --out (default 'record')")

@@ -350,6 +350,15 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0 if cal.converged else 1
 
 
+def _settings_seed(args: argparse.Namespace) -> int:
+    """Return a seed made from the recording's settings (CRC-32: the same on every machine)."""
+    import zlib
+
+    key = repr((args.prbs, args.step, tuple(args.levels), args.bit_time, args.duration, args.Ts,
+                args.load_kg, args.valves, args.supply_pressure, args.rig))
+    return zlib.crc32(key.encode("utf-8"))
+
+
 def cmd_record(args: argparse.Namespace) -> int:
     """Apply a PRBS or a step open loop to the virtual rig; write the log (CSV + JSON)."""
     from ..ident import prbs, step_input
@@ -357,6 +366,10 @@ def cmd_record(args: argparse.Namespace) -> int:
     from ..rig import RigParameters, VirtualRig
 
     params = RigParameters.load(existing_file(args.rig, "--rig")) if args.rig else None
+    if args.seed is None:
+        # one default seed for every recording gave a 0 kg and a 3.5 kg log the same sensor
+        # noise sample by sample, and a calibration from both took one noise draw for two
+        args.seed = _settings_seed(args)
     rig = VirtualRig(load_kg=args.load_kg, Ts=args.Ts, valves=args.valves,
                      supply_pressure=args.supply_pressure, seed=args.seed, params=params)
     n = round(args.duration / args.Ts)
@@ -373,7 +386,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     run = record(rig, u, seed=args.seed, config={"input": what})
     csv_p, json_p = run.save(Path(args.out) / args.name)
     print(f"recorded {what}: {n} samples at Ts = {args.Ts:g} s, load {args.load_kg:g} kg, "
-          f"{args.valves} valves")
+          f"{args.valves} valves, noise seed {args.seed}")
     print(f"wrote {csv_p} and {json_p}; identify with: mpc-muscle identify {csv_p}")
     return 0
 
