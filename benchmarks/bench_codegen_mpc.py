@@ -11,12 +11,21 @@ C and Python are timed interleaved, in ten blocks each of the calls. Results as 
 (``--json PATH``, default ``benchmarks/results/bench_codegen_mpc.json``; ratios Python / C);
 ``--quick``: two controllers, a few hundred calls.
 
+Wrapper overhead (issue 27 item 3): for the MPC Hp = Hu = 5 box, blocks of ``--overhead-calls``
+calls of a bare ctypes call of ``NAME_step`` (``argtypes`` / ``restype`` set once, the state and
+the previews' pointers made beforehand), of ``CompiledController.step(y, r)`` (a float and a
+preview row, as ``simulate`` passes them), of the batch ``CompiledController.step_many`` (the
+block in one call; per step) and of the Python step, interleaved block by block in a shuffled
+order; each sample is one block's mean per call [us]. The overhead is the median over blocks of
+wrapper minus bare call (``--overhead-only`` runs this part alone).
+
 Run: ``python benchmarks/bench_codegen_mpc.py [--calls 100000] [--py-calls 20000]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import sys
 import tempfile
 import time
@@ -56,15 +65,93 @@ def record(py, n, preview):
     return ys, rs
 
 
+def overhead(res, label, c, py, ys, rs, calls, blocks):
+    """Time bare ctypes / ``step`` / ``step_many`` / Python per call, interleaved by block."""
+    lib = ctypes.CDLL(str(c.library))
+    n = c.export.name
+    dp = ctypes.POINTER(ctypes.c_double)
+    fn = getattr(lib, f"{n}_step")
+    fn.restype = ctypes.c_double
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_double, dp, ctypes.POINTER(ctypes.c_int)]
+    init = getattr(lib, f"{n}_init")
+    init.argtypes = [ctypes.c_void_p]
+    state = ctypes.create_string_buffer(max(c.state_bytes, 1))
+    sp = ctypes.cast(state, ctypes.c_void_p)
+    init(sp)
+    status = ctypes.c_int(0)
+    stp = ctypes.byref(status)
+    m = min(calls, ys.size)
+    y_l = [float(v) for v in ys[:m]]
+    rows = list(rs[:m])                                   # row views, as simulate passes them
+    rc = np.ascontiguousarray(rs[:m])
+    base = rc.ctypes.data
+    rptr = [ctypes.cast(base + j * rc.strides[0], dp) for j in range(m)]
+
+    def bare():
+        for j in range(m):
+            fn(sp, y_l[j], rptr[j], stp)
+
+    def step():
+        s = c.step
+        for j in range(m):
+            s(y_l[j], rows[j])
+
+    def many():
+        c.step_many(ys[:m], rc)
+
+    def python():
+        s = py.step
+        for j in range(m):
+            s(y_l[j], rows[j])
+
+    kinds = {"bare ctypes call": bare, "CompiledController.step": step}
+    if hasattr(c, "step_many"):
+        kinds["CompiledController.step_many (per step)"] = many
+    kinds["Python step"] = python
+    t = {k: [] for k in kinds}
+    rng = np.random.default_rng(0)
+    names = list(kinds)
+    for _ in range(blocks):
+        for i in rng.permutation(len(names)):
+            k = names[i]
+            c.reset()
+            py.reset()
+            init(sp)
+            t0 = time.perf_counter()
+            kinds[k]()
+            t[k].append((time.perf_counter() - t0) / m * 1e6)
+    a = {k: np.array(v) for k, v in t.items()}
+    over = float(np.median(a["CompiledController.step"] - a["bare ctypes call"]))
+    print(f"{label}: per call [us], median of {blocks} blocks of {m} calls")
+    b0 = np.median(a["bare ctypes call"])
+    for k, v in a.items():
+        print(f"  {k:42s} {np.median(v):8.3f}  x bare {np.median(v) / b0:6.2f}")
+    print(f"  step above the bare call: {over:.3f} us")
+    for k, v in a.items():
+        res.case(f"{label}: {k}", v, controller=label, calls_per_block=m,
+                 contender=None if k == "bare ctypes call" else f"{label}: bare ctypes call")
+    res.case(f"{label}: Python step / CompiledController.step", median=float(
+        np.median(a["Python step"]) / np.median(a["CompiledController.step"])), unit="ratio")
+    res.figure("step_above_bare_ctypes_us", over, "us")
+    if "CompiledController.step_many (per step)" in a:
+        res.figure("step_many_above_bare_ctypes_us", float(np.median(
+            a["CompiledController.step_many (per step)"] - a["bare ctypes call"])), "us")
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=100_000)
     ap.add_argument("--py-calls", type=int, default=20_000)
+    ap.add_argument("--overhead-calls", type=int, default=2000)
+    ap.add_argument("--overhead-blocks", type=int, default=40)
+    ap.add_argument("--overhead-only", action="store_true",
+                    help="time only the wrapper overhead (bare ctypes / step / step_many)")
     add_arguments(ap, "bench_codegen_mpc")
     args = ap.parse_args(argv)
     n_rec, cases = 10_000, list(CASES.items())
     if args.quick:
         args.calls, args.py_calls, n_rec, cases = 1000, 200, 300, cases[:2]
+        args.overhead_calls, args.overhead_blocks = 200, 3
     res = Results("bench_codegen_mpc", args, interleaved=True, extra_versions=("cffi",),
                   note="C timed inside C (clock_gettime), Python by perf_counter; ten blocks "
                        "each, alternating")
@@ -76,6 +163,11 @@ def main(argv: list[str] | None = None) -> None:
             py = build()
             c = mm.codegen.export(build(), Path(d) / str(i), name=f"c{i}").compile()
             ys, rs = record(build(), n_rec, c.export.preview)
+            if i == 0:
+                overhead(res, label, c, build(), ys, rs, args.overhead_calls,
+                         args.overhead_blocks)
+            if args.overhead_only:
+                break
             reps = -(-args.calls // ys.size)
             yc, rc = np.tile(ys, reps)[: args.calls], np.tile(rs, (reps, 1))[: args.calls]
             c.reset()
