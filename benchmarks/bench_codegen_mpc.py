@@ -12,12 +12,13 @@ C and Python are timed interleaved, in ten blocks each of the calls. Results as 
 ``--quick``: two controllers, a few hundred calls.
 
 Wrapper overhead (issue 27 item 3): for the MPC Hp = Hu = 5 box, blocks of ``--overhead-calls``
-calls of a bare ctypes call of ``NAME_step`` (``argtypes`` / ``restype`` set once, the state and
-the previews' pointers made beforehand), of ``CompiledController.step(y, r)`` (a float and a
-preview row, as ``simulate`` passes them), of the batch ``CompiledController.step_many`` (the
-block in one call; per step) and of the Python step, interleaved block by block in a shuffled
-order; each sample is one block's mean per call [us]. The overhead is the median over blocks of
-wrapper minus bare call (``--overhead-only`` runs this part alone).
+calls each of: a bare ctypes call of ``NAME_step`` (``argtypes`` / ``restype`` set once, the
+state and the previews' pointers made beforehand); the same through a ``CFUNCTYPE`` prototype
+with the pointers as addresses (the form the wrapper uses); ``CompiledController.step(y, r)``
+(a float and a preview row, as ``simulate`` passes them); the batch ``step_many`` (the block in
+one call; per step); the Python step. Interleaved block by block in a shuffled order; each
+sample is one block's mean per call [us]; the overhead is the median over blocks of wrapper
+minus bare call (``--overhead-only`` runs this part alone).
 
 Run: ``python benchmarks/bench_codegen_mpc.py [--calls 100000] [--py-calls 20000]``.
 """
@@ -65,8 +66,8 @@ def record(py, n, preview):
     return ys, rs
 
 
-def overhead(res, label, c, py, ys, rs, calls, blocks):
-    """Time bare ctypes / ``step`` / ``step_many`` / Python per call, interleaved by block."""
+def callers(c, py, ys, rs, m):
+    """``({case: a loop of m calls}, init)``: bare ctypes, wrapper, batch, Python step."""
     lib = ctypes.CDLL(str(c.library))
     n = c.export.name
     dp = ctypes.POINTER(ctypes.c_double)
@@ -80,7 +81,6 @@ def overhead(res, label, c, py, ys, rs, calls, blocks):
     init(sp)
     status = ctypes.c_int(0)
     stp = ctypes.byref(status)
-    m = min(calls, ys.size)
     y_l = [float(v) for v in ys[:m]]
     rows = list(rs[:m])                                   # row views, as simulate passes them
     rc = np.ascontiguousarray(rs[:m])
@@ -90,6 +90,15 @@ def overhead(res, label, c, py, ys, rs, calls, blocks):
     def bare():
         for j in range(m):
             fn(sp, y_l[j], rptr[j], stp)
+
+    proto = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_void_p, ctypes.c_double,
+                             ctypes.c_void_p, ctypes.c_void_p)((f"{n}_step", lib))
+    sa, sta = ctypes.addressof(state), ctypes.addressof(status)
+    raddr = [base + j * rc.strides[0] for j in range(m)]
+
+    def bare_addr():
+        for j in range(m):
+            proto(sa, y_l[j], raddr[j], sta)
 
     def step():
         s = c.step
@@ -104,10 +113,18 @@ def overhead(res, label, c, py, ys, rs, calls, blocks):
         for j in range(m):
             s(y_l[j], rows[j])
 
-    kinds = {"bare ctypes call": bare, "CompiledController.step": step}
+    kinds = {"bare ctypes call": bare, "bare ctypes call (prototype, addresses)": bare_addr,
+             "CompiledController.step": step}
     if hasattr(c, "step_many"):
         kinds["CompiledController.step_many (per step)"] = many
     kinds["Python step"] = python
+    return kinds, lambda: init(sp)
+
+
+def overhead(res, label, c, py, ys, rs, calls, blocks):
+    """Time bare ctypes / ``step`` / ``step_many`` / Python per call, interleaved by block."""
+    m = min(calls, ys.size)
+    kinds, init = callers(c, py, ys, rs, m)
     t = {k: [] for k in kinds}
     rng = np.random.default_rng(0)
     names = list(kinds)
@@ -116,7 +133,7 @@ def overhead(res, label, c, py, ys, rs, calls, blocks):
             k = names[i]
             c.reset()
             py.reset()
-            init(sp)
+            init()
             t0 = time.perf_counter()
             kinds[k]()
             t[k].append((time.perf_counter() - t0) / m * 1e6)
@@ -133,6 +150,8 @@ def overhead(res, label, c, py, ys, rs, calls, blocks):
     res.case(f"{label}: Python step / CompiledController.step", median=float(
         np.median(a["Python step"]) / np.median(a["CompiledController.step"])), unit="ratio")
     res.figure("step_above_bare_ctypes_us", over, "us")
+    res.figure("step_above_bare_prototype_us", float(np.median(
+        a["CompiledController.step"] - a["bare ctypes call (prototype, addresses)"])), "us")
     if "CompiledController.step_many (per step)" in a:
         res.figure("step_many_above_bare_ctypes_us", float(np.median(
             a["CompiledController.step_many (per step)"] - a["bare ctypes call"])), "us")
