@@ -42,7 +42,6 @@ have to follow. ``method="auto"`` is therefore ``least_squares(method="trf")`` o
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import warnings
@@ -67,7 +66,7 @@ from .calibration_intervals import (
     shared_noise,
 )
 from .calibration_solve import diagnose, solve, solve_with_restarts
-from .parameters import RigParameters, _layout
+from .parameters import RigParameters, unit_of
 from .plant import VirtualRig
 from .simulation_error import (
     FIT_CHANNELS,
@@ -256,79 +255,11 @@ class Calibration:
 
         A parameter kept at the prior shows ``at bound`` (the fit ran to a bound: not
         calibrated) or ``= prior`` (not identifiable) in the calibrated column, never the prior
-        as if calibrated.
+        as if calibrated (:func:`~mpc_muscle.rig.calibration_table.calibration_table`).
         """
-        pct = f"{100 * self.level:g} % interval"
-        lines = [f"{'parameter':<16} {'unit':<8} {'prior':>10} {'calibrated':>10} {pct:>24} "
-                 f"{'std error':>18}  status"]
-        for name, v in self.parameters.items():
-            se = self.std_errors[name]
-            a, b = self.intervals.get(name, (math.nan, math.nan))
-            iv = f"[{a:.5g}, {b:.5g}]" if math.isfinite(a) else "-"
-            rel = f" ({100 * se / abs(v):.2g}%)" if math.isfinite(se) and v else ""
-            err = f"{se:.3g}{rel}" if math.isfinite(se) else "-"
-            status = self.status(name)
-            if status == "fitted":
-                shown, text = f"{v:.5g}", "fitted"
-            elif status == "at bound":
-                side, bound = self.at_bound[name]
-                shown = "at bound"
-                text = (f"AT BOUND: the fit ran to the {side} bound {bound:.5g} {unit_of(name)}; "
-                        "not calibrated, kept at the prior (see the warning)")
-            else:
-                shown, text = "= prior", "not identifiable: " + self.non_identifiable[name]
-            lines.append(f"{name:<16} {unit_of(name):<8} {getattr(self.prior, name):>10.5g} "
-                         f"{shown:>10} {iv:>24} {err:>18}  {text}")
-        lines.append("")
-        lines.append(f"{'log':<32} {'channel':<18} {'prior fit':>9} {'fit':>8} {'rms':>9} "
-                     f"{'noise':>9} {'rms/noise':>9} {'lag-1':>6}")
-        checks = {(c.source, c.channel): c for c in self.checks}
-        for log, prior, fit in zip(self.logs, self.prior_fit_percent, self.fit_percent_per_log,
-                                   strict=True):
-            for ch, f in fit.items():
-                c = checks.get((log.source, ch))
-                extra = "" if c is None else (
-                    f" {c.rms:>9.3g} {c.noise:>9.3g} "
-                    f"{c.rms / c.noise if c.noise else math.nan:>9.2f} {c.lag1:>6.2f}")
-                lines.append(f"{log.source[-32:]:<32} {f'{ch} [{_CHANNEL_UNITS[ch]}]':<18} "
-                             f"{prior[ch]:>8.2f}% {f:>7.2f}%" + extra)
-        lines.append(f"cost {self.cost:.4g}, {self.nfev} replays, {self.method}"
-                     + ("" if self.converged else ", NOT CONVERGED (raise max_nfev)"))
-        lines += _LEGEND
-        lines += [f"WARNING (CalibrationWarning): {w}" for w in self.warnings]
-        return "\n".join(lines)
+        from .calibration_table import calibration_table
 
-
-#: Units of the fitted channels.
-_CHANNEL_UNITS = {"displacement": "mm", "pressure": "MPa"}
-#: What the columns of :meth:`Calibration.summary` mean.
-_LEGEND = [
-    "columns:",
-    "  unit        the parameter's unit (models/virtual-rig.toml)",
-    "  interval    values whose simulation error stays within the level's threshold of the",
-    "              best fit (profile likelihood; threshold scaled by the residuals' long-run",
-    "              variance: their autocorrelation and any noise shared across logs)",
-    "  std error   that variance as a local slope, parameter's unit (relative in brackets)",
-    "  fit         100 (1 - |log - replay| / |log - mean(log)|) [%], the command replayed open",
-    "              loop on the prior / the calibrated rig",
-    "  rms         RMS residual (calibrated replay - log), the channel's unit",
-    "  noise       the sensors' noise floor sqrt(noise^2 + resolution^2 / 12) of the prior's",
-    "              sensor fields, the channel's unit",
-    "  rms/noise   ~1: fitted down to the sensor noise (warns above 1.5 or below 0.67)",
-    "  lag-1       lag-1 autocorrelation of the residuals [-]: ~0 for white sensor noise, near",
-    "              1 for a model error lasting many samples (warns when Ljung-Box and the",
-    "              long-run variance say so)",
-]
-
-
-@functools.lru_cache(maxsize=None)
-def unit_of(name: str) -> str:
-    """Return the unit of the ``RigParameters`` field ``name`` (the shipped file's)."""
-    for _, entries in _layout()[1]:
-        for field_name, unit, _ in entries:
-            if field_name == name:
-                return unit
-    return "-"
+        return calibration_table(self)
 
 
 # ------------------------------------------------------------------------------------------

@@ -238,6 +238,16 @@ def _default_parameters() -> RigParameters:
     return _read_parameters(_shipped_file())
 
 
+@lru_cache(maxsize=None)
+def unit_of(name: str) -> str:
+    """Return the unit of the ``RigParameters`` field ``name`` (the shipped file's), else "-"."""
+    for _, entries in _layout()[1]:
+        for field_name, unit, _ in entries:
+            if field_name == name:
+                return unit
+    return "-"
+
+
 @lru_cache(maxsize=1)
 def _layout() -> tuple[str, list[tuple[str, list[tuple[str, str, str]]]]]:
     """Header comment and ``[(section, [(name, unit, note)])]`` of the shipped file."""
