@@ -65,7 +65,11 @@ def assert_same(out):
 
 
 @needs_cc
-@pytest.mark.parametrize("name", ["OnOff-relay", "OnOff-pred", "OnOff-pred-BW"])
+# the hybrid (Bouc-Wen) configuration takes ~15 s on the rig: slow; its C is held to Python
+# step by step in the default suite by the tests below (test_predictive_boucwen_in_c_equals_python,
+# test_hybrid_on_random_measurements_c_equals_python_and_w_is_bounded)
+@pytest.mark.parametrize("name", ["OnOff-relay", "OnOff-pred",
+                                  pytest.param("OnOff-pred-BW", marks=pytest.mark.slow)])
 def test_thesis_onoff_configs_in_c_equal_python_on_the_rig(tmp_path, name):
     cfg = mm.configs.resolve(name)
     py, c = cfg.build(), compiled(cfg.build(), tmp_path)

@@ -105,6 +105,9 @@ def test_a_csv_with_20k_columns_reads_in_linear_time(tmp_path):
 
 
 # -- memory ---------------------------------------------------------------------------------
+# a 22 MB CSV written and read under tracemalloc, ~8 s: slow (the 20k-column and MAT-budget
+# checks stay in the default suite)
+@pytest.mark.slow
 def test_a_large_csv_is_read_within_a_small_multiple_of_its_size(tmp_path):
     # fc3f2d4: a 25 MB CSV peaked at 590 MB (every cell a Python string at once)
     rng = np.random.default_rng(12)

@@ -46,7 +46,8 @@ def _tracking(run, reference, lo, hi):
     return float(np.mean(np.abs(reference(ks * Ts) - run.measured[i])))
 
 
-@pytest.mark.parametrize("hold", [0.12, 1.0])
+# the 1 s stop takes ~10 s (the stop, the stale faults, the recovery): slow; 0.12 s stays
+@pytest.mark.parametrize("hold", [0.12, pytest.param(1.0, marks=pytest.mark.slow)])
 def test_a_stopped_server_never_feeds_the_loop_old_samples(hold):
     # issue 23 item 1: the server stopped for > 5 periods; the replies that timed out stayed
     # queued in the pipe, so every later measurement was several periods old (no fault) and

@@ -220,7 +220,8 @@ def test_main_gives_one_line_error_for_bad_grid(capsys):
 ENDLESS = {**BASE, "duration": 1e5}
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
+# two workers: ~12 s (a worker killed at the timeout, its pool rebuilt): slow; one stays
+@pytest.mark.parametrize("jobs", [1, pytest.param(2, marks=pytest.mark.slow)])
 def test_a_hanging_configuration_times_out_and_the_csv_is_written(tmp_path, jobs):
     # item 8: one configuration that did not finish hung the sweep and no CSV was written
     cfgs = [dict(BASE), ENDLESS, dict(BASE)]
