@@ -34,6 +34,14 @@ from mpc_muscle.rig import (
 #: recovery tolerance of the issue: perturbed +-30 %, recovered within 5 %
 RECOVERY_RTOL = 0.05
 PRIOR = RigParameters.load()
+#: the rig the residual-check and collinearity tests were designed on: the shipped one with a
+#: 4.26 V valve dead band and 0.1 mm potentiometer noise (the shipped rig since issue 24's
+#: search has 2.13 V and 0.3 mm). Their premises are about the method, not about the shipped
+#: rig: a left-out parameter's model error must stand well above the sensor noise (with 0.3 mm
+#: a 30 % k_stretch error gives lag-1 0.30, not > 0.5), and cd and the areas act as products
+#: only while the valve orifice rarely limits the flow (with the lower dead band the random
+#: levels spend more time half open, where the series orifice makes them not exactly collinear)
+CHECK_RIG = replace(PRIOR, dead_band=4.26, pot_noise=0.1)
 
 
 def rig_log(n: int = 300, *, load_kg: float = 0.0, seed: int = 1, level_seed: int = 3,
@@ -150,7 +158,8 @@ def test_collinear_parameters_keep_one_at_the_prior():
     one is reported."""
     names = ["supply_area", "discharge_area", "valve_area", "cd"]
     start = perturbed(names)
-    cal = calibrate(rig_log(200), names, x0=start)
+    cal = calibrate(rig_log(200, params=CHECK_RIG), names, VirtualRig(params=CHECK_RIG),
+                    x0=start)
     (name, reason), = cal.non_identifiable.items()
     assert "collinear" in reason
     assert cal.parameters[name] == start[name]
@@ -342,14 +351,14 @@ def hidden_rig(seed: int, names=DEFAULT_SET, spread: float = 0.3) -> RigParamete
                              for n in names})
 
 
-def white_noise_se(cal: Calibration, log: Log) -> dict[str, float]:
+def white_noise_se(cal: Calibration, log: Log, prior: RigParameters = PRIOR) -> dict[str, float]:
     """The former standard errors: white-noise sandwich at the estimate (one variance per
     log and channel)."""
     from mpc_muscle.rig.simulation_error import SimulationError, parameter_bounds
 
     names = list(cal.parameters)
-    lo, hi = parameter_bounds(names, PRIOR, None)
-    prob = SimulationError([log], [LogSettings.of(log)], PRIOR, names, lo, hi, {})
+    lo, hi = parameter_bounds(names, prior, None)
+    prob = SimulationError([log], [LogSettings.of(log)], prior, names, lo, hi, {})
     x = np.array([cal.parameters[n] for n in names])
     z = prob.to_z(x)
     J = prob.jacobian(z, range(len(names)))
@@ -359,10 +368,11 @@ def white_noise_se(cal: Calibration, log: Log) -> dict[str, float]:
 @pytest.fixture(scope="module")
 def left_out_fit():
     """k_stretch +30 % on the rig, not calibrated: residuals autocorrelated (lag-1 ~0.8)."""
-    true = replace(PRIOR, k_stretch=PRIOR.k_stretch * 1.3)
+    true = replace(CHECK_RIG, k_stretch=CHECK_RIG.k_stretch * 1.3)
     log = rig_log(300, load_kg=3.5, params=true)
     with pytest.warns(mm.exceptions.CalibrationWarning, match="displacement: autocorrelated"):
-        cal = calibrate(log, ["supply_area", "discharge_area", "k_contract", "friction_f1"])
+        cal = calibrate(log, ["supply_area", "discharge_area", "k_contract", "friction_f1"],
+                        VirtualRig(params=CHECK_RIG))
     return cal, log, true
 
 
@@ -393,7 +403,7 @@ def test_interval_widens_with_autocorrelated_residuals_and_holds(left_out_fit):
     parameter left out the model's best fit is not the truth: other intervals miss, which is
     what the warning says.)"""
     cal, log, true = left_out_fit
-    old = white_noise_se(cal, log)
+    old = white_noise_se(cal, log, CHECK_RIG)
     name = "discharge_area"
     v, t = cal.parameters[name], getattr(true, name)
     lo, hi = cal.intervals[name]
