@@ -147,8 +147,8 @@ def overhead(res, label, c, py, ys, rs, calls, blocks):
     for k, v in a.items():
         res.case(f"{label}: {k}", v, controller=label, calls_per_block=m,
                  contender=None if k == "bare ctypes call" else f"{label}: bare ctypes call")
-    res.case(f"{label}: Python step / CompiledController.step", median=float(
-        np.median(a["Python step"]) / np.median(a["CompiledController.step"])), unit="ratio")
+    res.figure("python_step_over_compiled_step", float(
+        np.median(a["Python step"]) / np.median(a["CompiledController.step"])), "ratio")
     res.figure("step_above_bare_ctypes_us", over, "us")
     res.figure("step_above_bare_prototype_us", float(np.median(
         a["CompiledController.step"] - a["bare ctypes call (prototype, addresses)"])), "us")
