@@ -60,7 +60,55 @@ def test_import_mpc_muscle_imports_no_matplotlib_and_keeps_the_backend():
 #: each loads where it is used, so the CLI starts in ~0.28 s and sweep workers start fast
 LAZY_IMPORTS = {"scipy": "scipy.linalg 0.22 s, scipy.signal 0.66 s",
                 "osqp": "0.21 s (jinja2 for its code generation)", "numba": "0.22 s",
-                "matplotlib": "0.4-0.6 s", "qpsolvers": "0.26 s", "h5py": "file reading only"}
+                "matplotlib": "0.4-0.6 s", "qpsolvers": "0.26 s", "h5py": "file reading only",
+                "casadi": "0.03-0.1 s", "daqp": "the QP backend", "numpy": "0.06-0.15 s",
+                "importlib.metadata": "0.02-0.05 s (the version, read when asked)"}
+
+
+def _loaded_by(code: str) -> list[str]:
+    """The modules a fresh interpreter has after ``code`` that the bare one does not."""
+    show = "import sys\nprint(' '.join(sorted(sys.modules)))\n"
+    env = {"PATH": "/usr/bin:/bin", "PYTHONPATH": str(REPO)}
+    runs = [subprocess.run([sys.executable, "-c", c + show], capture_output=True, text=True,
+                           cwd=REPO, env=env) for c in ("", code + "\n")]
+    for res in runs:
+        assert res.returncode == 0, res.stderr
+    return sorted(set(runs[1].stdout.split()) - set(runs[0].stdout.split()))
+
+
+def test_import_mpc_muscle_loads_only_the_package_module_issue_27_item_6():
+    # before: campaign, experiments, rig.calibration, numpy, casadi and daqp (0.35 s beyond
+    # the interpreter); now every public name loads on first use (module __getattr__)
+    new = _loaded_by("import mpc_muscle")
+    assert [m for m in new if m.startswith("mpc_muscle")] == ["mpc_muscle"], new
+    assert not [m for m in new if m.split(".")[0] in LAZY_IMPORTS or m in LAZY_IMPORTS], new
+
+
+def test_help_loads_no_verb_and_no_numpy():
+    new = _loaded_by("import mpc_muscle.cli, contextlib, io\n"
+                     "with contextlib.redirect_stdout(io.StringIO()):\n"
+                     "    try:\n        mpc_muscle.cli.main(['--help'])\n"
+                     "    except SystemExit:\n        pass")
+    assert [m for m in new if m.startswith("mpc_muscle")] == [
+        "mpc_muscle", "mpc_muscle.cli", "mpc_muscle.cli.args", "mpc_muscle.cli.thesis_cmd"], new
+    assert not [m for m in new if m.split(".")[0] in LAZY_IMPORTS or m in LAZY_IMPORTS], new
+
+
+def test_every_public_name_loads_on_first_use():
+    code = ("import mpc_muscle as mm\n"
+            "missing = [n for n in mm.__all__ if getattr(mm, n, None) is None]\n"
+            "assert not missing, missing\n"
+            "assert set(mm.__all__) <= set(dir(mm))\n"
+            "assert mm.rig.RigParameters and mm.controllers.base.StepInfo is mm.StepInfo\n"
+            "from mpc_muscle import *  # noqa\n"
+            "assert isinstance(mm.__version__, str)\n"
+            "from mpc_muscle.cli import study_names\n"
+            "assert callable(study_names)\n"
+            "try:\n    mm.no_such_name\nexcept AttributeError as e:\n    print(e)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=REPO, env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(REPO)})
+    assert res.returncode == 0, res.stderr
+    assert "has no attribute 'no_such_name'" in res.stdout
 
 
 def test_import_mpc_muscle_loads_no_heavy_dependency():

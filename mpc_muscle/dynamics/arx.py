@@ -15,7 +15,6 @@ import math
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, cast
 
-import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -25,7 +24,8 @@ from . import arx_interop
 from .arx_layout import ThetaLayout, theta_layout
 from .discrete import DiscreteModel
 
-if TYPE_CHECKING:  # scipy.signal costs ~0.5 s to import: loaded where it is used
+if TYPE_CHECKING:  # scipy.signal costs ~0.5 s to import, CasADi ~0.1 s: loaded where used
+    import casadi as ca
     import scipy.signal as sig
 
 
@@ -388,6 +388,8 @@ class ARX(DiscreteModel):
         rows = [y_next] + [x[i] for i in range(na - 1)]
         if self.n_past_u > 0:
             rows += [u[0]] + [x[na + m] for m in range(self.n_past_u - 1)]
+        import casadi as ca
+
         return ca.vertcat(*rows)
 
     def step_numpy(self, x: NDArray[np.float64], u: Any) -> NDArray[np.float64]:
