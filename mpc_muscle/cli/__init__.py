@@ -17,11 +17,23 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from .args import EPILOG, build_parser
-from .commands import study_names
+
+if TYPE_CHECKING:
+    from .commands import study_names
 
 __all__ = ["EPILOG", "build_parser", "main", "study_names"]
+
+
+def __getattr__(name: str) -> Any:
+    """``study_names`` from :mod:`~.commands`, imported on first use (``--help`` does not)."""
+    if name == "study_names":
+        from .commands import study_names
+
+        return study_names
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _error(exc: BaseException, code: int) -> int:
