@@ -262,3 +262,69 @@ def test_certified_solver_follows_matrix_updates():
     np.testing.assert_allclose(res.solution.x, ref, atol=1e-8)
     with pytest.raises(ValueError, match="tol"):
         CertifiedSolver(pr, tol=0.0)
+
+
+def test_polish_of_the_right_active_set_is_the_exact_optimum_and_certified():
+    # issue 27: the certified solver polishes the primary's active set; with DAQP's
+    # multipliers (the right set) the polished point is quadprog's optimum, its gap bound at
+    # rounding level, the compiled kernel equal to the Python reference; a wrong sign refused
+    from mpc_muscle.qp.certificate import DualityCertificate
+    from mpc_muscle.qp.exact_backend import ExactDenseBackend
+    from mpc_muscle.qp.polish_kernel import compiled_polish, polish_kernel
+
+    kernel = compiled_polish()
+    rng = np.random.default_rng(11)
+    n_active = 0
+    for _ in range(40):
+        pr = random_qp(rng, n=5, m=7)
+        ref = quadprog_x(pr)
+        ex = ExactDenseBackend(pr).solve()
+        assert ex.status is QPStatus.SOLVED
+        cert = DualityCertificate(np.array(pr.P))
+        args = (cert.P, cert.pinv, cert.Li, np.array(pr.A), np.array(pr.q), np.array(pr.l),
+                np.array(pr.u), ex.y, 1e-9, 1e-8, 1e30)
+        outs = []
+        for fn in (kernel, polish_kernel):
+            x, y = np.empty(5), np.empty(7)
+            err = fn(*args, x, y)
+            outs.append((err, x, y))
+            assert err <= 1e-7
+            np.testing.assert_allclose(x, ref, atol=1e-9)
+            # the certificate's own bound of the polished point is at rounding level too
+            assert cert.bound(np.array(pr.q), np.array(pr.A), np.array(pr.l), np.array(pr.u),
+                              x, y) <= 1e-7
+        np.testing.assert_allclose(outs[0][1], outs[1][1], rtol=0, atol=1e-13)
+        act = np.abs(ex.y) > 1e-9
+        n_active += int(act.any())
+        if act.any():   # a multiplier of the wrong sign for its bound is not an optimum
+            i = int(np.flatnonzero(act)[0])
+            y_bad = ex.y.copy()
+            y_bad[i] = -y_bad[i]
+            assert kernel(*args[:7], y_bad, *args[8:], np.empty(5), np.empty(7)) == np.inf
+    assert n_active > 20
+
+
+def test_default_mpc_polishes_osqp_instead_of_completing_with_daqp():
+    # issue 27: on the saturated sine the duality bound of OSQP's own answer (1e-8
+    # tolerances) is ~1e-4 V, and DAQP completed 92 % of the QPs; the polished answers are
+    # certified and equal the exact active-set path's commands
+    from mpc_muscle.controllers.mpc import MPC
+    from mpc_muscle.dynamics.arx import ARX
+
+    g3 = ARX.from_tf([0.1766, 0.0], [1.0, -1.4406, 0.4619], 0.1)
+    ours, exact = MPC(g3, Hp=5, Hu=5), MPC(g3, Hp=5, Hu=5, solver="active-set")
+    t = 0.1 * np.arange(330)
+    ref = 95.0 + 25.0 * np.sin(2 * np.pi * 0.2 * t)
+    y1 = y2 = 0.0
+    n_qp = 0
+    for k in range(300):
+        u = ours.step(y1, ref[k + 1:k + 6])
+        assert u == pytest.approx(exact.step(y1, ref[k + 1:k + 6]), abs=1e-9)
+        if ours.info.status == "solved":
+            n_qp += 1
+            assert ours.info.extra["error_bound"] <= 1e-6
+        y1, y2 = 1.4406 * y1 - 0.4619 * y2 + 0.1766 * u, y1
+    qp = ours.qp_solver
+    assert n_qp > 200
+    assert qp.polished >= 0.95 * n_qp
+    assert qp.exact_completions <= 0.05 * n_qp

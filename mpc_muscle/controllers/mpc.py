@@ -31,7 +31,13 @@ from ..qp.mpc_law import MPCLaw, ParameterLayout
 from ..qp.mpc_qp import MPCBounds
 from ..qp.problem import QPProblem
 from .base import Controller, StepInfo, measurement_value, model_matrices, reference_into
-from .mpc_solve import ExactBoxSolve, IterativeSolve, SolveStrategy, UnconstrainedSolve
+from .mpc_solve import (
+    ExactBoxSolve,
+    ExactQPSolve,
+    IterativeSolve,
+    SolveStrategy,
+    UnconstrainedSolve,
+)
 
 Array = NDArray[np.float64]
 
@@ -70,7 +76,10 @@ class MPC(Controller):
     constrained : bool
         False: the unconstrained law ``dU = H^-1 G / 2`` with the command clipped.
     solver : str
-        ``"osqp"`` (stateful OSQP, default), ``"active-set"`` (exact active-set method over a
+        ``"osqp"`` (stateful OSQP, default; its answer polished on its active set and
+        accepted when the duality-gap bound certifies the first move to
+        :data:`~mpc_muscle.qp.certified.CERTIFY_TOL`, else DAQP solves the QP exactly),
+        ``"daqp"`` (DAQP, exact, any bounds), ``"active-set"`` (exact active-set method over a
         lazily built cache of affine laws, input bounds only), ``"explicit"`` (the same with
         all ``3^Hu`` laws built at construction, ``Hu <= 7``), or ``"qpsolvers:<name>"`` /
         ``"<name>"`` for any solver installed for qpsolvers.
@@ -162,6 +171,8 @@ class MPC(Controller):
             self._strategy = UnconstrainedSolve()
         elif solver in EXACT_BOX_SOLVERS:
             self._strategy = ExactBoxSolve(explicit=solver == "explicit")
+        elif solver_name == "daqp":
+            self._strategy = ExactQPSolve()
         else:
             self._strategy = IterativeSolve(self.certified_solver, solver_name,
                                             self.solver_settings,

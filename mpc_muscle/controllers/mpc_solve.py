@@ -11,9 +11,11 @@ factorisation and warm start) for the current :class:`~mpc_muscle.qp.mpc_law.MPC
   box QP in the absolute future inputs, over a cache of affine laws for a fixed model
   (:class:`~mpc_muscle.qp.box_active_set.BoxActiveSet`) and warm-started per step for the
   lean laws of the adaptive MPC (:class:`~mpc_muscle.qp.box_warm.WarmBoxQP`);
-* :class:`IterativeSolve`: OSQP or a qpsolvers solver, certified by the duality gap and
-  completed by DAQP (:class:`~mpc_muscle.qp.certified.CertifiedSolver`), after the fast-path
-  test of the unconstrained optimum.
+* :class:`ExactQPSolve`: ``solver="daqp"``, the QP in ``z = [dU; s]`` (any bounds) solved
+  exactly by DAQP on one persistent workspace, after the fast-path test;
+* :class:`IterativeSolve`: OSQP or a qpsolvers solver, polished and certified by the duality
+  gap and completed by DAQP (:class:`~mpc_muscle.qp.certified.CertifiedSolver`), after the
+  fast-path test of the unconstrained optimum.
 """
 
 from __future__ import annotations
@@ -31,13 +33,23 @@ from ..qp.certified import CertifiedSolver
 from ..qp.mpc_law import MPCLaw
 from .base import StepInfo
 
-__all__ = ["ExactBoxSolve", "IterativeSolve", "SolveStrategy", "UnconstrainedSolve"]
+__all__ = ["ExactBoxSolve", "ExactQPSolve", "IterativeSolve", "SolveStrategy",
+           "UnconstrainedSolve"]
 
 Array = NDArray[np.float64]
+
+#: a multiplier above this (absolute) marks an active row in ``StepInfo.active``
+ACTIVE_TOL = 1e-9
 
 
 def _fast_path() -> StepInfo:
     return StepInfo(status="fast_path", fast_path=True)
+
+
+def _active(y: Array) -> tuple[int, ...]:
+    """Return the rows whose multiplier exceeds :data:`ACTIVE_TOL` in magnitude."""
+    yl = y.tolist()
+    return tuple(i for i in range(len(yl)) if yl[i] > ACTIVE_TOL or yl[i] < -ACTIVE_TOL)
 
 
 class SolveStrategy(Protocol):
@@ -156,6 +168,81 @@ class ExactBoxSolve:
             self._box.last = self._box.unconstrained
 
 
+class ExactQPSolve:
+    """``solver="daqp"``: the QP solved exactly by DAQP, after the fast-path test.
+
+    One ``daqp.Model`` per law's matrices (set up when a law is adopted, or for a lean law when
+    a step first leaves the fast path); per step only ``q`` and the bounds go in, and DAQP
+    starts from the previous active set. DAQP's answer is exact (a KKT point to its 1e-12
+    tolerances), so it is not certified again: the certified path's duality bound and second
+    DAQP solve made this path 9x ``daqp.solve`` on the same QP (issue 27).
+    """
+
+    def __init__(self) -> None:
+        self._model: Any = None
+        self._law: MPCLaw | None = None   # the law whose matrices the model holds
+        self._q: Array | None = None
+
+    def adopt(self, law: MPCLaw, p: Array) -> None:
+        """Set up DAQP on a full law's QP now, a lean law's when a step needs it."""
+        self._model = None
+        self._law = None
+        if law.full:
+            self._setup(law)
+
+    def _setup(self, law: MPCLaw) -> None:
+        import daqp
+
+        from ..qp.exact_backend import SETTINGS
+
+        d = law.qp
+        nz = d.Pqp.shape[0]
+        q = self._q = np.full(nz, d.q_soft)
+        m = d.Aqp.shape[0]
+        model = daqp.Model()
+        flag, _ = model.setup(np.array(d.Pqp), q.copy(), np.array(d.Aqp), np.array(d.u0),
+                              np.array(d.l0), np.zeros(m, dtype=np.int32))
+        if flag < 0:
+            raise ValueError(f"DAQP setup failed (exit flag {flag}): the QP's Hessian must be "
+                             f"positive definite")
+        settings = model.settings
+        settings.update(SETTINGS)
+        model.settings = settings
+        self._model, self._law = model, law
+
+    def solve(self, law: MPCLaw, p: Array, u_prev: float) -> tuple[float, StepInfo]:
+        """Solve by the fast path, else DAQP (a failure: the clipped law, flagged)."""
+        if law.feasible(p):
+            return law.unconstrained(p, u_prev), _fast_path()
+        if not math.isfinite(p.sum()):
+            return math.nan, StepInfo()
+        if self._law is not law:
+            self._setup(law)
+        d = law.qp
+        q = self._q
+        assert q is not None
+        q[: law.Hu] = d.Fq @ p
+        off = d.Lb @ p
+        t0 = time.perf_counter()
+        model = self._model
+        model.update(f=q, bupper=d.u0 - off, blower=d.l0 - off)
+        x, _, flag, info = model.solve()
+        dt = time.perf_counter() - t0
+        it = info["iterations"]
+        if flag == 1 and math.isfinite(x[0]):
+            info_ = StepInfo(status="solved", iterations=it, solve_time=dt,
+                             active=_active(info["lam"]))
+            return min(max(u_prev + float(x[0]) + law.u_op, law.u_min), law.u_max), info_
+        self._law = None          # a fresh workspace next time
+        return law.unconstrained(p, u_prev), StepInfo(
+            status="fallback", iterations=it, solve_time=dt, fallback=True,
+            extra={"solver_status": f"daqp exit flag {flag}"})
+
+    def reset(self) -> None:
+        """Start the next solve cold (a fresh workspace), as a new controller's would."""
+        self._law = None
+
+
 class IterativeSolve:
     """OSQP / qpsolvers, certified and completed by DAQP, after the fast-path test.
 
@@ -211,7 +298,7 @@ class IterativeSolve:
         if self._stale:
             qp.update(P=d.Pqp)
             self._stale = False
-        if not np.all(np.isfinite(p)):
+        if not math.isfinite(p.sum()):
             return math.nan, StepInfo()
         q[: law.Hu] = d.Fq @ p
         off = d.Lb @ p
@@ -226,9 +313,9 @@ class IterativeSolve:
         if res.ok:
             if res.exact:
                 extra["exact_solver"] = "daqp"
-            act = () if sol.y is None else tuple(np.flatnonzero(np.abs(sol.y) > 1e-9).tolist())
             info = StepInfo(status="solved", iterations=res.iterations,
-                            solve_time=res.solve_time, active=act, extra=extra)
+                            solve_time=res.solve_time,
+                            active=() if sol.y is None else _active(sol.y), extra=extra)
             return min(max(u_prev + float(sol.x[0]) + law.u_op, law.u_min), law.u_max), info
         # both solvers failed: the saturated unconstrained move, flagged
         return law.unconstrained(p, u_prev), StepInfo(

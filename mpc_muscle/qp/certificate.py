@@ -31,6 +31,10 @@ _INF = 1e30
 class DualityCertificate:
     """Error bound of approximate solutions of QPs that share the Hessian ``P``.
 
+    Holds ``L^-1`` of the Cholesky factor ``P = L L^T`` (``r^T P^-1 r = |L^-1 r|^2``, and the
+    diagonal of ``P^-1``): the MPC's Hessians are small and dense, and one product with it
+    costs less than a call of a triangular solver (scipy's ``cho_solve`` took ~40 us a step).
+
     Parameters
     ----------
     P : ndarray, shape ``(n, n)``
@@ -43,16 +47,27 @@ class DualityCertificate:
     """
 
     def __init__(self, P: Array) -> None:
-        from scipy.linalg import cho_factor, cho_solve  # loaded on use (~0.2 s at import)
-
-        self._cho_solve = cho_solve
-        P = np.asarray(P, dtype=float)
+        P = np.array(P, dtype=float)
         try:
-            self._cho = cho_factor(P, lower=True)
+            L = np.linalg.cholesky(P)
         except np.linalg.LinAlgError:
             raise ValueError("P must be positive definite for the duality certificate") from None
         self.P = P
-        self._pinv_diag = np.diag(self._cho_solve(self._cho, np.eye(P.shape[0])))
+        Li: Array = np.tril(np.linalg.inv(L))
+        #: ``L^-1`` (lower triangular) and ``P^-1 = L^-T L^-1``
+        self.Li = self._Li = Li
+        self.pinv: Array = Li.T @ Li
+        self._pinv_diag: Array = np.einsum("ij,ij->j", Li, Li)   # diag(L^-T L^-1)
+
+    @property
+    def pinv_diag(self) -> Array:
+        """The diagonal of ``P^-1``."""
+        return self._pinv_diag
+
+    def pinv_norm2(self, r: Array) -> float:
+        """``r^T P^-1 r``."""
+        w = self._Li @ r
+        return float(w @ w)
 
     def gap(self, q: Array, A: Array, l: Array, u: Array, x: Array, y: Array) -> float:
         """``f(x) - g(y)`` [cost units] for a feasible ``x``, in cancellation-free form.
@@ -63,14 +78,19 @@ class DualityCertificate:
         the difference of two numbers of the size of the cost (whose rounding, ~1e-11 for
         the MPC's costs, would hide errors of 1e-6 V).
         """
-        yy = np.array(y, dtype=float)
-        yy[(yy > 0.0) & (u >= _INF)] = 0.0
-        yy[(yy < 0.0) & (l <= -_INF)] = 0.0
-        Ax = A @ x
-        r = self.P @ x + q + A.T @ yy
-        yp, ym = np.maximum(yy, 0.0), np.maximum(-yy, 0.0)
-        comp = float(yp @ np.where(yp > 0.0, u - Ax, 0.0) + ym @ np.where(ym > 0.0, Ax - l, 0.0))
-        gap = 0.5 * float(r @ self._cho_solve(self._cho, r)) + max(comp, 0.0)
+        return self._gap(q, A, l, u, x, y, A @ x)
+
+    def _gap(self, q: Array, A: Array, l: Array, u: Array, x: Array, y: Array,
+             Ax: Array) -> float:
+        # multipliers pointing at an infinite bound are set to zero (g stays finite)
+        yy = np.where(((y > 0.0) & (u >= _INF)) | ((y < 0.0) & (l <= -_INF)), 0.0, y)
+        r = self.P @ x
+        r += q
+        r += yy @ A
+        yp, ym = np.maximum(yy, 0.0), np.minimum(yy, 0.0)
+        # the bounds clipped to +-_INF: a zero multiplier times an infinite slack is 0, not NaN
+        comp = float(yp @ (np.minimum(u, _INF) - Ax) + ym @ (np.maximum(l, -_INF) - Ax))
+        gap = 0.5 * self.pinv_norm2(r) + max(comp, 0.0)
         return gap if math.isfinite(gap) else math.inf
 
     def bound(self, q: Array, A: Array, l: Array, u: Array, x: Array, y: Array,
@@ -80,10 +100,11 @@ class DualityCertificate:
         ``inf`` when ``x`` is not feasible to ``max_violation`` (absolute, on the rows of ``A``)
         or the data are not finite.
         """
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        # one sum for both finiteness tests (an overflow to inf only refuses a certificate)
+        if not math.isfinite(float(x.sum()) + float(y.sum())):
             return math.inf
         Ax = A @ x
         viol = max(float(np.max(l - Ax, initial=0.0)), float(np.max(Ax - u, initial=0.0)))
-        if viol > max_violation:
+        if not viol <= max_violation:
             return math.inf
-        return math.sqrt(2.0 * self.gap(q, A, l, u, x, y) * self._pinv_diag[index])
+        return math.sqrt(2.0 * self._gap(q, A, l, u, x, y, Ax) * self._pinv_diag[index])

@@ -2,11 +2,19 @@
 
 An operator-splitting solver (OSQP) stops at a tolerance on its residuals, which says little
 about the error of the one number a receding-horizon controller applies, the first move.
-:class:`CertifiedSolver` accepts the primary backend's answer only when the duality-gap bound
-of :class:`~mpc_muscle.qp.certificate.DualityCertificate` on ``|x_0 - x*_0|`` is below
-``tol``; otherwise (not solved, or not accurate enough) the same QP is solved exactly by DAQP
-(:class:`~mpc_muscle.qp.exact_backend.ExactDenseBackend`), and the primary backend is
-warm-started from that exact answer.
+:class:`CertifiedSolver` accepts an answer only when the duality-gap bound of
+:class:`~mpc_muscle.qp.certificate.DualityCertificate` on ``|x_0 - x*_0|`` is below ``tol``.
+
+The answer it certifies first is the primary's polished: the active set the primary's
+multipliers point at, solved as an equality-constrained QP
+(:func:`~mpc_muscle.qp.polish_kernel.polish_kernel`, compiled), which is the exact optimum
+when the set is right (its bound is then at rounding level), what OSQP's own polishing does
+but without its output on stdout. At OSQP's 1e-8 tolerances the gap bound of OSQP's own answer is
+~1e-4 V (the bound grows as the square root of the gap), so without the polish 92 % of the
+saturated sine's QPs went on to DAQP (issue 27). Then OSQP's answer itself; otherwise (not
+solved, or neither certified) the same QP is solved exactly by DAQP
+(:class:`~mpc_muscle.qp.exact_backend.ExactDenseBackend`, warm-started from the primary's
+active set), and the primary backend is warm-started from that exact answer.
 """
 
 from __future__ import annotations
@@ -22,6 +30,7 @@ from .backend import QPBackend, make_backend
 from .certificate import DualityCertificate
 from .dense import DenseQPData, check_same_shape
 from .exact_backend import ExactDenseBackend
+from .polish_kernel import compiled_polish
 from .problem import QPProblem
 from .solution import QPSolution, QPStatus
 
@@ -29,10 +38,16 @@ __all__ = ["CERTIFY_TOL", "CertifiedSolution", "CertifiedSolver"]
 
 Array = NDArray[np.float64]
 
+_EMPTY = np.zeros(0)
+#: |bound| at or beyond this is no bound (OSQP's and DAQP's infinity)
+_NO_BOUND = 1e30
+#: the certificate's feasibility tolerance (DualityCertificate.bound's max_violation)
+_MAX_VIOLATION = 1e-8
+
 #: An iterative solver's first move is accepted when its duality-gap bound is below this [V].
 CERTIFY_TOL = 1e-6
-
-
+#: A primary's multiplier at or below this (absolute) marks an inactive row for the polish.
+POLISH_ZERO = 1e-9
 @dataclass
 class CertifiedSolution:
     """What :meth:`CertifiedSolver.solve` returns.
@@ -49,12 +64,16 @@ class CertifiedSolution:
         multipliers or did not solve).
     exact : bool
         True when the exact solver was called.
+    polished : bool
+        True when :attr:`solution` is the primary's answer polished (the equality-constrained
+        QP of its active set), certified to :attr:`error_bound`.
     """
 
     solution: QPSolution
     primary: QPSolution
     error_bound: float | None
     exact: bool
+    polished: bool = False
 
     @property
     def ok(self) -> bool:
@@ -73,7 +92,7 @@ class CertifiedSolution:
 
 
 class CertifiedSolver(DenseQPData):
-    """A backend (default OSQP) with a duality-gap check and an exact (DAQP) completion.
+    """A backend (default OSQP), polished, with a duality-gap check and an exact completion.
 
     Parameters
     ----------
@@ -90,6 +109,8 @@ class CertifiedSolver(DenseQPData):
     ----------
     exact_completions : int
         Solves the primary did not certify and the exact solver completed.
+    polished : int
+        Solves whose polished answer was certified.
     """
 
     def __init__(self, problem: QPProblem, solver: str = "osqp", tol: float = CERTIFY_TOL,
@@ -103,7 +124,10 @@ class CertifiedSolver(DenseQPData):
         self._cert: DualityCertificate | None = None
         self._exact: ExactDenseBackend | None = None
         self._exact_stale = False
+        self._polish_fn: Any = None        # the compiled polish, loaded on first use
+        self._x_pol = self._y_pol = _EMPTY
         self.exact_completions = 0
+        self.polished = 0
 
     def update(self, q: ArrayLike | None = None, l: ArrayLike | None = None,
                u: ArrayLike | None = None, P: ArrayLike | None = None,
@@ -141,12 +165,31 @@ class CertifiedSolver(DenseQPData):
         self._exact.update_vectors(q, l, u)
         return self._exact.solve()
 
+    def _polish(self, q: Array, l: Array, u: Array, y: Array) -> tuple[QPSolution, float] | None:
+        """Return the primary's answer polished and certified, or None (see the module docs)."""
+        cert = self.certificate()
+        if self._polish_fn is None:
+            self._polish_fn = compiled_polish()
+            self._x_pol, self._y_pol = np.empty(self.n), np.empty(self.m)
+        x, yy = self._x_pol, self._y_pol
+        err = float(self._polish_fn(cert.P, cert.pinv, cert.Li, self._A, q, l, u, y,
+                                    POLISH_ZERO, _MAX_VIOLATION, _NO_BOUND, x, yy))
+        if not err <= self.tol:
+            return None
+        return QPSolution(QPStatus.SOLVED, 0, 0.0, x.copy(), yy.copy()), err
+
     def solve(self) -> CertifiedSolution:
         """Solve the current problem; failures are reported, never raised."""
         q, lo, hi = self._q, self._l, self._u
         sol = self.primary.solve()
         err: float | None = None
         if sol.status is QPStatus.SOLVED and sol.y is not None:
+            pol = self._polish(q, lo, hi, sol.y)
+            if pol is not None:
+                self.polished += 1
+                ps, perr = pol
+                ps.iterations, ps.solve_time = sol.iterations, sol.solve_time
+                return CertifiedSolution(ps, sol, perr, False, True)
             err = self.certificate().bound(q, self._A, lo, hi, sol.x, sol.y)
             if err <= self.tol:
                 return CertifiedSolution(sol, sol, err, False)

@@ -71,6 +71,10 @@ DEFAULT_SETTINGS: dict[str, Any] = {
 }
 
 
+#: what :class:`OSQPBackend` calls on the extension's solver object directly
+_EXT_CALLS = ("update_data_vec", "solve", "info", "solution")
+
+
 def map_status(status_val: int) -> QPStatus:
     """Map an OSQP ``info.status_val`` to :class:`QPStatus` (unknown values: FAILED)."""
     return status_map().get(int(status_val), QPStatus.FAILED)
@@ -141,6 +145,10 @@ class OSQPBackend:
             raise SolverError(f"OSQP setup failed: {exc}") from exc
         self._inf = float(self._solver.constant("OSQP_INFTY"))
         self.problem = problem
+        # the extension's solver object behind osqp-python's wrapper (osqp >= 1.0: the same
+        # object in 1.0.3 and 1.1.x), for the per-step calls; None: the public API only
+        ext = getattr(self._solver, "_solver", None)
+        self._ext = ext if all(hasattr(ext, a) for a in _EXT_CALLS) else None
 
     def _scale_P(self, P: ArrayLike) -> NDArray[np.float64]:
         Pd = np.asarray(P, dtype=float)
@@ -180,14 +188,22 @@ class OSQPBackend:
 
     def update_vectors(self, q: NDArray[np.float64], l: NDArray[np.float64],
                        u: NDArray[np.float64]) -> None:
-        """Per-step update of already-finite float64 vectors.
+        """Per-step update of finite float64 vectors (bounds clipped to ``+-OSQP_INFTY``).
 
-        Through osqp-python's public ``update``, which keeps its bookkeeping; ~15 us more per
-        call than its private C handle, measured, and worth it.
+        Straight to the extension's ``update_data_vec`` where there is one: osqp-python's
+        ``update`` looks ``OSQP_INFTY`` up twice through ``importlib`` and fills a cache for
+        its derivatives (unused here), 19.4 us against 2.3 us per call (Hp = Hu = 5, measured
+        for issue 27).
         """
         if self._scaled:
             q = q * self._d
-        self._solver.update(q=q, l=l, u=u)
+        inf = self._inf
+        l = np.maximum(l, -inf)
+        u = np.minimum(u, inf)
+        if self._ext is not None:
+            self._ext.update_data_vec(q=q, l=l, u=u)
+        else:
+            self._solver.update(q=q, l=l, u=u)
 
     def warm_start(self, x: ArrayLike | None = None, y: ArrayLike | None = None) -> None:
         """Set the primal / dual starting point of the next solve."""
@@ -195,11 +211,22 @@ class OSQPBackend:
                                 y=None if y is None else np.asarray(y, dtype=float))
 
     def solve(self) -> QPSolution:
-        """Solve the current problem; never raises for solver failures (see ``status``)."""
+        """Solve the current problem; never raises for solver failures (see ``status``).
+
+        Through the extension's ``solve`` where there is one: osqp-python's ``solve`` copies
+        every field of the solver's info into a namespace per call (44 us against 6 us with
+        reading the solution, Hp = Hu = 5, measured for issue 27).
+        """
         t0 = time.perf_counter()
         try:
-            res = self._solver.solve(raise_error=False)
-            info, x, y = res.info, np.array(res.x, dtype=float), np.array(res.y, dtype=float)
+            ext = self._ext
+            if ext is not None:
+                ext.solve()
+                info, sol = ext.info, ext.solution
+                x, y = np.array(sol.x, dtype=float), np.array(sol.y, dtype=float)
+            else:
+                res = self._solver.solve(raise_error=False)
+                info, x, y = res.info, np.array(res.x, dtype=float), np.array(res.y, dtype=float)
             status, it = map_status(info.status_val), int(info.iter)
         except Exception:  # a failing solve is reported, never propagated
             return QPSolution(QPStatus.FAILED, 0, time.perf_counter() - t0,
