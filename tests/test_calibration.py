@@ -36,11 +36,11 @@ RECOVERY_RTOL = 0.05
 PRIOR = RigParameters.load()
 #: the rig the residual-check and collinearity tests were designed on: the shipped one with a
 #: 4.26 V valve dead band and 0.1 mm potentiometer noise (the shipped rig since issue 24's
-#: search has 2.13 V and 0.3 mm). Their premises are about the method, not about the shipped
-#: rig: a left-out parameter's model error must stand well above the sensor noise (with 0.3 mm
-#: a 30 % k_stretch error gives lag-1 0.30, not > 0.5), and cd and the areas act as products
-#: only while the valve orifice rarely limits the flow (with the lower dead band the random
-#: levels spend more time half open, where the series orifice makes them not exactly collinear)
+#: search has 2.13 V). Their premises are about the method, not about the shipped rig: a
+#: left-out parameter's model error must stand well above the sensor noise (with 0.3 mm a 30 %
+#: k_stretch error gives lag-1 0.30, not > 0.5), and cd and the areas act as products only
+#: while the valve orifice rarely limits the flow (with the lower dead band the random levels
+#: spend more time half open, where the series orifice makes them not exactly collinear)
 CHECK_RIG = replace(PRIOR, dead_band=4.26, pot_noise=0.1)
 
 
