@@ -40,3 +40,20 @@ def test_cli_compare_prints_each_controllers_ts_and_json_is_unchanged(capsys):
                  "--no-output", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert set(data["PI"]["0"]) == set(METRIC_KEYS)     # the --json keys as before
+
+
+def test_cli_compare_says_where_rows_rank_and_points_to_the_report(capsys, tmp_path):
+    """A new user read MPC-1pt's 0.71 mm (Ts 0.01 s) as the overall winner: the terminal must
+    say that rows rank only within one load and Ts, and send the reader to report.html."""
+    out = tmp_path / "c"
+    assert main(["compare", "--controllers", "PI", "MPC", "--loads", "0", "--duration", "0.5",
+                 "--out", str(out), "--no-figures"]) == 0
+    text = capsys.readouterr().out
+    assert "rank rows only within one load and one Ts" in text
+    assert "Ts 0.01 and 0.1 s" in text
+    assert f"read first: {out / 'report.html'}" in text
+    assert (out / "report.html").is_file()
+    # one sampling period: nothing to warn about
+    assert main(["compare", "--controllers", "MPC", "--loads", "0", "--duration", "0.5",
+                 "--no-output"]) == 0
+    assert "rank rows only" not in capsys.readouterr().out

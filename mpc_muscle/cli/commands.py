@@ -385,8 +385,9 @@ def cmd_record(args: argparse.Namespace) -> int:
                 f"seed {args.seed}")
     run = record(rig, u, seed=args.seed, config={"input": what})
     csv_p, json_p = run.save(Path(args.out) / args.name)
+    seed_text = "" if args.step is None else f", noise seed {args.seed}"   # PRBS: in `what`
     print(f"recorded {what}: {n} samples at Ts = {args.Ts:g} s, load {args.load_kg:g} kg, "
-          f"{args.valves} valves, noise seed {args.seed}")
+          f"{args.valves} valves{seed_text}")
     print(f"wrote {csv_p} and {json_p}; identify with: mpc-muscle identify {csv_p}")
     return 0
 

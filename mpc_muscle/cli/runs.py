@@ -80,9 +80,16 @@ def cmd_compare(args: argparse.Namespace) -> int:
     print(f"thesis sine 0.2 Hz, 25 mm (offset 95 mm, 75 mm under load), {args.duration:g} s "
           f"per run, metrics from t = {min(5.0, args.duration / 2):g} s")
     print(res.table())
+    rates = sorted({resolve(n).Ts for n in (names or CONFIGURATIONS)})
+    if len(rates) > 1:
+        print(f"rank rows only within one load and one Ts: the controllers run at Ts "
+              f"{' and '.join(f'{t:g}' for t in rates)} s, and a faster loop sees the valves' "
+              "lag less (report.html groups and ranks them so)")
     if not args.no_output:
         print(f"wrote {len(res.files)} files to {args.out} (compare.csv, compare.json, runs/, "
-              f"figures, report.html) in {res.wall_time:.1f} s")
+              f"figures) in {res.wall_time:.1f} s")
+        print(f"read first: {Path(args.out) / 'report.html'} (each table ranked within its load "
+              "and Ts, what every column means, the warnings and whether they are expected)")
     return 0
 
 
