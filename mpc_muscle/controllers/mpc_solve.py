@@ -175,7 +175,7 @@ class ExactQPSolve:
     a step first leaves the fast path); per step only ``q`` and the bounds go in, and DAQP
     starts from the previous active set. DAQP's answer is exact (a KKT point to its 1e-12
     tolerances), so it is not certified again: the certified path's duality bound and second
-    DAQP solve made this path 9x ``daqp.solve`` on the same QP (issue 27).
+    DAQP solve made this path 9x ``daqp.solve`` on the same QP (benchmarks/bench_mpc.py).
     """
 
     def __init__(self) -> None:

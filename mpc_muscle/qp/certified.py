@@ -11,7 +11,7 @@ multipliers point at, solved as an equality-constrained QP
 when the set is right (its bound is then at rounding level), what OSQP's own polishing does
 but without its output on stdout. At OSQP's 1e-8 tolerances the gap bound of OSQP's own answer is
 ~1e-4 V (the bound grows as the square root of the gap), so without the polish 92 % of the
-saturated sine's QPs went on to DAQP (issue 27). Then OSQP's answer itself; otherwise (not
+saturated sine's QPs went on to DAQP (bench_mpc.py). Then OSQP's answer itself; otherwise (not
 solved, or neither certified) the same QP is solved exactly by DAQP
 (:class:`~mpc_muscle.qp.exact_backend.ExactDenseBackend`, warm-started from the primary's
 active set), and the primary backend is warm-started from that exact answer.

@@ -55,7 +55,7 @@ class ExactDenseBackend(DenseQPData):
     (its factorisation kept until ``P`` or ``A`` change; per step only ``q`` and the bounds go
     in) warm-starts each solve from the active set of the previous one; ``daqp.solve``, which
     sets up and factorises anew every call, cost 11.4 / 29.2 / 167 us against 4.7 / 7.0 /
-    12.1 us at Hp = Hu = 5 / 20 / 40 (issue 27).
+    12.1 us at Hp = Hu = 5 / 20 / 40 (benchmarks/bench_mpc.py).
 
     Parameters
     ----------

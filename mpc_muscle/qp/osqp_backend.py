@@ -193,7 +193,7 @@ class OSQPBackend:
         Straight to the extension's ``update_data_vec`` where there is one: osqp-python's
         ``update`` looks ``OSQP_INFTY`` up twice through ``importlib`` and fills a cache for
         its derivatives (unused here), 19.4 us against 2.3 us per call (Hp = Hu = 5, measured
-        for issue 27).
+        with benchmarks/bench_mpc.py).
         """
         if self._scaled:
             q = q * self._d
@@ -215,7 +215,7 @@ class OSQPBackend:
 
         Through the extension's ``solve`` where there is one: osqp-python's ``solve`` copies
         every field of the solver's info into a namespace per call (44 us against 6 us with
-        reading the solution, Hp = Hu = 5, measured for issue 27).
+        reading the solution, Hp = Hu = 5, measured with benchmarks/bench_mpc.py).
         """
         t0 = time.perf_counter()
         try:
