@@ -49,8 +49,11 @@ def test_a_poor_free_run_fit_names_the_operating_point_and_remove_mean(prbs_log,
 
 
 def test_a_log_that_hardly_moves_gets_an_excitation_hint_not_remove_mean(tmp_path, capsys):
-    # PRBS -3 / 3 V: the rig barely moves (about 0.6 mm of sensor noise), nothing fits
-    assert main(["record", "--prbs", "--levels", "-3", "3", "--out", str(tmp_path),
+    # a PRBS inside the valves' dead band: the rig barely moves (sensor noise), nothing fits
+    from mpc_muscle.rig import RigParameters
+
+    v = f"{0.7 * RigParameters.load().dead_band:.3g}"
+    assert main(["record", "--prbs", "--levels", f"-{v}", v, "--out", str(tmp_path),
                  "--name", "small"]) == 0
     capsys.readouterr()
     text, free = _identify(capsys, tmp_path / "small.csv", tmp_path / "o", "--remove-mean")

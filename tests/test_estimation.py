@@ -251,16 +251,20 @@ def test_sensorless_pi_on_method_ii(load, calibration_runs, capsys):
 
 def test_method_ii_says_when_the_pressure_leaves_its_calibration(calibration_runs):
     """Under 3.5 kg at 110 mm (the calibration run reached 82 mm at 0.17 MPa; the loaded reach
-    is 123 mm) the valve opens fully and the pressure nears the supply: the estimate (then
-    11 mm low, measured) is flagged ``extrapolated``."""
+    is 123 mm) the valve opens fully and the pressure nears the supply: the estimate is
+    flagged ``extrapolated``."""
     cal = calibration_runs[3.5]
     est = FlowDisplacementEstimator.calibrate(cal.measurements, cal.measured, **PULSE)
-    assert est.compliance > 0.0
+    # on the rig with the 2.13 V dead band the loaded run fits a negative compliance (kept at
+    # 0); the calibration's pressure range bounds where the estimate holds all the same
+    assert est.compliance >= 0.0
     rig = mm.VirtualRig(load_kg=3.5, Ts=TS, seed=1)
     run = loop(rig, mm.PI(kp=4.0, ki=4.0, Ts=TS, u_min=0.0), 110.0, 20.0, estimator=est)
     late = run.t >= 15.0
     assert all(s == "extrapolated" for s, k in zip(run.estimate_status, late, strict=True) if k)
-    assert np.mean(run.true[late] - run.estimate[late]) > 10.0
+    # the error there depends on the fitted volume relation (11 mm low with the compliance
+    # the 4.26 V rig fitted, 0.06 mm with none): the flag is what this test is about
+    print(f"\nmean error while extrapolated: {np.mean(run.true[late] - run.estimate[late]):.3g} mm")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -84,9 +84,10 @@ class FlowDisplacementEstimator:
         (default 0, as the thesis). When positive, ``C (p - p0)`` of the measured pressure is
         taken off the net volume (water stored in hoses, not in the muscle).
     pressure_range : (float, float), optional
-        Pressures [MPa] the compliance was calibrated over (set by :meth:`calibrate`); a
-        reading beyond it by more than a tenth of its span gives ``info.status ==
-        "extrapolated"`` (the estimate is still returned: ``C (p - p0)`` is a linear guess there).
+        Pressures [MPa] the calibration run covered (set by :meth:`calibrate` whenever it
+        fits the compliance, also when the fit keeps it at 0); a reading beyond it by more than
+        a tenth of its span gives ``info.status == "extrapolated"`` (the estimate is still
+        returned: the fitted volume relation is a guess there).
     """
 
     def __init__(self, geometry: MuscleGeometry = REFERENCE_GEOMETRY, *, meter: str = "pulse",
@@ -166,7 +167,9 @@ class FlowDisplacementEstimator:
         return cls(g, meter=meter, tau=tau, lag_compensation=lag_compensation,
                    use_outlet=use_outlet, pulse_ml=pulse_ml, l_init=l_init,
                    compliance=float(C),
-                   pressure_range=(float(p.min()), float(p.max())) if C > 0.0 else None)
+                   # the calibration's pressures bound where the fit holds, whether or not
+                   # its compliance term came out positive (a loaded run can fit C < 0 -> 0)
+                   pressure_range=(float(p.min()), float(p.max())) if fit_compliance else None)
 
     def reset(self) -> None:
         """Back to the initial displacement ``l_init`` with zero net volume."""
@@ -183,7 +186,7 @@ class FlowDisplacementEstimator:
                                      length=self.geometry.L0 - self.displacement)
             return self.displacement
         outside = False
-        if self.compliance > 0.0:
+        if self.compliance > 0.0 or self._p_ok is not None:
             p = float(getattr(measurement, "pressure", math.nan))
             if math.isfinite(p):
                 if self._p0 is None:
