@@ -178,6 +178,16 @@ def _settle(csv_path: Path, json_path: Path) -> None:
     """
     committed = _committed_digest(json_path)
     for f in list(csv_path.parent.iterdir()):
+        t = _TMP.match(f.name)
+        if t is not None:
+            # a dead writer's temp of this pair's staged CSV (any digest) or of its JSON: the
+            # write it belonged to never finished (atomic_write_bytes cleans only its target's)
+            s = _STAGED.match(t["name"])
+            ours = (s is not None and s["name"] == csv_path.name) or t["name"] == json_path.name
+            if ours and not _alive(int(t["pid"])):
+                with contextlib.suppress(OSError):
+                    f.unlink()
+            continue
         m = _STAGED.match(f.name)
         if m is None or m["name"] != csv_path.name:
             continue

@@ -228,3 +228,29 @@ def test_loading_a_run_whose_json_is_a_fifo_is_refused_not_hung(tmp_path):
     (stem.with_suffix(".csv")).write_text("t [s]\n0\n", encoding="utf-8")
     with pytest.raises(ValueError, match="not a regular file"):
         mm.sim.Run.load(stem)
+
+
+def test_a_later_save_removes_the_temp_of_a_killed_writer_of_another_run(tmp_path, runs):
+    """A writer killed while it wrote the staged CSV of run b leaves ``..trial.csv.<b's digest>.
+    <pid>.<x>.tmp``; a later save of run a (another digest) must remove it too. It stayed: the
+    cleanup looked only at temps of the target being written (test_safety's 30 random kills
+    left one under load)."""
+    import hashlib
+    import subprocess
+    import sys
+
+    a = runs[0]
+    path = tmp_path / "trial"
+    a.save(path)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    pid = int(dead.stdout)
+    other = hashlib.sha256(b"another run's CSV").hexdigest()
+    left = tmp_path / f"..trial.csv.{other}.{pid}.umfa_vo3.tmp"
+    left.write_bytes(b"partial")
+    mine = tmp_path / f"..trial.csv.{other}.{os.getpid()}.alive.tmp"   # a live writer's: kept
+    mine.write_bytes(b"partial")
+    a.save(path)
+    assert not left.exists()
+    assert mine.exists()
+    assert Run.load(path).t.size == a.t.size
