@@ -168,6 +168,39 @@ class ExactBoxSolve:
             self._box.last = self._box.unconstrained
 
 
+def _on_active_set(P: Array, q: Array, A: Array, lo: Array, hi: Array, x: Array,
+                   lam: Array) -> float:
+    """Return the first move of the exact optimum on DAQP's active set (its KKT system solved).
+
+    DAQP stops at a KKT point to its tolerances, and where it stops inside them depends on its
+    version and warm start (daqp 0.8.1 left 1.4e-9 V between Python and the exported C's own
+    exact solver over a 10,000-step run, later versions less): the equality-constrained QP of
+    the rows DAQP marks active is solved here (P x + q + A_W^T lam_W = 0, A_W x = b_W), so the
+    answer is the optimum to rounding whatever DAQP's version. Kept only if it is feasible to
+    1e-9 (else DAQP's own answer).
+    """
+    act = np.flatnonzero(lam != 0.0)
+    n = P.shape[0]
+    if act.size == 0:
+        z = np.linalg.solve(P, -q)
+    else:
+        Aw = A[act]
+        b = np.where(lam[act] > 0.0, hi[act], lo[act])
+        k = act.size
+        K = np.zeros((n + k, n + k))
+        K[:n, :n] = P
+        K[:n, n:] = Aw.T
+        K[n:, :n] = Aw
+        try:
+            z = np.linalg.solve(K, np.concatenate([-q, b]))[:n]
+        except np.linalg.LinAlgError:
+            return float(x[0])
+    Az = A @ z
+    if np.all(np.isfinite(z)) and np.all(Az <= hi + 1e-9) and np.all(Az >= lo - 1e-9):
+        return float(z[0])
+    return float(x[0])
+
+
 class ExactQPSolve:
     """``solver="daqp"``: the QP solved exactly by DAQP, after the fast-path test.
 
@@ -227,12 +260,15 @@ class ExactQPSolve:
         model = self._model
         model.update(f=q, bupper=d.u0 - off, blower=d.l0 - off)
         x, _, flag, info = model.solve()
-        dt = time.perf_counter() - t0
         it = info["iterations"]
         if flag == 1 and math.isfinite(x[0]):
+            x0 = _on_active_set(d.Pqp, q, d.Aqp, d.l0 - off, d.u0 - off,
+                                np.asarray(x, dtype=float), np.asarray(info["lam"], dtype=float))
+            dt = time.perf_counter() - t0
             info_ = StepInfo(status="solved", iterations=it, solve_time=dt,
                              active=_active(info["lam"]))
-            return min(max(u_prev + float(x[0]) + law.u_op, law.u_min), law.u_max), info_
+            return min(max(u_prev + x0 + law.u_op, law.u_min), law.u_max), info_
+        dt = time.perf_counter() - t0
         self._law = None          # a fresh workspace next time
         return law.unconstrained(p, u_prev), StepInfo(
             status="fallback", iterations=it, solve_time=dt, fallback=True,
