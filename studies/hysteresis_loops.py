@@ -5,7 +5,10 @@ Figs. 4.8-4.12 (``mm.thesis``), then from the same runs: the rig holds the 5 s s
 pressures 0 .. 0.25 .. 0 MPa (pressure mode, Ts 0.1 s); G1 identified on the rig with the
 thesis's protocol (``mm.thesis.twin_models.g1``), G1 + Bouc-Wen fitted at 0 and 3.5 kg, and
 the thesis's printed models (G1, Eq. 4.17; Table 4.2; Table 4.3) are driven by the same
-pressures. Table: loop area [mm MPa], maximum displacement [mm], RMS model error [mm].
+pressures. Table: the signed quasi-static loop area [MPa mm] (the ends of the holds; > 0:
+descending above ascending, a passive loop; < 0: the loop the other way round, which every
+hybrid with alpha < 1 traces: row eq4.26-loop-orientation), maximum displacement [mm], RMS
+model error [mm].
 ``duration`` does not apply: the staircase is the thesis's.
 """
 
@@ -19,15 +22,17 @@ import numpy as np
 
 import mpc_muscle as mm
 from mpc_muscle import plotting
+from mpc_muscle.thesis import protocols
 
-ROWS = ("fig4.8-loop-width", "fig4.8-loops-repeat", "fig4.9-linear-overshoots",
+ROWS = ("fig4.8-loop-width", "fig4.8-loops-repeat", "eq4.26-loop-orientation",
+        "fig4.9-linear-overshoots",
         "fig4.10-no-load-model-degrades", "fig4.11-refit-better", "fig4.12-refit-robust-7kg")
 LOADS = (0.0, 3.5, 7.0)
 
 
-def loop_area(p: np.ndarray, l: np.ndarray) -> float:
-    """|closed-path area| of (p, l) [mm MPa] (shoelace over the samples)."""
-    return float(abs(np.sum(p[:-1] * l[1:] - p[1:] * l[:-1])) / 2.0)
+def loop_area(l: np.ndarray) -> float:
+    """Signed quasi-static loop area of one staircase cycle [MPa mm] (``protocols.loop_area``)."""
+    return protocols.loop_area(protocols.level_ends(l, 1)[0])
 
 
 def main(duration: float | None = None, out: str | Path = "out/hysteresis_loops"
@@ -48,16 +53,16 @@ def main(duration: float | None = None, out: str | Path = "out/hysteresis_loops"
         d = mm.thesis.staircase(ctx, load, 1)
         p, l_rig = d["p"], d["l"]
         loops = {f"rig, {load:g} kg": (p, l_rig)}
-        rows.append({"load": load, "source": "rig", "area": loop_area(p, l_rig),
+        rows.append({"load": load, "source": "rig", "area": loop_area(l_rig),
                      "max": float(l_rig.max()), "rms": 0.0})
         for name, sim in models.items():
             y = np.asarray(sim(p, y0=float(l_rig[0])), dtype=float)
             loops[name] = (p, y)
-            rows.append({"load": load, "source": name, "area": loop_area(p, y),
+            rows.append({"load": load, "source": name, "area": loop_area(y),
                          "max": float(y.max()), "rms": float(np.sqrt(np.mean((y - l_rig) ** 2)))})
         plotting.plot_hysteresis(loops, Path(out) / f"hysteresis_load{load:g}".replace(".", "p"),
                                  title=f"displacement - pressure, staircase, load {load:g} kg")
-    print(f"\n{'load':>5} {'source':<20} {'area [mm MPa]':>13} {'max [mm]':>9} "
+    print(f"\n{'load':>5} {'source':<20} {'area [MPa mm]':>13} {'max [mm]':>9} "
           f"{'RMS err [mm]':>12}")
     for r in rows:
         print(f"{r['load']:>5g} {r['source']:<20} {r['area']:>13.3f} {r['max']:>9.1f} "

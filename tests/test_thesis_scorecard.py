@@ -83,7 +83,7 @@ def test_rows_have_complete_metadata():
             assert math.isfinite(r.thesis), r.id
         if r.kind == "conflicting":
             assert len(r.citations) >= 2, r.id
-            assert all(v > 0 for _, v in r.citations), r.id
+            assert all(math.isfinite(v) for _, v in r.citations), r.id
 
 
 def test_bad_row_definitions_are_refused():

@@ -244,13 +244,21 @@ def _json_float(x: float | None) -> float | None:
 
 
 def nearest_citation(citations: tuple[tuple[str, float], ...], value: float) -> str:
-    """Return the passage nearest ``value`` in log ratio ('' if none is comparable)."""
+    """Return the passage nearest ``value`` ('' if none is comparable, or ``value`` is NaN).
+
+    In log ratio when ``value`` and every cited value are positive; otherwise (a signed
+    quantity, a bound at 0) in plain distance.
+    """
+    if not math.isfinite(value):
+        return ""
+    positive = value > 0 and all(v > 0 for _, v in citations)
     best, dist = "", math.inf
     for passage, v in citations:
-        if v > 0 and value > 0 and math.isfinite(value):
-            d = abs(math.log(value / v))
-            if d < dist:
-                best, dist = passage, d
+        if not math.isfinite(v):
+            continue
+        d = abs(math.log(value / v)) if positive else abs(value - v)
+        if d < dist:
+            best, dist = passage, d
     return best
 
 

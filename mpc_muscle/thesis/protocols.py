@@ -384,6 +384,23 @@ def loop_width(l_ends: Array) -> float:
     return float(max(gaps))
 
 
+def loop_area(l_ends: Array) -> float:
+    """Signed area of one cycle's quasi-static loop, the cyclic trapezoid sum of p dl [MPa mm].
+
+    ``l_ends`` are the displacements at the ends of the holds of one cycle of :data:`LEVELS`
+    (:func:`level_ends`); the loop is closed from the last level back to the first. Positive:
+    the descending branch lies above the ascending one, the water does work on the muscle over
+    the cycle (``p dV = p V'(l) dl`` with ``V' > 0`` on the braid's monotone branch, Eq. 4.4):
+    a passive, dissipative loop. Negative: the muscle would return more work than it took. A
+    single-valued curve gives 0 (the trapezoid sum of a closed path through the same points).
+    """
+    p = np.asarray(LEVELS, dtype=float)
+    x = np.asarray(l_ends, dtype=float)
+    if x.shape != p.shape:
+        raise ValueError(f"l_ends must hold one value per level ({p.size}), got shape {x.shape}")
+    return float(np.sum(0.5 * (p + np.roll(p, -1)) * (np.roll(x, -1) - x)))
+
+
 def crossing_speed(t: Array, l: Array, v: Array, level: float) -> float:
     """|velocity| [mm/s] where ``l`` first crosses ``level`` (linear interpolation; NaN: never)."""
     s = np.sign(l - level)

@@ -16,6 +16,7 @@ from .protocols import (
     STAIR_HOLD,
     hysteresis_fit,
     level_ends,
+    loop_area,
     loop_width,
     scaled,
     staircase,
@@ -160,6 +161,33 @@ def _thesis_loop_width() -> float:
     return loop_width(level_ends(m.simulate(staircase_input(1), y0=0.0), 1)[0])
 
 
+def _thesis_loop(name: str, cycles: int) -> dict[str, float]:
+    """Return a thesis model's last-cycle loop area [MPa mm] and width [mm] on the staircase."""
+    from ..configs import nominal
+
+    m = nominal(name)
+    ends = level_ends(m.simulate(staircase_input(cycles), y0=0.0), cycles)[-1]
+    return {"area": loop_area(ends), "width": loop_width(ends)}
+
+
+#: the staircase cycles the loop-area row reads its last cycle from (quick: 3)
+_AREA_CYCLES = 5
+#: the Table 4.2 model's loop area on the staircase [MPa mm]: computed from the catalogue's
+#: thesis-g1-bw (printed G1 + Table 4.2), not typed
+_TABLE_4_2_AREA = _thesis_loop("thesis-g1-bw", _AREA_CYCLES)["area"]
+
+
+def _loop_area(ctx: Context) -> Measured:
+    cycles = 3 if ctx.quick else _AREA_CYCLES
+    ends = level_ends(staircase(ctx, 0.0, cycles)["l"], cycles)[-1]
+    t43 = _thesis_loop("thesis-g1-bw-load", cycles)
+    return Measured(loop_area(ends), {"rig's loop width [mm]": round(loop_width(ends), 2),
+                                      "Table 4.2 model's loop width [mm]": round(
+                                          _thesis_loop("thesis-g1-bw", cycles)["width"], 2),
+                                      "Table 4.3 model's loop area [MPa mm]": round(
+                                          t43["area"], 3)})
+
+
 def _repeat(ctx: Context) -> Measured:
     cycles = 3 if ctx.quick else 5
     d = staircase(ctx, 0.0, cycles)
@@ -192,7 +220,17 @@ def _weight(ctx: Context, load: float) -> Measured:
                               f"{f.iterations} iterations), so it gives no hysteretic weight")
     return Measured(1.0 - f.params["alpha"],
                     {**{k: round(v, 5) for k, v in f.params.items()},
-                     "fit [%]": round(f.fit_percent, 2), "class": f.bibo_class})
+                     "fit [%]": round(f.fit_percent, 2), "class": f.bibo_class},
+                    cause=_WEIGHT_CAUSE)
+
+
+#: why a fitted hysteretic weight cannot describe the rig's loop (row eq4.26-loop-orientation)
+_WEIGHT_CAUSE = ("with 0 <= alpha < 1, a1 > 0, b > 0 and a class I Bouc-Wen the hybrid's "
+                 "quasi-static loop area is -a1 (1 - alpha) / b times the Bouc-Wen loop's "
+                 "(which class I makes positive): its loop runs ascending above descending, "
+                 "the opposite way round to the rig's passive friction loop "
+                 "(eq4.26-loop-orientation), so the fit can lower alpha only for what is not "
+                 "the loop (the chord of G1 and its offset), never for the loop itself")
 
 
 def _degrades(ctx: Context) -> Measured:
@@ -294,6 +332,25 @@ register(
         "(assumption: the thesis gives a plot). The Table 4.2 model (printed G1 + Bouc-Wen, as "
         "the catalogue reads Eq. 4.25) on the same staircase in detail", LOOPS,
         kind="finding", claim=above(0.05), group="stair"),
+    Row("eq4.26-loop-orientation", "Eq. 4.19-4.26, Table 4.2 vs 4.5, Table 4.1",
+        "quasi-static loop area on the staircase, the cyclic trapezoid sum of p dl over the "
+        "ends of the holds, last cycle (> 0: descending above ascending, a passive loop)",
+        "MPa mm", _TABLE_4_2_AREA, _loop_area,
+        STAIR_TEXT + ", no load, 5 cycles (quick: 3), the last one. The thesis contradicts "
+        "itself: its hybrid (Eq. 4.19) with Table 4.2's class I Bouc-Wen returns work on "
+        "every cycle, while section 4.5 chooses class I 'to ensure necessary and sufficient "
+        "condition for thermodynamic admissibility'. Held at rest after each hold, Eq. 4.19 "
+        "gives (1 - a1 alpha) l = b p + a1 (1 - alpha) w, so the loop area of p dl is "
+        "-a1 (1 - alpha) / b times that of w dl, which class I makes positive: every hybrid "
+        "with 0 <= alpha < 1 runs its loop ascending above descending (the muscle would give "
+        "back more work than the water did: p dV = p V'(l) dl, V' > 0 on the braid's branch, "
+        "Eq. 4.4). The rig's friction loop is passive (> 0); the Table 4.3 model's area in "
+        "detail", LOOPS, kind="conflicting",
+        citations=(("Table 4.2 / Eq. 4.26 on the staircase: the thesis's hybrid",
+                    _TABLE_4_2_AREA),
+                   ("4.5 / Table 4.1: class I for thermodynamic admissibility (a passive loop: "
+                    "area >= 0, 0 at the least)", 0.0)),
+        group="stair-cycles"),
     Row("fig4.8-loops-repeat", "Fig. 4.8, 4.4.2",
         "largest cycle-to-cycle difference after the first cycle / displacement range", "-",
         "< 0.05: five cycles trace the same loop", _repeat,
