@@ -347,26 +347,29 @@ def staircase(ctx: Context, load: float = 0.0, cycles: int = 1) -> dict[str, Arr
     return ctx.memo(("staircase", float(load), int(cycles)), run)
 
 
-def hysteresis_fit(ctx: Context, load: float) -> Any:
+def hysteresis_fit(ctx: Context, load: float, held: str | None = None) -> Any:
     """Return G1 + Bouc-Wen fitted on the staircase at ``load`` [kg] (the twin's G1 held).
 
     :func:`mpc_muscle.ident.fit_hysteresis_arx` (n = 1, class I, output error) on the
     measured pressure and displacement of :func:`staircase` (one cycle), G1 of
-    :func:`~mpc_muscle.thesis.twin_models.g1`; a :class:`~mpc_muscle.ident.BoucWenFit`. IPOPT
+    :func:`~mpc_muscle.thesis.twin_models.g1` (or the catalogue model ``held``, e.g.
+    ``"thesis-g1"``, the printed Eq. 4.17); a :class:`~mpc_muscle.ident.BoucWenFit`. IPOPT
     from the best 3 points of a coarse grid (the quick protocol: from the best one).
     """
     def make() -> Any:
         import warnings
 
+        from ..configs import nominal
         from ..ident import fit_hysteresis_arx
         from .twin_models import g1
 
         d = staircase(ctx, load, 1)
+        arx = g1(ctx) if held is None else nominal(held)
         with warnings.catch_warnings(), quiet_solver():
             warnings.simplefilter("ignore")
-            return fit_hysteresis_arx(d["p"], d["l"], g1(ctx), y0=float(d["l"][0]),
+            return fit_hysteresis_arx(d["p"], d["l"], arx, y0=float(d["l"][0]),
                                       n_grid_starts=1 if ctx.quick else 3)
-    return ctx.memo(("bw-fit", float(load)), make)
+    return ctx.memo(("bw-fit", float(load), held), make)
 
 
 def level_ends(x: Array, cycles: int, hold: float = STAIR_HOLD, Ts: float = 0.1) -> Array:

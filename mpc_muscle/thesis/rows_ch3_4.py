@@ -258,9 +258,33 @@ def _overshoot_with(bit: float) -> Any:
     return measure
 
 
-_FRICTION = (Probe("rig friction (Bouc-Wen f0, f1) x2", rig=scaled(friction_f0=2.0,
-                                                                   friction_f1=2.0)),
-             Probe("rig friction / 2", rig=scaled(friction_f0=0.5, friction_f1=0.5)))
+def _weight_holding(name: str, load: float) -> Any:
+    """Return a protocol probe: the hysteretic weight with the catalogue model ``name`` held."""
+    def measure(ctx: Context) -> Measured:
+        f = hysteresis_fit(ctx, load, name)
+        if not f.success:
+            return Measured(math.nan, cause=f"the Bouc-Wen fit did not converge (IPOPT: "
+                                            f"{f.status})")
+        return Measured(1.0 - f.params["alpha"], {"fit [%]": round(f.fit_percent, 2)})
+    return measure
+
+
+def _weight_probes(load: float) -> tuple[Probe, ...]:
+    return (Probe("rig friction (Bouc-Wen f0, f1) x2", rig=scaled(friction_f0=2.0,
+                                                                 friction_f1=2.0)),
+            Probe("rig friction / 2", rig=scaled(friction_f0=0.5, friction_f1=0.5)),
+            Probe("the printed G1 (Eq. 4.17, DC gain 1044 mm/MPa) held instead of the twin's",
+                  measure=_weight_holding("thesis-g1", load)))
+
+
+def _overshoot_printed(ctx: Context) -> float:
+    d = _stair(ctx, 0.0)
+    from ..configs import nominal
+
+    y = nominal("thesis-g1").simulate(d["p"], y0=float(d["l"][0]), u0=float(d["p"][0]))
+    return safe_ratio(float(np.max(y)), float(d["l"].max()))
+
+
 _TABLE_4_2_ALPHA = 0.9350
 _TABLE_4_3_ALPHA = 0.980
 _G1_POLE, _G1_B = 0.9356, 67.22
@@ -363,17 +387,19 @@ register(
         STAIR_TEXT + ", no load; G1 of eq4.17 driven by the measured pressure from the "
         "measured start; the G1 + Bouc-Wen fit's ratio in detail (thesis: almost the same as "
         "measured)", LOOPS, kind="finding", claim=above(1.0), group="stair",
-        probes=(Probe("G1 from a 1.2 s PRBS bit", measure=_overshoot_with(1.2)),)),
+        probes=(Probe("G1 from a 1.2 s PRBS bit", measure=_overshoot_with(1.2)),
+                Probe("the printed G1 (Eq. 4.17, DC gain 1044 mm/MPa: eq4.17-g1-dc-gain) "
+                      "instead of the twin's", measure=_overshoot_printed))),
     Row("table4.2-hysteretic-weight", "Table 4.2, 4.6", "hysteretic weight 1 - alpha, no load",
         "-", 1.0 - _TABLE_4_2_ALPHA, lambda ctx: _weight(ctx, 0.0),
         STAIR_TEXT + ", no load; G1 of eq4.17 held, Bouc-Wen (n = 1, class I) fitted by output "
         "error (the thesis tuned Table 4.2 by trial and error)", IDENT, group="stair",
-        probes=_FRICTION),
+        probes=_weight_probes(0.0)),
     Row("table4.3-hysteretic-weight-load", "Table 4.3, 4.6.2",
         "hysteretic weight 1 - alpha refitted at 3.5 kg", "-", 1.0 - _TABLE_4_3_ALPHA,
         lambda ctx: _weight(ctx, 3.5),
         STAIR_TEXT + ", 3.5 kg; the no-load G1 held, Bouc-Wen refitted (as table4.2)", IDENT,
-        group="stair", probes=_FRICTION),
+        group="stair", probes=_weight_probes(3.5)),
     Row("fig4.10-no-load-model-degrades", "Fig. 4.10, 4.6.2",
         "RMS error of the no-load G1 + BW at 3.5 kg / at 0 kg", "-",
         "> 1: the no-load model is worse under load", _degrades,
