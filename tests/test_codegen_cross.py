@@ -377,10 +377,26 @@ def test_cli_export_target_usage_errors(tmp_path, capsys):
     assert "invalid choice: 'cortex-m0'" in capsys.readouterr().err
     assert main(["export", "PI", "--out", str(tmp_path), "--run-qemu", "x.csv"]) == 2
     assert "--run-qemu needs --target" in capsys.readouterr().err
-    assert main(["export", "MPC", "--out", str(tmp_path), "--target", "cortex-m7",
+    out = tmp_path / "m7single"
+    assert main(["export", "MPC", "--out", str(out), "--target", "cortex-m7",
                  "--float", "single"]) == 2
-    assert "float='single' is for the cores with a single-precision FPU" in \
-        capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--float single) is for the cores with a single-precision FPU" in err
+    assert "cortex-m4f, cortex-m33" in err
+    assert not out.exists()                 # refused before anything was written
+
+
+@needs_arm
+def test_cli_run_qemu_refuses_a_log_of_another_period(tmp_path, capsys):
+    from mpc_muscle.cli import main
+
+    log = tmp_path / "slow.csv"          # 0.1 s samples; the thesis PI runs at Ts 0.01 s
+    log.write_text("t [s],u [V],l [mm],r [mm]\n" + "".join(
+        f"{0.1 * k:.1f},0.0,{40.0 + k},50.0\n" for k in range(50)))
+    assert main(["export", "PI", "--out", str(tmp_path / "c"), "--target", "cortex-m7",
+                 "--run-qemu", str(log)]) == 2
+    err = capsys.readouterr().err
+    assert "sample period is 0.1 s, the controller's Ts 0.01 s" in err
 
 
 @needs_arm

@@ -46,6 +46,10 @@ def cmd_export(args: argparse.Namespace) -> int:
     log = getattr(args, "run_qemu", None)
     if log is not None and target is None:
         raise ValueError("--run-qemu needs --target (the core to replay the log on)")
+    if target is not None:          # a refused build writes nothing
+        from ..codegen.cross import check_target
+
+        check_target(target, getattr(args, "precision", "double"))
     conf = resolve(args.config)
     controller = conf.build()
     exp = codegen.export(controller, args.out, args.prefix)
@@ -74,6 +78,12 @@ def _replay(t: Any, controller: Any, log: str) -> None:
     if "reference" not in data.channels or "displacement" not in data.channels:
         raise ValueError(f"--run-qemu {log}: the log needs the columns l [mm] (measured) and "
                          f"r [mm] (reference); it has {', '.join(data.channels) or 'none'}")
+    Ts = float(controller.Ts)
+    if abs(data.Ts - Ts) > 1e-6 * Ts:
+        raise ValueError(f"--run-qemu {log}: the log's sample period is {data.Ts:g} s, the "
+                         f"controller's Ts {Ts:g} s: a replay at another period is not the "
+                         f"loop the log recorded (export a controller with Ts {data.Ts:g} s, "
+                         f"or record the log at {Ts:g} s)")
     y = np.asarray(data.channels["displacement"], dtype=float)
     ref = np.asarray(data.channels["reference"], dtype=float)
     H = int(t.export.preview)

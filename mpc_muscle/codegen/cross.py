@@ -104,9 +104,9 @@ def check_target(target: Any, float_: Any) -> Core:
     if float_ == "single" and core.fpu == "double":
         single = [n for n, c in TARGETS.items() if c.fpu == "single"]
         fpu = core.flags[2].split("=")[1]
-        raise ValueError(f"float='single' is for the cores with a single-precision FPU "
-                         f"({', '.join(single)}); {target} ({fpu}) computes in double: use "
-                         f"float='double'")
+        raise ValueError(f"single precision (float='single', --float single) is for the "
+                         f"cores with a single-precision FPU ({', '.join(single)}); {target} "
+                         f"({fpu}) computes in double precision (float='double', the default)")
     return core
 
 
