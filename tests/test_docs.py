@@ -325,3 +325,15 @@ def test_the_measured_figure_pattern_finds_the_old_codegen_table():
            "The C figures include ~20 ns of `clock_gettime`; state 872 bytes; 63-114x")
     assert _hand_typed_measurements(old) == ["~180x", "1 us", "20 ns", "872 bytes", "63-114x"]
     assert _hand_typed_measurements("tables > 64 KiB; Ts = 0.1 s; 1 ms substeps") == []
+
+
+def test_hardware_page_documents_every_register_map_key():
+    """Every key a register map accepts is named on docs/hardware.md (a new user's trial found
+    the optional ones only in the shipped TOML and in the error messages)."""
+    from mpc_muscle.realtime import modbus_map
+
+    text = (DOCS / "hardware.md").read_text()
+    keys = (*modbus_map._TOP_KEYS, *modbus_map._CHANNEL_KEYS, *modbus_map.INPUT_FIELDS,
+            *modbus_map.OUTPUT_NAMES)
+    missing = [k for k in keys if f"`{k}`" not in text and f"[[{k}]]" not in text]
+    assert not missing, f"docs/hardware.md does not name the map keys {missing}"
