@@ -318,3 +318,23 @@ def test_campaign_hardware_section_modbus_counts_each_kind():
     assert fig["device"]["reconnects"] >= 3
     with pytest.raises(ValueError, match=r"timeout must be finite and in \[0.001, 0.0125\] \[s\]"):
         modbus_faults(120, timeout=0.02)
+
+
+def test_pymodbus_unanswered_request_messages_stay_off_stderr():
+    # a new user's fault runs printed pymodbus's "No response received ..." on stderr for
+    # every timeout the driver had already counted as a fault (logging's last resort)
+    import subprocess
+    import sys
+
+    code = ("from mpc_muscle.realtime.modbus_io import ModbusIO\n"
+            "io = ModbusIO('127.0.0.1', port=1)\n"
+            "import logging\n"          # pymodbus's loggers: "pymodbus.logging" (3.1+), or
+            "log = logging.getLogger('pymodbus.logging')\n"   # per module before
+            "log.error('No response received after 0 retries, continue with next request')\n"
+            "logging.basicConfig()\n"      # an application that configures logging sees them
+            "log.error('configured: seen')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "No response received" not in out.stderr
+    assert "configured: seen" in out.stderr

@@ -374,8 +374,9 @@ def format_figures(fig: dict[str, Any]) -> str:
         f"steps to safe state after a fault  max {fig['steps_to_safe_max']}, mean "
         f"{fig['steps_to_safe_mean']:.3f} (plant periods not safe: "
         f"{fig['plant_periods_unsafe_after_fault']})",
-        f"recovery after the fault clears    max {fig['recovery_steps_max']} steps "
-        f"({fig['recovery_time_max_s']:.3f} s), mean {fig['recovery_steps_mean']:.2f} steps",
+        f"recovery after the fault clears    max {fig['recovery_steps_max']} steps, "
+        f"longest {fig['recovery_time_max_s']:.3f} s (each the largest over the scenarios, "
+        f"whose periods differ), mean {fig['recovery_steps_mean']:.2f} steps",
         f"stop policy ends in safe state     {'yes' if fig['stop_policy_ok'] else 'NO'}",
         f"log disk full: record returned     {fig['log_failures_with_complete_record']} runs "
         f"(lost: {fig['log_failures_record_lost']})",

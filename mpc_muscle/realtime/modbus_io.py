@@ -31,6 +31,7 @@ holds the valves at 0 V when the host stops writing; the driver cannot provide i
 from __future__ import annotations
 
 import inspect
+import logging
 import math
 from typing import Any
 
@@ -50,6 +51,14 @@ def _client_class() -> Any:
     except ImportError as exc:  # pragma: no cover - the extra is absent
         raise ImportError("ModbusIO needs pymodbus (pip install 'mpc_muscle[hardware]' or "
                           "pip install pymodbus)") from exc
+    # pymodbus logs every unanswered request ("No response received ..."); the driver reports
+    # each as a fault itself, so without a logging configuration of the application's own
+    # they went to stderr through logging's last-resort handler, in the middle of a run. A
+    # NullHandler is the library's way to stay quiet unless the application configures
+    # logging (its handlers still receive the records: they propagate).
+    logger = logging.getLogger("pymodbus")
+    if not any(isinstance(h, logging.NullHandler) for h in logger.handlers):
+        logger.addHandler(logging.NullHandler())
     return ModbusTcpClient
 
 
