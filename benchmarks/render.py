@@ -143,6 +143,37 @@ class Figures:
         unit = f["unit"]
         return number(f["value"]) + ("x" if unit in ("x", "ratio") else f" {unit}")
 
+    def target(self, text: str, bench: str, *, median: str | None = None,
+               p99: str | None = None, fig: str | None = None, ratio: str | None = None,
+               other: str | None = None, le: float | None = None,
+               ge: float | None = None) -> str:
+        """``text`` and whether the run meets it: ``: met``, ``: **missed**``, or nothing.
+
+        The value is a case's ``median`` or ``p99``, a run's ``fig``ure, or the ``ratio`` of a
+        case's median to ``other``'s (default its contender), in the units the JSON stores them in
+        (the case's or the figure's unit); the target is ``value <= le`` or ``value >= ge``.
+        """
+        if ((le is None) == (ge is None)
+                or sum(x is not None for x in (median, p99, fig, ratio)) != 1):
+            raise ValueError(f"target {text!r}: give one of median / p99 / fig / ratio and one "
+                             f"of le / ge")
+        value: float | None
+        if median is not None or p99 is not None:
+            value, _ = self._value(bench, str(median or p99), "median" if median else "p99")
+        elif fig is not None:
+            doc = self.results.get(bench)
+            f = None if doc is None else doc.get("figures", {}).get(fig)
+            value = None if f is None or f.get("value") is None else float(f["value"])
+        else:
+            c = self._case(bench, str(ratio))
+            o = self._case(bench, other or c["contender"]) if c is not None else None
+            value = (None if c is None or o is None or not c["median"] or not o["median"]
+                     else c["median"] / o["median"])
+        if value is None or not math.isfinite(value):
+            return text
+        ok = value <= le if le is not None else value >= ge
+        return f"{text}: {'met' if ok else '**missed**'}"
+
     def src(self, bench: str) -> str:
         """Where the figures of ``bench`` came from: date, machine, load, settings."""
         doc = self.results.get(bench)
@@ -206,7 +237,7 @@ def render(results: dict[str, dict[str, Any]] | None = None,
     env = jinja2.Environment(undefined=jinja2.StrictUndefined, keep_trailing_newline=True,
                              autoescape=False)
     tpl = env.from_string(template.read_text(encoding="utf-8"))
-    names = ("med", "p99", "mp", "ratio", "extra", "fig", "src", "runs", "cases")
+    names = ("med", "p99", "mp", "ratio", "extra", "fig", "src", "runs", "cases", "target")
     text = tpl.render(**{n: getattr(figs, n) for n in names}, loaded=loaded(results),
                       reduced=_reduced, load=_load, quick=any(d["quick"] for d in
                                                                results.values()))

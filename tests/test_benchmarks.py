@@ -156,3 +156,27 @@ def test_every_figure_states_its_run_and_the_page_says_when_the_machine_was_load
     quick = copy.deepcopy(quiet)
     quick["bench_loop"]["quick"] = True
     assert "`--quick` settings" in render.render(quick)[0]
+
+
+def test_the_summary_says_which_targets_a_run_missed():
+    # a new user's trial: rows missing their own targets (loaded runs) read as if met
+    import copy
+
+    results = copy.deepcopy(_committed())
+
+    def row(text):
+        line = next(ln for ln in text.splitlines() if ln.startswith("| rig step, Ts 0.1 s"))
+        return [c.strip() for c in line.strip("|").split("|")][3]
+
+    case = next(c for c in results["bench_rig"]["cases"]
+                if c["name"] == "step Ts 0.1 proportional 0 kg compiled")
+    case["median"] = 14.9
+    assert row(render.render(results)[0]) == "<= 15 us: met"
+    case["median"] = 15.1
+    assert row(render.render(results)[0]) == "<= 15 us: **missed**"
+    figs = render.Figures(results)
+    assert figs.target("x", "bench_rig", median="no such case", le=1) == "x"   # not measured
+    with pytest.raises(ValueError, match="one of median / p99 / fig / ratio"):
+        figs.target("x", "bench_rig", le=1)
+    assert figs.target(">= 2x", "bench_sweep", fig="speedup_jobs2_vs_serial", ge=2.0) \
+        == ">= 2x: **missed**"
