@@ -203,12 +203,31 @@ def _follows(load: float, frequency: float = SINE_6_4_3.frequency) -> Any:
         run = closed_loop(ctx, "PI", load, reference=ref)
         m = run.metrics(ctx.skip)
         sel = run.t >= ctx.skip
+        gain = _g3_gain_at(frequency)
+        need = ref.amplitude / gain
         return Measured(m["mean_abs_error"] / ref.amplitude, {
             "mean abs error [mm]": round(m["mean_abs_error"], 3),
             "lowest displacement reached [mm]": round(float(np.min(run.true[sel])), 2),
             "reference range [mm]": f"{ref.offset - ref.amplitude:g} .. "
-                                    f"{ref.offset + ref.amplitude:g}"})
+                                    f"{ref.offset + ref.amplitude:g}",
+            "Eq. 5.49's |G3| at the sine's frequency [mm/V]": round(gain, 3)},
+            cause=(f"the thesis's own G3 (Eq. 5.49, identified on this muscle with the "
+                   f"proportional valves) needs an input amplitude of {need:.3g} V to move "
+                   f"{ref.amplitude:g} mm at {frequency:g} Hz (|G3| = {gain:.3g} mm/V there), "
+                   f"and the valves give +-10 V: a muscle with the thesis's identified dynamics, "
+                   f"as the twin is calibrated to (eq5.49 rows), cannot follow this sine"
+                   if need > 10.0 else ""))
     return measure
+
+
+def _g3_gain_at(frequency: float) -> float:
+    """|G3(e^{j w Ts})| of the printed Eq. 5.49 at ``frequency`` [Hz] [mm/V]."""
+    from ..configs import nominal
+
+    g3 = nominal("thesis-g3")
+    z = np.exp(2j * np.pi * frequency * g3.Ts)
+    d = g3.to_dlti()
+    return float(abs(np.polyval(d.num, z) / np.polyval(d.den, z)))
 
 
 def _sensorless(load: float, frequency: float = SINE_6_4_3.frequency) -> Any:
