@@ -112,16 +112,18 @@ class Figures:
             return NOT_MEASURED
         return f"{number(m)} / {number(p)}{UNITS.get(unit, ' ' + unit)}"
 
-    def ratio(self, bench: str, case: str, other: str | None = None) -> str:
-        """Median of ``case`` over the median of ``other`` (default its contender), same run."""
+    def ratio(self, bench: str, case: str, other: str | None = None,
+              key: str = "median") -> str:
+        """``key`` (median, p99) of ``case`` over that of ``other`` (default its contender),
+        same run."""
         c = self._case(bench, case)
         if c is None:
             return NOT_MEASURED
         other = other or c["contender"]
         o = self._case(bench, other) if other else None
-        if o is None or not c["median"] or not o["median"]:
+        if o is None or not c[key] or not o[key]:
             return NOT_MEASURED
-        return number(c["median"] / o["median"]) + "x"
+        return number(c[key] / o[key]) + "x"
 
     def extra(self, bench: str, case: str, key: str, unit: str = "") -> str:
         """Another value a case recorded (``nodes``, ``wall_s``, ``rtf_median`` ...)."""
@@ -145,12 +147,13 @@ class Figures:
 
     def target(self, text: str, bench: str, *, median: str | None = None,
                p99: str | None = None, fig: str | None = None, ratio: str | None = None,
-               other: str | None = None, le: float | None = None,
+               other: str | None = None, key: str = "median", le: float | None = None,
                ge: float | None = None) -> str:
         """``text`` and whether the run meets it: ``: met``, ``: **missed**``, or nothing.
 
         The value is a case's ``median`` or ``p99``, a run's ``fig``ure, or the ``ratio`` of a
-        case's median to ``other``'s (default its contender), in the units the JSON stores them in
+        case's median (or ``key``) to ``other``'s (default its contender), in the units the JSON
+        stores them in
         (the case's or the figure's unit); the target is ``value <= le`` or ``value >= ge``.
         """
         if ((le is None) == (ge is None)
@@ -167,8 +170,8 @@ class Figures:
         else:
             c = self._case(bench, str(ratio))
             o = self._case(bench, other or c["contender"]) if c is not None else None
-            value = (None if c is None or o is None or not c["median"] or not o["median"]
-                     else c["median"] / o["median"])
+            value = (None if c is None or o is None or not c[key] or not o[key]
+                     else c[key] / o[key])
         if value is None or not math.isfinite(value):
             return text
         ok = value <= le if le is not None else value >= ge

@@ -28,7 +28,9 @@ import _results  # noqa: E402
 import render  # noqa: E402
 
 SCRIPTS = sorted(p.stem for p in BENCH.glob("bench_*.py"))
-NEEDS_CC = {"bench_codegen_mpc", "bench_codegen_onoff", "bench_cross"}
+NEEDS_CC = {"bench_codegen_mpc", "bench_codegen_onoff", "bench_cross", "bench_c_daqp"}
+#: benchmarks that need a contender's sources fetched with pip (no network: they print SKIP)
+NEEDS_DOWNLOAD = {"bench_c_daqp"}
 #: the Cortex-M benchmark builds with the ARM toolchain and runs QEMU
 NEEDS_ARM = {"bench_cross"}
 
@@ -54,6 +56,8 @@ def test_each_benchmark_writes_its_results_in_quick_mode(name, tmp_path, request
                           timeout=600, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.strip(), "the printed table is kept"
+    if name in NEEDS_DOWNLOAD and proc.stdout.startswith("SKIP") and not out.exists():
+        pytest.skip(f"{name}: {proc.stdout.strip()[:300]}")
     doc = render.load_results(tmp_path)[name]          # validated against the schema
     assert doc["quick"] is True
     assert doc["benchmark"] == name
