@@ -9,7 +9,7 @@ Thesis sections 5.5 and 5.6.4: the regression of Eq. 5.36-5.38 (G2 structure,
 from __future__ import annotations
 
 import math
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -19,27 +19,26 @@ from ..estimation.outliers import InnovationGate
 from ..estimation.rls import RLS
 from ..qp.box_qp_kernel import compiled_box_qp
 from ..qp.certified import CertifiedSolver
-from ..qp.condensing import StepResponse, StepResponseCondenser
+from ..qp.condensing import StepResponseCondenser
+from ..qp.flat_rebuild_kernel import (
+    MODEL_REFUSED,
+    PRELUDE_REFUSED,
+    FlatLayout,
+    compiled_flat_rebuild,
+    compiled_preview_check,
+    compiled_rebuild_solve,
+)
 from ..qp.mpc_law import MPCLaw
 from ..qp.problem import QPProblem
-from .base import Controller, measurement_value, model_matrices
-from .mpc import MPC
+from .adaptive_step import FlatLawMaker, mpc_class, regressor_index
+from .base import MAX_MEASUREMENT, MAX_REFERENCE, Controller, measurement_value, model_matrices
 from .mpc_solve import ExactBoxSolve
 
 Array = NDArray[np.float64]
 
-
-#: the MPC class of each substituted certified solver (fault injection), made once
-_MPC_CLASSES: dict[type[CertifiedSolver], type[MPC]] = {CertifiedSolver: MPC}
-
-
-def _mpc_class(solver_class: type[CertifiedSolver]) -> type[MPC]:
-    """Return :class:`MPC`, or its subclass whose iterative path uses ``solver_class``."""
-    cls = _MPC_CLASSES.get(solver_class)
-    if cls is None:
-        cls = _MPC_CLASSES[solver_class] = cast("type[MPC]", type(
-            f"MPC_{solver_class.__name__}", (MPC,), {"certified_solver": solver_class}))
-    return cls
+_F64 = np.dtype(np.float64)
+#: the box QP's tolerance (WarmBoxQP.solve's)
+_BOX_TOL = 1e-10
 
 
 def _of_mpc(name: str) -> Any:
@@ -159,7 +158,7 @@ class AdaptiveMPC(Controller):
         self.nominal = model
         self._theta_model: ARX = model       # the model property, built on demand
         self._theta_hat: Array = np.asarray(model.theta, dtype=float).copy()
-        self._mpc = mpc = _mpc_class(self.certified_solver)(
+        self._mpc = mpc = mpc_class(self.certified_solver)(
             model, Hp, Hu, Q, R, u_min, u_max, constrained, solver, du_min=du_min,
             du_max=du_max, y_min=y_min, y_max=y_max, soft_weight=soft_weight,
             disturbance=disturbance, disturbance_gain=disturbance_gain,
@@ -185,7 +184,13 @@ class AdaptiveMPC(Controller):
         from scipy.linalg.lapack import dposv
 
         self._dposv = dposv
+        # x(k-1) of the regressor followed by u(k-1): phi(k-1) is a gather of it
+        self._xu = np.zeros(model.nx + 1)
+        self._phi_index = regressor_index(model)
         self._setup_compiled_rebuild(model, compiled)
+        # the step's common case in compiled calls (see _step_fast)
+        self._preview_ok: Any = compiled_preview_check() if self._rb is not None else None
+        self._fast_ok = self._preview_ok is not None and mpc.can_prepare
         self._restart_estimator()
         self.info = mpc.info
 
@@ -213,16 +218,30 @@ class AdaptiveMPC(Controller):
                 and self._R_pos):
             return
         kernels = compiled_box_qp()
-        if kernels is None:
+        flat = compiled_flat_rebuild()
+        rs = compiled_rebuild_solve()
+        if kernels is None or flat is None or rs is None:
             return
+        self._rs = rs
         self._rb = kernels[1]
-        tl = model.theta_layout
+        # the step's rebuild: the same compiled parts into one array (the law's matrices
+        # made when read), see mpc_muscle/qp/flat_rebuild_kernel.py
+        self._flat = flat
+        fl = FlatLayout(mpc.Hp, mpc.Hu, mpc.nx, mpc.n_p)
+        self._flat_layout = fl
+        self._flat_law = FlatLawMaker(mpc, fl)
+        tl, lay = model.theta_layout, mpc.layout
+        self._rs_iw = np.array([tl.b0_index, tl.na, tl.n_past_u, lay.n_p, lay.ix, lay.iu,
+                                mpc.Hu, fl.size, mpc.Hp], dtype=np.int64)
+        self._rs_fw = np.array([mpc.y_op, MAX_REFERENCE, MAX_MEASUREMENT, _BOX_TOL])
         self._rb_layout = (np.array(tl.a0_index, dtype=np.int64), tl.b0_index, tl.na,
                            tl.n_past_u)
         self._b_t = np.zeros(mpc.nx)
         self._c_t = np.array(self._C_t[0], dtype=float)
         self._Q_t = np.array(mpc.Q, dtype=float)   # writable (numba: one compiled version)
         self._R_t = np.array(mpc.R, dtype=float)
+        self._rs_head = (self._rb_layout[0], self._rs_iw, self._rs_fw, self._c_t, self._Q_t,
+                         self._R_t, self._A_t, self._b_t)
 
     @property
     def compiled(self) -> bool:
@@ -309,15 +328,37 @@ class AdaptiveMPC(Controller):
         """
         a0, b0, na, npu = self._rb_layout
         mpc = self._mpc
-        A, b, lay = self._A_t, self._b_t, mpc.layout
-        Psi, S, Theta, H, ThQE, Pv, Fv, ok = self._rb(
-            theta, a0, b0, na, npu, self._c_t, self._Q_t, self._R_t, lay.n_p, lay.ix, lay.iu,
-            mpc.Hu, A, b)
+        A, lay, fl = self._A_t, mpc.layout, self._flat_layout
+        buf, B0, ok = self._flat(theta, a0, b0, na, npu, self._c_t, self._Q_t, self._R_t,
+                                 lay.n_p, lay.ix, lay.iu, mpc.Hu, A, self._b_t, fl.size)
         if not ok:
             self.nominal.fill_matrices(self._theta_hat, A, self._B_t)  # back to the last one
             return None
-        return mpc.law.lean(StepResponse(Psi, S, Theta, H, ThQE), A[0].copy(), float(b[0]),
-                             input_space=(Pv, Fv))
+        return self._flat_law(buf, B0)
+
+    def _rebuild_solve(self, theta: Array, y: float, r: Array) -> float | None:
+        """Return the MPC's command under the law of ``theta`` by one compiled call, or None.
+
+        :meth:`_set_theta` then the MPC's step, once the warm box QP exists
+        (:meth:`StepMPC.solve_rebuilt
+        <mpc_muscle.controllers.adaptive_step.StepMPC.solve_rebuilt>`: the MPC's
+        bookkeeping, the flat rebuild and the box QP from the last active set, the law made
+        when read). A refused estimate takes the route of before from there. None, nothing
+        changed, where the call does not apply.
+        """
+        mpc = self._mpc
+        st, value = mpc.solve_rebuilt(self._rs, self._rs_head, theta, y, r, self._flat_law)
+        if st == PRELUDE_REFUSED:
+            return None
+        if st == MODEL_REFUSED:  # refused by the compiled rebuild: the rest of _set_theta
+            self.nominal.fill_matrices(self._theta_hat, self._A_t, self._B_t)
+            try:
+                self._set_theta(theta)
+            except ValueError:
+                pass  # an estimate with no input gain: keep the previous model
+            return mpc.solve_prepared(value)
+        self._theta_hat = theta  # a fresh array from RLS.update
+        return value
 
     def reset(self) -> None:
         """Forget the history and restart the estimator from its initial estimate."""
@@ -331,19 +372,79 @@ class AdaptiveMPC(Controller):
         """Restart the estimator from its initial estimate, with empty regressor histories."""
         self.rls.reset()
         # x(k-1) of the regressor (outliers replaced by predictions) and as measured
-        self._hx = ARXHistory(self.nominal)
+        nx = self.nominal.nx
+        self._hx = ARXHistory(self.nominal, out=self._xu[:nx])
         self._hx_meas = ARXHistory(self.nominal)
         self._u1 = -self.nominal.u_op         # u(k-1), deviation: at rest, 0 V
+        self._xu[nx] = self._u1
 
     def _regressor(self) -> Array:
-        """``phi(k-1)`` of Eq. 5.38 / 5.54 from ``x(k-1)`` and ``u(k-1)``."""
-        return self.nominal.regressor(self._hx.x, self._u1)
+        """``phi(k-1)`` of Eq. 5.38 / 5.54 from ``x(k-1)`` and ``u(k-1)``.
+
+        :meth:`ARX.regressor <mpc_muscle.dynamics.arx.ARX.regressor>` of ``(x(k-1), u(k-1))``,
+        as a gather of ``[x(k-1); u(k-1)]`` (held equal in tests/test_ampc_fast_path.py).
+        """
+        return self._xu.take(self._phi_index)
+
+    def _step_fast(self, y: float, r: Array) -> float:
+        """:meth:`step` of a started controller, a float measurement and a float preview.
+
+        Both checked by the caller (in range, ``r`` long enough): the same operations as the
+        general path of :meth:`step` (tests/test_ampc_fast_path.py), with the MPC's bookkeeping,
+        the rebuild and the box QP in one compiled call after the estimator (which reads the
+        regressor history, never the MPC's): :meth:`_rebuild_solve`, or after a refused sample
+        :meth:`StepMPC.prepared_step
+        <mpc_muscle.controllers.adaptive_step.StepMPC.prepared_step>`.
+        """
+        mpc, m, rls = self._mpc, self.nominal, self.rls
+        y_meas = yk = y - m.y_op
+        theta = rls.update(self._regressor(), yk)
+        outlier = False
+        u: float | None = None
+        if rls.last_update_ok:  # a rejected sample leaves the estimate as it was
+            u = self._rebuild_solve(theta, y, r)
+            if u is None:
+                try:
+                    self._set_theta(theta)
+                except ValueError:
+                    pass  # an estimate with no input gain: keep the previous model
+        else:
+            status = rls.info.status
+            if status == "rejected_outlier":
+                # the spike is replaced by the model's value (see step)
+                outlier = True
+                yk = float(self._regressor() @ self._theta_hat)
+                y = yk + m.y_op
+            elif status == "outlier_restart":
+                self._hx.x[:] = self._hx_meas.x  # a real change: back to the measurements
+        if u is None:
+            u = mpc.prepared_step(y, r)
+        if u is None:   # a replaced spike beyond the measurement range: the general route
+            mpc.set_preview(r)
+            u = mpc.step_preview(y)
+        u1 = self._u1
+        self._hx_meas.push(y_meas, u1)
+        self._hx.push(yk, u1)
+        self._u1 = u1 = u - m.u_op
+        self._xu[-1] = u1
+        self.info = info = mpc.info
+        info.extra["theta"] = self._theta_hat  # replaced, never mutated, on each update
+        if outlier:
+            info.extra["outlier"] = True
+        return u
 
     def step(self, y: float, r: ArrayLike | float) -> float:
         """Update the estimate with l(k) = ``y`` [mm], then one MPC step; returns u(k) [V].
 
         A bad reference raises ValueError before anything changes (the estimate included).
         """
+        ty = type(y)
+        if (self._fast_ok and (ty is float or ty is np.float64) and type(r) is np.ndarray
+                and r.dtype is _F64 and r.ndim == 1
+                and -MAX_MEASUREMENT <= y <= MAX_MEASUREMENT and self._hx.started):
+            fl = r.flags
+            if fl.c_contiguous and fl.writeable and self._preview_ok(r, self.Hp, MAX_REFERENCE):
+                return self._step_fast(float(y), r)
         mpc = self._mpc
         mpc.set_preview(r)   # validated (and taken) before the estimate moves
         m = self.nominal
@@ -384,7 +485,8 @@ class AdaptiveMPC(Controller):
             u = mpc.step_preview(y)
             self._hx_meas.push(yv - m.y_op if good else yk, self._u1)
             self._hx.push(yk, self._u1)
-        self._u1 = u - m.u_op
+        self._u1 = u1 = u - m.u_op
+        self._xu[-1] = u1
         self.info = info = mpc.info
         info.extra["theta"] = self._theta_hat  # replaced, never mutated, on each update
         if outlier:

@@ -78,6 +78,30 @@ class UnconstrainedSolve:
         """Nothing to forget."""
 
 
+class _SharedWarmBoxQP(WarmBoxQP):
+    """:class:`~mpc_muscle.qp.box_warm.WarmBoxQP` whose compiled solve a caller may run itself.
+
+    The adaptive MPC solves the box QP in the same compiled call as its rebuild
+    (:meth:`ExactBoxSolve.warm_arrays`, :meth:`ExactBoxSolve.record_solved`), on these arrays.
+    """
+
+    def arrays(self) -> tuple[NDArray[np.int64], Array, Array, Array] | None:
+        """Return ``(key, v, lo, hi)`` of the compiled solve; None without compiled kernels."""
+        if self._qp_kernel is None:
+            return None
+        return self._karr, self._v, self._lo, self._hi
+
+    def active_of_key(self) -> tuple[int, ...]:
+        """Return the active moves of the active set in :meth:`arrays` (``key != 0``)."""
+        k = self._karr.tolist()
+        return tuple([i for i in range(self.Hu) if k[i] != 0])
+
+    def record_solved(self, active: tuple[int, ...]) -> None:
+        """Record a solve run on :meth:`arrays` (solved; its ``active`` moves), as :meth:`solve`."""
+        self._keyed = True
+        self._active = active
+
+
 class ExactBoxSolve:
     """The exact box QP of an input-bounded MPC (see the module docs).
 
@@ -93,9 +117,10 @@ class ExactBoxSolve:
         self.explicit = explicit
         self.compiled = compiled
         self._box: BoxActiveSet | None = None
-        self._warm: WarmBoxQP | None = None
+        self._warm: _SharedWarmBoxQP | None = None
         self._use_warm = False
         self._stale = False        # the adopted law is not in the solver yet (lean, gain first)
+        self._actives: dict[int, tuple[int, ...]] = {}   # active moves of a bit mask
 
     @property
     def box(self) -> BoxActiveSet | None:
@@ -123,8 +148,8 @@ class ExactBoxSolve:
         wb = self._warm
         if wb is None:
             lay = law.layout
-            wb = self._warm = WarmBoxQP(law.Hu, lay.iu, law.u_min - law.u_op,
-                                        law.u_max - law.u_op, compiled=self.compiled)
+            wb = self._warm = _SharedWarmBoxQP(law.Hu, lay.iu, law.u_min - law.u_op,
+                                               law.u_max - law.u_op, compiled=self.compiled)
         if law.input_space is not None:
             wb.set_input_space(*law.input_space)
         else:
@@ -133,6 +158,43 @@ class ExactBoxSolve:
         self._box = None
         self._use_warm = True
         self._stale = False
+
+    def warm_arrays(self) -> tuple[NDArray[np.int64], Array, Array, Array] | None:
+        """Return ``(key, v, lo, hi)`` of the compiled warm box QP, for a caller's own solve.
+
+        The active set (updated in place by
+        :func:`~mpc_muscle.qp.box_qp_kernel.box_qp_kernel`), its solution and the bounds; None
+        before the first lean law or without the compiled kernels. The adaptive MPC rebuilds
+        and solves in one call, then hands the result to :meth:`record_solved`.
+        """
+        wb = self._warm
+        return None if wb is None else wb.arrays()
+
+    def record_solved(self, iterations: int, solve_time: float, v0: float, bits: int,
+                      u_op: float, u_min: float, u_max: float) -> tuple[float, StepInfo]:
+        """Return the result of a box QP the caller solved into :meth:`warm_arrays` (solved).
+
+        For a lean law of the compiled rebuild, :meth:`adopt`-ed when it is first read (the
+        MPC's :attr:`~mpc_muscle.controllers.mpc.MPC.law`): the active set is recorded as
+        :meth:`solve` records it, and the command [V] (clipped to ``u_min .. u_max``, with
+        the operating point ``u_op``) and info are what :meth:`solve` returns for it
+        (``v0`` the first input of the solution, ``bits`` the bit mask of its active set or
+        -1, ``solve_time`` the caller's).
+        """
+        wb = self._warm
+        assert wb is not None
+        active = self._actives.get(bits) if bits >= 0 else None
+        if active is None:
+            active = wb.active_of_key()
+            if bits >= 0:
+                if len(self._actives) >= 4096:
+                    self._actives.clear()
+                self._actives[bits] = active
+        wb.record_solved(active)
+        fast = not active
+        info = StepInfo(status="fast_path" if fast else "solved", iterations=iterations,
+                        solve_time=solve_time, fast_path=fast, active=active)
+        return min(max(v0 + u_op, u_min), u_max), info
 
     def solve(self, law: MPCLaw, p: Array, u_prev: float) -> tuple[float, StepInfo]:
         """Solve by the fast path or the exact box QP; the command clipped."""
