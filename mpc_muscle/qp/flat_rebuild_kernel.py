@@ -28,8 +28,9 @@ from .box_qp_kernel import compiled_box_qp, fill_arx
 from .condensing import StepResponse
 from .step_response_kernel import compiled_box_data, compiled_condense
 
-__all__ = ["FlatLayout", "FlatStepResponse", "compiled_flat_rebuild", "compiled_preview_check",
-           "compiled_rebuild_solve", "preview_check_kernel"]
+__all__ = ["MODEL_REFUSED", "PRELUDE_REFUSED", "FlatLayout", "FlatStepResponse",
+           "compiled_flat_rebuild", "compiled_preview_check", "compiled_rebuild_solve",
+           "flat_rebuild_kernel", "preview_check_kernel", "rebuild_solve_kernel"]
 
 Array = NDArray[np.float64]
 
@@ -103,65 +104,75 @@ class FlatStepResponse(StepResponse):
         return self._get("ThQE")
 
 
-def _flat_compiled(fill: Any, cond: Any, box: Any) -> Callable[..., Any]:
-    """Return the flat rebuild over the compiled parts (numba calls compiled functions only)."""
-    def flat_rebuild(theta: Array, a0_idx: NDArray[np.int64], b0_idx: int, na: int, npu: int,
-                     c: Array, Q: Array, R: Array, n_p: int, ix: int, iu: int, Hu: int,
-                     A: Array, b: Array, size: int) -> tuple[Array, float, bool]:
-        fill(theta, a0_idx, b0_idx, na, npu, A, b)
-        Psi, S, Theta, H, ThQE = cond(A, b, c, Q, R, n_p, ix, iu, Hu)
-        Pv, Fv = box(H, ThQE, iu)
-        ok = bool(np.isfinite(Pv.sum() + Fv.sum()))
-        out = np.empty(size)
-        k = 0
-        for arr in (Pv, Fv):
-            for v in arr.ravel():
-                out[k] = v
-                k += 1
-        for v in A[0]:
-            out[k] = v
-            k += 1
-        for v in Psi.ravel():
-            out[k] = v
-            k += 1
-        for v in S:
-            out[k] = v
-            k += 1
-        for v in Theta.ravel():
-            out[k] = v
-            k += 1
-        for arr in (H, ThQE):
-            for v in arr.ravel():
-                out[k] = v
-                k += 1
-        return out, b[0], ok
-    return flat_rebuild
+# The compiled parts the kernels below call, set (to numba dispatchers) before they are
+# compiled: module globals rather than closure cells, so that numba caches the kernels on disk
+# (a closure over dispatchers is compiled again in every process, ~2 s each).
+_fill_nb: Any = None
+_cond_nb: Any = None
+_box_nb: Any = None
+_qp_nb: Any = None
+_pre_nb: Any = None
+_flat_nb: Any = None
 
 
-_flat: Any = None   # the compiled flat rebuild, built over the shared compiled parts
+def flat_rebuild_kernel(theta: Array, a0_idx: NDArray[np.int64], b0_idx: int, na: int,
+                        npu: int, c: Array, Q: Array, R: Array, n_p: int, ix: int, iu: int,
+                        Hu: int, A: Array, b: Array, size: int) -> tuple[Array, float, bool]:
+    """Return ``(buf, b0, finite)``: the rebuild of ``theta`` into one array (see the module docs).
+
+    :func:`~mpc_muscle.qp.box_qp_kernel.rebuild_kernel`'s parts in its order (compiled only:
+    :func:`compiled_flat_rebuild`), their results copied into ``buf`` in the order of
+    :class:`FlatLayout`; ``A``, ``b`` of ``theta`` written into the arguments, ``b0 = b[0]``.
+    """
+    _fill_nb(theta, a0_idx, b0_idx, na, npu, A, b)
+    Psi, S, Theta, H, ThQE = _cond_nb(A, b, c, Q, R, n_p, ix, iu, Hu)
+    Pv, Fv = _box_nb(H, ThQE, iu)
+    ok = bool(np.isfinite(Pv.sum() + Fv.sum()))
+    out = np.empty(size)
+    k = 0
+    for arr in (Pv, Fv):
+        for v in arr.ravel():
+            out[k] = v
+            k += 1
+    for v in A[0]:
+        out[k] = v
+        k += 1
+    for v in Psi.ravel():
+        out[k] = v
+        k += 1
+    for v in S:
+        out[k] = v
+        k += 1
+    for v in Theta.ravel():
+        out[k] = v
+        k += 1
+    for arr in (H, ThQE):
+        for v in arr.ravel():
+            out[k] = v
+            k += 1
+    return out, b[0], ok
 
 
 def compiled_flat_rebuild() -> Callable[..., tuple[Array, float, bool]] | None:
-    """Return the compiled flat rebuild (now), or None without numba.
+    """Return :func:`flat_rebuild_kernel` compiled (now), or None without numba.
 
     ``(theta, a0_idx, b0_idx, na, npu, c, Q, R, n_p, ix, iu, Hu, A, b, size) ->
     (buf, b0, finite)``: the arguments of :func:`~mpc_muscle.qp.box_qp_kernel.rebuild_kernel`
-    plus the array's length (:attr:`FlatLayout.size`); ``A`` and ``b`` of ``theta`` are written
-    into the arguments, ``b0 = b[0]``, ``finite`` as the rebuild's.
+    plus the array's length (:attr:`FlatLayout.size`); ``finite`` as the rebuild's.
     """
-    global _flat
-    if _flat is None:
+    global _fill_nb, _cond_nb, _box_nb, _flat_nb
+    if _flat_nb is None:
         fill = numba_jit(fill_arx, (np.ones(2), np.array([0, 1]), -1, 1, 1, np.zeros((2, 2)),
                                     np.zeros(2)))
         cond, box = compiled_condense(), compiled_box_data()
         if fill is None or cond is None or box is None:
             return None
-        fr = numba_jit(_flat_compiled(fill, cond, box))
+        _fill_nb, _cond_nb, _box_nb = fill, cond, box
         lay = FlatLayout(3, 1, 2, 7)
-        fr(np.ones(2), np.array([0, 1]), -1, 1, 1, np.array([1.0, 0.0]), np.ones(3),
-           np.ones(1), 7, 3, 5, 1, np.zeros((2, 2)), np.zeros(2), lay.size)
-        _flat = fr
-    fn: Callable[..., tuple[Array, float, bool]] = _flat
+        _flat_nb = numba_jit(flat_rebuild_kernel, (
+            np.ones(2), np.array([0, 1]), -1, 1, 1, np.array([1.0, 0.0]), np.ones(3),
+            np.ones(1), 7, 3, 5, 1, np.zeros((2, 2)), np.zeros(2), lay.size))
+    fn: Callable[..., tuple[Array, float, bool]] = _flat_nb
     return fn
 
 
@@ -189,39 +200,41 @@ def compiled_preview_check() -> Callable[..., bool] | None:
     return fn
 
 
-def _rebuild_solve_compiled(pre: Any, flat: Any, qp: Any) -> Callable[..., Any]:
-    """Return the MPC's prelude, flat rebuild and warm box QP in one (numba: compiled parts)."""
-    def rebuild_solve(theta: Array, a0_idx: NDArray[np.int64], iw: NDArray[np.int64],
-                      fw: Array, c: Array, Q: Array, R: Array, A: Array, b: Array, p: Array,
-                      r: Array, lo: Array, hi: Array, key: NDArray[np.int64], v: Array,
-                      y: float, u_prev: float) -> tuple[Array, float, int, int, float, int]:
-        if pre(p, r, y, u_prev, fw[0], iw[8], iw[1], iw[2], fw[1], fw[2]) != 0:
-            return np.empty(0), 0.0, PRELUDE_REFUSED, 0, 0.0, 0
-        buf, b0, ok = flat(theta, a0_idx, iw[0], iw[1], iw[2], c, Q, R, iw[3], iw[4], iw[5],
+def rebuild_solve_kernel(theta: Array, a0_idx: NDArray[np.int64], iw: NDArray[np.int64],
+                         fw: Array, c: Array, Q: Array, R: Array, A: Array, b: Array,
+                         p: Array, r: Array, lo: Array, hi: Array, key: NDArray[np.int64],
+                         v: Array, y: float,
+                         u_prev: float) -> tuple[Array, float, int, int, float, int]:
+    """Run the MPC's prelude, the flat rebuild and the warm box QP in one (compiled only).
+
+    See :func:`compiled_rebuild_solve`.
+    """
+    if _pre_nb(p, r, y, u_prev, fw[0], iw[8], iw[1], iw[2], fw[1], fw[2]) != 0:
+        return np.empty(0), 0.0, PRELUDE_REFUSED, 0, 0.0, 0
+    buf, b0, ok = _flat_nb(theta, a0_idx, iw[0], iw[1], iw[2], c, Q, R, iw[3], iw[4], iw[5],
                            iw[6], A, b, iw[7])
-        if not ok:
-            return buf, b0, MODEL_REFUSED, 0, 0.0, 0
-        Hu = iw[6]
-        n_p = iw[3]
-        Pv = buf[0: Hu * Hu].reshape((Hu, Hu))
-        Fv = buf[Hu * Hu: Hu * Hu + Hu * n_p].reshape((Hu, n_p))
-        st, it = qp(Pv, Fv, p, lo, hi, key, v, fw[3])
-        bits = 0
-        if Hu <= 62:
-            for i in range(Hu):
-                if key[i] != 0:
-                    bits |= 1 << i
-        else:
-            bits = -1
-        return buf, b0, st, it, v[0], bits
-    return rebuild_solve
+    if not ok:
+        return buf, b0, MODEL_REFUSED, 0, 0.0, 0
+    Hu = iw[6]
+    n_p = iw[3]
+    Pv = buf[0: Hu * Hu].reshape((Hu, Hu))
+    Fv = buf[Hu * Hu: Hu * Hu + Hu * n_p].reshape((Hu, n_p))
+    st, it = _qp_nb(Pv, Fv, p, lo, hi, key, v, fw[3])
+    bits = 0
+    if Hu <= 62:
+        for i in range(Hu):
+            if key[i] != 0:
+                bits |= 1 << i
+    else:
+        bits = -1
+    return buf, b0, st, it, v[0], bits
 
 
 #: statuses of the rebuild-and-solve besides box_qp_kernel's: the prelude refused the data
 #: (nothing written), the rebuilt data are not finite (``p`` written, nothing solved)
 PRELUDE_REFUSED, MODEL_REFUSED = -2, -1
 
-_rs: Any = None
+
 
 
 def compiled_rebuild_solve() -> Callable[..., tuple[Array, float, int, int, float, int]] | None:
@@ -239,20 +252,19 @@ def compiled_rebuild_solve() -> Callable[..., tuple[Array, float, int, int, floa
        from the active set ``key`` (status and iterations as that kernel's; ``v0 = v[0]``,
        ``bits`` the bit mask of the active set, -1 beyond 62 moves).
     """
-    global _rs
-    if _rs is None:
-        from .qp_data_kernel import compiled_step_prelude
+    global _pre_nb, _qp_nb
+    from .qp_data_kernel import compiled_step_prelude
 
-        pre, flat, kernels = compiled_step_prelude(), compiled_flat_rebuild(), compiled_box_qp()
-        if pre is None or flat is None or kernels is None:
-            return None
-        fn = numba_jit(_rebuild_solve_compiled(pre, flat, kernels[0]))
-        lay = FlatLayout(3, 1, 2, 7)
-        iw = np.array([-1, 1, 1, 7, 3, 5, 1, lay.size, 3], dtype=np.int64)
-        fn(np.ones(2), np.array([0, 1]), iw, np.array([0.0, 1e6, 1e6, 1e-10]),
-           np.array([1.0, 0.0]), np.ones(3), np.ones(1), np.zeros((2, 2)), np.zeros(2),
-           np.ones(7), np.ones(3), -np.ones(1), np.ones(1), np.zeros(1, dtype=np.int64),
-           np.zeros(1), 1.0, 0.0)
-        _rs = fn
-    out: Callable[..., tuple[Array, float, int, int, float, int]] = _rs
+    pre, flat, kernels = compiled_step_prelude(), compiled_flat_rebuild(), compiled_box_qp()
+    if pre is None or flat is None or kernels is None:
+        return None
+    _pre_nb, _qp_nb = pre, kernels[0]
+    lay = FlatLayout(3, 1, 2, 7)
+    iw = np.array([-1, 1, 1, 7, 3, 5, 1, lay.size, 3], dtype=np.int64)
+    out: Callable[..., tuple[Array, float, int, int, float, int]] = numba_jit(
+        rebuild_solve_kernel, (
+            np.ones(2), np.array([0, 1]), iw, np.array([0.0, 1e6, 1e6, 1e-10]),
+            np.array([1.0, 0.0]), np.ones(3), np.ones(1), np.zeros((2, 2)), np.zeros(2),
+            np.ones(7), np.ones(3), -np.ones(1), np.ones(1), np.zeros(1, dtype=np.int64),
+            np.zeros(1), 1.0, 0.0))
     return out
