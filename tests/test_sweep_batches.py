@@ -237,3 +237,21 @@ def test_dask_runs_batches_and_gives_the_serial_rows(mixed, serial):
         tasks = [t for t in ts.data if "run_batch" in str(t.get("key", ""))]
     assert _deterministic(rows) == _deterministic(serial)
     assert 1 <= len(tasks) < len(mixed)          # one task per configuration before
+
+
+# -- two names for one parameter ---------------------------------------------------------------
+@pytest.mark.parametrize("axes", [{"load": [0.0, 3.5], "load_kg": [0.0]},
+                                  {"Hp": [4, 5], "controller.Hp": [6]},
+                                  {"load_kg": [3.5], "plant.load_kg": [0.0]}])
+def test_a_grid_refuses_two_names_of_one_parameter(axes):
+    # a new user's sweep: load=0,3.5 load_kg=0 ran 4 configurations, all at 0 kg, the later
+    # name silently winning
+    with pytest.raises(ValueError, match="name the same parameter"):
+        grid(BASE, **axes)
+
+
+def test_the_cli_grid_refuses_two_names_of_one_parameter():
+    from mpc_muscle.sweep.grid import parse_grid
+
+    with pytest.raises(ValueError, match="name the same parameter"):
+        parse_grid(["controller=PI,MPC", "load=0,3.5", "load_kg=0"])

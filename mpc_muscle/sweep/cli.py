@@ -28,9 +28,12 @@ DEFAULT_GRID = ("Hp=4,5,6", "R=0.01,0.1,1", "load=0,3.5")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``sweep`` options to ``parser`` (the CLI's sub-parser)."""
     parser.add_argument("--grid", nargs="+", metavar="NAME=V1,V2", default=None,
-                        help="sweep axes, e.g. Hp=4,5 controller=PI,MPC (without --grid: "
-                        "Hp=4,5,6 R=0.01,0.1,1 load=0,3.5; with it, only the axes given "
-                        "vary); "
+                        help="sweep axes, e.g. Hp=4,5 load=0,3.5: every combination of the values "
+                        "runs (a Cartesian product), each axis applied to every configuration "
+                        "(so an axis such as Hp needs a controller that has it: sweep "
+                        "controllers with different settings separately); the controller is "
+                        "MPC unless an axis says otherwise; without --grid: Hp=4,5,6 "
+                        "R=0.01,0.1,1 load=0,3.5; with it, only the axes given vary; "
                         "names: " + ", ".join(sorted(ALIASES)) + ", or dotted paths "
                         "such as controller.du_max; a one-value axis sets a parameter "
                         "(controller=ampc); controller takes the configuration names of "

@@ -61,6 +61,7 @@ class Grid(Sequence[dict[str, Any]]):
         self.base = default_config() if base is None else copy.deepcopy(dict(base))
         self._names = list(axes)
         self._paths = [axis_path(name) for name in self._names]
+        _same_parameter(dict(zip(self._names, self._paths, strict=True)))
         # kinds are applied first at every point so that they start their section afresh
         self._order = sorted(range(len(self._names)), key=lambda i: self._paths[i][1] != "kind")
         self.axes: dict[str, list[Any]] = {}
@@ -176,6 +177,20 @@ def _value(s: str) -> Any:
     return parse_literal(s)
 
 
+def _same_parameter(paths: Mapping[str, tuple[str | None, str]]) -> None:
+    """Refuse two axis names of one parameter (``load`` and ``load_kg``, ``Hp`` and ...).
+
+    The later one would silently win at every point (``controller.Hp`` beside ``Hp``).
+    """
+    seen: dict[tuple[str | None, str], str] = {}
+    for name, path in paths.items():
+        if path in seen:
+            where = ".".join(x for x in path if x)
+            raise ValueError(f"sweep axes {seen[path]!r} and {name!r} name the same parameter "
+                             f"({where}): give one of them")
+        seen[path] = name
+
+
 def parse_grid(specs: Sequence[str]) -> dict[str, list[Any]]:
     """``["Hp=4,5,6", "R=0.01,0.1"]`` -> ``{"Hp": [4, 5, 6], "R": [0.01, 0.1]}``.
 
@@ -193,4 +208,5 @@ def parse_grid(specs: Sequence[str]) -> dict[str, list[Any]]:
         if name in axes:
             raise ValueError(f"--grid axis {name!r} given twice")
         axes[name] = [_value(v) for v in _split_top(vals)]
+    _same_parameter({n: axis_path(n) for n in axes})
     return axes
