@@ -397,6 +397,24 @@ def test_cli_run_qemu_refuses_a_log_of_another_period(tmp_path, capsys):
                  "--run-qemu", str(log)]) == 2
     err = capsys.readouterr().err
     assert "sample period is 0.1 s, the controller's Ts 0.01 s" in err
+    assert not (tmp_path / "c").exists()        # refused before anything was written
+    assert main(["export", "PI", "--out", str(tmp_path / "d"), "--target", "cortex-m7",
+                 "--run-qemu", str(tmp_path / "none.csv")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
+
+
+@needs_arm
+def test_cli_run_qemu_takes_a_timeless_log_at_the_controllers_period(tmp_path, capsys):
+    from mpc_muscle.cli import main
+
+    log = tmp_path / "notime.csv"
+    log.write_text("l [mm],r [mm]\n" + "".join(f"{40.0 + k},50.0\n" for k in range(50)))
+    assert main(["export", "PI", "--out", str(tmp_path / "c"), "--target", "cortex-m7",
+                 "--run-qemu", str(log)]) == 0
+    out = capsys.readouterr().out
+    assert "samples are taken at the controller's period, 0.01 s" in out
+    assert "max |C - Python|" in out
 
 
 @needs_arm

@@ -52,6 +52,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         check_target(target, getattr(args, "precision", "double"))
     conf = resolve(args.config)
     controller = conf.build()
+    data = None if log is None else _read_replay_log(log, float(controller.Ts))
     exp = codegen.export(controller, args.out, args.prefix)
     print(f"{conf.name} ({conf.label}) -> {exp.summary()}")
     print(f"memory: constant tables {exp.table_bytes} bytes")
@@ -61,29 +62,43 @@ def cmd_export(args: argparse.Namespace) -> int:
               f"tables + state {exp.table_bytes + compiled.state_bytes} bytes")
     if target is not None:
         t = exp.cross_compile(target, getattr(args, "precision", "double"))
-        if log is not None:
-            _replay(t, conf.build(), log)
+        if data is not None:
+            _replay(t, conf.build(), data, str(log))
         print(f"target: {t.summary()}")
     return 0
 
 
-def _replay(t: Any, controller: Any, log: str) -> None:
-    """Run the log's measurements and references on ``t`` and in Python; print the figures."""
-    import numpy as np
+def _read_replay_log(log: Any, Ts: float) -> Any:
+    """Read and check ``--run-qemu``'s log before anything is written.
 
-    from ..ident.logs import read_log
-    from ..valve_mode import ValveMode
+    A refused log leaves no files: its columns, and a sample period equal to the controller's
+    ``Ts`` [s] (a log without a time column or ``# Ts`` header is taken at ``Ts``, said so).
+    """
+    from ..ident.logs import read_table
 
-    data = read_log(log)
+    table = read_table(log)
+    timed = "t" in table.resolve(None) or table.Ts is not None
+    data = table.to_log(None, None if timed else Ts)
+    if not timed:
+        print(f"--run-qemu {log}: no time column (t [s]) and no '# Ts = ...' header: its "
+              f"samples are taken at the controller's period, {Ts:g} s")
     if "reference" not in data.channels or "displacement" not in data.channels:
         raise ValueError(f"--run-qemu {log}: the log needs the columns l [mm] (measured) and "
                          f"r [mm] (reference); it has {', '.join(data.channels) or 'none'}")
-    Ts = float(controller.Ts)
     if abs(data.Ts - Ts) > 1e-6 * Ts:
         raise ValueError(f"--run-qemu {log}: the log's sample period is {data.Ts:g} s, the "
                          f"controller's Ts {Ts:g} s: a replay at another period is not the "
                          f"loop the log recorded (export a controller with Ts {data.Ts:g} s, "
                          f"or record the log at {Ts:g} s)")
+    return data
+
+
+def _replay(t: Any, controller: Any, data: Any, log: str) -> None:
+    """Run the log's measurements and references on ``t`` and in Python; print the figures."""
+    import numpy as np
+
+    from ..valve_mode import ValveMode
+
     y = np.asarray(data.channels["displacement"], dtype=float)
     ref = np.asarray(data.channels["reference"], dtype=float)
     H = int(t.export.preview)
