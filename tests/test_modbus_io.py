@@ -8,6 +8,7 @@ loaded cores.
 
 from __future__ import annotations
 
+import copy
 import threading
 import time
 from dataclasses import replace
@@ -87,11 +88,11 @@ def _doc(**over):
         d = doc
         *keys, last = path.split("__")
         for k in keys:
-            d = d[k]
+            d = d.setdefault(k, {})
         if value is None:
             del d[last]
         else:
-            d[last] = value
+            d[last] = copy.deepcopy(value)
     return doc
 
 
@@ -111,6 +112,33 @@ def _doc(**over):
     ({"unit_id": 300}, r"unit_id must be an integer in \[0, 255\]"),
 ])
 def test_bad_register_maps_name_the_problem(over, match):
+    with pytest.raises(ValueError, match=match):
+        RegisterMap(_doc(**over), "lab.toml")
+
+
+_HALVES = {"channels__command": None,
+           "channels__valve_in": {"address": 10, "type": "uint16", "direction": "output",
+                                  "scale": 0.001, "raw_min": 0, "raw_max": 10000},
+           "channels__valve_out": {"address": 11, "type": "uint16", "direction": "output",
+                                   "scale": 0.001, "raw_min": 0, "raw_max": 10000}}
+
+
+@pytest.mark.parametrize(("over", "match"), [
+    # a new user's trial: these were refused with a misleading message, or accepted
+    ({"channels__displacement__direction": None}, r"needs a direction \('input' or 'output'\)"),
+    ({"channels__command__direction": "input"}, "'command' is an output channel"),
+    ({"channels__pressure": {"address": 4, "type": "float32", "direction": "output"}},
+     "'pressure' is an input channel"),
+    ({"channels__command__type": "uint16", "channels__command__raw_min": -5.0,
+      "channels__command__offset": 0.0},
+     r"raw_min \(-5\) does not fit a uint16 register"),
+    ({"channels__command__type": "int16", "channels__command__raw_max": 40000.0,
+      "channels__command__offset": -5.0},
+     r"raw_max \(40000\) does not fit a int16 register"),
+    ({**_HALVES, "channels__valve_in__scale": -0.001},
+     "'valve_in' cannot open its valve: its range is"),
+])
+def test_register_map_mistakes_a_user_made_are_named(over, match):
     with pytest.raises(ValueError, match=match):
         RegisterMap(_doc(**over), "lab.toml")
 

@@ -177,6 +177,10 @@ class RegisterMap:
             if not lo <= 0.0 <= hi:
                 raise ValueError(f"{where}: output channel {ch.name!r} cannot command 0 V (the "
                                  f"safe state): its range is [{lo:g}, {hi:g}] [{ch.unit}]")
+            if ch.name != "command" and not hi > 0.0:
+                raise ValueError(f"{where}: output channel {ch.name!r} cannot open its valve: "
+                                 f"its range is [{lo:g}, {hi:g}] [{ch.unit}] (it takes the "
+                                 f"command's magnitude, >= 0: check the sign of its scale)")
         self.init = [_init(where, i, e) for i, e in enumerate(doc.get("init", []))]
         _no_overlap(where, [*self.inputs.values(), *self.outputs.values()])
         self.input_blocks = _blocks(sorted(self.inputs.values(), key=lambda c: c.address))
@@ -232,7 +236,15 @@ def _channel(where: str, name: str, spec: Any) -> Channel:
     for key in spec:
         if key not in _CHANNEL_KEYS:
             raise ValueError(f"{here}: unknown key {key!r}{_hint(key, _CHANNEL_KEYS)}")
+    if "direction" not in spec:
+        raise ValueError(f"{here}: needs a direction ('input' or 'output')")
     direction = one_of(f"{here}: direction", spec.get("direction"), ("input", "output"))
+    if direction == "input" and name in OUTPUT_NAMES:
+        raise ValueError(f"{here}: {name!r} is an output channel (the valve command is "
+                         f"written): direction = \"output\"")
+    if direction == "output" and name in INPUT_FIELDS:
+        raise ValueError(f"{here}: {name!r} is an input channel (a measurement is read): "
+                         f"direction = \"input\"")
     allowed = INPUT_FIELDS if direction == "input" else OUTPUT_NAMES
     one_of(f"{here}: an {direction} channel", name, tuple(allowed))
     kind = one_of(f"{here}: type", spec.get("type"), tuple(_TYPES))
@@ -247,6 +259,16 @@ def _channel(where: str, name: str, spec: Any) -> Channel:
     raw_max = _number(here, "raw_max", spec["raw_max"]) if "raw_max" in spec else math.inf
     if not raw_min < raw_max:
         raise ValueError(f"{here}: raw_min ({raw_min:g}) must be below raw_max ({raw_max:g})")
+    for key, raw in (("raw_min", raw_min), ("raw_max", raw_max)):
+        if math.isfinite(raw) and _TYPES[kind][1] != "f":
+            try:
+                encode_raw(kind, raw)
+            except ValueError:
+                bits = 16 * _TYPES[kind][0]
+                lo, hi = ((0, 2 ** bits - 1) if _TYPES[kind][1].isupper()
+                          else (-2 ** (bits - 1), 2 ** (bits - 1) - 1))
+                raise ValueError(f"{here}: {key} ({raw:g}) does not fit a {kind} register "
+                                 f"([{lo}, {hi}])") from None
     unit = spec.get("unit", "V" if direction == "output" else "-")
     if not isinstance(unit, str):
         raise ValueError(f"{here}: unit must be a string, got {unit!r}")
