@@ -125,3 +125,17 @@ def test_sweep_cli_runs_a_small_grid_and_rejects_bad_grids(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert "error" in err
+
+
+@pytest.mark.filterwarnings("default::mpc_muscle.exceptions.ReachWarning")
+def test_compare_says_which_of_its_warnings_are_expected(tmp_path, capsys):
+    # a new user's trial: the terminal's only warning (a ReachWarning under 3.5 kg) read as a
+    # problem; only report.html said it was expected
+    from mpc_muscle.cli import main
+
+    assert main(["compare", "--duration", "6", "--no-figures", "--out", str(tmp_path)]) == 0
+    cap = capsys.readouterr()
+    assert "ReachWarning" in cap.err
+    line = next(ln for ln in cap.out.splitlines() if ln.startswith("warnings above:"))
+    assert "1 expected" in line
+    assert "under 3.5 kg" in line

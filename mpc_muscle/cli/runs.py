@@ -85,6 +85,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print(f"rank rows only within one load and one Ts: the controllers run at Ts "
               f"{' and '.join(f'{t:g}' for t in rates)} s, and a faster loop sees the valves' "
               "lag less (report.html groups and ranks them so)")
+    if res.warning_records:
+        from ..report_notes import warning_expectation
+
+        verdicts = [warning_expectation(*r) for r in res.warning_records]
+        n_ok = sum(ok for ok, _ in verdicts)
+        why = next((w for ok, w in verdicts if ok), "")
+        print(f"warnings above: {len(verdicts)}, {n_ok} expected"
+              + (f" ({why.split(':')[0]})" if n_ok else "")
+              + ("; the others are not: read them" if n_ok < len(verdicts) else ""))
     if not args.no_output:
         print(f"wrote {len(res.files)} files to {args.out} (compare.csv, compare.json, runs/, "
               f"figures) in {res.wall_time:.1f} s")

@@ -31,7 +31,8 @@ def add_thesis(sub: Any, make: Any) -> None:
              "the virtual rig with the thesis's protocol; thesis value, project value, ratio "
              "and verdict (reproduced, direction, not reproduced, conflicting)")
     p.add_argument("--quick", action="store_true",
-                   help="the quick protocol (20 s runs, fewer cycles; about a minute)")
+                   help="the quick protocol (20 s runs, fewer cycles; the full one runs 30 s "
+                        "runs and the probes of the rows not reproduced)")
     p.add_argument("--json", action="store_true",
                    help='print {"rows": [...], "counts": {...}, ...} as JSON')
     p.add_argument("--rows", metavar="ID,ID", help="only these rows (comma-separated ids)")

@@ -369,7 +369,8 @@ def hysteresis_fit(ctx: Context, load: float, held: str | None = None) -> Any:
             warnings.simplefilter("ignore")
             return fit_hysteresis_arx(d["p"], d["l"], arx, y0=float(d["l"][0]),
                                       n_grid_starts=1 if ctx.quick else 3)
-    return ctx.memo(("bw-fit", float(load), held), make)
+    key = ("bw-fit", float(load)) if held is None else ("bw-fit", float(load), held)
+    return ctx.memo(key, make)
 
 
 def level_ends(x: Array, cycles: int, hold: float = STAIR_HOLD, Ts: float = 0.1) -> Array:

@@ -218,10 +218,13 @@ def _weight(ctx: Context, load: float) -> Measured:
         return Measured(math.nan, {"IPOPT": f.status, "iterations": f.iterations},
                         cause=f"the Bouc-Wen fit did not converge (IPOPT: {f.status} after "
                               f"{f.iterations} iterations), so it gives no hysteretic weight")
+    flat = abs(f.params["beta"]) + abs(f.params["gamma"]) < 1e-6
+    none = ("the fit ended with beta = gamma = 0: a Bouc-Wen without hysteresis (w just "
+            "follows l), so its 'hysteretic weight' only rescales G1's pole; " if flat else "")
     return Measured(1.0 - f.params["alpha"],
                     {**{k: round(v, 5) for k, v in f.params.items()},
                      "fit [%]": round(f.fit_percent, 2), "class": f.bibo_class},
-                    cause=_WEIGHT_CAUSE)
+                    cause=none + _WEIGHT_CAUSE)
 
 
 #: why a fitted hysteretic weight cannot describe the rig's loop (row eq4.26-loop-orientation)
@@ -360,16 +363,25 @@ register(
         "quasi-static loop area on the staircase, the cyclic trapezoid sum of p dl over the "
         "ends of the holds, last cycle (> 0: descending above ascending, a passive loop)",
         "MPa mm", _TABLE_4_2_AREA, _loop_area,
-        STAIR_TEXT + ", no load, 5 cycles (quick: 3), the last one. The thesis contradicts "
-        "itself: its hybrid (Eq. 4.19) with Table 4.2's class I Bouc-Wen returns work on "
-        "every cycle, while section 4.5 chooses class I 'to ensure necessary and sufficient "
-        "condition for thermodynamic admissibility'. Held at rest after each hold, Eq. 4.19 "
-        "gives (1 - a1 alpha) l = b p + a1 (1 - alpha) w, so the loop area of p dl is "
-        "-a1 (1 - alpha) / b times that of w dl, which class I makes positive: every hybrid "
-        "with 0 <= alpha < 1 runs its loop ascending above descending (the muscle would give "
-        "back more work than the water did: p dV = p V'(l) dl, V' > 0 on the braid's branch, "
-        "Eq. 4.4). The rig's friction loop is passive (> 0); the Table 4.3 model's area in "
-        "detail", LOOPS, kind="conflicting",
+        STAIR_TEXT + ", no load, 5 cycles (quick: 3), the last one; the thesis value is "
+        "the thesis's own model (catalogue thesis-g1-bw: printed G1 + Table 4.2) simulated on "
+        "this staircase, not a printed number. The thesis contradicts itself: its hybrid "
+        "returns work on every cycle, while section 4.5 chooses class I 'to ensure necessary "
+        "and sufficient condition for thermodynamic admissibility'. Eq. 4.19 reads l(k) = "
+        "a1 {alpha l(k-1) + (1 - alpha) w(k-1)} + b p(k-1) with a1 = 0.9356 > 0, b = 67.22 > 0, "
+        "and w the Bouc-Wen state driven by the displacement increments l(k) - l(k-1) (Eq. "
+        "4.24). At rest (l and w constant) it gives (1 - a1 alpha) l = b p + a1 (1 - alpha) w, "
+        "so the loop area of p dl over the ends of the holds is -a1 (1 - alpha) / b times that "
+        "of w dl, which class I makes positive: every hybrid with 0 <= alpha < 1 runs its "
+        "loop ascending above descending, and the muscle would give back more work than the "
+        "water did (p dV = p V'(l) dl, V' > 0 on the braid's branch, Eq. 4.4). The relation "
+        "is exact at rest; after the 5 s holds the model has not quite settled, so it holds "
+        "there only approximately (exactly with 20 s holds), with the same sign. Check: "
+        "m = mm.catalog.load('thesis-g1-bw'); l = m.simulate(p, y0=0) with p the staircase "
+        "(mm.thesis.protocols.staircase_input(5)); ends = "
+        "mm.thesis.protocols.level_ends(l, 5)[-1]; mm.thesis.protocols.loop_area(ends). The "
+        "rig's friction loop is passive (> 0); the Table 4.3 model's area in detail",
+        LOOPS, kind="conflicting",
         citations=(("Table 4.2 / Eq. 4.26 on the staircase: the thesis's hybrid",
                     _TABLE_4_2_AREA),
                    ("4.5 / Table 4.1: class I for thermodynamic admissibility (a passive loop: "
