@@ -425,9 +425,13 @@ class AdaptiveMPC(Controller):
         u1 = self._u1
         self._hx_meas.push(y_meas, u1)
         self._hx.push(yk, u1)
-        self._u1 = u1 = u - m.u_op
+        return self._finish(u, outlier)
+
+    def _finish(self, u: float, outlier: bool) -> float:
+        """Keep u(k) for the next regressor and publish the step's info; return ``u`` [V]."""
+        self._u1 = u1 = u - self.nominal.u_op
         self._xu[-1] = u1
-        self.info = info = mpc.info
+        self.info = info = self._mpc.info
         info.extra["theta"] = self._theta_hat  # replaced, never mutated, on each update
         if outlier:
             info.extra["outlier"] = True
@@ -485,10 +489,4 @@ class AdaptiveMPC(Controller):
             u = mpc.step_preview(y)
             self._hx_meas.push(yv - m.y_op if good else yk, self._u1)
             self._hx.push(yk, self._u1)
-        self._u1 = u1 = u - m.u_op
-        self._xu[-1] = u1
-        self.info = info = mpc.info
-        info.extra["theta"] = self._theta_hat  # replaced, never mutated, on each update
-        if outlier:
-            info.extra["outlier"] = True
-        return u
+        return self._finish(u, outlier)
