@@ -25,7 +25,8 @@ def test_readme_example_runs(tmp_path, monkeypatch, capsys):
     np.testing.assert_allclose(np.sort(np.real(g3.poles)), np.sort(np.roots([1, -1.4406, 0.4619])),
                                atol=1e-4)
     assert g3.dc_gain == pytest.approx(0.1766 / (1 - 1.4406 + 0.4619), rel=5e-3)  # 8.29 mm/V
-    assert float(out[0].split()[-1]) == pytest.approx(g3.dc_gain, rel=1e-12)
+    assert float(out[0].split()[-1]) == pytest.approx(round(g3.dc_gain, 2), rel=1e-12)
+    assert out[0].startswith("[0.9589 0.4817]")          # real numbers, as the comment shows
     assert out[1] == "I"                                  # the Bouc-Wen class line (Table 4.1)
     assert round(float(out[2]), 1) == 95.0                # Eq. 4.8, the Table 6.2 muscle [N]
     # the last line is the AMPC run's mean |r - l_true| [mm] after the 5 s start-up ...

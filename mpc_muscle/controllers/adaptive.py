@@ -37,6 +37,8 @@ from .mpc_solve import ExactBoxSolve
 Array = NDArray[np.float64]
 
 _F64 = np.dtype(np.float64)
+#: measurement types the fast step takes as they are (np.float64 is a float subclass)
+_PLAIN_FLOATS: tuple[type, ...] = (float, np.float64)
 #: the box QP's tolerance (WarmBoxQP.solve's)
 _BOX_TOL = 1e-10
 
@@ -443,7 +445,7 @@ class AdaptiveMPC(Controller):
         A bad reference raises ValueError before anything changes (the estimate included).
         """
         ty = type(y)
-        if (self._fast_ok and (ty is float or ty is np.float64) and type(r) is np.ndarray
+        if (self._fast_ok and ty in _PLAIN_FLOATS and type(r) is np.ndarray
                 and r.dtype is _F64 and r.ndim == 1
                 and -MAX_MEASUREMENT <= y <= MAX_MEASUREMENT and self._hx.started):
             fl = r.flags
